@@ -1,0 +1,38 @@
+# Two commands do everything on a fresh machine: `make figures` and `make test`.
+SHELL := /bin/bash
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.deburr-lab-installed
+export MPLBACKEND := Agg
+export PYVISTA_OFF_SCREEN := true
+export NUMBA_CACHE_DIR := $(CURDIR)/$(VENV)/numba-cache
+
+.PHONY: figures test test-slow notebooks bench lab clean-venv
+
+$(STAMP): environment.txt pyproject.toml scripts/bootstrap.sh
+	bash scripts/bootstrap.sh
+	touch $(STAMP)
+
+figures: $(STAMP)
+	$(PY) -m deburr_lab.figures --out figures
+
+# The whole suite: unit tests, then every notebook executed off screen (nbmake).
+# Notebooks write their figures to a scratch folder so a test run never touches figures/.
+test: $(STAMP) notebooks
+	$(PY) -m pytest tests
+	DEBURR_LAB_FIGURES=$$(mktemp -d) $(PY) -m pytest -p no:cacheprovider --nbmake --nbmake-timeout=600 notebooks/*.ipynb -o "filterwarnings=" -o "addopts="
+
+test-slow: $(STAMP)
+	$(PY) -m pytest tests -m slow
+
+notebooks: $(STAMP)
+	$(PY) -m jupytext --quiet --to ipynb notebooks/[0-9]*.py
+
+bench: $(STAMP)
+	$(PY) benchmarks/bench_ransac.py
+
+lab: $(STAMP) notebooks
+	$(VENV)/bin/jupyter lab notebooks/
+
+clean-venv:
+	rm -rf $(VENV)

@@ -1,0 +1,27 @@
+"""``python -m deburr_lab.figures [--out DIR] [--list] [NAME ...]``: regenerate reproduced figures."""
+import argparse
+import os
+import sys
+
+os.environ.setdefault("MPLBACKEND", "Agg")
+os.environ.setdefault("PYVISTA_OFF_SCREEN", "true")
+
+
+def main(argv=None):
+    from deburr_lab import figures
+
+    parser = argparse.ArgumentParser(prog="python -m deburr_lab.figures", description=__doc__)
+    parser.add_argument("names", nargs="*", help="figures to make (default: all)")
+    parser.add_argument("--out", default=None, help="output folder (default: figures/)")
+    parser.add_argument("--list", action="store_true", help="list the figures and exit")
+    args = parser.parse_args(argv)
+    if args.list:
+        for name, entry in figures.registry().items():
+            print(f"{name:32s} {entry['paper'] or '':10s} {entry['notebook'] or ''}")
+        return 0
+    figures.run(args.names or None, out=args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
