@@ -41,9 +41,9 @@ __all__ = [
 # k in eps = k * sigma: 3 sigma keeps a single noise point above eps at p0 = 0.00135 (one-sided),
 # and four in a row (min_points) at ~3e-12 per position.
 EPS_K = 3.0
-# 1-sigma precision floor of the sensor, mm. The SICK height maps bundled in data/ have a z step of
-# ~0.01-0.02 mm; the paper's Keyence LJ-X8080 repeats to 0.5 um. 0.01 mm is a conservative default.
-SENSOR_PRECISION = 0.01
+# 1-sigma precision floor of the sensor, mm: 1 um, twice the 0.5 um repeatability of the paper's
+# Keyence LJ-X8080. It only matters for (nearly) noise-free data; real profile noise is 2-10 um.
+SENSOR_PRECISION = 0.001
 # MAD -> standard deviation for normal noise: 1 / Phi^-1(3/4).
 MAD_TO_SIGMA = 1.482602218505602
 
@@ -308,7 +308,7 @@ def auto_epsilon(residuals, sensor_precision=SENSOR_PRECISION, k=EPS_K):
     >>> round(auto_epsilon(r), 2)          # ~3 * 0.05
     0.15
     >>> auto_epsilon(np.zeros(10))         # noise-free: the sensor floor
-    0.03
+    0.003
     """
     if sensor_precision < 0 or k <= 0:
         raise ValueError("sensor_precision must be >= 0 and k > 0")
