@@ -70,9 +70,11 @@ class ProfileResult:
     model : CurveModel
         The fitted nominal boundary.
     fit : RansacResult or CornerResult
-        The robust fit (``iterations``, ``threshold``...).
+        The robust fit (``iterations``, ``threshold``...). ``model`` may differ from ``fit.model``:
+        the pipeline polishes it by least squares on the consensus set (kept only when the
+        MSAC cost drops).
     inlier : (M,) bool
-        Inliers of the fit, per input row (False at dropouts).
+        Points within the fit's threshold of ``model``, per input row (False at dropouts).
     r2 : float
         Coefficient of determination of the fit on its inliers.
     burrs : BurrResult
@@ -208,7 +210,38 @@ def _fit(points, name, threshold, probability, rng, initial, source):
     if not fit or model is None:
         reason = getattr(fit, "reason", None) or "no model found"
         raise DataError(source, f"{name} fit failed: {reason}")
-    return fit, model
+    return (fit, *_polish(points, model, fit))
+
+
+def _polish(points, model, fit, rounds=2):
+    """Least-squares refit on the consensus set, kept only when it lowers the MSAC cost.
+
+    A model from a minimal sample (or a refit on a consensus set that missed points) can sit a
+    fraction of the noise off the surface; near a corner's vertex that is enough to push runs of
+    noise points above epsilon. One or two refits on the inliers fix it at the cost of a
+    least-squares fit each.
+    """
+    threshold = getattr(fit, "threshold", None)
+    if not threshold or not hasattr(type(model), "from_estimate"):
+        return model, np.asarray(fit.inliers, dtype=bool)
+    t2 = float(threshold) ** 2
+
+    def cost(m):
+        r = np.asarray(m.residuals(points), dtype=float)
+        return float(np.minimum(r * r, t2).sum()), r * r < t2
+
+    best_cost, inliers = cost(model)
+    for _ in range(rounds):
+        if inliers.sum() < max(2 * int(type(model).min_samples), 5):
+            break
+        candidate = type(model).from_estimate(points[inliers])
+        if not candidate:
+            break
+        c, new_inliers = cost(candidate)
+        if not c < best_cost:
+            break
+        model, best_cost, inliers = candidate, c, new_inliers
+    return model, inliers
 
 
 def process_profile(x, z, valid=None, *, source=None, **kwargs):
@@ -301,11 +334,10 @@ def _process_profile(x, z, valid=None, *, model="line", eps="auto", sensor=None,
         prev = getattr(tracker, "model", None)
         if prev is not None and getattr(prev, "name", None) == name:
             initial = prev
-    fit, fitted = _fit(points, name, threshold, probability, rng, initial, source)
+    fit, fitted, inl_valid = _fit(points, name, threshold, probability, rng, initial, source)
     if tracker is not None and hasattr(tracker, "update"):
         tracker.update(fit)
 
-    inl_valid = np.asarray(fit.inliers, dtype=bool)
     inlier = np.zeros(n_points, dtype=bool)
     inlier[np.flatnonzero(valid)] = inl_valid
     sensor = burrs_mod.default_sensor(points) if sensor is None else tuple(
