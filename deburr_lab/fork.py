@@ -29,7 +29,8 @@ import numpy as np
 
 from deburr_lab.errors import DataError
 
-__all__ = ["ForkBlade", "superellipse_ring", "superellipse_distance", "fork_case", "ForkCase"]
+__all__ = ["ForkBlade", "superellipse_ring", "superellipse_distance", "fork_case", "ForkCase",
+           "default_flash_height", "ForkRun", "run_case", "scan_case"]
 
 # Dense parameter sampling used to invert arc length; 20k samples over a 300 mm curve give
 # ~15 um spacing, and linear interpolation on such a smooth curve is exact to far below 1 um.
@@ -447,3 +448,165 @@ def fork_case(step=1.0, blade=None, flash_height=None, flash_width=None, both_si
     t, s = blade.section_t(step, start, stop, side=1)
     return ForkCase(blade=blade, nominal=nominal, mesh=mesh, truth=truths, t=t, s=s,
                     frames=blade.frames(t, 1), side=1)
+
+
+@dataclass(frozen=True, repr=False)
+class ForkRun:
+    """One run of the fork case study: scan of the burred casting, sweep, comparison with truth.
+
+    Attributes
+    ----------
+    case : ForkCase
+    x, z, valid : (F, M) arrays
+        The simulated scan (one laser profile per section).
+    poses : (F, 4, 4) float
+        Profile -> part transforms of the scan (``pose @ [x, 0, z, 1]``).
+    result : sweep.SweepResult
+    model : str
+        The model family used (chosen from the CAD sections when ``model="cad"``).
+    true_height : (F,) float
+        Planted flash height at each section.
+    surface_distance : (F,) float
+        True distance of every cutter centre to the nominal surface (mm; ``radius`` is perfect).
+    residual : (K,) float
+        Flash height left after the simulated removal at the truth stations ``case.truth[0].s``.
+    seconds : dict
+        Wall time of the stages (case, scan, sweep).
+    """
+
+    case: ForkCase
+    x: np.ndarray
+    z: np.ndarray
+    valid: np.ndarray
+    poses: np.ndarray
+    result: object
+    model: str
+    true_height: np.ndarray
+    surface_distance: np.ndarray
+    residual: np.ndarray
+    seconds: dict
+
+    def summary(self, min_height=0.1):
+        """Numbers to report: height errors, detection counts, cutter-to-surface error, timings.
+
+        Sections within 1 mm of a flash start/end are left out of the height statistics (there
+        the fin ends inside the laser line's footprint and the planted height is ambiguous).
+        """
+        r, h = self.result, self.true_height
+        edge = _near_change(self.case.s, self.case.truth[0], 1.0)
+        planted = (h >= min_height) & ~edge & r.ok
+        clean = (h == 0) & ~edge & r.ok
+        rel = (r.height[planted] - h[planted]) / h[planted]
+        found = r.burr[planted]
+        dist_err = np.abs(self.surface_distance[r.ok] - r.radius)
+        return {
+            "sections": int(len(h)), "ok": int(r.ok.sum()), "model": self.model,
+            "planted_sections": int(planted.sum()), "found": int(found.sum()),
+            "false_alarms": int(r.burr[clean].sum()), "clean_sections": int(clean.sum()),
+            "height_rel_err_median": float(np.median(np.abs(rel[found]))) if found.any() else None,
+            "height_rel_err_max": float(np.max(np.abs(rel[found]))) if found.any() else None,
+            "centre_to_surface_err_max_um": float(1e3 * dist_err.max()) if len(dist_err) else None,
+            "centre_to_surface_err_median_um": float(1e3 * np.median(dist_err)) if len(dist_err) else None,
+            "residual_max_mm": float(self.residual[(self.case.truth[0].s >= self.case.s[0])
+                                                   & (self.case.truth[0].s <= self.case.s[-1])].max()),
+            "seconds": dict(self.seconds),
+        }
+
+    def __repr__(self):
+        return f"ForkRun({self.case!r}, {self.result!r})"
+
+
+def _near_change(s, truth, margin):
+    """(F,) bool: sections within ``margin`` mm of a station where the flash starts or stops."""
+    present = truth.height > 0
+    change = truth.s[1:][present[1:] != present[:-1]]
+    if len(change) == 0:
+        return np.zeros(len(s), bool)
+    return np.min(np.abs(np.asarray(s)[:, None] - change[None, :]), axis=1) <= margin
+
+
+def run_case(step=1.0, window=(-4.0, 4.0), model="poly4", lead=20.0, radius=3.0, noise=None,
+             rng=0, progress=None, case=None, keep=False):
+    """The fork case study end to end: casting with flash -> simulated scan -> sweep -> truth.
+
+    Parameters
+    ----------
+    step : float
+        Section spacing along the parting line (mm).
+    window : (2,) float
+        Local x range of the profile that is processed (the scan centred on the parting line,
+        Fig. 4). Over +/- 4 mm a 4th-order polynomial matches the superellipse section to 1.5 um
+        (the paper's own model choice for the fork, Sec. 2.2 step 3).
+    model : str
+        Model family, or ``"cad"``: chosen by :func:`sweep.cad_models` on the CAD sections.
+    lead : float
+        Laser line -> cutter distance along the path (mm, Fig. 10).
+    radius : float
+        Cutter radius (mm; the paper's 6 mm end mill).
+    noise : float, optional
+        Sensor noise sigma (mm) passed to the sensor model when it takes one.
+    rng : {numpy.random.Generator, int}, optional
+    progress : bool or None
+    case : ForkCase, optional
+        Reuse a built case (its ``step`` wins).
+    keep : bool
+        Keep per-section pipeline results (for figures).
+
+    Returns
+    -------
+    ForkRun
+    """
+    import time
+
+    from deburr_lab import sweep as sweep_mod
+
+    gen = np.random.default_rng(rng)
+    scan_rng, sweep_rng = gen.spawn(2)
+    t0 = time.perf_counter()
+    case = fork_case(step=step) if case is None else case
+    t1 = time.perf_counter()
+    x, z, valid, poses = scan_case(case, rng=scan_rng, noise=noise)
+    t2 = time.perf_counter()
+    if model == "cad":
+        from deburr_lab.sections import cut_sections
+
+        cad = cut_sections(case.nominal, case.frames[:: max(1, len(case.frames) // 5)],
+                           half_width=max(abs(window[0]), abs(window[1])) + 1.0, split=False)
+        model, _ = sweep_mod.cad_models(cad, window=window)
+    result = sweep_mod.sweep(x, z, valid, poses, models=model, s=case.s, lead=lead,
+                             tool_radius=radius, window=window, rng=sweep_rng, progress=progress,
+                             keep=keep)
+    t3 = time.perf_counter()
+    dist = np.full(len(case.s), np.nan)
+    dist[result.ok] = case.blade.nominal_distance(result.position[result.ok], case.t[result.ok])
+    truth = case.truth[0]
+    residual = sweep_mod.removal_residual(truth.height, truth.width, truth.s, result,
+                                          surface_distance=np.nan_to_num(dist, nan=radius))
+    return ForkRun(case=case, x=x, z=z, valid=valid, poses=poses, result=result, model=str(model),
+                   true_height=case.true_height(), surface_distance=dist, residual=residual,
+                   seconds={"case": t1 - t0, "scan": t2 - t1, "sweep": t3 - t2})
+
+
+def scan_case(case, rng=None, noise=None):
+    """Simulated laser scan of the burred casting, one profile per section frame.
+
+    Uses :func:`deburr_lab.sensor.scan_mesh` with the LJ-X8080 preset looking along each frame's
+    local -z from :func:`deburr_lab.sensor.sensor_poses`.
+
+    Returns
+    -------
+    x, z, valid : (F, M) arrays
+    poses : (F, 4, 4) float
+        Profile -> part transforms.
+    """
+    from deburr_lab import sensor as sensor_mod
+
+    preset = sensor_mod.LJX8080
+    if noise is not None and hasattr(preset, "__dataclass_fields__") and "noise" in preset.__dataclass_fields__:
+        import dataclasses
+
+        preset = dataclasses.replace(preset, noise=noise)
+    poses = sensor_mod.sensor_poses(case.frames, standoff=getattr(preset, "standoff", 41.0))
+    scanned = sensor_mod.scan_mesh(case.mesh, poses, preset, rng=rng)
+    scan = scanned.scan
+    return np.asarray(scan.x), np.asarray(scan.z), np.asarray(scan.valid), np.asarray(scanned.poses)

@@ -1,0 +1,506 @@
+"""The 3D sweep: scanned sections -> per-section fit, burrs, cutter -> one tool path in the part frame.
+
+For every section (one laser profile, taken at a known sensor pose) :func:`sweep` runs
+:func:`deburr_lab.pipeline.process_profile` - the model chosen from the CAD section (paper step 1,
+:func:`cad_models`), RANSAC on the scanned profile seeded with the previous section's model
+(tracking), the oriented burr test and the cutter placement - and keeps one cutter pose per
+section: at the tallest burr's peak, or at the region's path point (local ``x = x_path``) where
+the section has no burr, so the path is continuous along the region. The in-plane pose is then
+mapped to the part frame:
+
+- a profile point ``(x, z)`` is the part point ``pose @ hand_eye @ [x, 0, z, 1]``, where ``pose``
+  is the robot flange pose at the scan and ``hand_eye`` the sensor -> flange transform (identity:
+  ``pose`` is the sensor pose itself, as :func:`deburr_lab.sensor.sensor_poses` gives);
+- ``mode="flank"``: position = cutter centre ``foot + r n``, tool axis = the path tangent (the
+  profile frame's y, Fig. 7b); ``mode="end"``: position = the contact point, axis = ``n`` (Fig. 7a).
+
+Lead distance (Fig. 10): the spindle trails the laser line by ``lead`` mm along the path, so the
+cutter works on section ``k`` while the laser scans section ``k + lead_steps``
+(``lead_steps = ceil(lead / step)``). The exported path says it explicitly: column ``cut_step`` is
+the scan index at which the cutter reaches each row (``section + lead_steps``); a section's fit
+is always finished before its cut (``lead_steps >= 1``) as long as ``lead >= step``.
+
+CSV export (:meth:`SweepResult.to_csv`): columns ``x, y, z, i, j, k`` (position, tool axis) first,
+then ``nx, ny, nz`` (contact normal), ``section, s_mm, cut_step, burr, height_mm``.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from deburr_lab.errors import DataError
+
+__all__ = ["SweepResult", "sweep", "cad_models", "to_part", "removal_residual", "CSV_COLUMNS"]
+
+# Half width (mm of local x) of the profile stretch used to place the one cutter pose per section.
+_POSE_HALF_WIDTH = 0.5
+
+CSV_COLUMNS = ("x", "y", "z", "i", "j", "k", "nx", "ny", "nz", "section", "s_mm", "cut_step",
+               "burr", "height_mm")
+
+
+def to_part(poses, points, hand_eye=None):
+    """Map profile points ``(x, z)`` (one per pose) to the part frame.
+
+    Parameters
+    ----------
+    poses : (F, 4, 4) float
+        Flange poses (or sensor poses when ``hand_eye`` is None).
+    points : (F, 2) float
+        One profile point per pose.
+    hand_eye : (4, 4) float, optional
+        Sensor -> flange transform.
+
+    Returns
+    -------
+    (F, 3) float
+    """
+    T = _sensor_poses(poses, hand_eye)
+    p = np.asarray(points, dtype=float)
+    return T[:, :3, 0] * p[:, :1] + T[:, :3, 2] * p[:, 1:2] + T[:, :3, 3]
+
+
+def _sensor_poses(poses, hand_eye):
+    poses = np.asarray(poses, dtype=float)
+    if poses.ndim != 3 or poses.shape[1:] != (4, 4):
+        raise DataError(None, f"poses must be (F, 4, 4), got shape {poses.shape}")
+    if hand_eye is None:
+        return poses
+    H = np.asarray(hand_eye, dtype=float)
+    if H.shape != (4, 4) or not np.isfinite(H).all():
+        raise DataError(None, f"hand_eye must be a finite (4, 4) transform, got shape {H.shape}")
+    return poses @ H
+
+
+@dataclass(frozen=True, repr=False)
+class SweepResult:
+    """A sweep's 3D tool path and per-section findings (all arrays have one row per section).
+
+    Attributes
+    ----------
+    s : (F,) float
+        Arc length of each section along the path (mm).
+    ok : (F,) bool
+        The section was processed (fit found); other rows are NaN.
+    model : tuple of str
+        Fitted model family per section ("" where not ok).
+    burr : (F,) bool
+        The burr test found a burr.
+    height : (F,) float
+        Height of the tallest burr segment (mm, 0 without burr).
+    area : (F,) float
+        Its cross-section area (mm^2).
+    x_cut : (F,) float
+        Local x of the cutter contact (the burr peak, or the path point).
+    centre_local, normal_local : (F, 2) float
+        In-plane cutter centre and contact normal ``(x, z)``.
+    position, axis, normal, contact : (F, 3) float
+        Tool point, unit tool axis, unit contact normal and contact point in the part frame.
+    eps, inlier_ratio : (F,) float
+    iterations : (F,) int
+    mode : str
+    radius, step, lead : float
+    lead_steps : int
+    timings : dict
+        Seconds spent per stage (``fit_burr_path``, ``pose``, ``total``) and per section.
+    errors : tuple of str
+        Messages of the sections that failed ("" where ok).
+    results : tuple
+        The per-section ``ProfileResult`` (or None), when ``keep=True``.
+    """
+
+    s: np.ndarray
+    ok: np.ndarray
+    model: tuple
+    burr: np.ndarray
+    height: np.ndarray
+    area: np.ndarray
+    x_cut: np.ndarray
+    centre_local: np.ndarray
+    normal_local: np.ndarray
+    position: np.ndarray
+    axis: np.ndarray
+    normal: np.ndarray
+    contact: np.ndarray
+    eps: np.ndarray
+    inlier_ratio: np.ndarray
+    iterations: np.ndarray
+    mode: str
+    radius: float
+    step: float
+    lead: float
+    lead_steps: int
+    timings: dict = field(default_factory=dict)
+    errors: tuple = ()
+    results: tuple = ()
+
+    def __len__(self):
+        return len(self.s)
+
+    @property
+    def cut_step(self):
+        """(F,) int: scan index at which the cutter reaches each section (Fig. 10 time shift)."""
+        return np.arange(len(self.s)) + self.lead_steps
+
+    def __repr__(self):
+        return (f"SweepResult(sections={len(self.s)}, ok={int(self.ok.sum())}, "
+                f"burr_sections={int(self.burr.sum())}, max_height={np.nanmax(self.height, initial=0):.3f} mm, "
+                f"mode={self.mode!r}, radius={self.radius:g}, lead={self.lead:g} mm "
+                f"({self.lead_steps} steps), total={self.timings.get('total', float('nan')):.2f} s)")
+
+    def table(self):
+        """The exported path as an ``(F, 14)`` float array in :data:`CSV_COLUMNS` order."""
+        return np.column_stack([self.position, self.axis, self.normal,
+                                np.arange(len(self.s)), self.s, self.cut_step,
+                                self.burr.astype(float), self.height])
+
+    def to_csv(self, path, only_ok=True):
+        """Write the 3D path as CSV (header :data:`CSV_COLUMNS`); returns the path.
+
+        Rows of failed sections are left out when ``only_ok`` (the robot skips them).
+        """
+        path = Path(path)
+        rows = self.table()
+        if only_ok:
+            rows = rows[self.ok]
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fmt = ["%.6f"] * 9 + ["%d", "%.6f", "%d", "%d", "%.6f"]
+        np.savetxt(path, rows, delimiter=",", header=",".join(CSV_COLUMNS), comments="", fmt=fmt)
+        return path
+
+    def burr_map(self):
+        """Points and heights for a 3D burr map: ``(contact (F, 3), height (F,))`` of ok rows."""
+        return self.contact[self.ok], np.where(self.burr, self.height, 0.0)[self.ok]
+
+    def to_dict(self):
+        def clean(a):
+            return [None if not np.isfinite(v) else float(v) for v in np.ravel(a)]
+        return {"n_sections": int(len(self.s)), "ok": self.ok.astype(int).tolist(),
+                "model": list(self.model), "burr": self.burr.astype(int).tolist(),
+                "height_mm": clean(self.height), "s_mm": clean(self.s),
+                "position": [clean(p) for p in self.position],
+                "axis": [clean(p) for p in self.axis], "mode": self.mode,
+                "radius": self.radius, "step": self.step, "lead": self.lead,
+                "lead_steps": self.lead_steps, "timings": dict(self.timings),
+                "errors": list(self.errors)}
+
+
+class _Tracker:
+    """The previous good model seeds the next fit (used when ransac.Tracker is missing)."""
+
+    def __init__(self):
+        self.model = None
+
+    def update(self, fit):
+        if fit and getattr(fit, "model", None) is not None:
+            self.model = fit.model
+
+
+def _tracker():
+    from deburr_lab import ransac
+
+    cls = getattr(ransac, "Tracker", None)
+    if cls is not None:
+        try:
+            tracker = cls()
+            if hasattr(tracker, "update") and hasattr(tracker, "model"):
+                return tracker
+        except TypeError:
+            pass
+    return _Tracker()
+
+
+def _section_models(models, n):
+    if models is None:
+        return ["line"] * n
+    if isinstance(models, str) or isinstance(models, type):
+        return [models] * n
+    models = list(models)
+    if len(models) != n:
+        raise DataError(None, f"need one model per section ({n}), got {len(models)}")
+    return models
+
+
+def _pose_on_contour(model, sensor, points, x_target, radius, mode, step):
+    """In-plane foot, normal and centre of the cutter touching the model at ``x_target``."""
+    from deburr_lab.toolpath import cutter_path
+
+    # Only the points near the target set the contour's extent: projecting the whole profile
+    # (hundreds of points) would cost more than the rest of the placement.
+    near = points[np.abs(points[:, 0] - x_target) <= _POSE_HALF_WIDTH]
+    if len(near) < 2:
+        near = points
+    tp = cutter_path(model, sensor=sensor, radius=radius, step=step, mode=mode,
+                     x_ranges=[(x_target, x_target)], lead=2.0 * step, points=near)
+    if len(tp) == 0:
+        return None
+    k = int(np.argmin(np.abs(tp.feet[:, 0] - x_target)))
+    return tp.feet[k], tp.points[k, 2:], tp.centres[k]
+
+
+def sweep(x, z, valid, poses, *, models="line", s=None, eps="auto", sensor=None, tool_radius=3.0,
+          mode="flank", hand_eye=None, lead=0.0, step=None, x_path=0.0, window=None,
+          threshold=None, track=True, keep=False, rng=None, progress=None, pose_step=0.02):
+    """Process a scanned sweep section by section and chain the cutter poses into a 3D path.
+
+    Parameters
+    ----------
+    x, z : (F, M) float
+        Scanned profiles (one row per section), mm; z NaN at dropouts (``io.Scan.x/z``).
+    valid : (F, M) bool or None
+        Rows with a measurement (default: finite z).
+    poses : (F, 4, 4) float
+        Flange poses at each scan (sensor poses when ``hand_eye`` is None).
+    models : str or CurveModel class or sequence, optional
+        Model family for all sections, or one per section (e.g. from :func:`cad_models`).
+    s : (F,) float, optional
+        Arc length of the sections (default: cumulative distance between pose origins).
+    eps, sensor, threshold : optional
+        Passed to :func:`deburr_lab.pipeline.process_profile` (sensor in profile coordinates).
+    tool_radius : float
+        Cutter radius (mm).
+    mode : {"flank", "end"}
+    hand_eye : (4, 4) float, optional
+        Sensor -> flange transform.
+    lead : float
+        Distance (mm) the cutter trails the laser line (Fig. 10).
+    step : float, optional
+        Section spacing for ``lead_steps`` (default: the median spacing of ``s``).
+    x_path : float
+        Local x of the region's path in the profile (where to place the cutter without burr).
+    window : (2,) float, optional
+        Keep only rows with ``window[0] <= x <= window[1]`` (the scan centred on the burr, Fig. 4).
+    track : bool
+        Seed every fit with the previous section's model.
+    keep : bool
+        Keep the per-section ``ProfileResult`` objects in ``results``.
+    rng : {numpy.random.Generator, int}, optional
+        Section ``k`` uses child ``k`` of ``default_rng(rng).spawn(F)``.
+    progress : bool or None
+        tqdm bar (None: only on a terminal).
+    pose_step : float
+        Contour sampling (mm) used to place the one cutter pose per section.
+
+    Returns
+    -------
+    SweepResult
+    """
+    from tqdm import tqdm
+
+    from deburr_lab.pipeline import process_profile
+
+    t_start = time.perf_counter()
+    x = np.atleast_2d(np.asarray(x, dtype=float))
+    z = np.atleast_2d(np.asarray(z, dtype=float))
+    if x.shape != z.shape:
+        raise DataError(None, f"x and z must have the same (F, M) shape, got {x.shape}, {z.shape}")
+    F = x.shape[0]
+    if F == 0 or x.shape[1] == 0:
+        raise DataError(None, "the sweep has no sections (empty scan)")
+    valid = np.isfinite(z) if valid is None else np.asarray(valid, dtype=bool) & np.isfinite(z)
+    if valid.shape != x.shape:
+        raise DataError(None, f"valid must be (F, M) = {x.shape}, got {valid.shape}")
+    poses = np.asarray(poses, dtype=float)
+    if poses.shape != (F, 4, 4):
+        raise DataError(None, f"need one (4, 4) pose per section: expected ({F}, 4, 4), "
+                              f"got {poses.shape}")
+    if not np.isfinite(poses).all():
+        raise DataError(None, "poses contain NaN or inf")
+    if mode not in ("flank", "end"):
+        raise DataError(None, f"mode must be 'flank' or 'end', got {mode!r}")
+    if not (tool_radius > 0):
+        raise DataError(None, f"tool radius must be > 0 mm, got {tool_radius!r}")
+    if not (lead >= 0):
+        raise DataError(None, f"lead must be >= 0 mm, got {lead!r}")
+    T = _sensor_poses(poses, hand_eye)
+    if s is None:
+        s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(T[:, :3, 3], axis=0), axis=1))])
+    s = np.asarray(s, dtype=float)
+    if s.shape != (F,):
+        raise DataError(None, f"s must have one value per section ({F}), got {s.shape}")
+    if step is None:
+        step = float(np.median(np.diff(s))) if F > 1 else 1.0
+    if not step > 0:
+        raise DataError(None, f"section step must be > 0 mm, got {step!r}")
+    lead_steps = int(math.ceil(lead / step - 1e-9)) if lead > 0 else 0
+    if window is not None:
+        lo, hi = sorted(float(v) for v in window)
+        valid = valid & (x >= lo) & (x <= hi)
+    names = _section_models(models, F)
+    rngs = np.random.default_rng(rng).spawn(F)
+    tracker = _tracker() if track else None
+
+    nan2 = np.full((F, 2), np.nan)
+    ok = np.zeros(F, bool)
+    burr = np.zeros(F, bool)
+    height = np.zeros(F)
+    area = np.zeros(F)
+    x_cut = np.full(F, np.nan)
+    feet, normals, centres = nan2.copy(), nan2.copy(), nan2.copy()
+    eps_out = np.full(F, np.nan)
+    ratio = np.full(F, np.nan)
+    iters = np.zeros(F, int)
+    model_names = [""] * F
+    errors = [""] * F
+    results = [None] * F
+    disable = (not progress) if progress is not None else (None if F > 20 else True)
+    t_loop = time.perf_counter()
+    for k in tqdm(range(F), disable=disable, unit="section", desc="sweep", leave=False):
+        row = valid[k]
+        try:
+            res = process_profile(x[k], z[k], row, model=names[k], eps=eps,
+                                  sensor=sensor, tool_radius=tool_radius, threshold=threshold,
+                                  rng=rngs[k], tracker=tracker, mode=mode, lead=0.0,
+                                  step=pose_step)
+        except DataError as err:
+            errors[k] = err.message
+            continue
+        points = np.column_stack([x[k, row], z[k, row]])
+        segs = res.burrs.segments
+        if segs and res.burr_present:
+            top = max(segs, key=lambda g: g.height_mm)
+            d = res.burrs.distance
+            peak = top.start + int(np.nanargmax(d[top.start:top.stop + 1]))
+            target = float(x[k, peak])
+            burr[k], height[k], area[k] = True, top.height_mm, top.area_mm2
+        else:
+            target = float(x_path)
+        placed = _pose_on_contour(res.model, res.sensor, points, target, tool_radius, mode,
+                                  pose_step)
+        if placed is None:
+            errors[k] = "no cutter pose (the cutter would gouge the contour)"
+            continue
+        feet[k], normals[k], centres[k] = placed
+        ok[k] = True
+        x_cut[k] = target
+        model_names[k] = res.model_name
+        eps_out[k] = res.burrs.eps
+        ratio[k] = float(np.mean(res.inlier[row])) if row.any() else np.nan
+        iters[k] = res.iterations
+        if keep:
+            results[k] = res
+    t_pose = time.perf_counter()
+    contact = to_part(T, feet)
+    centre3 = to_part(T, centres)
+    n3 = T[:, :3, 0] * normals[:, :1] + T[:, :3, 2] * normals[:, 1:2]
+    if mode == "flank":
+        position, axis = centre3, T[:, :3, 1].copy()
+    else:
+        position, axis = contact, n3.copy()
+    axis[~ok] = np.nan
+    t_end = time.perf_counter()
+    timings = {"setup": t_loop - t_start, "fit_burr_path": t_pose - t_loop,
+               "pose_to_part": t_end - t_pose, "total": t_end - t_start,
+               "per_section_ms": 1e3 * (t_end - t_start) / F}
+    return SweepResult(s=s, ok=ok, model=tuple(model_names), burr=burr, height=height, area=area,
+                       x_cut=x_cut, centre_local=centres, normal_local=normals, position=position,
+                       axis=axis, normal=n3, contact=contact, eps=eps_out, inlier_ratio=ratio,
+                       iterations=iters, mode=mode, radius=float(tool_radius), step=float(step),
+                       lead=float(lead), lead_steps=lead_steps, timings=timings,
+                       errors=tuple(errors), results=tuple(results) if keep else ())
+
+
+def cad_models(sections, window=None, depth=None, n_select=5, candidates=None):
+    """Model family from the CAD sections (paper step 1): ``select_model`` on a few sections.
+
+    Parameters
+    ----------
+    sections : list of sections.Section
+        CAD cuts along the region (:func:`deburr_lab.sections.cut_sections`).
+    window : (2,) float, optional
+        Local x range the sensor sees (the same window given to :func:`sweep`).
+    depth : float, optional
+        Keep only contour points with ``z >= -depth`` (the side facing the sensor).
+    n_select : int
+        Sections (evenly spaced) the selection runs on; the majority family is used for all.
+    candidates : sequence of str, optional
+        Passed to ``select_model`` when given.
+
+    Returns
+    -------
+    name : str
+        The chosen family.
+    votes : dict
+        ``{family: count}`` over the sampled sections.
+    """
+    from deburr_lab.selection import select_model
+
+    if not sections:
+        raise DataError(None, "no CAD sections to choose a model from")
+    idx = np.unique(np.linspace(0, len(sections) - 1, min(n_select, len(sections))).astype(int))
+    votes = {}
+    for i in idx:
+        pts = sections[i].polylines[0] if sections[i].polylines else np.empty((0, 2))
+        keep = np.ones(len(pts), bool)
+        if window is not None:
+            lo, hi = sorted(window)
+            keep &= (pts[:, 0] >= lo) & (pts[:, 0] <= hi)
+        if depth is not None:
+            keep &= pts[:, 1] >= -depth
+        pts = pts[keep]
+        if len(pts) < 8:
+            continue
+        pts = _densify(pts)
+        kwargs = {} if candidates is None else {"candidates": candidates}
+        sel = select_model(pts, **kwargs)
+        name = getattr(sel, "name", None) or getattr(getattr(sel, "model", None), "name", None)
+        if name:
+            votes[name] = votes.get(name, 0) + 1
+    if not votes:
+        raise DataError(None, "model selection failed on every CAD section (too few points "
+                              "in the window?)")
+    name = max(sorted(votes), key=lambda k: votes[k])
+    return name, votes
+
+
+def _densify(points, n=400):
+    """Resample a CAD polyline to ``n`` points uniform in x (selection wants a scan-like sample)."""
+    order = np.argsort(points[:, 0], kind="stable")
+    px, pz = points[order, 0], points[order, 1]
+    px, first = np.unique(px, return_index=True)
+    pz = pz[first]
+    xs = np.linspace(px[0], px[-1], n)
+    return np.column_stack([xs, np.interp(xs, px, pz)])
+
+
+def removal_residual(truth_height, truth_width, s_truth, result, surface_distance=None):
+    """Burr height left after the cutter passed (simulated removal, Fig. 12b).
+
+    The flank cutter (a cylinder of radius ``r`` along the path) removes everything inside it. A
+    thin fin standing at lateral offset ``delta`` from the contact keeps what lies below the
+    cylinder: ``max(0, (d - r) + delta**2 / (2 r))`` above the nominal surface, where ``d`` is the
+    cutter centre's true distance to the nominal surface (``r`` when the fit is perfect) and
+    ``delta = |x_fin - x_cut| + width / 2``. Sections without a detected burr are not cut (the
+    burr stays whole); between sections the nearest section decides.
+
+    Parameters
+    ----------
+    truth_height, truth_width : (K,) float
+        Planted height and base width at truth stations ``s_truth`` (mm).
+    s_truth : (K,) float
+    result : SweepResult
+    surface_distance : (F,) float, optional
+        True distance of each cutter centre to the nominal surface (default: ``radius``).
+
+    Returns
+    -------
+    (K,) float
+        Residual height at the truth stations.
+    """
+    h = np.asarray(truth_height, dtype=float)
+    w = np.asarray(truth_width, dtype=float)
+    st = np.asarray(s_truth, dtype=float)
+    r = result.radius
+    d = np.full(len(result.s), r) if surface_distance is None else np.asarray(surface_distance)
+    nearest = np.clip(np.searchsorted(result.s, st), 1, len(result.s) - 1)
+    left = result.s[nearest - 1]
+    nearest = np.where(np.abs(st - left) <= np.abs(result.s[nearest] - st), nearest - 1, nearest)
+    inside = (st >= result.s[0] - result.step) & (st <= result.s[-1] + result.step)
+    cut = result.ok[nearest] & result.burr[nearest] & inside
+    delta = np.abs(np.nan_to_num(result.x_cut[nearest])) + w / 2.0
+    left_over = np.maximum(0.0, (d[nearest] - r) + delta**2 / (2.0 * r))
+    return np.where(cut, np.minimum(h, left_over), h)

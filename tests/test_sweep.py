@@ -1,0 +1,143 @@
+"""The 3D sweep: planted answers on synthetic sections and on the fork, frames and export."""
+import numpy as np
+import pytest
+
+from deburr_lab import sweep
+from deburr_lab.errors import DataError
+
+
+def _straight_frames(F, step=0.5):
+    """Section frames along +Y at z = 0, local x = +X, local z = +Z (sensor above)."""
+    frames = np.tile(np.eye(4), (F, 1, 1))
+    frames[:, 1, 3] = np.arange(F) * step
+    return frames
+
+
+def _flat_scan(F, M=401, half=4.0, bump_height=None, bump_width=0.6, noise=0.002, rng=0):
+    """Flat profiles z = 0 (+ noise) with a rectangular burr of known height centred at x = 0.5."""
+    gen = np.random.default_rng(rng)
+    x = np.tile(np.linspace(-half, half, M), (F, 1))
+    z = gen.normal(0.0, noise, (F, M))
+    if bump_height is not None:
+        on = np.abs(x - 0.5) <= bump_width / 2
+        z = np.where(on, z + np.asarray(bump_height)[:, None], z)
+    return x, z
+
+
+@pytest.fixture(scope="module")
+def flat():
+    F = 30
+    h = np.where(np.arange(F) < 20, np.linspace(0.2, 0.6, F), 0.0)
+    x, z = _flat_scan(F, bump_height=h)
+    frames = _straight_frames(F)
+    result = sweep.sweep(x, z, None, frames, models="line", lead=2.0, rng=3, progress=False)
+    return h, frames, result
+
+
+def test_flat_sweep_finds_planted_heights(flat):
+    h, frames, r = flat
+    assert r.ok.all()
+    np.testing.assert_array_equal(r.burr, h > 0)
+    np.testing.assert_allclose(r.height[h > 0], h[h > 0], rtol=0.05)
+    # the cutter touches the burr peak, or the path point x = 0 where there is no burr
+    assert np.all(np.abs(r.x_cut[h > 0] - 0.5) <= 0.3 + 1e-9)
+    np.testing.assert_allclose(r.x_cut[h == 0], 0.0, atol=0.05)
+
+
+def test_flank_pose_in_part_frame(flat):
+    h, frames, r = flat
+    # nominal z = 0 plane, sensor above: contact normal +Z, cutter centre r above the contact,
+    # tool axis along the path (+Y) in flank mode
+    np.testing.assert_allclose(r.normal, np.tile([0, 0, 1.0], (len(h), 1)), atol=2e-3)
+    np.testing.assert_allclose(r.position - r.contact, 3.0 * r.normal, atol=1e-9)
+    np.testing.assert_allclose(r.position[:, 2], 3.0, atol=0.01)
+    np.testing.assert_allclose(r.axis, np.tile([0, 1.0, 0], (len(h), 1)))
+    np.testing.assert_allclose(r.position[:, 1], frames[:, 1, 3])
+
+
+def test_lead_steps_and_csv(flat, tmp_path):
+    h, frames, r = flat
+    assert r.step == pytest.approx(0.5) and r.lead_steps == 4
+    np.testing.assert_array_equal(r.cut_step, np.arange(len(h)) + 4)
+    path = r.to_csv(tmp_path / "path.csv")
+    header = path.read_text().splitlines()[0].split(",")
+    assert header[:6] == ["x", "y", "z", "i", "j", "k"]
+    back = np.loadtxt(path, delimiter=",", skiprows=1)
+    np.testing.assert_allclose(back[:, :3], r.position, atol=1e-6)
+    np.testing.assert_allclose(back[:, header.index("cut_step")], r.cut_step)
+
+
+def test_hand_eye_gives_same_part_path(flat):
+    """Flange poses + hand-eye must give the same path as the sensor poses themselves."""
+    h, frames, r = flat
+    c, s = np.cos(0.3), np.sin(0.3)
+    H = np.array([[c, 0, s, 10.0], [0, 1, 0, -5.0], [-s, 0, c, 120.0], [0, 0, 0, 1]])
+    flange = frames @ np.linalg.inv(H)
+    x, z = _flat_scan(len(h), bump_height=h)
+    r2 = sweep.sweep(x, z, None, flange, models="line", hand_eye=H, lead=2.0, rng=3,
+                     progress=False)
+    np.testing.assert_allclose(r2.position, r.position, atol=1e-9)
+    np.testing.assert_allclose(r2.axis, r.axis, atol=1e-12)
+
+
+def test_end_mode_axis_is_normal():
+    F = 5
+    x, z = _flat_scan(F, bump_height=np.full(F, 0.4))
+    r = sweep.sweep(x, z, None, _straight_frames(F), models="line", mode="end", rng=1,
+                    progress=False)
+    np.testing.assert_allclose(r.axis, r.normal)
+    np.testing.assert_allclose(r.position, r.contact)
+
+
+def test_same_seed_same_path():
+    F = 6
+    x, z = _flat_scan(F, bump_height=np.full(F, 0.3))
+    a = sweep.sweep(x, z, None, _straight_frames(F), models="poly2", rng=7, progress=False)
+    b = sweep.sweep(x, z, None, _straight_frames(F), models="poly2", rng=7, progress=False)
+    np.testing.assert_array_equal(a.position, b.position)
+
+
+def test_failed_section_is_reported_not_fatal():
+    F = 4
+    x, z = _flat_scan(F)
+    z[2] = np.nan                       # an all-dropout profile
+    r = sweep.sweep(x, z, None, _straight_frames(F), models="line", rng=0, progress=False)
+    assert r.ok.tolist() == [True, True, False, True]
+    assert "dropout" in r.errors[2]
+    assert np.isnan(r.position[2]).all()
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(poses=np.tile(np.eye(4), (3, 1, 1))), "one \\(4, 4\\) pose per section"),
+    (dict(mode="side"), "mode"),
+    (dict(tool_radius=0.0), "radius"),
+    (dict(hand_eye=np.eye(3)), "hand_eye"),
+    (dict(models=["line"] * 2), "one model per section"),
+])
+def test_bad_sweep_input(kwargs, match):
+    F = 4
+    x, z = _flat_scan(F)
+    args = dict(poses=_straight_frames(F))
+    args.update(kwargs)
+    poses = args.pop("poses")
+    with pytest.raises(DataError, match=match):
+        sweep.sweep(x, z, None, poses, progress=False, **args)
+
+
+def test_empty_sweep_is_clear_error():
+    with pytest.raises(DataError, match="no sections"):
+        sweep.sweep(np.empty((0, 5)), np.empty((0, 5)), None, np.empty((0, 4, 4)))
+
+
+def test_removal_residual_model():
+    F = 10
+    x, z = _flat_scan(F, bump_height=np.r_[np.full(5, 0.5), np.zeros(5)])
+    r = sweep.sweep(x, z, None, _straight_frames(F), models="line", rng=0, progress=False)
+    s_truth = r.s
+    h = np.full(F, 0.5)
+    w = np.full(F, 0.4)
+    left = sweep.removal_residual(h, w, s_truth, r)
+    # cut sections keep only the cusp below the cylinder: (|x_cut - 0| + w/2)^2 / (2 r)
+    expect = (np.abs(r.x_cut[:5]) + 0.2) ** 2 / 6.0
+    np.testing.assert_allclose(left[:5], np.minimum(0.5, expect))
+    np.testing.assert_allclose(left[5:], 0.5)      # no burr detected there: nothing cut
