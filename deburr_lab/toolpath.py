@@ -54,6 +54,8 @@ class ToolPath:
     step : float
     clipped : int
         Candidate poses removed because they would gouge the contour.
+    x_extent : (2,) tuple or None
+        x range of the visible contour the path was built on (the nominal for gouge checks).
     """
 
     points: np.ndarray
@@ -63,6 +65,7 @@ class ToolPath:
     radius: float
     step: float
     clipped: int = 0
+    x_extent: tuple | None = None
 
     def __len__(self):
         return int(self.points.shape[0])
@@ -133,29 +136,67 @@ def _ray_distance(points, vertex, direction):
     return np.hypot(*(rel - t[:, None] * direction).T)
 
 
-def _distance_to(model, points):
-    """Unsigned distance of ``points`` to one nominal segment (model or (model, x_range))."""
-    x_range = None
-    if isinstance(model, tuple):
-        model, x_range = model
+# Vertex spacing of the dense nominal polyline used for distances, mm: a chord of length h sits at
+# most h**2 / (8 R) from an arc of radius R: 5e-7 mm for R = 1 mm, below the 1 um tolerance.
+DENSE_SPACING = 0.002
+
+
+def _point_segment_distance(p, a, b):
+    ab = b - a
+    denom = np.maximum(np.sum(ab * ab, axis=1), 1e-300)
+    t = np.clip(np.sum((p - a) * ab, axis=1) / denom, 0.0, 1.0)
+    return np.hypot(*(p - a - t[:, None] * ab).T)
+
+
+def _polyline_distance(points, poly):
+    """Distance of ``points`` (N, 2) to a polyline (P, 2): nearest vertex, then its two segments."""
+    from scipy.spatial import cKDTree
+
+    points = np.asarray(points, dtype=float)
+    if len(poly) == 1:
+        return np.hypot(*(points - poly[0]).T)
+    _, idx = cKDTree(poly).query(points)
+    lo = np.clip(idx - 1, 0, len(poly) - 2)
+    hi = np.clip(idx, 0, len(poly) - 2)
+    return np.minimum(_point_segment_distance(points, poly[lo], poly[lo + 1]),
+                      _point_segment_distance(points, poly[hi], poly[hi + 1]))
+
+
+def _dense_nominal(model, x_range, near=None):
+    """The nominal curve over ``x_range`` as a polyline with vertices every ~DENSE_SPACING mm.
+
+    ``model.evaluate(x_range)`` is used (closed curves: the upper arc); when ``near`` (points on
+    the visible contour) are given and that arc misses them, the visible part is rebuilt from the
+    projections of ``near`` instead.
+    """
+    lo, hi = sorted(float(v) for v in x_range)
+    probe = np.asarray(model.evaluate(x_range=(lo, hi), n=400), dtype=float)
+    if len(probe) > 1:
+        length = float(np.sum(np.hypot(*np.diff(probe, axis=0).T)))
+        n = int(min(max(math.ceil(length / DENSE_SPACING) + 1, 400), 200_000))
+        poly = np.asarray(model.evaluate(x_range=(lo, hi), n=n), dtype=float)
+        if near is None or len(near) == 0:
+            return poly
+        if np.median(_polyline_distance(near, poly)) < 1e-6 * max(1.0, length):
+            return poly
+    if near is None or len(near) == 0:
+        raise DataError(None, f"{getattr(model, 'name', 'model')}: no curve over x in [{lo:g}, {hi:g}]")
+    return _projected_polyline(model, near, DENSE_SPACING)
+
+
+def _distance_to(model, points, x_range=None):
+    """Unsigned distance of ``points`` to one nominal segment over ``x_range`` (None: unbounded)."""
     if _is_corner(model):
         vertex, d1, d2 = _corner_geometry(model)
         return np.minimum(_ray_distance(points, vertex, d1), _ray_distance(points, vertex, d2))
-    dist = np.abs(np.asarray(model.residuals(points), dtype=float))
+    if getattr(model, "name", None) == "line" and x_range is None:
+        return np.abs(np.asarray(model.residuals(points), dtype=float))
     if x_range is None:
-        return dist
-    # A finite segment: beyond its ends the nearest point is an end of the curve piece.
-    lo, hi = sorted(float(v) for v in x_range)
-    feet = np.asarray(model.project(points), dtype=float)
-    outside = (feet[:, 0] < lo) | (feet[:, 0] > hi)
-    if outside.any():
-        curve = np.asarray(model.evaluate(x_range=(lo, hi), n=2001), dtype=float)
-        ends = curve[[0, -1]]
-        d_end = np.min(np.hypot(points[outside, None, 0] - ends[None, :, 0],
-                                points[outside, None, 1] - ends[None, :, 1]), axis=1)
-        dist = dist.copy()
-        dist[outside] = d_end
-    return dist
+        x_range = getattr(model, "x_range", None)
+    if x_range is None:
+        # Unbounded and no fitted extent: trust the model's own projection.
+        return np.abs(np.asarray(model.residuals(points), dtype=float))
+    return _polyline_distance(points, _dense_nominal(model, x_range))
 
 
 def gouge_check(path, models, radius=None, tol=TOL):
@@ -167,7 +208,10 @@ def gouge_check(path, models, radius=None, tol=TOL):
         Cutter centres (a ToolPath's ``centres``; the first two columns of an array).
     models : CurveModel, (CurveModel, x_range) or a sequence of them
         Nominal segments. A corner model counts as its two rays; an ``x_range`` limits a curve to
-        that piece (its ends then count as points).
+        that piece (its ends then count as points). Without one, the path's visible extent
+        (``ToolPath.x_extent``) or the model's fitted ``x_range`` is used: the nominal is what the
+        sensor saw, not the model's extrapolation. Distances to curves are measured on a polyline
+        with vertices every 2 um (error < 1e-6 mm), independently of the models' projections.
     radius : float, optional
         Cutter radius, mm (default: the path's).
     tol : float, optional
@@ -190,7 +234,12 @@ def gouge_check(path, models, radius=None, tol=TOL):
         models = [models]
     if len(centres) == 0:
         return GougeReport(True, math.inf, -1, 0, float(radius), float(tol))
-    clearance = np.min(np.vstack([_distance_to(m, centres) for m in models]), axis=0)
+    default_range = path.x_extent if isinstance(path, ToolPath) else None
+    rows = []
+    for m in models:
+        model, x_range = m if isinstance(m, tuple) else (m, default_range)
+        rows.append(_distance_to(model, centres, x_range))
+    clearance = np.min(np.vstack(rows), axis=0)
     bad = clearance < radius - tol
     worst = int(np.argmin(clearance))
     return GougeReport(ok=not bad.any(), min_clearance=float(clearance[worst]), worst=worst,
@@ -208,8 +257,8 @@ def _resample(polyline, step):
     return np.column_stack([np.interp(targets, s, polyline[:, 0]), np.interp(targets, s, polyline[:, 1])])
 
 
-def _contour_feet(model, points, step):
-    """Points on the model's visible contour, every ``step`` of arc length, in profile order."""
+def _projected_polyline(model, points, step):
+    """The visible contour from the projections of the profile points, every ``step`` mm."""
     feet = np.asarray(model.project(points), dtype=float)
     feet = feet[np.all(np.isfinite(feet), axis=1)]
     if len(feet) == 0:
@@ -221,12 +270,31 @@ def _contour_feet(model, points, step):
     direction = np.linalg.svd(centred, full_matrices=False)[2][0]
     if direction[0] < 0 or (abs(direction[0]) < 1e-12 and direction[1] < 0):
         direction = -direction
-    order = np.argsort(centred @ direction, kind="stable")
-    feet = feet[order]
-    # Densify the chords (dropout gaps, coarse scans), then snap back onto the curve.
-    dense = _resample(feet, step / 4.0)
-    dense = np.asarray(model.project(dense), dtype=float)
+    feet = feet[np.argsort(centred @ direction, kind="stable")]
+    dense = np.asarray(model.project(_resample(feet, step / 4.0)), dtype=float)
     return np.asarray(model.project(_resample(dense, step)), dtype=float)
+
+
+def _snap(model, pts):
+    """Points a chord's sagitta off the curve, put back on it (a polynomial exactly at z = f(x))."""
+    if callable(model) and getattr(model, "name", "").startswith("poly"):
+        return np.column_stack([pts[:, 0], model(pts[:, 0])])
+    return np.asarray(model.project(pts), dtype=float)
+
+
+def _contour_feet(model, points, step):
+    """Points on the visible contour every ``step`` mm of arc length, and its dense polyline."""
+    feet = np.asarray(model.project(points), dtype=float)
+    feet = feet[np.all(np.isfinite(feet), axis=1)]
+    if len(feet) == 0:
+        raise DataError(None, "the model does not project the profile points onto a contour")
+    extent = (float(feet[:, 0].min()), float(feet[:, 0].max()))
+    if extent[1] - extent[0] < 1e-9:
+        return feet[:1], feet[:1], extent
+    dense = _dense_nominal(model, extent, near=feet)
+    if dense[0, 0] > dense[-1, 0]:
+        dense = dense[::-1]
+    return _snap(model, _resample(dense, step)), dense, extent
 
 
 def _oriented_normals(model, feet, sign):
@@ -322,16 +390,18 @@ def cutter_path(model, *, sensor, radius=3.0, step=0.1, mode="flank", x_ranges=N
         raise ValueError(f"need radius > 0, step > 0, lead >= 0 (got {radius}, {step}, {lead})")
     if not whole and not x_ranges:
         empty = np.empty((0, 2))
-        return ToolPath(np.empty((0, 4)), empty, empty, mode, float(radius), float(step), 0)
+        return ToolPath(np.empty((0, 4)), empty, empty, mode, float(radius), float(step), 0, None)
     sign = orientation(model, sensor)
     if points is None:
         points = np.asarray(model.evaluate(), dtype=float)
     points = np.asarray(points, dtype=float)
     points = points[np.all(np.isfinite(points), axis=1)]
+    dense = None
     if _is_corner(model):
         feet, normals = _corner_path(model, sign, points, radius, step)
+        extent = (float(points[:, 0].min()), float(points[:, 0].max())) if len(points) else None
     else:
-        feet = _contour_feet(model, points, step)
+        feet, dense, extent = _contour_feet(model, points, step)
         normals = _oriented_normals(model, feet, sign)
     if not whole and len(feet):
         keep = np.zeros(len(feet), dtype=bool)
@@ -341,10 +411,12 @@ def cutter_path(model, *, sensor, radius=3.0, step=0.1, mode="flank", x_ranges=N
         feet, normals = feet[keep], normals[keep]
     centres = feet + radius * normals
     clipped = 0
-    if not _is_corner(model) and len(centres):
-        fine = _distance_to(model, centres) >= radius - tol
+    if dense is not None and len(centres):
+        clearance = (np.abs(np.asarray(model.residuals(centres), dtype=float))
+                     if getattr(model, "name", None) == "line" else _polyline_distance(centres, dense))
+        fine = clearance >= radius - tol
         clipped = int((~fine).sum())
         feet, normals, centres = feet[fine], normals[fine], centres[fine]
     tcp = centres if mode == "flank" else feet
     return ToolPath(points=np.column_stack([tcp, normals]), feet=feet, centres=centres, mode=mode,
-                    radius=float(radius), step=float(step), clipped=clipped)
+                    radius=float(radius), step=float(step), clipped=clipped, x_extent=extent)
