@@ -50,7 +50,10 @@ ELLIPSE_BISECT_ITER = 48   # bisection steps of Eberly's ellipse distance on nor
                            # size): the bracket shrinks by 2**-48 = 4e-15, float64 resolution.
 SUPER_POLY_N = 4096        # vertices of the dense superellipse polyline (uniform in arc length);
                            # chord error L**2 * kappa / 8 < 0.01 um for a 10 mm part with p <= 6.
-SUPER_SUBSAMPLE = 800      # points of the superellipse's coarse fit before the polish on all points.
+SUPER_STAGES = ((200, 512, 25, 2), (800, 2048, 30, 1), (None, SUPER_POLY_N, 15, 1))
+                           # superellipse coarse-to-fine: (points, polyline vertices, max function
+                           # evaluations, starts kept); the coarse polyline's error (~1 um at 512
+                           # vertices) only steers the start, the last stage uses every point.
 SUPER_P_BOUNDS = (1.0, 12.0)  # superellipse exponent range: convex shapes, up to nearly a rectangle.
 
 
@@ -972,6 +975,7 @@ class Superellipse(_ClosedCurve):
     """
 
     name = "superellipse"
+    n_poly = SUPER_POLY_N
     min_samples = 6
     n_params = 6
     param_names = ("xc", "zc", "a", "b", "theta", "p")
@@ -1013,27 +1017,31 @@ class Superellipse(_ClosedCurve):
             return EstimateFailure("all points coincide")
         q = (pts - centre) / scale
         sw = np.ones(q.shape[0]) if w is None else np.sqrt(w)
-        start = Ellipse.from_estimate(q, None if w is None else w)
-        if not start:
-            return EstimateFailure(f"no ellipse to start from ({start.message})")
         lo, hi = SUPER_P_BOUNDS
         bounds = ([-np.inf, -np.inf, 1e-6, 1e-6, -np.inf, lo],
                   [np.inf, np.inf, MAX_RADIUS_FACTOR, MAX_RADIUS_FACTOR, np.inf, hi])
-        # coarse fit on an even subsample (the curve is smooth: 800 points pin 6 parameters),
-        # then a short polish on every point
-        sub = np.unique(np.linspace(0, q.shape[0] - 1, min(q.shape[0], SUPER_SUBSAMPLE)).astype(int))
-        x0 = np.array([start.xc, start.zc, start.a, start.b, start.theta, 2.0])
-        best = None
-        for rows, p_starts, nfev in ((sub, (2.0, 4.0), 40), (slice(None), (None,), 15)):
-            for p0 in p_starts:
-                start_x = x0.copy() if best is None else best.x.copy()
-                if p0 is not None:
-                    start_x[5] = p0
-                sol = _least_squares_cached(cls, q[rows], sw[rows], start_x, bounds, nfev)
-                if isinstance(sol, EstimateFailure):
-                    return sol
-                if best is None or p0 is None or sol.cost < best.cost:
-                    best = sol
+        starts = _superellipse_starts(q)
+        ell = Ellipse.from_estimate(q, w)
+        if ell:
+            starts.append(np.array([ell.xc, ell.zc, ell.a, ell.b, ell.theta, 2.0]))
+        if not starts:
+            return EstimateFailure("no starting shape (points nearly collinear)")
+        # coarse-to-fine: many starts on few points and a coarse polyline, the best two on more,
+        # the best one polished on every point with the accurate polyline
+        stages = ((SUPER_STAGES[0], starts), *((st, None) for st in SUPER_STAGES[1:]))
+        sols = []
+        for (n_sub, n_poly, nfev, keep), given in stages:
+            rows = np.unique(np.linspace(0, q.shape[0] - 1, q.shape[0] if n_sub is None else min(q.shape[0], n_sub)).astype(int))
+            inits = given if given is not None else [sol.x for sol in sols]
+            sols = []
+            for x0 in inits:
+                sol = _least_squares_cached(cls, q[rows], sw[rows], x0, bounds, nfev, n_poly)
+                if not isinstance(sol, EstimateFailure) and np.all(np.isfinite(sol.x)):
+                    sols.append(sol)
+            if not sols:
+                return EstimateFailure("superellipse fit failed at every start")
+            sols = sorted(sols, key=lambda sol: sol.cost)[:keep]
+        best = sols[0]
         if not np.all(np.isfinite(best.x)):
             return EstimateFailure("superellipse fit did not converge")
         xc, zc, a, b, th, pw = best.x
@@ -1050,10 +1058,10 @@ class Superellipse(_ClosedCurve):
         if self._cache is None:
             from scipy.spatial import cKDTree
 
-            t = np.linspace(0.0, 2 * math.pi, 4 * SUPER_POLY_N + 1)
+            t = np.linspace(0.0, 2 * math.pi, 4 * self.n_poly + 1)
             u, v = self._frame_curve(t)
             s = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(u), np.diff(v)))])
-            ts = np.interp(np.linspace(0.0, s[-1], SUPER_POLY_N + 1), s, t)[:-1]
+            ts = np.interp(np.linspace(0.0, s[-1], self.n_poly + 1), s, t)[:-1]
             u, v = self._frame_curve(ts)
             verts = np.column_stack([u, v])
             self._cache = (ts, verts, cKDTree(verts))
@@ -1156,7 +1164,38 @@ class Superellipse(_ClosedCurve):
         return np.column_stack([self.xc + u * c - v * s, self.zc + u * s + v * c])
 
 
-def _least_squares_cached(cls, q, sw, x0, bounds, max_nfev):
+def _superellipse_starts(q):
+    """Initial superellipse parameters for an arc seen from one side (normalised points).
+
+    In the frame of the chord between the end points, a symmetric superellipse through both ends
+    with its top at the highest point over the chord; half-width ``a`` = 1.05, 1.2, 1.5 times
+    half the chord, exponent p = 2.5, 4, 7.
+    """
+    chord = q[-1] - q[0]
+    half = 0.5 * math.hypot(chord[0], chord[1])
+    if not half > 0:
+        return []
+    d = chord / (2 * half)
+    nrm = np.array([-d[1], d[0]])
+    mid = 0.5 * (q[0] + q[-1])
+    v = (q - mid) @ nrm
+    if abs(v.max()) < abs(v.min()):
+        nrm, v = -nrm, -v
+    top = float(v.max())
+    if not top > 0:
+        return []
+    theta = math.atan2(nrm[1], nrm[0]) - math.pi / 2
+    out = []
+    for f in (1.05, 1.2, 1.5):
+        for p in (2.5, 4.0, 7.0):
+            g = (1.0 - f ** -p) ** (1.0 / p)
+            b = top / (1.0 - g)
+            c = mid + (top - b) * nrm
+            out.append(np.array([c[0], c[1], f * half, b, theta, p]))
+    return out
+
+
+def _least_squares_cached(cls, q, sw, x0, bounds, max_nfev, n_poly=None):
     """``scipy.optimize.least_squares`` of a superellipse, sharing one distance evaluation
     between the residual and the Jacobian callbacks."""
     from scipy.optimize import least_squares
@@ -1167,7 +1206,10 @@ def _least_squares_cached(cls, q, sw, x0, bounds, max_nfev):
         key = pp.tobytes()
         if key not in memo:
             memo.clear()
-            r, j = cls(*pp)._res_jac(q)
+            model = cls(*pp)
+            if n_poly is not None:
+                model.n_poly = n_poly
+            r, j = model._res_jac(q)
             memo[key] = (sw * r, sw[:, None] * j)
         return memo[key]
 

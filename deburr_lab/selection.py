@@ -1,0 +1,727 @@
+"""Model selection: R^2, residual randomness tests, information criteria, lowest adequate order.
+
+The paper (Sect. 2, step 4 and Fig. 3) accepts a boundary model when its coefficient of
+determination ``R^2 = 1 - SS_res / SS_tot`` is high and its residual plot passes four criteria:
+(1) residuals close to 0, (2) randomly and evenly spread in a band, (3) no consistent pattern,
+(4) no predictable information. :func:`residual_tests` turns the four criteria into statistics
+(t-test of the mean; spread ratio and Levene test across thirds plus the share of points beyond
+4 sigma; Wald-Wolfowitz runs test, Durbin-Watson and Ljung-Box; an F-test of the residuals on a
+Legendre basis of the position along the profile), and :func:`select_model` tries the candidates
+from lowest order up (:data:`deburr_lab.models.ORDER`) and keeps the first that passes.
+
+Two calibrations the paper does not need at its scale but 3,200-point profiles do:
+
+* With thousands of points every p-value rejects tiny, harmless structure (sensor noise is not
+  perfectly white). A test fails only when its p-value is below ``alpha`` AND its *effect size*
+  is large: a mean beyond 0.25 noise, a spread ratio beyond 1.5, Durbin-Watson outside [1, 3]
+  (lag-1 autocorrelation beyond 0.5), structure explained by the Legendre basis beyond 0.5 noise.
+* R^2 of a flat face is near 0 even for the right line (SS_tot is then only noise), so the
+  default rule also accepts a candidate whose robust residual scale is within ``noise_factor``
+  times the sensor noise. ``rule="paper"`` keeps the paper's rule (R^2 > threshold AND tests).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from deburr_lab import models as _models
+from deburr_lab.errors import DataError
+
+__all__ = ["r_squared", "adjusted_r_squared", "information_criteria", "estimate_noise",
+           "robust_scale", "runs_test", "durbin_watson", "ljung_box", "residual_tests",
+           "ResidualTests", "select_model", "Selection", "split_segments", "format_table"]
+
+# --- Limits of the residual tests (effect sizes; a test fails when p < alpha AND beyond these) ---
+MEAN_LIMIT = 0.25          # |mean| / noise: a bias of a quarter of the noise is visible in a residual
+                           # plot and shifts burr heights; below it a plot looks centred.
+SPREAD_LIMIT = 2.0         # max / min robust scale over the profile's thirds (Levene's groups).
+                           # A sensor's noise is along its viewing axis (z), so the orthogonal
+                           # residuals of a correct model shrink by cos(slope) on steep parts:
+                           # up to 1.55x on the synthetic LJ-X8080 profiles; a doubling is real.
+OUTLIER_K = 4.0            # |residual| > 4 noise: probability 6e-5 for Gaussian noise ...
+OUTLIER_LIMIT = 0.02       # ... so more than 2 % of such points is not noise ("bounded" band).
+RUNS_LIMIT = 0.7           # runs / expected runs below 0.7: long same-sign runs (a pattern);
+                           # white noise gives 1 +/- 0.035 at n = 3,200.
+DW_BAND = (1.0, 3.0)       # Durbin-Watson ~ 2 (1 - r1): the band keeps |r1| < 0.5 (real sensors
+                           # show r1 of 0.1-0.3 from their optics' smoothing).
+ACF_LIMIT = 0.5            # max |autocorrelation| at lags 1..LJUNG_BOX_LAGS for Ljung-Box.
+LJUNG_BOX_LAGS = 10
+STRUCTURE_DEGREE = 8       # Legendre degree of the "predictable information" regression.
+STRUCTURE_LIMIT = 0.5      # rms of the structure it explains / noise: half the noise is the least a
+                           # residual plot reveals; a too-low order leaves 10-1000 x more.
+NOISE_FACTOR = 1.5         # default rule: robust residual scale <= 1.5 noise is "at the noise"
+                           # (the noise estimate itself scatters by a few % on 3,200 points).
+MAD_TO_SIGMA = 1.482602218505602   # 1 / Phi^-1(3/4): MAD of a Gaussian -> its sigma
+
+_THREADPOOL = []
+
+
+def _single_thread_blas():
+    """Context limiting BLAS to one thread: the small tall least-squares problems of a selection
+    run 2-50x slower multithreaded on a busy 2-core machine (thread hand-off dominates)."""
+    import contextlib
+
+    if not _THREADPOOL:
+        try:
+            from threadpoolctl import ThreadpoolController
+            _THREADPOOL.append(ThreadpoolController())
+        except ImportError:
+            _THREADPOOL.append(None)
+    ctl = _THREADPOOL[0]
+    return contextlib.nullcontext() if ctl is None else ctl.limit(limits=1, user_api="blas")
+
+
+def r_squared(residuals, observed):
+    """The paper's coefficient of determination ``1 - SS_res / SS_tot``.
+
+    Parameters
+    ----------
+    residuals : (N,) array
+        ``e_i`` (the paper's ``y_i - f_i``; here the orthogonal distances, equal to the vertical
+        ones to first order on the gentle slopes of a profile).
+    observed : (N,) array
+        ``y_i`` (the profile's z).
+
+    Returns
+    -------
+    float
+        NaN when ``SS_tot`` is 0 (a perfectly flat, noiseless profile) or for empty input.
+    """
+    e = np.asarray(residuals, dtype=np.float64)
+    y = np.asarray(observed, dtype=np.float64)
+    if e.shape != y.shape or e.ndim != 1:
+        raise DataError(None, f"r_squared: residuals {e.shape} and observed {y.shape} must be (N,)")
+    if e.size == 0:
+        return math.nan
+    ss_tot = float(np.sum((y - y.mean()) ** 2))
+    if ss_tot == 0.0:
+        return math.nan
+    return 1.0 - float(np.sum(e * e)) / ss_tot
+
+
+def adjusted_r_squared(r2, n, n_params):
+    """Adjusted R^2 ``1 - (1 - R^2) (n - 1) / (n - n_params)``.
+
+    ``n_params`` counts every free parameter (the intercept too), so ``n - n_params`` is the
+    residual degrees of freedom. NaN when ``n <= n_params``.
+    """
+    if n <= n_params or not math.isfinite(r2):
+        return math.nan
+    return 1.0 - (1.0 - r2) * (n - 1) / (n - n_params)
+
+
+def information_criteria(residuals, n_params):
+    """Gaussian AIC and BIC, ``n ln(SS/n) + 2k`` and ``n ln(SS/n) + k ln n`` -> ``(aic, bic)``."""
+    e = np.asarray(residuals, dtype=np.float64)
+    n = e.size
+    ss = float(np.sum(e * e))
+    if n == 0 or ss <= 0.0:
+        return -math.inf, -math.inf
+    base = n * math.log(ss / n)
+    return base + 2.0 * n_params, base + n_params * math.log(n)
+
+
+def robust_scale(values):
+    """``1.4826 * MAD``: the standard deviation of Gaussian values, robust to outliers."""
+    v = np.asarray(values, dtype=np.float64)
+    if v.size == 0:
+        return math.nan
+    return MAD_TO_SIGMA * float(np.median(np.abs(v - np.median(v))))
+
+
+def estimate_noise(points):
+    """Model-free noise estimate of an ordered profile, mm.
+
+    For every interior point the signed distance of ``p_i`` from the chord ``p_{i-1} p_{i+1}``
+    is ``e_i - (e_{i-1} + e_{i+1}) / 2`` plus a slowly varying curvature term, so its robust
+    scale (MAD about the median, which removes the curvature) divided by ``sqrt(1.5)`` is the
+    noise sigma. On an evenly sampled flat face this is the brief's "MAD of second differences of
+    z / sqrt(6)"; using distances from the chord makes it independent of the slope, the sampling
+    and a rotation of the profile.
+
+    Parameters
+    ----------
+    points : (N, 2) array
+        Profile points in scan order (N >= 3).
+
+    Returns
+    -------
+    float
+        Estimated noise sigma, mm (0 for a noiseless profile).
+    """
+    pts = _models.as_points(points, min_rows=3)
+    a, b, c = pts[:-2], pts[1:-1], pts[2:]
+    chord = c - a
+    length = np.hypot(chord[:, 0], chord[:, 1])
+    ok = length > 0
+    if not ok.any():
+        raise DataError(None, "estimate_noise: all points coincide")
+    d = (chord[ok, 0] * (b[ok, 1] - a[ok, 1]) - chord[ok, 1] * (b[ok, 0] - a[ok, 0])) / length[ok]
+    return robust_scale(d) / math.sqrt(1.5)
+
+
+def _positions(points):
+    """Normalised position along the profile in [-1, 1] (cumulative chord length)."""
+    step = np.hypot(*np.diff(points, axis=0).T)
+    s = np.concatenate([[0.0], np.cumsum(step)])
+    return 2.0 * s / s[-1] - 1.0 if s[-1] > 0 else np.linspace(-1.0, 1.0, s.size)
+
+
+# --- Individual tests (small, reusable) ------------------------------------------------------
+def runs_test(values):
+    """Wald-Wolfowitz runs test of the signs of ``values`` about 0 -> ``(z, pvalue, ratio)``.
+
+    ``ratio`` is the number of runs over its expectation ``2 n1 n2 / n + 1`` (1 for white noise,
+    near 0 for a systematic pattern). Zeros are dropped. Two-sided normal p-value, no
+    continuity correction: the same numbers as ``statsmodels.sandbox.stats.runs.runstest_1samp(
+    values, cutoff=0, correction=False)``.
+    """
+    from scipy.stats import norm
+
+    v = np.asarray(values, dtype=np.float64)
+    s = v[v != 0] > 0
+    n1, n = int(s.sum()), s.size
+    n2 = n - n1
+    if n1 == 0 or n2 == 0:
+        return math.nan, math.nan, math.nan
+    runs = 1 + int(np.count_nonzero(s[1:] != s[:-1]))
+    mu = 2.0 * n1 * n2 / n + 1.0
+    var = 2.0 * n1 * n2 * (2.0 * n1 * n2 - n) / (n * n * (n - 1.0))
+    if not var > 0:
+        return math.nan, math.nan, runs / mu
+    z = (runs - mu) / math.sqrt(var)
+    return z, float(2.0 * norm.sf(abs(z))), runs / mu
+
+
+def durbin_watson(values):
+    """Durbin-Watson statistic ``sum (e_i - e_{i-1})^2 / sum e_i^2`` (2 for white noise)."""
+    e = np.asarray(values, dtype=np.float64)
+    ss = float(np.sum(e * e))
+    return float(np.sum(np.diff(e) ** 2)) / ss if ss > 0 else math.nan
+
+
+def ljung_box(values, lags=LJUNG_BOX_LAGS):
+    """Ljung-Box portmanteau test -> ``(q, pvalue, acf)`` with ``acf`` at lags 1..``lags``.
+
+    ``Q = n (n + 2) sum_k r_k^2 / (n - k)``, chi-square with ``lags`` degrees of freedom (as
+    ``statsmodels.stats.diagnostic.acorr_ljungbox(values, lags=[lags])``).
+    """
+    from scipy.stats import chi2
+
+    e = np.asarray(values, dtype=np.float64)
+    n = e.size
+    lags = int(min(lags, n - 1))
+    d = e - e.mean()
+    denom = float(np.sum(d * d))
+    if lags < 1 or denom == 0:
+        return math.nan, math.nan, np.full(max(lags, 0), np.nan)
+    acf = np.array([np.dot(d[k:], d[:-k]) / denom for k in range(1, lags + 1)])
+    q = float(n * (n + 2) * np.sum(acf ** 2 / (n - np.arange(1, lags + 1))))
+    return q, float(chi2.sf(q, lags)), acf
+
+
+# --- The paper's four residual-plot criteria ------------------------------------------------
+@dataclass(frozen=True, repr=False)
+class ResidualTests:
+    """The paper's four residual-plot criteria as statistics (see :func:`residual_tests`).
+
+    Attributes
+    ----------
+    n : int
+    noise : float
+        The noise sigma the effect sizes are measured against, mm.
+    mean, mean_t, mean_pvalue : float
+        (1) close to 0: mean residual (mm), its t statistic and two-sided p-value.
+    spread_ratio, levene_pvalue, outlier_fraction : float
+        (2) an even band: max/min robust scale over thirds, Brown-Forsythe-Levene p-value, share
+        of |residual| > 4 noise.
+    runs_z, runs_pvalue, runs_ratio, durbin_watson, r1, ljung_box_q, ljung_box_pvalue, max_acf :
+        (3) no pattern: runs test, Durbin-Watson, lag-1 autocorrelation, Ljung-Box and the
+        largest |autocorrelation| at lags 1..10.
+    structure_f, structure_pvalue, structure_ratio : float
+        (4) no predictable information: F-test of a degree-8 Legendre fit of the residuals
+        along the profile, and the rms of what it explains over the noise.
+    alpha : float
+    passed : bool
+    reasons : tuple of str
+        One line per failed criterion (empty when passed).
+    """
+
+    n: int
+    noise: float
+    mean: float
+    mean_t: float
+    mean_pvalue: float
+    spread_ratio: float
+    levene_pvalue: float
+    outlier_fraction: float
+    runs_z: float
+    runs_pvalue: float
+    runs_ratio: float
+    durbin_watson: float
+    r1: float
+    ljung_box_q: float
+    ljung_box_pvalue: float
+    max_acf: float
+    structure_f: float
+    structure_pvalue: float
+    structure_ratio: float
+    alpha: float
+    passed: bool
+    reasons: tuple = field(default=())
+
+    STATISTICS = ("mean", "mean_pvalue", "spread_ratio", "levene_pvalue", "outlier_fraction",
+                  "runs_ratio", "runs_pvalue", "durbin_watson", "r1", "ljung_box_pvalue",
+                  "max_acf", "structure_ratio", "structure_pvalue")
+
+    def to_dict(self):
+        """JSON-able dict of every field."""
+        out = {}
+        for k, v in self.__dict__.items():
+            if isinstance(v, tuple):
+                out[k] = list(v)
+            elif isinstance(v, (bool, np.bool_)):
+                out[k] = bool(v)
+            elif isinstance(v, (int, np.integer)):
+                out[k] = int(v)
+            else:
+                out[k] = float(v)
+        return out
+
+    def __repr__(self):
+        head = (f"ResidualTests(passed={self.passed}, n={self.n}, noise={self.noise:.3g}, "
+                f"mean={self.mean:.3g}, spread_ratio={self.spread_ratio:.3g}, "
+                f"runs_ratio={self.runs_ratio:.3g}, durbin_watson={self.durbin_watson:.3g}, "
+                f"max_acf={self.max_acf:.3g}, structure_ratio={self.structure_ratio:.3g}")
+        if self.reasons:
+            head += f", reasons={list(self.reasons)}"
+        return head + ")"
+
+
+def residual_tests(residuals, positions=None, noise=None, alpha=0.01):
+    """Test residuals (in profile order) against the paper's four residual-plot criteria.
+
+    Parameters
+    ----------
+    residuals : (N,) array
+        Signed residuals in the order of the points along the profile (N >= 12).
+    positions : (N,) array, optional
+        Position of each point along the profile (x, or arc length); the structure test fits a
+        Legendre basis over it. Default: the index.
+    noise : float, optional
+        Sensor noise sigma, mm. Default: estimated from the residuals' first differences
+        (``1.4826 MAD(diff) / sqrt(2)``), which smooth structure does not inflate.
+    alpha : float
+        Significance level of every test.
+
+    Returns
+    -------
+    ResidualTests
+        A test fails when its p-value is below ``alpha`` and its effect size exceeds the
+        module's limit (``MEAN_LIMIT``, ``SPREAD_LIMIT``, ...); see the module docstring.
+    """
+    from scipy import stats
+
+    e = np.asarray(residuals, dtype=np.float64)
+    if e.ndim != 1 or e.size < 12:
+        raise DataError(None, f"residual_tests: need (N,) residuals with N >= 12, got {e.shape}")
+    if not np.all(np.isfinite(e)):
+        raise DataError(None, "residual_tests: residuals hold NaN or inf")
+    n = e.size
+    if positions is None:
+        pos = np.linspace(-1.0, 1.0, n)
+    else:
+        pos = np.asarray(positions, dtype=np.float64)
+        if pos.shape != e.shape or not np.all(np.isfinite(pos)):
+            raise DataError(None, "residual_tests: positions must be finite and shaped like residuals")
+        span = pos.max() - pos.min()
+        pos = 2.0 * (pos - pos.min()) / span - 1.0 if span > 0 else np.linspace(-1.0, 1.0, n)
+    if noise is None:
+        noise = robust_scale(np.diff(e)) / math.sqrt(2.0)
+    noise = float(noise)
+    if not noise > 0:
+        noise = max(float(np.std(e)), 1e-12)   # quantised or noiseless data: any scale > 0
+    reasons = []
+
+    # (1) close to 0
+    mean = float(e.mean())
+    sd = float(e.std(ddof=1))
+    mean_t = mean / (sd / math.sqrt(n)) if sd > 0 else 0.0
+    mean_p = float(2.0 * stats.t.sf(abs(mean_t), n - 1))
+    if mean_p < alpha and abs(mean) > MEAN_LIMIT * noise:
+        reasons.append(f"mean {mean:.3g} mm is {abs(mean) / noise:.2f} noise from 0 (p={mean_p:.2g})")
+
+    # (2) even, bounded band
+    thirds = np.array_split(e, 3)
+    scales = np.array([robust_scale(t) for t in thirds])
+    spread_ratio = float(scales.max() / scales.min()) if scales.min() > 0 else math.inf
+    if np.ptp(e) > 0:
+        levene_p = float(stats.levene(*thirds, center="median").pvalue)
+    else:
+        levene_p = 1.0
+    if levene_p < alpha and spread_ratio > SPREAD_LIMIT:
+        reasons.append(f"uneven spread: robust scale changes {spread_ratio:.2f}x across the "
+                       f"profile (Levene p={levene_p:.2g})")
+    outliers = float(np.mean(np.abs(e - np.median(e)) > OUTLIER_K * noise))
+    if outliers > OUTLIER_LIMIT:
+        reasons.append(f"unbounded: {100 * outliers:.1f} % of residuals beyond "
+                       f"{OUTLIER_K:g} noise")
+
+    # (3) no pattern
+    runs_z, runs_p, runs_ratio = runs_test(e - np.median(e))
+    if runs_p < alpha and runs_ratio < RUNS_LIMIT:
+        reasons.append(f"runs: {runs_ratio:.2f} of the expected sign changes (p={runs_p:.2g})")
+    dw = durbin_watson(e - mean)
+    r1 = 1.0 - dw / 2.0 if math.isfinite(dw) else math.nan
+    if math.isfinite(dw) and not DW_BAND[0] <= dw <= DW_BAND[1]:
+        reasons.append(f"Durbin-Watson {dw:.2f} outside [{DW_BAND[0]:g}, {DW_BAND[1]:g}] "
+                       f"(lag-1 autocorrelation {r1:.2f})")
+    lb_q, lb_p, acf = ljung_box(e)
+    max_acf = float(np.max(np.abs(acf))) if acf.size and np.all(np.isfinite(acf)) else math.nan
+    if lb_p < alpha and max_acf > ACF_LIMIT:
+        reasons.append(f"Ljung-Box: autocorrelation up to {max_acf:.2f} at lags "
+                       f"1-{acf.size} (p={lb_p:.2g})")
+
+    # (4) no predictable information
+    deg = int(min(STRUCTURE_DEGREE, n // 4))
+    basis = np.polynomial.legendre.legvander(pos, deg)
+    coef = np.linalg.lstsq(basis, e, rcond=None)[0]
+    rss1 = float(np.sum((e - basis @ coef) ** 2))
+    rss0 = float(np.sum((e - mean) ** 2))
+    explained = max(rss0 - rss1, 0.0)
+    dof = n - deg - 1
+    if rss1 > 0:
+        f_stat = (explained / deg) / (rss1 / dof)
+        f_p = float(stats.f.sf(f_stat, deg, dof))
+    else:
+        f_stat, f_p = (math.inf, 0.0) if explained > 0 else (0.0, 1.0)
+    structure_ratio = math.sqrt(explained / n) / noise
+    if f_p < alpha and structure_ratio > STRUCTURE_LIMIT:
+        reasons.append(f"predictable structure: a degree-{deg} fit along the profile explains "
+                       f"{structure_ratio:.2f} noise rms (F-test p={f_p:.2g})")
+
+    return ResidualTests(
+        n=n, noise=noise, mean=mean, mean_t=float(mean_t), mean_pvalue=mean_p,
+        spread_ratio=spread_ratio, levene_pvalue=levene_p, outlier_fraction=outliers,
+        runs_z=float(runs_z), runs_pvalue=float(runs_p), runs_ratio=float(runs_ratio),
+        durbin_watson=float(dw), r1=float(r1), ljung_box_q=float(lb_q),
+        ljung_box_pvalue=float(lb_p), max_acf=max_acf, structure_f=float(f_stat),
+        structure_pvalue=f_p, structure_ratio=float(structure_ratio), alpha=float(alpha),
+        passed=not reasons, reasons=tuple(reasons))
+
+
+# --- Selection ---------------------------------------------------------------------------------
+TABLE_COLUMNS = ("name", "n_params", "r2", "adj_r2", "rms", "noise_ratio", "aic", "bic",
+                 *ResidualTests.STATISTICS, "accepted", "reason")
+
+
+@dataclass(frozen=True, repr=False)
+class Selection:
+    """Result of :func:`select_model`.
+
+    Attributes
+    ----------
+    model : CurveModel or None
+        The accepted model; when no candidate passes, the fitted candidate with the lowest BIC
+        (``accepted`` is then False); None when no candidate could be fitted at all.
+    name : str or None
+    accepted : bool
+    tests : ResidualTests or None
+        The residual tests of ``model``.
+    table : tuple of dict
+        One row per candidate, columns :data:`TABLE_COLUMNS`: name, n_params, r2, adj_r2, rms
+        (mm), noise_ratio (robust residual scale / noise), aic, bic, every residual statistic,
+        accepted, reason ("" for the accepted one; why it was rejected or not tried otherwise).
+    noise : float
+        Noise sigma used (given or estimated), mm.
+    rule : str
+    r2_threshold : float
+    """
+
+    model: object
+    name: str | None
+    accepted: bool
+    tests: ResidualTests | None
+    table: tuple
+    noise: float
+    rule: str
+    r2_threshold: float
+
+    def to_dict(self):
+        """JSON-able dict (model as ``{"name", "params"}``)."""
+        return {"name": self.name, "accepted": bool(self.accepted),
+                "model": None if self.model is None else self.model.to_dict(),
+                "tests": None if self.tests is None else self.tests.to_dict(),
+                "table": [dict(row) for row in self.table], "noise": float(self.noise),
+                "rule": self.rule, "r2_threshold": float(self.r2_threshold)}
+
+    def format_table(self, columns=("name", "n_params", "r2", "adj_r2", "rms", "noise_ratio",
+                                    "bic", "runs_ratio", "durbin_watson", "structure_ratio",
+                                    "accepted", "reason")):
+        """The candidate table as fixed-width text."""
+        return format_table(self.table, columns)
+
+    def __repr__(self):
+        status = "accepted" if self.accepted else "none accepted; lowest BIC"
+        return (f"Selection(name={self.name!r} ({status}), noise={self.noise:.3g} mm, "
+                f"rule={self.rule!r}, candidates={[r['name'] for r in self.table]})")
+
+
+def format_table(rows, columns=TABLE_COLUMNS):
+    """Fixed-width text table of dict ``rows`` over ``columns`` (floats in 4 significant digits)."""
+    def cell(v):
+        if isinstance(v, (bool, np.bool_)):
+            return "yes" if v else "no"
+        if isinstance(v, float):
+            return "-" if math.isnan(v) else f"{v:.4g}"
+        return str(v)
+
+    cells = [[str(c) for c in columns]] + [[cell(r.get(c, "")) for c in columns] for r in rows]
+    widths = [max(len(row[i]) for row in cells) for i in range(len(columns))]
+    lines = ["  ".join(v.ljust(w) for v, w in zip(row, widths)).rstrip() for row in cells]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join(lines)
+
+
+def _empty_row(name, n_params, reason):
+    row = dict.fromkeys(TABLE_COLUMNS, math.nan)
+    row.update(name=name, n_params=n_params, accepted=False, reason=reason)
+    return row
+
+
+def select_model(points, candidates=None, r2_threshold=0.99, noise=None, rule="default",
+                 alpha=0.01, noise_factor=NOISE_FACTOR, exhaustive=False):
+    """Choose the lowest-order adequate curve model for one segment of a profile.
+
+    Parameters
+    ----------
+    points : (N, 2) array
+        The segment's points in scan order (N >= 12).
+    candidates : sequence of str or model classes, optional
+        Tried in the given order (default :data:`deburr_lab.models.ORDER`, lowest order first;
+        add ``"corner"`` where a corner is expected).
+    r2_threshold : float
+        The paper's R^2 threshold.
+    noise : float, optional
+        Sensor noise sigma, mm; estimated with :func:`estimate_noise` when None.
+    rule : {"default", "paper"}
+        "paper": accept when R^2 > ``r2_threshold`` and the residual tests pass. "default":
+        accept when (R^2 > ``r2_threshold`` or robust residual scale <= ``noise_factor * noise``)
+        and the residual tests pass, so that a flat face (R^2 ~ 0 for the right line) works.
+    alpha : float
+        Significance level of the residual tests.
+    noise_factor : float
+        See ``rule``.
+    exhaustive : bool
+        Fit every candidate (full table); by default the candidates after the accepted one are
+        listed as "not tried", which keeps the selection fast.
+
+    Returns
+    -------
+    Selection
+
+    Examples
+    --------
+    >>> from deburr_lab.synthetic import make_profile
+    >>> sel = select_model(make_profile("circle", rng=3).points)
+    >>> sel.name, sel.accepted
+    ('circle', True)
+    """
+    with _single_thread_blas():
+        return _select(points, candidates, r2_threshold, noise, rule, alpha, noise_factor,
+                       exhaustive)
+
+
+def _select(points, candidates, r2_threshold, noise, rule, alpha, noise_factor, exhaustive):
+    pts = _models.as_points(points, min_rows=12)
+    if rule not in ("default", "paper"):
+        raise DataError(None, f"select_model: rule must be 'default' or 'paper', got {rule!r}")
+    if not 0.0 < alpha < 1.0:
+        raise DataError(None, f"select_model: alpha must lie in (0, 1), got {alpha}")
+    names = _models.ORDER if candidates is None else tuple(candidates)
+    if not names:
+        raise DataError(None, "select_model: no candidates")
+    classes = [_models.get_model(c) for c in names]
+    if noise is None:
+        noise = estimate_noise(pts)
+    noise = float(noise)
+    if not noise >= 0 or not math.isfinite(noise):
+        raise DataError(None, f"select_model: noise must be a finite sigma >= 0, got {noise}")
+    noise_eff = noise if noise > 0 else 1e-12
+    pos = _positions(pts)
+    z = pts[:, 1]
+    n = pts.shape[0]
+
+    rows, fitted = [], {}
+    first = None            # index of the first adequate candidate
+    for i, cls in enumerate(classes):
+        if first is not None and not exhaustive and cls.n_params != classes[first].n_params:
+            rows.append(_empty_row(cls.name, cls.n_params,
+                                   f"not tried: {classes[first].name} is adequate"))
+            continue
+        if first is not None and not exhaustive and any(
+                classes[j].n_params != cls.n_params for j in range(first, i)):
+            rows.append(_empty_row(cls.name, cls.n_params,
+                                   f"not tried: {classes[first].name} is adequate"))
+            continue
+        model = cls.from_estimate(pts)
+        if not model:
+            rows.append(_empty_row(cls.name, cls.n_params, f"fit failed: {model.message}"))
+            continue
+        res = model.residuals(pts)
+        tests = residual_tests(res, positions=pos, noise=noise_eff, alpha=alpha)
+        r2 = r_squared(res, z)
+        aic, bic = information_criteria(res, cls.n_params)
+        ratio = robust_scale(res) / noise_eff
+        r2_ok = math.isfinite(r2) and r2 > r2_threshold
+        scale_ok = rule == "default" and ratio <= noise_factor
+        why = []
+        if not (r2_ok or scale_ok):
+            r2_txt = "nan" if not math.isfinite(r2) else f"{r2:.4f}"
+            msg = f"R^2 {r2_txt} <= {r2_threshold:g}"
+            if rule == "default":
+                msg += f" and residual scale {ratio:.2f} noise > {noise_factor:g}"
+            why.append(msg)
+        why.extend(tests.reasons)
+        row = {"name": cls.name, "n_params": cls.n_params, "r2": r2,
+               "adj_r2": adjusted_r_squared(r2, n, cls.n_params),
+               "rms": float(np.sqrt(np.mean(res * res))), "noise_ratio": float(ratio),
+               "aic": aic, "bic": bic}
+        row.update({k: float(getattr(tests, k)) for k in ResidualTests.STATISTICS})
+        row.update(accepted=False, reason="; ".join(why))
+        rows.append(row)
+        fitted[i] = (model, tests, bic, not why)
+        if not why and first is None:
+            first = i
+    chosen = None
+    if first is not None:
+        # lowest order = the first adequate candidate; at an equal parameter count (poly2 /
+        # circle, poly4 / ellipse) the adequate one with the lowest BIC wins
+        group = [first]
+        for j in range(first + 1, len(classes)):
+            if classes[j].n_params != classes[first].n_params:
+                break
+            group.append(j)
+        group = [j for j in group if j in fitted and fitted[j][3]]
+        chosen = min(group, key=lambda j: fitted[j][2])
+        for j, (_, _, bic, adequate) in fitted.items():
+            if j == chosen:
+                rows[j]["accepted"] = True
+            elif adequate:
+                rows[j]["reason"] = (f"adequate, but {classes[chosen].name} has a lower BIC"
+                                     if classes[j].n_params == classes[chosen].n_params else
+                                     f"adequate, but {classes[chosen].name} has a lower order")
+        model, tests = fitted[chosen][:2]
+        ok = True
+    elif fitted:
+        model, tests = min(fitted.values(), key=lambda f: f[2])[:2]
+        ok = False
+    else:
+        model, tests, ok = None, None, False
+    return Selection(model=model, name=None if model is None else model.name, accepted=ok,
+                     tests=tests, table=tuple(rows), noise=noise, rule=rule,
+                     r2_threshold=float(r2_threshold))
+
+
+# --- Segments ----------------------------------------------------------------------------------
+def split_segments(points, method="curvature", *, window=None, angle=math.radians(15.0),
+                   min_points=20, noise=None, candidates=("line", "circle"),
+                   noise_factor=NOISE_FACTOR):
+    """Split an ordered profile into segments that each get their own model.
+
+    Parameters
+    ----------
+    points : (N, 2) array
+        Profile points in scan order.
+    method : {"curvature", "sequential"}
+        "curvature": breakpoints at peaks of the turning angle between the chords
+        ``p[i-w] -> p[i]`` and ``p[i] -> p[i+w]`` above ``angle`` (corners, edges, kinks).
+        "sequential": grow each segment from its start as far as one of ``candidates`` fits it
+        (robust residual scale <= ``noise_factor`` noise and no predictable structure),
+        found by doubling then bisection of the end; catches tangent joins too (line into arc).
+    window : int, optional
+        Chord length in points for "curvature" (default ``max(3, N // 100)``).
+    angle : float
+        Turning angle threshold, radians.
+    min_points : int
+        Shortest segment.
+    noise : float, optional
+        Noise sigma for "sequential" (default :func:`estimate_noise`).
+
+    Returns
+    -------
+    list of (int, int)
+        ``(start, stop)`` index ranges (stop exclusive) covering ``0..N`` in order.
+    """
+    pts = _models.as_points(points, min_rows=3)
+    n = pts.shape[0]
+    min_points = max(int(min_points), 2)
+    if n < 2 * min_points:
+        return [(0, n)]
+    if method == "curvature":
+        w = max(3, n // 100) if window is None else int(window)
+        if w < 1 or 2 * w >= n:
+            raise DataError(None, f"split_segments: window {w} does not fit {n} points")
+        i = np.arange(w, n - w)
+        a_in = np.arctan2(*(pts[i] - pts[i - w])[:, ::-1].T)
+        a_out = np.arctan2(*(pts[i + w] - pts[i])[:, ::-1].T)
+        turn = np.abs((a_out - a_in + math.pi) % (2 * math.pi) - math.pi)
+        breaks = []
+        sep = max(min_points, w)
+        for k in np.argsort(-turn, kind="stable"):
+            if turn[k] <= angle:
+                break
+            b = int(i[k])
+            if b < min_points or n - b < min_points:
+                continue
+            if all(abs(b - o) >= sep for o in breaks):
+                breaks.append(b)
+        edges = [0, *sorted(breaks), n]
+        return [(edges[j], edges[j + 1]) for j in range(len(edges) - 1)]
+    if method == "sequential":
+        sigma = estimate_noise(pts) if noise is None else float(noise)
+        sigma = sigma if sigma > 0 else 1e-12
+        classes = [_models.get_model(c) for c in candidates]
+
+        def fits(a, b):
+            seg = pts[a:b]
+            for cls in classes:
+                if seg.shape[0] < max(cls.min_samples + 2, 12):
+                    continue
+                m = cls.from_estimate(seg)
+                if not m:
+                    continue
+                r = m.residuals(seg)
+                if robust_scale(r) > noise_factor * sigma:
+                    continue
+                t = residual_tests(r, positions=_positions(seg), noise=sigma)
+                if t.structure_ratio <= STRUCTURE_LIMIT and DW_BAND[0] <= t.durbin_watson:
+                    return True
+            return False
+
+        out, start = [], 0
+        while start < n:
+            if n - start < 2 * min_points:
+                out.append((start, n))
+                break
+            good, step, bad = start + min_points, min_points, None
+            while good < n:
+                trial = min(n, start + 2 * step)
+                if not fits(start, trial):
+                    bad = trial
+                    break
+                good, step = trial, 2 * step
+            if bad is not None:
+                while bad - good > 1:
+                    mid = (good + bad) // 2
+                    if fits(start, mid):
+                        good = mid
+                    else:
+                        bad = mid
+            stop = good if n - good >= min_points else n
+            out.append((start, stop))
+            start = stop
+        return out
+    raise DataError(None, f"split_segments: method must be 'curvature' or 'sequential', got {method!r}")
