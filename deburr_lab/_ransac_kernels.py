@@ -1,0 +1,708 @@
+"""Compiled MSAC/RANSAC loops for the hot model families (line, polynomial, circle).
+
+Private to :mod:`deburr_lab.ransac`; the only module that imports numba, so that importing the
+public module stays cheap for the families that run on the numpy path.
+
+``run`` takes and returns models in absolute parameters; inside, everything works in *working
+coordinates*: the centre ``(cx, cz)`` is subtracted and, for polynomials, x is scaled to
+``u = (x - x0) / s`` with ``u`` in [-1, 1]. Working parameter vectors:
+
+- line (family 0): ``(a, b, c)`` with ``a X + b Z = c`` and ``a**2 + b**2 = 1``.
+- polynomial (family 1): ``(c0, ..., cd)`` with ``Z = sum c_k u**k``.
+- circle (family 2): ``(xc, zc, r)``.
+
+Distances: line exact; circle exact (``|d - r|``); polynomial the first-order orthogonal distance
+``v / sqrt(1 + (dz/dx)**2)`` with ``v`` the vertical residual (error ~ v**2 * curvature, far below
+the noise at the thresholds used).
+
+Random numbers come from numba's own Mersenne Twister, seeded from the caller's
+``numpy.random.Generator``: same seed, same samples.
+"""
+import math
+
+import numpy as np
+from numba import njit
+
+FAMILY_LINE = 0
+FAMILY_POLY = 1
+FAMILY_CIRCLE = 2
+
+# Status codes returned by ``run``.
+OK = 0
+NOT_FINITE = 1
+
+# Largest polynomial degree with an in-kernel minimal solver (sizes the scratch arrays).
+MAX_DEGREE = 6
+# Degenerate minimal samples: points closer than this (mm), poly sample x closer than this in
+# scaled u (1e-9 of the half-width), circle samples whose angle has |sin| below COLLINEAR_SIN
+# (radius > ~1e6 x the sample's extent: indistinguishable from a line).
+COINCIDENT = 1e-9
+COINCIDENT_U = 1e-9
+COLLINEAR_SIN = 1e-6
+
+_JIT = dict(cache=True, nogil=True, fastmath=False)
+
+
+@njit(**_JIT)
+def _solve_inplace(A, b, n):
+    """Gaussian elimination with partial pivoting on the leading n x n block; False if singular."""
+    for k in range(n):
+        p = k
+        best = abs(A[k, k])
+        for i in range(k + 1, n):
+            if abs(A[i, k]) > best:
+                best = abs(A[i, k])
+                p = i
+        if best < 1e-12:
+            return False
+        if p != k:
+            for j in range(n):
+                t = A[k, j]
+                A[k, j] = A[p, j]
+                A[p, j] = t
+            t = b[k]
+            b[k] = b[p]
+            b[p] = t
+        for i in range(k + 1, n):
+            f = A[i, k] / A[k, k]
+            if f != 0.0:
+                for j in range(k, n):
+                    A[i, j] -= f * A[k, j]
+                b[i] -= f * b[k]
+    for k in range(n - 1, -1, -1):
+        s = b[k]
+        for j in range(k + 1, n):
+            s -= A[k, j] * b[j]
+        b[k] = s / A[k, k]
+    return True
+
+
+@njit(**_JIT)
+def _poly_dist(coef, deg, u, z, inv_s):
+    """First-order orthogonal distance of (u, z) to z = p(u), with dz/dx = p'(u) * inv_s."""
+    p = coef[deg]
+    dp = 0.0
+    for k in range(deg - 1, -1, -1):
+        dp = dp * u + p
+        p = p * u + coef[k]
+    slope = dp * inv_s
+    return (z - p) / math.sqrt(1.0 + slope * slope)
+
+
+@njit(**_JIT)
+def _poly_vg(coef, deg, u, z, inv_s):
+    """Vertical residual v and g = 1 + (dz/dx)**2 at u: the orthogonal distance is v / sqrt(g)."""
+    p = coef[deg]
+    dp = 0.0
+    for k in range(deg - 1, -1, -1):
+        dp = dp * u + p
+        p = p * u + coef[k]
+    slope = dp * inv_s
+    return z - p, 1.0 + slope * slope
+
+
+@njit(**_JIT)
+def _dist(family, prm, deg, inv_s, u, z):
+    if family == FAMILY_LINE:
+        return prm[0] * u + prm[1] * z - prm[2]
+    if family == FAMILY_POLY:
+        return _poly_dist(prm, deg, u, z, inv_s)
+    dx = u - prm[0]
+    dz = z - prm[1]
+    return math.sqrt(dx * dx + dz * dz) - prm[2]
+
+
+@njit(**_JIT)
+def _cost(family, prm, deg, inv_s, U, Z, t2, msac, bail):
+    """Truncated cost of a hypothesis and its inlier count; stops early once cost > bail.
+
+    Returns (cost, n_inliers, complete). MSAC: sum of min(d**2, t**2); RANSAC: count of outliers.
+    """
+    n = U.shape[0]
+    cost = 0.0
+    cnt = 0
+    blk = 128
+    i = 0
+    while i < n:
+        end = min(i + blk, n)
+        if family == FAMILY_LINE:
+            a = prm[0]
+            b = prm[1]
+            c = prm[2]
+            for k in range(i, end):
+                d = a * U[k] + b * Z[k] - c
+                d2 = d * d
+                if d2 < t2:
+                    cnt += 1
+                    if msac:
+                        cost += d2
+                else:
+                    cost += t2 if msac else 1.0
+        elif family == FAMILY_CIRCLE:
+            xc = prm[0]
+            zc = prm[1]
+            r = prm[2]
+            # |rho - r| < t  <=>  lo2 < rho**2 < hi2: the square root only for inliers.
+            lo2 = max(r - math.sqrt(t2), 0.0) ** 2
+            hi2 = (r + math.sqrt(t2)) ** 2
+            for k in range(i, end):
+                dx = U[k] - xc
+                dz = Z[k] - zc
+                rho2 = dx * dx + dz * dz
+                if lo2 < rho2 < hi2:
+                    cnt += 1
+                    if msac:
+                        d = math.sqrt(rho2) - r
+                        cost += d * d
+                else:
+                    cost += t2 if msac else 1.0
+        else:
+            for k in range(i, end):
+                # d**2 = v**2 / g with g = 1 + slope**2: compare without dividing.
+                v, g = _poly_vg(prm, deg, U[k], Z[k], inv_s)
+                v2 = v * v
+                if v2 < t2 * g:
+                    cnt += 1
+                    if msac:
+                        cost += v2 / g
+                else:
+                    cost += t2 if msac else 1.0
+        i = end
+        if cost > bail:
+            return cost, cnt, False
+    return cost, cnt, True
+
+
+@njit(**_JIT)
+def _from_sample(family, U, Z, idx, ns, deg, out, A, rhs):
+    """Minimal-sample model into ``out``; False for a degenerate sample."""
+    if family == FAMILY_LINE:
+        x0 = U[idx[0]]
+        z0 = Z[idx[0]]
+        dx = U[idx[1]] - x0
+        dz = Z[idx[1]] - z0
+        L = math.sqrt(dx * dx + dz * dz)
+        if L < COINCIDENT:
+            return False
+        a = -dz / L
+        b = dx / L
+        out[0] = a
+        out[1] = b
+        out[2] = a * x0 + b * z0
+        return True
+    if family == FAMILY_CIRCLE:
+        ax = U[idx[0]]
+        az = Z[idx[0]]
+        bx = U[idx[1]]
+        bz = Z[idx[1]]
+        cx = U[idx[2]]
+        cz = Z[idx[2]]
+        D = 2.0 * (ax * (bz - cz) + bx * (cz - az) + cx * (az - bz))
+        # D / 2 = |ab| |ac| sin(angle at a): a nearly straight triple is degenerate.
+        lab = math.sqrt((bx - ax) ** 2 + (bz - az) ** 2)
+        lac = math.sqrt((cx - ax) ** 2 + (cz - az) ** 2)
+        if lab < COINCIDENT or lac < COINCIDENT or abs(D) < 2.0 * COLLINEAR_SIN * lab * lac:
+            return False
+        a2 = ax * ax + az * az
+        b2 = bx * bx + bz * bz
+        c2 = cx * cx + cz * cz
+        xc = (a2 * (bz - cz) + b2 * (cz - az) + c2 * (az - bz)) / D
+        zc = (a2 * (cx - bx) + b2 * (ax - cx) + c2 * (bx - ax)) / D
+        out[0] = xc
+        out[1] = zc
+        out[2] = math.sqrt((ax - xc) ** 2 + (az - zc) ** 2)
+        return True
+    m = deg + 1
+    for i in range(m):
+        u = U[idx[i]]
+        for j in range(i):
+            if abs(u - U[idx[j]]) < COINCIDENT_U:
+                return False
+        v = 1.0
+        for j in range(m):
+            A[i, j] = v
+            v *= u
+        rhs[i] = Z[idx[i]]
+    if not _solve_inplace(A, rhs, m):
+        return False
+    for j in range(m):
+        out[j] = rhs[j]
+    return True
+
+
+@njit(**_JIT)
+def _refit(family, U, Z, mask, deg, out, A, rhs, polish):
+    """Least-squares model on the points of ``mask`` into ``out``; False if it cannot be fitted.
+
+    line: total least squares; polynomial: vertical least squares (normal equations from power
+    sums, u in [-1, 1]); circle: algebraic (Kasa) fit, then ``polish`` Gauss-Newton steps on the
+    geometric distance.
+    """
+    n = U.shape[0]
+    if family == FAMILY_LINE:
+        cnt = 0
+        sx = 0.0
+        sz = 0.0
+        sxx = 0.0
+        szz = 0.0
+        sxz = 0.0
+        for k in range(n):
+            if mask[k]:
+                x = U[k]
+                z = Z[k]
+                cnt += 1
+                sx += x
+                sz += z
+                sxx += x * x
+                szz += z * z
+                sxz += x * z
+        if cnt < 2:
+            return False
+        mx = sx / cnt
+        mz = sz / cnt
+        cxx = sxx / cnt - mx * mx
+        czz = szz / cnt - mz * mz
+        cxz = sxz / cnt - mx * mz
+        theta = 0.5 * math.atan2(2.0 * cxz, cxx - czz)
+        a = -math.sin(theta)
+        b = math.cos(theta)
+        out[0] = a
+        out[1] = b
+        out[2] = a * mx + b * mz
+        return True
+    if family == FAMILY_POLY:
+        m = deg + 1
+        S = np.zeros(2 * MAX_DEGREE + 1)
+        cnt = 0
+        for i in range(m):
+            rhs[i] = 0.0
+        for k in range(n):
+            if mask[k]:
+                cnt += 1
+                u = U[k]
+                z = Z[k]
+                v = 1.0
+                for j in range(m):
+                    S[j] += v
+                    rhs[j] += v * z
+                    v *= u
+                for j in range(m, 2 * deg + 1):
+                    S[j] += v
+                    v *= u
+        if cnt < m:
+            return False
+        for i in range(m):
+            for j in range(m):
+                A[i, j] = S[i + j]
+        if not _solve_inplace(A, rhs, m):
+            return False
+        for j in range(m):
+            out[j] = rhs[j]
+        return True
+    for i in range(3):
+        rhs[i] = 0.0
+        for j in range(3):
+            A[i, j] = 0.0
+    cnt = 0
+    for k in range(n):
+        if mask[k]:
+            cnt += 1
+            x = U[k]
+            z = Z[k]
+            w = -(x * x + z * z)
+            A[0, 0] += x * x
+            A[0, 1] += x * z
+            A[0, 2] += x
+            A[1, 1] += z * z
+            A[1, 2] += z
+            A[2, 2] += 1.0
+            rhs[0] += x * w
+            rhs[1] += z * w
+            rhs[2] += w
+    if cnt < 3:
+        return False
+    A[1, 0] = A[0, 1]
+    A[2, 0] = A[0, 2]
+    A[2, 1] = A[1, 2]
+    if not _solve_inplace(A, rhs, 3):
+        return False
+    xc = -0.5 * rhs[0]
+    zc = -0.5 * rhs[1]
+    r2 = xc * xc + zc * zc - rhs[2]
+    if r2 <= 0.0:
+        return False
+    r = math.sqrt(r2)
+    for _ in range(polish):
+        for i in range(3):
+            rhs[i] = 0.0
+            for j in range(3):
+                A[i, j] = 0.0
+        for k in range(n):
+            if not mask[k]:
+                continue
+            ex = U[k] - xc
+            ez = Z[k] - zc
+            dd = math.sqrt(ex * ex + ez * ez)
+            if dd == 0.0:
+                continue
+            j0 = -ex / dd
+            j1 = -ez / dd
+            res = dd - r
+            A[0, 0] += j0 * j0
+            A[0, 1] += j0 * j1
+            A[0, 2] -= j0
+            A[1, 1] += j1 * j1
+            A[1, 2] -= j1
+            A[2, 2] += 1.0
+            rhs[0] -= j0 * res
+            rhs[1] -= j1 * res
+            rhs[2] += res
+        A[1, 0] = A[0, 1]
+        A[2, 0] = A[0, 2]
+        A[2, 1] = A[1, 2]
+        if not _solve_inplace(A, rhs, 3):
+            break
+        xc += rhs[0]
+        zc += rhs[1]
+        r += rhs[2]
+    out[0] = xc
+    out[1] = zc
+    out[2] = abs(r)
+    return True
+
+
+@njit(**_JIT)
+def _score_mask(family, prm, deg, inv_s, U, Z, t2, msac, mask):
+    """Full cost of a hypothesis, its inlier count, and its inlier mask written into ``mask``.
+
+    One loop per family (not a per-point dispatch) so that each loop compiles tight.
+    """
+    n = U.shape[0]
+    cost = 0.0
+    cnt = 0
+    out_cost = t2 if msac else 1.0
+    if family == FAMILY_LINE:
+        a = prm[0]
+        b = prm[1]
+        c = prm[2]
+        for k in range(n):
+            d = a * U[k] + b * Z[k] - c
+            d2 = d * d
+            inl = d2 < t2
+            mask[k] = inl
+            if inl:
+                cnt += 1
+                cost += d2 if msac else 0.0
+            else:
+                cost += out_cost
+    elif family == FAMILY_CIRCLE:
+        xc = prm[0]
+        zc = prm[1]
+        r = prm[2]
+        for k in range(n):
+            dx = U[k] - xc
+            dz = Z[k] - zc
+            d = math.sqrt(dx * dx + dz * dz) - r
+            d2 = d * d
+            inl = d2 < t2
+            mask[k] = inl
+            if inl:
+                cnt += 1
+                cost += d2 if msac else 0.0
+            else:
+                cost += out_cost
+    else:
+        for k in range(n):
+            v, g = _poly_vg(prm, deg, U[k], Z[k], inv_s)
+            v2 = v * v
+            inl = v2 < t2 * g
+            mask[k] = inl
+            if inl:
+                cnt += 1
+                cost += v2 / g if msac else 0.0
+            else:
+                cost += out_cost
+    return cost, cnt
+
+
+@njit(**_JIT)
+def _t_max(log1mp, ratio, ns, cap):
+    """ceil(log(1-P) / log(1-r**n)), clipped to [1, cap]; log1mp = log(1-P) (-inf for P = 1)."""
+    if ratio >= 1.0:
+        return 1
+    if ratio <= 0.0:
+        return cap
+    pn = ratio ** ns
+    den = math.log1p(-pn)
+    if den == 0.0:
+        return cap
+    t = log1mp / den
+    if not t < cap:  # also catches inf and nan
+        return cap
+    return max(1, int(math.ceil(t)))
+
+
+@njit(**_JIT)
+def _draw(n_pool, pool, ns, idx, spread, order):
+    """Draw ns distinct indices; ``spread`` keeps them apart along x (index gap >= pool/(3 ns))."""
+    min_gap = n_pool // (3 * ns) if spread else 0
+    for attempt in range(64):
+        ok = True
+        for i in range(ns):
+            j = np.random.randint(0, n_pool)
+            for k in range(i):
+                if idx[k] == j or (min_gap > 0 and abs(idx[k] - j) < min_gap):
+                    ok = False
+                    break
+            if not ok:
+                break
+            idx[i] = j
+        if ok:
+            break
+    if not ok:
+        # Crowded pool: fall back to distinct indices without the gap rule.
+        i = 0
+        while i < ns:
+            j = np.random.randint(0, n_pool)
+            dup = False
+            for k in range(i):
+                if idx[k] == j:
+                    dup = True
+            if not dup:
+                idx[i] = j
+                i += 1
+    for i in range(ns):
+        p = idx[i]
+        if pool.shape[0] > 0:
+            p = pool[p]
+        if order.shape[0] > 0:
+            p = order[p]
+        idx[i] = p
+
+
+@njit(**_JIT)
+def _local_opt(family, U, Z, deg, inv_s, t2, msac, best, best_mask, cost, cnt, lo, lo_mask, A, rhs,
+               steps, polish):
+    """Refit on the inliers while that lowers the cost; best/best_mask updated in place."""
+    k = best.shape[0]
+    refits = 0
+    for _ in range(steps):
+        if not _refit(family, U, Z, best_mask, deg, lo, A, rhs, polish):
+            break
+        refits += 1
+        c, m = _score_mask(family, lo, deg, inv_s, U, Z, t2, msac, lo_mask)
+        if c < cost:
+            cost = c
+            cnt = m
+            for j in range(k):
+                best[j] = lo[j]
+            best_mask[:] = lo_mask
+        else:
+            break
+    return cost, cnt, refits
+
+
+@njit(**_JIT)
+def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, spread, init, has_init,
+        lo_steps, mask):
+    """The adaptive MSAC/RANSAC loop on profile points ``P``.
+
+    Parameters
+    ----------
+    family : int
+        FAMILY_LINE, FAMILY_POLY or FAMILY_CIRCLE.
+    P : (N, 2) float64
+        Points (x, z), mm.
+    deg : int
+        Polynomial degree (ignored otherwise).
+    threshold : float
+        Inlier distance, mm.
+    log1mp : float
+        ``log(1 - P)``.
+    max_trials : int
+        Cap on hypotheses.
+    msac, refine, spread, has_init : bool
+        Truncated-quadratic scoring; local optimisation; spread samples; ``init`` is a model to try first.
+    seed : int
+        Seed of the sampler.
+    init : (K,) float64
+        Previous model in absolute parameters (the layout of the returned ``params``).
+    lo_steps : int
+        Local-optimisation rounds per new best model (the final polish runs them again).
+    mask : (N,) bool
+        Output: inliers of the returned model.
+
+    Returns
+    -------
+    status : int
+    params : (K + 2,) float64
+        Absolute parameters: line ``(a, b, rho)`` with ``a x + b z = rho``; circle ``(xc, zc, r)``;
+        polynomial ``(a_0 .. a_d, x0)`` with ``z = sum a_k (x - x0)**k``; then the inliers'
+        x extent ``(xmin, xmax)``.
+    iterations, t_max : int
+    cost : float
+    n_inliers, n_degenerate, n_refits : int
+    """
+    n = P.shape[0]
+    if family == FAMILY_LINE:
+        ns = 2
+        k = 3
+    elif family == FAMILY_CIRCLE:
+        ns = 3
+        k = 3
+    else:
+        ns = deg + 1
+        k = deg + 1
+    # Parameters, then the x extent of the inliers (xmin, xmax).
+    nout = k + 1 if family == FAMILY_POLY else k
+    out = np.zeros(nout + 2)
+    # Frame: centre (and, for polynomials, x scaled to [-1, 1]); finite check; x order.
+    sx = 0.0
+    sz = 0.0
+    xlo = math.inf
+    xhi = -math.inf
+    sorted_x = True
+    for i in range(n):
+        x = P[i, 0]
+        z = P[i, 1]
+        if not (math.isfinite(x) and math.isfinite(z)):
+            return NOT_FINITE, out, 0, 0, math.inf, 0, 0, 0
+        sx += x
+        sz += z
+        if x < xlo:
+            xlo = x
+        if x > xhi:
+            xhi = x
+        if i > 0 and x < P[i - 1, 0]:
+            sorted_x = False
+    cz = sz / n
+    if family == FAMILY_POLY:
+        cx = 0.5 * (xlo + xhi)
+        s = max(0.5 * (xhi - xlo), 1e-9)
+    else:
+        cx = sx / n
+        s = 1.0
+    inv_s = 1.0 / s
+    U = np.empty(n)
+    Z = np.empty(n)
+    for i in range(n):
+        U[i] = (P[i, 0] - cx) * inv_s
+        Z[i] = P[i, 1] - cz
+    order = np.empty(0, np.int64)
+    if spread and not sorted_x:
+        order = np.argsort(U)
+
+    best = np.zeros(k)
+    cand = np.zeros(k)
+    lo = np.zeros(k)
+    lo_mask = np.empty(n, np.bool_)
+    A = np.zeros((MAX_DEGREE + 1, MAX_DEGREE + 1))
+    rhs = np.zeros(MAX_DEGREE + 1)
+    idx = np.zeros(ns, np.int64)
+    np.random.seed(seed)
+    t2 = threshold * threshold
+    best_cost = math.inf
+    best_cnt = 0
+    have = False
+    iters = 0
+    n_degen = 0
+    n_refits = 0
+    t_max = max_trials
+    pool = np.empty(0, np.int64)
+    n_pool = n
+    steps = lo_steps if refine else 0
+    if has_init:
+        iters = 1
+        if family == FAMILY_LINE:
+            best[0] = init[0]
+            best[1] = init[1]
+            best[2] = init[2] - init[0] * cx - init[1] * cz
+        elif family == FAMILY_CIRCLE:
+            best[0] = init[0] - cx
+            best[1] = init[1] - cz
+            best[2] = init[2]
+        else:
+            # Taylor shift of sum a_j (x - x0)**j to the variable u, x = cx + s u (Horner on
+            # polynomials in u: multiply by (cx - x0) + s u, add a_j).
+            shift = cx - init[deg + 1]
+            for j in range(k):
+                best[j] = 0.0
+            for j in range(deg, -1, -1):
+                for q in range(deg, 0, -1):
+                    best[q] = best[q] * shift + best[q - 1] * s
+                best[0] = best[0] * shift + init[j]
+            best[0] -= cz
+        best_cost, best_cnt = _score_mask(family, best, deg, inv_s, U, Z, t2, msac, mask)
+        have = True
+        if best_cnt >= ns:
+            pool = np.flatnonzero(mask)
+            n_pool = pool.shape[0]
+            order = np.empty(0, np.int64)
+        if refine:
+            best_cost, best_cnt, r = _local_opt(family, U, Z, deg, inv_s, t2, msac, best, mask,
+                                                best_cost, best_cnt, lo, lo_mask, A, rhs, steps, 0)
+            n_refits += r
+        if n_pool < n:
+            # Probability that a sample drawn from the pool is all-inlier for the current best.
+            inl = 0
+            for i in range(n_pool):
+                if mask[pool[i]]:
+                    inl += 1
+            t_max = min(max_trials, iters + _t_max(log1mp, inl / n_pool, ns, max_trials))
+        else:
+            t_max = min(max_trials, iters + _t_max(log1mp, best_cnt / n, ns, max_trials))
+    while iters < t_max:
+        iters += 1
+        _draw(n_pool, pool, ns, idx, spread, order)
+        if not _from_sample(family, U, Z, idx, ns, deg, cand, A, rhs):
+            n_degen += 1
+            continue
+        c, cnt, complete = _cost(family, cand, deg, inv_s, U, Z, t2, msac, best_cost)
+        if not complete or c >= best_cost:
+            continue
+        best_cost, best_cnt = _score_mask(family, cand, deg, inv_s, U, Z, t2, msac, mask)
+        have = True
+        for j in range(k):
+            best[j] = cand[j]
+        if refine:
+            best_cost, best_cnt, r = _local_opt(family, U, Z, deg, inv_s, t2, msac, best, mask,
+                                                best_cost, best_cnt, lo, lo_mask, A, rhs, 1, 0)
+            n_refits += r
+        if n_pool == n:
+            t_max = min(max_trials, _t_max(log1mp, best_cnt / n, ns, max_trials))
+    if not have:
+        for i in range(n):
+            mask[i] = False
+        return OK, out, iters, t_max, math.inf, 0, n_degen, n_refits
+    if refine:
+        # Final polish: full local optimisation (Gauss-Newton for circles).
+        best_cost, best_cnt, r = _local_opt(family, U, Z, deg, inv_s, t2, msac, best, mask,
+                                            best_cost, best_cnt, lo, lo_mask, A, rhs, steps, 3)
+        n_refits += r
+    ilo = math.inf
+    ihi = -math.inf
+    for i in range(n):
+        if mask[i]:
+            x = P[i, 0]
+            if x < ilo:
+                ilo = x
+            if x > ihi:
+                ihi = x
+    out[nout] = ilo
+    out[nout + 1] = ihi
+    if family == FAMILY_LINE:
+        out[0] = best[0]
+        out[1] = best[1]
+        out[2] = best[2] + best[0] * cx + best[1] * cz
+    elif family == FAMILY_CIRCLE:
+        out[0] = best[0] + cx
+        out[1] = best[1] + cz
+        out[2] = best[2]
+    else:
+        f = 1.0
+        for j in range(k):
+            out[j] = best[j] * f
+            f *= inv_s
+        out[0] += cz
+        out[k] = cx
+    return OK, out, iters, t_max, best_cost, best_cnt, n_degen, n_refits
