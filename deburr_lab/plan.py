@@ -180,8 +180,7 @@ def validate(plan, path=None):
     Checks: at least one region; unique non-empty names; each region has either an x-range or a
     segment of the plan's section; non-empty ranges (``x_min < x_max``); no two regions overlap
     (touching boundaries are fine, ranges are half-open); models known to
-    :mod:`deburr_lab.models` (or ``"auto"``); positive threshold and epsilon, non-negative cutter
-    radius, a sensor of two numbers.
+    :mod:`deburr_lab.models` (or ``"auto"``); positive threshold, epsilon and cutter radius, a sensor of two numbers.
 
     Parameters
     ----------
@@ -247,8 +246,8 @@ def validate(plan, path=None):
                 raise PlanError(path, f"{where}: eps must be a number or 'auto', got {region.eps!r}")
         elif _number(region.eps, f"{where}: eps", path) <= 0:
             raise PlanError(path, f"{where}: eps must be > 0 mm, got {region.eps!r}")
-        if _number(region.tool_radius, f"{where}: tool_radius", path) < 0:
-            raise PlanError(path, f"{where}: tool_radius must be >= 0 mm, got {region.tool_radius!r}")
+        if _number(region.tool_radius, f"{where}: tool_radius", path) <= 0:
+            raise PlanError(path, f"{where}: tool_radius must be > 0 mm, got {region.tool_radius!r}")
         if region.sensor is not None:
             if len(region.sensor) != 2:
                 raise PlanError(path, f"{where}: sensor must be [x, z], got {region.sensor!r}")
@@ -723,9 +722,11 @@ class ScanPlanResult:
 
 
 def _make_trackers(n):
-    from deburr_lab.ransac import Tracker
+    # The pipeline's own choice of tracker (ransac.Tracker, or its minimal stand-in), so a region
+    # is tracked exactly as a whole profile is by pipeline.process_scan.
+    from deburr_lab.pipeline import _new_tracker
 
-    return [Tracker() for _ in range(n)]
+    return [_new_tracker() for _ in range(n)]
 
 
 def fit_scan_with_plan(scan, plan, rng=None, track=True, progress=None):

@@ -246,9 +246,14 @@ def test_scan_fit_matches_profile_fits_and_arrays(rng):
 
 def test_tracked_scan_finds_the_same_burrs(rng):
     scan = _groove_scan(rng, 8)
-    tracked = P.fit_scan_with_plan(scan, _plan(), rng=3, track=True, progress=False).arrays()
-    assert tracked["burr_present"].tolist() == [False, True] * 4
-    assert np.all(tracked["region_r2"] > 0.99)
+    res = P.fit_scan_with_plan(scan, _plan(), rng=3, track=True, progress=False)
+    assert res.arrays()["burr_present"].tolist() == [False, True] * 4
+    # R^2 of a flat face is ~0 (SS_tot is only noise), so check the planted lines instead.
+    for profile in res.profiles:
+        params = profile.to_json_dict()["params"]
+        assert params["left.rho"] == pytest.approx(5.0, abs=0.01)
+        assert params["floor.rho"] == pytest.approx(-5.0, abs=0.01)
+        assert params["right.rho"] == pytest.approx(5.0, abs=0.01)
 
 
 @pytest.mark.slow

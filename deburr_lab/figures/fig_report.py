@@ -1,0 +1,45 @@
+"""Burr reports reproduced with the figures: a real SICK scan and the simulated bicycle fork.
+
+Each function writes a whole report folder (:func:`deburr_lab.report.make_report`: figures, CSV
+tables, ``report.html``) under ``out/<figure name>/`` and, at ``out/<figure name>.png``, the burr
+map that sums the report up. The fits are seeded, so every file is byte-stable except the
+processing time line of the HTML page and the VTK screenshot (``scan3d.png``), which is left out of
+``make figures`` (the explorer notebook shows it).
+"""
+from pathlib import Path
+
+from deburr_lab.figures import figure
+
+__all__ = ["fig90_report_stripgroove"]
+
+SEED = 20221
+
+
+def _out(out):
+    from deburr_lab.paths import figures_dir
+
+    return Path(out) if out is not None else figures_dir()
+
+
+def _report(scan, plan, out, name, title):
+    from deburr_lab.report import _fig_burr_map, make_report
+
+    out = _out(out)
+    rep = make_report(scan, plan, out / name, rng=SEED, title=title, render3d=False,
+                      write_json=False)
+    summary = _fig_burr_map(scan, rep.result, out / f"{name}.png", title)
+    return [summary, *rep.files]
+
+
+@figure("fig90_report_stripgroove", paper=None, notebook="07-scan-explorer.py")
+def fig90_report_stripgroove(out=None):
+    """Burr report of the real SICK StripGroove scan with the three-region plan
+    ``data/plans/stripgroove.yaml`` (left face, groove floor, right face)."""
+    from deburr_lab.io import read_scan
+    from deburr_lab.paths import data_file
+    from deburr_lab.plan import load_plan
+
+    scan = read_scan(data_file("sick", "StripGroove_image_9.json"))
+    plan = load_plan(data_file("plans", "stripgroove.yaml"))
+    return _report(scan, plan, out, "fig90_report_stripgroove",
+                   "Burr report: SICK StripGroove (real scan)")

@@ -1,0 +1,440 @@
+"""The burr report of a scan fitted with a region plan: figures, CSV tables and one HTML page.
+
+:func:`make_report` fits every profile with :func:`deburr_lab.plan.fit_scan_with_plan` and writes,
+into one folder:
+
+- ``overview.png``: the example profile (the one with the most burr points) fitted region by region,
+  with its residual plot;
+- ``fit_<region>.png`` and ``residuals_<region>.png`` per region: fit overlay of the region's example
+  profile, and its residuals together with the residual distribution over the whole scan;
+- ``burr_map.png``: burr height over the scan (x across, y along), region boundaries marked;
+- ``scan3d.png``: the point cloud coloured by burr height (pyvista, off screen; optional);
+- ``burrs.csv``: one row per burr segment (profile, y, region, model, x range, height, area);
+- ``regions.csv``: one row per region (model, fit statistics and burr counts over the scan);
+- ``result.json`` (optional): the ``scan --json`` document of the fit (the per-row contract);
+- ``report.html``: the page that ties them together; figures and tables are referenced by relative
+  path inside the folder (no external CSS or JavaScript, nothing outside the folder).
+
+Everything is deterministic for a given seed except the measured processing time, which appears
+in one place only: the ``<p id="timing">`` line of the HTML page.
+"""
+import csv
+import html
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from deburr_lab.errors import DataError
+
+__all__ = ["Report", "make_report", "burr_rows", "region_rows", "BURR_COLUMNS", "REGION_COLUMNS"]
+
+BURR_COLUMNS = ("profile", "y_mm", "region", "model", "x_start", "x_end", "height_mm", "area_mm2")
+REGION_COLUMNS = ("region", "x_min", "x_max", "model_setting", "models_fitted", "n_profiles",
+                  "n_fitted", "r2_min", "r2_median", "eps_median_mm", "iterations_mean",
+                  "n_profiles_with_burrs", "n_burr_segments", "max_height_mm",
+                  "mean_height_mm", "total_area_mm2")
+
+
+@dataclass(frozen=True)
+class Report:
+    """What :func:`make_report` wrote.
+
+    Attributes
+    ----------
+    out : Path
+        The report folder.
+    html : Path
+        The page.
+    files : tuple of Path
+        Every file written (figures, tables, page), in writing order.
+    result : deburr_lab.plan.ScanPlanResult
+        The fit the report describes.
+    """
+
+    out: Path
+    html: Path
+    files: tuple
+    result: object
+
+    def __repr__(self):
+        return f"Report({str(self.html)!r}, files={len(self.files)}, {self.result!r})"
+
+
+def _round(value, digits=6):
+    return None if value is None or not math.isfinite(value) else round(float(value), digits)
+
+
+def burr_rows(scan_result):
+    """Burr segments of a scan fit, one dict per segment with :data:`BURR_COLUMNS` keys.
+
+    Profiles are in scan order and segments in plan (x) order within a profile, exactly as in
+    ``scan_result.to_json_dict()["profiles"][i]["burrs"]``.
+    """
+    rows = []
+    for pid, y, result in zip(scan_result.ids, scan_result.y, scan_result.profiles):
+        for region in result.regions:
+            for b in region.summary["burrs"]:
+                rows.append({"profile": int(pid), "y_mm": _round(y), "region": b["region"],
+                             "model": region.summary["model"], "x_start": b["x_start"],
+                             "x_end": b["x_end"], "height_mm": b["height_mm"],
+                             "area_mm2": b["area_mm2"]})
+    return rows
+
+
+def region_rows(scan_result):
+    """Per-region statistics over the scan, one dict per region with :data:`REGION_COLUMNS` keys."""
+    plan = scan_result.plan
+    rows = []
+    for k, region in enumerate(plan.regions):
+        summaries = [p.regions[k].summary for p in scan_result.profiles]
+        fitted = [s for s in summaries if s["error"] is None]
+        r2 = [s["r2"] for s in fitted if s["r2"] is not None]
+        eps = [s["eps_mm"] for s in fitted if s["eps_mm"] is not None]
+        burrs = [b for s in fitted for b in s["burrs"]]
+        heights = [b["height_mm"] for b in burrs]
+        lo, hi = plan.x_range(region)
+        rows.append({
+            "region": region.name, "x_min": lo, "x_max": hi, "model_setting": region.model,
+            "models_fitted": " ".join(sorted({s["model"] for s in fitted})),
+            "n_profiles": len(summaries), "n_fitted": len(fitted),
+            "r2_min": _round(min(r2)) if r2 else None,
+            "r2_median": _round(float(np.median(r2))) if r2 else None,
+            "eps_median_mm": _round(float(np.median(eps))) if eps else None,
+            "iterations_mean": _round(float(np.mean([s["iterations"] for s in fitted])), 2)
+            if fitted else None,
+            "n_profiles_with_burrs": sum(bool(s["burr_present"]) for s in fitted),
+            "n_burr_segments": len(burrs),
+            "max_height_mm": _round(max(heights)) if heights else None,
+            "mean_height_mm": _round(float(np.mean(heights))) if heights else None,
+            "total_area_mm2": _round(float(np.sum([b["area_mm2"] for b in burrs]))) if burrs
+            else 0.0,
+        })
+    return rows
+
+
+def _write_csv(path, columns, rows):
+    with open(path, "w", newline="", encoding="utf-8") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(columns), lineterminator="\n")
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: "" if row[k] is None else (repr(row[k]) if isinstance(row[k], float)
+                                                             else row[k]) for k in columns})
+    return path
+
+
+def _example_profile(scan_result, k=None):
+    """Index of the profile with the most burr points (in region k, or anywhere); ties -> first;
+    no burrs -> the fitted profile with the most valid points in the region (or overall)."""
+    burr_counts, valid_counts = [], []
+    for p in scan_result.profiles:
+        mask = p.region_index == k if k is not None else p.region_index >= 0
+        burr_counts.append(int((p.burr & mask).sum()))
+        ok = [r.ok for r in p.regions] if k is None else [p.regions[k].ok]
+        valid_counts.append(int(np.isfinite(p.distance[mask]).sum()) if any(ok) else -1)
+    burr_counts = np.asarray(burr_counts)
+    if burr_counts.max(initial=0) > 0:
+        return int(np.argmax(burr_counts))
+    return int(np.argmax(valid_counts))
+
+
+def _safe_name(name):
+    return "".join(c if c.isalnum() or c in "-_" else "_" for c in name)
+
+
+def _fig_overview(scan, scan_result, i, path, title):
+    import matplotlib.pyplot as plt
+
+    from deburr_lab.explorer import draw_plan_fit, draw_plan_residuals
+    from deburr_lab.figures import save_png
+
+    prof = scan.profile(i)
+    result = scan_result.profiles[i]
+    fig, (ax_fit, ax_res) = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True,
+                                         height_ratios=(2, 1))
+    draw_plan_fit(ax_fit, prof.x, prof.z, result,
+                  title=f"{title}: profile {prof.id} (y = {prof.y:.2f} mm), all regions")
+    draw_plan_residuals(ax_res, prof.x, result)
+    fig.tight_layout()
+    return save_png(fig, path)
+
+
+def _fig_region(scan, scan_result, k, fit_path, res_path):
+    import matplotlib.pyplot as plt
+
+    from deburr_lab.explorer import region_colors
+    from deburr_lab.figures import save_png
+    from deburr_lab.models import get_model
+
+    plan = scan_result.plan
+    region = plan.regions[k]
+    color = region_colors(len(plan.regions))[k]
+    lo, hi = plan.x_range(region)
+    i = _example_profile(scan_result, k)
+    prof = scan.profile(i)
+    result = scan_result.profiles[i]
+    rr = result.regions[k]
+    rows = rr.rows
+    x, z = prof.x[rows], prof.z[rows]
+    ok = np.isfinite(z)
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(x[ok], z[ok], ".", color="0.55", ms=3, label="profile points")
+    if rr.ok:
+        inl = result.inlier[rows]
+        ax.plot(x[inl], z[inl], ".", color=color, ms=3, label="RANSAC inliers")
+        curve = get_model(rr.model).from_params(**rr.summary["params"]).evaluate(
+            x_range=(float(x[ok].min()), float(x[ok].max())), n=300)
+        ax.plot(curve[:, 0], curve[:, 1], "-", color="k", lw=1.2,
+                label=f"{rr.model} fit, R$^2$ = {rr.r2:.5f}")
+        path = np.asarray(rr.summary["toolpath"], dtype=float).reshape(-1, 4)
+        if len(path):
+            ax.plot(path[:, 0], path[:, 1], "--", color="tab:green", lw=1,
+                    label=f"cutter path (r = {region.tool_radius:g} mm)")
+        b = result.burr[rows]
+        ax.plot(x[b], z[b], "o", color="crimson", ms=4, label=f"burr points ({int(b.sum())})")
+        msg = ""
+    else:
+        msg = f" - not fitted: {rr.summary['error']}"
+    ax.set_xlim(lo, hi)
+    zs = z[ok]
+    if zs.size:
+        pad = max(0.2, 0.1 * float(zs.max() - zs.min()))
+        ax.set_ylim(float(zs.min()) - pad, float(zs.max()) + pad)
+    ax.set_xlabel("x (mm)")
+    ax.set_ylabel("z (mm)")
+    ax.set_title(f"region {region.name}: profile {prof.id} (y = {prof.y:.2f} mm){msg}", fontsize=9)
+    ax.legend(loc="best", fontsize=7)
+    fig.tight_layout()
+    save_png(fig, fit_path)
+
+    fig, (ax_r, ax_h) = plt.subplots(1, 2, figsize=(9, 3.6), width_ratios=(2, 1))
+    all_d = np.concatenate([p.distance[p.regions[k].rows][p.inlier[p.regions[k].rows]]
+                            for p in scan_result.profiles if p.regions[k].ok] or [np.zeros(0)])
+    all_d = all_d[np.isfinite(all_d)]
+    eps = rr.summary["eps_mm"] if rr.ok else None
+    if rr.ok:
+        d = result.distance[rows]
+        good = np.isfinite(d)
+        inl = result.inlier[rows] & good
+        ax_r.plot(x[inl], d[inl], ".", color=color, ms=3, label="inliers")
+        ax_r.plot(x[good & ~inl], d[good & ~inl], "x", color="0.4", ms=3, label="outliers")
+        bb = result.burr[rows] & good
+        ax_r.plot(x[bb], d[bb], "o", mfc="none", color="crimson", ms=5, label="burr points")
+        if eps is not None:
+            ax_r.axhline(eps, color="crimson", ls=":", lw=1, label=f"+eps = {eps:.3g} mm")
+            ax_r.axhline(-eps, color="crimson", ls=":", lw=1)
+        ax_r.legend(loc="best", fontsize=7)
+    ax_r.axhline(0, color="0.3", lw=0.6)
+    ax_r.set_xlabel("x (mm)")
+    ax_r.set_ylabel("residual (mm, + sensor side)")
+    ax_r.set_title(f"{region.name}: residuals, profile {prof.id}", fontsize=9)
+    if all_d.size:
+        lim = float(np.quantile(np.abs(all_d), 0.999)) or 1e-3
+        ax_h.hist(np.clip(all_d, -lim, lim), bins=60, color=color, orientation="horizontal")
+        ax_h.set_ylim(-1.1 * lim, 1.1 * lim)
+    ax_h.set_xlabel("inlier points (all profiles)")
+    ax_h.set_title(f"sd = {np.std(all_d):.3g} mm" if all_d.size else "no fitted points",
+                   fontsize=9)
+    fig.tight_layout()
+    save_png(fig, res_path)
+
+
+def _fig_burr_map(scan, scan_result, path, title):
+    import matplotlib.pyplot as plt
+
+    from deburr_lab.figures import save_png
+
+    height = scan_result.burr_height_map()
+    n, m = scan.x.shape
+    x = scan.x
+    y = np.broadcast_to(np.asarray(scan.y, dtype=float)[:, None], (n, m))
+    if not np.all(np.isfinite(y)):
+        y = np.broadcast_to(np.arange(n, dtype=float)[:, None], (n, m))
+    fig, ax = plt.subplots(figsize=(8, 5.5))
+    ok = scan.valid & np.isfinite(scan.z)
+    ax.scatter(x[ok], y[ok], c=scan.z[ok], s=0.3, cmap="Greys", marker="s", lw=0,
+               rasterized=True)
+    burr = np.isfinite(height) & (height > 0)
+    top = float(np.max(height[burr])) if burr.any() else 0.1
+    sc = ax.scatter(x[burr], y[burr], c=height[burr], s=2.0, cmap="inferno_r", vmin=0.0, vmax=top,
+                    marker="s", lw=0)
+    fig.colorbar(sc, ax=ax, label="burr height (mm)")
+    for region in scan_result.plan.regions:
+        lo, hi = scan_result.plan.x_range(region)
+        ax.axvline(lo, color="tab:blue", lw=0.6, ls="--")
+        ax.axvline(hi, color="tab:blue", lw=0.6, ls="--")
+        ax.text(0.5 * (lo + hi), 1.0, region.name, transform=ax.get_xaxis_transform(),
+                ha="center", va="bottom", fontsize=7, color="tab:blue")
+    ax.set_xlabel("x across the laser line (mm)")
+    ax.set_ylabel("y along the scan (mm)")
+    ax.set_title(f"{title}: burr map ({int(burr.sum())} burr points)", fontsize=9, pad=14)
+    fig.tight_layout()
+    return save_png(fig, path)
+
+
+def _fig_scan3d(scan, scan_result, path, max_profiles=400):
+    from deburr_lab.explorer import _png_bytes, _subsample, render_scan3d
+
+    stride = max(1, math.ceil(len(scan) / max_profiles))
+    sub = _subsample(scan, stride)
+    sel = np.arange(0, len(scan), stride)
+    sub_result = type(scan_result)(plan=scan_result.plan,
+                                   profiles=tuple(scan_result.profiles[i] for i in sel),
+                                   ids=scan_result.ids[sel], y=scan_result.y[sel],
+                                   width=scan_result.width, elapsed_s=0.0)
+    plotter = render_scan3d(sub, sub_result, window_size=(900, 600))
+    try:
+        image = plotter.screenshot(return_img=True)
+    finally:
+        plotter.close()
+    Path(path).write_bytes(_png_bytes(image))
+    return Path(path)
+
+
+def _table_html(columns, rows):
+    head = "".join(f"<th>{html.escape(c)}</th>" for c in columns)
+    body = []
+    for row in rows:
+        cells = []
+        for c in columns:
+            v = row[c]
+            if isinstance(v, float):
+                v = f"{v:.6g}"
+            cells.append(f"<td>{html.escape('' if v is None else str(v))}</td>")
+        body.append(f"<tr>{''.join(cells)}</tr>")
+    return f"<table>\n<tr>{head}</tr>\n" + "\n".join(body) + "\n</table>"
+
+
+_CSS = """body{font-family:sans-serif;max-width:1000px;margin:2em auto;color:#222}
+table{border-collapse:collapse;font-size:0.85em;margin:0.5em 0 1.5em}
+td,th{border:1px solid #bbb;padding:2px 6px;text-align:right}th{background:#eee}
+img{max-width:100%;border:1px solid #ddd;margin:0.3em 0}code{background:#f4f4f4}"""
+
+
+def _page(title, source, plan, regions, burrs, n_profiles, figures, tables, timing):
+    plan_cols = ("name", "x_min", "x_max", "segment", "model", "threshold", "eps", "sensor",
+                 "tool_radius")
+    plan_rows = []
+    for r in plan.regions:
+        lo, hi = plan.x_range(r)
+        plan_rows.append({"name": r.name, "x_min": lo, "x_max": hi, "segment": r.segment,
+                          "model": r.model, "threshold": r.threshold if r.threshold is not None
+                          else "auto", "eps": r.eps,
+                          "sensor": "default" if r.sensor is None else
+                          f"({r.sensor[0]:g}, {r.sensor[1]:g})", "tool_radius": r.tool_radius})
+    heights = [b["height_mm"] for b in burrs]
+    n_with = len({b["profile"] for b in burrs})
+    summary = (f"{len(burrs)} burr segments in {n_with} of {n_profiles} profiles"
+               + (f"; height max {max(heights):.3f} mm, median {float(np.median(heights)):.3f} mm"
+                  if heights else ""))
+    parts = [
+        "<!DOCTYPE html>", "<html lang='en'>", "<head>", "<meta charset='utf-8'>",
+        f"<title>{html.escape(title)}</title>", f"<style>{_CSS}</style>", "</head>", "<body>",
+        f"<h1>{html.escape(title)}</h1>",
+        f"<p>Scan: <code>{html.escape(source)}</code>, {n_profiles} profiles. "
+        f"Plan: <code>{html.escape(plan.name)}</code>"
+        + (f" ({html.escape(plan.notes)})" if plan.notes else "") + ".</p>",
+        f"<p><b>{html.escape(summary)}</b></p>",
+        f"<p id='timing'>{html.escape(timing)}</p>",
+        "<h2>Regions of the plan</h2>", _table_html(plan_cols, plan_rows),
+        "<h2>Fitted models and burrs per region</h2>", _table_html(REGION_COLUMNS, regions),
+        "<p>Tables: " + ", ".join(f"<a href='{html.escape(t)}'>{html.escape(t)}</a>"
+                                  for t in tables) + ".</p>",
+        "<h2>Figures</h2>",
+    ]
+    for fname, caption in figures:
+        parts.append(f"<figure><img src='{html.escape(fname)}' alt='{html.escape(caption)}'>"
+                     f"<figcaption>{html.escape(caption)}</figcaption></figure>")
+    if burrs:
+        parts.append("<h2>Largest burr segments</h2>")
+        top = sorted(burrs, key=lambda b: (-b["height_mm"], b["profile"], b["x_start"]))[:20]
+        parts.append(_table_html(BURR_COLUMNS, top))
+    parts += ["</body>", "</html>", ""]
+    return "\n".join(parts)
+
+
+def make_report(scan, plan, out, rng=0, title=None, render3d=True, write_json=True,
+                progress=None):
+    """Fit a scan with a plan and write the burr report folder (see the module docstring).
+
+    Parameters
+    ----------
+    scan : deburr_lab.io.Scan or path
+        The scan, or a file :func:`deburr_lab.io.read_scan` reads.
+    plan : deburr_lab.plan.RegionPlan or path
+        The plan, or a plan file.
+    out : path
+        Report folder (created; existing files of the same names are overwritten).
+    rng : {numpy.random.Generator, int}, optional
+        Seed of the fit (:func:`deburr_lab.plan.fit_scan_with_plan`).
+    title : str, optional
+        Page title (default: ``"Burr report: <scan file name>"``).
+    render3d : bool
+        Also render ``scan3d.png`` with pyvista off screen.
+    write_json : bool
+        Also write ``result.json`` (the ``scan --json`` document; large for big scans).
+    progress : bool or None
+        tqdm progress bar of the fit (None: only on a terminal).
+
+    Returns
+    -------
+    Report
+    """
+    from deburr_lab.plan import RegionPlan, fit_scan_with_plan, load_plan
+
+    if not isinstance(plan, RegionPlan):
+        plan = load_plan(plan)
+    if isinstance(scan, (str, Path)):
+        from deburr_lab.io import read_scan
+
+        scan = read_scan(scan)
+    if len(scan) == 0:
+        raise DataError(scan.source, "scan has no profiles")
+    source = Path(scan.source).name if scan.source else "(in memory)"
+    title = title or f"Burr report: {source}"
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+
+    result = fit_scan_with_plan(scan, plan, rng=rng, progress=progress)
+    files = []
+    figures = []
+    i = _example_profile(result)
+    files.append(_fig_overview(scan, result, i, out / "overview.png", title))
+    figures.append(("overview.png", f"Profile {int(scan.ids[i])} (most burr points) fitted region "
+                                    "by region; below, residuals with the +-eps bands."))
+    files.append(_fig_burr_map(scan, result, out / "burr_map.png", title))
+    figures.append(("burr_map.png", "Burr height over the scan; dashed lines: region limits."))
+    for k, region in enumerate(plan.regions):
+        stem = _safe_name(region.name)
+        fit_png, res_png = out / f"fit_{stem}.png", out / f"residuals_{stem}.png"
+        _fig_region(scan, result, k, fit_png, res_png)
+        files += [fit_png, res_png]
+        figures.append((fit_png.name, f"Region {region.name}: fit overlay of its example profile "
+                                      "(most burr points in the region)."))
+        figures.append((res_png.name, f"Region {region.name}: residuals of that profile, and the "
+                                      "inlier residual distribution over the whole scan."))
+    if render3d:
+        files.append(_fig_scan3d(scan, result, out / "scan3d.png"))
+        figures.append(("scan3d.png", "The scan as a point cloud coloured by burr height "
+                                      "(pyvista, off screen)."))
+
+    burrs = burr_rows(result)
+    regions = region_rows(result)
+    files.append(_write_csv(out / "burrs.csv", BURR_COLUMNS, burrs))
+    files.append(_write_csv(out / "regions.csv", REGION_COLUMNS, regions))
+    tables = ["burrs.csv", "regions.csv"]
+    if write_json:
+        json_path = out / "result.json"
+        json_path.write_text(json.dumps(result.to_json_dict()) + "\n", encoding="utf-8")
+        files.append(json_path)
+        tables.append("result.json")
+    timing = (f"Processing time (fit of {len(scan)} profiles x {len(plan.regions)} regions): "
+              f"{result.elapsed_s:.2f} s.")
+    page = _page(title, source, plan, regions, burrs, len(scan), figures, tables, timing)
+    html_path = out / "report.html"
+    html_path.write_text(page, encoding="utf-8")
+    files.append(html_path)
+    return Report(out=out, html=html_path, files=tuple(files), result=result)

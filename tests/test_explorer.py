@@ -1,0 +1,142 @@
+"""The scan explorer runs headless; its widgets' callbacks are driven from code."""
+import numpy as np
+import pytest
+
+from deburr_lab import plan as P
+from deburr_lab.errors import PlanError
+
+
+def _scan(rng, n=5):
+    """Profiles of a flat face z = 2 (x < 0) and a circular bump (x >= 0, centre (5, -6),
+    r = 10, its top at z = 4); profile 3 carries a planted 0.4 mm burr on the flat face."""
+    from deburr_lab.io import Scan
+
+    x = np.tile(np.arange(-10.0, 10.0, 0.05), (n, 1))
+    arc = -6.0 + np.sqrt(np.clip(100.0 - (x - 5.0) ** 2, 0, None))
+    z = np.where(x < 0, 2.0, arc) + rng.normal(0, 0.005, x.shape)
+    bump = (x[3] > -6.0) & (x[3] < -5.2)
+    z[3, bump] += 0.4
+    return Scan(x=x, z=z, valid=np.ones_like(x, bool), y=np.arange(n) * 1.0, ids=np.arange(n),
+                counts=np.full(n, x.shape[1]), source="synthetic", meta={})
+
+
+def _plan():
+    return P.RegionPlan(regions=(P.Region("flat", -10.0, -0.5, model="line"),
+                                 P.Region("arc", 0.5, 10.0, model="poly2")), name="two")
+
+
+@pytest.fixture
+def explorer(rng):
+    from deburr_lab.explorer import ScanExplorer
+
+    return ScanExplorer(_scan(rng), _plan(), rng=0, figsize=(6, 4), dpi=50)
+
+
+def test_widgets_and_initial_fit(explorer):
+    for key in ("profile", "region", "x_range", "model", "threshold", "eps", "tool_radius",
+                "split", "remove", "save", "stats", "figure"):
+        assert key in explorer.widgets
+    assert explorer.result.to_json_dict()["regions"][0]["model"] == "line"
+    assert explorer.widgets["figure"].value[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "R&sup2;" in explorer.widgets["stats"].value
+    assert [s["name"] for s in explorer.stats] == ["flat", "arc"]
+
+
+def test_profile_slider_changes_the_profile(explorer):
+    before = explorer.state["updates"]
+    assert explorer.result.burr_segments == []
+    explorer.widgets["profile"].value = 3
+    assert explorer.state["profile"] == 3 and explorer.state["updates"] == before + 1
+    # Profile 3 is the one with the planted burr, on the flat region.
+    segs = explorer.result.burr_segments
+    assert [s["region"] for s in segs] == ["flat"]
+    assert segs[0]["height_mm"] == pytest.approx(0.4, abs=0.05)
+
+
+def test_model_selector_changes_the_fit(explorer):
+    explorer.widgets["region"].value = "arc"
+    assert explorer.widgets["model"].value == "poly2"
+    poly2 = explorer.stats[1]
+    explorer.widgets["model"].value = "circle"
+    assert explorer.plan.region("arc").model == "circle"
+    circle = explorer.stats[1]
+    assert circle["model"] == "circle"
+    # The planted arc is a circle of r = 10 around (5, -6): the circle fits it exactly, the
+    # parabola only approximately.
+    params = explorer.result.to_json_dict()["params"]
+    assert params["arc.r"] == pytest.approx(10.0, abs=0.05)
+    assert params["arc.xc"] == pytest.approx(5.0, abs=0.05)
+    assert circle["std_mm"] < poly2["std_mm"]
+    assert circle["r2"] > 0.999
+    # The other region is untouched.
+    assert explorer.plan.region("flat").model == "line"
+
+
+def test_sliders_edit_the_plan(explorer):
+    explorer.widgets["eps"].value = 0.25
+    assert explorer.plan.region("flat").eps == 0.25
+    assert explorer.result.regions[0].summary["eps_mm"] == pytest.approx(0.25)
+    explorer.widgets["threshold"].value = 0.05
+    assert explorer.plan.region("flat").threshold == pytest.approx(0.05)
+    explorer.widgets["eps"].value = 0.0
+    assert explorer.plan.region("flat").eps == "auto"
+    explorer.widgets["x_range"].value = (-8.0, -1.0)
+    assert explorer.plan.x_range("flat") == (-8.0, -1.0)
+    x = explorer.scan.profile(0).x
+    assert explorer.result.regions[0].summary["n_points"] == np.sum((x >= -8.0) & (x < -1.0))
+
+
+def test_overlapping_boundary_is_refused_with_a_message(explorer):
+    explorer.widgets["x_range"].value = (-10.0, 3.0)   # would overlap "arc" at 0.5
+    assert explorer.plan.x_range("flat") == (-10.0, -0.5)
+    assert "overlap" in explorer.widgets["message"].value
+    assert explorer.widgets["x_range"].value == pytest.approx((-10.0, -0.5))
+
+
+def test_split_and_remove_regions(explorer):
+    explorer.split_region(at=-5.0)
+    assert explorer.plan.names == ("flat", "flat_2", "arc")
+    assert explorer.plan.x_range("flat_2") == (-5.0, -0.5)
+    assert len(explorer.result.regions) == 3
+    explorer.remove_region("flat_2")
+    assert explorer.plan.names == ("flat", "arc")
+    with pytest.raises(PlanError):
+        explorer.split_region(at=5.0)
+
+
+def test_save_plan_round_trips(explorer, tmp_path):
+    explorer.widgets["region"].value = "arc"
+    explorer.widgets["model"].value = "circle"
+    explorer.widgets["plan_path"].value = str(tmp_path / "edited.yaml")
+    explorer.widgets["save"].click()
+    assert "saved" in explorer.widgets["message"].value
+    assert P.load_plan(tmp_path / "edited.yaml") == explorer.plan
+    assert P.load_plan(tmp_path / "edited.yaml").region("arc").model == "circle"
+
+
+def test_default_plan_covers_the_scan(rng):
+    from deburr_lab.explorer import ScanExplorer
+
+    ex = ScanExplorer(_scan(rng, n=4), figsize=(4, 3), dpi=40)
+    assert ex.plan.names == ("region1",)
+    assert ex.result.regions[0].summary["n_points"] == 400
+
+
+def test_3d_view_renders_off_screen(explorer):
+    png = explorer.show_3d(window_size=(300, 200))
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
+    assert explorer.widgets["image3d"].value == png
+
+
+def test_scan_cloud_carries_burr_height(rng):
+    from deburr_lab.explorer import scan_cloud
+
+    scan = _scan(rng)
+    result = P.fit_scan_with_plan(scan, _plan(), rng=0, progress=False)
+    cloud = scan_cloud(scan, result)
+    assert cloud.n_points == scan.valid.sum()
+    height = cloud.point_data["burr_height"]
+    # Only the planted burr on profile 3 is high; its crest is 0.4 mm.
+    assert height.max() == pytest.approx(0.4, abs=0.05)
+    high = cloud.points[height > 0.1]
+    assert np.all(high[:, 1] == 3.0) and np.all((high[:, 0] > -6.0) & (high[:, 0] < -5.2))

@@ -1,0 +1,140 @@
+"""The burr report: figures, CSV tables that agree with the JSON output, an HTML page whose links
+all resolve inside the report folder."""
+import csv
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from deburr_lab import plan as P
+
+
+def _scan(rng, n=6):
+    """A step profile: face z = 0 for x < 0, face z = -3 for x > 1 (the step in between has no
+    points). Profiles 1 and 4 carry a planted 0.5 mm burr on the upper face, profile 4 a second
+    one (0.3 mm) on the lower face."""
+    from deburr_lab.io import Scan
+
+    x = np.tile(np.arange(-6.0, 6.0, 0.05), (n, 1))
+    z = np.where(x < 0.5, 0.0, -3.0) + rng.normal(0, 0.005, x.shape)
+    z[:, (x[0] > -0.2) & (x[0] < 1.2)] = np.nan
+
+    def bump(i, lo, hi, h):
+        sel = (x[i] > lo) & (x[i] < hi)
+        z[i, sel] += h * np.sin(np.pi * (x[i, sel] - lo) / (hi - lo))
+
+    bump(1, -4.0, -3.4, 0.5)
+    bump(4, -4.0, -3.4, 0.5)
+    bump(4, 3.0, 3.6, 0.3)
+    return Scan(x=x, z=z, valid=np.isfinite(z), y=np.arange(n) * 0.2, ids=np.arange(10, 10 + n),
+                counts=np.full(n, x.shape[1]), source="step.npz", meta={})
+
+
+PLAN = P.RegionPlan(regions=(P.Region("upper", -6.0, -0.3, model="line", sensor=(0.0, 20.0)),
+                             P.Region("lower", 1.3, 6.0, model="line", sensor=(0.0, 20.0))),
+                    name="step")
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    from deburr_lab.report import make_report
+
+    out = tmp_path_factory.mktemp("report")
+    return make_report(_scan(np.random.default_rng(5)), PLAN, out, rng=0, progress=False)
+
+
+def test_report_writes_every_file(report):
+    names = {p.name for p in report.files}
+    assert {"overview.png", "burr_map.png", "fit_upper.png", "fit_lower.png",
+            "residuals_upper.png", "residuals_lower.png", "scan3d.png", "burrs.csv",
+            "regions.csv", "result.json", "report.html"} <= names
+    for path in report.files:
+        assert path.exists() and path.stat().st_size > 0
+        if path.suffix == ".png":
+            assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def _read_csv(path):
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_burr_csv_finds_the_planted_burrs(report):
+    rows = _read_csv(report.out / "burrs.csv")
+    got = [(int(r["profile"]), r["region"]) for r in rows]
+    assert got == [(11, "upper"), (14, "upper"), (14, "lower")]
+    heights = [float(r["height_mm"]) for r in rows]
+    assert heights == pytest.approx([0.5, 0.5, 0.3], abs=0.05)
+    for r in rows:
+        assert float(r["x_start"]) < float(r["x_end"])
+        assert r["model"] == "line"
+
+
+def test_report_csv_agrees_with_the_json_output(report):
+    doc = json.loads((report.out / "result.json").read_text())
+    from_json = [(p["profile"], b["region"], b["x_start"], b["x_end"], b["height_mm"],
+                  b["area_mm2"]) for p in doc["profiles"] for b in p["burrs"]]
+    from_csv = [(int(r["profile"]), r["region"], float(r["x_start"]), float(r["x_end"]),
+                 float(r["height_mm"]), float(r["area_mm2"]))
+                for r in _read_csv(report.out / "burrs.csv")]
+    assert from_csv == from_json
+    # The region table counts the same segments and profiles.
+    regions = {r["region"]: r for r in _read_csv(report.out / "regions.csv")}
+    for name in ("upper", "lower"):
+        segs = [b for p in doc["profiles"] for b in p["burrs"] if b["region"] == name]
+        assert int(regions[name]["n_burr_segments"]) == len(segs)
+        assert float(regions[name]["max_height_mm"]) == max(b["height_mm"] for b in segs)
+        n_with = sum(any(r["name"] == name and r["burr_present"] for r in p["regions"])
+                     for p in doc["profiles"])
+        assert int(regions[name]["n_profiles_with_burrs"]) == n_with
+    assert regions["upper"]["n_profiles_with_burrs"] == "2"
+    assert regions["lower"]["n_profiles_with_burrs"] == "1"
+
+
+def test_html_references_only_files_that_exist(report):
+    page = report.html.read_text()
+    refs = re.findall(r"""(?:src|href)\s*=\s*['"]([^'"]+)['"]""", page)
+    assert len(refs) >= 9
+    for ref in refs:
+        assert "://" not in ref and not ref.startswith("/")
+        target = (report.out / ref).resolve()
+        assert target.exists(), ref
+        assert report.out.resolve() in target.parents
+    # No external CSS or scripts.
+    assert "<script" not in page and "<link" not in page
+    for word in ("upper", "lower", "line", "burr segments", "Processing time"):
+        assert word in page
+
+
+def test_report_is_deterministic_apart_from_the_timing(report, tmp_path):
+    from deburr_lab.report import make_report
+
+    again = make_report(_scan(np.random.default_rng(5)), PLAN, tmp_path, rng=0, progress=False)
+    for path in report.files:
+        other = tmp_path / path.name
+        if path.name == "report.html":
+            strip = lambda s: re.sub(r"<p id='timing'>.*?</p>", "", s)  # noqa: E731
+            assert strip(path.read_text()) == strip(other.read_text())
+            assert path.read_text().count("Processing time") == 1
+        elif path.name == "scan3d.png":
+            continue   # VTK renders are not promised to be byte-stable across runs
+        else:
+            assert path.read_bytes() == other.read_bytes(), path.name
+    assert again.result.to_json_dict() == report.result.to_json_dict()
+
+
+def test_report_from_files(tmp_path):
+    """Scan and plan given as files; the plan's file name is kept with the plan."""
+    from deburr_lab.io import write_scan_npz
+    from deburr_lab.report import make_report
+
+    scan_path = tmp_path / "step.npz"
+    write_scan_npz(_scan(np.random.default_rng(5)), scan_path)
+    plan_path = P.save_plan(PLAN, tmp_path / "step.yaml")
+    rep = make_report(scan_path, plan_path, tmp_path / "out", rng=0, render3d=False,
+                      write_json=False, progress=False)
+    assert not (tmp_path / "out" / "scan3d.png").exists()
+    assert "step.npz" in rep.html.read_text()
+    assert len(_read_csv(tmp_path / "out" / "burrs.csv")) == 3
