@@ -1,0 +1,287 @@
+"""Burr sign test: orientation, epsilon, planted burrs found, clean profiles clean, invariance."""
+import math
+
+import numpy as np
+import pytest
+
+from deburr_lab import burrs
+from deburr_lab.errors import DataError
+from deburr_lab.models import get_model
+from deburr_lab.pipeline import process_profile
+from deburr_lab.synthetic import FAMILIES, make_profile
+
+NOISE = 0.005   # the synthetic LJ-X8080 preset's z noise, mm
+
+
+def _flat(n=401, half_width=2.0):
+    x = np.linspace(-half_width, half_width, n)
+    return x, np.zeros(n)
+
+
+def _line(phi=math.pi / 2, rho=0.0):
+    return get_model("line").from_params(phi=phi, rho=rho)
+
+
+def _segment_f1(found, planted):
+    """Per-burr F1: a planted burr is found when a detected segment overlaps its x-span."""
+    def overlaps(a, b):
+        return a[0] <= b[1] and b[0] <= a[1]
+
+    det = [(s.x_start, s.x_end) for s in found]
+    tru = [(s["x_start"], s["x_end"]) for s in planted]
+    tp = sum(any(overlaps(t, d) for d in det) for t in tru)
+    fp = sum(not any(overlaps(d, t) for t in tru) for d in det)
+    fn = len(tru) - tp
+    return tp, fp, fn
+
+
+# ------------------------------------------------------------------ orientation (Fig. 5a)
+
+@pytest.mark.parametrize("sensor, expected", [((0.0, 50.0), 1), ((0.0, -50.0), -1), ((3.0, 0.1), 1)])
+def test_orientation_of_a_line_follows_the_sensor(sensor, expected):
+    assert burrs.orientation(_line(), sensor) == expected
+
+
+def test_orientation_of_a_circle_inside_and_outside():
+    circle = get_model("circle").from_params(xc=0.0, zc=0.0, r=10.0)
+    assert burrs.orientation(circle, (0.0, 30.0)) == 1      # outside: the model's own sign
+    assert burrs.orientation(circle, (0.0, 2.0)) == -1      # sensor inside a bore: flipped
+    pts = np.array([[0.0, 10.5], [0.0, 9.5]])
+    # With the sensor inside, material is outside: the outer point is inside the workpiece.
+    np.testing.assert_allclose(burrs.oriented_distance(circle, pts, (0.0, 2.0)), [-0.5, 0.5])
+
+
+def test_sensor_on_the_boundary_is_an_error():
+    with pytest.raises(DataError, match="lies on the fitted boundary"):
+        burrs.orientation(_line(), (1.0, 0.0))
+
+
+def test_workpiece_region_of_a_square_is_where_every_f_is_nonpositive():
+    # Fig. 5b: a square [0, 10]^2 of four lines, sensor far outside along a diagonal.
+    line = get_model("line")
+    square = [line.from_params(phi=math.pi / 2, rho=10.0), line.from_params(phi=math.pi / 2, rho=0.0),
+              line.from_params(phi=0.0, rho=0.0), line.from_params(phi=0.0, rho=10.0)]
+    # Each side's sensor: one point outside that side only is enough to orient it.
+    sensors = [(5.0, 20.0), (5.0, -20.0), (-20.0, 5.0), (20.0, 5.0)]
+    pts = np.array([[5.0, 5.0], [0.5, 9.5], [5.0, 11.0], [-1.0, 5.0], [11.0, 11.0]])
+    inside = np.ones(len(pts), dtype=bool)
+    for model, sensor in zip(square, sensors):
+        inside &= burrs.workpiece_region([model], pts, sensor)
+    assert inside.tolist() == [True, True, False, False, False]
+    # With one sensor for all four sides the far sides point the wrong way: the region is empty.
+    assert not burrs.workpiece_region(square, pts, (5.0, 20.0)).any()
+
+
+# ------------------------------------------------------------------ epsilon
+
+def test_auto_epsilon_is_three_robust_sigmas_with_a_sensor_floor():
+    r = np.random.default_rng(3).normal(0.0, 0.02, 50_000)
+    assert burrs.auto_epsilon(r) == pytest.approx(0.06, rel=0.02)
+    # A few gross outliers do not move a MAD-based scale.
+    r[:500] = 5.0
+    assert burrs.auto_epsilon(r) == pytest.approx(0.06, rel=0.03)
+    assert burrs.auto_epsilon(np.zeros(100), sensor_precision=0.004) == pytest.approx(0.012)
+    assert burrs.auto_epsilon(np.zeros(100), k=2.0) == pytest.approx(2 * burrs.SENSOR_PRECISION)
+
+
+def test_user_epsilon_is_used_and_reported():
+    x, z = _flat()
+    res = burrs.detect_burrs(x, z + 0.04 * (np.abs(x) < 0.5), None, _line(), eps=0.05)
+    assert res.eps == 0.05 and res.eps_rule == "user" and not res.segments
+    res = burrs.detect_burrs(x, z + 0.04 * (np.abs(x) < 0.5), None, _line(), eps=0.03)
+    assert len(res.segments) == 1 and res.segments[0].height_mm == pytest.approx(0.04)
+    assert "auto" in burrs.detect_burrs(x, z, None, _line()).eps_rule
+
+
+# ------------------------------------------------------------------ segments, heights, areas
+
+def test_parabolic_burr_height_and_area_known_answer():
+    # A parabolic bump h (1 - (2u/w)^2) on z = 0 has area 2/3 h w; the sampling is 0.01 mm.
+    x, z = _flat(n=401)
+    z, truth = burrs.plant_bumps(x, z, bumps=[(0.3, 0.8, 0.2)])
+    res = burrs.detect_burrs(x, z, None, _line(), eps=0.01)
+    (seg,) = res.segments
+    assert seg.height_mm == pytest.approx(0.2, abs=1e-3)
+    assert seg.area_mm2 == pytest.approx(2 / 3 * 0.2 * 0.8, rel=0.01)
+    # The mask is the bump above epsilon: inside the truth, and almost all of it.
+    assert not (res.mask & ~truth).any() and res.mask.sum() >= 0.85 * truth.sum()
+    assert seg.x_start == pytest.approx(0.3 - 0.4 * math.sqrt(1 - 0.05), abs=0.011)
+
+
+def test_dropouts_are_never_burr():
+    x, z = _flat()
+    z, _ = burrs.plant_bumps(x, z, bumps=[(0.0, 1.0, 0.3)])
+    valid = np.ones(x.size, dtype=bool)
+    valid[195:206] = False
+    z[195:206] = np.nan
+    res = burrs.detect_burrs(x, z, valid, _line(), eps=0.01)
+    assert not res.mask[~valid].any() and np.isnan(res.distance[~valid]).all()
+    assert len(res.segments) == 1          # a shadow inside a burr does not split it in two
+
+
+def test_isolated_spikes_are_reported_apart_from_burrs():
+    x, z = _flat()
+    z[[50, 120, 121, 380, 381, 382]] = 1.0
+    z, _ = burrs.plant_bumps(x, z, bumps=[(1.0, 0.5, 0.2)])
+    res = burrs.detect_burrs(x, z, None, _line(), eps=0.01)
+    assert len(res.segments) == 1 and res.segments[0].x_start > 0.7
+    assert np.flatnonzero(res.spikes).tolist() == [50, 120, 121, 380, 381, 382]
+    assert not (res.mask & res.spikes).any()
+
+
+def test_only_spikes_mean_no_burr():
+    x, z = _flat()
+    z[[100, 250, 251]] = 0.5
+    res = burrs.detect_burrs(x, z, None, _line(), eps=0.01)
+    assert not res.segments and not res.burr_present and res.test.pvalue == 1.0
+    assert res.spikes.sum() == 3
+
+
+# ------------------------------------------------------------------ the burr test
+
+def _exact_longest_run_tail(length, n, p):
+    """P(longest run of successes >= length) in n Bernoulli(p) trials, by the run-length chain."""
+    state = np.zeros(length)
+    state[0] = 1.0
+    hit = 0.0
+    for _ in range(n):
+        new = np.zeros(length)
+        new[0] = state.sum() * (1 - p)
+        new[1:] = state[:-1] * p
+        hit += state[-1] * p
+        state = new
+    return hit
+
+
+@pytest.mark.parametrize("length, n, p", [(4, 3200, 0.00135), (3, 500, 0.01), (5, 1000, 0.05),
+                                          (8, 2000, 0.1)])
+def test_longest_run_pvalue_matches_the_exact_chain(length, n, p):
+    exact = _exact_longest_run_tail(length, n, p)
+    assert burrs.longest_run_pvalue(length, n, p) == pytest.approx(exact, rel=0.05)
+
+
+def test_longest_run_pvalue_edge_cases():
+    assert burrs.longest_run_pvalue(0, 10, 0.5) == 1.0
+    assert burrs.longest_run_pvalue(11, 10, 0.5) == 0.0
+    assert burrs.longest_run_pvalue(3, 10, 0.0) == 0.0
+
+
+def test_burr_test_result_object():
+    x, z = _flat()
+    z = z + np.random.default_rng(0).normal(0.0, NOISE, x.size)
+    z, _ = burrs.plant_bumps(x, z, bumps=[(0.0, 0.6, 0.1)])
+    res = burrs.detect_burrs(x, z, None, _line())
+    t = res.test
+    assert t.burr_present and t.pvalue < 1e-10 and t.statistic >= 20 and t.n == x.size
+    assert t.p0 == pytest.approx(0.5 * math.erfc(3 / math.sqrt(2)), rel=1e-9)
+    assert "burr_present=True" in repr(t) and "BurrResult(n_burrs=1" in repr(res)
+    ci = t.ci()
+    assert ci.low < t.n_exceed / t.n < ci.high and ci.low > t.p0
+    assert res.to_dict()["test"]["burr_present"] is True
+
+
+# ------------------------------------------------------------------ planted burrs on every family
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_planted_burrs_are_found_on_every_family(family):
+    """F1 >= 0.98 over seeded profiles, burrs 5-20 noise sigmas high (the pipeline's own fit).
+
+    The superellipse's RANSAC takes ~15 s per profile, so it is scored against its true model.
+    """
+    tp = fp = fn = 0
+    for seed in range(4):
+        p = make_profile(family, burrs=3, burr_height=(5 * NOISE, 20 * NOISE), spikes=2,
+                         dropouts=1, rng=1000 * seed + len(family))
+        if family == "superellipse":
+            found = burrs.detect_burrs(p.x, p.z, p.valid, p.truth_model(), sensor=p.sensor).segments
+        else:
+            found = process_profile(p.x, p.z, p.valid, model=family, sensor=p.sensor,
+                                    rng=seed).burrs.segments
+        a, b, c = _segment_f1(found, p.burr_segments)
+        tp, fp, fn = tp + a, fp + b, fn + c
+    f1 = 2 * tp / (2 * tp + fp + fn)
+    assert f1 >= 0.98, (tp, fp, fn)
+
+
+def test_clean_profiles_give_no_burr_segment():
+    """At most 1 % of 500 seeded burr-free profiles (half with spikes) show a burr segment."""
+    families = ("line", "poly2", "poly3", "poly4", "circle")
+    false = 0
+    for seed in range(500):
+        family = families[seed % len(families)]
+        p = make_profile(family, n_points=800, width=16.0, spikes=2 * (seed % 2), rng=seed)
+        res = process_profile(p.x, p.z, p.valid, model=family, sensor=p.sensor, rng=seed)
+        false += bool(res.burrs.segments) or res.burr_present
+    assert false <= 5
+
+
+# ------------------------------------------------------------------ invariance
+
+def _rigid(points, angle, shift):
+    c, s = math.cos(angle), math.sin(angle)
+    return points @ np.array([[c, s], [-s, c]]) + shift
+
+
+@pytest.mark.parametrize("family", ["line", "circle", "corner"])
+def test_burr_mask_is_unchanged_by_a_rigid_motion(family):
+    p = make_profile(family, burrs=3, spikes=2, dropouts=1, rng=7)
+    base = burrs.detect_burrs(p.x, p.z, p.valid, p.truth_model(), sensor=p.sensor)
+    angle, shift = 0.7, np.array([120.0, -35.0])
+    pts = _rigid(np.column_stack([p.x, np.nan_to_num(p.z)]), angle, shift)
+    sensor = _rigid(np.asarray(p.sensor)[None, :], angle, shift)[0]
+    truth = p.params
+    if family == "line":
+        moved = get_model("line").from_params(phi=truth["phi"] + angle,
+                                               rho=truth["rho"] + shift @ [math.cos(truth["phi"] + angle),
+                                                                           math.sin(truth["phi"] + angle)])
+    elif family == "circle":
+        centre = _rigid(np.array([[truth["xc"], truth["zc"]]]), angle, shift)[0]
+        moved = get_model("circle").from_params(xc=centre[0], zc=centre[1], r=truth["r"])
+    else:
+        vertex = _rigid(np.array([[truth["xc"], truth["zc"]]]), angle, shift)[0]
+        moved = get_model("corner").from_params(xc=vertex[0], zc=vertex[1], phi1=truth["phi1"] + angle,
+                                                 phi2=truth["phi2"] + angle)
+    res = burrs.detect_burrs(pts[:, 0], pts[:, 1], p.valid, moved, sensor=sensor)
+    assert base.mask.any()
+    np.testing.assert_array_equal(res.mask, base.mask)
+    np.testing.assert_array_equal(res.spikes, base.spikes)
+    np.testing.assert_allclose(res.distance, base.distance, atol=1e-9)
+    # Flipping the sensor to the other side flips the sign: the burrs are then inside the material.
+    other = burrs.detect_burrs(p.x, p.z, p.valid, p.truth_model(),
+                               sensor=2 * np.asarray(p.truth_model().project(np.asarray(p.sensor)[None]))[0]
+                               - np.asarray(p.sensor))
+    assert other.sign == -base.sign and not (other.mask & base.mask).any()
+
+
+def test_translation_of_a_polynomial_profile_through_the_pipeline():
+    p = make_profile("poly4", burrs=2, rng=21)
+    a = process_profile(p.x, p.z, p.valid, model="poly4", rng=5)
+    b = process_profile(p.x + 250.0, p.z - 40.0, p.valid, model="poly4", rng=5)
+    np.testing.assert_array_equal(a.burrs.mask, b.burrs.mask)
+    assert len(a.burrs.segments) == 2
+
+
+# ------------------------------------------------------------------ bad input
+
+def test_bad_inputs_raise_data_error():
+    x, z = _flat()
+    with pytest.raises(DataError, match="differ in length"):
+        burrs.detect_burrs(x, z[:-1], None, _line())
+    with pytest.raises(DataError, match="all dropouts"):
+        burrs.detect_burrs(x, np.full(x.size, np.nan), None, _line())
+    with pytest.raises(DataError, match="eps must be"):
+        burrs.detect_burrs(x, z, None, _line(), eps=-1.0)
+    with pytest.raises(DataError, match="eps must be"):
+        burrs.detect_burrs(x, z, None, _line(), eps="big")
+    with pytest.raises(DataError, match="fitted model"):
+        burrs.detect_burrs(x, z, None, None)
+    with pytest.raises(DataError, match="inliers has"):
+        burrs.detect_burrs(x, z, None, _line(), inliers=np.ones(3, dtype=bool))
+
+
+def test_plant_bumps_leaves_dropouts_alone():
+    x = np.linspace(0.0, 1.0, 11)
+    z = np.zeros(11)
+    z[5] = np.nan
+    z2, truth = burrs.plant_bumps(x, z, bumps=[(0.5, 0.6, 1.0)])
+    assert np.isnan(z2[5]) and not truth[5] and truth[[3, 4, 6, 7]].all()
