@@ -494,3 +494,475 @@ def _ransac_numpy(pts, cls, threshold, probability, max_trials, scoring, refine,
     return RansacResult(model=best, inliers=best_mask, iterations=iters, t_max=int(t_max),
                         score=float(best_cost), success=True, reason=None, threshold=threshold,
                         n_inliers=n_inl, trials_degenerate=n_degen, refits=n_refits, scoring=scoring)
+
+
+# --------------------------------------------------------------------------------------------
+# Sequential multi-model fitting: the two-line processed edge (paper Fig. 13) and head/tail splits.
+
+# A second face whose inliers lie this much inside the first face's x-span is a ghost (multipath
+# clutter under the first face, or the first face found again at an offset).
+CORNER_MAX_X_OVERLAP = 0.2
+# Faces closer than this in angle (|sin|) do not make a corner.
+CORNER_MIN_SIN = 0.05
+# A candidate face is clutter when a line above it holds >= 30 % as many points and spans >= 50 %
+# of its x-span (burrs above a real face are local bumps: they never span half a face).
+CORNER_TOP_FRACTION = 0.3
+CORNER_TOP_COVER = 0.5
+# Fraction of a face's inliers that must lie on one side of the vertex (a ray, not a line).
+CORNER_RAY_FRACTION = 0.9
+
+
+@dataclass(frozen=True, repr=False)
+class CornerResult:
+    """Outcome of :func:`fit_corner`; falsy when no valid corner was found.
+
+    Attributes
+    ----------
+    model : models.Corner or None
+        Vertex and the directions of the two rays (towards each face's points).
+    lines : tuple of (models.Line, models.Line) or ()
+        The two faces, in the order they were fitted.
+    fits : tuple of RansacResult
+        The RANSAC results of the two faces (the second on the points left by the first).
+    inliers1, inliers2 : (N,) bool
+        Points of face 1 and face 2 (disjoint).
+    corner : (2,) float
+        The vertex (intersection of the two lines); NaN on failure.
+    corner_cov : (2, 2) float
+        Covariance of the vertex, mm**2, propagated from the two lines' least-squares covariances.
+    success : bool
+    reason : str or None
+    threshold : float
+    rejected : tuple of str
+        Why second-face candidates were turned down (ghost / clutter lines, parallel, far vertex).
+    iterations : int
+        Hypotheses drawn over all RANSAC runs.
+    """
+
+    model: object
+    lines: tuple
+    fits: tuple
+    inliers1: np.ndarray
+    inliers2: np.ndarray
+    corner: np.ndarray
+    corner_cov: np.ndarray
+    success: bool
+    reason: str | None
+    threshold: float
+    rejected: tuple = ()
+    iterations: int = 0
+
+    def __bool__(self):
+        return bool(self.success)
+
+    @property
+    def inliers(self):
+        """(N,) bool: points of either face."""
+        return self.inliers1 | self.inliers2
+
+    @property
+    def n_inliers(self):
+        return int(np.count_nonzero(self.inliers))
+
+    @property
+    def corner_sigma(self):
+        """(2,) standard deviations of the vertex, mm."""
+        return np.sqrt(np.clip(np.diag(self.corner_cov), 0.0, None))
+
+    def __repr__(self):
+        state = "ok" if self.success else f"failed: {self.reason}"
+        c = ", ".join(f"{v:.4f}" for v in self.corner)
+        return (f"CornerResult({state}, corner=({c}), sigma={self.corner_sigma.max() * 1e3:.2g} um, "
+                f"faces={int(self.inliers1.sum())}+{int(self.inliers2.sum())}, "
+                f"rejected={len(self.rejected)})")
+
+    def to_dict(self):
+        return {
+            "model": None if self.model is None else self.model.to_dict(),
+            "corner": [float(v) for v in self.corner],
+            "corner_cov": [[float(v) for v in row] for row in self.corner_cov],
+            "n_face1": int(self.inliers1.sum()), "n_face2": int(self.inliers2.sum()),
+            "success": bool(self.success), "reason": self.reason,
+            "threshold": float(self.threshold), "rejected": list(self.rejected),
+            "iterations": int(self.iterations),
+        }
+
+
+def _line_cov_terms(line, pts):
+    """Centroid, unit direction, residual variance, n and S_tt of a TLS line's inliers."""
+    d = line.direction
+    c = pts.mean(axis=0)
+    r = line.residuals(pts)
+    n = pts.shape[0]
+    var = float(np.sum(r * r) / max(n - 2, 1))
+    t = (pts - c) @ d
+    return c, d, var, n, float(np.sum(t * t))
+
+
+def _vertex_cov(l1, p1, l2, p2, vertex):
+    """First-order covariance of the intersection of two TLS lines.
+
+    A line fitted to n points with residual variance s**2 moves along its normal, at a point
+    a distance u from its centroid, by e with var(e) = s**2 (1/n + u**2 / S_tt). The vertex solves
+    n1 . v = rho1, n2 . v = rho2, so dv = N^-1 (e1, e2) and Cov(v) = N^-1 diag(var e) N^-T.
+    """
+    var_e = []
+    for line, pts in ((l1, p1), (l2, p2)):
+        c, d, var, n, stt = _line_cov_terms(line, pts)
+        u = float((vertex - c) @ d)
+        var_e.append(var * (1.0 / n + (u * u / stt if stt > 0 else 0.0)))
+    ninv = np.linalg.inv(np.array([l1.unit_normal, l2.unit_normal]))
+    return ninv @ np.diag(var_e) @ ninv.T
+
+
+def _ray_angle(line, pts, vertex):
+    """Direction angle of the ray from ``vertex`` along ``line`` towards ``pts``; and the fraction
+    of pts on that side."""
+    d = line.direction
+    t = (pts - vertex) @ d
+    side = 1.0 if np.median(t) >= 0 else -1.0
+    frac = float(np.mean(t * side > 0))
+    return math.atan2(side * d[1], side * d[0]), frac
+
+
+def _x_overlap(a, b):
+    """Fraction of the x of ``b`` inside the 2-98 % x-span of ``a``."""
+    lo, hi = np.percentile(a, [2, 98])
+    return float(np.mean((b >= lo) & (b <= hi)))
+
+
+def fit_corner(points, *, threshold=None, probability=0.99, max_trials=10_000, rng=None,
+               max_gap=2.0, max_candidates=4, min_face=None, refine=True):
+    """Two-line processed edge (paper 2.4, Fig. 13): fit a line, remove its inliers, fit again.
+
+    Guards against the known failure where a ghost reflection or a clutter line below the surface
+    wins over a real face. A second-face candidate is rejected, its points removed and the next
+    one tried (up to ``max_candidates``) when
+
+    - it is nearly parallel to the first face (``|sin| < 0.05``);
+    - its inliers lie within the first face's x-span (> 20 %): seen from the sensor the surface
+      is a function of x, so a line under a face is a multipath ghost, not material;
+    - it is not the top of its own x-span: the points above it hold a line with >= 30 % of its
+      inliers spanning >= half of its x-span (it is clutter under the real face);
+    - the faces do not meet near the data: the vertex is more than ``max_gap`` mm from both
+      faces' nearest inliers, or a face's inliers do not lie on one side of the vertex (a ray).
+
+    Parameters
+    ----------
+    points : (N, 2) float array
+    threshold : float, optional
+        Inlier distance, mm; None: estimated by the first line fit (:func:`ransac`).
+    probability, max_trials, refine :
+        As for :func:`ransac`.
+    rng : numpy.random.Generator or int, optional
+    max_gap : float
+        Largest distance, mm, from the vertex to the nearest inlier of each face (a burr on the
+        edge takes the points near the vertex away, so this is a few mm, not a few um).
+    max_candidates : int
+        Second-face candidates tried before giving up.
+    min_face : int, optional
+        Fewest inliers of a face (default: ``max(10, 1 % of N)``).
+
+    Returns
+    -------
+    CornerResult
+    """
+    from deburr_lab import models
+
+    pts = _check_points(points)
+    if not np.isfinite(pts).all():
+        raise DataError(None, "points contain NaN or inf (drop dropouts before fitting)")
+    gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+    n = pts.shape[0]
+    min_face = max(10, n // 100) if min_face is None else int(min_face)
+    empty = np.zeros(n, bool)
+    nan2 = np.full(2, np.nan)
+
+    def fail(reason, thr, fits=(), in1=empty, rejected=(), iters=0):
+        return CornerResult(model=None, lines=tuple(f.model for f in fits), fits=tuple(fits),
+                            inliers1=in1, inliers2=empty, corner=nan2,
+                            corner_cov=np.full((2, 2), np.nan), success=False, reason=reason,
+                            threshold=float(thr if thr is not None else np.nan),
+                            rejected=tuple(rejected), iterations=iters)
+
+    kw = dict(probability=probability, max_trials=max_trials, refine=refine, min_inliers=min_face)
+    fit1 = ransac(pts, "line", threshold=threshold, rng=gen, **kw)
+    if not fit1:
+        return fail(f"first face: {fit1.reason}", fit1.threshold, iters=fit1.iterations)
+    thr = fit1.threshold
+    in1 = fit1.inliers
+    l1 = fit1.model
+    p1 = pts[in1]
+    iters = fit1.iterations
+    rejected = []
+    remaining = np.flatnonzero(~in1)
+    for _ in range(int(max_candidates)):
+        if remaining.size < min_face:
+            break
+        sub = pts[remaining]
+        fit2 = ransac(sub, "line", threshold=thr, rng=gen, **kw)
+        iters += fit2.iterations
+        if not fit2:
+            rejected.append(f"second face: {fit2.reason}")
+            break
+        l2 = fit2.model
+        p2 = sub[fit2.inliers]
+        drop = remaining[fit2.inliers]
+        why = None
+        n1, n2 = l1.unit_normal, l2.unit_normal
+        sin = abs(float(n1[0] * n2[1] - n1[1] * n2[0]))
+        if sin < CORNER_MIN_SIN:
+            why = f"parallel to the first face (|sin| = {sin:.3f})"
+        elif _x_overlap(p1[:, 0], p2[:, 0]) > CORNER_MAX_X_OVERLAP:
+            why = "ghost: lies under the first face (x-spans overlap)"
+        else:
+            # Points above the candidate within its x-span, not on either face.
+            lo, hi = np.percentile(p2[:, 0], [2, 98])
+            rest = remaining[~fit2.inliers]
+            r = pts[rest]
+            above = r[(r[:, 0] >= lo) & (r[:, 0] <= hi) & (l2.residuals(r) > thr)]
+            if above.shape[0] >= max(min_face, CORNER_TOP_FRACTION * p2.shape[0]):
+                top = ransac(above, "line", threshold=thr, rng=gen, **kw)
+                iters += top.iterations
+                if top and top.n_inliers >= CORNER_TOP_FRACTION * p2.shape[0]:
+                    xt = above[top.inliers, 0]
+                    if (xt.max() - xt.min()) >= CORNER_TOP_COVER * (hi - lo):
+                        why = "clutter: a surface lies above it across its x-span"
+        if why is None:
+            v = l1.intersect(l2)
+            if not isinstance(v, np.ndarray):
+                why = "parallel to the first face"
+            else:
+                g1 = float(np.min(np.hypot(*(p1 - v).T)))
+                g2 = float(np.min(np.hypot(*(p2 - v).T)))
+                a1, f1 = _ray_angle(l1, p1, v)
+                a2, f2 = _ray_angle(l2, p2, v)
+                if max(g1, g2) > max_gap:
+                    why = f"faces meet {max(g1, g2):.2f} mm from the data (> {max_gap} mm)"
+                elif min(f1, f2) < CORNER_RAY_FRACTION:
+                    why = "a face extends across the vertex (not a corner)"
+        if why is not None:
+            rejected.append(why)
+            remaining = np.setdiff1d(remaining, drop, assume_unique=True)
+            continue
+        in2 = np.zeros(n, bool)
+        in2[drop] = True
+        cov = _vertex_cov(l1, p1, l2, p2, v)
+        corner = models.Corner.from_params(xc=float(v[0]), zc=float(v[1]), phi1=a1, phi2=a2)
+        return CornerResult(model=corner, lines=(l1, l2), fits=(fit1, fit2), inliers1=in1,
+                            inliers2=in2, corner=np.asarray(v, float), corner_cov=cov,
+                            success=True, reason=None, threshold=thr, rejected=tuple(rejected),
+                            iterations=iters)
+    reason = "no second face" + (f" ({'; '.join(rejected)})" if rejected else "")
+    return fail(reason, thr, (fit1,), in1, rejected, iters)
+
+
+@dataclass(frozen=True, repr=False)
+class HeadTailResult:
+    """Outcome of :func:`fit_head_tail`: one contour holding two model types (paper 2.2, step 3).
+
+    Attributes
+    ----------
+    head, tail : RansacResult
+        Fits on the points left (x < split_x) and right of the split.
+    split_x : float
+        Where the contour changes model, mm.
+    inliers : (N,) bool
+        Inliers of either fit, in the input order.
+    score : float
+        head.score + tail.score.
+    success : bool
+    reason : str or None
+    threshold : float
+    """
+
+    head: RansacResult
+    tail: RansacResult
+    split_x: float
+    inliers: np.ndarray
+    score: float
+    success: bool
+    reason: str | None
+    threshold: float
+
+    def __bool__(self):
+        return bool(self.success)
+
+    def __repr__(self):
+        state = "ok" if self.success else f"failed: {self.reason}"
+        return (f"HeadTailResult({state}, split_x={self.split_x:.4f}, head={self.head!r}, "
+                f"tail={self.tail!r})")
+
+    def to_dict(self):
+        return {"head": self.head.to_dict(), "tail": self.tail.to_dict(),
+                "split_x": float(self.split_x), "score": float(self.score),
+                "success": bool(self.success), "reason": self.reason,
+                "threshold": float(self.threshold)}
+
+
+def fit_head_tail(points, model_head, model_tail, *, threshold=None, n_splits=15, min_fraction=0.1,
+                  rng=None, **ransac_kw):
+    """Fit a contour made of two models, head (small x) and tail (large x), and find the split.
+
+    Candidate splits at ``n_splits`` x-quantiles between ``min_fraction`` and ``1 - min_fraction``
+    are scored by the sum of the two MSAC costs; at the best one, each point is labelled by the
+    model it is closer to and the split moves to the index that disagrees least with the labels;
+    both models are then refitted on their sides (from the coarse models).
+
+    Parameters
+    ----------
+    points : (N, 2) float array
+    model_head, model_tail : str or CurveModel class
+    threshold : float, optional
+        None: a first guess from :func:`estimate_threshold`, then 3 robust sigmas of the inliers.
+    n_splits : int
+    min_fraction : float
+        Each side keeps at least this fraction of the points.
+    rng : numpy.random.Generator or int, optional
+    **ransac_kw
+        Passed to :func:`ransac` (probability, max_trials, ...).
+
+    Returns
+    -------
+    HeadTailResult
+    """
+    pts = _check_points(points)
+    if not np.isfinite(pts).all():
+        raise DataError(None, "points contain NaN or inf (drop dropouts before fitting)")
+    gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+    order = np.argsort(pts[:, 0], kind="stable")
+    sp = pts[order]
+    n = sp.shape[0]
+    auto = threshold is None
+    thr = estimate_threshold(sp) if auto else float(threshold)
+
+    def fit_at(k, t, init_h=None, init_t=None):
+        h = ransac(sp[:k], model_head, threshold=t, rng=gen, initial=init_h, **ransac_kw)
+        tl = ransac(sp[k:], model_tail, threshold=t, rng=gen, initial=init_t, **ransac_kw)
+        cost = (h.score if h else math.inf) + (tl.score if tl else math.inf)
+        return h, tl, cost
+
+    lo = int(math.ceil(min_fraction * n))
+    ks = np.unique(np.linspace(lo, n - lo, int(n_splits)).round().astype(int))
+    best = None
+    for k in ks:
+        if k < 2 or n - k < 2:
+            continue
+        h, tl, cost = fit_at(int(k), thr)
+        if best is None or cost < best[3]:
+            best = (int(k), h, tl, cost)
+    if best is None or not math.isfinite(best[3]):
+        h, tl = (best[1], best[2]) if best else (None, None)
+        dummy = _failure(None, 0, 0, 0, thr, "too few points", "msac")
+        h = h or dummy
+        tl = tl or dummy
+        return HeadTailResult(head=h, tail=tl, split_x=math.nan, inliers=np.zeros(len(pts), bool),
+                              score=math.inf, success=False,
+                              reason=f"no split gives two fits (head: {h.reason}; tail: {tl.reason})",
+                              threshold=thr)
+    k, h, tl, _ = best
+    if auto:
+        res = np.concatenate([h.model.residuals(sp[:k][h.inliers]),
+                              tl.model.residuals(sp[k:][tl.inliers])])
+        thr = max(THRESHOLD_SIGMAS * 1.4826 * float(np.median(np.abs(res - np.median(res)))),
+                  THRESHOLD_FLOOR)
+    # Move the split to where the points change from the head model to the tail model.
+    rh = np.abs(h.model.residuals(sp))
+    rt = np.abs(tl.model.residuals(sp))
+    near = np.minimum(rh, rt) < thr
+    head_lab = near & (rh < rt)
+    tail_lab = near & (rt <= rh)
+    # errors(k) = tail labels before k + head labels from k on.
+    err = np.concatenate([[0], np.cumsum(tail_lab)]) + (head_lab.sum() - np.concatenate(
+        [[0], np.cumsum(head_lab)]))
+    lo_k, hi_k = max(lo, 2), min(n - lo, n - 2)
+    k = int(lo_k + np.argmin(err[lo_k:hi_k + 1]))
+    h, tl, cost = fit_at(k, thr, h.model, tl.model)
+    split_x = 0.5 * (sp[k - 1, 0] + sp[k, 0])
+    inl_sorted = np.concatenate([h.inliers, tl.inliers])
+    inliers = np.zeros(n, bool)
+    inliers[order] = inl_sorted
+    ok = bool(h) and bool(tl)
+    reason = None if ok else f"head: {h.reason}; tail: {tl.reason}"
+    return HeadTailResult(head=h, tail=tl, split_x=float(split_x), inliers=inliers, score=cost,
+                          success=ok, reason=reason, threshold=thr)
+
+
+# --------------------------------------------------------------------------------------------
+class Tracker:
+    """Fit consecutive sections: the previous section's model is tried first.
+
+    :meth:`fit` passes the last good model as ``initial`` to :func:`ransac`, which scores it first
+    and draws its samples from that model's inliers, so a sweep of similar sections costs a few
+    hypotheses each. If the warm fit keeps fewer than ``accept`` x the previous inlier ratio (the
+    section changed), a cold start is run as well and the better score wins: tracking never
+    returns a worse model than starting afresh would have on a changed section.
+
+    Parameters
+    ----------
+    model : str or CurveModel class, optional
+        Family to fit; None: taken from the first model passed to :meth:`update`.
+    rng : numpy.random.Generator or int, optional
+        Used by :meth:`fit` when it is called without an ``rng``.
+    accept : float
+        Warm result accepted when its inlier ratio >= accept * the previous one.
+    **ransac_kw
+        Passed to :func:`ransac`. Without a ``threshold``, the first cold fit's automatic
+        threshold is kept for the following sections (the sensor's noise does not change).
+
+    Attributes
+    ----------
+    model : CurveModel or None
+        Last good model (what the next section starts from).
+    n_warm, n_cold : int
+        Sections fitted from the previous model / from scratch.
+    """
+
+    def __init__(self, model=None, *, rng=None, accept=0.8, **ransac_kw):
+        self.family = _model_name(model) if model is not None else None
+        self._rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+        self.accept = float(accept)
+        self.threshold = ransac_kw.pop("threshold", None)
+        self.ransac_kw = ransac_kw
+        self.model = None
+        self.ratio = None
+        self.n_warm = 0
+        self.n_cold = 0
+
+    def reset(self):
+        """Forget the previous section (the next fit is a cold start)."""
+        self.model = None
+        self.ratio = None
+
+    def update(self, fit):
+        """Remember a successful fit's model (for callers that run :func:`ransac` themselves)."""
+        if fit and getattr(fit, "model", None) is not None:
+            self.model = fit.model
+            self.family = self.family or getattr(fit.model, "name", None)
+            inl = getattr(fit, "inliers", None)
+            if inl is not None and len(inl):
+                self.ratio = float(np.count_nonzero(inl)) / len(inl)
+
+    def fit(self, points, rng=None):
+        """Fit one section; returns the :class:`RansacResult` (falsy on failure)."""
+        if self.family is None:
+            raise DataError(None, "Tracker needs a model family (Tracker('line') or update() first)")
+        gen = self._rng if rng is None else rng
+        kw = self.ransac_kw
+        res = None
+        if self.model is not None and getattr(self.model, "name", None) == self.family:
+            res = ransac(points, self.family, threshold=self.threshold, rng=gen,
+                         initial=self.model, **kw)
+            if res and (self.ratio is None or res.inlier_ratio >= self.accept * self.ratio):
+                self.n_warm += 1
+                self.update(res)
+                return res
+        cold = ransac(points, self.family, threshold=self.threshold, rng=gen, **kw)
+        self.n_cold += 1
+        if res and (not cold or res.score <= cold.score):
+            cold = res
+        if cold:
+            if self.threshold is None:
+                self.threshold = cold.threshold
+            self.update(cold)
+        return cold

@@ -167,3 +167,115 @@ def test_initial_model_tried_first():
     assert warm.iterations <= 3
     assert np.array_equal(warm.inliers, cold.inliers)
     assert _boundary_rms(warm.model, prof) < 0.004
+
+
+# ------------------------------------------------------------------------- sequential fits
+@pytest.mark.parametrize("seed", [0, 3, 7])
+def test_fit_corner_recovers_the_vertex_within_its_uncertainty(seed):
+    prof = make_profile("corner", outlier_fraction=0.4, burrs=2, spikes=3, rng=seed)
+    res = R.fit_corner(prof.points, rng=1)
+    assert res, res.reason
+    truth = np.array([prof.params["xc"], prof.params["zc"]])
+    err = res.corner - truth
+    # Vertex error: well under a micron with 5 um noise on ~1000-point faces, and within
+    # 5 sigma of the propagated covariance (the covariance is honest, not decorative).
+    assert np.hypot(*err) < 0.002
+    maha = float(err @ np.linalg.solve(res.corner_cov, err))
+    assert maha < 25.0
+    assert not np.any(res.inliers1 & res.inliers2)
+    phis = sorted([res.model.params["phi1"], res.model.params["phi2"]])
+    assert np.allclose(phis, sorted([prof.params["phi1"], prof.params["phi2"]]), atol=2e-3)
+
+
+def _edge_with_ghost(rng, ghost_points=800, face2_points=600):
+    """A 45-degree chamfer edge at x = 10 and a tilted multipath ghost line 1-2 mm under the top face
+    that holds more points than the chamfer face (plain sequential RANSAC picks the ghost)."""
+    x1 = np.linspace(-16, 10, 2600)
+    x2 = np.linspace(10, 16, face2_points + 1)[1:]
+    xg = rng.uniform(-10, 0, ghost_points)
+    top = np.column_stack((x1, np.zeros_like(x1)))
+    chamfer = np.column_stack((x2, -(x2 - 10.0)))
+    ghost = np.column_stack((xg, -1.0 + 0.1 * xg))
+    pts = np.concatenate([top, chamfer, ghost])
+    pts[:, 1] += rng.normal(0, 0.004, pts.shape[0])
+    is_ghost = np.r_[np.zeros(len(top) + len(chamfer), bool), np.ones(len(ghost), bool)]
+    return pts, is_ghost
+
+
+def test_fit_corner_rejects_a_ghost_line_under_the_surface(rng):
+    pts, is_ghost = _edge_with_ghost(rng)
+    # Without the guard the second face is the ghost: it is the biggest line left.
+    first = R.ransac(pts, "line", threshold=0.015, rng=0)
+    second = R.ransac(pts[~first.inliers], "line", threshold=0.015, rng=0)
+    assert second.n_inliers > 700
+    res = R.fit_corner(pts, threshold=0.015, rng=0)
+    assert res, res.reason
+    assert any("ghost" in why for why in res.rejected)
+    assert not np.any(res.inliers & is_ghost)
+    assert np.allclose(res.corner, [10.0, 0.0], atol=0.002)
+
+
+def test_fit_corner_fails_clearly_without_a_second_face(rng):
+    x = np.linspace(-10, 10, 500)
+    pts = np.column_stack((x, 0.1 * x + rng.normal(0, 0.003, x.size)))
+    res = R.fit_corner(pts, threshold=0.012, rng=0)
+    assert not res
+    assert "second face" in res.reason
+    assert np.isnan(res.corner).all()
+
+
+def test_fit_head_tail_finds_the_split(rng):
+    x = np.linspace(-12, 12, 2400)
+    z = np.where(x < 2.0, 0.2 * x, 0.4 + 0.5 * (x - 2.0) - 0.05 * (x - 2.0) ** 2)
+    z = z + rng.normal(0, 0.004, x.size)
+    out = rng.random(x.size) < 0.2
+    z[out] += rng.uniform(0.1, 1.0, out.sum())
+    res = R.fit_head_tail(np.column_stack((x, z)), "line", "poly2", rng=0)
+    assert res, res.reason
+    assert abs(res.split_x - 2.0) < 0.05
+    assert abs(res.head.model.params["phi"] - math.atan2(1.0, -0.2)) < 1e-3
+    p = res.tail.model.params
+    tail_true = 0.4 + 0.5 * (x[x > 3] - 2.0) - 0.05 * (x[x > 3] - 2.0) ** 2
+    assert np.max(np.abs(res.tail.model(x[x > 3]) - tail_true)) < 0.003, p
+    assert not np.any(res.inliers & out & (z > 0.3 + np.abs(x)))
+
+
+# ------------------------------------------------------------------------------ tracking
+@pytest.mark.parametrize("family", ["line", "poly4", "circle"])
+def test_tracker_matches_cold_start_on_a_sweep(family):
+    sweep = make_sweep(family, 12, drift=0.01, rng=21, outlier_fraction=0.3)
+    tracker = R.Tracker(family, threshold=0.015, rng=0)
+    for prof in sweep:
+        warm = tracker.fit(prof.points)
+        cold = R.ransac(prof.points, family, threshold=0.015, rng=1)
+        assert warm and cold
+        # Same model as a cold start: same inliers (but for a handful at the band's edge) and
+        # the same curve to a fraction of a micron.
+        assert np.mean(warm.inliers != cold.inliers) < 0.002
+        curve = prof.true_curve(300)
+        assert np.max(np.abs(warm.model.residuals(curve) - cold.model.residuals(curve))) < 5e-4
+    assert tracker.n_warm == len(sweep) - 1 and tracker.n_cold == 1
+    assert warm.iterations <= 3
+
+
+def test_tracker_falls_back_to_a_cold_start_when_the_section_changes():
+    a = make_profile("line", params={"phi": 1.5, "rho": 0.0}, outlier_fraction=0.2, rng=1)
+    b = make_profile("line", params={"phi": 1.9, "rho": 3.0}, outlier_fraction=0.2, rng=2)
+    tracker = R.Tracker("line", threshold=0.015, rng=0)
+    tracker.fit(a.points)
+    res = tracker.fit(b.points)
+    assert res and tracker.n_cold == 2
+    assert abs(res.model.params["phi"] - 1.9) < 1e-3
+
+
+def test_fit_corner_rejects_clutter_under_the_second_face(rng):
+    # Ghost parallel to the chamfer, 1 mm under it, with more points than the chamfer itself.
+    pts, _ = _edge_with_ghost(rng, ghost_points=0, face2_points=500)
+    xg = rng.uniform(10.5, 15.5, 900)
+    ghost = np.column_stack((xg, -(xg - 10.0) - 1.0 + rng.normal(0, 0.004, xg.size)))
+    allp = np.concatenate([pts, ghost])
+    res = R.fit_corner(allp, threshold=0.015, rng=0)
+    assert res, res.reason
+    assert any("clutter" in why for why in res.rejected)
+    assert not np.any(res.inliers[len(pts):])
+    assert np.allclose(res.corner, [10.0, 0.0], atol=0.002)
