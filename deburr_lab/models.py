@@ -319,7 +319,9 @@ class Line(CurveModel):
 def _line_canonical(phi, rho):
     """Flip (phi, rho) so the normal has nz >= 0 (nx > 0 when nz == 0)."""
     nx, nz = math.cos(phi), math.sin(phi)
-    if nz < 0 or (nz == 0 and nx < 0):
+    if abs(nz) <= 1e-15:                      # vertical line: the normal is +x
+        return (0.0, rho) if nx > 0 else (0.0, -rho)
+    if nz < 0:
         phi, rho = phi + math.pi, -rho
     return math.atan2(math.sin(phi), math.cos(phi)), rho
 
@@ -433,23 +435,35 @@ class Polynomial(CurveModel):
         """``z`` of the polynomial at ``x`` (array-like)."""
         return self._eval(np.asarray(x, dtype=np.float64))[0]
 
-    def _foot_x(self, pts):
-        """Foot points' x by Newton on d/dx |p - (x, f(x))|^2 = 0, started at the vertical foot."""
-        px, pz = pts[:, 0], pts[:, 1]
-        x = px.copy()
-        vert = np.abs(pz - self._eval(px)[0])
+    def _newton_foot(self, px, pz, x, vert):
         for _ in range(FOOT_NEWTON_ITER):
             f, f1, f2 = self._eval(x, 2)
             g = (x - px) + (f - pz) * f1
             h = 1.0 + f1 * f1 + (f - pz) * f2
             # Gauss-Newton curvature where the full Hessian is not positive (far from the curve)
             h = np.where(h > 0.1 * (1.0 + f1 * f1), h, 1.0 + f1 * f1)
-            step = g / h
             # a foot point is never farther than the vertical distance: clip wild steps
-            step = np.clip(step, -vert - 1e-300, vert + 1e-300)
-            x = x - step
+            x = x - np.clip(g / h, -vert - 1e-300, vert + 1e-300)
         f = self._eval(x)[0]
-        dist = np.hypot(x - px, f - pz)
+        return x, np.hypot(x - px, f - pz)
+
+    def _foot_x(self, pts):
+        """Foot points' x by Newton on d/dx |p - (x, f(x))|^2 = 0, started at the vertical foot.
+
+        A point beyond the centre of curvature (the vertical foot is then a local maximum of the
+        distance) gets two more starts, half the vertical distance to either side.
+        """
+        px, pz = pts[:, 0], pts[:, 1]
+        f, f1, f2 = self._eval(px, 2)
+        vert = np.abs(pz - f)
+        x, dist = self._newton_foot(px, pz, px.copy(), vert)
+        far = np.flatnonzero(1.0 + f1 * f1 + (f - pz) * f2 <= 0)
+        for side in (-0.5, 0.5):
+            if far.size == 0:
+                break
+            xs, ds = self._newton_foot(px[far], pz[far], px[far] + side * vert[far], vert[far])
+            better = ds < dist[far]
+            x[far[better]], dist[far[better]] = xs[better], ds[better]
         # safe fall-back: the vertical foot is an upper bound of the orthogonal distance
         return np.where(dist <= vert, x, px)
 
@@ -858,6 +872,10 @@ class Ellipse(_ClosedCurve):
             return EstimateFailure("geometric refinement failed (degenerate ellipse)")
         cc = centre + scale * p[:2]
         return cls._canonical(cc[0], cc[1], p[2] * scale, p[3] * scale, p[4])._fit_arc(pts)
+
+    def canonical(self):
+        """The same ellipse with ``a >= b`` and ``theta`` in [-pi/2, pi/2) (how fits report it)."""
+        return self._canonical(self.xc, self.zc, self.a, self.b, self.theta)
 
     @classmethod
     def _canonical(cls, xc, zc, a, b, theta):
