@@ -35,6 +35,9 @@ JSON_KEYS = ("model", "params", "r2", "eps_mm", "n_points", "n_valid", "iteratio
 MODEL_NAMES = ("line", "poly1", "poly2", "poly3", "poly4", "poly5", "poly6", "circle", "ellipse",
                "superellipse", "corner", "auto")
 
+# The model selector's residual tests need at least this many points.
+AUTO_MIN_POINTS = 12
+
 # Output rounding: coordinates and distances to 1 nm (6 decimals of mm) - far below any sensor's
 # noise, and it makes the JSON byte-stable across platforms; parameters keep 12 significant digits
 # (polynomial coefficients of high order are tiny); p-values keep 6 significant digits.
@@ -169,21 +172,11 @@ class ProfileFailure:
 
 
 def _r_squared(points, model, inliers):
-    """``1 - SS_res / SS_tot`` on the inliers, residuals orthogonal (selection.r_squared when present)."""
+    """The paper's ``1 - SS_res / SS_tot`` on the inliers (orthogonal residuals, observed z)."""
+    from deburr_lab.selection import r_squared
+
     pts = points[inliers] if inliers is not None and inliers.any() else points
-    try:
-        from deburr_lab.selection import r_squared
-    except ImportError:
-        r_squared = None
-    if r_squared is not None:
-        try:
-            return float(r_squared(pts, model))
-        except TypeError:
-            pass
-    res = np.asarray(model.residuals(pts), dtype=float)
-    ss_tot = float(np.sum((pts[:, 1] - pts[:, 1].mean()) ** 2))
-    ss_res = float(np.sum(res ** 2))
-    return 1.0 - ss_res / ss_tot if ss_tot > 0 else (1.0 if ss_res == 0 else 0.0)
+    return float(r_squared(np.asarray(model.residuals(pts), dtype=float), pts[:, 1]))
 
 
 def _select_family(points, source):
@@ -198,14 +191,22 @@ def _select_family(points, source):
     return name, selection
 
 
-def _fit(points, name, threshold, probability, rng, initial, source):
+def _fit(points, name, threshold, probability, rng, tracker, source):
     from deburr_lab import ransac as ransac_mod
 
-    if name == "corner" and hasattr(ransac_mod, "fit_corner"):
+    if isinstance(tracker, dict):      # process_scan: one tracker per family (model="auto")
+        if name not in tracker:
+            tracker[name] = ransac_mod.Tracker(name, threshold=threshold, probability=probability)
+        tracker = tracker[name]
+    if name == "corner":
         fit = ransac_mod.fit_corner(points, threshold=threshold, probability=probability, rng=rng)
+        if tracker is not None and hasattr(tracker, "update"):
+            tracker.update(fit)
+    elif tracker is not None and getattr(tracker, "family", None) in (None, name):
+        tracker.family = name
+        fit = tracker.fit(points, rng=rng)
     else:
-        fit = ransac_mod.ransac(points, name, threshold=threshold, probability=probability, rng=rng,
-                                initial=initial)
+        fit = ransac_mod.ransac(points, name, threshold=threshold, probability=probability, rng=rng)
     model = getattr(fit, "model", None)
     if not fit or model is None:
         reason = getattr(fit, "reason", None) or "no model found"
@@ -265,8 +266,10 @@ def process_profile(x, z, valid=None, *, source=None, **kwargs):
     threshold, probability : optional
         RANSAC inlier distance (None: automatic) and success probability (0.99).
     rng : {numpy.random.Generator, int}, optional
-    tracker : ransac.Tracker, optional
-        Carries the previous profile's model (tracking along a scan).
+    tracker : ransac.Tracker or dict, optional
+        Carries the previous profile's model (tracking along a scan: :meth:`ransac.Tracker.fit`
+        tries it first and falls back to a cold start when the section changed). A dict maps
+        family names to trackers and is filled as needed (what :func:`process_scan` passes).
     source : str, optional
         File name, used in error messages.
     step, lead, mode, whole : optional
@@ -318,9 +321,9 @@ def _process_profile(x, z, valid=None, *, model="line", eps="auto", sensor=None,
 
     selection = None
     if requested == "auto":
-        # The selector needs at least a line's worth of points; say so in the same words as below.
-        if n_valid < 5:
-            raise DataError(source, f"only {n_valid} valid points: model 'auto' needs at least 5")
+        if n_valid < AUTO_MIN_POINTS:
+            raise DataError(source, f"only {n_valid} valid points: model 'auto' needs at least "
+                                    f"{AUTO_MIN_POINTS}")
         name, selection = _select_family(points, source)
     else:
         name = requested
@@ -329,14 +332,7 @@ def _process_profile(x, z, valid=None, *, model="line", eps="auto", sensor=None,
     if n_valid < need:
         raise DataError(source, f"only {n_valid} valid points: model {name!r} needs at least {need}")
 
-    initial = None
-    if tracker is not None:
-        prev = getattr(tracker, "model", None)
-        if prev is not None and getattr(prev, "name", None) == name:
-            initial = prev
-    fit, fitted, inl_valid = _fit(points, name, threshold, probability, rng, initial, source)
-    if tracker is not None and hasattr(tracker, "update"):
-        tracker.update(fit)
+    fit, fitted, inl_valid = _fit(points, name, threshold, probability, rng, tracker, source)
 
     inlier = np.zeros(n_points, dtype=bool)
     inlier[np.flatnonzero(valid)] = inl_valid
@@ -358,31 +354,6 @@ def _process_profile(x, z, valid=None, *, model="line", eps="auto", sensor=None,
                          source=source)
 
 
-class _PreviousModel:
-    """Minimal tracker when ransac.Tracker is unavailable: the last good model seeds the next fit."""
-
-    def __init__(self):
-        self.model = None
-
-    def update(self, fit):
-        if fit and getattr(fit, "model", None) is not None:
-            self.model = fit.model
-
-
-def _new_tracker():
-    from deburr_lab import ransac as ransac_mod
-
-    cls = getattr(ransac_mod, "Tracker", None)
-    if cls is not None:
-        try:
-            tracker = cls()
-            if hasattr(tracker, "update") and hasattr(tracker, "model"):
-                return tracker
-        except TypeError:
-            pass
-    return _PreviousModel()
-
-
 def process_scan(scan, *, model="line", rng=None, track=True, progress=None, source=None, **kwargs):
     """Run :func:`process_profile` on every profile of a scan, in order.
 
@@ -394,7 +365,7 @@ def process_scan(scan, *, model="line", rng=None, track=True, progress=None, sou
     rng : {numpy.random.Generator, int}, optional
         Seeds profile ``i`` with child ``i`` of ``np.random.default_rng(rng).spawn(len(scan))``.
     track : bool, optional
-        Seed each fit with the previous profile's model (same family only).
+        Track the model from profile to profile (one :class:`ransac.Tracker` per family).
     progress : bool or None, optional
         tqdm progress bar on stderr (None: only on a terminal and for more than 20 profiles).
     source : str, optional
@@ -413,14 +384,14 @@ def process_scan(scan, *, model="line", rng=None, track=True, progress=None, sou
     requested = check_model_name(model, source)
     n = len(scan)
     rngs = np.random.default_rng(rng).spawn(n) if n else []
-    tracker = _new_tracker() if track else None
+    trackers = {} if track else None
     disable = (not progress) if progress is not None else (None if n > 20 else True)
     with tqdm(total=n, disable=disable, unit="profile", leave=False) as bar:
         for i in range(n):
             prof = scan.profile(i)
             try:
                 yield process_profile(prof.x, prof.z, prof.valid, model=requested, rng=rngs[i],
-                                      tracker=tracker, source=source, profile_id=int(prof.id),
+                                      tracker=trackers, source=source, profile_id=int(prof.id),
                                       **kwargs)
             except DataError as err:
                 yield ProfileFailure(message=err.message, n_points=prof.n_points,

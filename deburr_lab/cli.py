@@ -1,0 +1,310 @@
+"""The ``deburr-lab`` command line (also ``python -m deburr_lab``).
+
+::
+
+    deburr-lab profile IN.csv --model MODEL [--eps MM|auto] [--sensor=X,Z] [--tool-radius MM] [--seed N] --json OUT.json
+    deburr-lab scan IN --model MODEL [same options] (--json OUT.json | --npz OUT.npz)
+
+Bad input (missing, empty or malformed file, all dropouts, too few points, unknown model, bad
+option) gives one line ``deburr-lab: error: <file>: <problem>`` on stderr and exit code 2, and no
+output file: outputs are written to a temporary file in the same folder and renamed into place.
+Same input and seed give byte-identical outputs.
+
+Each subcommand is a pair of small functions, ``_add_<name>(subparsers)`` and ``_run_<name>(args)``,
+listed in :data:`COMMANDS`; a new subcommand (``report``) or option (``--plan``) plugs in there.
+Only numpy is imported at start-up; the pipeline (numba kernels) is imported by the subcommand.
+"""
+from __future__ import annotations
+
+import argparse
+import io as _io
+import json
+import os
+import sys
+import tempfile
+import zipfile
+from pathlib import Path
+
+__all__ = ["main", "build_parser", "COMMANDS", "write_atomic", "write_npz"]
+
+PROG = "deburr-lab"
+EXIT_BAD_INPUT = 2
+EXIT_INTERNAL = 1
+
+
+class _UsageError(Exception):
+    """A command-line mistake (argparse's or ours): printed as one line, exit 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (no usage block) that we turn into exit code 2."""
+
+    def error(self, message):
+        raise _UsageError(" ".join(str(message).split()))
+
+
+def _sensor(text):
+    parts = text.split(",")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        x, z = (float(p) for p in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--sensor must be two numbers X,Z in mm, got {text!r}") from None
+    if not all(map(_finite, (x, z))):
+        raise argparse.ArgumentTypeError(f"--sensor must be finite, got {text!r}")
+    return (x, z)
+
+
+def _finite(v):
+    return v == v and v not in (float("inf"), float("-inf"))
+
+
+def _eps(text):
+    if text.strip().lower() == "auto":
+        return "auto"
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--eps must be a number of mm or 'auto', got {text!r}") from None
+    if not (_finite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"--eps must be a finite number >= 0, got {text!r}")
+    return value
+
+
+def _radius(text):
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--tool-radius must be a number of mm, got {text!r}") from None
+    if not (_finite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"--tool-radius must be > 0 mm, got {text!r}")
+    return value
+
+
+def _seed(text):
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--seed must be a non-negative integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"--seed must be a non-negative integer, got {text!r}")
+    return value
+
+
+def _add_fit_options(p):
+    """Options shared by every subcommand that fits profiles."""
+    p.add_argument("--model", required=True, metavar="MODEL",
+                   help="line, poly1..poly6 (poly4: the paper's example), circle, ellipse, "
+                        "superellipse, corner, or auto (model selection per profile)")
+    p.add_argument("--eps", type=_eps, default="auto", metavar="MM|auto",
+                   help="allowable boundary error in mm, or auto: 3 x max(1.4826 MAD of the inlier "
+                        "residuals, 1 um sensor precision) (default auto)")
+    p.add_argument("--sensor", type=_sensor, default=None, metavar="X,Z",
+                   help="sensor position in profile coordinates, mm (write --sensor=X,Z for "
+                        "negative X); default above the profile")
+    p.add_argument("--tool-radius", type=_radius, default=3.0, metavar="MM",
+                   help="cutter radius in mm (default 3: a 6 mm end mill)")
+    p.add_argument("--seed", type=_seed, default=0, metavar="N", help="RANSAC seed (default 0)")
+
+
+def _fit_kwargs(args):
+    return dict(model=args.model, eps=args.eps, sensor=args.sensor, tool_radius=args.tool_radius)
+
+
+def _add_profile(sub):
+    p = sub.add_parser("profile", help="one profile CSV (header x,z) -> JSON")
+    p.add_argument("input", metavar="IN.csv")
+    _add_fit_options(p)
+    p.add_argument("--json", required=True, metavar="OUT.json", dest="json_out")
+    return p
+
+
+def _add_scan(sub):
+    p = sub.add_parser("scan", help="a scan (long CSV profile,x,z / NPZ / SICK JSON) -> JSON or NPZ")
+    p.add_argument("input", metavar="IN")
+    _add_fit_options(p)
+    out = p.add_mutually_exclusive_group(required=True)
+    out.add_argument("--json", metavar="OUT.json", dest="json_out")
+    out.add_argument("--npz", metavar="OUT.npz", dest="npz_out")
+    return p
+
+
+def _json_bytes(obj):
+    return (json.dumps(obj, allow_nan=False, separators=(",", ":")) + "\n").encode("ascii")
+
+
+def write_atomic(path, data):
+    """Write ``data`` (bytes) to ``path`` through a temporary file in the same folder + os.replace."""
+    path = Path(path)
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise FileNotFoundError(f"output folder {str(folder)!r} does not exist")
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        # mkstemp makes the file private (0600); give it the permissions of a normal new file.
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+    return path
+
+
+def write_npz(arrays):
+    """``.npz`` bytes of ``{name: array}`` with fixed zip timestamps (np.savez stamps the clock)."""
+    import numpy as np
+
+    buf = _io.BytesIO()
+    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        for name, arr in arrays.items():
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            member = _io.BytesIO()
+            np.lib.format.write_array(member, np.asarray(arr), allow_pickle=False)
+            zf.writestr(info, member.getvalue())
+    return buf.getvalue()
+
+
+def _run_profile(args):
+    from deburr_lab.io import read_profile_csv
+    from deburr_lab.pipeline import check_model_name, process_profile
+
+    check_model_name(args.model, args.input)
+    prof = read_profile_csv(args.input)
+    result = process_profile(prof.x, prof.z, prof.valid, rng=args.seed, source=args.input,
+                             profile_id=prof.id, **_fit_kwargs(args))
+    write_atomic(args.json_out, _json_bytes(result.to_json_dict()))
+    return 0
+
+
+def _scan_results(args):
+    from deburr_lab.errors import DataError
+    from deburr_lab.io import read_scan
+    from deburr_lab.pipeline import check_model_name, process_scan
+
+    check_model_name(args.model, args.input)
+    scan = read_scan(args.input)
+    if len(scan) == 0:
+        raise DataError(args.input, "the scan has no profiles")
+    results = list(process_scan(scan, rng=args.seed, source=args.input, **_fit_kwargs(args)))
+    if not any(hasattr(r, "burrs") for r in results):
+        reasons = sorted({r.message for r in results})
+        raise DataError(args.input, f"no profile could be processed ({'; '.join(reasons[:3])})")
+    return scan, results
+
+
+def _run_scan(args):
+    scan, results = _scan_results(args)
+    if args.json_out:
+        profiles = [{"profile": int(pid), **r.to_json_dict()} for pid, r in zip(scan.ids, results)]
+        write_atomic(args.json_out, _json_bytes({"profiles": profiles}))
+    else:
+        write_atomic(args.npz_out, write_npz(_scan_arrays(scan, results)))
+    return 0
+
+
+def _scan_arrays(scan, results):
+    import numpy as np
+
+    n, m = scan.z.shape
+    inlier = np.zeros((n, m), dtype=bool)
+    burr = np.zeros((n, m), dtype=bool)
+    distance = np.full((n, m), np.nan)
+    model = np.full(n, "", dtype="<U12")
+    r2, eps, pvalue = (np.full(n, np.nan) for _ in range(3))
+    iterations = np.zeros(n, dtype=np.int64)
+    present = np.zeros(n, dtype=bool)
+    n_burrs = np.zeros(n, dtype=np.int64)
+    for i, r in enumerate(results):
+        if not hasattr(r, "burrs"):
+            continue
+        k = r.n_points
+        inlier[i, :k] = r.inlier
+        burr[i, :k] = r.burrs.mask
+        distance[i, :k] = np.round(r.burrs.distance, 6)
+        model[i] = r.model_name
+        r2[i], eps[i], pvalue[i] = r.r2, r.burrs.eps, r.burrs.test.pvalue
+        iterations[i] = r.iterations
+        present[i] = r.burr_present
+        n_burrs[i] = len(r.burrs.segments)
+    return {"profile": np.asarray(scan.ids, dtype=np.int64), "inlier": inlier, "burr": burr,
+            "distance_mm": distance, "model": model, "r2": r2, "eps_mm": eps,
+            "iterations": iterations, "burr_present": present, "pvalue": pvalue,
+            "n_burrs": n_burrs}
+
+
+#: Subcommands: name -> (add_parser(subparsers), run(args) -> exit code).
+COMMANDS = {
+    "profile": (_add_profile, _run_profile),
+    "scan": (_add_scan, _run_scan),
+}
+
+
+def build_parser():
+    from deburr_lab import __version__
+
+    parser = _Parser(prog=PROG, description="Burr detection and cutter paths from laser line "
+                                            "profiles (RANSAC boundary fits, Applied Sciences 2022, 12, 4852).")
+    parser.add_argument("--version", action="version", version=f"{PROG} {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+    for add, _ in COMMANDS.values():
+        add(sub)
+    return parser
+
+
+def _input_of(args):
+    return getattr(args, "input", None)
+
+
+def _one_line(text):
+    return " ".join(str(text).split())
+
+
+def _fail(message):
+    print(f"{PROG}: error: {_one_line(message)}", file=sys.stderr)
+    return EXIT_BAD_INPUT
+
+
+def main(argv=None):
+    """Entry point; returns the exit code (0 ok, 2 bad input or usage, 1 internal error)."""
+    from deburr_lab.errors import DeburrLabError
+
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except _UsageError as err:
+        return _fail(err)
+    where = _input_of(args)
+    try:
+        return COMMANDS[args.command][1](args)
+    except DeburrLabError as err:
+        path = getattr(err, "path", None) or where
+        message = getattr(err, "message", None) or str(err)
+        return _fail(f"{path}: {message}" if path else message)
+    except FileNotFoundError as err:
+        name = err.filename or where
+        return _fail(f"{name}: no such file" if err.filename else f"{where}: {err}")
+    except IsADirectoryError as err:
+        return _fail(f"{err.filename or where}: is a directory, not a file")
+    except (OSError, ValueError, UnicodeError) as err:
+        return _fail(f"{where}: {err}")
+    except Exception as err:       # a bug, not bad input: still one line, but say so
+        if os.environ.get("DEBURR_LAB_DEBUG"):
+            raise
+        print(f"{PROG}: internal error: {where}: {type(err).__name__}: {_one_line(err)} "
+              f"(set DEBURR_LAB_DEBUG=1 for a traceback)", file=sys.stderr)
+        return EXIT_INTERNAL
+
+
+if __name__ == "__main__":
+    sys.exit(main())
