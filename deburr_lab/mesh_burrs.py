@@ -25,7 +25,7 @@ import numpy as np
 from deburr_lab.errors import DataError
 
 __all__ = ["BurrTruth", "fin_along", "bead_along", "loft_polygons", "stub", "plant",
-           "validate_mesh", "smooth_profile"]
+           "validate_mesh", "smooth_profile", "edge_geometry", "plant_edge_burrs"]
 
 
 @dataclass(frozen=True)
@@ -336,6 +336,9 @@ def plant(mesh, pieces, union=False):
             pass
     out = trimesh.util.concatenate([mesh, *pieces])
     out.metadata["burr_join"] = "concatenated"
+    # caches other modules keep in the nominal mesh's metadata describe the nominal, not this mesh
+    for key in [k for k in out.metadata if k.startswith("_")]:
+        del out.metadata[key]
     return out
 
 
@@ -374,3 +377,105 @@ def validate_mesh(mesh, path=None):
     return {"n_vertices": int(len(verts)), "n_faces": int(len(faces)),
             "watertight": bool(getattr(mesh, "is_watertight", False)),
             "extent_mm": (verts.max(0) - verts.min(0)).tolist()}
+
+
+def edge_geometry(mesh, region, probe=1.5):
+    """Convexity and interior angle of a sharp edge, read from the nominal mesh's section.
+
+    The mesh is cut at the middle of the region; the two contour points ``probe`` mm from the
+    vertex give the face directions.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+    region : sections.Region
+        ``kind="edge"``, as from :func:`deburr_lab.sections.sharp_edges`.
+    probe : float
+        Distance from the vertex (mm) at which the face directions are read.
+
+    Returns
+    -------
+    convex : bool
+        The material lies below the vertex (all nearby contour points have ``z <= 0``).
+    angle_deg : float
+        Interior angle between the two faces.
+    """
+    from deburr_lab.sections import cut_sections, section_frames
+
+    frames = section_frames(region, max(region.length / 2.0, 1e-3))
+    frame = frames[len(frames) // 2][None]
+    sec = cut_sections(mesh, frame, half_width=3.0 * probe, split=False)[0]
+    if not sec.polylines:
+        raise DataError(None, f"{region.name}: the section at the edge's middle misses the mesh")
+    pts = sec.polylines[0]
+    r = np.hypot(pts[:, 0], pts[:, 1])
+    if r.min() > 1e-3 * max(1.0, probe):
+        raise DataError(None, f"{region.name}: the section does not pass through the edge")
+    dirs = []
+    for side in (-1, 1):
+        mask = np.sign(pts[:, 0]) == side
+        if not mask.any():
+            raise DataError(None, f"{region.name}: one face of the edge is missing in the section")
+        q = pts[mask]
+        rq = np.hypot(q[:, 0], q[:, 1])
+        order = np.argsort(rq)
+        xs = np.interp(probe, rq[order], q[order, 0])
+        zs = np.interp(probe, rq[order], q[order, 1])
+        dirs.append(np.array([xs, zs]) / max(np.hypot(xs, zs), 1e-12))
+    near = r <= 2.0 * probe
+    convex = bool(np.all(pts[near, 1] <= 1e-6))
+    angle = float(np.degrees(np.arccos(np.clip(dirs[0] @ dirs[1], -1.0, 1.0))))
+    return convex, angle
+
+
+def plant_edge_burrs(mesh, region, height, width, step=0.25, angle_deg=None, margin=2.0,
+                     name=None):
+    """Plant a bead of chosen height/width profile along a sharp edge of a CAD mesh.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+        Nominal part (mm).
+    region : sections.Region
+        A convex edge (``kind="edge"``).
+    height, width : callable(s) -> (K,) float, or float
+        Bead height above the edge (along the bisector) and width, as functions of arc length.
+    step : float
+        Station spacing of the bead (mm).
+    angle_deg : float, optional
+        Interior edge angle (default: measured by :func:`edge_geometry`).
+    margin : float
+        No bead within ``margin`` mm of the edge's ends (where the section plane meets other faces).
+    name : str, optional
+
+    Returns
+    -------
+    burred : trimesh.Trimesh
+    truth : BurrTruth
+        ``s`` is arc length along ``region.path`` (the same ``s`` as ``section_frames``).
+
+    Raises
+    ------
+    DataError
+        A concave edge (a bead cannot be planted where the cutter cannot reach) or a broken mesh.
+    """
+    from deburr_lab.sections import resample_path
+
+    validate_mesh(mesh)
+    convex, measured = edge_geometry(mesh, region)
+    if not convex:
+        raise DataError(None, f"{region.name}: concave edge; edge burrs are planted on convex edges")
+    angle = measured if angle_deg is None else float(angle_deg)
+    points, s, index, path = resample_path(region.path, step)
+    up_path = region.up[np.r_[True, np.linalg.norm(np.diff(region.path, axis=0), axis=1) > 1e-9]]
+    seg = np.diff(path, axis=0)
+    tangent = seg[index] / np.linalg.norm(seg[index], axis=1, keepdims=True)
+    up = up_path[index] - (up_path[index] * tangent).sum(1, keepdims=True) * tangent
+    up /= np.linalg.norm(up, axis=1, keepdims=True)
+    across = np.cross(tangent, up)
+    h = np.asarray(height(s) if callable(height) else np.full(len(s), height), dtype=float)
+    w = np.asarray(width(s) if callable(width) else np.full(len(s), width), dtype=float)
+    h = np.where((s < margin) | (s > s[-1] - margin), 0.0, h)
+    pieces, truth = bead_along(points, up, across, h, w, angle_deg=angle, s=s,
+                               name=name or f"{region.name}-bead")
+    return plant(mesh, pieces), truth

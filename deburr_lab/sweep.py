@@ -21,7 +21,7 @@ the scan index at which the cutter reaches each row (``section + lead_steps``); 
 is always finished before its cut (``lead_steps >= 1``) as long as ``lead >= step``.
 
 CSV export (:meth:`SweepResult.to_csv`): columns ``x, y, z, i, j, k`` (position, tool axis) first,
-then ``nx, ny, nz`` (contact normal), ``section, s_mm, cut_step, burr, height_mm``.
+then ``nx, ny, nz`` (contact normal), ``section, s_mm, cut_step, burr, engaged, height_mm``.
 """
 from __future__ import annotations
 
@@ -34,13 +34,13 @@ import numpy as np
 
 from deburr_lab.errors import DataError
 
-__all__ = ["SweepResult", "sweep", "cad_models", "to_part", "removal_residual", "CSV_COLUMNS"]
+__all__ = ["SweepResult", "SectionResult", "sweep", "cad_models", "to_part", "removal_residual", "CSV_COLUMNS"]
 
 # Half width (mm of local x) of the profile stretch used to place the one cutter pose per section.
 _POSE_HALF_WIDTH = 0.5
 
 CSV_COLUMNS = ("x", "y", "z", "i", "j", "k", "nx", "ny", "nz", "section", "s_mm", "cut_step",
-               "burr", "height_mm")
+               "burr", "engaged", "height_mm")
 
 
 def to_part(poses, points, hand_eye=None):
@@ -105,6 +105,9 @@ class SweepResult:
     mode : str
     radius, step, lead : float
     lead_steps : int
+    engaged : (F,) bool
+        Spindle engaged: burr sections widened by ``engage_margin`` mm both ways (lead-in and
+        lead-out); the tool is lifted off elsewhere.
     timings : dict
         Seconds spent per stage (``fit_burr_path``, ``pose``, ``total``) and per section.
     errors : tuple of str
@@ -134,6 +137,7 @@ class SweepResult:
     step: float
     lead: float
     lead_steps: int
+    engaged: np.ndarray = None
     timings: dict = field(default_factory=dict)
     errors: tuple = ()
     results: tuple = ()
@@ -153,10 +157,10 @@ class SweepResult:
                 f"({self.lead_steps} steps), total={self.timings.get('total', float('nan')):.2f} s)")
 
     def table(self):
-        """The exported path as an ``(F, 14)`` float array in :data:`CSV_COLUMNS` order."""
+        """The exported path as an ``(F, 15)`` float array in :data:`CSV_COLUMNS` order."""
         return np.column_stack([self.position, self.axis, self.normal,
                                 np.arange(len(self.s)), self.s, self.cut_step,
-                                self.burr.astype(float), self.height])
+                                self.burr.astype(float), self.engaged.astype(float), self.height])
 
     def to_csv(self, path, only_ok=True):
         """Write the 3D path as CSV (header :data:`CSV_COLUMNS`); returns the path.
@@ -168,7 +172,7 @@ class SweepResult:
         if only_ok:
             rows = rows[self.ok]
         path.parent.mkdir(parents=True, exist_ok=True)
-        fmt = ["%.6f"] * 9 + ["%d", "%.6f", "%d", "%d", "%.6f"]
+        fmt = ["%.6f"] * 9 + ["%d", "%.6f", "%d", "%d", "%d", "%.6f"]
         np.savetxt(path, rows, delimiter=",", header=",".join(CSV_COLUMNS), comments="", fmt=fmt)
         return path
 
@@ -185,7 +189,8 @@ class SweepResult:
                 "position": [clean(p) for p in self.position],
                 "axis": [clean(p) for p in self.axis], "mode": self.mode,
                 "radius": self.radius, "step": self.step, "lead": self.lead,
-                "lead_steps": self.lead_steps, "timings": dict(self.timings),
+                "lead_steps": self.lead_steps, "engaged": self.engaged.astype(int).tolist(),
+                "timings": dict(self.timings),
                 "errors": list(self.errors)}
 
 
@@ -225,26 +230,10 @@ def _section_models(models, n):
     return models
 
 
-def _pose_on_contour(model, sensor, points, x_target, radius, mode, step):
-    """In-plane foot, normal and centre of the cutter touching the model at ``x_target``."""
-    from deburr_lab.toolpath import cutter_path
-
-    # Only the points near the target set the contour's extent: projecting the whole profile
-    # (hundreds of points) would cost more than the rest of the placement.
-    near = points[np.abs(points[:, 0] - x_target) <= _POSE_HALF_WIDTH]
-    if len(near) < 2:
-        near = points
-    tp = cutter_path(model, sensor=sensor, radius=radius, step=step, mode=mode,
-                     x_ranges=[(x_target, x_target)], lead=2.0 * step, points=near)
-    if len(tp) == 0:
-        return None
-    k = int(np.argmin(np.abs(tp.feet[:, 0] - x_target)))
-    return tp.feet[k], tp.points[k, 2:], tp.centres[k]
-
-
 def sweep(x, z, valid, poses, *, models="line", s=None, eps="auto", sensor=None, tool_radius=3.0,
           mode="flank", hand_eye=None, lead=0.0, step=None, x_path=0.0, window=None,
-          threshold=None, track=True, keep=False, rng=None, progress=None, pose_step=0.02):
+          threshold=None, track=True, keep=False, rng=None, progress=None, pose_step=0.02,
+          engine="fast", decimate=1, engage_margin=1.0):
     """Process a scanned sweep section by section and chain the cutter poses into a 3D path.
 
     Parameters
@@ -283,15 +272,23 @@ def sweep(x, z, valid, poses, *, models="line", s=None, eps="auto", sensor=None,
     progress : bool or None
         tqdm bar (None: only on a terminal).
     pose_step : float
-        Contour sampling (mm) used to place the one cutter pose per section.
+        Contour sampling (mm) of the pipeline engine's cutter placement.
+    engine : {"fast", "pipeline"}
+        ``"fast"``: the stages called directly - RANSAC (``fit_corner`` for corners), the burr
+        test, one cutter pose placed on the model (the exact corner roll of
+        :func:`deburr_lab.toolpath.cutter_path` for corners). ``"pipeline"``:
+        :func:`deburr_lab.pipeline.process_profile` per section (adds its least-squares polish
+        and the cutter path over every burr segment; about 3x slower).
+    decimate : int
+        Use every ``decimate``-th valid point of a profile (1 = all).
+    engage_margin : float
+        Lead-in / lead-out (mm of path) around burr sections where the spindle is engaged.
 
     Returns
     -------
     SweepResult
     """
     from tqdm import tqdm
-
-    from deburr_lab.pipeline import process_profile
 
     t_start = time.perf_counter()
     x = np.atleast_2d(np.asarray(x, dtype=float))
@@ -327,6 +324,10 @@ def sweep(x, z, valid, poses, *, models="line", s=None, eps="auto", sensor=None,
     if not step > 0:
         raise DataError(None, f"section step must be > 0 mm, got {step!r}")
     lead_steps = int(math.ceil(lead / step - 1e-9)) if lead > 0 else 0
+    if engine not in ("fast", "pipeline"):
+        raise DataError(None, f"engine must be 'fast' or 'pipeline', got {engine!r}")
+    if int(decimate) < 1:
+        raise DataError(None, f"decimate must be >= 1, got {decimate!r}")
     if window is not None:
         lo, hi = sorted(float(v) for v in window)
         valid = valid & (x >= lo) & (x <= hi)
@@ -348,41 +349,29 @@ def sweep(x, z, valid, poses, *, models="line", s=None, eps="auto", sensor=None,
     errors = [""] * F
     results = [None] * F
     disable = (not progress) if progress is not None else (None if F > 20 else True)
+    run_section = _section_pipeline if engine == "pipeline" else _section_fast
+    opts = dict(eps=eps, sensor=sensor, tool_radius=tool_radius, threshold=threshold, mode=mode,
+                pose_step=pose_step, x_path=float(x_path), decimate=int(decimate))
     t_loop = time.perf_counter()
     for k in tqdm(range(F), disable=disable, unit="section", desc="sweep", leave=False):
         row = valid[k]
         try:
-            res = process_profile(x[k], z[k], row, model=names[k], eps=eps,
-                                  sensor=sensor, tool_radius=tool_radius, threshold=threshold,
-                                  rng=rngs[k], tracker=tracker, mode=mode, lead=0.0,
-                                  step=pose_step)
+            out = run_section(x[k], z[k], row, names[k], rngs[k], tracker, **opts)
         except DataError as err:
             errors[k] = err.message
             continue
-        points = np.column_stack([x[k, row], z[k, row]])
-        segs = res.burrs.segments
-        if segs and res.burr_present:
-            top = max(segs, key=lambda g: g.height_mm)
-            d = res.burrs.distance
-            peak = top.start + int(np.nanargmax(d[top.start:top.stop + 1]))
-            target = float(x[k, peak])
-            burr[k], height[k], area[k] = True, top.height_mm, top.area_mm2
-        else:
-            target = float(x_path)
-        placed = _pose_on_contour(res.model, res.sensor, points, target, tool_radius, mode,
-                                  pose_step)
-        if placed is None:
+        if out.pose is None:
             errors[k] = "no cutter pose (the cutter would gouge the contour)"
             continue
-        feet[k], normals[k], centres[k] = placed
+        feet[k], normals[k], centres[k] = out.pose
         ok[k] = True
-        x_cut[k] = target
-        model_names[k] = res.model_name
-        eps_out[k] = res.burrs.eps
-        ratio[k] = float(np.mean(res.inlier[row])) if row.any() else np.nan
-        iters[k] = res.iterations
+        burr[k], height[k], area[k], x_cut[k] = out.burr, out.height, out.area, out.x_cut
+        model_names[k] = out.model_name
+        eps_out[k] = out.burrs.eps
+        ratio[k] = float(np.mean(out.inlier[row])) if row.any() else np.nan
+        iters[k] = int(getattr(out.fit, "iterations", 0))
         if keep:
-            results[k] = res
+            results[k] = out
     t_pose = time.perf_counter()
     contact = to_part(T, feet)
     centre3 = to_part(T, centres)
@@ -392,6 +381,12 @@ def sweep(x, z, valid, poses, *, models="line", s=None, eps="auto", sensor=None,
     else:
         position, axis = contact, n3.copy()
     axis[~ok] = np.nan
+    margin = int(math.ceil(engage_margin / step - 1e-9)) if engage_margin > 0 else 0
+    engaged = burr.copy()
+    for shift in range(1, margin + 1):
+        engaged[shift:] |= burr[:-shift]
+        engaged[:-shift] |= burr[shift:]
+    engaged &= ok
     t_end = time.perf_counter()
     timings = {"setup": t_loop - t_start, "fit_burr_path": t_pose - t_loop,
                "pose_to_part": t_end - t_pose, "total": t_end - t_start,
@@ -400,8 +395,156 @@ def sweep(x, z, valid, poses, *, models="line", s=None, eps="auto", sensor=None,
                        x_cut=x_cut, centre_local=centres, normal_local=normals, position=position,
                        axis=axis, normal=n3, contact=contact, eps=eps_out, inlier_ratio=ratio,
                        iterations=iters, mode=mode, radius=float(tool_radius), step=float(step),
-                       lead=float(lead), lead_steps=lead_steps, timings=timings,
+                       lead=float(lead), lead_steps=lead_steps, engaged=engaged, timings=timings,
                        errors=tuple(errors), results=tuple(results) if keep else ())
+
+
+@dataclass(frozen=True, repr=False)
+class SectionResult:
+    """What the sweep keeps of one section (``keep=True``).
+
+    Attributes
+    ----------
+    model_name : str
+    model : CurveModel
+        The fitted nominal boundary (profile coordinates).
+    fit : RansacResult or CornerResult
+    inlier : (M,) bool
+        Fit inliers per profile row.
+    burrs : burrs.BurrResult
+        Per profile row (``mask``, ``distance``) with the burr segments.
+    burr : bool
+    height, area, x_cut : float
+        Tallest burr segment and the local x where the cutter touches.
+    pose : tuple of (2,) arrays or None
+        In-plane ``(foot, normal, centre)`` of the cutter.
+    toolpath : ToolPath or None
+        The pipeline engine's cutter path over the burr segments.
+    """
+
+    model_name: str
+    model: object
+    fit: object
+    inlier: np.ndarray
+    burrs: object
+    burr: bool
+    height: float
+    area: float
+    x_cut: float
+    pose: tuple | None
+    toolpath: object = None
+
+    def __repr__(self):
+        return (f"SectionResult(model={self.model_name!r}, burr={self.burr}, "
+                f"height={self.height:.4f} mm, x_cut={self.x_cut:.3f})")
+
+
+def _tallest(burr_result, x):
+    """``(burr, height, area, x_peak)`` of the tallest burr segment (x_peak NaN without burr)."""
+    segs = burr_result.segments
+    if not (segs and burr_result.burr_present):
+        return False, 0.0, 0.0, np.nan
+    top = max(segs, key=lambda g: g.height_mm)
+    d = burr_result.distance
+    peak = top.start + int(np.nanargmax(d[top.start:top.stop + 1]))
+    return True, float(top.height_mm), float(top.area_mm2), float(x[peak])
+
+
+def _place(model, sign, sensor, points, x_target, radius, mode, step):
+    """Cutter ``(foot, normal, centre)`` touching the model at local ``x_target``, or None.
+
+    Curves: the foot is the projection of the profile point nearest ``x_target`` and the normal
+    the model's own, turned to the sensor side (``sign``) - the placement of
+    :func:`deburr_lab.toolpath.cutter_path` at one point. Corners: ``cutter_path`` itself on the
+    points near the target (the exact roll about the vertex).
+    """
+    if getattr(model, "name", "") == "corner":
+        from deburr_lab.toolpath import cutter_path
+
+        near = points[np.abs(points[:, 0] - x_target) <= _POSE_HALF_WIDTH]
+        if len(near) < 2:
+            near = points
+        tp = cutter_path(model, sensor=sensor, radius=radius,
+                         step=step, mode=mode, x_ranges=[(x_target, x_target)], lead=2.0 * step,
+                         points=near)
+        if len(tp) == 0:
+            return None
+        k = int(np.argmin(np.abs(tp.feet[:, 0] - x_target)))
+        return tp.feet[k], tp.points[k, 2:], tp.centres[k]
+    i = int(np.argmin(np.abs(points[:, 0] - x_target)))
+    foot = np.asarray(model.project(points[i:i + 1]), dtype=float)[0]
+    n = sign * np.asarray(model.normal(foot[None]), dtype=float)[0]
+    norm = np.hypot(*n)
+    if not (np.isfinite(foot).all() and norm > 0):
+        return None
+    n = n / norm
+    centre = foot + radius * n
+    # concave curvature tighter than the cutter: the centre would be closer than r to the curve
+    if abs(sign * float(np.asarray(model.residuals(centre[None]))[0])) < radius - 1e-6:
+        return None
+    return foot, n, centre
+
+
+def _section_fast(x, z, row, name, rng, tracker, *, eps, sensor, tool_radius, threshold, mode,
+                  pose_step, x_path, decimate):
+    from deburr_lab import burrs as burrs_mod
+    from deburr_lab import ransac as ransac_mod
+    from deburr_lab.models import get_model
+
+    if decimate > 1:
+        keep = np.zeros_like(row)
+        keep[np.flatnonzero(row)[::decimate]] = True
+        row = keep
+    n_valid = int(row.sum())
+    if n_valid == 0:
+        raise DataError(None, f"all {row.size} points are dropouts")
+    name = getattr(name, "name", name)
+    cls = get_model(name)
+    need = max(int(cls.min_samples) * 2, 5)
+    if n_valid < need:
+        raise DataError(None, f"only {n_valid} valid points: model {name!r} needs at least {need}")
+    points = np.column_stack([x[row], z[row]])
+    initial = getattr(tracker, "model", None) if tracker is not None else None
+    if initial is not None and getattr(initial, "name", None) != name:
+        initial = None
+    if name == "corner":
+        fit = ransac_mod.fit_corner(points, threshold=threshold, rng=rng)
+    else:
+        fit = ransac_mod.ransac(points, name, threshold=threshold, rng=rng, initial=initial)
+    model = getattr(fit, "model", None)
+    if not fit or model is None:
+        raise DataError(None, f"{name} fit failed: {getattr(fit, 'reason', None) or 'no model'}")
+    if tracker is not None:
+        tracker.update(fit)
+    inl = np.asarray(fit.inliers, dtype=bool)
+    inlier = np.zeros(row.size, dtype=bool)
+    inlier[np.flatnonzero(row)] = inl
+    sensor = burrs_mod.default_sensor(points) if sensor is None else sensor
+    b = burrs_mod.detect_burrs(x, z, row, model, eps=eps, sensor=sensor, inliers=inl)
+    burr, height, area, x_peak = _tallest(b, x)
+    target = x_peak if burr else x_path
+    pose = _place(model, b.sign, b.sensor, points, target, tool_radius, mode, pose_step)
+    return SectionResult(name, model, fit, inlier, b, burr, height, area, target, pose)
+
+
+def _section_pipeline(x, z, row, name, rng, tracker, *, eps, sensor, tool_radius, threshold,
+                      mode, pose_step, x_path, decimate):
+    from deburr_lab.pipeline import process_profile
+
+    if decimate > 1:
+        keep = np.zeros_like(row)
+        keep[np.flatnonzero(row)[::decimate]] = True
+        row = keep
+    res = process_profile(x, z, row, model=getattr(name, "name", name), eps=eps, sensor=sensor,
+                          tool_radius=tool_radius, threshold=threshold, rng=rng, tracker=tracker,
+                          mode=mode, lead=0.0, step=pose_step)
+    points = np.column_stack([x[row], z[row]])
+    burr, height, area, x_peak = _tallest(res.burrs, x)
+    target = x_peak if burr else x_path
+    pose = _place(res.model, res.burrs.sign, res.burrs.sensor, points, target, tool_radius, mode,
+                  pose_step)
+    return SectionResult(res.model_name, res.model, res.fit, res.inlier, res.burrs, burr, height,
+                         area, target, pose, toolpath=res.toolpath)
 
 
 def cad_models(sections, window=None, depth=None, n_select=5, candidates=None):
@@ -474,8 +617,10 @@ def removal_residual(truth_height, truth_width, s_truth, result, surface_distanc
     thin fin standing at lateral offset ``delta`` from the contact keeps what lies below the
     cylinder: ``max(0, (d - r) + delta**2 / (2 r))`` above the nominal surface, where ``d`` is the
     cutter centre's true distance to the nominal surface (``r`` when the fit is perfect) and
-    ``delta = |x_fin - x_cut| + width / 2``. Sections without a detected burr are not cut (the
-    burr stays whole); between sections the nearest section decides.
+    ``delta = |x_fin - x_cut| + width / 2`` (the fin at the path point, local x = 0). The cutter
+    only cuts between two consecutive sections that are both engaged (``result.engaged``: burr
+    sections widened by the engage margin); elsewhere the burr stays whole. Outside the swept
+    range nothing is cut.
 
     Parameters
     ----------
@@ -496,11 +641,12 @@ def removal_residual(truth_height, truth_width, s_truth, result, surface_distanc
     st = np.asarray(s_truth, dtype=float)
     r = result.radius
     d = np.full(len(result.s), r) if surface_distance is None else np.asarray(surface_distance)
-    nearest = np.clip(np.searchsorted(result.s, st), 1, len(result.s) - 1)
-    left = result.s[nearest - 1]
-    nearest = np.where(np.abs(st - left) <= np.abs(result.s[nearest] - st), nearest - 1, nearest)
-    inside = (st >= result.s[0] - result.step) & (st <= result.s[-1] + result.step)
-    cut = result.ok[nearest] & result.burr[nearest] & inside
+    right = np.clip(np.searchsorted(result.s, st), 1, len(result.s) - 1)
+    left = right - 1
+    nearest = np.where(np.abs(st - result.s[left]) <= np.abs(result.s[right] - st), left, right)
+    inside = (st >= result.s[0]) & (st <= result.s[-1])
+    engaged = result.engaged & result.ok
+    cut = engaged[left] & engaged[right] & inside
     delta = np.abs(np.nan_to_num(result.x_cut[nearest])) + w / 2.0
     left_over = np.maximum(0.0, (d[nearest] - r) + delta**2 / (2.0 * r))
     return np.where(cut, np.minimum(h, left_over), h)

@@ -137,7 +137,9 @@ def test_removal_residual_model():
     h = np.full(F, 0.5)
     w = np.full(F, 0.4)
     left = sweep.removal_residual(h, w, s_truth, r)
-    # cut sections keep only the cusp below the cylinder: (|x_cut - 0| + w/2)^2 / (2 r)
-    expect = (np.abs(r.x_cut[:5]) + 0.2) ** 2 / 6.0
-    np.testing.assert_allclose(left[:5], np.minimum(0.5, expect))
-    np.testing.assert_allclose(left[5:], 0.5)      # no burr detected there: nothing cut
+    # engaged: burr sections 0-4 widened by 1 mm = 2 sections -> 0-6; a station is cut when both
+    # sections around it are engaged, leaving the cusp below the cylinder (|x_cut| + w/2)^2 / 2r
+    np.testing.assert_array_equal(r.engaged, np.arange(F) <= 6)
+    expect = (np.abs(r.x_cut[:7]) + 0.2) ** 2 / 6.0
+    np.testing.assert_allclose(left[:7], np.minimum(0.5, expect))
+    np.testing.assert_allclose(left[7:], 0.5)      # spindle lifted there: nothing cut
