@@ -519,7 +519,8 @@ def make_profile(family="line", *, n_points=3200, width=32.0, noise=0.005, param
     spikes : int
         Isolated runs of 1-3 points displaced in z by +/-(0.2-2) mm.
     dropouts : int
-        Gaps of 5-100 points with ``valid = False`` and ``z = NaN``.
+        Gaps of 5-100 points with ``valid = False`` and ``z = NaN`` (at most
+        ``n_points // (4 * dropouts)`` long, so short profiles keep most of their points).
     outlier_fraction : float, optional
         In [0, 0.5]: plant burrs, spikes and clutter until exactly this fraction of the valid points
         is outlying (round to the nearest point). The explicitly asked burrs/spikes/clutter count;
@@ -556,7 +557,9 @@ def make_profile(family="line", *, n_points=3200, width=32.0, noise=0.005, param
     z_true, normal = _truth(family, params, x)
     x_lo, x_hi = float(x[0]), float(x[-1])
 
-    dropout_lengths = [int(v) for v in rng.integers(5, 101, int(dropouts))]
+    # gaps of 5-100 points, shorter on short or gap-crowded profiles (at most ~1/4 missing)
+    longest = max(5, min(100, m // (4 * max(1, int(dropouts)))))
+    dropout_lengths = [int(v) for v in rng.integers(5, longest + 1, int(dropouts))]
     n_valid = m - sum(dropout_lengths)
 
     # burrs
