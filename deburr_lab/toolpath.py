@@ -148,14 +148,21 @@ def _point_segment_distance(p, a, b):
     return np.hypot(*(p - a - t[:, None] * ab).T)
 
 
-def _polyline_distance(points, poly):
-    """Distance of ``points`` (N, 2) to a polyline (P, 2): nearest vertex, then its two segments."""
-    from scipy.spatial import cKDTree
+def _polyline_distance(points, poly, chunk=64):
+    """Distance of ``points`` (N, 2) to a polyline (P, 2): nearest vertex, then its two segments.
 
+    Brute force over the vertices in chunks of points (no scipy.spatial import: the command line
+    starts faster, and N is a few hundred poses).
+    """
     points = np.asarray(points, dtype=float)
-    if len(poly) == 1:
-        return np.hypot(*(points - poly[0]).T)
-    _, idx = cKDTree(poly).query(points)
+    poly = np.asarray(poly, dtype=float)
+    if len(poly) == 1 or len(points) == 0:
+        return np.hypot(*(points - poly[0]).T) if len(poly) else np.full(len(points), np.inf)
+    idx = np.empty(len(points), dtype=np.intp)
+    for start in range(0, len(points), chunk):
+        block = points[start:start + chunk]
+        d2 = (block[:, None, 0] - poly[None, :, 0]) ** 2 + (block[:, None, 1] - poly[None, :, 1]) ** 2
+        idx[start:start + chunk] = np.argmin(d2, axis=1)
     lo = np.clip(idx - 1, 0, len(poly) - 2)
     hi = np.clip(idx, 0, len(poly) - 2)
     return np.minimum(_point_segment_distance(points, poly[lo], poly[lo + 1]),
@@ -177,7 +184,8 @@ def _dense_nominal(model, x_range, near=None):
         poly = np.asarray(model.evaluate(x_range=(lo, hi), n=n), dtype=float)
         if near is None or len(near) == 0:
             return poly
-        if np.median(_polyline_distance(near, poly)) < 1e-6 * max(1.0, length):
+        probe_near = near[np.linspace(0, len(near) - 1, min(len(near), 64)).astype(int)]
+        if np.median(_polyline_distance(probe_near, poly)) < 1e-6 * max(1.0, length):
             return poly
     if near is None or len(near) == 0:
         raise DataError(None, f"{getattr(model, 'name', 'model')}: no curve over x in [{lo:g}, {hi:g}]")
