@@ -639,7 +639,7 @@ def split_segments(points, method="curvature", *, window=None, angle=math.radian
         "curvature": breakpoints at peaks of the turning angle between the chords
         ``p[i-w] -> p[i]`` and ``p[i] -> p[i+w]`` above ``angle`` (corners, edges, kinks).
         "sequential": grow each segment from its start as far as one of ``candidates`` fits it
-        (robust residual scale <= ``noise_factor`` noise and no predictable structure),
+        (robust residual scale <= ``noise_factor`` noise and :func:`residual_tests` pass),
         found by doubling then bisection of the end; catches tangent joins too (line into arc).
     window : int, optional
         Chord length in points for "curvature" (default ``max(3, N // 100)``).
@@ -696,8 +696,7 @@ def split_segments(points, method="curvature", *, window=None, angle=math.radian
                 r = m.residuals(seg)
                 if robust_scale(r) > noise_factor * sigma:
                     continue
-                t = residual_tests(r, positions=_positions(seg), noise=sigma)
-                if t.structure_ratio <= STRUCTURE_LIMIT and DW_BAND[0] <= t.durbin_watson:
+                if residual_tests(r, positions=_positions(seg), noise=sigma).passed:
                     return True
             return False
 
