@@ -547,7 +547,8 @@ def _section_pipeline(x, z, row, name, rng, tracker, *, eps, sensor, tool_radius
                          area, target, pose, toolpath=res.toolpath)
 
 
-def cad_models(sections, window=None, depth=None, n_select=5, candidates=None):
+def cad_models(sections, window=None, depth=None, n_select=5, candidates=None, noise=0.002,
+               rng=0):
     """Model family from the CAD sections (paper step 1): ``select_model`` on a few sections.
 
     Parameters
@@ -562,6 +563,14 @@ def cad_models(sections, window=None, depth=None, n_select=5, candidates=None):
         Sections (evenly spaced) the selection runs on; the majority family is used for all.
     candidates : sequence of str, optional
         Passed to ``select_model`` when given.
+    noise : float
+        Gaussian noise sigma (mm) added to the densified CAD points, and given to
+        ``select_model`` as the noise level. A CAD section is noise-free, so without it the
+        residual randomness tests would reject every approximating family; 2 um is the noise the
+        sensor and the cast surface give in practice (it makes the fork's +/- 4 mm window select
+        poly4, the paper's choice; 0.5 um selects poly6, which sees poly4's 1.5 um bias).
+    rng : {numpy.random.Generator, int}, optional
+        Seeds that noise.
 
     Returns
     -------
@@ -576,6 +585,7 @@ def cad_models(sections, window=None, depth=None, n_select=5, candidates=None):
         raise DataError(None, "no CAD sections to choose a model from")
     idx = np.unique(np.linspace(0, len(sections) - 1, min(n_select, len(sections))).astype(int))
     votes = {}
+    gen = np.random.default_rng(rng)
     for i in idx:
         pts = sections[i].polylines[0] if sections[i].polylines else np.empty((0, 2))
         keep = np.ones(len(pts), bool)
@@ -588,8 +598,10 @@ def cad_models(sections, window=None, depth=None, n_select=5, candidates=None):
         if len(pts) < 8:
             continue
         pts = _densify(pts)
+        if noise:
+            pts = pts + np.column_stack([np.zeros(len(pts)), gen.normal(0.0, noise, len(pts))])
         kwargs = {} if candidates is None else {"candidates": candidates}
-        sel = select_model(pts, **kwargs)
+        sel = select_model(pts, noise=noise or None, **kwargs)
         name = getattr(sel, "name", None) or getattr(getattr(sel, "model", None), "name", None)
         if name:
             votes[name] = votes.get(name, 0) + 1

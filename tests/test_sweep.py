@@ -143,3 +143,58 @@ def test_removal_residual_model():
     expect = (np.abs(r.x_cut[:7]) + 0.2) ** 2 / 6.0
     np.testing.assert_allclose(left[:7], np.minimum(0.5, expect))
     np.testing.assert_allclose(left[7:], 0.5)      # spindle lifted there: nothing cut
+
+
+# --- the fork case study: flash on the parting line, simulated LJ-X8080 scan -----------------
+
+@pytest.fixture(scope="module")
+def fork_run():
+    from deburr_lab import fork
+
+    return fork.run_case(step=3.0, rng=11, progress=False, keep=True)
+
+
+def test_fork_flash_heights_within_10_percent(fork_run):
+    """Planted flash along the parting line is found with its height within 10 %."""
+    from deburr_lab.fork import _near_change
+
+    r, h = fork_run.result, fork_run.true_height
+    edge = _near_change(fork_run.case.s, fork_run.case.truth[0], 1.0)
+    planted = (h > 0.1) & ~edge
+    assert planted.sum() > 60 and r.ok.all()
+    assert r.burr[planted].all()
+    np.testing.assert_allclose(r.height[planted], h[planted], rtol=0.10)
+    # the clean stretch of the parting line reports no burr
+    clean = (h == 0) & ~edge
+    assert clean.sum() >= 5 and not r.burr[clean].any()
+
+
+def test_fork_cutter_centre_is_radius_from_nominal_surface(fork_run):
+    """Cutter centres sit at the cutter radius from the analytic nominal surface, within 10 um."""
+    r = fork_run.result
+    np.testing.assert_allclose(fork_run.surface_distance[r.ok], r.radius, atol=0.010)
+    # flank mode: tool axis along the parting line, i.e. the section normal (frame y)
+    np.testing.assert_allclose(np.abs(np.einsum("ij,ij->i", r.axis, fork_run.case.frames[:, :3, 1])),
+                               1.0, atol=1e-9)
+
+
+def test_fork_removal_leaves_only_cusps(fork_run):
+    truth = fork_run.case.truth[0]
+    inside = (truth.s > fork_run.case.s[0]) & (truth.s < fork_run.case.s[-1])
+    # the cusp under a 3 mm cylinder beside a fin <= 0.7 mm wide is < 0.1 mm
+    assert fork_run.residual[inside].max() < 0.1
+    assert truth.height[inside].max() > 0.8
+
+
+def test_fork_model_from_cad_section():
+    """Paper step 1: the model family comes from the CAD section over the sensor window."""
+    from deburr_lab import fork
+    from deburr_lab.sections import cut_sections
+
+    case = fork.fork_case(step=40.0)
+    cad = cut_sections(case.nominal, case.frames, half_width=5.0, split=False)
+    name, votes = sweep.cad_models(cad, window=(-4.0, 4.0), n_select=2)
+    assert sum(votes.values()) == 2
+    # over +/- 4 mm a 4th-order polynomial matches the superellipse section to 1.5 um, below the
+    # 2 um noise level: the lowest adequate order is poly4 (the paper's model for the fork)
+    assert name == "poly4"
