@@ -14,7 +14,8 @@ import numpy as np
 
 from deburr_lab.figures import figure, save_png
 
-__all__ = ["synthetic_cases", "real_cases", "fig03_residuals", "fig03_residuals_real"]
+__all__ = ["synthetic_cases", "real_cases", "residual_figure", "fig03_residuals",
+           "fig03_residuals_real", "ARC_CANDIDATES", "REAL"]
 
 X0, Z0 = 700.0, 50.0      # robot coordinates of the synthetic profiles, mm
 NOISE = 0.005             # the LJ-X8080 preset of deburr_lab.synthetic, mm
@@ -58,6 +59,9 @@ def synthetic_cases(seed=2022, n_points=1600):
 # AnalyzeHeightMap rows 420-720 are the lying cylinder on a tilted plane; the arc spans x 1-22
 # mm, its steep flanks (x < 4, x > 19) bend away from any smooth model (sensor artefacts), so
 # the arc window is x 4-19 mm.
+#: candidates for the real arc (no superellipse: the arc window shows only the top)
+ARC_CANDIDATES = ("line", "poly2", "circle", "poly3", "poly4", "ellipse", "poly5", "poly6")
+
 REAL = dict(groove_row=275, groove_top=(-22.0, 4.0), groove_bottom=(7.0, 12.5),
             cylinder_row=450, plane=(-36.0, -2.0), arc=(4.0, 19.0))
 
@@ -77,7 +81,7 @@ def real_cases(**params):
         return points[(points[:, 0] > lo) & (points[:, 0] < hi)]
 
     top, plane, arc = window(groove, p["groove_top"]), window(cyl, p["plane"]), window(cyl, p["arc"])
-    chosen = selection.select_model(arc, candidates=_ARC_CANDIDATES)
+    chosen = selection.select_model(arc, candidates=ARC_CANDIDATES)
     return [
         dict(label=f"(a) line on StripGroove's block top (row {p['groove_row']})", points=top,
              model="line", noise=None),
@@ -89,8 +93,6 @@ def real_cases(**params):
              noise=None),
     ]
 
-
-_ARC_CANDIDATES = ("line", "poly2", "circle", "poly3", "poly4", "ellipse", "poly5", "poly6")
 
 
 def _verdict(points, model_name, noise):
