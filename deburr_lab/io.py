@@ -191,7 +191,7 @@ def _read_text(path):
     p = _check_path(path)
     with open(p, "rb") as fh:
         raw = fh.read()
-    if not raw.strip():
+    if not raw or raw.isspace():
         raise DataError(path, "empty file")
     if b"\0" in raw:
         raise DataError(path, "binary data (NUL bytes), not a text CSV file")
@@ -199,7 +199,9 @@ def _read_text(path):
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
         raise DataError(path, f"not UTF-8 text (byte {exc.start}): binary file?") from None
-    return text.replace("\r\n", "\n").replace("\r", "\n")
+    if "\r" in text:
+        text = text.replace("\r\n", "\n").replace("\r", "\n")
+    return text
 
 
 def _unit_scale(path, x, valid, units):
@@ -241,6 +243,23 @@ def _parse_csv(path, text, columns):
     body = "" if cut < 0 else stripped[cut + 1:].rstrip()
     if not body:
         raise DataError(path, "header only, no data rows")
+    parsed = _parse_with_kernel(body, len(columns)) if len(body) >= _KERNEL_MIN_CHARS else None
+    if parsed is not None:
+        values, line_no = parsed[0], parsed[1] + (first + 2)
+    else:
+        values, line_no = _parse_with_loadtxt(path, text, body, first, columns)
+    bad = ~np.isfinite(values[:, :-1])
+    if bad.any():
+        r, c = np.argwhere(bad)[0]
+        raise DataError(path, f"line {line_no[r]}, column {columns[c]!r}: "
+                              f"{values[r, c]!r} is not a finite number")
+    if np.isinf(values[:, -1]).any():
+        r = int(np.flatnonzero(np.isinf(values[:, -1]))[0])
+        raise DataError(path, f"line {line_no[r]}, column {columns[-1]!r}: infinite value")
+    return values, line_no
+
+
+def _parse_with_loadtxt(path, text, body, first, columns):
     if "\n\n" in body:
         kept = [(first + 2 + i, line) for i, line in enumerate(body.split("\n")) if line.strip()]
         line_no = np.array([n for n, _ in kept], dtype=np.int64)
@@ -263,15 +282,157 @@ def _parse_csv(path, text, columns):
             raise ValueError("row count")  # e.g. whitespace-only lines: let the slow parser see
     except ValueError:
         values, line_no = _parse_csv_slowly(path, text.split("\n"), first, columns)
-    bad = ~np.isfinite(values[:, :-1])
-    if bad.any():
-        r, c = np.argwhere(bad)[0]
-        raise DataError(path, f"line {line_no[r]}, column {columns[c]!r}: "
-                              f"{values[r, c]!r} is not a finite number")
-    if np.isinf(values[:, -1]).any():
-        r = int(np.flatnonzero(np.isinf(values[:, -1]))[0])
-        raise DataError(path, f"line {line_no[r]}, column {columns[-1]!r}: infinite value")
     return values, line_no
+
+
+# Files smaller than this (characters after the header) skip the compiled parser: numba's import
+# and cache load (~0.5 s) would cost more than numpy's parser saves.
+_KERNEL_MIN_CHARS = 2_000_000
+_P10 = np.array([10.0 ** k for k in range(23)])  # exact doubles: Clinger's fast path bound
+_KERNEL = []
+
+
+def _csv_kernel(buf, ncols, p10, out, lines, fb_row, fb_col, fb_start, fb_end):
+    """Parse ASCII CSV bytes of ``ncols`` numeric columns into ``out`` (compiled with numba).
+
+    A decimal with at most 2**53 as integer mantissa and a power of ten within 1e+-22 is one
+    exactly rounded IEEE multiplication or division (Clinger 1990), so it equals Python's
+    ``float``; any other number is handed back as a text span (``fb_*``) for ``float``. Empty and
+    ``nan`` cells give NaN (empty only in the last column). Returns ``(status, rows, n_fallback)``;
+    status 0 is success, negative means "let the general parser look at this file".
+    """
+    n = buf.size
+    maxrows, maxfb = out.shape[0], fb_row.size
+    i, row, line, nfb = 0, 0, 0, 0
+    while i < n:
+        j = i
+        while j < n and (buf[j] == 32 or buf[j] == 9 or buf[j] == 13):
+            j += 1
+        if j >= n:
+            break
+        if buf[j] == 10:  # blank line
+            i = j + 1
+            line += 1
+            continue
+        if row >= maxrows:
+            return -1, row, nfb
+        col = 0
+        while True:
+            while i < n and (buf[i] == 32 or buf[i] == 9):
+                i += 1
+            start = i
+            neg = False
+            if i < n and (buf[i] == 45 or buf[i] == 43):
+                neg = buf[i] == 45
+                i += 1
+            mant, exp10, ndig, exact = 0, 0, 0, True
+            while i < n and 48 <= buf[i] <= 57:
+                if mant < 100000000000000000:
+                    mant = mant * 10 + (np.int64(buf[i]) - 48)
+                else:
+                    exact = False
+                ndig += 1
+                i += 1
+            if i < n and buf[i] == 46:
+                i += 1
+                while i < n and 48 <= buf[i] <= 57:
+                    if mant < 100000000000000000:
+                        mant = mant * 10 + (np.int64(buf[i]) - 48)
+                        exp10 -= 1
+                    else:
+                        exact = False
+                    ndig += 1
+                    i += 1
+            value = 0.0
+            if ndig > 0:
+                if i < n and (buf[i] == 101 or buf[i] == 69):
+                    i += 1
+                    eneg = False
+                    if i < n and (buf[i] == 45 or buf[i] == 43):
+                        eneg = buf[i] == 45
+                        i += 1
+                    ed, ev = 0, 0
+                    while i < n and 48 <= buf[i] <= 57:
+                        if ev < 100000:
+                            ev = ev * 10 + (np.int64(buf[i]) - 48)
+                        ed += 1
+                        i += 1
+                    if ed == 0:
+                        return -2, row, nfb
+                    exp10 += -ev if eneg else ev
+                if exact and mant <= 9007199254740992 and -22 <= exp10 <= 22:
+                    if exp10 >= 0:
+                        value = np.float64(mant) * p10[exp10]
+                    else:
+                        value = np.float64(mant) / p10[-exp10]
+                    if neg:
+                        value = -value
+                else:
+                    if nfb >= maxfb:
+                        return -3, row, nfb
+                    fb_row[nfb], fb_col[nfb], fb_start[nfb], fb_end[nfb] = row, col, start, i
+                    nfb += 1
+            elif i + 3 <= n and (buf[i] | 32) == 110 and (buf[i + 1] | 32) == 97 \
+                    and (buf[i + 2] | 32) == 110:
+                value = np.nan
+                i += 3
+            elif i == start and (i >= n or buf[i] == 44 or buf[i] == 10 or buf[i] == 13):
+                if col != ncols - 1:
+                    return -2, row, nfb
+                value = np.nan
+            else:
+                return -2, row, nfb
+            while i < n and (buf[i] == 32 or buf[i] == 9 or buf[i] == 13):
+                i += 1
+            if col >= ncols:
+                return -2, row, nfb
+            out[row, col] = value
+            col += 1
+            if i < n and buf[i] == 44:
+                i += 1
+                continue
+            if i >= n or buf[i] == 10:
+                if col != ncols:
+                    return -2, row, nfb
+                lines[row] = line
+                row += 1
+                line += 1
+                i += 1
+                break
+            return -2, row, nfb
+    return 0, row, nfb
+
+
+def _compiled_kernel():
+    if not _KERNEL:
+        try:
+            from numba import njit
+        except ImportError:  # the numpy parser still works
+            _KERNEL.append(None)
+        else:
+            _KERNEL.append(njit(cache=True, nogil=True)(_csv_kernel))
+    return _KERNEL[0]
+
+
+def _parse_with_kernel(body, ncols):
+    """``(values (R, ncols), line offsets (R,))`` via the compiled parser, or None to fall back."""
+    kernel = _compiled_kernel()
+    data = body.encode("utf-8")
+    if kernel is None or len(data) != len(body):  # non-ASCII text: the general parsers decide
+        return None
+    buf = np.frombuffer(data, dtype=np.uint8)
+    maxrows = data.count(b"\n") + 1
+    out = np.empty((maxrows, ncols))
+    lines = np.empty(maxrows, dtype=np.int64)
+    maxfb = max(10_000, maxrows * ncols // 20)
+    fb = [np.empty(maxfb, dtype=np.int64) for _ in range(4)]
+    status, rows, nfb = kernel(buf, ncols, _P10, out, lines, *fb)
+    if status != 0:
+        return None
+    fb_row, fb_col, fb_start, fb_end = (a[:nfb] for a in fb)
+    for r, c, a, b in zip(fb_row.tolist(), fb_col.tolist(), fb_start.tolist(), fb_end.tolist()):
+        out[r, c] = float(body[a:b])
+    return out[:rows], lines[:rows]
 
 
 def _parse_csv_slowly(path, lines, first, columns):
@@ -341,8 +502,14 @@ def _group_rows(path, ids, x, z, valid, line_no, meta, y_pitch):
         r = int(np.flatnonzero(ids != np.round(ids))[0])
         raise DataError(path, f"line {line_no[r]}, column 'profile': {ids[r]!r} is not an integer")
     ids = ids.astype(np.int64)
-    order = np.argsort(ids, kind="stable")
-    uniq, start, counts = np.unique(ids[order], return_index=True, return_counts=True)
+    if np.all(ids[1:] >= ids[:-1]):  # the usual file: profile after profile
+        order = np.arange(ids.size)
+    else:
+        order = np.argsort(ids, kind="stable")
+    sorted_ids = ids[order]
+    start = np.flatnonzero(np.concatenate(([True], sorted_ids[1:] != sorted_ids[:-1])))
+    counts = np.diff(np.append(start, sorted_ids.size))
+    uniq = sorted_ids[start]
     n, m = uniq.size, int(counts.max())
     group = np.repeat(np.arange(n), counts)
     col = np.arange(order.size) - np.repeat(start, counts)

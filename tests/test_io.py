@@ -23,6 +23,17 @@ SICK = {
 }
 
 
+@pytest.fixture(params=["numpy", "compiled"])
+def parser(request, monkeypatch):
+    """Run a CSV test through numpy's parser and through the compiled (numba) one."""
+    if request.param == "compiled":
+        pytest.importorskip("numba")
+        monkeypatch.setattr(io, "_KERNEL_MIN_CHARS", 0)
+    else:
+        monkeypatch.setattr(io, "_KERNEL_MIN_CHARS", 10**15)
+    return request.param
+
+
 def sha(path):
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
@@ -133,7 +144,7 @@ def test_bundled_cad_files_are_meshes(name):
 
 # --------------------------------------------------------------------------- round trips
 
-def test_profile_csv_round_trip_exact(tmp_path):
+def test_profile_csv_round_trip_exact(tmp_path, parser):
     p = make_profile("circle", dropouts=3, burrs=1, rng=2)
     path = io.write_profile_csv(p, tmp_path / "p.csv")
     q = io.read_profile_csv(path)
@@ -146,7 +157,7 @@ def test_profile_csv_round_trip_exact(tmp_path):
     np.testing.assert_array_equal(one.profile(0).z, p.z)
 
 
-def test_scan_csv_round_trip_different_lengths(tmp_path):
+def test_scan_csv_round_trip_different_lengths(tmp_path, parser):
     profiles = [make_profile("line", n_points=n, dropouts=1, rng=n) for n in (60, 90, 75)]
     scan = to_scan(profiles)
     scan = Scan(scan.x, scan.z, scan.valid, y=scan.y, ids=[3, 7, 10], counts=scan.counts)
@@ -159,7 +170,7 @@ def test_scan_csv_round_trip_different_lengths(tmp_path):
     assert back.meta["rows"][1, 0] == 60 and back.meta["rows"][0, 60] == -1
 
 
-def test_scan_csv_keeps_input_order_of_interleaved_rows(tmp_path):
+def test_scan_csv_keeps_input_order_of_interleaved_rows(tmp_path, parser):
     path = tmp_path / "mixed.csv"
     path.write_text("profile,x,z\n2,5,1\n1,0,0\n2,3,2\n1,1,\n1,2,4\n2,4,3\n")
     scan = io.read_scan_csv(path)
@@ -170,7 +181,32 @@ def test_scan_csv_keeps_input_order_of_interleaved_rows(tmp_path):
     np.testing.assert_array_equal(scan.meta["lines"], [2, 3, 4, 5, 6, 7])
 
 
-def test_all_dropout_profile_inside_a_scan_is_kept(tmp_path):
+def test_compiled_parser_equals_python_float(monkeypatch):
+    pytest.importorskip("numba")
+    rng = np.random.default_rng(1)
+    values = np.concatenate([rng.normal(0, 10, 400), rng.normal(0, 1e-3, 100),
+                             10.0 ** rng.uniform(-30, 30, 100) * rng.choice([-1, 1], 100),
+                             [0.0, -0.0, 1e22, 1e23, 2.0 ** 53 + 2, 5e-324]]).tolist()
+    formats = [repr, "{:.3f}".format, "{:.10g}".format, "{:e}".format, "{:+.6E}".format,
+               " {:.4f} ".format, "{:.20f}".format, "{:.0f}.".format, "{:.17e}".format]
+    for fmt in formats:
+        cells = [fmt(v) for v in values]
+        rows = [f"{k % 7},{cells[k]},{cells[-k - 1]}" for k in range(len(cells))]
+        rows[:5] = ["1,2.5,", "1,.5,nan", "1,5.,NaN", "2,007,-nan", "3, -0 ,1E5"]
+        expected = np.array([[float(c) if c.strip() else np.nan for c in r.split(",")]
+                             for r in rows])
+        parsed = io._parse_with_kernel("\n".join(rows), 3)
+        assert parsed is not None, fmt
+        got, lines = parsed
+        np.testing.assert_array_equal(got, expected)  # bit for bit (NaN == NaN here)
+        finite = np.isfinite(expected)
+        np.testing.assert_array_equal(np.signbit(got[finite]), np.signbit(expected[finite]))
+        np.testing.assert_array_equal(lines, np.arange(len(rows)))
+    for bad in ["1,2,3\n1,2", "1,2,3,4", "1,e5,3", "1,2,1e", "1,--2,3", "1,2,3x", ",1,2", "1,inf,2"]:
+        assert io._parse_with_kernel(bad, 3) is None, bad
+
+
+def test_all_dropout_profile_inside_a_scan_is_kept(tmp_path, parser):
     path = tmp_path / "s.csv"
     path.write_text("profile,x,z\n0,0,1\n0,1,2\n1,0,\n1,1,nan\n")
     scan = io.read_scan_csv(path)
@@ -178,7 +214,7 @@ def test_all_dropout_profile_inside_a_scan_is_kept(tmp_path):
     assert scan.profile(0).n_valid == 2
 
 
-def test_csv_tolerates_header_case_whitespace_crlf_blank_lines_and_bom(tmp_path):
+def test_csv_tolerates_header_case_whitespace_crlf_blank_lines_and_bom(tmp_path, parser):
     path = tmp_path / "p.csv"
     path.write_bytes(b"\xef\xbb\xbf\r\n  X , Z \r\n0,1\r\n\r\n1, 2\r\n2,\r\n3,NaN\r\n4,5\r\n\r\n")
     p = io.read_profile_csv(path)
@@ -286,7 +322,7 @@ CSV_CASES = [
 
 
 @pytest.mark.parametrize("case, content, message", CSV_CASES, ids=[c[0] for c in CSV_CASES])
-def test_bad_profile_csv(tmp_path, case, content, message):
+def test_bad_profile_csv(tmp_path, parser, case, content, message):
     path = tmp_path / "bad.csv"
     path.write_bytes(content)
     with pytest.raises(DataError, match=message) as info:
@@ -309,7 +345,7 @@ SCAN_CSV_CASES = [
 
 @pytest.mark.parametrize("case, content, message", SCAN_CSV_CASES,
                          ids=[c[0] for c in SCAN_CSV_CASES])
-def test_bad_scan_csv(tmp_path, case, content, message):
+def test_bad_scan_csv(tmp_path, parser, case, content, message):
     path = tmp_path / "bad.csv"
     path.write_bytes(content)
     reader = io.read_scan_csv if case == "profile header" else io.read_scan
