@@ -286,3 +286,46 @@ def test_split_segments_bad_input():
     with pytest.raises(DataError, match="method"):
         S.split_segments(np.zeros((100, 2)) + np.arange(100)[:, None], method="spline")
     assert S.split_segments(_profile("line", 0).points[:30]) == [(0, 30)]
+
+
+# --- real SICK profiles -------------------------------------------------------------------------
+def _real_window(name, row, lo_hi):
+    from deburr_lab.io import load_sick
+
+    pts = load_sick(name).profile(row).points
+    return pts[(pts[:, 0] > lo_hi[0]) & (pts[:, 0] < lo_hi[1])]
+
+
+def test_real_groove_bottom_is_a_line_and_block_top_is_not():
+    from deburr_lab.figures.fig_selection import REAL
+
+    for row in (100, 275, 450):
+        bottom = _real_window("StripGroove", row, REAL["groove_bottom"])
+        sel = S.select_model(bottom)
+        assert sel.accepted and sel.name == "line", sel.format_table()
+        # the real sensor's noise (z quantised in 4.5 um steps) is 10-30 um
+        assert 0.005 < sel.noise < 0.04
+        top = _real_window("StripGroove", row, REAL["groove_top"])
+        rows = {r["name"]: r for r in S.select_model(top, exhaustive=True,
+                                                      candidates=("line", "poly2")).table}
+        assert not rows["line"]["accepted"] and "structure" in rows["line"]["reason"]
+
+
+def test_real_cylinder_arc_rejects_line_and_accepts_a_smooth_model():
+    from deburr_lab.figures.fig_selection import ARC_CANDIDATES, REAL
+
+    arc = _real_window("AnalyzeHeightMap", REAL["cylinder_row"], REAL["arc"])
+    sel = S.select_model(arc, candidates=ARC_CANDIDATES, exhaustive=True)
+    rows = {r["name"]: r for r in sel.table}
+    assert rows["line"]["noise_ratio"] > 20 and not rows["line"]["accepted"]
+    assert sel.accepted and sel.name in ("circle", "poly4", "ellipse", "poly5", "poly6")
+
+
+def test_fig03_is_written_and_byte_stable(tmp_path):
+    from deburr_lab.figures import fig_selection
+
+    first = fig_selection.fig03_residuals(out=tmp_path / "a", n_points=300)
+    second = fig_selection.fig03_residuals(out=tmp_path / "b", n_points=300)
+    assert [p.name for p in first] == ["fig03_residuals.png"]
+    assert first[0].read_bytes() == second[0].read_bytes()
+    assert 10_000 < first[0].stat().st_size < 300_000

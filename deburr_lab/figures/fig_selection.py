@@ -59,11 +59,11 @@ def synthetic_cases(seed=2022, n_points=1600):
 # AnalyzeHeightMap rows 420-720 are the lying cylinder on a tilted plane; the arc spans x 1-22
 # mm, its steep flanks (x < 4, x > 19) bend away from any smooth model (sensor artefacts), so
 # the arc window is x 4-19 mm.
-#: candidates for the real arc (no superellipse: the arc window shows only the top)
-ARC_CANDIDATES = ("line", "poly2", "circle", "poly3", "poly4", "ellipse", "poly5", "poly6")
-
 REAL = dict(groove_row=275, groove_top=(-22.0, 4.0), groove_bottom=(7.0, 12.5),
             cylinder_row=450, plane=(-36.0, -2.0), arc=(4.0, 19.0))
+
+#: candidates for the real arc (no superellipse: the window shows only the top of the arc)
+ARC_CANDIDATES = ("line", "poly2", "circle", "poly3", "poly4", "ellipse", "poly5", "poly6")
 
 
 def real_cases(**params):
