@@ -263,3 +263,23 @@ def test_split_stadium_section_into_lines_and_arcs():
     assert kinds.count("arc") in (2, 3) and kinds.count("line") in (2, 3)
     assert 4 <= len(kinds) <= 5
     assert max(spans) == pytest.approx(24.0, abs=1e-5)   # a whole half circle: the bar's height
+
+
+def test_region_render_is_byte_stable(tmp_path):
+    from deburr_lab import render3d
+
+    box = trimesh.creation.box(extents=(30.0, 20.0, 10.0))
+    regions = S.sharp_edges(box)
+    paths = []
+    for k in range(2):
+        p = render3d.regions_plotter(box, regions, window_size=(320, 240))
+        paths.append(render3d.save_screenshot(p, tmp_path / f"r{k}.png"))
+    a, b = (p.read_bytes() for p in paths)
+    assert a == b and a[:8] == b"\x89PNG\r\n\x1a\n"
+    from PIL import Image
+
+    image = np.asarray(Image.open(paths[0]))
+    assert image.shape == (240, 320, 3)
+    # the red edge tubes are drawn
+    red = (image[..., 0] > 150) & (image[..., 1] < 90) & (image[..., 2] < 90)
+    assert red.sum() > 50

@@ -1,0 +1,191 @@
+"""CAD stage figures: deburring regions (Fig. 2), the sensor and its laser plane (Fig. 4), and the
+laser line ahead of the spindle (Fig. 10).
+
+3D panels are rendered off screen with pyvista (:mod:`deburr_lab.render3d`) and placed in a
+matplotlib figure, so :func:`deburr_lab.figures.save_png` writes byte-stable files. The real
+machined part is ``data/cad/featuretype.STL`` (inch, converted to mm at load); gates and parting
+lines are shown on :func:`deburr_lab.sections.simple_casting`, a cast-like bar built in code.
+"""
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from deburr_lab.figures import figure, save_png
+
+__all__ = ["fig02_regions", "fig04_sensor", "fig10_spindle", "machined_part", "casting_regions"]
+
+SEED = 2022
+_PANEL = (900, 700)
+
+
+def _out(out):
+    from deburr_lab.paths import figures_dir
+
+    return figures_dir() if out is None else Path(out)
+
+
+def _image(plotter):
+    image = plotter.screenshot(return_img=True)
+    plotter.close()
+    return np.asarray(image)
+
+
+def machined_part(name="featuretype.STL", angle_deg=60.0, min_length=8.0):
+    """The bundled machined part and its processed (sharp) edges on the top side.
+
+    Returns
+    -------
+    mesh : trimesh.Trimesh
+    edges : list of Region
+        Sharp-edge chains at least ``min_length`` mm long whose sensor side points upwards
+        (``up_z > 0``): the edges a sensor above the part can scan.
+    """
+    from deburr_lab.paths import data_file
+    from deburr_lab.sections import load_mesh, sharp_edges
+
+    mesh = load_mesh(data_file("cad", name))
+    edges = [r for r in sharp_edges(mesh, angle_deg=angle_deg, min_length=min_length)
+             if np.mean(r.up[:, 2]) > 0.2]
+    return mesh, edges
+
+
+def casting_regions(step=2.5):
+    """The cast-like bar, its parting line (plane z = 0) and a bow over its gate stub."""
+    from deburr_lab.sections import gate_region, parting_line, simple_casting
+
+    part = simple_casting(length=80.0, width=36.0, height=24.0, gate_radius=6.0, gate_height=8.0)
+    line = parting_line(part, *part.metadata["parting_plane"])
+    (gx, gy, gz), radius = part.metadata["gate"]
+    t = np.linspace(0.0, 2 * np.pi, 65)
+    outline = np.c_[gx + radius * np.cos(t), gy + radius * np.sin(t), np.full_like(t, gz + 0.5)]
+    gate = gate_region(outline=outline, step=step, direction=(1.0, 0.0, 0.0))
+    return part, line, gate
+
+
+@figure("fig02_regions", paper="Fig. 2", notebook="01-cad-sections.py")
+def fig02_regions(out=None, **params):
+    """Deburring regions on CAD models: (a) processed edges of a machined part (sharp-edge chains
+    from dihedral angles), (b) the parting line of a casting (mesh x parting plane), (c) a
+    bow-shaped loop over a gate."""
+    import matplotlib.pyplot as plt
+
+    from deburr_lab import render3d
+
+    mesh, edges = machined_part(**{k: params[k] for k in ("angle_deg", "min_length") if k in params})
+    part, line, gate = casting_regions()
+    images = [
+        _image(render3d.regions_plotter(mesh, edges, window_size=_PANEL, view=((1.0, -1.4, 1.3), (0, 0, 1)))),
+        _image(render3d.regions_plotter(part, [line], window_size=_PANEL, view=((0.8, -1.2, 0.9), (0, 0, 1)))),
+        _image(render3d.regions_plotter(part, [gate], window_size=_PANEL, view=((0.6, -1.0, 1.4), (0, 0, 1)))),
+    ]
+    titles = [f"(a) processed edges: {len(edges)} sharp-edge chains\n(featuretype.STL, dihedral > 60°)",
+              f"(b) parting line: {line.length:.0f} mm loop\n(casting x plane z = 0)",
+              f"(c) gate / riser: bow-shaped loop\n({len(gate.path) // 2} passes, {gate.length:.0f} mm)"]
+    fig, axes = plt.subplots(1, 3, figsize=(13.5, 4.3))
+    for ax, image, title in zip(axes, images, titles):
+        ax.imshow(image)
+        ax.set_title(title, fontsize=10)
+        ax.set_axis_off()
+    fig.suptitle("Fig. 2  Deburring regions (red: processed edges, blue: parting line, green: gate)",
+                 fontsize=11)
+    fig.tight_layout()
+    return [save_png(fig, _out(out) / "fig02_regions.png")]
+
+
+def _scene_profile(mesh, region, fraction, sensor, rng, step=0.5):
+    from deburr_lab.sections import cut_sections, section_frames
+    from deburr_lab.sensor import scan_mesh, sensor_poses
+
+    frames = section_frames(region, step)
+    k = int(round(fraction * (len(frames) - 1)))
+    pose = sensor_poses(frames[k], sensor=sensor)
+    result = scan_mesh(mesh, pose[None], sensor=sensor, rng=rng)
+    section = cut_sections(mesh, frames[k][None], half_width=sensor.width_far / 2 + 2)[0]
+    return pose, result, section
+
+
+@figure("fig04_sensor", paper="Fig. 4", notebook="01-cad-sections.py")
+def fig04_sensor(out=None, **params):
+    """Burr detection system: the laser line sensor (LJ-X8080 preset), its laser plane and the part,
+    scanning (a) a processed edge and (b) a parting line; below, the simulated profiles in the
+    sensor's frame against the CAD section (dropouts: camera shadow, steep faces)."""
+    import matplotlib.pyplot as plt
+
+    from deburr_lab import render3d
+    from deburr_lab.sensor import LJX8080
+
+    sensor = replace(LJX8080, noise=params.get("noise", 0.005), spike_rate=params.get("spike_rate", 0.001))
+    mesh, edges = machined_part()
+    part, line, _ = casting_regions()
+    # (a) a straight stretch of the longest top edge (clear of the side holes), (b) a long side.
+    cases = [("(a) processed edge", mesh, edges[0], 0.2), ("(b) parting line", part, line, 0.3)]
+    fig, axes = plt.subplots(2, 2, figsize=(11.5, 9.0), gridspec_kw={"height_ratios": [1.35, 1.0]})
+    for col, (title, m, region, fraction) in enumerate(cases):
+        pose, result, section = _scene_profile(m, region, fraction, sensor, SEED + col)
+        p = render3d.sensor_plotter(m, pose, sensor, points=result.points_3d(0), regions=[region],
+                                    window_size=_PANEL)
+        axes[0, col].imshow(_image(p))
+        axes[0, col].set_axis_off()
+        axes[0, col].set_title(f"{title}: sensor, laser plane and part", fontsize=10)
+        ax = axes[1, col]
+        for k, poly in enumerate(section.polylines):
+            ax.plot(poly[:, 0], poly[:, 1], color="0.5", lw=1.2, label="CAD section" if k == 0 else None)
+        scan = result.scan
+        v = scan.valid[0]
+        ax.plot(scan.x[0, v], scan.z[0, v], ".", ms=1.5, color="#b00000",
+                label=f"profile ({v.sum()} of {v.size} points)")
+        counts = result.dropout_counts()
+        lost = ", ".join(f"{k} {n}" for k, n in counts.items() if k != "valid" and n)
+        h = sensor.range_half
+        ax.plot([-sensor.width_near / 2, sensor.width_near / 2, sensor.width_far / 2, -sensor.width_far / 2,
+                 -sensor.width_near / 2], [h, h, -h, -h, h], ":", color="#ff2020", lw=0.8,
+                label="measuring range")
+        ax.set_aspect("equal")
+        ax.set_xlabel("x across the laser line (mm)")
+        ax.set_ylabel("z towards the sensor (mm)")
+        ax.set_title(f"simulated profile; dropouts: {lost or 'none'}", fontsize=9)
+        ax.legend(fontsize=8, loc="lower left")
+        ax.grid(alpha=0.3)
+    fig.suptitle(f"Fig. 4  Laser line sensor ({sensor.name}: {sensor.n_points} points, "
+                 f"{sensor.standoff:g} ± {sensor.range_half:g} mm, field {sensor.width_near:g}-{sensor.width_far:g} mm)",
+                 fontsize=11)
+    fig.tight_layout()
+    return [save_png(fig, _out(out) / "fig04_sensor.png")]
+
+
+@figure("fig10_spindle", paper="Fig. 10", notebook="01-cad-sections.py")
+def fig10_spindle(out=None, lead=20.0, **params):
+    """Relative position of the scan line and the spindle: the laser plane runs ``lead`` mm ahead
+    of the 6 mm cutter along the parting line, so each section is measured before the cutter
+    reaches it."""
+    import matplotlib.pyplot as plt
+
+    from deburr_lab import render3d
+    from deburr_lab.sections import section_frames
+    from deburr_lab.sensor import LJX8080, scan_mesh, sensor_poses
+
+    sensor = replace(LJX8080, noise=0.005)
+    part, line, _ = casting_regions()
+    frames = section_frames(line, 1.0)
+    # the cutter on the middle of a long side, travelling towards +x
+    start = np.asarray(params.get("cutter_at", (-12.0, 18.0, 0.0)), float)
+    index = int(np.argmin(np.linalg.norm(frames[:, :3, 3] - start, axis=1)))
+    s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(frames[:, :3, 3], axis=0), axis=1))]
+    ahead = int(np.clip(np.searchsorted(s, s[index] + lead), 0, len(frames) - 1))
+    result = scan_mesh(part, sensor_poses(frames[ahead], sensor=sensor)[None], sensor=sensor, rng=SEED)
+    T = frames[index]
+    # from above and a little behind, outward (the tool axis) pointing up in the image
+    view = (np.array([0.0, 0.0, 1.0]) + 0.35 * T[:3, 2] - 0.35 * T[:3, 1], T[:3, 2])
+    plotter, _ = render3d.spindle_plotter(part, frames, index, lead, sensor, region=line,
+                                          points=result.points_3d(0), window_size=(1100, 750),
+                                          view=view)
+    image = _image(plotter)
+    fig, ax = plt.subplots(figsize=(9.0, 6.4))
+    ax.imshow(image)
+    ax.set_axis_off()
+    gap = np.linalg.norm(frames[ahead, :3, 3] - frames[index, :3, 3])
+    ax.set_title(f"Fig. 10  Scan line and spindle: laser plane {lead:g} mm ahead of the cutter "
+                 f"along the path (chord {gap:.1f} mm)", fontsize=10)
+    fig.tight_layout()
+    return [save_png(fig, _out(out) / "fig10_spindle.png")]
