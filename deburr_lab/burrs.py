@@ -35,7 +35,7 @@ from deburr_lab.errors import DataError
 __all__ = [
     "BurrSegment", "BurrTest", "BurrResult", "default_sensor", "orientation", "oriented_distance",
     "robust_scale", "auto_epsilon", "workpiece_region", "detect_burrs", "longest_run_pvalue",
-    "plant_bumps", "EPS_K", "SENSOR_PRECISION",
+    "plant_bumps", "detect", "EPS_K", "SENSOR_PRECISION",
 ]
 
 # k in eps = k * sigma: 3 sigma keeps a single noise point above eps at p0 = 0.00135 (one-sided),
@@ -507,6 +507,10 @@ def detect_burrs(x, z, valid=None, model=None, *, eps="auto", sensor=None, inlie
     return BurrResult(mask=mask, spikes=spikes, distance=distance, segments=tuple(segments),
                       eps=eps_value, eps_rule=eps_rule, sigma=sigma, sign=sign, sensor=sensor,
                       test=test)
+
+
+#: The name docs/design.md gives the detector.
+detect = detect_burrs
 
 
 def plant_bumps(x, z, valid=None, bumps=()):

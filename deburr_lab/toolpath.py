@@ -70,6 +70,10 @@ class ToolPath:
     def __len__(self):
         return int(self.points.shape[0])
 
+    def __array__(self, dtype=None, copy=None):
+        """``np.asarray(path)`` is the ``(K, 4)`` ``[x, z, nx, nz]`` array of docs/design.md."""
+        return np.asarray(self.points, dtype=dtype)
+
     def __repr__(self):
         return (f"ToolPath(mode={self.mode!r}, poses={len(self)}, radius={self.radius:g}, "
                 f"step={self.step:g}, clipped={self.clipped})")

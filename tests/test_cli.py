@@ -203,3 +203,34 @@ def test_python_dash_m_entry_point(profile_csv, tmp_path):
                           "--model", "line", "--json", str(out)], cwd=REPO, capture_output=True,
                          text=True)
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "nope.csv" in bad.stderr
+
+
+def test_scan_reads_npz_heights(tmp_path, capsys):
+    # NPZ with a shared x (M,) and z (N, M), NaN = dropout; a burr planted on profile 2 only.
+    x = np.linspace(-5.0, 5.0, 400)
+    rng = np.random.default_rng(5)
+    z = 0.1 * x[None, :] + 2.0 + rng.normal(0.0, 0.005, (3, 400))
+    z[2] += np.where(np.abs(x - 1.0) < 0.4, 0.2 * (1 - ((x - 1.0) / 0.4) ** 2), 0.0)
+    z[1, 100:130] = np.nan
+    src = tmp_path / "heights.npz"
+    np.savez(src, x=x, z=z)
+    out = tmp_path / "h.json"
+    assert _run(["scan", src, "--model", "line", "--json", out], capsys)[0] == 0
+    d = json.loads(out.read_text())["profiles"]
+    assert [p["burr_present"] for p in d] == [False, False, True]
+    assert d[1]["n_valid"] == 370 and d[1]["distance_mm"][110] is None
+    assert d[2]["burrs"][0]["height_mm"] == pytest.approx(0.2, abs=0.02)
+
+
+def test_scan_of_a_real_sick_height_map(tmp_path, capsys):
+    src = REPO / "data" / "sick" / "StripGroove_image_9.json"
+    out = tmp_path / "sg.npz"
+    code, _, err = _run(["scan", src, "--model", "line", "--npz", out], capsys)
+    assert code == 0, err
+    with np.load(out) as z:
+        assert z["burr"].shape == (550, 648) and z["distance_mm"].shape == (550, 648)
+        fitted = z["model"] == "line"
+        # The block's top face dominates every row with data: the line fits it (R^2 is low on a
+        # flat face, so judge by the inlier share instead).
+        assert fitted.sum() >= 500
+        assert np.median(z["inlier"][fitted].sum(axis=1) / 648) > 0.5

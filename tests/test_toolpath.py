@@ -153,3 +153,12 @@ def test_bad_options():
         toolpath.cutter_path(line, sensor=(0, 1), whole=True, mode="side")
     with pytest.raises(ValueError, match="radius"):
         toolpath.cutter_path(line, sensor=(0, 1), whole=True, radius=0.0)
+
+
+def test_toolpath_is_the_design_array():
+    line = get_model("line").from_params(phi=math.pi / 2, rho=0.0)
+    pts = np.column_stack([np.linspace(0, 1, 11), np.zeros(11)])
+    path = toolpath.cutter_path(line, sensor=(0, 30), points=pts, whole=True, step=0.5)
+    arr = np.asarray(path)
+    assert arr.shape == (3, 4)
+    np.testing.assert_allclose(arr, [[0, 3, 0, 1], [0.5, 3, 0, 1], [1, 3, 0, 1]], atol=1e-12)
