@@ -596,10 +596,12 @@ def write_profile_csv(profile, path):
 def write_scan_csv(scan, path):
     """Write a scan as long CSV ``profile,x,z`` (real rows only, dropouts as empty z)."""
     scan, path = _writer_args(scan, path)
-    parts = ["profile,x,z"]
+    parts, last_x, x_text = ["profile,x,z"], None, None
     for x, z, valid, pid in _profiles_of(scan):
         z = np.where(np.asarray(valid, bool), z, np.nan)
-        parts.extend(f"{pid},{a},{b}" for a, b in zip(_fmt(x), _fmt(z)))
+        if last_x is None or not np.array_equal(x, last_x, equal_nan=True):
+            last_x, x_text = x, _fmt(x)  # scans on one x grid format it once
+        parts.extend(f"{pid},{a},{b}" for a, b in zip(x_text, _fmt(z)))
     path.write_text("\n".join(parts) + "\n", encoding="utf-8")
     return path
 

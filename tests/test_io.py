@@ -202,7 +202,8 @@ def test_compiled_parser_equals_python_float(monkeypatch):
         finite = np.isfinite(expected)
         np.testing.assert_array_equal(np.signbit(got[finite]), np.signbit(expected[finite]))
         np.testing.assert_array_equal(lines, np.arange(len(rows)))
-    for bad in ["1,2,3\n1,2", "1,2,3,4", "1,e5,3", "1,2,1e", "1,--2,3", "1,2,3x", ",1,2", "1,inf,2"]:
+    for bad in ["1,2,3\n1,2", "1,2,3,4", "1,e5,3", "1,2,1e", "1,--2,3", "1,2,3x", ",1,2",
+                "1,inf,2"]:
         assert io._parse_with_kernel(bad, 3) is None, bad
 
 
