@@ -181,6 +181,25 @@ def test_scan_csv_keeps_input_order_of_interleaved_rows(tmp_path, parser):
     np.testing.assert_array_equal(scan.meta["lines"], [2, 3, 4, 5, 6, 7])
 
 
+def test_real_scan_through_every_writer_and_reader(tmp_path):
+    real = io.load_sick("HighLowPoint")
+    part = Scan(real.x[:60], real.z[:60], real.valid[:60], y=real.y[:60], ids=real.ids[:60])
+    csv = io.read_scan(io.write_scan_csv(part, tmp_path / "hl.csv"), y_pitch=0.1000000014901161)
+    npz = io.read_scan(io.write_scan_npz(part, tmp_path / "hl.npz"))
+    ply = io.read_scan(io.write_point_cloud(part, tmp_path / "hl.ply"))
+    for back in (csv, npz):
+        np.testing.assert_array_equal(back.z, part.z)
+        np.testing.assert_array_equal(back.x, part.x)
+        np.testing.assert_array_equal(back.valid, part.valid)
+    np.testing.assert_allclose(csv.y, part.y)
+    assert int((~npz.valid).sum()) == int((~part.valid).sum()) > 0
+    per_row = part.valid.sum(axis=1)
+    # a cloud has no empty profiles: rows without points vanish, bin index = row (y from 0)
+    assert ply.ids.tolist() == np.flatnonzero(per_row).tolist()
+    assert ply.counts.tolist() == per_row[per_row > 0].tolist()
+    np.testing.assert_array_equal(ply.z[ply.valid], part.z[part.valid])  # rows already x-sorted
+
+
 def test_compiled_parser_equals_python_float(monkeypatch):
     pytest.importorskip("numba")
     rng = np.random.default_rng(1)
