@@ -2,7 +2,19 @@
 
 Data model (docs/design.md): a :class:`Profile` is one laser line ``x (M,)``, ``z (M,)`` with
 ``valid (M,)``; a :class:`Scan` is ``N`` profiles stacked into ``(N, M)`` arrays, padded with
-invalid NaN rows after ``counts[i]`` real rows. Readers never write to their input.
+invalid NaN rows after ``counts[i]`` real rows.
+
+Conventions shared by every reader:
+
+- Readers only open their input for reading; arrays come back as read-only copies.
+- A dropout (empty or NaN z in CSV, NaN in NPZ, pixel value 0 in SICK JSON) is ``valid = False``
+  with ``z = NaN``. A profile whose points are all dropouts is a valid profile with no data; a
+  file with fewer than 2 valid points in total is a :class:`~deburr_lab.errors.DataError`.
+- Unit guard (CSV, NPZ, point clouds): x spanning < 0.5 with ``|x| < 1`` looks like metres,
+  a span > 5000 like micrometres; both raise DataError with a hint unless ``units=`` is given
+  (``"mm"`` keeps the numbers, ``"m"`` and ``"um"`` convert x, z and y to mm).
+- Every problem is a DataError naming the file (and, for CSV, the line and column).
+- Writers take ``(data, path)`` (``(path, data)`` is accepted too) and return the path.
 """
 import base64
 import binascii
