@@ -579,18 +579,10 @@ def _mesh_cache(mesh):
     face_of = np.repeat(np.arange(len(mesh.faces)), 3)
     order = np.argsort(inverse, kind="stable")
     starts = np.searchsorted(inverse[order], np.arange(len(edges) + 1))
-    mid = vertices[edges].mean(1)
-    # Reach of an edge: the radius around its midpoint holding both faces it bounds, so a face
-    # that crosses a window has all three of its edges in the window's candidate set.
-    faces = np.asarray(mesh.faces)
-    centroid = vertices[faces].mean(1)
-    face_radius = np.linalg.norm(vertices[faces] - centroid[:, None], axis=2).max(1)
-    half = np.zeros(len(edges))
-    for k in range(3):
-        e = face_edges[:, k]
-        np.maximum.at(half, e, np.linalg.norm(mid[e] - centroid, axis=1) + face_radius)
+    corners = vertices[np.asarray(mesh.faces)]
     cache = {"key": key, "vertices": vertices, "edges": edges, "face_edges": face_edges,
-             "edge_faces": face_of[order], "edge_face_starts": starts, "mid": mid, "half": half}
+             "edge_faces": face_of[order], "edge_face_starts": starts,
+             "face_lo": corners.min(1), "face_hi": corners.max(1)}
     mesh.metadata["_sections_cache"] = cache
     return cache
 
@@ -635,12 +627,14 @@ def _walk(n_nodes, seg):
 def _dedupe(poly, loop):
     """Drop repeated consecutive points (a vertex on the plane is the end of several edges)."""
     ring = poly[:-1] if loop else poly
-    keep = np.r_[True, np.any(np.abs(np.diff(ring, axis=0)) > _EPS_POINT, axis=1)]
+    keep = np.empty(len(ring), bool)
+    keep[0] = True
+    keep[1:] = np.any(np.abs(ring[1:] - ring[:-1]) > _EPS_POINT, axis=1)
     ring = ring[keep]
     if loop:
         while len(ring) > 1 and np.all(np.abs(ring[-1] - ring[0]) <= _EPS_POINT):
             ring = ring[:-1]
-        ring = np.r_[ring, ring[:1]]
+        ring = np.concatenate((ring, ring[:1]))
     return ring
 
 
@@ -652,7 +646,6 @@ def _crossings(cache, frames, half_width, chunk_cells=4_000_000):
     the path) x (planes), done with array operations.
     """
     vertices, edges = cache["vertices"], cache["edges"]
-    mid, half = cache["mid"], cache["half"]
     origin, normal = frames[:, :3, 3], frames[:, :3, 1]
     reach = half_width * np.sqrt(2.0)
     out = []
@@ -663,7 +656,12 @@ def _crossings(cache, frames, half_width, chunk_cells=4_000_000):
         stop = min(start + chunk, n)
         o = origin[start:stop]
         lo, hi = o.min(0) - reach, o.max(0) + reach
-        near = np.flatnonzero(np.all((mid + half[:, None] >= lo) & (mid - half[:, None] <= hi), axis=1))
+        # Edges of every face whose bounding box meets the chunk's box: a face crossing a
+        # window has all its edges here, however large it is.
+        faces_near = np.all((cache["face_hi"] >= lo) & (cache["face_lo"] <= hi), axis=1)
+        mask = np.zeros(len(edges), bool)
+        mask[cache["face_edges"][faces_near].ravel()] = True
+        near = np.flatnonzero(mask)
         if len(near) * (stop - start) > chunk_cells and chunk > 1:
             chunk //= 2
             continue
@@ -723,7 +721,9 @@ def _clip_to_window(plane, lx, lz, ends, seg_plane, h):
         new_z.append(pts[:, 1])
         new_plane.append(seg_plane[cut])
     lx, lz, plane = np.concatenate(new_x), np.concatenate(new_z), np.concatenate(new_plane)
-    used = np.unique(ends.ravel())
+    used_mask = np.zeros(len(lx), bool)
+    used_mask[ends.ravel()] = True
+    used = np.flatnonzero(used_mask)
     order = used[np.argsort(plane[used], kind="stable")]
     renumber = np.full(len(lx), -1)
     renumber[order] = np.arange(len(order))
@@ -760,32 +760,23 @@ def cut_sections(mesh, frames, half_width=20.0, split=True):
     if frames.ndim != 3 or frames.shape[1:] != (4, 4):
         raise DataError(None, f"frames must be (F, 4, 4), got {frames.shape}")
     c = _mesh_cache(mesh)
-    edges = c["edges"]
     plane, edge, lx, lz = _crossings(c, frames, half_width)
-    # Node table sorted by (plane, edge) so faces can look up their crossed edges.
-    n_edges = len(edges)
-    key = plane * n_edges + edge
-    order = np.argsort(key)
-    key, plane, edge, lx, lz = key[order], plane[order], edge[order], lx[order], lz[order]
-    # Candidate faces: those adjacent to crossed edges; a face is a segment when exactly two
-    # of its three edges are kept nodes of the same plane.
+    # Nodes grouped by plane. Every face next to a crossed edge is itself crossed and has
+    # exactly two crossed edges (d >= 0 rule), so each (plane, face) key turns up twice among
+    # the (node, adjacent face) pairs: the two nodes of that face's segment.
+    order = np.argsort(plane, kind="stable")
+    plane, edge, lx, lz = plane[order], edge[order], lx[order], lz[order]
     starts = c["edge_face_starts"]
     n_adj = starts[edge + 1] - starts[edge]
-    rep = np.repeat(np.arange(len(edge)), n_adj)
+    node = np.repeat(np.arange(len(edge)), n_adj)
     offs = np.arange(n_adj.sum()) - np.repeat(np.cumsum(n_adj) - n_adj, n_adj)
-    face = c["edge_faces"][starts[edge[rep]] + offs]
-    fplane = plane[rep]
-    n_faces = len(c["face_edges"])
-    pf_key = np.unique(fplane * n_faces + face)
-    pf = np.c_[pf_key // n_faces, pf_key % n_faces]
-    fe = c["face_edges"][pf[:, 1]]                      # (P, 3) unique edge ids
-    fkey = pf[:, :1] * n_edges + fe
-    pos = np.searchsorted(key, fkey)
-    pos_c = np.minimum(pos, max(len(key) - 1, 0))
-    found = (len(key) > 0) & (key[pos_c] == fkey) if len(key) else np.zeros(fkey.shape, bool)
-    two = found.sum(1) == 2
-    pos_c, found, seg_plane = pos_c[two], found[two], pf[two, 0]
-    ends = np.sort(np.where(found, pos_c, -1), axis=1)[:, 1:]   # the two node indices
+    face = c["edge_faces"][starts[edge[node]] + offs]
+    fkey = plane[node] * len(c["face_edges"]) + face
+    o = np.argsort(fkey, kind="stable")
+    fkey, node = fkey[o], node[o]
+    pair = np.flatnonzero(fkey[1:] == fkey[:-1])
+    ends = np.stack((node[pair], node[pair + 1]), axis=1)
+    seg_plane = plane[ends[:, 0]] if len(ends) else np.empty(0, int)
     plane, lx, lz, ends, seg_plane = _clip_to_window(plane, lx, lz, ends, seg_plane, half_width)
     sections = []
     node_start = np.searchsorted(plane, np.arange(len(frames) + 1))
@@ -796,7 +787,7 @@ def cut_sections(mesh, frames, half_width=20.0, split=True):
         n0, n1 = node_start[f], node_start[f + 1]
         seg = ends[seg_start[f]:seg_start[f + 1]] - n0
         chains, closed = _walk(n1 - n0, seg)
-        xz = np.c_[lx[n0:n1], lz[n0:n1]]
+        xz = np.stack((lx[n0:n1], lz[n0:n1]), axis=1)
         polylines = [_dedupe(xz[ch], loop) for ch, loop in zip(chains, closed)]
         dist = [float(np.min(np.hypot(pl[:, 0], pl[:, 1]))) for pl in polylines]
         idx = np.argsort(dist, kind="stable")
@@ -843,18 +834,19 @@ def split_section(section, corner_deg=30.0, long_ratio=2.5):
         heading = np.arctan2(d[:, 1], d[:, 0])
         turn = np.abs(np.angle(np.exp(1j * np.diff(heading))))      # at vertices 1..n-2
         # Reduced polyline: the ends and every vertex where the curve really turns.
-        keep = np.r_[0, np.flatnonzero(turn > _TURN_COLLINEAR) + 1, n - 1]
-        keep = np.unique(keep)
+        keep = np.concatenate(([0], np.flatnonzero(turn > _TURN_COLLINEAR) + 1, [n - 1]))
         if len(keep) < 3:
             segments.append((k, 0, n - 1))
             continue
-        rturn = np.r_[0.0, turn[keep[1:-1] - 1], 0.0]
+        rturn = np.zeros(len(keep))
+        rturn[1:-1] = turn[keep[1:-1] - 1]
         length = np.linalg.norm(np.diff(poly[keep], axis=0), axis=1)
         long_edge = length > long_ratio * np.median(length)
         corner = rturn > np.radians(corner_deg)
-        change = np.r_[False, long_edge[1:] != long_edge[:-1], False]
+        change = np.zeros(len(keep), bool)
+        change[1:-1] = long_edge[1:] != long_edge[:-1]
         breaks = keep[corner | change]
-        breaks = np.unique(np.r_[0, breaks, n - 1]).tolist()
+        breaks = sorted({0, n - 1, *breaks.tolist()})
         segments.extend((k, a, b) for a, b in zip(breaks[:-1], breaks[1:]))
     return segments
 

@@ -13,7 +13,8 @@ import numpy as np
 
 from deburr_lab.figures import figure, save_png
 
-__all__ = ["fig02_regions", "fig04_sensor", "fig10_spindle", "machined_part", "casting_regions"]
+__all__ = ["fig02_regions", "fig04_sensor", "fig10_spindle", "fig21_cad_sections", "machined_part",
+           "casting_regions"]
 
 SEED = 2022
 _PANEL = (900, 700)
@@ -189,3 +190,45 @@ def fig10_spindle(out=None, lead=20.0, **params):
                  f"along the path (chord {gap:.1f} mm)", fontsize=10)
     fig.tight_layout()
     return [save_png(fig, _out(out) / "fig10_spindle.png")]
+
+
+@figure("fig21_cad_sections", paper=None, notebook="01-cad-sections.py")
+def fig21_cad_sections(out=None, step=0.5, **params):
+    """CAD sections along deburring regions, in each plane's local (x, z) frame, split into
+    segments for model selection (paper Sec. 2.1 step 2): (a) across a processed edge of
+    featuretype.STL, (b) across the casting's parting line, (c) across a gate pass."""
+    import matplotlib.pyplot as plt
+
+    from deburr_lab.sections import cut_sections, section_frames
+
+    mesh, edges = machined_part()
+    part, line, gate = casting_regions()
+    cases = [("(a) processed edge", mesh, edges[0], 0.2, 12.0), ("(b) parting line", part, line, 0.3, 20.0),
+             ("(c) gate pass", part, gate, 0.1, 12.0)]
+    fig, axes = plt.subplots(1, 3, figsize=(13.5, 5.0))
+    colours = plt.get_cmap("tab10").colors
+    for ax, (title, m, region, fraction, half) in zip(axes, cases):
+        frames = section_frames(region, step)
+        k = int(round(fraction * (len(frames) - 1)))
+        section = cut_sections(m, frames[k][None], half_width=half)[0]
+        for j in range(len(section.segments)):
+            pts = section.segment_points(j)
+            ax.plot(pts[:, 0], pts[:, 1], "-", lw=2.0, color=colours[j % 10])
+            ax.plot(pts[[0, -1], 0], pts[[0, -1], 1], "k|", ms=8)
+        ax.plot([0], [0], "k+", ms=12, mew=1.5)
+        ax.annotate("path point", (0, 0), (4, 4), textcoords="offset points", fontsize=8)
+        ax.arrow(0, 0, 0, 0.3 * half, width=0.02 * half, color="0.3", length_includes_head=True)
+        ax.text(0.02 * half, 0.32 * half, "sensor side (+z)", fontsize=8, color="0.3")
+        ax.set_xlim(-half, half)
+        ax.set_ylim(-half, half)
+        ax.set_aspect("equal")
+        ax.grid(alpha=0.3)
+        ax.set_xlabel("local x (mm)")
+        ax.set_ylabel("local z (mm)")
+        state = "closed" if section.closed else "open (window)"
+        ax.set_title(f"{title}: section {k} of {len(frames)}\n{len(section.segments)} segments, "
+                     f"{len(section.points)} points, {state}", fontsize=9)
+    fig.suptitle(f"CAD sections every {step:g} mm along the regions, split at corners and line/arc changes",
+                 fontsize=11)
+    fig.tight_layout()
+    return [save_png(fig, _out(out) / "fig21_cad_sections.png")]
