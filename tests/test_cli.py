@@ -234,3 +234,32 @@ def test_scan_of_a_real_sick_height_map(tmp_path, capsys):
         # flat face, so judge by the inlier share instead).
         assert fitted.sum() >= 500
         assert np.median(z["inlier"][fitted].sum(axis=1) / 648) > 0.5
+
+
+def test_process_scan_tracks_the_model_and_is_reproducible():
+    from deburr_lab.io import Scan
+    from deburr_lab.pipeline import ProfileFailure, process_profile, process_scan
+    from deburr_lab.ransac import Tracker
+    from deburr_lab.synthetic import make_sweep, to_scan
+
+    scan = to_scan(make_sweep("circle", 12, n_points=600, width=12.0, rng=3))
+    first = list(process_scan(scan, model="circle", rng=9))
+    again = list(process_scan(scan, model="circle", rng=9))
+    assert [r.to_json_dict() for r in first] == [r.to_json_dict() for r in again]
+    assert not any(isinstance(r, ProfileFailure) for r in first)
+    # A tracker carried between consecutive sections warm-starts the second fit.
+    tracker = Tracker("circle")
+    for i in (4, 5):
+        p = scan.profile(i)
+        process_profile(p.x, p.z, p.valid, model="circle", rng=1, tracker=tracker)
+    assert tracker.n_cold == 1 and tracker.n_warm == 1
+    # A profile that cannot be fitted is reported in place; the profiles before it are unchanged.
+    z = np.array(scan.z)
+    z[3] = np.nan
+    broken = Scan(x=scan.x, z=z, valid=np.isfinite(z), y=scan.y, ids=scan.ids, counts=scan.counts)
+    results = list(process_scan(broken, model="circle", rng=9))
+    assert isinstance(results[3], ProfileFailure) and "dropouts" in results[3].message
+    failed = results[3].to_json_dict()
+    assert failed["error"] and tuple(failed)[:-1] == JSON_KEYS and 1 not in failed["burr"]
+    assert [r.to_json_dict() for r in results[:3]] == [r.to_json_dict() for r in first[:3]]
+    assert not any(isinstance(r, ProfileFailure) for r in results[4:])
