@@ -46,8 +46,10 @@ GN_COST_RTOL = 1e-10       # relative decrease of the squared distances that end
                            # (the distances then change by < 1e-5 of their own size).
 FOOT_NEWTON_ITER = 8       # Newton steps for a polynomial's foot point; quadratic convergence from
                            # the vertical foot gives machine precision after 3-5 steps.
-ELLIPSE_BISECT_ITER = 48   # bisection steps of Eberly's ellipse distance on normalised data (unit
-                           # size): the bracket shrinks by 2**-48 = 4e-15, float64 resolution.
+FOOT_XTOL = 1e-12          # ... and they stop when every step is below 1e-12 of the x half-span.
+ELLIPSE_ROOT_ITER = 60     # safeguarded Newton steps of Eberly's ellipse distance (normalised data):
+                           # converges in 5-16; bisection fall-backs alone would reach 2**-60.
+ELLIPSE_ROOT_RTOL = 1e-13  # relative step that ends it: 1e-13 of a unit-size ellipse, 2 pm at 20 mm.
 SUPER_POLY_N = 4096        # vertices of the dense superellipse polyline (uniform in arc length);
                            # chord error L**2 * kappa / 8 < 0.01 um for a 10 mm part with p <= 6.
 SUPER_STAGES = ((200, 512, 25, 2), (800, 2048, 30, 1), (None, SUPER_POLY_N, 15, 1))
@@ -344,6 +346,7 @@ class Polynomial(CurveModel):
         self.x0 = float(x0)
         self.scale = float(scale)
         self.coef_t = np.asarray(coef_t, dtype=np.float64).copy()
+        self._ders = None          # coefficients of f, f', f'' in t, built on first use
         if self.coef_t.shape != (self.degree + 1,):
             raise DataError(None, f"{self.name}: expected {self.degree + 1} coefficients, "
                                   f"got {self.coef_t.shape}")
@@ -424,18 +427,20 @@ class Polynomial(CurveModel):
     # z(x), dz/dx, d2z/dx2 through t = (x - x0)/scale
     def _eval(self, x, nder=0):
         t = (x - self.x0) / self.scale
-        c = self.coef_t
-        out = [np.polynomial.polynomial.polyval(t, c)]
-        for k in range(1, nder + 1):
-            c = np.polynomial.polynomial.polyder(c) / self.scale
-            out.append(np.polynomial.polynomial.polyval(t, c))
-        return out
+        if self._ders is None:
+            c, ders = self.coef_t, [self.coef_t]
+            for _ in range(2):
+                c = np.polynomial.polynomial.polyder(c) / self.scale
+                ders.append(c)
+            self._ders = ders
+        return [_horner(t, self._ders[k]) for k in range(nder + 1)]
 
     def __call__(self, x):
         """``z`` of the polynomial at ``x`` (array-like)."""
         return self._eval(np.asarray(x, dtype=np.float64))[0]
 
     def _newton_foot(self, px, pz, x, vert):
+        tol = FOOT_XTOL * self.scale
         for _ in range(FOOT_NEWTON_ITER):
             f, f1, f2 = self._eval(x, 2)
             g = (x - px) + (f - pz) * f1
@@ -443,7 +448,10 @@ class Polynomial(CurveModel):
             # Gauss-Newton curvature where the full Hessian is not positive (far from the curve)
             h = np.where(h > 0.1 * (1.0 + f1 * f1), h, 1.0 + f1 * f1)
             # a foot point is never farther than the vertical distance: clip wild steps
-            x = x - np.clip(g / h, -vert - 1e-300, vert + 1e-300)
+            step = np.clip(g / h, -vert - 1e-300, vert + 1e-300)
+            x = x - step
+            if np.max(np.abs(step)) <= tol:
+                break
         f = self._eval(x)[0]
         return x, np.hypot(x - px, f - pz)
 
@@ -501,6 +509,15 @@ class Polynomial(CurveModel):
             x_range = self.x_range if self.x_range is not None else (self.x0 - 1.0, self.x0 + 1.0)
         x = np.linspace(float(x_range[0]), float(x_range[1]), n)
         return np.column_stack([x, self._eval(x)[0]])
+
+
+def _horner(t, c):
+    """``sum c_k t**k`` by Horner's rule (``c`` low order first)."""
+    out = np.full_like(t, c[-1])
+    for ck in c[-2::-1]:
+        out *= t
+        out += ck
+    return out
 
 
 def _make_poly(degree):
@@ -735,7 +752,8 @@ def _ellipse_foot(u, v, a, b):
     ``u, v`` are ``(N,)`` coordinates in the ellipse frame. Returns ``(fu, fv)``.
     References: D. Eberly, "Distance from a Point to an Ellipse, an Ellipsoid, or a
     Hyperellipsoid" (Geometric Tools, 2013): bisection on the root of
-    ``(a u / (t + a^2))^2 + (b v / (t + b^2))^2 = 1`` in the first quadrant.
+    ``(a u / (t + a^2))^2 + (b v / (t + b^2))^2 = 1`` in the first quadrant (here by Newton
+    steps safeguarded by his bisection bracket).
     """
     swap = b > a
     if swap:
@@ -750,17 +768,25 @@ def _ellipse_foot(u, v, a, b):
         z0, z1 = e0 / a, e1 / b
         g = z0 * z0 + z1 * z1 - 1.0
         r0 = (a / b) ** 2
-        # bisection for s in G(s) = (r0 z0/(s+r0))^2 + (z1/(s+1))^2 - 1 = 0  (Eberly's GetRoot)
-        s0 = z1 - 1.0
-        s1 = np.where(g < 0, 0.0, np.hypot(r0 * z0, z1) - 1.0)
-        s = 0.5 * (s0 + s1)
-        for _ in range(ELLIPSE_BISECT_ITER):
-            s = 0.5 * (s0 + s1)
+        # root of G(s) = (r0 z0/(s+r0))^2 + (z1/(s+1))^2 - 1 in Eberly's bracket [s0, s1];
+        # Newton steps, bisection whenever a step would leave the shrinking bracket (rtsafe)
+        lo = z1 - 1.0
+        hi = np.where(g < 0, 0.0, np.hypot(r0 * z0, z1) - 1.0)
+        s = 0.5 * (lo + hi)
+        for _ in range(ELLIPSE_ROOT_ITER):
             n0, n1 = r0 * z0 / (s + r0), z1 / (s + 1.0)
             gs = n0 * n0 + n1 * n1 - 1.0
-            hi = gs > 0
-            s0 = np.where(hi, s, s0)
-            s1 = np.where(hi, s1, s)
+            dg = -2.0 * (n0 * n0 / (s + r0) + n1 * n1 / (s + 1.0))
+            above = gs > 0
+            lo = np.where(above, s, lo)
+            hi = np.where(above, hi, s)
+            newton = s - gs / np.where(dg < 0, dg, -1.0)
+            inside = (newton >= lo) & (newton <= hi)
+            tol = ELLIPSE_ROOT_RTOL * (1.0 + np.abs(s))
+            done = (np.abs(newton - s) <= tol) | (hi - lo <= tol)
+            s = np.where(inside, newton, 0.5 * (lo + hi))
+            if done.all():
+                break
         fu[pos] = r0 * e0 / (s + r0)
         fv[pos] = e1 / (s + 1.0)
         on = g == 0
@@ -786,7 +812,7 @@ class Ellipse(_ClosedCurve):
 
     ``from_estimate``: Halir-Flusser direct least-squares fit (Fitzgibbon's ellipse-specific
     constraint) on normalised data, then geometric Levenberg-Marquardt on the orthogonal
-    distances (foot points by Eberly's bisection). Residuals are positive outside.
+    distances (foot points by Eberly's method). Residuals are positive outside.
     """
 
     name = "ellipse"
