@@ -262,7 +262,7 @@ def _truth(family, params, x):
 
 # --------------------------------------------------------------------------- random truth
 
-def random_params(family, rng=None, x_offset=0.0, z_offset=0.0, width=32.0):
+def random_params(family, rng=None, x_offset=0.0, z_offset=0.0, width=32.0, coverage=None):
     """Random truth parameters for ``family`` whose upper boundary covers the x-range.
 
     Parameters
@@ -274,6 +274,12 @@ def random_params(family, rng=None, x_offset=0.0, z_offset=0.0, width=32.0):
         circle/ellipse/superellipse/corner peak near it), mm.
     width : float
         Span of the x-range, mm.
+    coverage : float, optional
+        circle, ellipse, superellipse only: the fraction (0, 0.9] of the curve's x-extent that
+        the x-range spans on its wider side (r or a is set to fit; the other draws are unchanged).
+        Near 0.9 the profile reaches down the steep flanks, where a superellipse's rounded
+        corners tell it from an ellipse or a polynomial; None keeps the defaults below, whose
+        span sees mostly the flatter top.
 
     Returns
     -------
@@ -311,9 +317,13 @@ def random_params(family, rng=None, x_offset=0.0, z_offset=0.0, width=32.0):
         return params
     shift = rng.uniform(-0.05, 0.05) * width
     need = 1.1 * (half + abs(shift))
+    if coverage is not None and not 0 < coverage <= 0.9:
+        raise DataError(None, f"coverage must lie in (0, 0.9], got {coverage}")
     if family == "circle":
         r_min = max(8.0, need)
         r = rng.uniform(r_min, max(40.0, 1.5 * r_min))
+        if coverage is not None:
+            r = (half + abs(shift)) / coverage
         return {"xc": float(x_offset + shift), "zc": float(z_offset - r), "r": float(r)}
     if family in ("ellipse", "superellipse"):
         theta = rng.uniform(-0.3, 0.3)
@@ -325,6 +335,11 @@ def random_params(family, rng=None, x_offset=0.0, z_offset=0.0, width=32.0):
                   "b": float(b), "theta": float(theta)}
         if family == "superellipse":
             params["p"] = float(rng.uniform(3.0, 6.0))
+        if coverage is not None:
+            target = (half + abs(shift)) / coverage
+            for _ in range(6):  # the x-extent is nearly proportional to a
+                lo, hi = _x_extent(family, params)
+                params["a"] *= target / (0.5 * (hi - lo))
         return params
     # corner
     interior = np.deg2rad(rng.uniform(70.0, 110.0))
@@ -487,7 +502,8 @@ def _x_grid(family, params, x_offset, width, n_points):
 def make_profile(family="line", *, n_points=3200, width=32.0, noise=0.005, params=None,
                  x_offset=0.0, z_offset=0.0, burrs=0, burr_height=(0.05, 0.5),
                  burr_width=(0.3, 1.5), burr_shapes=("triangle", "round", "flash"),
-                 clutter_fraction=0.0, spikes=0, dropouts=0, outlier_fraction=None, rng=None):
+                 clutter_fraction=0.0, spikes=0, dropouts=0, outlier_fraction=None, coverage=None,
+                 rng=None):
     """One synthetic profile with known truth.
 
     Parameters
@@ -526,6 +542,8 @@ def make_profile(family="line", *, n_points=3200, width=32.0, noise=0.005, param
         is outlying (round to the nearest point). The explicitly asked burrs/spikes/clutter count;
         when ``burrs`` and ``spikes`` are 0, random ones cover about 30 % and 5 % of the outliers,
         clutter fills the rest. Raises DataError if the explicit ones already exceed it.
+    coverage : float, optional
+        Passed to :func:`random_params` when ``params`` is None (circle/ellipse/superellipse).
     rng : {numpy.random.Generator, int}, optional
 
     Returns
@@ -549,7 +567,8 @@ def make_profile(family="line", *, n_points=3200, width=32.0, noise=0.005, param
     if not 0.0 <= clutter_fraction < 1.0:
         raise DataError(None, f"clutter_fraction must lie in [0, 1), got {clutter_fraction}")
     if params is None:
-        params = random_params(family, rng, x_offset=x_offset, z_offset=z_offset, width=width)
+        params = random_params(family, rng, x_offset=x_offset, z_offset=z_offset, width=width,
+                               coverage=coverage)
     params = {k: float(v) for k, v in params.items()}
 
     x = _x_grid(family, params, x_offset, width, n_points)
@@ -687,7 +706,8 @@ def make_sweep(family, n_profiles, *, drift=0.01, rng=None, params=None, **profi
     x_offset = float(profile_kw.get("x_offset", 0.0))
     if params is None:
         params = random_params(family, rng, x_offset=x_offset,
-                               z_offset=float(profile_kw.get("z_offset", 0.0)), width=width)
+                               z_offset=float(profile_kw.get("z_offset", 0.0)), width=width,
+                               coverage=profile_kw.pop("coverage", None))
     params = {k: float(v) for k, v in params.items()}
     scales = _drift_scales(family, params, width)
     x_lo, x_hi = x_offset - 0.5 * width, x_offset + 0.5 * width

@@ -239,8 +239,9 @@ def test_arrays_are_read_only():
         p.z[0] = 1.0
 
 
-def test_truth_model_roundtrip_if_models_exist():
-    models = pytest.importorskip("deburr_lab.models")
+def test_truth_model_rebuilds_the_truth_in_deburr_lab_models():
+    from deburr_lab import models
+
     for family in FAMILIES:
         p = make_profile(family, rng=5, noise=0.0)
         model = p.truth_model()
@@ -248,3 +249,26 @@ def test_truth_model_roundtrip_if_models_exist():
         # models.Superellipse measures distance to a 4096-vertex polyline (~1e-5 mm chord error)
         atol = 3e-5 if family == "superellipse" else 1e-6
         np.testing.assert_allclose(model.residuals(p.points), 0.0, atol=atol)
+
+
+@pytest.mark.parametrize("family", ["circle", "ellipse", "superellipse"])
+def test_coverage_sets_the_fraction_of_the_x_extent(family):
+    from deburr_lab.synthetic import _x_extent
+
+    default = make_profile(family, rng=9)
+    for coverage in (0.5, 0.9):
+        p = make_profile(family, coverage=coverage, rng=9)
+        lo, hi = _x_extent(family, p.params)
+        mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+        reach = max(abs(p.x_range[0] - mid), abs(p.x_range[1] - mid)) / half
+        assert reach == pytest.approx(coverage, abs=2e-3)
+        assert p.x_range == pytest.approx((-16.0, 16.0))
+        # only the size changes: centre (and rotation, exponent) are the default draw's
+        assert p.params["xc"] == default.params["xc"]
+        for key in ("theta", "p", "b"):
+            assert p.params.get(key) == default.params.get(key)
+    steep = make_profile(family, coverage=0.9, rng=9)
+    slope = np.abs(np.diff(steep.true_curve(2000)[:, 1])).max() / (32 / 1999)
+    assert slope > 1.0  # reaches down the flanks
+    with pytest.raises(DataError, match="coverage"):
+        make_profile(family, coverage=0.95)
