@@ -39,6 +39,11 @@ MAX_DEGREE = 6
 COINCIDENT = 1e-9
 COINCIDENT_U = 1e-9
 COLLINEAR_SIN = 1e-6
+# The final local optimisation (and the one from a previous section's model) starts with a
+# refit on the points within WIDE thresholds.
+WIDE = 3.0
+# In-loop local optimisation runs only when t_max still exceeds the iterations by this much.
+LO_MIN_SAVING = 10
 
 _JIT = dict(cache=True, nogil=True, fastmath=False)
 
@@ -113,31 +118,69 @@ def _dist(family, prm, deg, inv_s, u, z):
 
 
 @njit(**_JIT)
-def _cost(family, prm, deg, inv_s, U, Z, t2, msac, bail):
-    """Truncated cost of a hypothesis and its inlier count; stops early once cost > bail.
+def _line_block(a, b, c, U, Z, i, end, t2, msac):
+    """Truncated cost of the line a X + b Z = c over points i..end-1 (no inlier count: the hot loop).
 
-    Returns (cost, n_inliers, complete). MSAC: sum of min(d**2, t**2); RANSAC: count of outliers.
+    Eight independent partial sums: without fastmath the compiler may not reorder a float sum,
+    and a single accumulator would make every point wait for the previous addition.
+    """
+    k = i
+    if msac:
+        s0 = 0.0
+        s1 = 0.0
+        s2 = 0.0
+        s3 = 0.0
+        s4 = 0.0
+        s5 = 0.0
+        s6 = 0.0
+        s7 = 0.0
+        while k + 8 <= end:
+            d = a * U[k] + b * Z[k] - c
+            s0 += min(d * d, t2)
+            d = a * U[k + 1] + b * Z[k + 1] - c
+            s1 += min(d * d, t2)
+            d = a * U[k + 2] + b * Z[k + 2] - c
+            s2 += min(d * d, t2)
+            d = a * U[k + 3] + b * Z[k + 3] - c
+            s3 += min(d * d, t2)
+            d = a * U[k + 4] + b * Z[k + 4] - c
+            s4 += min(d * d, t2)
+            d = a * U[k + 5] + b * Z[k + 5] - c
+            s5 += min(d * d, t2)
+            d = a * U[k + 6] + b * Z[k + 6] - c
+            s6 += min(d * d, t2)
+            d = a * U[k + 7] + b * Z[k + 7] - c
+            s7 += min(d * d, t2)
+            k += 8
+        while k < end:
+            d = a * U[k] + b * Z[k] - c
+            s0 += min(d * d, t2)
+            k += 1
+        return ((s0 + s1) + (s2 + s3)) + ((s4 + s5) + (s6 + s7))
+    out = 0
+    while k < end:
+        d = a * U[k] + b * Z[k] - c
+        out += d * d >= t2
+        k += 1
+    return float(out)
+
+
+@njit(**_JIT)
+def _cost(family, prm, deg, inv_s, U, Z, t2, msac, bail):
+    """Truncated cost of a hypothesis; stops early once the cost exceeds ``bail``.
+
+    Returns (cost, complete). MSAC: sum of min(d**2, t**2); RANSAC: the number of outliers.
+    Inliers are counted only when a hypothesis becomes the best (:func:`_score_mask`).
     """
     n = U.shape[0]
     cost = 0.0
-    cnt = 0
-    blk = 128
+    blk = 256
+    out_cost = t2 if msac else 1.0
     i = 0
     while i < n:
         end = min(i + blk, n)
         if family == FAMILY_LINE:
-            a = prm[0]
-            b = prm[1]
-            c = prm[2]
-            for k in range(i, end):
-                d = a * U[k] + b * Z[k] - c
-                d2 = d * d
-                if d2 < t2:
-                    cnt += 1
-                    if msac:
-                        cost += d2
-                else:
-                    cost += t2 if msac else 1.0
+            cost += _line_block(prm[0], prm[1], prm[2], U, Z, i, end, t2, msac)
         elif family == FAMILY_CIRCLE:
             xc = prm[0]
             zc = prm[1]
@@ -150,27 +193,25 @@ def _cost(family, prm, deg, inv_s, U, Z, t2, msac, bail):
                 dz = Z[k] - zc
                 rho2 = dx * dx + dz * dz
                 if lo2 < rho2 < hi2:
-                    cnt += 1
                     if msac:
                         d = math.sqrt(rho2) - r
                         cost += d * d
                 else:
-                    cost += t2 if msac else 1.0
+                    cost += out_cost
         else:
             for k in range(i, end):
                 # d**2 = v**2 / g with g = 1 + slope**2: compare without dividing.
                 v, g = _poly_vg(prm, deg, U[k], Z[k], inv_s)
                 v2 = v * v
                 if v2 < t2 * g:
-                    cnt += 1
                     if msac:
                         cost += v2 / g
                 else:
-                    cost += t2 if msac else 1.0
+                    cost += out_cost
         i = end
         if cost > bail:
-            return cost, cnt, False
-    return cost, cnt, True
+            return cost, False
+    return cost, True
 
 
 @njit(**_JIT)
@@ -385,16 +426,31 @@ def _score_mask(family, prm, deg, inv_s, U, Z, t2, msac, mask):
         a = prm[0]
         b = prm[1]
         c = prm[2]
-        for k in range(n):
+        c0 = 0.0
+        c1 = 0.0
+        k = 0
+        while k + 2 <= n:
             d = a * U[k] + b * Z[k] - c
-            d2 = d * d
-            inl = d2 < t2
+            e = d * d
+            inl = e < t2
             mask[k] = inl
-            if inl:
-                cnt += 1
-                cost += d2 if msac else 0.0
-            else:
-                cost += out_cost
+            cnt += inl
+            c0 += min(e, t2) if msac else (0.0 if inl else 1.0)
+            d = a * U[k + 1] + b * Z[k + 1] - c
+            e = d * d
+            inl = e < t2
+            mask[k + 1] = inl
+            cnt += inl
+            c1 += min(e, t2) if msac else (0.0 if inl else 1.0)
+            k += 2
+        if k < n:
+            d = a * U[k] + b * Z[k] - c
+            e = d * d
+            inl = e < t2
+            mask[k] = inl
+            cnt += inl
+            c0 += min(e, t2) if msac else (0.0 if inl else 1.0)
+        cost = c0 + c1
     elif family == FAMILY_CIRCLE:
         xc = prm[0]
         zc = prm[1]
@@ -482,10 +538,26 @@ def _draw(n_pool, pool, ns, idx, spread, order):
 
 @njit(**_JIT)
 def _local_opt(family, U, Z, deg, inv_s, t2, msac, best, best_mask, cost, cnt, lo, lo_mask, A, rhs,
-               steps, polish):
-    """Refit on the inliers while that lowers the cost; best/best_mask updated in place."""
+               steps, polish, wide):
+    """Refit on the inliers while that lowers the cost; best/best_mask updated in place.
+
+    ``wide`` > 1 first refits on the points within ``wide * threshold`` (a model a few thresholds
+    off, e.g. the previous section's, holds only a band of the true inliers at the threshold).
+    The loop stops when a refit does not lower the cost or does not change the inlier count.
+    """
     k = best.shape[0]
     refits = 0
+    if wide > 1.0 and steps > 0 and family != FAMILY_LINE:
+        _score_mask(family, best, deg, inv_s, U, Z, t2 * wide * wide, msac, lo_mask)
+        if _refit(family, U, Z, lo_mask, deg, lo, A, rhs, polish):
+            refits += 1
+            c, m = _score_mask(family, lo, deg, inv_s, U, Z, t2, msac, lo_mask)
+            if c < cost:
+                cost = c
+                cnt = m
+                for j in range(k):
+                    best[j] = lo[j]
+                best_mask[:] = lo_mask
     for _ in range(steps):
         if not _refit(family, U, Z, best_mask, deg, lo, A, rhs, polish):
             break
@@ -493,10 +565,14 @@ def _local_opt(family, U, Z, deg, inv_s, t2, msac, best, best_mask, cost, cnt, l
         c, m = _score_mask(family, lo, deg, inv_s, U, Z, t2, msac, lo_mask)
         if c < cost:
             cost = c
+            # Another round only if the inlier set still moved noticeably (> 0.2 %).
+            settled = abs(m - cnt) <= max(2, cnt // 500)
             cnt = m
             for j in range(k):
                 best[j] = lo[j]
             best_mask[:] = lo_mask
+            if settled:
+                break
         else:
             break
     return cost, cnt, refits
@@ -556,38 +632,38 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
     # Parameters, then the x extent of the inliers (xmin, xmax).
     nout = k + 1 if family == FAMILY_POLY else k
     out = np.zeros(nout + 2)
-    # Frame: centre (and, for polynomials, x scaled to [-1, 1]); finite check; x order.
-    sx = 0.0
-    sz = 0.0
+    # Frame, in one pass: centre on the first point (any data point keeps mm coordinates exact
+    # enough in float64), finite check, x extent and order. Polynomials then re-centre at the
+    # middle of the x extent and scale x to [-1, 1].
+    cx = P[0, 0]
+    cz = P[0, 1]
+    U = np.empty(n)
+    Z = np.empty(n)
     xlo = math.inf
     xhi = -math.inf
     sorted_x = True
+    prev = -math.inf
     for i in range(n):
         x = P[i, 0]
         z = P[i, 1]
         if not (math.isfinite(x) and math.isfinite(z)):
             return NOT_FINITE, out, 0, 0, math.inf, 0, 0, 0
-        sx += x
-        sz += z
-        if x < xlo:
-            xlo = x
-        if x > xhi:
-            xhi = x
-        if i > 0 and x < P[i - 1, 0]:
+        if x < prev:
             sorted_x = False
-    cz = sz / n
+        prev = x
+        xlo = min(xlo, x)
+        xhi = max(xhi, x)
+        U[i] = x - cx
+        Z[i] = z - cz
+    s = 1.0
     if family == FAMILY_POLY:
-        cx = 0.5 * (xlo + xhi)
+        mid = 0.5 * (xlo + xhi)
         s = max(0.5 * (xhi - xlo), 1e-9)
-    else:
-        cx = sx / n
-        s = 1.0
+        shift_u = mid - cx
+        for i in range(n):
+            U[i] = (U[i] - shift_u) / s
+        cx = mid
     inv_s = 1.0 / s
-    U = np.empty(n)
-    Z = np.empty(n)
-    for i in range(n):
-        U[i] = (P[i, 0] - cx) * inv_s
-        Z[i] = P[i, 1] - cz
     order = np.empty(0, np.int64)
     if spread and not sorted_x:
         order = np.argsort(U)
@@ -611,6 +687,7 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
     pool = np.empty(0, np.int64)
     n_pool = n
     steps = lo_steps if refine else 0
+    polished = False
     if has_init:
         iters = 1
         if family == FAMILY_LINE:
@@ -640,8 +717,10 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
             order = np.empty(0, np.int64)
         if refine:
             best_cost, best_cnt, r = _local_opt(family, U, Z, deg, inv_s, t2, msac, best, mask,
-                                                best_cost, best_cnt, lo, lo_mask, A, rhs, steps, 0)
+                                                best_cost, best_cnt, lo, lo_mask, A, rhs, steps, 0,
+                                                WIDE)
             n_refits += r
+            polished = True
         if n_pool < n:
             # Probability that a sample drawn from the pool is all-inlier for the current best.
             inl = 0
@@ -657,27 +736,32 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
         if not _from_sample(family, U, Z, idx, ns, deg, cand, A, rhs):
             n_degen += 1
             continue
-        c, cnt, complete = _cost(family, cand, deg, inv_s, U, Z, t2, msac, best_cost)
+        c, complete = _cost(family, cand, deg, inv_s, U, Z, t2, msac, best_cost)
         if not complete or c >= best_cost:
             continue
         best_cost, best_cnt = _score_mask(family, cand, deg, inv_s, U, Z, t2, msac, mask)
         have = True
         for j in range(k):
             best[j] = cand[j]
-        if refine:
-            best_cost, best_cnt, r = _local_opt(family, U, Z, deg, inv_s, t2, msac, best, mask,
-                                                best_cost, best_cnt, lo, lo_mask, A, rhs, 1, 0)
-            n_refits += r
+        polished = False
         if n_pool == n:
             t_max = min(max_trials, _t_max(log1mp, best_cnt / n, ns, max_trials))
+        # Refit now only when more inliers could still shorten the loop noticeably; the final
+        # polish below refits the winner anyway.
+        if refine and t_max - iters > LO_MIN_SAVING:
+            best_cost, best_cnt, r = _local_opt(family, U, Z, deg, inv_s, t2, msac, best, mask,
+                                                best_cost, best_cnt, lo, lo_mask, A, rhs, 1, 0, 0.0)
+            n_refits += r
+            if n_pool == n:
+                t_max = min(max_trials, _t_max(log1mp, best_cnt / n, ns, max_trials))
     if not have:
         for i in range(n):
             mask[i] = False
         return OK, out, iters, t_max, math.inf, 0, n_degen, n_refits
-    if refine:
+    if refine and not (polished and family != FAMILY_CIRCLE):
         # Final polish: full local optimisation (Gauss-Newton for circles).
         best_cost, best_cnt, r = _local_opt(family, U, Z, deg, inv_s, t2, msac, best, mask,
-                                            best_cost, best_cnt, lo, lo_mask, A, rhs, steps, 3)
+                                            best_cost, best_cnt, lo, lo_mask, A, rhs, steps, 3, WIDE)
         n_refits += r
     ilo = math.inf
     ihi = -math.inf

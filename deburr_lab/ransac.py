@@ -250,6 +250,25 @@ def _kernel_params(family, deg, w):
     return out
 
 
+_MODEL_CLASSES = {}
+
+
+def _build_model(name, family, deg, w):
+    """Model object from the kernel's absolute parameters (the constructors, without the
+    keyword checks of ``from_params``: the kernel's numbers are finite by construction)."""
+    cls = _MODEL_CLASSES.get(name)
+    if cls is None:
+        from deburr_lab import models
+
+        cls = _MODEL_CLASSES[name] = models.get_model(name)
+    if family == 0:
+        a, b = float(w[0]), float(w[1])
+        return cls(math.atan2(b, a), float(w[2]))
+    if family == 2:
+        return cls(float(w[0]), float(w[1]), float(w[2]))
+    return cls(float(w[deg + 1]), w[: deg + 1], 1.0)
+
+
 def _kernel_vector(family, deg, model):
     """A model of the family -> absolute kernel parameters (the layout ``run`` returns)."""
     p = model.params
@@ -260,9 +279,15 @@ def _kernel_vector(family, deg, model):
     return np.array([p[f"a{k}"] for k in range(deg + 1)] + [p["x0"]], dtype=np.float64)
 
 
+_KERNELS = None
+_NO_INIT = np.zeros(1)
+
+
 def _kernels():
+    global _KERNELS
     from deburr_lab import _ransac_kernels
 
+    _KERNELS = _ransac_kernels
     return _ransac_kernels
 
 
@@ -358,7 +383,7 @@ def _ransac_kernel(pts, name, family, deg, threshold, probability, max_trials, s
     if n < ns:
         return _failure(None, n, 0, 0, threshold,
                         f"too few points ({n} < {ns} needed for a {name} sample)", scoring)
-    K = _kernels()
+    K = _KERNELS or _kernels()
     spread = (family == 1) if sample is None else (sample == "spread")
     if initial is not None:
         if getattr(initial, "name", None) != name:
@@ -367,7 +392,7 @@ def _ransac_kernel(pts, name, family, deg, threshold, probability, max_trials, s
         init = _kernel_vector(family, deg, initial)
         has_init = True
     else:
-        init = np.zeros(1)
+        init = _NO_INIT
         has_init = False
     seed, _ = _rng_seed(rng)
     mask = np.empty(n, np.bool_)
@@ -378,9 +403,7 @@ def _ransac_kernel(pts, name, family, deg, threshold, probability, max_trials, s
         raise DataError(None, "points contain NaN or inf (drop dropouts before fitting)")
     if not math.isfinite(cost) or (n_inl == 0 and n_degen >= iters):
         return _failure(None, n, iters, t_max, threshold, "all samples degenerate", scoring, n_degen)
-    from deburr_lab import models
-
-    fitted = models.get_model(name).from_params(**_kernel_params(family, deg, w))
+    fitted = _build_model(name, family, deg, w)
     if n_inl:
         fitted.x_range = (float(w[-2]), float(w[-1]))
     need = _min_inliers(min_inliers, ns)

@@ -1,0 +1,434 @@
+"""Benchmark: deburr_lab.ransac against skimage.measure.ransac and sklearn RANSACRegressor.
+
+Every method runs on the same seeded LJ-X8080-like profiles in the same run (3,200 points over
+30-39 mm, noise 2-10 um, 5-50 % outliers: burrs of several shapes, sub-surface multipath clutter,
+spikes; dropout gaps), with the same threshold (3 x the profile's noise, >= 3 um), P = 0.99 and
+max_trials = 10,000. Writes ``benchmarks/results.md``.
+
+Usage::
+
+    python benchmarks/bench_ransac.py            # default size, ~3-5 minutes
+    python benchmarks/bench_ransac.py --quick    # ~20 seconds
+"""
+import argparse
+import math
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent))
+
+from deburr_lab import models  # noqa: E402
+from deburr_lab import ransac as R  # noqa: E402
+from deburr_lab.burrs import detect_burrs  # noqa: E402
+from deburr_lab.synthetic import make_profile, make_sweep  # noqa: E402
+
+FAMILIES = ("line", "corner", "poly4", "circle", "superellipse")
+PROBABILITY = 0.99
+MAX_TRIALS = 10_000
+# A fit whose boundary is further than this from the truth (RMS) found the wrong structure.
+FAIL_RMS = 0.05  # mm, 5x the largest noise
+
+
+# ------------------------------------------------------------------------------ profiles
+def make_profiles(family, n, seed):
+    """Seeded LJ-X8080-like profiles with a random mix of noise, outliers and dropouts."""
+    rng = np.random.default_rng([seed, FAMILIES.index(family)])
+    out = []
+    for _ in range(n):
+        out.append(make_profile(
+            family, n_points=3200, width=float(rng.uniform(30, 39)),
+            noise=float(rng.uniform(0.002, 0.010)), outlier_fraction=float(rng.uniform(0.05, 0.5)),
+            dropouts=int(rng.integers(0, 4)), rng=int(rng.integers(2**62))))
+    return out
+
+
+def threshold_of(prof):
+    return max(3.0 * prof.noise, R.THRESHOLD_FLOOR)
+
+
+# ------------------------------------------------------------------------------ methods
+def ours(family, pts, thr, seed):
+    gen = np.random.default_rng(seed)
+    if family == "corner":
+        res = R.fit_corner(pts, threshold=thr, probability=PROBABILITY, max_trials=MAX_TRIALS,
+                           rng=gen)
+        return res.model if res else None
+    res = R.ransac(pts, family, threshold=thr, probability=PROBABILITY, max_trials=MAX_TRIALS,
+                   rng=gen)
+    return res.model if res else None
+
+
+class SkPoly4:
+    """Degree-4 polynomial for skimage.measure.ransac (``from_estimate`` / ``residuals`` protocol).
+
+    Centred and scaled x (as ours), vertical least squares, first-order orthogonal residuals
+    ``|v| / sqrt(1 + p'(x)**2)`` (the distance ours uses, so the threshold means the same).
+    """
+
+    x0 = 0.0
+    s = 1.0
+
+    def __init__(self, coef):
+        self.coef = coef
+
+    @classmethod
+    def from_estimate(cls, data):
+        t = (data[:, 0] - cls.x0) / cls.s
+        v = np.vander(t, 5, increasing=True)
+        coef, _, rank, _ = np.linalg.lstsq(v, data[:, 1], rcond=None)
+        return cls(coef) if rank == 5 else _SkFail()
+
+    def residuals(self, data):
+        t = (data[:, 0] - self.x0) / self.s
+        p = np.polynomial.polynomial.polyval(t, self.coef)
+        dp = np.polynomial.polynomial.polyval(t, np.polynomial.polynomial.polyder(self.coef)) / self.s
+        return np.abs(data[:, 1] - p) / np.sqrt(1.0 + dp * dp)
+
+    def to_model(self):
+        a = self.coef / self.s ** np.arange(5)
+        return models.get_model("poly4").from_params(x0=self.x0, **{f"a{k}": a[k] for k in range(5)})
+
+
+class _SkFail:
+    def __bool__(self):
+        return False
+
+
+def _sk_line(m):
+    d = np.asarray(m.direction, float)
+    nx, nz = -d[1], d[0]
+    return models.Line(math.atan2(nz, nx), float(nx * m.origin[0] + nz * m.origin[1]))
+
+
+def skimage_fit(family, pts, thr, seed):
+    from skimage.measure import CircleModel, LineModelND, ransac
+
+    kw = dict(residual_threshold=thr, max_trials=MAX_TRIALS, stop_probability=PROBABILITY, rng=seed)
+    if family == "line":
+        m, _ = ransac(pts, LineModelND, 2, **kw)
+        return _sk_line(m) if m else None
+    if family == "circle":
+        m, _ = ransac(pts, CircleModel, 3, **kw)
+        return models.Circle(float(m.center[0]), float(m.center[1]), float(m.radius)) if m else None
+    if family == "poly4":
+        SkPoly4.x0 = 0.5 * (pts[:, 0].min() + pts[:, 0].max())
+        SkPoly4.s = 0.5 * (pts[:, 0].max() - pts[:, 0].min())
+        m, _ = ransac(pts, SkPoly4, 5, **kw)
+        return m.to_model() if m else None
+    if family == "corner":
+        # Sequential LineModelND fits, no guards: line, remove its inliers, line, intersect.
+        m1, in1 = ransac(pts, LineModelND, 2, **kw)
+        if not m1:
+            return None
+        rest = pts[~in1]
+        if rest.shape[0] < 2:
+            return None
+        m2, in2 = ransac(rest, LineModelND, 2, **kw)
+        if not m2:
+            return None
+        l1, l2 = _sk_line(m1), _sk_line(m2)
+        v = l1.intersect(l2)
+        if not isinstance(v, np.ndarray):
+            return None
+        angles = []
+        for line, p in ((l1, pts[in1]), (l2, rest[in2])):
+            d = line.direction
+            side = 1.0 if np.median((p - v) @ d) >= 0 else -1.0
+            angles.append(math.atan2(side * d[1], side * d[0]))
+        if abs(math.sin(angles[1] - angles[0])) < 1e-6:
+            return None
+        return models.Corner(float(v[0]), float(v[1]), *angles)
+    return "n/a"
+
+
+def sklearn_fit(family, pts, thr, seed):
+    if family not in ("line", "poly4"):
+        return "n/a"
+    from sklearn.linear_model import LinearRegression, RANSACRegressor
+    from sklearn.pipeline import make_pipeline
+    from sklearn.preprocessing import PolynomialFeatures
+
+    deg = 1 if family == "line" else 4
+    x0 = 0.5 * (pts[:, 0].min() + pts[:, 0].max())
+    s = 0.5 * (pts[:, 0].max() - pts[:, 0].min())
+    est = make_pipeline(PolynomialFeatures(deg, include_bias=False), LinearRegression())
+    reg = RANSACRegressor(estimator=est, min_samples=deg + 1, residual_threshold=thr,
+                          max_trials=MAX_TRIALS, stop_probability=PROBABILITY, random_state=seed)
+    try:
+        reg.fit(((pts[:, 0] - x0) / s)[:, None], pts[:, 1])
+    except ValueError:
+        return None
+    lin = reg.estimator_[-1]
+    coef = np.r_[lin.intercept_, lin.coef_] / s ** np.arange(deg + 1)
+    if family == "line":
+        # z = c0 + c1 (x - x0): normal (-c1, 1) / |.|
+        c0, c1 = coef
+        nrm = math.hypot(c1, 1.0)
+        return models.Line(math.atan2(1.0 / nrm, -c1 / nrm), (c0 - c1 * x0) / nrm)
+    return models.get_model("poly4").from_params(x0=x0, **{f"a{k}": coef[k] for k in range(5)})
+
+
+METHODS = {"deburr_lab": ours, "skimage": skimage_fit, "sklearn": sklearn_fit}
+
+
+# ------------------------------------------------------------------------------ scoring
+def score(prof, model, thr):
+    """(boundary RMS mm, tp, fp, fn) of a fitted model against the truth."""
+    rms = float(np.sqrt(np.mean(model.residuals(prof.true_curve(800)) ** 2)))
+    burr = detect_burrs(prof.x, prof.z, prof.valid, model, eps=thr, sensor=prof.sensor)
+    truth = prof.burr & (prof.displacement > thr)
+    pred = burr.mask
+    return rms, int(np.sum(pred & truth)), int(np.sum(pred & ~truth)), int(np.sum(~pred & truth))
+
+
+def run_family(family, profiles, methods, log):
+    rows = {}
+    for name, fn in methods.items():
+        times, rmss, tp, fp, fn_, fails, n = [], [], 0, 0, 0, 0, 0
+        for i, prof in enumerate(profiles):
+            pts = prof.points
+            thr = threshold_of(prof)
+            t0 = time.perf_counter()
+            model = fn(family, pts, thr, 1000 + i)
+            dt = time.perf_counter() - t0
+            if isinstance(model, str):
+                break
+            n += 1
+            times.append(dt)
+            if model is None:
+                fails += 1
+                rmss.append(math.nan)
+                continue
+            rms, a, b, c = score(prof, model, thr)
+            rmss.append(rms)
+            fails += int(not rms < FAIL_RMS)
+            tp, fp, fn_ = tp + a, fp + b, fn_ + c
+        if n == 0:
+            rows[name] = None
+            continue
+        t = np.array(times)
+        r = np.array(rmss)
+        prec = tp / (tp + fp) if tp + fp else math.nan
+        rec = tp / (tp + fn_) if tp + fn_ else math.nan
+        f1 = 2 * prec * rec / (prec + rec) if prec + rec else math.nan
+        rows[name] = dict(n=n, median_ms=1e3 * float(np.median(t)), pps=1.0 / float(np.mean(t)),
+                          rms_med=1e3 * float(np.nanmedian(r)) if np.isfinite(r).any() else math.nan,
+                          rms_p90=1e3 * float(np.nanpercentile(np.where(np.isfinite(r), r, 1e9), 90)),
+                          precision=prec, recall=rec, f1=f1, failures=fails)
+        log(f"  {family:12s} {name:10s} median {rows[name]['median_ms']:9.3f} ms  "
+            f"RMS p50/p90 {rows[name]['rms_med']:.2f}/{rows[name]['rms_p90']:.2f} um  "
+            f"F1 {f1:.3f}  failures {fails}/{n}")
+    return rows
+
+
+# ------------------------------------------------------------------------------ tracking
+def run_tracking(families, n_profiles, seed, log):
+    out = {}
+    for family in families:
+        sweep = make_sweep(family, n_profiles, drift=0.01, rng=[seed, 7], outlier_fraction=0.2,
+                           noise=0.005)
+        pts = [np.ascontiguousarray(p.points) for p in sweep]
+        thr = 0.015
+        tracker = R.Tracker(family, threshold=thr, rng=seed)
+        tracker.fit(pts[0])  # the first section is a cold start; time the tracked ones
+        t0 = time.perf_counter()
+        warm = [tracker.fit(p) for p in pts[1:]]
+        t_warm = time.perf_counter() - t0
+        gen = np.random.default_rng(seed)
+        t0 = time.perf_counter()
+        cold = [R.ransac(p, family, threshold=thr, rng=gen) for p in pts[1:]]
+        t_cold = time.perf_counter() - t0
+        diff = max(float(np.max(np.abs(w.model.residuals(s.true_curve(200))
+                                       - c.model.residuals(s.true_curve(200)))))
+                   for w, c, s in zip(warm, cold, sweep[1:]))
+        k = len(pts) - 1
+        out[family] = dict(n=k, us_warm=1e6 * t_warm / k, pps_warm=k / t_warm,
+                           us_cold=1e6 * t_cold / k, pps_cold=k / t_cold,
+                           hyp=float(np.mean([w.iterations for w in warm])),
+                           n_cold=tracker.n_cold - 1, max_diff_um=1e3 * diff)
+        log(f"  tracking {family:8s} {out[family]['us_warm']:8.1f} us/profile "
+            f"({out[family]['pps_warm']:,.0f}/s), cold {out[family]['us_cold']:8.1f} us, "
+            f"max |warm - cold| {out[family]['max_diff_um']:.3f} um")
+    return out
+
+
+# ------------------------------------------------------------------------------ start-up
+_STARTUP = textwrap.dedent("""
+    import time
+    t0 = time.perf_counter()
+    import numpy as np
+    from deburr_lab.ransac import ransac
+    x = np.linspace(0, 30, 3200)
+    pts = np.column_stack((x, 0.1 * x))
+    ransac(pts, "line", threshold=0.01, rng=0)
+    t1 = time.perf_counter()
+    ransac(pts, "poly4", threshold=0.01, rng=0)
+    ransac(pts, "circle", threshold=0.01, rng=0)
+    print(t1 - t0, time.perf_counter() - t0)
+""")
+
+
+def run_startup(log):
+    """First-call time with an empty numba cache, then with the cache written by that call."""
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache, PYTHONPATH=str(HERE.parent))
+        res = []
+        for _ in range(2):
+            out = subprocess.run([sys.executable, "-c", _STARTUP], env=env, capture_output=True,
+                                 text=True, check=True, cwd=str(HERE.parent))
+            res.append([float(v) for v in out.stdout.split()])
+    log(f"  start-up: cold cache {res[0][0]:.2f} s to the first fit ({res[0][1]:.2f} s for all "
+        f"three families), warm cache {res[1][0]:.2f} s ({res[1][1]:.2f} s)")
+    return res
+
+
+# ------------------------------------------------------------------------------ CLI
+def run_cli(n_small, n_big, seed, log):
+    """Seconds per extra profile through ``deburr-lab scan --npz`` (model line)."""
+    from deburr_lab.io import write_scan_npz
+    from deburr_lab.synthetic import to_scan
+
+    sweep = make_sweep("line", n_big, drift=0.01, rng=[seed, 9], outlier_fraction=0.2, noise=0.005)
+    times = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        env = dict(os.environ, PYTHONPATH=str(HERE.parent))
+        for n in (n_small, n_big):
+            src = Path(tmp) / f"scan{n}.npz"
+            write_scan_npz(to_scan(sweep[:n]), src)
+            cmd = [sys.executable, "-m", "deburr_lab", "scan", str(src), "--model", "line",
+                   "--npz", str(Path(tmp) / f"out{n}.npz")]
+            subprocess.run(cmd, env=env, capture_output=True, check=True)  # warm the caches
+            t0 = time.perf_counter()
+            subprocess.run(cmd, env=env, capture_output=True, check=True)
+            times[n] = time.perf_counter() - t0
+    per = (times[n_big] - times[n_small]) / (n_big - n_small)
+    log(f"  CLI: {times[n_small]:.2f} s for {n_small} profiles, {times[n_big]:.2f} s for {n_big}: "
+        f"{1e3 * per:.3f} ms per extra profile")
+    return dict(n_small=n_small, n_big=n_big, t_small=times[n_small], t_big=times[n_big],
+                per_profile_ms=1e3 * per)
+
+
+# ------------------------------------------------------------------------------ report
+def _fmt(v, spec):
+    return "n/a" if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, spec)
+
+
+def write_report(path, args, fam_rows, tracking, startup, cli, wall):
+    lines = [
+        "# RANSAC benchmark",
+        "",
+        f"Written by `benchmarks/bench_ransac.py{' --quick' if args.quick else ''}` "
+        f"(seed {args.seed}); do not edit by hand. Wall time {wall:.0f} s.",
+        f"Machine: {platform.machine()}, {os.cpu_count()} CPUs (shared), Python "
+        f"{platform.python_version()}, numpy {np.__version__}; one thread per fit.",
+        "",
+        "Profiles: `deburr_lab.synthetic.make_profile`, 3,200 points over 30-39 mm, noise 2-10 um,",
+        "5-50 % outliers (burrs: triangle/round/flash, sub-surface multipath clutter, spikes),",
+        "0-3 dropout gaps. Every method gets the same points, threshold (3 x noise, >= 3 um),",
+        f"P = {PROBABILITY} and max_trials = {MAX_TRIALS:,}.",
+        "Boundary RMS: orthogonal distance of the true curve to the fitted one (um).",
+        "Burrs: `deburr_lab.burrs.detect_burrs` with eps = threshold on each method's model; truth",
+        "= planted burr points displaced by more than eps; micro-averaged over the profiles.",
+        f"Failure: no model, or boundary RMS > {FAIL_RMS * 1e3:.0f} um. Ratio = peer median time /",
+        "deburr_lab median time. sklearn fits vertical residuals (`RANSACRegressor`, polynomial",
+        "pipeline), on line and poly4 only. skimage corner = two sequential `LineModelND` fits.",
+        "",
+    ]
+    for family, rows in fam_rows.items():
+        ref = rows.get("deburr_lab")
+        lines += [f"## {family}", "",
+                  "| method | profiles | median ms/profile | profiles/s | RMS p50 (um) | RMS p90 (um) "
+                  "| burr P | burr R | burr F1 | failures | time ratio |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|"]
+        for name, row in rows.items():
+            if row is None:
+                lines.append(f"| {name} | n/a (no such model) | | | | | | | | | |")
+                continue
+            ratio = row["median_ms"] / ref["median_ms"] if ref and name != "deburr_lab" else None
+            lines.append(
+                f"| {name} | {row['n']} | {_fmt(row['median_ms'], '.3f')} | {_fmt(row['pps'], ',.0f')} "
+                f"| {_fmt(row['rms_med'], '.2f')} | {_fmt(row['rms_p90'], '.2f')} "
+                f"| {_fmt(row['precision'], '.3f')} | {_fmt(row['recall'], '.3f')} "
+                f"| {_fmt(row['f1'], '.3f')} | {row['failures']} "
+                f"| {_fmt(ratio, '.1f') + 'x' if ratio else '-'} |")
+        lines.append("")
+    lines += ["## Tracking (sweep of similar 3,200-point sections, 20 % outliers, 5 um noise)", "",
+              "| family | sections | us/profile tracked | profiles/s tracked | hypotheses/section "
+              "| cold fallbacks | us/profile cold | max |tracked - cold| (um) |",
+              "|---|---|---|---|---|---|---|---|"]
+    for family, t in tracking.items():
+        lines.append(f"| {family} | {t['n']} | {t['us_warm']:.1f} | {t['pps_warm']:,.0f} | "
+                     f"{t['hyp']:.1f} | {t['n_cold']} | {t['us_cold']:.1f} | {t['max_diff_um']:.3f} |")
+    lines.append("")
+    if startup:
+        lines += ["## Start-up (numba cache)", "",
+                  f"- empty cache (first run after install): {startup[0][0]:.2f} s to the first line "
+                  f"fit, {startup[0][1]:.2f} s for line + poly4 + circle (one compiled kernel);",
+                  f"- cache written: {startup[1][0]:.2f} s to the first fit (import included), "
+                  f"{startup[1][1]:.2f} s for all three.", ""]
+    if cli:
+        lines += ["## Command line (`deburr-lab scan IN.npz --model line --npz OUT.npz`)", "",
+                  f"- {cli['n_small']} profiles: {cli['t_small']:.2f} s; {cli['n_big']} profiles: "
+                  f"{cli['t_big']:.2f} s; **{cli['per_profile_ms']:.3f} ms per extra profile** "
+                  "(fit, burrs and tool path).", ""]
+        sk = fam_rows.get("line", {}).get("skimage")
+        if sk:
+            lines += [f"- skimage line fit alone: {sk['median_ms']:.3f} ms/profile, "
+                      f"{sk['median_ms'] / cli['per_profile_ms']:.1f}x the CLI's whole per-profile time.",
+                      ""]
+    Path(path).write_text("\n".join(lines))
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="small run (~20 s)")
+    ap.add_argument("--profiles", type=int, default=None, help="profiles per family")
+    ap.add_argument("--seed", type=int, default=2022)
+    ap.add_argument("--out", default=str(HERE / "results.md"))
+    ap.add_argument("--families", default=",".join(FAMILIES))
+    ap.add_argument("--no-cli", action="store_true")
+    ap.add_argument("--no-startup", action="store_true")
+    args = ap.parse_args(argv)
+    n = args.profiles or (6 if args.quick else 40)
+    n_super = 1 if args.quick else 2
+    n_track = 300 if args.quick else 3000
+    start = time.perf_counter()
+    log = lambda s: print(s, flush=True)  # noqa: E731
+    # Compile (or load) the kernels before timing anything.
+    R.ransac(np.column_stack((np.arange(10.0), np.zeros(10))), "line", threshold=0.01, rng=0)
+    families = [f for f in args.families.split(",") if f]
+    fam_rows = {}
+    for family in families:
+        k = n_super if family == "superellipse" else n
+        log(f"[bench] {family}: {k} profiles")
+        profiles = make_profiles(family, k, args.seed)
+        methods = METHODS if family != "superellipse" else {"deburr_lab": ours,
+                                                            "skimage": skimage_fit,
+                                                            "sklearn": sklearn_fit}
+        fam_rows[family] = run_family(family, profiles, methods, log)
+    log("[bench] tracking")
+    tracking = run_tracking([f for f in ("line", "poly4", "circle") if f in families] or ["line"],
+                            n_track, args.seed, log)
+    startup = None if args.no_startup else run_startup(log)
+    cli = None
+    if not args.no_cli:
+        try:
+            cli = run_cli(10, 60 if args.quick else 400, args.seed, log)
+        except (subprocess.CalledProcessError, ImportError) as exc:
+            log(f"  CLI benchmark skipped: {exc}")
+    wall = time.perf_counter() - start
+    write_report(args.out, args, fam_rows, tracking, startup, cli, wall)
+    log(f"[bench] wrote {args.out} ({wall:.0f} s)")
+
+
+if __name__ == "__main__":
+    main()
