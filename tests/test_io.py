@@ -501,7 +501,15 @@ def test_writers_do_not_touch_inputs_and_readers_do_not_write(tmp_path):
         io.read_profile_csv(path)
         io.read_scan(path)
     assert sha(path) == digest and path.stat().st_mtime_ns == mtime
-    assert sorted(f.name for f in tmp_path.iterdir()) == ["p.csv"]
+    scan = to_scan([p, p])
+    others = [io.write_scan_npz(scan, tmp_path / "s.npz"),
+              io.write_scan_csv(scan, tmp_path / "s.csv"),
+              io.write_point_cloud(scan, tmp_path / "s.pcd")]
+    digests = [sha(f) for f in others]
+    for f in others:
+        io.read_scan(f)
+    assert [sha(f) for f in others] == digests
+    assert sorted(f.name for f in tmp_path.iterdir()) == ["p.csv", "s.csv", "s.npz", "s.pcd"]
 
 
 @pytest.mark.slow
