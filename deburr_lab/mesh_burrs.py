@@ -222,14 +222,16 @@ def fin_along(path, up, across, height, width, s=None, kind="flash", name="flash
 
 
 def bead_along(path, up, across, height, width, angle_deg=90.0, s=None, name="edge",
-               min_height=0.01):
+               min_height=0.01, top_angle_deg=15.0):
     """An edge burr (a bead rolled over a sharp edge) along an edge path.
 
-    The bead's cross-section is a diamond in the ``(across, up)`` plane: top at ``(0, height)``
-    above the edge vertex, side vertices ``(+/- width/2, -(width/2) cot(angle/2) - 0.05)`` just
-    inside the two faces that meet at the edge with interior angle ``angle_deg``, and a bottom
-    vertex inside the part. Its highest point is ``height`` above the edge along ``up`` (the
-    bisector), which is the corner model's outward distance there.
+    The bead's cross-section is a convex polygon in the ``(across, up)`` plane: a blunt top, an
+    arc of radius ``height`` about the edge vertex spanning ``+/- top_angle_deg`` around the
+    bisector ``up`` (a sharp apex would be missed by the laser's ~10 um sampling by several
+    percent), side vertices ``(+/- width/2, -(width/2) cot(angle/2) - 0.05)`` just inside the two
+    faces that meet at the edge with interior angle ``angle_deg``, and a bottom vertex inside the
+    part. Every top point is ``height`` from the edge: the corner model's orthogonal (outward)
+    distance, which is what the burr test reports.
 
     Parameters
     ----------
@@ -257,12 +259,17 @@ def bead_along(path, up, across, height, width, angle_deg=90.0, s=None, name="ed
     hw = width / 2.0
     zs = -hw / np.tan(half) - 0.05
     bottom = np.minimum(zs, 0.0) - hw
-    polys = np.stack([np.column_stack([np.zeros(K), height]), np.column_stack([-hw, zs]),
-                      np.column_stack([np.zeros(K), bottom]), np.column_stack([hw, zs])], axis=1)
+    # the top: an arc of radius ``height`` about the edge vertex, from +top_angle to -top_angle
+    arc = np.radians(np.linspace(top_angle_deg, -top_angle_deg, 5))
+    top = np.stack([np.column_stack([height * np.sin(a), height * np.cos(a)]) for a in arc], axis=1)
+    rest = np.stack([np.column_stack([-hw, zs]), np.column_stack([np.zeros(K), bottom]),
+                     np.column_stack([hw, zs])], axis=1)
+    polys = np.concatenate([top, rest], axis=1)
     pieces = _lofts(path, up, across, polys, present)
     s = _arclength(path) if s is None else np.asarray(s, dtype=float)
     truth = BurrTruth("edge", name, s, height, width, path, up,
-                      meta={"profile": "diamond", "angle_deg": np.degrees(2 * half).tolist()})
+                      meta={"profile": "arc top", "top_angle_deg": top_angle_deg,
+                            "angle_deg": np.degrees(2 * half).tolist()})
     return pieces, truth
 
 
@@ -396,7 +403,7 @@ def edge_geometry(mesh, region, probe=1.5):
     Returns
     -------
     convex : bool
-        The material lies below the vertex (all nearby contour points have ``z <= 0``).
+        Both faces run down from the vertex (away from the sensor side ``up``).
     angle_deg : float
         Interior angle between the two faces.
     """
@@ -422,8 +429,8 @@ def edge_geometry(mesh, region, probe=1.5):
         xs = np.interp(probe, rq[order], q[order, 0])
         zs = np.interp(probe, rq[order], q[order, 1])
         dirs.append(np.array([xs, zs]) / max(np.hypot(xs, zs), 1e-12))
-    near = r <= 2.0 * probe
-    convex = bool(np.all(pts[near, 1] <= 1e-6))
+    # convex: both faces run down from the vertex (away from the sensor side)
+    convex = bool(dirs[0][1] < 0 and dirs[1][1] < 0)
     angle = float(np.degrees(np.arccos(np.clip(dirs[0] @ dirs[1], -1.0, 1.0))))
     return convex, angle
 

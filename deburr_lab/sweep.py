@@ -34,7 +34,8 @@ import numpy as np
 
 from deburr_lab.errors import DataError
 
-__all__ = ["SweepResult", "SectionResult", "sweep", "cad_models", "to_part", "removal_residual", "CSV_COLUMNS"]
+__all__ = ["SweepResult", "SectionResult", "sweep", "cad_models", "to_part", "removal_residual",
+           "CSV_COLUMNS", "EdgeRun", "pick_edge", "run_edge_case"]
 
 # Half width (mm of local x) of the profile stretch used to place the one cutter pose per section.
 _POSE_HALF_WIDTH = 0.5
@@ -361,7 +362,7 @@ def sweep(x, z, valid, poses, *, models="line", s=None, eps="auto", sensor=None,
             errors[k] = err.message
             continue
         if out.pose is None:
-            errors[k] = "no cutter pose (the cutter would gouge the contour)"
+            errors[k] = "no cutter pose at the target (the fitted contour does not reach it there)"
             continue
         feet[k], normals[k], centres[k] = out.pose
         ok[k] = True
@@ -455,8 +456,10 @@ def _place(model, sign, sensor, points, x_target, radius, mode, step):
 
     Curves: the foot is the projection of the profile point nearest ``x_target`` and the normal
     the model's own, turned to the sensor side (``sign``) - the placement of
-    :func:`deburr_lab.toolpath.cutter_path` at one point. Corners: ``cutter_path`` itself on the
-    points near the target (the exact roll about the vertex).
+    :func:`deburr_lab.toolpath.cutter_path` at one point, without its gouge check (a contour
+    concave towards the tool with a radius below ``r`` needs :func:`toolpath.gouge_check` on
+    the path). Corners: ``cutter_path`` itself on the points near the target (the exact roll
+    about the vertex).
     """
     if getattr(model, "name", "") == "corner":
         from deburr_lab.toolpath import cutter_path
@@ -472,16 +475,17 @@ def _place(model, sign, sensor, points, x_target, radius, mode, step):
         k = int(np.argmin(np.abs(tp.feet[:, 0] - x_target)))
         return tp.feet[k], tp.points[k, 2:], tp.centres[k]
     i = int(np.argmin(np.abs(points[:, 0] - x_target)))
-    foot = np.asarray(model.project(points[i:i + 1]), dtype=float)[0]
-    n = sign * np.asarray(model.normal(foot[None]), dtype=float)[0]
+    p = points[i:i + 1]
+    # two foot-point solves, not three: p - foot is along the normal, so foot = p - d n
+    n = np.asarray(model.normal(p), dtype=float)[0]
+    d = float(np.asarray(model.residuals(p), dtype=float)[0])
+    foot = p[0] - d * n
+    n = sign * n
     norm = np.hypot(*n)
     if not (np.isfinite(foot).all() and norm > 0):
         return None
     n = n / norm
     centre = foot + radius * n
-    # concave curvature tighter than the cutter: the centre would be closer than r to the curve
-    if abs(sign * float(np.asarray(model.residuals(centre[None]))[0])) < radius - 1e-6:
-        return None
     return foot, n, centre
 
 
@@ -662,3 +666,145 @@ def removal_residual(truth_height, truth_width, s_truth, result, surface_distanc
     delta = np.abs(np.nan_to_num(result.x_cut[nearest])) + w / 2.0
     left_over = np.maximum(0.0, (d[nearest] - r) + delta**2 / (2.0 * r))
     return np.where(cut, np.minimum(h, left_over), h)
+
+
+@dataclass(frozen=True, repr=False)
+class EdgeRun:
+    """A real CAD mesh sectioned along a sharp edge with a planted bead: scan, sweep, truth.
+
+    Attributes
+    ----------
+    name : str
+        Mesh file in ``data/cad``.
+    mesh, burred : trimesh.Trimesh
+        Nominal part (mm) and the part with the planted bead.
+    region : sections.Region
+    angle_deg : float
+        Interior angle of the edge (from the section).
+    truth : mesh_burrs.BurrTruth
+    s : (F,) float
+        Arc length of the sections along the edge.
+    frames, poses : (F, 4, 4) float
+    x, z, valid : (F, M) arrays
+    result : SweepResult
+    true_height : (F,) float
+    """
+
+    name: str
+    mesh: object
+    burred: object
+    region: object
+    angle_deg: float
+    truth: object
+    s: np.ndarray
+    frames: np.ndarray
+    poses: np.ndarray
+    x: np.ndarray
+    z: np.ndarray
+    valid: np.ndarray
+    result: SweepResult
+    true_height: np.ndarray
+
+    def summary(self, min_height=0.1):
+        """Detection and height numbers against the planted bead."""
+        r, h = self.result, self.true_height
+        planted = (h >= min_height) & r.ok
+        found = r.burr & planted
+        rel = np.abs(r.height[found] - h[found]) / h[found]
+        # the corner cutter touches both faces: its centre is r from the nearer face of the truth
+        return {"mesh": self.name, "edge": self.region.name, "edge_length_mm": self.region.length,
+                "angle_deg": self.angle_deg, "sections": int(len(h)), "ok": int(r.ok.sum()),
+                "planted_sections": int(planted.sum()), "found": int(found.sum()),
+                "height_rel_err_median": float(np.median(rel)) if len(rel) else None,
+                "height_rel_err_max": float(rel.max()) if len(rel) else None,
+                "timings": dict(r.timings)}
+
+    def __repr__(self):
+        return (f"EdgeRun({self.name!r}, {self.region!r}, angle={self.angle_deg:.1f} deg, "
+                f"{self.result!r})")
+
+
+def pick_edge(mesh, angle_deg=60.0, min_length=20.0, straightness=0.999, right_angle_tol=5.0):
+    """The longest straight, convex, right-angled sharp edge of a mesh (a machined edge).
+
+    Returns
+    -------
+    region : sections.Region
+    angle : float
+        Its interior angle (deg).
+
+    Raises
+    ------
+    DataError
+        No edge qualifies.
+    """
+    from deburr_lab.mesh_burrs import edge_geometry
+    from deburr_lab.sections import sharp_edges
+
+    for region in sharp_edges(mesh, angle_deg):
+        if region.length < min_length:
+            continue
+        chord = np.linalg.norm(region.path[-1] - region.path[0])
+        if chord < straightness * region.length:
+            continue
+        try:
+            convex, angle = edge_geometry(mesh, region)
+        except DataError:
+            continue
+        if convex and abs(angle - 90.0) <= right_angle_tol:
+            return region, angle
+    raise DataError(None, f"no straight convex right-angle edge longer than {min_length} mm")
+
+
+def run_edge_case(name, step=1.0, height=None, width=0.5, margin=4.0, window=(-3.0, 3.0),
+                  lead=20.0, radius=3.0, rng=0, progress=None):
+    """A bundled CAD mesh: plant a bead along its longest machined edge, scan and sweep it.
+
+    Parameters
+    ----------
+    name : str
+        File in ``data/cad`` (units from :data:`deburr_lab.sections.KNOWN_UNITS`).
+    step : float
+        Section spacing along the edge (mm).
+    height : callable(s) -> (K,) float, optional
+        Bead height along the edge (default ``0.3 + 0.1 sin(2 pi s / 40)`` mm).
+    width : float
+        Bead width (mm).
+    margin : float
+        Sections and bead stop this far (mm) from the edge's ends, where the section plane
+        meets the neighbouring faces.
+    window, lead, radius, rng, progress : see :func:`sweep`.
+
+    Returns
+    -------
+    EdgeRun
+    """
+    from deburr_lab import mesh_burrs
+    from deburr_lab import sensor as sensor_mod
+    from deburr_lab.paths import data_file
+    from deburr_lab.sections import Region, load_mesh, section_frames
+
+    gen = np.random.default_rng(rng)
+    scan_rng, sweep_rng = gen.spawn(2)
+    mesh = load_mesh(data_file("cad", name))
+    region, angle = pick_edge(mesh)
+    if height is None:
+        def height(s):
+            return 0.3 + 0.1 * np.sin(2.0 * np.pi * np.asarray(s) / 40.0)
+    burred, truth = mesh_burrs.plant_edge_burrs(mesh, region, height, width, margin=margin)
+    frames = section_frames(region, step)
+    s = np.arange(len(frames)) * step
+    inside = (s >= margin + step) & (s <= region.length - margin - step)
+    frames, s = frames[inside], s[inside]
+    if len(s) == 0:
+        raise DataError(None, f"{name}: edge {region.name} is too short for margin {margin} mm")
+    poses = sensor_mod.sensor_poses(frames)
+    scanned = sensor_mod.scan_mesh(burred, poses, sensor_mod.LJX8080, rng=scan_rng)
+    scan = scanned.scan
+    x, z, valid = np.asarray(scan.x), np.asarray(scan.z), np.asarray(scan.valid)
+    result = sweep(x, z, valid, scanned.poses, models="corner", s=s, window=window, lead=lead,
+                   tool_radius=radius, rng=sweep_rng, progress=progress)
+    return EdgeRun(name=name, mesh=mesh, burred=burred, region=Region("edge", region.path,
+                   region.up, region.name), angle_deg=angle, truth=truth, s=s, frames=frames,
+                   poses=scanned.poses, x=x, z=z, valid=valid, result=result,
+                   true_height=truth.height_at(s))

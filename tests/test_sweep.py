@@ -198,3 +198,46 @@ def test_fork_model_from_cad_section():
     # over +/- 4 mm a 4th-order polynomial matches the superellipse section to 1.5 um, below the
     # 2 um noise level: the lowest adequate order is poly4 (the paper's model for the fork)
     assert name == "poly4"
+
+
+# --- real CAD meshes: a bead planted along a machined edge -----------------------------------
+
+@pytest.mark.parametrize("name, step", [("angle_block.STL", 2.0), ("featuretype.STL", 4.0)])
+def test_cad_edge_bead_found_with_height(name, step):
+    """A bead planted on the longest machined edge of a bundled CAD mesh is found, height within 10 %."""
+    run = sweep.run_edge_case(name, step=step, rng=5, progress=False)
+    r, h = run.result, run.true_height
+    assert run.angle_deg == pytest.approx(90.0, abs=0.1)        # machined right-angle edges
+    assert (h > 0.1).all() and len(h) >= 8
+    # every processed section finds the bead; at most one section in ten may fail to fit
+    # (a neighbouring feature in the window), and says so
+    assert r.ok.mean() >= 0.9
+    assert all(e for e, ok in zip(r.errors, r.ok) if not ok)
+    assert r.burr[r.ok].all()
+    np.testing.assert_allclose(r.height[r.ok], h[r.ok], rtol=0.10)
+    # corner placement: the cutter centre keeps the radius from the fitted corner's faces
+    assert np.all(np.linalg.norm(r.centre_local[r.ok] - [0.0, 0.0], axis=1) > r.radius - 0.01)
+
+
+def test_concave_edge_refused():
+    """Beads go on convex edges only: a concave edge is a clear error."""
+    import trimesh
+
+    from deburr_lab import mesh_burrs
+    from deburr_lab.sections import sharp_edges
+
+    # an L-shaped block: the inner edge of the L is concave
+    a = trimesh.creation.box(extents=(20, 40, 10))
+    b = trimesh.creation.box(extents=(20, 40, 10))
+    b.apply_translation((10, 0, 10))
+    a.apply_translation((0, 0, 0))
+    L = trimesh.boolean.union([a, b], engine="manifold")
+    concave = []
+    for region in sharp_edges(L, 60.0):
+        if region.length > 30:
+            convex, _ = mesh_burrs.edge_geometry(L, region)
+            if not convex:
+                concave.append(region)
+    assert concave
+    with pytest.raises(DataError, match="concave"):
+        mesh_burrs.plant_edge_burrs(L, concave[0], 0.3, 0.5)
