@@ -538,8 +538,10 @@ def scan_cloud(scan, scan_result=None):
 
 
 def render_scan3d(scan, scan_result=None, window_size=(900, 600), point_size=2.0, clim=None,
-                  cmap="inferno"):
+                  cmap="plasma"):
     """An unshown off-screen pyvista plotter of the scan coloured by burr height.
+
+    Points away from burrs are light grey; burr points are drawn larger, coloured by height.
 
     Call ``plotter.screenshot(path)`` (or ``.show()`` where there is a display), then
     ``plotter.close()``.
@@ -564,9 +566,15 @@ def render_scan3d(scan, scan_result=None, window_size=(900, 600), point_size=2.0
         clim = (0.0, max(top, 0.1))
     plotter = pv.Plotter(off_screen=True, window_size=list(window_size))
     plotter.set_background("white")
-    plotter.add_points(cloud, scalars="burr_height", cmap=cmap, clim=clim, point_size=point_size,
-                       render_points_as_spheres=False,
-                       scalar_bar_args={"title": "burr height (mm)", "color": "black"})
+    burr = height > 0
+    if (~burr).any():
+        plotter.add_points(cloud.extract_points(~burr, adjacent_cells=False), color="lightgray",
+                           point_size=point_size, render_points_as_spheres=False)
+    if burr.any():
+        plotter.add_points(cloud.extract_points(burr, adjacent_cells=False),
+                           scalars="burr_height", cmap=cmap, clim=clim,
+                           point_size=2.5 * point_size, render_points_as_spheres=False,
+                           scalar_bar_args={"title": "burr height (mm)", "color": "black"})
     plotter.view_isometric()
     plotter.enable_parallel_projection()
     return plotter

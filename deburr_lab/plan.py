@@ -41,7 +41,7 @@ AUTO = "auto"
 
 # Keys a region may carry in a plan file; anything else is a typo worth an error.
 _REGION_KEYS = ("name", "x_min", "x_max", "segment", "model", "threshold", "eps", "sensor",
-                "tool_radius")
+                "tool_radius", "min_points")
 _PLAN_KEYS = ("name", "regions", "defaults", "section", "notes")
 # Default cutter: the paper's verification used a 6 mm four-edge end mill (Sec. 3).
 DEFAULT_TOOL_RADIUS = 3.0
@@ -71,6 +71,10 @@ class Region:
         (looking down from above).
     tool_radius : float
         Cutter radius, mm.
+    min_points : int or None
+        Fewest valid points worth fitting; a profile with fewer in this region (the ragged first
+        and last lines of a real scan) gets an ``error`` instead of a fit. None: the pipeline's
+        own minimum for the model.
     """
 
     name: str
@@ -82,6 +86,7 @@ class Region:
     eps: float | str = AUTO
     sensor: tuple[float, float] | None = None
     tool_radius: float = DEFAULT_TOOL_RADIUS
+    min_points: int | None = None
 
     def to_dict(self):
         """JSON-able dict; keys left at None are omitted so files stay short."""
@@ -97,6 +102,8 @@ class Region:
         if self.sensor is not None:
             out["sensor"] = [float(self.sensor[0]), float(self.sensor[1])]
         out["tool_radius"] = float(self.tool_radius)
+        if self.min_points is not None:
+            out["min_points"] = int(self.min_points)
         return out
 
 
@@ -248,6 +255,11 @@ def validate(plan, path=None):
             raise PlanError(path, f"{where}: eps must be > 0 mm, got {region.eps!r}")
         if _number(region.tool_radius, f"{where}: tool_radius", path) <= 0:
             raise PlanError(path, f"{where}: tool_radius must be > 0 mm, got {region.tool_radius!r}")
+        if region.min_points is not None and (isinstance(region.min_points, bool)
+                                              or not isinstance(region.min_points, int)
+                                              or region.min_points < 1):
+            raise PlanError(path, f"{where}: min_points must be a positive integer, got "
+                                  f"{region.min_points!r}")
         if region.sensor is not None:
             if len(region.sensor) != 2:
                 raise PlanError(path, f"{where}: sensor must be [x, z], got {region.sensor!r}")
@@ -562,8 +574,10 @@ def fit_with_plan(x, z, valid=None, plan=None, rng=None, trackers=None):
     plan : RegionPlan
     rng : {numpy.random.Generator, int}, optional
         Seeds every region's RANSAC (one spawned child generator per region).
-    trackers : sequence of ransac.Tracker or None, optional
-        One tracker per region (in plan order), carried from profile to profile along a scan.
+    trackers : sequence or None, optional
+        One pipeline tracker per region (in plan order), carried from profile to profile along a
+        scan: a :class:`deburr_lab.ransac.Tracker`, or a dict (family -> Tracker) as
+        :func:`deburr_lab.pipeline.process_scan` uses.
 
     Returns
     -------
@@ -600,6 +614,12 @@ def fit_with_plan(x, z, valid=None, plan=None, rng=None, trackers=None):
         lo, hi = plan.x_range(region)
         rows = np.flatnonzero(index == k)
         n_valid = int(valid[rows].sum())
+        if region.min_points is not None and n_valid < region.min_points:
+            message = (f"only {n_valid} valid points; the plan asks for at least "
+                       f"{region.min_points}")
+            results.append(RegionResult(region.name, rows,
+                                        _failed_summary(region, lo, hi, rows, n_valid, message)))
+            continue
         try:
             res = process_profile(x[rows], z[rows], valid[rows], rng=rngs[k],
                                   tracker=None if trackers is None else trackers[k],
@@ -722,11 +742,10 @@ class ScanPlanResult:
 
 
 def _make_trackers(n):
-    # The pipeline's own choice of tracker (ransac.Tracker, or its minimal stand-in), so a region
-    # is tracked exactly as a whole profile is by pipeline.process_scan.
-    from deburr_lab.pipeline import _new_tracker
-
-    return [_new_tracker() for _ in range(n)]
+    # What pipeline.process_scan passes as ``tracker``: a dict family -> ransac.Tracker that the
+    # pipeline fills on first use (with the region's threshold), so a region is tracked exactly
+    # as a whole profile is, also with model "auto".
+    return [{} for _ in range(n)]
 
 
 def fit_scan_with_plan(scan, plan, rng=None, track=True, progress=None):
@@ -740,8 +759,8 @@ def fit_scan_with_plan(scan, plan, rng=None, track=True, progress=None):
         Profile i uses ``np.random.default_rng(rng).spawn(len(scan))[i]`` as its ``rng`` in
         :func:`fit_with_plan`.
     track : bool
-        Carry one :class:`deburr_lab.ransac.Tracker` per region from profile to profile (the fit of
-        the previous profile seeds the next; this is what makes long scans fast).
+        Carry one tracker per region from profile to profile (the region's fit on the previous
+        profile seeds the next, :class:`deburr_lab.ransac.Tracker`; this makes long scans fast).
     progress : bool or None
         tqdm progress bar; None shows it only on a terminal.
 

@@ -255,8 +255,13 @@ def _fig_burr_map(scan, scan_result, path, title):
         y = np.broadcast_to(np.arange(n, dtype=float)[:, None], (n, m))
     fig, ax = plt.subplots(figsize=(8, 5.5))
     ok = scan.valid & np.isfinite(scan.z)
-    ax.scatter(x[ok], y[ok], c=scan.z[ok], s=0.3, cmap="Greys", marker="s", lw=0,
-               rasterized=True)
+    zs = scan.z[ok]
+    if zs.size:
+        # Background: the scan's height in light greys (the burrs carry the colour).
+        lo, hi = float(zs.min()), float(zs.max())
+        span = max(hi - lo, 1e-6)
+        ax.scatter(x[ok], y[ok], c=zs, s=0.5, cmap="Greys", vmin=lo - 0.3 * span,
+                   vmax=hi + 1.5 * span, marker="s", lw=0, rasterized=True)
     burr = np.isfinite(height) & (height > 0)
     top = float(np.max(height[burr])) if burr.any() else 0.1
     sc = ax.scatter(x[burr], y[burr], c=height[burr], s=2.0, cmap="inferno_r", vmin=0.0, vmax=top,

@@ -72,7 +72,8 @@ def test_bundled_stripgroove_plan_loads():
 
     plan = P.load_plan(REPO_ROOT / "data" / "plans" / "stripgroove.yaml")
     assert plan.names == ("left_face", "groove_floor", "right_face")
-    assert all(r.model == "line" for r in plan.regions)
+    assert [r.model for r in plan.regions] == ["poly2", "line", "line"]
+    assert all(r.sensor == (0.0, 250.0) for r in plan.regions)
 
 
 def test_region_masks_half_open():
@@ -106,6 +107,11 @@ BAD_PLANS = [
     ({"section": [[0, 0], [1, 0]], "regions": [{"name": "a", "segment": 1}]}, "segment must be"),
     ({"section": [[0, 0], [0, 1]], "regions": [{"name": "a", "segment": 0}]}, "empty x-range"),
     ({"regions": [{"x_min": 0, "x_max": 1}]}, "has no name"),
+    ({"regions": [{"name": "a", "x_min": 0, "x_max": 1, "min_points": 0}]}, "min_points must be"),
+    ({"regions": [{"name": "a", "x_min": 0, "x_max": 1, "tool_radius": 0}]}, "tool_radius must be > 0"),
+    ({"defaults": {"colour": 1}, "regions": [{"name": "a", "x_min": 0, "x_max": 1}]},
+     "unknown default key(s) ['colour']"),
+    ({"regions": [{"name": "a", "x_min": 0, "x_max": 1}], "region": []}, "unknown plan key(s)"),
 ]
 
 
@@ -213,6 +219,19 @@ def test_region_without_points_gets_an_error_not_a_crash(rng):
     assert right["error"] and right["r2"] is None and right["burrs"] == []
     assert d["regions"][0]["error"] is None and d["regions"][1]["error"] is None
     assert d["r2"] == min(d["regions"][0]["r2"], d["regions"][1]["r2"])
+
+
+def test_min_points_skips_sparse_regions(rng):
+    x, z, _ = groove_profile(rng)
+    plan = _plan()
+    n_floor = int(np.sum((x >= -2.5) & (x < 2.5) & np.isfinite(z)))
+    sparse = plan.replace_region("floor", min_points=n_floor + 1)
+    d = P.fit_with_plan(x, z, None, sparse, rng=1).to_json_dict()
+    assert d["regions"][1]["error"] == (f"only {n_floor} valid points; the plan asks for at least "
+                                        f"{n_floor + 1}")
+    assert "floor.rho" not in d["params"] and "left.rho" in d["params"]
+    enough = plan.replace_region("floor", min_points=n_floor)
+    assert P.fit_with_plan(x, z, None, enough, rng=1).to_json_dict()["regions"][1]["error"] is None
 
 
 def _groove_scan(rng, n):
