@@ -655,7 +655,7 @@ def _x_overlap(a, b):
 
 
 def fit_corner(points, *, threshold=None, probability=0.99, max_trials=10_000, rng=None,
-               max_gap=2.0, max_candidates=4, min_face=None, refine=True):
+               max_gap=None, max_candidates=4, min_face=None, refine=True):
     """Two-line processed edge (paper 2.4, Fig. 13): fit a line, remove its inliers, fit again.
 
     Guards against the known failure where a ghost reflection or a clutter line below the surface
@@ -678,9 +678,10 @@ def fit_corner(points, *, threshold=None, probability=0.99, max_trials=10_000, r
     probability, max_trials, refine :
         As for :func:`ransac`.
     rng : numpy.random.Generator or int, optional
-    max_gap : float
-        Largest distance, mm, from the vertex to the nearest inlier of each face (a burr on the
-        edge takes the points near the vertex away, so this is a few mm, not a few um).
+    max_gap : float, optional
+        Largest distance, mm, from the vertex to the nearest inlier of each face; default
+        ``max(2 mm, 20 % of the x-span)`` (a burr on the edge or a dropout gap takes the points near
+        the vertex away, so this is a few mm, not a few um).
     max_candidates : int
         Second-face candidates tried before giving up.
     min_face : int, optional
@@ -698,6 +699,8 @@ def fit_corner(points, *, threshold=None, probability=0.99, max_trials=10_000, r
     gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
     n = pts.shape[0]
     min_face = max(10, n // 100) if min_face is None else int(min_face)
+    if max_gap is None:
+        max_gap = max(2.0, 0.2 * float(np.ptp(pts[:, 0]))) if n else 2.0
     empty = np.zeros(n, bool)
     nan2 = np.full(2, np.nan)
 
@@ -761,7 +764,7 @@ def fit_corner(points, *, threshold=None, probability=0.99, max_trials=10_000, r
                 a1, f1 = _ray_angle(l1, p1, v)
                 a2, f2 = _ray_angle(l2, p2, v)
                 if max(g1, g2) > max_gap:
-                    why = f"faces meet {max(g1, g2):.2f} mm from the data (> {max_gap} mm)"
+                    why = f"faces meet {max(g1, g2):.2f} mm from the data (> {max_gap:.3g} mm)"
                 elif min(f1, f2) < CORNER_RAY_FRACTION:
                     why = "a face extends across the vertex (not a corner)"
         if why is not None:
