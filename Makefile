@@ -20,7 +20,7 @@ figures: $(STAMP)
 # Notebooks write their figures to a scratch folder so a test run never touches figures/.
 test: $(STAMP) notebooks
 	$(PY) -m pytest tests
-	DEBURR_LAB_FIGURES=$$(mktemp -d) $(PY) -m pytest -p no:cacheprovider --nbmake --nbmake-timeout=600 notebooks/*.ipynb -o "filterwarnings=" -o "addopts="
+	DEBURR_LAB_FIGURES=$$(mktemp -d) $(PY) -m pytest -p no:cacheprovider -p no:dash --nbmake --nbmake-timeout=600 notebooks/*.ipynb -o "filterwarnings=" -o "addopts="
 
 test-slow: $(STAMP)
 	$(PY) -m pytest tests -m slow
