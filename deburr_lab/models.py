@@ -772,20 +772,24 @@ def _ellipse_foot(u, v, a, b):
         # Newton steps, bisection whenever a step would leave the shrinking bracket (rtsafe)
         lo = z1 - 1.0
         hi = np.where(g < 0, 0.0, np.hypot(r0 * z0, z1) - 1.0)
-        s = 0.5 * (lo + hi)
+        s = np.clip(0.0, lo, hi)          # s = 0 is the root for a point on the ellipse
+        act = np.arange(s.size)           # points still iterating
         for _ in range(ELLIPSE_ROOT_ITER):
-            n0, n1 = r0 * z0 / (s + r0), z1 / (s + 1.0)
+            sa, la, ha, a0, a1 = s[act], lo[act], hi[act], z0[act], z1[act]
+            n0, n1 = r0 * a0 / (sa + r0), a1 / (sa + 1.0)
             gs = n0 * n0 + n1 * n1 - 1.0
-            dg = -2.0 * (n0 * n0 / (s + r0) + n1 * n1 / (s + 1.0))
+            dg = -2.0 * (n0 * n0 / (sa + r0) + n1 * n1 / (sa + 1.0))
             above = gs > 0
-            lo = np.where(above, s, lo)
-            hi = np.where(above, hi, s)
-            newton = s - gs / np.where(dg < 0, dg, -1.0)
-            inside = (newton >= lo) & (newton <= hi)
-            tol = ELLIPSE_ROOT_RTOL * (1.0 + np.abs(s))
-            done = (np.abs(newton - s) <= tol) | (hi - lo <= tol)
-            s = np.where(inside, newton, 0.5 * (lo + hi))
-            if done.all():
+            la = np.where(above, sa, la)
+            ha = np.where(above, ha, sa)
+            newton = sa - gs / np.where(dg < 0, dg, -1.0)
+            inside = (newton >= la) & (newton <= ha)
+            tol = ELLIPSE_ROOT_RTOL * (1.0 + np.abs(sa))
+            done = (np.abs(newton - sa) <= tol) | (ha - la <= tol)
+            s[act] = np.where(inside, newton, 0.5 * (la + ha))
+            lo[act], hi[act] = la, ha
+            act = act[~done]
+            if act.size == 0:
                 break
         fu[pos] = r0 * e0 / (s + r0)
         fv[pos] = e1 / (s + 1.0)

@@ -522,6 +522,14 @@ def select_model(points, candidates=None, r2_threshold=0.99, noise=None, rule="d
     -------
     Selection
 
+    Notes
+    -----
+    "Lowest order" is the first adequate candidate in ``candidates``; the candidates right after
+    it with the same parameter count (poly2 / circle, poly4 / ellipse in
+    :data:`~deburr_lab.models.ORDER`) are fitted too and the adequate one with the lowest BIC is
+    accepted, so an ellipse is not reported as a quartic merely because the quartic also fits.
+    Residual statistics are computed in the order of ``points``, which must follow the profile.
+
     Examples
     --------
     >>> from deburr_lab.synthetic import make_profile
@@ -557,12 +565,9 @@ def _select(points, candidates, r2_threshold, noise, rule, alpha, noise_factor, 
     rows, fitted = [], {}
     first = None            # index of the first adequate candidate
     for i, cls in enumerate(classes):
-        if first is not None and not exhaustive and cls.n_params != classes[first].n_params:
-            rows.append(_empty_row(cls.name, cls.n_params,
-                                   f"not tried: {classes[first].name} is adequate"))
-            continue
         if first is not None and not exhaustive and any(
-                classes[j].n_params != cls.n_params for j in range(first, i)):
+                classes[j].n_params != cls.n_params for j in range(first, i + 1)):
+            # past the run of equal-order candidates that follows the first adequate one
             rows.append(_empty_row(cls.name, cls.n_params,
                                    f"not tried: {classes[first].name} is adequate"))
             continue
