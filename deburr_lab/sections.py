@@ -11,6 +11,7 @@ y (the path tangent = the plane normal), z (in the plane, towards the sensor sid
 """
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -442,7 +443,9 @@ def resample_path(path, step):
     s : (F,) float
         Arc length of each point, mm.
     index : (F,) int
-        The input segment each point lies on.
+        The segment of ``path`` (below) each point lies on.
+    path : (K', 3) float
+        The input polyline without repeated points (what ``index`` refers to).
     """
     path = np.asarray(path, float)
     seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
@@ -565,12 +568,15 @@ class Section:
                 "closed": self.closed, "segments": [list(map(int, s)) for s in self.segments]}
 
 
+_CACHE = {}   # id(mesh) -> (weakref, content hash, tables); never stored on the mesh itself
+
+
 def _mesh_cache(mesh):
-    """Edge tables and edge midpoints, cached on the mesh (its geometry must not change)."""
-    key = ("deburr_lab.sections", len(mesh.vertices), len(mesh.faces))
-    cache = mesh.metadata.get("_sections_cache")
-    if cache is not None and cache["key"] == key:
-        return cache
+    """Edge and face tables of a mesh, cached while the mesh lives and its geometry is unchanged."""
+    key, fingerprint = id(mesh), hash(mesh)     # trimesh hashes the vertex and face arrays
+    entry = _CACHE.get(key)
+    if entry is not None and entry[0]() is mesh and entry[1] == fingerprint:
+        return entry[2]
     vertices = np.asarray(mesh.vertices, float)
     edges = np.asarray(mesh.edges_unique)
     face_edges = np.asarray(mesh.faces_unique_edges)
@@ -580,10 +586,10 @@ def _mesh_cache(mesh):
     order = np.argsort(inverse, kind="stable")
     starts = np.searchsorted(inverse[order], np.arange(len(edges) + 1))
     corners = vertices[np.asarray(mesh.faces)]
-    cache = {"key": key, "vertices": vertices, "edges": edges, "face_edges": face_edges,
+    cache = {"vertices": vertices, "edges": edges, "face_edges": face_edges,
              "edge_faces": face_of[order], "edge_face_starts": starts,
              "face_lo": corners.min(1), "face_hi": corners.max(1)}
-    mesh.metadata["_sections_cache"] = cache
+    _CACHE[key] = (weakref.ref(mesh, lambda _, k=key: _CACHE.pop(k, None)), fingerprint, cache)
     return cache
 
 

@@ -18,6 +18,7 @@ the ``n_points`` columns is one ray of the fan, at evenly spaced fan positions.
 """
 from __future__ import annotations
 
+import weakref
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -230,17 +231,20 @@ class SensorScene:
         return occ.numpy().astype(bool)
 
 
+_SCENES = {}   # id(mesh) -> (weakref, content hash, SensorScene); not stored on the mesh
+
+
 def make_scene(mesh_or_scene):
-    """A :class:`SensorScene` for a trimesh (cached on ``mesh.metadata``), or the scene itself."""
+    """A :class:`SensorScene` for a trimesh (cached while the mesh lives unchanged), or the scene itself."""
     if isinstance(mesh_or_scene, SensorScene):
         return mesh_or_scene
     mesh = mesh_or_scene
-    key = (len(mesh.vertices), len(mesh.faces), float(np.asarray(mesh.vertices).sum()))
-    cached = mesh.metadata.get("_sensor_scene")
-    if cached is not None and cached[0] == key:
-        return cached[1]
+    key, fingerprint = id(mesh), hash(mesh)
+    entry = _SCENES.get(key)
+    if entry is not None and entry[0]() is mesh and entry[1] == fingerprint:
+        return entry[2]
     scene = SensorScene(mesh)
-    mesh.metadata["_sensor_scene"] = (key, scene)
+    _SCENES[key] = (weakref.ref(mesh, lambda _, k=key: _SCENES.pop(k, None)), fingerprint, scene)
     return scene
 
 

@@ -54,6 +54,13 @@ def test_malformed_mesh_is_a_clear_error(tmp_path, content):
         S.load_mesh(path, units="mm")
 
 
+def test_point_cloud_is_not_a_mesh(tmp_path):
+    path = tmp_path / "cloud.ply"
+    trimesh.PointCloud(np.random.default_rng(0).random((20, 3))).export(path)
+    with pytest.raises(DataError, match="no triangles"):
+        S.load_mesh(path, units="mm")
+
+
 def test_missing_mesh_file(tmp_path):
     with pytest.raises(DataError, match="not found"):
         S.load_mesh(tmp_path / "nothing.stl", units="mm")

@@ -212,3 +212,19 @@ def test_bad_inputs():
         SE.LaserLineSensor(standoff=10.0, range_half=20.0)
     with pytest.raises(DataError, match="specular"):
         SE.LaserLineSensor(specular=2.0)
+
+
+def test_cached_scene_follows_the_mesh_and_keeps_it_copyable():
+    plate = _plate(top=1.0)
+    _, z, _ = QUIET.profile(plate, _looking_down())
+    np.testing.assert_allclose(z, 1.0, atol=1e-9)
+    S.cut_sections(plate, _looking_down()[None])
+    copy = plate.copy()                       # no unpicklable cache in the metadata
+    assert not any(k.startswith("_") for k in copy.metadata)
+    plate.apply_translation([0, 0, 2.0])      # moved: the cached scene must not be reused
+    _, z, _ = QUIET.profile(plate, _looking_down())
+    np.testing.assert_allclose(z, 3.0, atol=1e-9)
+    frame = np.eye(4)
+    frame[:3, :3] = [[0, 1, 0], [0, 0, 1], [1, 0, 0]]   # columns: x = world z, y = world x, z = world y
+    top = S.cut_sections(plate, frame[None], half_width=5.0)[0]
+    assert top.points[:, 0].max() == pytest.approx(3.0)
