@@ -1,12 +1,13 @@
 """The 3D sweep: scanned sections -> per-section fit, burrs, cutter -> one tool path in the part frame.
 
-For every section (one laser profile, taken at a known sensor pose) :func:`sweep` runs
-:func:`deburr_lab.pipeline.process_profile` - the model chosen from the CAD section (paper step 1,
-:func:`cad_models`), RANSAC on the scanned profile seeded with the previous section's model
-(tracking), the oriented burr test and the cutter placement - and keeps one cutter pose per
-section: at the tallest burr's peak, or at the region's path point (local ``x = x_path``) where
-the section has no burr, so the path is continuous along the region. The in-plane pose is then
-mapped to the part frame:
+For every section (one laser profile, taken at a known sensor pose) :func:`sweep` runs the
+pipeline's stages - the model chosen from the CAD section (paper step 1, :func:`cad_models`),
+RANSAC on the scanned profile seeded with the previous section's model (tracking), the oriented
+burr test, the cutter placement - either called directly (``engine="fast"``, default) or through
+:func:`deburr_lab.pipeline.process_profile` (``engine="pipeline"``). It keeps one cutter pose per
+section: at the middle of the tallest burr, or at the region's path point (local
+``x = x_path``) where the section has no burr, so the path is continuous along the region. The
+in-plane pose is then mapped to the part frame:
 
 - a profile point ``(x, z)`` is the part point ``pose @ hand_eye @ [x, 0, z, 1]``, where ``pose``
   is the robot flange pose at the scan and ``hand_eye`` the sensor -> flange transform (identity:
@@ -441,14 +442,17 @@ class SectionResult:
 
 
 def _tallest(burr_result, x):
-    """``(burr, height, area, x_peak)`` of the tallest burr segment (x_peak NaN without burr)."""
+    """``(burr, height, area, x_mid)`` of the tallest burr segment (x_mid NaN without burr).
+
+    The cutter aims at the middle of the segment's x-range, not at its highest point: on a
+    flat-topped fin the highest point wanders across the top with the noise, and the path would
+    zigzag by the fin's width from section to section.
+    """
     segs = burr_result.segments
     if not (segs and burr_result.burr_present):
         return False, 0.0, 0.0, np.nan
     top = max(segs, key=lambda g: g.height_mm)
-    d = burr_result.distance
-    peak = top.start + int(np.nanargmax(d[top.start:top.stop + 1]))
-    return True, float(top.height_mm), float(top.area_mm2), float(x[peak])
+    return True, float(top.height_mm), float(top.area_mm2), 0.5 * (top.x_start + top.x_end)
 
 
 def _place(model, sign, sensor, points, x_target, radius, mode, step):

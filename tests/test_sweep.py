@@ -241,3 +241,19 @@ def test_concave_edge_refused():
     assert concave
     with pytest.raises(DataError, match="concave"):
         mesh_burrs.plant_edge_burrs(L, concave[0], 0.3, 0.5)
+
+
+def test_pipeline_engine_agrees_with_fast_engine():
+    """Both engines run the same stages: same burrs, heights and cutter centres on planted data."""
+    F = 6
+    h = np.array([0.3, 0.4, 0.0, 0.5, 0.2, 0.0])
+    x, z = _flat_scan(F, bump_height=h)
+    frames = _straight_frames(F)
+    fast = sweep.sweep(x, z, None, frames, models="line", rng=4, progress=False)
+    slow = sweep.sweep(x, z, None, frames, models="line", rng=4, progress=False,
+                       engine="pipeline", keep=True)
+    np.testing.assert_array_equal(fast.burr, slow.burr)
+    np.testing.assert_array_equal(fast.burr, h > 0)
+    np.testing.assert_allclose(fast.height, slow.height, atol=2e-3)
+    np.testing.assert_allclose(fast.position, slow.position, atol=2e-3)
+    assert slow.results[0].toolpath is not None
