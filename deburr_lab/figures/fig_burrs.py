@@ -211,7 +211,11 @@ def plot_burr_detection(ax_profile, ax_residual, x, z, valid, result, title, tru
     ax_residual.plot(x[b.mask], d[b.mask], ".", ms=3, color="tab:red")
     ax_residual.axhline(b.eps, color="tab:red", lw=0.8, ls="--", label=f"eps = {b.eps * 1000:.0f} um")
     ax_residual.axhline(0.0, color="tab:blue", lw=0.8)
-    top = max(float(np.nanmax(d)), 3 * b.eps) if np.isfinite(d).any() else 1.0
+    # Scale to the burrs: spikes (often mm high) would flatten the residual plot.
+    top = max(float(np.max(d[b.mask])) if b.mask.any() else 0.0, 3 * b.eps)
+    if np.any(d[ok] > 1.1 * top):
+        ax_residual.text(0.98, 0.02, "spikes above the axis are clipped", ha="right",
+                         transform=ax_residual.transAxes, fontsize=6, color="tab:purple")
     ax_residual.set(xlabel="x (mm)", ylabel="f (mm, + sensor side)",
                     ylim=(-4 * b.eps, 1.1 * top))
     t = b.test
