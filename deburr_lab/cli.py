@@ -4,6 +4,8 @@
 
     deburr-lab profile IN.csv --model MODEL [--eps MM|auto] [--sensor=X,Z] [--tool-radius MM] [--seed N] --json OUT.json
     deburr-lab scan IN --model MODEL [same options] (--json OUT.json | --npz OUT.npz)
+    deburr-lab profile|scan ... --plan PLAN          (per-region models; see deburr_lab.plan)
+    deburr-lab report IN --plan PLAN --out DIR [--seed N] [--no-3d] [--no-json]
 
 Bad input (missing, empty or malformed file, all dropouts, too few points, unknown model, bad
 option) gives one line ``deburr-lab: error: <file>: <problem>`` on stderr and exit code 2, and no
@@ -94,7 +96,7 @@ def _seed(text):
 
 def _add_fit_options(p):
     """Options shared by every subcommand that fits profiles."""
-    p.add_argument("--model", required=True, metavar="MODEL",
+    p.add_argument("--model", default=None, metavar="MODEL",
                    help="line, poly1..poly6 (poly4: the paper's example), circle, ellipse, "
                         "superellipse, corner, or auto (model selection per profile)")
     p.add_argument("--eps", type=_eps, default="auto", metavar="MM|auto",
@@ -106,6 +108,28 @@ def _add_fit_options(p):
     p.add_argument("--tool-radius", type=_radius, default=3.0, metavar="MM",
                    help="cutter radius in mm (default 3: a 6 mm end mill)")
     p.add_argument("--seed", type=_seed, default=0, metavar="N", help="RANSAC seed (default 0)")
+    p.add_argument("--plan", default=None, metavar="PLAN",
+                   help="region plan (YAML/JSON): fit each region with its own model, eps, "
+                        "sensor and cutter; replaces --model, --eps, --sensor, --tool-radius")
+
+
+def _plan_of(args):
+    """The ``--plan`` file loaded, or None; checks --plan / --model are not both or neither given."""
+    from deburr_lab.errors import DataError
+
+    if args.plan is None:
+        if args.model is None:
+            raise DataError(None, "one of --model or --plan is required")
+        return None
+    given = [opt for opt, on in (("--model", args.model is not None), ("--eps", args.eps != "auto"),
+                                 ("--sensor", args.sensor is not None),
+                                 ("--tool-radius", args.tool_radius != 3.0)) if on]
+    if given:
+        raise DataError(args.plan, f"{', '.join(given)} cannot be combined with --plan (the plan sets "
+                          "these per region)")
+    from deburr_lab.plan import load_plan
+
+    return load_plan(args.plan)
 
 
 def _fit_kwargs(args):
@@ -178,6 +202,19 @@ def _run_profile(args):
     from deburr_lab.io import read_profile_csv
     from deburr_lab.pipeline import check_model_name, process_profile
 
+    plan = _plan_of(args)
+    if plan is not None:
+        from deburr_lab.errors import DataError
+        from deburr_lab.plan import fit_with_plan
+
+        prof = read_profile_csv(args.input)
+        result = fit_with_plan(prof.x, prof.z, prof.valid, plan, rng=args.seed)
+        if not any(r.ok for r in result.regions):
+            raise DataError(args.input, "no region could be fitted ("
+                            + "; ".join(f"{r.name}: {r.summary['error']}" for r in result.regions)
+                            + ")")
+        write_atomic(args.json_out, _json_bytes(result.to_json_dict()))
+        return 0
     check_model_name(args.model, args.input)
     prof = read_profile_csv(args.input)
     result = process_profile(prof.x, prof.z, prof.valid, rng=args.seed, source=args.input,
@@ -203,6 +240,23 @@ def _scan_results(args):
 
 
 def _run_scan(args):
+    plan = _plan_of(args)
+    if plan is not None:
+        from deburr_lab.errors import DataError
+        from deburr_lab.io import read_scan
+        from deburr_lab.plan import fit_scan_with_plan
+
+        scan = read_scan(args.input)
+        if len(scan) == 0:
+            raise DataError(args.input, "the scan has no profiles")
+        result = fit_scan_with_plan(scan, plan, rng=args.seed)
+        if not any(r.ok for p in result.profiles for r in p.regions):
+            raise DataError(args.input, "no region of any profile could be fitted")
+        if args.json_out:
+            write_atomic(args.json_out, _json_bytes(result.to_json_dict()))
+        else:
+            write_atomic(args.npz_out, write_npz(result.arrays()))
+        return 0
     scan, results = _scan_results(args)
     if args.json_out:
         profiles = [{"profile": int(pid), **r.to_json_dict()} for pid, r in zip(scan.ids, results)]
@@ -242,10 +296,35 @@ def _scan_arrays(scan, results):
             "n_burrs": n_burrs}
 
 
+def _add_report(sub):
+    p = sub.add_parser("report", help="a scan + region plan -> burr report folder (figures, "
+                                      "CSV, HTML)")
+    p.add_argument("input", metavar="IN")
+    p.add_argument("--plan", required=True, metavar="PLAN", help="region plan (YAML/JSON)")
+    p.add_argument("--out", required=True, metavar="DIR", help="report folder (created)")
+    p.add_argument("--seed", type=_seed, default=0, metavar="N", help="RANSAC seed (default 0)")
+    p.add_argument("--no-3d", action="store_true", help="skip the pyvista render scan3d.png")
+    p.add_argument("--no-json", action="store_true", help="skip result.json (the scan --json "
+                                                          "document)")
+    return p
+
+
+def _run_report(args):
+    from deburr_lab.plan import load_plan
+    from deburr_lab.report import make_report
+
+    plan = load_plan(args.plan)
+    report = make_report(args.input, plan, args.out, rng=args.seed, render3d=not args.no_3d,
+                         write_json=not args.no_json)
+    print(report.html)
+    return 0
+
+
 #: Subcommands: name -> (add_parser(subparsers), run(args) -> exit code).
 COMMANDS = {
     "profile": (_add_profile, _run_profile),
     "scan": (_add_scan, _run_scan),
+    "report": (_add_report, _run_report),
 }
 
 

@@ -400,10 +400,12 @@ def make_report(scan, plan, out, rng=0, title=None, render3d=True, write_json=Tr
         raise DataError(scan.source, "scan has no profiles")
     source = Path(scan.source).name if scan.source else "(in memory)"
     title = title or f"Burr report: {source}"
+    result = fit_scan_with_plan(scan, plan, rng=rng, progress=progress)
+    if not any(r.ok for p in result.profiles for r in p.regions):
+        raise DataError(scan.source, "no region of any profile could be fitted with plan "
+                                     f"{plan.name!r}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-
-    result = fit_scan_with_plan(scan, plan, rng=rng, progress=progress)
     files = []
     figures = []
     i = _example_profile(result)

@@ -282,3 +282,72 @@ def test_thousand_profiles_three_regions_in_seconds(rng):
     print(f"1000 profiles x 3 regions: {res.elapsed_s:.2f} s")
     assert res.elapsed_s < 30.0
     assert res.arrays()["burr_present"].sum() == 500
+
+
+# ------------------------------------------------------------------ command line
+
+def _write_inputs(tmp_path, rng, n=4):
+    from deburr_lab.io import write_profile_csv, write_scan_npz
+
+    scan = _groove_scan(rng, n)
+    write_scan_npz(scan, tmp_path / "scan.npz")
+    write_profile_csv(scan.profile(1), tmp_path / "p.csv")
+    P.save_plan(_plan(), tmp_path / "plan.yaml")
+    return scan
+
+
+def test_cli_profile_with_plan(tmp_path, rng):
+    from deburr_lab.cli import main
+    from deburr_lab.io import read_profile_csv
+
+    _write_inputs(tmp_path, rng)
+    out = tmp_path / "out.json"
+    assert main(["profile", str(tmp_path / "p.csv"), "--plan", str(tmp_path / "plan.yaml"),
+                 "--seed", "4", "--json", str(out)]) == 0
+    got = json.loads(out.read_text())
+    prof = read_profile_csv(tmp_path / "p.csv")
+    assert got == P.fit_with_plan(prof.x, prof.z, prof.valid, _plan(), rng=4).to_json_dict()
+    assert [b["region"] for b in got["burrs"]] == ["left"]
+
+
+def test_cli_scan_with_plan_json_and_npz(tmp_path, rng):
+    from deburr_lab.cli import main
+
+    scan = _write_inputs(tmp_path, rng)
+    args = ["scan", str(tmp_path / "scan.npz"), "--plan", str(tmp_path / "plan.yaml")]
+    assert main(args + ["--json", str(tmp_path / "s.json")]) == 0
+    assert main(args + ["--npz", str(tmp_path / "s.npz")]) == 0
+    doc = json.loads((tmp_path / "s.json").read_text())
+    assert [p["profile"] for p in doc["profiles"]] == scan.ids.tolist()
+    assert [p["burr_present"] for p in doc["profiles"]] == [False, True, False, True]
+    with np.load(tmp_path / "s.npz") as npz:
+        assert npz["burr"].shape == npz["inlier"].shape == npz["distance_mm"].shape == scan.x.shape
+        assert npz["model"].tolist() == ["plan"] * 4
+        assert npz["region_names"].tolist() == ["left", "floor", "right"]
+        for i, p in enumerate(doc["profiles"]):
+            assert npz["burr"][i].astype(int).tolist() == p["burr"]
+            assert npz["iterations"][i] == p["iterations"]
+
+
+@pytest.mark.parametrize("extra, message", [
+    ([], "one of --model or --plan is required"),
+    (["--plan", "PLAN", "--model", "line"], "--model cannot be combined with --plan"),
+    (["--plan", "PLAN", "--eps", "0.1"], "--eps cannot be combined with --plan"),
+    (["--plan", "BAD"], "overlap"),
+    (["--plan", "MISSING"], "cannot read plan"),
+])
+def test_cli_bad_plan_usage(tmp_path, rng, capsys, extra, message):
+    from deburr_lab.cli import main
+
+    _write_inputs(tmp_path, rng)
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("regions:\n  - {name: a, x_min: 0, x_max: 2}\n  - {name: b, x_min: 1, x_max: 3}\n")
+    paths = {"PLAN": str(tmp_path / "plan.yaml"), "BAD": str(bad), "MISSING": str(tmp_path / "no.yaml")}
+    extra = [paths.get(a, a) for a in extra]
+    out = tmp_path / "out.json"
+    assert main(["profile", str(tmp_path / "p.csv"), *extra, "--json", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("deburr-lab: error: ") and message in err
+    if "BAD" in paths and extra and extra[-1] == str(bad):
+        assert str(bad) in err
+    assert not out.exists()

@@ -138,3 +138,47 @@ def test_report_from_files(tmp_path):
     assert not (tmp_path / "out" / "scan3d.png").exists()
     assert "step.npz" in rep.html.read_text()
     assert len(_read_csv(tmp_path / "out" / "burrs.csv")) == 3
+
+
+def test_cli_report_agrees_with_cli_scan_json(tmp_path, capsys):
+    from deburr_lab.cli import main
+    from deburr_lab.io import write_scan_npz
+
+    scan_path = tmp_path / "step.npz"
+    write_scan_npz(_scan(np.random.default_rng(5)), scan_path)
+    plan_path = P.save_plan(PLAN, tmp_path / "step.yaml")
+    assert main(["report", str(scan_path), "--plan", str(plan_path), "--out", str(tmp_path / "rep"),
+                 "--seed", "2", "--no-3d", "--no-json"]) == 0
+    assert capsys.readouterr().out.strip() == str(tmp_path / "rep" / "report.html")
+    assert main(["scan", str(scan_path), "--plan", str(plan_path), "--seed", "2", "--json",
+                 str(tmp_path / "scan.json")]) == 0
+    doc = json.loads((tmp_path / "scan.json").read_text())
+    from_json = [(p["profile"], b["region"], b["x_start"], b["x_end"], b["height_mm"])
+                 for p in doc["profiles"] for b in p["burrs"]]
+    from_csv = [(int(r["profile"]), r["region"], float(r["x_start"]), float(r["x_end"]),
+                 float(r["height_mm"])) for r in _read_csv(tmp_path / "rep" / "burrs.csv")]
+    assert from_csv == from_json and len(from_csv) == 3
+
+
+def test_cli_report_bad_plan_writes_nothing(tmp_path, capsys):
+    from deburr_lab.cli import main
+    from deburr_lab.io import write_scan_npz
+
+    scan_path = tmp_path / "step.npz"
+    write_scan_npz(_scan(np.random.default_rng(5)), scan_path)
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"regions": [{"name": "a", "x_min": 0, "x_max": 1, "model": "spline"}]}')
+    assert main(["report", str(scan_path), "--plan", str(bad), "--out", str(tmp_path / "rep")]) == 2
+    err = capsys.readouterr().err
+    assert str(bad) in err and "unknown model 'spline'" in err and err.count("\n") == 1
+    assert not (tmp_path / "rep").exists()
+
+
+def test_report_of_a_plan_that_fits_nothing_is_an_error(tmp_path):
+    from deburr_lab.errors import DataError
+    from deburr_lab.report import make_report
+
+    away = P.RegionPlan(regions=(P.Region("nowhere", 50.0, 60.0, model="line"),))
+    with pytest.raises(DataError, match="no region of any profile could be fitted"):
+        make_report(_scan(np.random.default_rng(5)), away, tmp_path / "rep", progress=False)
+    assert not (tmp_path / "rep").exists()
