@@ -41,6 +41,10 @@ MAX_RADIUS_FACTOR = 1e4    # circle radius (or ellipse axis) > 1e4 x the data's 
                            # are effectively collinear; a line describes them better.
 PARALLEL_TOL = 1e-9        # |sin| of the angle between the two lines of a corner below this: parallel.
 GN_MAX_ITER = 50           # Gauss-Newton/LM iterations of the geometric refinements.
+ELLIPSE_MAX_ITER = 20      # the ellipse's refinement converges in 3-5 steps on elliptic data; beyond
+                           # 20 it only creeps along a degenerate valley (an axis growing without
+                           # bound on parabola-like data, or the angle of a near-circle), where the
+                           # cost no longer changes the verdict.
 GN_RTOL = 1e-10            # relative step that ends a refinement: 1e-10 of a 20 mm part is 2 pm.
 GN_COST_RTOL = 1e-10       # relative decrease of the squared distances that ends a refinement
                            # (the distances then change by < 1e-5 of their own size).
@@ -896,7 +900,7 @@ class Ellipse(_ClosedCurve):
         if isinstance(model, EstimateFailure):
             return model
         p = np.array([model.xc, model.zc, model.a, model.b, model.theta])
-        p = _gauss_newton(lambda pp: _ellipse_res_jac(q, pp), p, sw,
+        p = _gauss_newton(lambda pp: _ellipse_res_jac(q, pp), p, sw, max_iter=ELLIPSE_MAX_ITER,
                           project=lambda pp: np.array([pp[0], pp[1], abs(pp[2]), abs(pp[3]), pp[4]]))
         if p is None or min(p[2], p[3]) <= 0 or max(p[2], p[3]) > MAX_RADIUS_FACTOR:
             return EstimateFailure("geometric refinement failed (degenerate ellipse)")
