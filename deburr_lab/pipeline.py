@@ -3,11 +3,11 @@
 :func:`process_profile` runs, for one laser line:
 
 1. the model: a named family, or ``"auto"``: :func:`deburr_lab.selection.select_model` on the
-   valid points picks the family (its own least-squares fits of every candidate, cheapest first,
-   about one fit per candidate), then RANSAC fits that family (so ``auto`` costs one selection
-   plus one RANSAC run);
+   valid points picks the family (least-squares fits of the candidates in ``models.ORDER``, lowest
+   order first, stopping at the first adequate one; when none is adequate, the one with the lowest
+   BIC), then RANSAC fits that family: ``auto`` costs the selection plus one RANSAC run;
 2. the robust fit: :func:`deburr_lab.ransac.ransac` (``"corner"``: :func:`deburr_lab.ransac.fit_corner`,
-   the paper's two sequential line fits, when available);
+   the paper's two sequential line fits), then a least-squares polish on the consensus set;
 3. burrs: :func:`deburr_lab.burrs.detect_burrs` (oriented sign test, epsilon, segments, p-value);
 4. the cutter path: :func:`deburr_lab.toolpath.cutter_path` (flank placement over the burr
    segments plus a lead of 1 mm).
