@@ -176,14 +176,6 @@ class CurveModel:
         inner = ", ".join(f"{k}={v:.6g}" for k, v in self.params.items())
         return f"{type(self).__name__}({inner})"
 
-    def __eq__(self, other):
-        if type(other) is not type(self):
-            return NotImplemented
-        return all(np.isclose(self.params[k], other.params[k], rtol=1e-12, atol=1e-12)
-                   for k in self.param_names)
-
-    __hash__ = None
-
     def _with_range(self, points):
         self.x_range = (float(points[:, 0].min()), float(points[:, 0].max()))
         return self

@@ -293,7 +293,7 @@ def test_params_round_trip(name):
     model = cls.from_params(**params)
     assert set(model.params) == set(cls.param_names)
     assert model.params == pytest.approx(params)
-    assert cls.from_params(**model.params) == model
+    assert cls.from_params(**model.params).params == pytest.approx(model.params, rel=1e-12)
     assert model.to_dict()["name"] == name
     assert cls.n_params == len(cls.param_names) - (1 if name.startswith("poly") else 0)
     assert np.all(np.isfinite(model.evaluate(n=50)))

@@ -329,3 +329,26 @@ def test_fig03_is_written_and_byte_stable(tmp_path):
     assert [p.name for p in first] == ["fig03_residuals.png"]
     assert first[0].read_bytes() == second[0].read_bytes()
     assert 10_000 < first[0].stat().st_size < 300_000
+
+
+def test_plotting_helpers_return_what_they_drew():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from deburr_lab import plotting
+
+    prof = _profile("circle", 5)
+    sel = S.select_model(prof.points, candidates=("line", "circle"), exhaustive=True)
+    fig, axes = plt.subplots(1, 3)
+    dots = plotting.plot_profile(prof.points, ax=axes[0])
+    line = plotting.plot_fit(sel.model, ax=axes[0])
+    out = plotting.plot_residuals(prof.points, sel.model, ax=axes[1], noise=sel.noise)
+    table = plotting.plot_selection_table(sel, ax=axes[2])
+    assert dots.get_offsets().shape == (len(prof.points), 2)
+    assert line.get_xdata().size == 400 and line.get_label() == "circle"
+    assert np.allclose(out["residuals"], sel.model.residuals(prof.points))
+    assert out["band"] is not None
+    assert table[1, 0].get_text().get_text() == "line" and table[2, 0].get_text().get_text() == "circle"
+    plt.close(fig)
