@@ -285,3 +285,16 @@ def test_plant_bumps_leaves_dropouts_alone():
     z[5] = np.nan
     z2, truth = burrs.plant_bumps(x, z, bumps=[(0.5, 0.6, 1.0)])
     assert np.isnan(z2[5]) and not truth[5] and truth[[3, 4, 6, 7]].all()
+
+
+@pytest.mark.slow
+def test_clean_full_size_profiles_of_every_fast_family():
+    """The same bound on 500 full LJ-X8080 profiles (3,200 points) over nine families."""
+    families = ("line", "poly1", "poly2", "poly3", "poly4", "poly5", "poly6", "circle", "corner")
+    false = 0
+    for seed in range(500):
+        family = families[seed % len(families)]
+        p = make_profile(family, spikes=2 * (seed % 2), dropouts=seed % 3, rng=10_000 + seed)
+        res = process_profile(p.x, p.z, p.valid, model=family, sensor=p.sensor, rng=seed)
+        false += bool(res.burrs.segments) or res.burr_present
+    assert false <= 5
