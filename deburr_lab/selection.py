@@ -631,8 +631,18 @@ def _select(points, candidates, r2_threshold, noise, rule, alpha, noise_factor, 
 
 
 # --- Segments ----------------------------------------------------------------------------------
+def _window_axes(pts, w):
+    """Total-least-squares direction (radians, modulo pi) of every window ``[k, k + w)``."""
+    q = pts - pts.mean(axis=0)
+    x, z = q[:, 0], q[:, 1]
+    c = np.vstack([np.zeros(5), np.cumsum(np.column_stack([x, z, x * x, z * z, x * z]), axis=0)])
+    m = (c[w:] - c[:-w]) / w
+    cxx, czz, cxz = m[:, 2] - m[:, 0] ** 2, m[:, 3] - m[:, 1] ** 2, m[:, 4] - m[:, 0] * m[:, 1]
+    return 0.5 * np.arctan2(2.0 * cxz, cxx - czz)
+
+
 def split_segments(points, method="curvature", *, window=None, angle=math.radians(15.0),
-                   min_points=20, noise=None, candidates=("line", "circle"),
+                   min_points=20, max_gap=8.0, noise=None, candidates=("line", "circle"),
                    noise_factor=NOISE_FACTOR):
     """Split an ordered profile into segments that each get their own model.
 
@@ -641,17 +651,21 @@ def split_segments(points, method="curvature", *, window=None, angle=math.radian
     points : (N, 2) array
         Profile points in scan order.
     method : {"curvature", "sequential"}
-        "curvature": breakpoints at peaks of the turning angle between the chords
-        ``p[i-w] -> p[i]`` and ``p[i] -> p[i+w]`` above ``angle`` (corners, edges, kinks).
+        "curvature": breakpoints at peaks of the turning angle between the total-least-squares
+        directions of the ``w`` points before and after each point, above ``angle`` (corners,
+        edges, kinks; a line fit per window shrugs off single outliers), and at gaps (a step
+        between neighbours over ``max_gap`` times the median step: shadows, dropouts).
         "sequential": grow each segment from its start as far as one of ``candidates`` fits it
         (robust residual scale <= ``noise_factor`` noise and :func:`residual_tests` pass),
         found by doubling then bisection of the end; catches tangent joins too (line into arc).
     window : int, optional
-        Chord length in points for "curvature" (default ``max(3, N // 100)``).
+        Window in points for "curvature" (default ``max(8, N // 64)``).
     angle : float
         Turning angle threshold, radians.
     min_points : int
-        Shortest segment.
+        Shortest segment between turning-angle breaks (gap breaks may leave shorter ones).
+    max_gap : float or None
+        Gap factor for "curvature"; None or 0 disables gap breaks.
     noise : float, optional
         Noise sigma for "sequential" (default :func:`estimate_noise`).
 
@@ -666,14 +680,15 @@ def split_segments(points, method="curvature", *, window=None, angle=math.radian
     if n < 2 * min_points:
         return [(0, n)]
     if method == "curvature":
-        w = max(3, n // 100) if window is None else int(window)
-        if w < 1 or 2 * w >= n:
+        w = max(8, n // 64) if window is None else int(window)
+        if w < 2 or 2 * w >= n:
             raise DataError(None, f"split_segments: window {w} does not fit {n} points")
-        i = np.arange(w, n - w)
-        a_in = np.arctan2(*(pts[i] - pts[i - w])[:, ::-1].T)
-        a_out = np.arctan2(*(pts[i + w] - pts[i])[:, ::-1].T)
-        turn = np.abs((a_out - a_in + math.pi) % (2 * math.pi) - math.pi)
-        breaks = []
+        axis = _window_axes(pts, w)                  # axis[k]: TLS direction of [k, k + w)
+        i = np.arange(w, n - w + 1)                  # a break before point i
+        turn = np.abs((axis[i] - axis[i - w] + math.pi / 2) % math.pi - math.pi / 2)
+        step = np.hypot(*np.diff(pts, axis=0).T)
+        gap_limit = max_gap * float(np.median(step)) if max_gap else np.inf
+        breaks = [int(k) + 1 for k in np.flatnonzero(step > gap_limit)]
         sep = max(min_points, w)
         for k in np.argsort(-turn, kind="stable"):
             if turn[k] <= angle:
@@ -683,7 +698,7 @@ def split_segments(points, method="curvature", *, window=None, angle=math.radian
                 continue
             if all(abs(b - o) >= sep for o in breaks):
                 breaks.append(b)
-        edges = [0, *sorted(breaks), n]
+        edges = [0, *sorted(set(breaks)), n]
         return [(edges[j], edges[j + 1]) for j in range(len(edges) - 1)]
     if method == "sequential":
         sigma = estimate_noise(pts) if noise is None else float(noise)

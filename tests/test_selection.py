@@ -267,7 +267,7 @@ def test_split_segments_curvature_finds_corner_vertex():
 def test_split_segments_sequential_finds_tangent_join():
     """Line into a tangent arc: no kink for the curvature method, the fit notices."""
     rng = np.random.default_rng(8)
-    x = np.linspace(0.0, 20.0, 2000)
+    x = np.linspace(0.0, 16.0, 1600)              # the arc turns 37 deg, smoothly
     r = 10.0
     z = np.where(x < 10.0, 0.0, -(r - np.sqrt(np.maximum(r * r - (x - 10.0) ** 2, 0.0))))
     pts = np.column_stack([x + X0, z + Z0 + rng.normal(0, 0.005, x.size)])
@@ -280,6 +280,13 @@ def test_split_segments_sequential_finds_tangent_join():
     for a, b in segs:
         sel = S.select_model(pts[a:b], candidates=("line", "circle"), noise=0.005)
         assert sel.accepted
+
+
+def test_split_segments_breaks_at_gaps():
+    prof = _profile("line", 2)
+    pts = np.delete(prof.points, np.s_[1000:1100], axis=0)     # a 1 mm shadow
+    assert S.split_segments(pts) == [(0, 1000), (1000, 3100)]
+    assert S.split_segments(pts, max_gap=None) == [(0, 3100)]
 
 
 def test_split_segments_bad_input():
