@@ -30,7 +30,7 @@ import numpy as np
 from deburr_lab.errors import DataError
 
 __all__ = ["ForkBlade", "superellipse_ring", "superellipse_distance", "fork_case", "ForkCase",
-           "default_flash_height", "ForkRun", "run_case", "scan_case"]
+           "default_flash_height", "ForkRun", "run_case", "scan_case", "GateRun", "run_gate_case"]
 
 # Dense parameter sampling used to invert arc length; 20k samples over a 300 mm curve give
 # ~15 um spacing, and linear interpolation on such a smooth curve is exact to far below 1 um.
@@ -610,3 +610,87 @@ def scan_case(case, rng=None, noise=None):
     scanned = sensor_mod.scan_mesh(case.mesh, poses, preset, rng=rng)
     scan = scanned.scan
     return np.asarray(scan.x), np.asarray(scan.z), np.asarray(scan.valid), np.asarray(scanned.poses)
+
+
+@dataclass(frozen=True, repr=False)
+class GateRun:
+    """A gate stub on the crown's free face, swept with a bow-shaped gate region.
+
+    Attributes
+    ----------
+    mesh : trimesh.Trimesh
+        The casting with the stub.
+    truth : mesh_burrs.BurrTruth
+        The stub (one station: height and diameter).
+    region : sections.Region
+    frames, poses : (F, 4, 4) float
+    offset : (F,) float
+        Distance (mm) of the stub's axis from each section plane.
+    true_height : (F,) float
+        Stub height where the section plane cuts the stub (``offset < radius``), else 0.
+    result : sweep.SweepResult
+    """
+
+    mesh: object
+    truth: object
+    region: object
+    frames: np.ndarray
+    poses: np.ndarray
+    offset: np.ndarray
+    true_height: np.ndarray
+    result: object
+
+    def summary(self, edge=0.3):
+        """Detection and height numbers; sections within ``edge`` mm of the stub's rim are left out."""
+        r, h = self.result, self.true_height
+        radius = self.truth.width[0] / 2.0
+        crossing = (self.offset < radius - edge) & r.ok
+        clear = (self.offset > radius + edge) & r.ok
+        rel = np.abs(r.height[crossing] - h[crossing]) / h[crossing]
+        return {"sections": int(len(h)), "ok": int(r.ok.sum()),
+                "crossing": int(crossing.sum()), "found": int(r.burr[crossing].sum()),
+                "clear": int(clear.sum()), "false_alarms": int(r.burr[clear].sum()),
+                "height_rel_err_max": float(rel.max()) if len(rel) else None}
+
+    def __repr__(self):
+        return f"GateRun({self.region!r}, {self.result!r})"
+
+
+def run_gate_case(blade=None, radius=4.0, height=3.0, size=(16.0, 14.0), pass_step=3.5,
+                  step=0.5, window=(-8.0, 8.0), rng=0, progress=None):
+    """Gate stub on the crown's free face (paper Fig. 2c): plant, scan along a bow, sweep.
+
+    The crown's free face is the plane ``Z = -crown_size[2]`` (outward normal -Z); a cylinder
+    stub of ``radius`` stands ``height`` mm proud at its centre. The sensor follows a
+    back-and-forth region over ``size`` mm (:func:`deburr_lab.sections.gate_region`), sections
+    every ``step`` mm, and the flat face is the model ("line").
+
+    Returns
+    -------
+    GateRun
+    """
+    from deburr_lab import mesh_burrs
+    from deburr_lab import sensor as sensor_mod
+    from deburr_lab import sweep as sweep_mod
+    from deburr_lab.sections import gate_region, section_frames
+
+    blade = ForkBlade() if blade is None else blade
+    gen = np.random.default_rng(rng)
+    scan_rng, sweep_rng = gen.spawn(2)
+    face = np.array([0.0, 0.0, -float(blade.crown_size[2])])
+    normal = np.array([0.0, 0.0, -1.0])
+    piece, truth = mesh_burrs.stub(face, normal, radius, height, name="gate")
+    mesh = mesh_burrs.plant(blade.mesh(), [piece])
+    region = gate_region(centre=face, size=size, step=pass_step, normal=normal,
+                         direction=(1.0, 0.0, 0.0))
+    frames = section_frames(region, step)
+    poses = sensor_mod.sensor_poses(frames)
+    scanned = sensor_mod.scan_mesh(mesh, poses, sensor_mod.LJX8080, rng=scan_rng)
+    scan = scanned.scan
+    x, z, valid = np.asarray(scan.x), np.asarray(scan.z), np.asarray(scan.valid)
+    offset = np.abs(np.einsum("ij,ij->i", face - frames[:, :3, 3], frames[:, :3, 1]))
+    true_height = np.where(offset < radius, height, 0.0)
+    result = sweep_mod.sweep(x, z, valid, scanned.poses, models="line", window=window,
+                             rng=sweep_rng, progress=progress, step=step)
+    return GateRun(mesh=mesh, truth=truth, region=region, frames=frames, poses=scanned.poses,
+                   offset=offset, true_height=true_height, result=result)

@@ -108,3 +108,15 @@ for name in ("featuretype.STL", "angle_block.STL"):
           f"{s['found']}/{s['planted_sections']} sections with the bead found, height error "
           f"median {100 * s['height_rel_err_median']:.2f} %, max {100 * s['height_rel_err_max']:.2f} %; "
           f"failed sections: {sorted(set(e for e in edge.result.errors if e))}")
+
+# %% [markdown]
+# ## A gate stub on the crown (paper Fig. 2c)
+# A 3 mm high, 8 mm wide cylinder stub on the crown's free face, swept with a bow-shaped gate
+# region (`sections.gate_region`), the flat face modelled by a line.
+
+# %%
+from deburr_lab import fork
+
+gate = fork.run_gate_case(rng=3, progress=False)
+print(gate)
+print(gate.summary())

@@ -185,3 +185,16 @@ def test_bad_burr_path():
     path = np.zeros((K, 3))
     with pytest.raises(DataError, match="non-zero"):
         mesh_burrs.fin_along(path, np.zeros((K, 3)), np.ones((K, 3)), 1.0, 1.0)
+
+
+def test_gate_stub_on_crown_found_with_height():
+    """A 3 mm gate stub on the crown face, swept along a bow: found in every crossing section."""
+    run = fork.run_gate_case(radius=4.0, height=3.0, size=(12.0, 10.0), pass_step=5.0, step=1.0,
+                             rng=3, progress=False)
+    s = run.summary()
+    assert s["ok"] == s["sections"] and s["crossing"] >= 10 and s["clear"] >= 10
+    assert s["found"] == s["crossing"] and s["false_alarms"] == 0
+    assert s["height_rel_err_max"] < 0.10
+    # the path runs over the crown face, the tool 3 mm (its radius) off it along -Z
+    r = run.result
+    np.testing.assert_allclose(r.position[:, 2], -30.0 - 3.0, atol=0.01)
