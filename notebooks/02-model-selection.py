@@ -85,6 +85,19 @@ for a, b in selection.split_segments(corner.points):
     print(f"points {a:4d}-{b:4d}: {s.name} accepted={s.accepted}")
 
 # %% [markdown]
+# A real profile: StripGroove row 275 splits at the groove's shadow gaps into the block top,
+# the groove bottom and the right-hand face.
+
+# %%
+from deburr_lab.io import load_sick
+
+row = load_sick("StripGroove").profile(275).points
+for a, b in selection.split_segments(row):
+    s = selection.select_model(row[a:b], candidates=fig_selection.ARC_CANDIDATES)
+    print(f"x {row[a, 0]:6.2f} .. {row[b - 1, 0]:6.2f} mm: {s.name:6s} accepted={s.accepted} "
+          f"noise={1e3 * s.noise:.1f} um")
+
+# %% [markdown]
 # ## Fig. 3 on synthetic profiles
 # (a) a line on a slightly curved face leaves a trend; (b) a line on a face whose noise grows
 # along x leaves a fan (rejected by the spread test although R^2 = 0.9999); (c) a line on an arc
