@@ -611,10 +611,10 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
     Returns
     -------
     status : int
-    params : (K + 2,) float64
+    params : (K + 4,) float64
         Absolute parameters: line ``(a, b, rho)`` with ``a x + b z = rho``; circle ``(xc, zc, r)``;
         polynomial ``(a_0 .. a_d, x0)`` with ``z = sum a_k (x - x0)**k``; then the inliers'
-        x extent ``(xmin, xmax)``.
+        extent ``(xmin, xmax, zmin, zmax)``.
     iterations, t_max : int
     cost : float
     n_inliers, n_degenerate, n_refits : int
@@ -629,9 +629,9 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
     else:
         ns = deg + 1
         k = deg + 1
-    # Parameters, then the x extent of the inliers (xmin, xmax).
+    # Parameters, then the extent of the inliers (xmin, xmax, zmin, zmax).
     nout = k + 1 if family == FAMILY_POLY else k
-    out = np.zeros(nout + 2)
+    out = np.zeros(nout + 4)
     # Frame, in one pass: centre on the first point (any data point keeps mm coordinates exact
     # enough in float64), finite check, x extent and order. Polynomials then re-centre at the
     # middle of the x extent and scale x to [-1, 1].
@@ -765,15 +765,20 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
         n_refits += r
     ilo = math.inf
     ihi = -math.inf
+    jlo = math.inf
+    jhi = -math.inf
     for i in range(n):
         if mask[i]:
             x = P[i, 0]
-            if x < ilo:
-                ilo = x
-            if x > ihi:
-                ihi = x
+            z = P[i, 1]
+            ilo = min(ilo, x)
+            ihi = max(ihi, x)
+            jlo = min(jlo, z)
+            jhi = max(jhi, z)
     out[nout] = ilo
     out[nout + 1] = ihi
+    out[nout + 2] = jlo
+    out[nout + 3] = jhi
     if family == FAMILY_LINE:
         out[0] = best[0]
         out[1] = best[1]

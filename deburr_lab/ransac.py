@@ -405,7 +405,16 @@ def _ransac_kernel(pts, name, family, deg, threshold, probability, max_trials, s
         return _failure(None, n, iters, t_max, threshold, "all samples degenerate", scoring, n_degen)
     fitted = _build_model(name, family, deg, w)
     if n_inl:
-        fitted.x_range = (float(w[-2]), float(w[-1]))
+        xlo, xhi, zlo, zhi = (float(v) for v in w[-4:])
+        fitted.x_range = (xlo, xhi)
+        if family == 0:
+            # Extent along the line: t = x sin(phi) - z cos(phi) over the inliers' bounding box
+            # (the box corners on the line's diagonal are its end points).
+            sp, cp = math.sin(fitted.phi), math.cos(fitted.phi)
+            t = [x * sp - z * cp for x in (xlo, xhi) for z in (zlo, zhi)]
+            fitted.t_range = (min(t), max(t))
+        elif family == 2 and hasattr(fitted, "_fit_arc"):
+            fitted._fit_arc(pts[mask])  # the arc the inliers cover (for evaluate())
     need = _min_inliers(min_inliers, ns)
     if n_inl < need:
         return _failure(None, n, iters, t_max, threshold,

@@ -279,3 +279,20 @@ def test_fit_corner_rejects_clutter_under_the_second_face(rng):
     assert any("clutter" in why for why in res.rejected)
     assert not np.any(res.inliers[len(pts):])
     assert np.allclose(res.corner, [10.0, 0.0], atol=0.002)
+
+
+def test_cutter_circle_is_tangent_to_both_faces_in_a_concave_corner():
+    from deburr_lab.figures.fig_ransac import cutter_circle
+    from deburr_lab.models import Corner
+
+    # A 90-degree V groove opening upwards (faces at +-45 deg from the vertex).
+    x = np.linspace(-10, 10, 2001)
+    pts = np.column_stack((x, np.abs(x)))
+    res = R.fit_corner(pts, threshold=0.01, rng=0)
+    assert res and isinstance(res.model, Corner)
+    centre, concave = cutter_circle(res, radius=3.0)
+    assert concave
+    for line in res.lines:
+        assert abs(abs(line.residuals(centre[None])[0]) - 3.0) < 1e-9
+    # Centre on the bisector, r / sin(45 deg) above the vertex.
+    assert np.allclose(centre, [0.0, 3.0 / math.sin(math.pi / 4)], atol=1e-9)
