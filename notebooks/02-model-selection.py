@@ -86,7 +86,10 @@ for a, b in selection.split_segments(corner.points):
 
 # %% [markdown]
 # A real profile: StripGroove row 275 splits at the groove's shadow gaps into the block top,
-# the groove bottom and the right-hand face.
+# the groove bottom and the right-hand face. Real faces are not ideal: the block top has small
+# steps (no candidate is adequate; the lowest-BIC one is returned with `accepted=False`), and the
+# groove bottom curls up near the walls, so over its full width a higher order wins (the middle,
+# x 7-12.5 mm, is a line: see the tests).
 
 # %%
 from deburr_lab.io import load_sick
