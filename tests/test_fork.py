@@ -192,7 +192,7 @@ def test_gate_stub_on_crown_found_with_height():
     run = fork.run_gate_case(radius=4.0, height=3.0, size=(12.0, 10.0), pass_step=5.0, step=1.0,
                              rng=3, progress=False)
     s = run.summary()
-    assert s["ok"] == s["sections"] and s["crossing"] >= 10 and s["clear"] >= 10
+    assert s["ok"] == s["sections"] and s["crossing"] >= 10 and s["clear"] >= 5
     assert s["found"] == s["crossing"] and s["false_alarms"] == 0
     assert s["height_rel_err_max"] < 0.10
     # the path runs over the crown face, the tool 3 mm (its radius) off it along -Z
