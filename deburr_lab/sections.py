@@ -585,8 +585,9 @@ def _mesh_cache(mesh):
     face_of = np.repeat(np.arange(len(mesh.faces)), 3)
     order = np.argsort(inverse, kind="stable")
     starts = np.searchsorted(inverse[order], np.arange(len(edges) + 1))
-    corners = vertices[np.asarray(mesh.faces)]
-    cache = {"vertices": vertices, "edges": edges, "face_edges": face_edges,
+    faces = np.asarray(mesh.faces)
+    corners = vertices[faces]
+    cache = {"vertices": vertices, "edges": edges, "faces": faces, "face_edges": face_edges,
              "edge_faces": face_of[order], "edge_face_starts": starts,
              "face_lo": corners.min(1), "face_hi": corners.max(1)}
     _CACHE[key] = (weakref.ref(mesh, lambda _, k=key: _CACHE.pop(k, None)), fingerprint, cache)
@@ -647,29 +648,50 @@ def _dedupe(poly, loop):
 def _crossings(cache, frames, half_width, chunk_cells=4_000_000):
     """Every (plane, edge) crossing near the window, with its local ``(x, z)``.
 
-    Planes are processed in chunks of consecutive frames; each chunk only looks at the edges
-    inside the bounding box of its origins grown by the window, so the work is (edges near
-    the path) x (planes), done with array operations.
+    Planes are processed in chunks of consecutive frames. A chunk only looks at the faces that
+    can reach one of its windows: face bounding box against the box of the windows, and face
+    against the slab around the chunk's middle plane that holds all of its windows. Every face
+    whose cut passes through a window is kept with all three edges, so the work is (edges near
+    the sections) x (planes in the chunk), done with array operations.
     """
-    vertices, edges = cache["vertices"], cache["edges"]
+    vertices, edges, faces = cache["vertices"], cache["edges"], cache["faces"]
+    # slab_max: half thickness (mm) of the slab a chunk's windows may span before the chunk is
+    # split; thin slabs keep (faces near) x (planes) small on tight turns.
+    slab_max = max(1.0, 0.1 * half_width)
     origin, normal = frames[:, :3, 3], frames[:, :3, 1]
     reach = half_width * np.sqrt(2.0)
     out = []
     n = len(frames)
     start = 0
     chunk = 64
+    block_stop = 0
     while start < n:
-        stop = min(start + chunk, n)
+        if start >= block_stop:
+            # blocks of 256 frames pre-select the faces their chunks test
+            block_stop = min(start + 256, n)
+            ob = origin[start:block_stop]
+            block = np.flatnonzero(np.all((cache["face_hi"] >= ob.min(0) - reach)
+                                          & (cache["face_lo"] <= ob.max(0) + reach), axis=1))
+            block_lo, block_hi = cache["face_lo"][block], cache["face_hi"][block]
+        stop = min(start + chunk, n, block_stop)
         o = origin[start:stop]
+        ref = (start + stop) // 2
+        n0, o0 = normal[ref], origin[ref]
+        # |distance to the middle plane| of any window point of plane k is at most this
+        slab = np.max(np.abs((o - o0) @ n0) + half_width * (np.abs(frames[start:stop, :3, 0] @ n0)
+                                                            + np.abs(frames[start:stop, :3, 2] @ n0)))
+        if slab > slab_max and stop - start > 1:     # a tight turn: fewer planes per chunk
+            chunk = max(1, (stop - start) // 2)
+            continue
         lo, hi = o.min(0) - reach, o.max(0) + reach
-        # Edges of every face whose bounding box meets the chunk's box: a face crossing a
-        # window has all its edges here, however large it is.
-        faces_near = np.all((cache["face_hi"] >= lo) & (cache["face_lo"] <= hi), axis=1)
+        cand = block[np.all((block_hi >= lo) & (block_lo <= hi), axis=1)]
+        dist = (vertices[faces[cand]] - o0) @ n0
+        cand = cand[(dist.max(1) >= -slab) & (dist.min(1) <= slab)]
         mask = np.zeros(len(edges), bool)
-        mask[cache["face_edges"][faces_near].ravel()] = True
+        mask[cache["face_edges"][cand].ravel()] = True
         near = np.flatnonzero(mask)
-        if len(near) * (stop - start) > chunk_cells and chunk > 1:
-            chunk //= 2
+        if len(near) * (stop - start) > chunk_cells and stop - start > 1:
+            chunk = max(1, (stop - start) // 2)
             continue
         nrm = normal[start:stop]
         offset = (o * nrm).sum(1)
@@ -689,6 +711,7 @@ def _crossings(cache, frames, half_width, chunk_cells=4_000_000):
         lz = (p * frames[f, :3, 2]).sum(1)
         out.append((f, eg, lx, lz))
         start = stop
+        chunk = min(2 * chunk, 64)
     if not out:
         return (np.empty(0, int), np.empty(0, int), np.empty(0), np.empty(0))
     return tuple(np.concatenate(k) for k in zip(*out))
