@@ -191,8 +191,11 @@ def _fig_region(scan, scan_result, k, fit_path, res_path):
                 label=f"{rr.model} fit, R$^2$ = {rr.r2:.5f}")
         path = np.asarray(rr.summary["toolpath"], dtype=float).reshape(-1, 4)
         if len(path):
-            ax.plot(path[:, 0], path[:, 1], "--", color="tab:green", lw=1,
-                    label=f"cutter path (r = {region.tool_radius:g} mm)")
+            # The path holds cutter centres [x, z, nx, nz]; at this zoom draw where the cutter's
+            # edge touches (centre - r n), the centres are r mm off the plot.
+            contact = path[:, :2] - region.tool_radius * path[:, 2:]
+            ax.plot(contact[:, 0], contact[:, 1], "-", color="tab:green", lw=2.5, alpha=0.6,
+                    label=f"cutter contact (centre r = {region.tool_radius:g} mm along n)")
         b = result.burr[rows]
         ax.plot(x[b], z[b], "o", color="crimson", ms=4, label=f"burr points ({int(b.sum())})")
         msg = ""

@@ -111,11 +111,15 @@ def test_html_references_only_files_that_exist(report):
 def test_report_is_deterministic_apart_from_the_timing(report, tmp_path):
     from deburr_lab.report import make_report
 
-    again = make_report(_scan(np.random.default_rng(5)), PLAN, tmp_path, rng=0, progress=False)
+    again = make_report(_scan(np.random.default_rng(5)), PLAN, tmp_path, rng=0, progress=False,
+                        render3d=False)
     for path in report.files:
         other = tmp_path / path.name
         if path.name == "report.html":
-            strip = lambda s: re.sub(r"<p id='timing'>.*?</p>", "", s)  # noqa: E731
+            def strip(page):   # the timing line, and the 3D figure this rerun left out
+                page = re.sub(r"<p id='timing'>.*?</p>", "", page)
+                return "\n".join(line for line in page.splitlines() if "scan3d.png" not in line)
+
             assert strip(path.read_text()) == strip(other.read_text())
             assert path.read_text().count("Processing time") == 1
         elif path.name == "scan3d.png":

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from deburr_lab.figures import figure
 
-__all__ = ["fig90_report_stripgroove"]
+__all__ = ["fig90_report_stripgroove", "fig91_report_fork", "fork_scan"]
 
 SEED = 20221
 
@@ -43,3 +43,36 @@ def fig90_report_stripgroove(out=None):
     plan = load_plan(data_file("plans", "stripgroove.yaml"))
     return _report(scan, plan, out, "fig90_report_stripgroove",
                    "Burr report: SICK StripGroove (real scan)")
+
+
+def fork_scan(step=1.0, rng=SEED):
+    """The fork case scanned: an :class:`deburr_lab.io.Scan` with one profile per section.
+
+    Built from :func:`deburr_lab.fork.fork_case` and :func:`deburr_lab.fork.scan_case`; ``y`` is
+    the section's arc length along the parting line (mm). Returns ``(scan, case)``.
+    """
+    import numpy as np
+
+    from deburr_lab.fork import fork_case, scan_case
+    from deburr_lab.io import Scan
+
+    case = fork_case(step=step)
+    x, z, valid, _ = scan_case(case, rng=rng)
+    n, m = x.shape
+    scan = Scan(x=x, z=z, valid=valid, y=np.asarray(case.s, dtype=float), ids=np.arange(n),
+                counts=np.full(n, m), source="fork (simulated LJ-X8080 scan)",
+                meta={"reader": "sensor", "units": "mm", "case": "deburr_lab.fork.fork_case"})
+    return scan, case
+
+
+@figure("fig91_report_fork", paper="Fig. 11", notebook="07-scan-explorer.py")
+def fig91_report_fork(out=None):
+    """Burr report of the simulated bicycle-fork scan (the paper's case study, Sec. 3) with the
+    plan ``data/plans/fork.yaml`` (flanks poly3, parting-line crest poly4)."""
+    from deburr_lab.paths import data_file
+    from deburr_lab.plan import load_plan
+
+    scan, _ = fork_scan()
+    plan = load_plan(data_file("plans", "fork.yaml"))
+    return _report(scan, plan, out, "fig91_report_fork",
+                   "Burr report: bicycle fork (simulated scan, flash on the parting line)")
