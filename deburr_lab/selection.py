@@ -53,6 +53,10 @@ STRUCTURE_LIMIT = 0.5      # rms of the structure it explains / noise: half the 
                            # residual plot reveals; a too-low order leaves 10-1000 x more.
 NOISE_FACTOR = 1.5         # default rule: robust residual scale <= 1.5 noise is "at the noise"
                            # (the noise estimate itself scatters by a few % on 3,200 points).
+NOISE_FLOOR = 1e-9         # noise sigma used at least, relative to the profile's extent: exact
+                           # (CAD) points fit the right model to ~1e-13 of it, a wrong one far worse.
+EXACT_RTOL = 1e-10         # residual rms below 1e-10 of the extent (3 pm at 30 mm) is an exact fit:
+                           # float64 round-off of a right model is ~1e-15 of it, sensors ~1e-4.
 MAD_TO_SIGMA = 1.482602218505602   # 1 / Phi^-1(3/4): MAD of a Gaussian -> its sigma
 
 _THREADPOOL = []
@@ -300,7 +304,7 @@ class ResidualTests:
         return head + ")"
 
 
-def residual_tests(residuals, positions=None, noise=None, alpha=0.01):
+def residual_tests(residuals, positions=None, noise=None, alpha=0.01, exact=0.0):
     """Test residuals (in profile order) against the paper's four residual-plot criteria.
 
     Parameters
@@ -315,6 +319,10 @@ def residual_tests(residuals, positions=None, noise=None, alpha=0.01):
         (``1.4826 MAD(diff) / sqrt(2)``), which smooth structure does not inflate.
     alpha : float
         Significance level of every test.
+    exact : float
+        Residuals with an rms at or below this (mm) are round-off of an exact fit (noise-free
+        CAD points): the statistics are still reported but nothing fails, since the scale-free
+        ones (spread ratio, runs, autocorrelation) only describe floating-point noise there.
 
     Returns
     -------
@@ -402,6 +410,8 @@ def residual_tests(residuals, positions=None, noise=None, alpha=0.01):
         reasons.append(f"predictable structure: a degree-{deg} fit along the profile explains "
                        f"{structure_ratio:.2f} noise rms (F-test p={f_p:.2g})")
 
+    if reasons and float(np.sqrt(np.mean(e * e))) <= exact:
+        reasons = []
     return ResidualTests(
         n=n, noise=noise, mean=mean, mean_t=float(mean_t), mean_pvalue=mean_p,
         spread_ratio=spread_ratio, levene_pvalue=levene_p, outlier_fraction=outliers,
@@ -557,7 +567,9 @@ def _select(points, candidates, r2_threshold, noise, rule, alpha, noise_factor, 
     noise = float(noise)
     if not noise >= 0 or not math.isfinite(noise):
         raise DataError(None, f"select_model: noise must be a finite sigma >= 0, got {noise}")
-    noise_eff = noise if noise > 0 else 1e-12
+    # noise-free input (CAD sections): judge residuals against float64 round-off of the extent
+    extent = float(np.ptp(pts, axis=0).max())
+    noise_eff = max(noise, NOISE_FLOOR * extent, 1e-300)
     pos = _positions(pts)
     z = pts[:, 1]
     n = pts.shape[0]
@@ -576,7 +588,8 @@ def _select(points, candidates, r2_threshold, noise, rule, alpha, noise_factor, 
             rows.append(_empty_row(cls.name, cls.n_params, f"fit failed: {model.message}"))
             continue
         res = model.residuals(pts)
-        tests = residual_tests(res, positions=pos, noise=noise_eff, alpha=alpha)
+        tests = residual_tests(res, positions=pos, noise=noise_eff, alpha=alpha,
+                               exact=EXACT_RTOL * extent)
         r2 = r_squared(res, z)
         aic, bic = information_criteria(res, cls.n_params)
         ratio = robust_scale(res) / noise_eff

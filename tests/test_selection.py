@@ -179,6 +179,14 @@ def test_too_low_an_order_fails_and_table_is_complete():
     assert "poly4" in repr(sel)
 
 
+@pytest.mark.parametrize("family", ["line", "poly3", "circle", "ellipse"])
+def test_noise_free_points_select_the_exact_model(family):
+    """CAD sections have no noise: the exact model wins, judged against round-off."""
+    prof = _profile(family, 21, noise=0.0)
+    sel = S.select_model(prof.points)
+    assert sel.accepted and sel.name == _expected(family), sel.format_table()
+
+
 def test_selection_stops_early_by_default():
     sel = S.select_model(_profile("circle", 2).points)
     rows = {r["name"]: r for r in sel.table}
