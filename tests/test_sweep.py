@@ -257,3 +257,20 @@ def test_pipeline_engine_agrees_with_fast_engine():
     np.testing.assert_allclose(fast.height, slow.height, atol=2e-3)
     np.testing.assert_allclose(fast.position, slow.position, atol=2e-3)
     assert slow.results[0].toolpath is not None
+
+
+def test_fork_with_5um_sensor_noise(fork_run):
+    """At 5 um noise (10x the LJ-X8080 preset) heights stay within 10 % and centres within 10 um.
+
+    The burr height is the largest oriented distance in the segment, so it is biased up by about
+    +3 noise sigmas: ~5 % on the 0.3 mm fin at 5 um (measured), ~10 % at 10 um.
+    """
+    from deburr_lab import fork
+    from deburr_lab.fork import _near_change
+
+    run = fork.run_case(step=3.0, rng=12, noise=0.005, progress=False, case=fork_run.case)
+    r, h = run.result, run.true_height
+    planted = (h > 0.1) & ~_near_change(run.case.s, run.case.truth[0], 1.0)
+    assert r.burr[planted].all() and not r.burr[h == 0].any()
+    np.testing.assert_allclose(r.height[planted], h[planted], rtol=0.10)
+    np.testing.assert_allclose(run.surface_distance[r.ok], r.radius, atol=0.010)
