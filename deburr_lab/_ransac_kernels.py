@@ -42,6 +42,9 @@ COLLINEAR_SIN = 1e-6
 # The final local optimisation (and the one from a previous section's model) starts with a
 # refit on the points within WIDE thresholds.
 WIDE = 3.0
+# A previous model whose refined inliers are fewer than this fraction of the points does not
+# describe the section: the loop then samples globally (a cold start with an incumbent).
+MIN_POOL_RATIO = 0.3
 # In-loop local optimisation runs only when t_max still exceeds the iterations by this much.
 LO_MIN_SAVING = 10
 
@@ -711,24 +714,24 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
             best[0] -= cz
         best_cost, best_cnt = _score_mask(family, best, deg, inv_s, U, Z, t2, msac, mask)
         have = True
-        if best_cnt >= ns:
-            pool = np.flatnonzero(mask)
-            n_pool = pool.shape[0]
-            order = np.empty(0, np.int64)
         if refine:
+            # A previous section's model is often a few thresholds off: start from a wide band.
             best_cost, best_cnt, r = _local_opt(family, U, Z, deg, inv_s, t2, msac, best, mask,
-                                                best_cost, best_cnt, lo, lo_mask, A, rhs, steps, 0,
+                                                best_cost, best_cnt, lo, lo_mask, A, rhs, steps, 3,
                                                 WIDE)
             n_refits += r
             polished = True
-        if n_pool < n:
-            # Probability that a sample drawn from the pool is all-inlier for the current best.
-            inl = 0
-            for i in range(n_pool):
-                if mask[pool[i]]:
-                    inl += 1
-            t_max = min(max_trials, iters + _t_max(log1mp, inl / n_pool, ns, max_trials))
+        if best_cnt >= ns and best_cnt >= MIN_POOL_RATIO * n:
+            # Sample near the (refined) previous model: from its inliers. A sample from this
+            # pool is all-inlier with probability 1, so t_max asks for one more hypothesis, a
+            # check that no better model sits in the pool.
+            pool = np.flatnonzero(mask)
+            n_pool = pool.shape[0]
+            order = np.empty(0, np.int64)
+            t_max = min(max_trials, iters + 1)
         else:
+            # The previous model does not describe this section: sample globally, keeping it
+            # as the model to beat.
             t_max = min(max_trials, iters + _t_max(log1mp, best_cnt / n, ns, max_trials))
     while iters < t_max:
         iters += 1
@@ -758,7 +761,7 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
         for i in range(n):
             mask[i] = False
         return OK, out, iters, t_max, math.inf, 0, n_degen, n_refits
-    if refine and not (polished and family != FAMILY_CIRCLE):
+    if refine and not polished:
         # Final polish: full local optimisation (Gauss-Newton for circles).
         best_cost, best_cnt, r = _local_opt(family, U, Z, deg, inv_s, t2, msac, best, mask,
                                             best_cost, best_cnt, lo, lo_mask, A, rhs, steps, 3, WIDE)

@@ -264,8 +264,13 @@ def test_tracker_falls_back_to_a_cold_start_when_the_section_changes():
     tracker = R.Tracker("line", threshold=0.015, rng=0)
     tracker.fit(a.points)
     res = tracker.fit(b.points)
-    assert res and tracker.n_cold == 2
+    # The previous line holds almost none of the new points: the loop samples globally (it is a
+    # cold start with the old model as the one to beat) and finds the new line.
+    assert res
     assert abs(res.model.params["phi"] - 1.9) < 1e-3
+    assert res.iterations > 2
+    cold = R.ransac(b.points, "line", threshold=0.015, rng=1)
+    assert np.mean(res.inliers != cold.inliers) < 0.002
 
 
 def test_fit_corner_rejects_clutter_under_the_second_face(rng):
