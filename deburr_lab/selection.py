@@ -515,7 +515,9 @@ def select_model(points, candidates=None, r2_threshold=0.99, noise=None, rule="d
     r2_threshold : float
         The paper's R^2 threshold.
     noise : float, optional
-        Sensor noise sigma, mm; estimated with :func:`estimate_noise` when None.
+        Sensor noise sigma, mm; estimated with :func:`estimate_noise` when None. Noise-free
+        points (CAD sections) are judged against ``NOISE_FLOOR`` (1e-9) of their extent, and a
+        fit to round-off (rms <= ``EXACT_RTOL`` of the extent) passes the residual tests.
     rule : {"default", "paper"}
         "paper": accept when R^2 > ``r2_threshold`` and the residual tests pass. "default":
         accept when (R^2 > ``r2_threshold`` or robust residual scale <= ``noise_factor * noise``)
