@@ -709,18 +709,34 @@ class EdgeRun:
     result: SweepResult
     true_height: np.ndarray
 
+    def surface_distance(self):
+        """(F,) distance of each cutter centre to the nominal mesh (NaN where no pose), mm.
+
+        Closest point on the nominal triangles (exact for the planar faces of a machined edge).
+        """
+        import trimesh
+
+        d = np.full(len(self.s), np.nan)
+        ok = self.result.ok
+        if ok.any():
+            _, dist, _ = trimesh.proximity.closest_point(self.mesh, self.result.position[ok])
+            d[ok] = dist
+        return d
+
     def summary(self, min_height=0.1):
-        """Detection and height numbers against the planted bead."""
+        """Detection, height and cutter-to-surface numbers against the planted bead."""
         r, h = self.result, self.true_height
         planted = (h >= min_height) & r.ok
         found = r.burr & planted
         rel = np.abs(r.height[found] - h[found]) / h[found]
-        # the corner cutter touches both faces: its centre is r from the nearer face of the truth
+        # the corner cutter rolls about the vertex: its centre is r from the nearest nominal face
+        err = np.abs(self.surface_distance()[r.ok] - r.radius)
         return {"mesh": self.name, "edge": self.region.name, "edge_length_mm": self.region.length,
                 "angle_deg": self.angle_deg, "sections": int(len(h)), "ok": int(r.ok.sum()),
                 "planted_sections": int(planted.sum()), "found": int(found.sum()),
                 "height_rel_err_median": float(np.median(rel)) if len(rel) else None,
                 "height_rel_err_max": float(rel.max()) if len(rel) else None,
+                "centre_to_surface_err_max_um": float(1e3 * err.max()) if len(err) else None,
                 "timings": dict(r.timings)}
 
     def __repr__(self):

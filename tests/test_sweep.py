@@ -215,8 +215,8 @@ def test_cad_edge_bead_found_with_height(name, step):
     assert all(e for e, ok in zip(r.errors, r.ok) if not ok)
     assert r.burr[r.ok].all()
     np.testing.assert_allclose(r.height[r.ok], h[r.ok], rtol=0.10)
-    # corner placement: the cutter centre keeps the radius from the fitted corner's faces
-    assert np.all(np.linalg.norm(r.centre_local[r.ok] - [0.0, 0.0], axis=1) > r.radius - 0.01)
+    # corner placement: the cutter centre is the radius away from the nominal CAD mesh
+    np.testing.assert_allclose(run.surface_distance()[r.ok], r.radius, atol=0.010)
 
 
 def test_concave_edge_refused():
