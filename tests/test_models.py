@@ -256,15 +256,18 @@ def test_sign_conventions():
     assert corner.angle == pytest.approx(math.pi / 2)
 
 
-@pytest.mark.parametrize("family", ["line", "circle", "ellipse", "corner"])
+@pytest.mark.parametrize("family", ["line", "circle", "ellipse", "corner", "superellipse"])
 def test_fits_are_invariant_under_rotation_and_translation(family):
     pts = _synthetic(family, 2).points
     angle, shift = 0.35, np.array([-512.0, 83.0])
     moved = _rotate(pts, angle) + shift
     a = M.get_model(family).from_estimate(pts)
     b = M.get_model(family).from_estimate(moved)
-    # the same curve: residuals of the moved points to the moved fit equal the originals
-    assert np.allclose(a.residuals(pts), b.residuals(moved), atol=1e-7)
+    # the same curve: residuals of the moved points to the moved fit equal the originals (the
+    # superellipse's b and centre are ill-determined by a top arc: its optimiser stops within
+    # 0.1 um along that flat valley)
+    atol = 1e-4 if family == "superellipse" else 1e-7
+    assert np.allclose(a.residuals(pts), b.residuals(moved), atol=atol)
 
 
 def test_polynomial_fit_is_translation_invariant():
