@@ -525,7 +525,7 @@ def _near_change(s, truth, margin):
     return np.min(np.abs(np.asarray(s)[:, None] - change[None, :]), axis=1) <= margin
 
 
-def run_case(step=1.0, window=(-4.0, 4.0), model="poly4", lead=20.0, radius=3.0, noise=None,
+def run_case(step=1.0, window=(-4.0, 4.0), model="cad", lead=20.0, radius=3.0, noise=None,
              rng=0, progress=None, case=None, keep=False):
     """The fork case study end to end: casting with flash -> simulated scan -> sweep -> truth.
 
@@ -567,12 +567,14 @@ def run_case(step=1.0, window=(-4.0, 4.0), model="poly4", lead=20.0, radius=3.0,
     t1 = time.perf_counter()
     x, z, valid, poses = scan_case(case, rng=scan_rng, noise=noise)
     t2 = time.perf_counter()
+    # paper step 1: the family comes from the CAD (nominal) sections over the sensor's window
     if model == "cad":
         from deburr_lab.sections import cut_sections
 
         cad = cut_sections(case.nominal, case.frames[:: max(1, len(case.frames) // 5)],
                            half_width=max(abs(window[0]), abs(window[1])) + 1.0, split=False)
         model, _ = sweep_mod.cad_models(cad, window=window)
+    t_select = time.perf_counter()
     result = sweep_mod.sweep(x, z, valid, poses, models=model, s=case.s, lead=lead,
                              tool_radius=radius, window=window, rng=sweep_rng, progress=progress,
                              keep=keep)
@@ -584,7 +586,8 @@ def run_case(step=1.0, window=(-4.0, 4.0), model="poly4", lead=20.0, radius=3.0,
                                           surface_distance=np.nan_to_num(dist, nan=radius))
     return ForkRun(case=case, x=x, z=z, valid=valid, poses=poses, result=result, model=str(model),
                    true_height=case.true_height(), surface_distance=dist, residual=residual,
-                   seconds={"case": t1 - t0, "scan": t2 - t1, "sweep": t3 - t2})
+                   seconds={"case": t1 - t0, "scan": t2 - t1, "model_selection": t_select - t2,
+                            "sweep": t3 - t_select})
 
 
 def scan_case(case, rng=None, noise=None):

@@ -32,7 +32,7 @@ from IPython.display import Image, display
 from deburr_lab import sweep
 from deburr_lab.figures import fig_fork
 
-PARAMS = dict(step=1.0, window=(-4.0, 4.0), model="poly4", lead=20.0, radius=3.0, rng=2022)
+PARAMS = dict(step=1.0, window=(-4.0, 4.0), model="cad", lead=20.0, radius=3.0, rng=2022)
 
 # %% [markdown]
 # ## The run

@@ -198,3 +198,12 @@ def test_gate_stub_on_crown_found_with_height():
     # the path runs over the crown face, the tool 3 mm (its radius) off it along -Z
     r = run.result
     np.testing.assert_allclose(r.position[:, 2], -30.0 - 3.0, atol=0.01)
+
+
+def test_nominal_distance_agrees_with_mesh_proximity(blade):
+    """The analytic distance and trimesh's closest point on the nominal mesh agree (chord error)."""
+    t = np.linspace(0.1, 0.9, 9)
+    F = blade.frames(t)
+    pts = F[:, :3, 3] + 3.0 * F[:, :3, 2] + 0.7 * F[:, :3, 0]
+    _, dist, _ = trimesh.proximity.closest_point(blade.blade_mesh(), pts)
+    np.testing.assert_allclose(blade.nominal_distance(pts, t), dist, atol=2e-3)

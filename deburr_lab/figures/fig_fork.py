@@ -15,7 +15,7 @@ from deburr_lab.figures import figure, save_png
 __all__ = ["fork_section_figure", "fork_before_after_figure", "fork_burr_map_figure", "fork_run"]
 
 # One seeded run for every fork figure: sections every 1 mm (289 sections), 20 mm lead.
-_DEFAULTS = dict(step=1.0, window=(-4.0, 4.0), model="poly4", lead=20.0, radius=3.0, rng=2022)
+_DEFAULTS = dict(step=1.0, window=(-4.0, 4.0), model="cad", lead=20.0, radius=3.0, rng=2022)
 
 
 @functools.lru_cache(maxsize=4)
