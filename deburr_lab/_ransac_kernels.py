@@ -550,7 +550,7 @@ def _local_opt(family, U, Z, deg, inv_s, t2, msac, best, best_mask, cost, cnt, l
     """
     k = best.shape[0]
     refits = 0
-    if wide > 1.0 and steps > 0 and family != FAMILY_LINE:
+    if wide > 1.0 and steps > 0:
         _score_mask(family, best, deg, inv_s, U, Z, t2 * wide * wide, msac, lo_mask)
         if _refit(family, U, Z, lo_mask, deg, lo, A, rhs, polish):
             refits += 1
@@ -763,8 +763,10 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
         return OK, out, iters, t_max, math.inf, 0, n_degen, n_refits
     if refine and not polished:
         # Final polish: full local optimisation (Gauss-Newton for circles).
+        # (Lines skip the wide start here: a winner from a cold line loop sits within the noise.)
         best_cost, best_cnt, r = _local_opt(family, U, Z, deg, inv_s, t2, msac, best, mask,
-                                            best_cost, best_cnt, lo, lo_mask, A, rhs, steps, 3, WIDE)
+                                            best_cost, best_cnt, lo, lo_mask, A, rhs, steps, 3,
+                                            WIDE if family != FAMILY_LINE else 0.0)
         n_refits += r
     ilo = math.inf
     ihi = -math.inf
