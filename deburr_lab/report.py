@@ -243,6 +243,7 @@ def _fig_region(scan, scan_result, k, fit_path, res_path):
                    fontsize=9)
     fig.tight_layout()
     save_png(fig, res_path)
+    return int(prof.id), bool(result.burr[rows].any())
 
 
 def _fig_burr_map(scan, scan_result, path, title):
@@ -344,7 +345,7 @@ def _page(title, source, plan, regions, burrs, n_profiles, figures, tables, timi
         f"<h1>{html.escape(title)}</h1>",
         f"<p>Scan: <code>{html.escape(source)}</code>, {n_profiles} profiles. "
         f"Plan: <code>{html.escape(plan.name)}</code>"
-        + (f" ({html.escape(plan.notes)})" if plan.notes else "") + ".</p>",
+        + (f" ({html.escape(plan.notes.rstrip('.'))})" if plan.notes else "") + ".</p>",
         f"<p><b>{html.escape(summary)}</b></p>",
         f"<p id='timing'>{html.escape(timing)}</p>",
         "<h2>Regions of the plan</h2>", _table_html(plan_cols, plan_rows),
@@ -420,12 +421,14 @@ def make_report(scan, plan, out, rng=0, title=None, render3d=True, write_json=Tr
     for k, region in enumerate(plan.regions):
         stem = _safe_name(region.name)
         fit_png, res_png = out / f"fit_{stem}.png", out / f"residuals_{stem}.png"
-        _fig_region(scan, result, k, fit_png, res_png)
+        pid, has_burrs = _fig_region(scan, result, k, fit_png, res_png)
         files += [fit_png, res_png]
-        figures.append((fit_png.name, f"Region {region.name}: fit overlay of its example profile "
-                                      "(most burr points in the region)."))
-        figures.append((res_png.name, f"Region {region.name}: residuals of that profile, and the "
-                                      "inlier residual distribution over the whole scan."))
+        why = "most burr points in the region" if has_burrs else "no burrs in the region; the " \
+              "profile with the most fitted points"
+        figures.append((fit_png.name, f"Region {region.name}: fit overlay of profile {pid} "
+                                      f"({why})."))
+        figures.append((res_png.name, f"Region {region.name}: residuals of profile {pid}, and "
+                                      "the inlier residual distribution over the whole scan."))
     if render3d:
         files.append(_fig_scan3d(scan, result, out / "scan3d.png"))
         figures.append(("scan3d.png", "The scan as a point cloud coloured by burr height "

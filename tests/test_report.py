@@ -186,3 +186,22 @@ def test_report_of_a_plan_that_fits_nothing_is_an_error(tmp_path):
     with pytest.raises(DataError, match="no region of any profile could be fitted"):
         make_report(_scan(np.random.default_rng(5)), away, tmp_path / "rep", progress=False)
     assert not (tmp_path / "rep").exists()
+
+
+@pytest.mark.slow
+def test_fork_plan_finds_the_planted_flash():
+    """The committed fork plan on the simulated fork scan: flash found on every section that has
+    it, nowhere else, heights within 5 um of the planted truth (fork.ForkCase.true_height)."""
+    from deburr_lab.figures.fig_report import SEED, fork_scan
+    from deburr_lab.paths import data_file
+
+    scan, case = fork_scan()
+    plan = P.load_plan(data_file("plans", "fork.yaml"))
+    res = P.fit_scan_with_plan(scan, plan, rng=SEED, progress=False)
+    truth = case.true_height()
+    found = res.arrays()["region_burr_present"]
+    assert found[:, 1].tolist() == (truth > 0).tolist()
+    assert not found[:, [0, 2]].any()
+    heights = np.array([max([b["height_mm"] for b in p.regions[1].summary["burrs"]] or [0.0])
+                        for p in res.profiles])
+    assert np.max(np.abs(heights - truth)[truth > 0]) < 0.005
