@@ -207,3 +207,23 @@ def test_nominal_distance_agrees_with_mesh_proximity(blade):
     pts = F[:, :3, 3] + 3.0 * F[:, :3, 2] + 0.7 * F[:, :3, 0]
     _, dist, _ = trimesh.proximity.closest_point(blade.blade_mesh(), pts)
     np.testing.assert_allclose(blade.nominal_distance(pts, t), dist, atol=2e-3)
+
+
+@pytest.mark.slow
+def test_fork_figures_byte_stable(tmp_path):
+    """The fork figures are written and a fresh run gives the same bytes (seeded, no metadata)."""
+    from deburr_lab.figures import fig_fork
+
+    params = dict(step=4.0)
+    names = []
+    for out in (tmp_path / "a", tmp_path / "b"):
+        fig_fork._cached_run.cache_clear()
+        paths = (fig_fork.fig11_fork_section(out=out, **params)
+                 + fig_fork.fig12_fork_before_after(out=out, **params)
+                 + fig_fork.fig14_fork_burr_map(out=out, **params))
+        names.append([p.name for p in paths])
+    assert names[0] == ["fig11_fork_section.png", "fig12_fork_before_after.png",
+                        "fig14_fork_burr_map.png"]
+    for name in names[0]:
+        a, b = (tmp_path / "a" / name).read_bytes(), (tmp_path / "b" / name).read_bytes()
+        assert a == b and len(a) < 300_000
