@@ -290,3 +290,31 @@ def test_region_render_is_byte_stable(tmp_path):
     # the red edge tubes are drawn
     red = (image[..., 0] > 150) & (image[..., 1] < 90) & (image[..., 2] < 90)
     assert red.sum() > 50
+
+
+@pytest.mark.parametrize("name", ["angle_block.STL", "idler_riser.STL"])
+def test_section_areas_integrate_to_the_mesh_volume(name):
+    # Cavalieri: the volume is the integral of the cross-section areas along the cut direction.
+    import shapely
+
+    mesh = S.load_mesh(data_file("cad", name))
+    lo, hi = mesh.bounds
+    centre = mesh.bounds.mean(0)
+    n = int(round((hi[0] - lo[0]) / 0.2))
+    step = (hi[0] - lo[0]) / n           # n slabs of equal width, one plane in the middle of each
+    start = np.array([lo[0] + step / 2, centre[1], centre[2]])
+    stop = np.array([hi[0] - step / 2, centre[1], centre[2]])
+    frames = S.section_frames(_line_region(start, stop), step)
+    half = float(np.max(mesh.extents)) + 1.0
+    sections = S.cut_sections(mesh, frames, half_width=half, split=False)
+    assert all(s.closed for s in sections if s.polylines)
+    areas = []
+    for s in sections:
+        loops = [shapely.Polygon(p) for p in s.polylines if len(p) >= 4]
+        # even-odd: a loop inside an odd number of others is a hole
+        depth = [sum(o.contains(shapely.Point(lp.exterior.coords[0])) for o in loops if o is not lp)
+                 for lp in loops]
+        areas.append(sum(lp.area * (-1) ** d for lp, d in zip(loops, depth)))
+    assert len(frames) == n and np.allclose(np.diff(frames[:, 0, 3]), step)
+    volume = np.sum(areas) * step        # midpoint rule
+    assert volume == pytest.approx(mesh.volume, rel=0.001), (volume, mesh.volume)
