@@ -34,37 +34,37 @@ __all__ = [
 # Scaled coordinates have unit RMS spread, so these read as fractions of the profile's size.
 COINCIDENT_TOL = 1e-9      # two sample points closer than this (x spread) are one point: 1e-9 of a
                            # 10 mm sample is 10 pm, far below any sensor's resolution (~1 um).
-COLLINEAR_TOL = 1e-9       # |sin| of the angle at the middle of a 3-point sample below this: collinear.
+COLLINEAR_TOL = 1e-9       # |sin| of the angle at a 3-point sample's middle below it: collinear.
 MAX_COND = 1e10            # condition number of a scaled Vandermonde / design matrix above which a
                            # fit loses > 6 of float64's 16 digits: treated as a degenerate sample.
 MAX_RADIUS_FACTOR = 1e4    # circle radius (or ellipse axis) > 1e4 x the data's extent: the points
                            # are effectively collinear; a line describes them better.
-PARALLEL_TOL = 1e-9        # |sin| of the angle between the two lines of a corner below this: parallel.
+PARALLEL_TOL = 1e-9        # |sin| of the angle between a corner's two lines below it: parallel.
 GN_MAX_ITER = 50           # Gauss-Newton/LM iterations of the geometric refinements.
-ELLIPSE_MAX_ITER = 20      # the ellipse's refinement converges in 3-5 steps on elliptic data; beyond
-                           # 20 it only creeps along a degenerate valley (an axis growing without
-                           # bound on parabola-like data, or the angle of a near-circle), where the
-                           # cost no longer changes the verdict.
+ELLIPSE_MAX_ITER = 20      # the ellipse's refinement converges in 3-5 steps on elliptic data;
+                           # beyond 20 it only creeps along a degenerate valley (an axis growing
+                           # without bound on parabola-like data, or the angle of a near-circle),
+                           # where the cost no longer changes the verdict.
 GN_RTOL = 1e-10            # relative step that ends a refinement: 1e-10 of a 20 mm part is 2 pm.
 GN_COST_RTOL = 1e-10       # relative decrease of the squared distances that ends a refinement
                            # (the distances then change by < 1e-5 of their own size).
 FOOT_NEWTON_ITER = 8       # Newton steps for a polynomial's foot point; quadratic convergence from
                            # the vertical foot gives machine precision after 3-5 steps.
 FOOT_XTOL = 1e-12          # ... and they stop when every step is below 1e-12 of the x half-span.
-ELLIPSE_ROOT_ITER = 60     # safeguarded Newton steps of Eberly's ellipse distance (normalised data):
-                           # converges in 5-16; bisection fall-backs alone would reach 2**-60.
-ELLIPSE_ROOT_RTOL = 1e-13  # relative step that ends it: 1e-13 of a unit-size ellipse, 2 pm at 20 mm.
+ELLIPSE_ROOT_ITER = 60     # safeguarded Newton steps of Eberly's ellipse distance (normalised
+                           # data): converges in 5-16; bisection alone would reach 2**-60.
+ELLIPSE_ROOT_RTOL = 1e-13  # relative step that ends it: 1e-13 of a unit ellipse, 2 pm at 20 mm.
 SUPER_POLY_N = 4096        # vertices of the dense superellipse polyline (uniform in arc length);
                            # chord error L**2 * kappa / 8 < 0.01 um for a 10 mm part with p <= 6.
 SUPER_STAGES = ((200, 512, 25, 2), (800, 2048, 30, 1), (None, SUPER_POLY_N, 15, 1))
                            # superellipse coarse-to-fine: (points, polyline vertices, max function
                            # evaluations, starts kept); the coarse polyline's error (~1 um at 512
                            # vertices) only steers the start, the last stage uses every point.
-SUPER_P_BOUNDS = (1.0, 12.0)  # superellipse exponent range: convex shapes, up to nearly a rectangle.
+SUPER_P_BOUNDS = (1.0, 12.0)  # superellipse exponents: convex shapes, up to nearly a rectangle.
 
 
 class EstimateFailure:
-    """A failed estimate: falsy, with the reason in ``message`` (scikit-image's ``FailedEstimation``).
+    """A failed estimate: falsy, with the reason in ``message`` (skimage's ``FailedEstimation``).
 
     Parameters
     ----------
@@ -232,7 +232,7 @@ class Line(CurveModel):
 
     @property
     def direction(self):
-        """``(2,)`` unit direction, the normal turned by -90 deg (towards +x for a non-vertical line)."""
+        """``(2,)`` unit direction: the normal turned by -90 deg (+x-wards unless vertical)."""
         return np.array([math.sin(self.phi), -math.cos(self.phi)])
 
     @classmethod
@@ -306,7 +306,7 @@ class Line(CurveModel):
         return foot + np.outer(t, d)
 
     def intersect(self, other):
-        """Intersection point ``(2,)`` with another line, or :class:`EstimateFailure` when parallel."""
+        """Intersection ``(2,)`` with another line, or :class:`EstimateFailure` when parallel."""
         a = np.array([self.unit_normal, other.unit_normal])
         det = float(np.linalg.det(a))
         if abs(det) <= PARALLEL_TOL:
@@ -521,7 +521,8 @@ def _make_poly(degree):
         "degree": degree, "name": f"poly{degree}", "min_samples": degree + 1,
         "n_params": degree + 1,
         "param_names": ("x0",) + tuple(f"a{k}" for k in range(degree + 1)),
-        "__doc__": f"Polynomial of degree {degree}: ``z = sum_k a_k (x - x0)**k``, k = 0..{degree}.",
+        "__doc__": f"Polynomial of degree {degree}: ``z = sum_k a_k (x - x0)**k``, "
+                   f"k = 0..{degree}.",
         "__module__": __name__,
     })
     return cls
@@ -708,7 +709,7 @@ def _circle_res_jac(q, p):
 
 
 def _gauss_newton(res_jac, p, sw, max_iter=GN_MAX_ITER, project=None):
-    """Levenberg-Marquardt on ``res_jac(p) -> (res, jac)`` with row weights ``sw``; None if it fails.
+    """Levenberg-Marquardt on ``res_jac(p) -> (res, jac)``, row weights ``sw``; None on failure.
 
     Each damped step is solved as an augmented least-squares problem (``lstsq``), not through
     the normal equations.
@@ -893,7 +894,7 @@ class Ellipse(_ClosedCurve):
             return model
         p = np.array([model.xc, model.zc, model.a, model.b, model.theta])
         p = _gauss_newton(lambda pp: _ellipse_res_jac(q, pp), p, sw, max_iter=ELLIPSE_MAX_ITER,
-                          project=lambda pp: np.array([pp[0], pp[1], abs(pp[2]), abs(pp[3]), pp[4]]))
+                          project=lambda pp: np.r_[pp[:2], np.abs(pp[2:4]), pp[4]])
         if p is None or min(p[2], p[3]) <= 0 or max(p[2], p[3]) > MAX_RADIUS_FACTOR:
             return EstimateFailure("geometric refinement failed (degenerate ellipse)")
         cc = centre + scale * p[:2]
@@ -1075,7 +1076,8 @@ class Superellipse(_ClosedCurve):
         stages = ((SUPER_STAGES[0], starts), *((st, None) for st in SUPER_STAGES[1:]))
         sols = []
         for (n_sub, n_poly, nfev, keep), given in stages:
-            rows = np.unique(np.linspace(0, q.shape[0] - 1, q.shape[0] if n_sub is None else min(q.shape[0], n_sub)).astype(int))
+            count = q.shape[0] if n_sub is None else min(q.shape[0], n_sub)
+            rows = np.unique(np.linspace(0, q.shape[0] - 1, count).astype(int))
             inits = given if given is not None else [sol.x for sol in sols]
             sols = []
             for x0 in inits:
@@ -1180,7 +1182,7 @@ class Superellipse(_ClosedCurve):
         return res, jac
 
     def residuals(self, points):
-        """``(N,)`` signed orthogonal distance (polyline accurate to < 0.01 um), positive outside."""
+        """``(N,)`` signed orthogonal distance (polyline: < 0.01 um error), positive outside."""
         pts = as_points(points)
         return self._res_jac(pts)[0]
 
@@ -1351,7 +1353,8 @@ class Corner(CurveModel):
         w = _weights(weights, pts.shape[0])
         n = pts.shape[0]
         if n < max(4, 2 * min_points):
-            return EstimateFailure(f"corner needs at least {max(4, 2 * min_points)} points, got {n}")
+            need = max(4, 2 * min_points)
+            return EstimateFailure(f"corner needs at least {need} points, got {n}")
         order = np.argsort(pts[:, 0], kind="stable")
         pts = pts[order]
         w = np.ones(n) if w is None else w[order]

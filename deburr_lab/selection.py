@@ -34,8 +34,8 @@ __all__ = ["r_squared", "adjusted_r_squared", "information_criteria", "estimate_
            "ResidualTests", "select_model", "Selection", "split_segments", "format_table"]
 
 # --- Limits of the residual tests (effect sizes; a test fails when p < alpha AND beyond these) ---
-MEAN_LIMIT = 0.25          # |mean| / noise: a bias of a quarter of the noise is visible in a residual
-                           # plot and shifts burr heights; below it a plot looks centred.
+MEAN_LIMIT = 0.25          # |mean| / noise: a bias of a quarter of the noise is visible in a
+                           # residual plot and shifts burr heights; below it a plot looks centred.
 SPREAD_LIMIT = 2.0         # max / min robust scale over the profile's thirds (Levene's groups).
                            # A sensor's noise is along its viewing axis (z), so the orthogonal
                            # residuals of a correct model shrink by cos(slope) on steep parts:
@@ -54,7 +54,7 @@ STRUCTURE_LIMIT = 0.5      # rms of the structure it explains / noise: half the 
 NOISE_FACTOR = 1.5         # default rule: robust residual scale <= 1.5 noise is "at the noise"
                            # (the noise estimate itself scatters by a few % on 3,200 points).
 NOISE_FLOOR = 1e-9         # noise sigma used at least, relative to the profile's extent: exact
-                           # (CAD) points fit the right model to ~1e-13 of it, a wrong one far worse.
+                           # (CAD) points fit the right model to ~1e-13 of it, a wrong one worse.
 EXACT_RTOL = 1e-10         # residual rms below 1e-10 of the extent (3 pm at 30 mm) is an exact fit:
                            # float64 round-off of a right model is ~1e-15 of it, sensors ~1e-4.
 MAD_TO_SIGMA = 1.482602218505602   # 1 / Phi^-1(3/4): MAD of a Gaussian -> its sigma
@@ -343,7 +343,8 @@ def residual_tests(residuals, positions=None, noise=None, alpha=0.01, exact=0.0)
     else:
         pos = np.asarray(positions, dtype=np.float64)
         if pos.shape != e.shape or not np.all(np.isfinite(pos)):
-            raise DataError(None, "residual_tests: positions must be finite and shaped like residuals")
+            raise DataError(None, "residual_tests: positions must be finite and shaped like "
+                                  "residuals")
         span = pos.max() - pos.min()
         pos = 2.0 * (pos - pos.min()) / span - 1.0 if span > 0 else np.linspace(-1.0, 1.0, n)
     if noise is None:
@@ -359,7 +360,8 @@ def residual_tests(residuals, positions=None, noise=None, alpha=0.01, exact=0.0)
     mean_t = mean / (sd / math.sqrt(n)) if sd > 0 else 0.0
     mean_p = float(2.0 * stats.t.sf(abs(mean_t), n - 1))
     if mean_p < alpha and abs(mean) > MEAN_LIMIT * noise:
-        reasons.append(f"mean {mean:.3g} mm is {abs(mean) / noise:.2f} noise from 0 (p={mean_p:.2g})")
+        reasons.append(f"mean {mean:.3g} mm is {abs(mean) / noise:.2f} noise from 0 "
+                       f"(p={mean_p:.2g})")
 
     # (2) even, bounded band
     thirds = np.array_split(e, 3)
@@ -758,4 +760,5 @@ def split_segments(points, method="curvature", *, window=None, angle=math.radian
             out.append((start, stop))
             start = stop
         return out
-    raise DataError(None, f"split_segments: method must be 'curvature' or 'sequential', got {method!r}")
+    raise DataError(None, "split_segments: method must be 'curvature' or 'sequential', "
+                          f"got {method!r}")

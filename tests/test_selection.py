@@ -365,5 +365,5 @@ def test_plotting_helpers_return_what_they_drew():
     assert line.get_xdata().size == 400 and line.get_label() == "circle"
     assert np.allclose(out["residuals"], sel.model.residuals(prof.points))
     assert out["band"] is not None
-    assert table[1, 0].get_text().get_text() == "line" and table[2, 0].get_text().get_text() == "circle"
+    assert [table[i, 0].get_text().get_text() for i in (1, 2)] == ["line", "circle"]
     plt.close(fig)

@@ -80,7 +80,8 @@ def real_cases(**params):
         lo, hi = lo_hi
         return points[(points[:, 0] > lo) & (points[:, 0] < hi)]
 
-    top, plane, arc = window(groove, p["groove_top"]), window(cyl, p["plane"]), window(cyl, p["arc"])
+    top = window(groove, p["groove_top"])
+    plane, arc = window(cyl, p["plane"]), window(cyl, p["arc"])
     chosen = selection.select_model(arc, candidates=ARC_CANDIDATES)
     return [
         dict(label=f"(a) line on StripGroove's block top (row {p['groove_row']})", points=top,
