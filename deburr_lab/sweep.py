@@ -110,6 +110,9 @@ class SweepResult:
     engaged : (F,) bool
         Spindle engaged: burr sections widened by ``engage_margin`` mm both ways (lead-in and
         lead-out); the tool is lifted off elsewhere.
+    tracking : dict
+        ``{family: {"warm": n, "cold": n}}``: sections fitted from the previous section's model
+        and from scratch (fast engine).
     timings : dict
         Seconds spent per stage (``fit_burr_path``, ``pose``, ``total``) and per section.
     errors : tuple of str
@@ -141,6 +144,7 @@ class SweepResult:
     lead_steps: int
     engaged: np.ndarray = None
     timings: dict = field(default_factory=dict)
+    tracking: dict = field(default_factory=dict)
     errors: tuple = ()
     results: tuple = ()
 
@@ -192,33 +196,8 @@ class SweepResult:
                 "axis": [clean(p) for p in self.axis], "mode": self.mode,
                 "radius": self.radius, "step": self.step, "lead": self.lead,
                 "lead_steps": self.lead_steps, "engaged": self.engaged.astype(int).tolist(),
-                "timings": dict(self.timings),
+                "timings": dict(self.timings), "tracking": dict(self.tracking),
                 "errors": list(self.errors)}
-
-
-class _Tracker:
-    """The previous good model seeds the next fit (used when ransac.Tracker is missing)."""
-
-    def __init__(self):
-        self.model = None
-
-    def update(self, fit):
-        if fit and getattr(fit, "model", None) is not None:
-            self.model = fit.model
-
-
-def _tracker():
-    from deburr_lab import ransac
-
-    cls = getattr(ransac, "Tracker", None)
-    if cls is not None:
-        try:
-            tracker = cls()
-            if hasattr(tracker, "update") and hasattr(tracker, "model"):
-                return tracker
-        except TypeError:
-            pass
-    return _Tracker()
 
 
 def _section_models(models, n):
@@ -266,7 +245,9 @@ def sweep(x, z, valid, poses, *, models="line", s=None, eps="auto", sensor=None,
     window : (2,) float, optional
         Keep only rows with ``window[0] <= x <= window[1]`` (the scan centred on the burr, Fig. 4).
     track : bool
-        Seed every fit with the previous section's model.
+        Seed every fit with the previous section's model (:class:`deburr_lab.ransac.Tracker`, one
+        per family: warm start, cold start when the section changed, threshold kept from the
+        first cold fit).
     keep : bool
         Keep the per-section ``ProfileResult`` objects in ``results``.
     rng : {numpy.random.Generator, int}, optional
@@ -335,7 +316,8 @@ def sweep(x, z, valid, poses, *, models="line", s=None, eps="auto", sensor=None,
         valid = valid & (x >= lo) & (x <= hi)
     names = _section_models(models, F)
     rngs = np.random.default_rng(rng).spawn(F)
-    tracker = _tracker() if track else None
+    # one ransac.Tracker per model family, carried from section to section
+    trackers = {} if track else None
 
     nan2 = np.full((F, 2), np.nan)
     ok = np.zeros(F, bool)
@@ -358,7 +340,7 @@ def sweep(x, z, valid, poses, *, models="line", s=None, eps="auto", sensor=None,
     for k in tqdm(range(F), disable=disable, unit="section", desc="sweep", leave=False):
         row = valid[k]
         try:
-            out = run_section(x[k], z[k], row, names[k], rngs[k], tracker, **opts)
+            out = run_section(x[k], z[k], row, names[k], rngs[k], trackers, **opts)
         except DataError as err:
             errors[k] = err.message
             continue
@@ -398,6 +380,9 @@ def sweep(x, z, valid, poses, *, models="line", s=None, eps="auto", sensor=None,
                        axis=axis, normal=n3, contact=contact, eps=eps_out, inlier_ratio=ratio,
                        iterations=iters, mode=mode, radius=float(tool_radius), step=float(step),
                        lead=float(lead), lead_steps=lead_steps, engaged=engaged, timings=timings,
+                       tracking={name: {"warm": int(getattr(tr, "n_warm", 0)),
+                                        "cold": int(getattr(tr, "n_cold", 0))}
+                                 for name, tr in (trackers or {}).items()},
                        errors=tuple(errors), results=tuple(results) if keep else ())
 
 
@@ -493,7 +478,7 @@ def _place(model, sign, sensor, points, x_target, radius, mode, step):
     return foot, n, centre
 
 
-def _section_fast(x, z, row, name, rng, tracker, *, eps, sensor, tool_radius, threshold, mode,
+def _section_fast(x, z, row, name, rng, trackers, *, eps, sensor, tool_radius, threshold, mode,
                   pose_step, x_path, decimate):
     from deburr_lab import burrs as burrs_mod
     from deburr_lab import ransac as ransac_mod
@@ -512,18 +497,19 @@ def _section_fast(x, z, row, name, rng, tracker, *, eps, sensor, tool_radius, th
     if n_valid < need:
         raise DataError(None, f"only {n_valid} valid points: model {name!r} needs at least {need}")
     points = np.column_stack([x[row], z[row]])
-    initial = getattr(tracker, "model", None) if tracker is not None else None
-    if initial is not None and getattr(initial, "name", None) != name:
-        initial = None
     if name == "corner":
         fit = ransac_mod.fit_corner(points, threshold=threshold, rng=rng)
+    elif trackers is not None:
+        # warm start from the previous section's model, cold start when the section changed;
+        # the first cold fit's automatic threshold is kept (the sensor noise does not change)
+        if name not in trackers:
+            trackers[name] = ransac_mod.Tracker(name, threshold=threshold)
+        fit = trackers[name].fit(points, rng=rng)
     else:
-        fit = ransac_mod.ransac(points, name, threshold=threshold, rng=rng, initial=initial)
+        fit = ransac_mod.ransac(points, name, threshold=threshold, rng=rng)
     model = getattr(fit, "model", None)
     if not fit or model is None:
         raise DataError(None, f"{name} fit failed: {getattr(fit, 'reason', None) or 'no model'}")
-    if tracker is not None:
-        tracker.update(fit)
     inl = np.asarray(fit.inliers, dtype=bool)
     inlier = np.zeros(row.size, dtype=bool)
     inlier[np.flatnonzero(row)] = inl
@@ -535,7 +521,7 @@ def _section_fast(x, z, row, name, rng, tracker, *, eps, sensor, tool_radius, th
     return SectionResult(name, model, fit, inlier, b, burr, height, area, target, pose)
 
 
-def _section_pipeline(x, z, row, name, rng, tracker, *, eps, sensor, tool_radius, threshold,
+def _section_pipeline(x, z, row, name, rng, trackers, *, eps, sensor, tool_radius, threshold,
                       mode, pose_step, x_path, decimate):
     from deburr_lab.pipeline import process_profile
 
@@ -544,7 +530,7 @@ def _section_pipeline(x, z, row, name, rng, tracker, *, eps, sensor, tool_radius
         keep[np.flatnonzero(row)[::decimate]] = True
         row = keep
     res = process_profile(x, z, row, model=getattr(name, "name", name), eps=eps, sensor=sensor,
-                          tool_radius=tool_radius, threshold=threshold, rng=rng, tracker=tracker,
+                          tool_radius=tool_radius, threshold=threshold, rng=rng, tracker=trackers,
                           mode=mode, lead=0.0, step=pose_step)
     points = np.column_stack([x[row], z[row]])
     burr, height, area, x_peak = _tallest(res.burrs, x)

@@ -274,3 +274,15 @@ def test_fork_with_5um_sensor_noise(fork_run):
     assert r.burr[planted].all() and not r.burr[h == 0].any()
     np.testing.assert_allclose(r.height[planted], h[planted], rtol=0.10)
     np.testing.assert_allclose(run.surface_distance[r.ok], r.radius, atol=0.010)
+
+
+def test_tracking_warm_starts(flat):
+    """Similar consecutive sections are fitted from the previous model (warm starts)."""
+    h, frames, r = flat
+    counts = r.tracking["line"]
+    assert counts["warm"] + counts["cold"] == len(h)
+    assert counts["warm"] >= len(h) - 3
+    x, z = _flat_scan(len(h), bump_height=h)
+    cold = sweep.sweep(x, z, None, frames, models="line", track=False, rng=3, progress=False)
+    assert cold.tracking == {}
+    np.testing.assert_array_equal(cold.burr, r.burr)
