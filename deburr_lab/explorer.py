@@ -69,8 +69,14 @@ def region_statistics(result):
     list of dict
         Per region: ``name``, ``model``, ``r2``, ``eps_mm``, ``iterations``, ``n_valid``,
         ``n_inliers``, ``mean_mm`` / ``std_mm`` / ``max_abs_mm`` of the inlier residuals,
-        ``n_burr_points``, ``n_burrs``, ``max_height_mm``, ``pvalue``, ``error``.
+        ``n_burr_points``, ``n_burrs``, ``max_height_mm``, ``pvalue``, ``error``, and the paper's
+        residual-plot criteria (:func:`deburr_lab.selection.residual_tests` on the inlier
+        residuals along x): ``runs_pvalue``, ``durbin_watson``, ``structure_pvalue``,
+        ``residuals_ok`` and ``residual_reasons`` (None when there are fewer than 12 inliers).
     """
+    from deburr_lab.errors import DataError
+    from deburr_lab.selection import residual_tests
+
     rows = []
     for k, region in enumerate(result.regions):
         s = region.summary
@@ -78,6 +84,13 @@ def region_statistics(result):
         inl = mask & result.inlier & np.isfinite(result.distance)
         res = result.distance[inl]
         heights = [b["height_mm"] for b in s["burrs"]]
+        tests = None
+        if res.size >= 12:
+            order = np.argsort(result_x(result)[inl], kind="stable")
+            try:
+                tests = residual_tests(res[order], positions=result_x(result)[inl][order])
+            except DataError:
+                tests = None
         rows.append({
             "name": region.name, "model": s["model"], "r2": s["r2"], "eps_mm": s["eps_mm"],
             "iterations": s["iterations"], "n_valid": s["n_valid"], "n_inliers": int(inl.sum()),
@@ -87,8 +100,18 @@ def region_statistics(result):
             "n_burr_points": int((mask & result.burr).sum()), "n_burrs": len(s["burrs"]),
             "max_height_mm": max(heights) if heights else None, "pvalue": s["pvalue"],
             "error": s["error"],
+            "runs_pvalue": None if tests is None else float(tests.runs_pvalue),
+            "durbin_watson": None if tests is None else float(tests.durbin_watson),
+            "structure_pvalue": None if tests is None else float(tests.structure_pvalue),
+            "residuals_ok": None if tests is None else bool(tests.passed),
+            "residual_reasons": None if tests is None else list(tests.reasons),
         })
     return rows
+
+
+def result_x(result):
+    """The x of every input row of a PlanResult (kept by :func:`deburr_lab.plan.fit_with_plan`)."""
+    return result.x
 
 
 def draw_plan_fit(ax, x, z, result, highlight=None, title=None):
@@ -177,16 +200,25 @@ def _fmt(value, spec=".4g"):
     return "-" if value is None else format(value, spec)
 
 
+def _verdict(row):
+    if row["residuals_ok"] is None:
+        return "-"
+    if row["residuals_ok"]:
+        return "random"
+    return html.escape("; ".join(row["residual_reasons"]))
+
+
 def _stats_html(rows, current=None):
     head = ("<tr><th>region</th><th>model</th><th>R&sup2;</th><th>&epsilon; mm</th><th>iter</th>"
             "<th>inliers/valid</th><th>mean mm</th><th>sd mm</th><th>max|r| mm</th>"
-            "<th>burrs</th><th>max h mm</th><th>p</th></tr>")
+            "<th>burrs</th><th>max h mm</th><th>burr p</th><th>runs p</th><th>DW</th>"
+            "<th>residual plot</th></tr>")
     body = []
     for r in rows:
         style = " style='font-weight:bold'" if r["name"] == current else ""
         if r["error"]:
             body.append(f"<tr{style}><td>{html.escape(r['name'])}</td>"
-                        f"<td colspan=11>not fitted: {html.escape(r['error'])}</td></tr>")
+                        f"<td colspan=15>not fitted: {html.escape(r['error'])}</td></tr>")
             continue
         body.append(
             f"<tr{style}><td>{html.escape(r['name'])}</td><td>{html.escape(r['model'])}</td>"
@@ -194,7 +226,8 @@ def _stats_html(rows, current=None):
             f"<td>{r['n_inliers']}/{r['n_valid']}</td><td>{_fmt(r['mean_mm'], '.3g')}</td>"
             f"<td>{_fmt(r['std_mm'], '.3g')}</td><td>{_fmt(r['max_abs_mm'], '.3g')}</td>"
             f"<td>{r['n_burrs']}</td><td>{_fmt(r['max_height_mm'], '.3g')}</td>"
-            f"<td>{_fmt(r['pvalue'], '.2g')}</td></tr>")
+            f"<td>{_fmt(r['pvalue'], '.2g')}</td><td>{_fmt(r['runs_pvalue'], '.2g')}</td>"
+            f"<td>{_fmt(r['durbin_watson'], '.3g')}</td><td>{_verdict(r)}</td></tr>")
     return f"<table>{head}{''.join(body)}</table>"
 
 

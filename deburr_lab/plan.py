@@ -496,6 +496,8 @@ class PlanResult:
         Signed orthogonal distance to the row's region fit, mm, + on the sensor side; NaN at
         dropouts, outside every region and in regions that could not be fitted.
     n_points, n_valid : int
+    x : (M,) float array
+        The input x (for plotting and residual order).
     """
 
     plan: RegionPlan = field(repr=False)
@@ -506,6 +508,7 @@ class PlanResult:
     distance: np.ndarray = field(repr=False)
     n_points: int = 0
     n_valid: int = 0
+    x: np.ndarray = field(default=None, repr=False, compare=False)
 
     @property
     def burr_segments(self):
@@ -645,7 +648,7 @@ def fit_with_plan(x, z, valid=None, plan=None, rng=None, trackers=None):
         results.append(RegionResult(region.name, rows, summary, res))
     return PlanResult(plan=plan, regions=tuple(results), region_index=index, inlier=inlier,
                       burr=burr, distance=distance, n_points=int(x.size),
-                      n_valid=int(valid.sum()))
+                      n_valid=int(valid.sum()), x=x)
 
 
 @dataclass(frozen=True)

@@ -140,3 +140,19 @@ def test_scan_cloud_carries_burr_height(rng):
     assert height.max() == pytest.approx(0.4, abs=0.05)
     high = cloud.points[height > 0.1]
     assert np.all(high[:, 1] == 3.0) and np.all((high[:, 0] > -6.0) & (high[:, 0] < -5.2))
+
+
+def test_residual_criteria_flag_the_wrong_model(rng):
+    """A line through the circular arc leaves a bowed residual plot (paper, Fig. 3c: unsuitable
+    model); the circle's residuals are random."""
+    from deburr_lab.explorer import ScanExplorer
+
+    ex = ScanExplorer(_scan(rng), _plan(), rng=0, figsize=(4, 3), dpi=40)
+    ex.widgets["region"].value = "arc"
+    ex.widgets["model"].value = "circle"
+    assert ex.stats[1]["residuals_ok"] is True
+    ex.widgets["model"].value = "line"
+    assert ex.stats[1]["residuals_ok"] is False and ex.stats[1]["residual_reasons"]
+    import html
+
+    assert html.escape(ex.stats[1]["residual_reasons"][0]) in ex.widgets["stats"].value

@@ -65,7 +65,7 @@ def fork_scan(step=1.0, rng=SEED):
     return scan, case
 
 
-@figure("fig91_report_fork", paper="Fig. 11", notebook="07-scan-explorer.py")
+@figure("fig91_report_fork", paper=None, notebook="07-scan-explorer.py")
 def fig91_report_fork(out=None):
     """Burr report of the simulated bicycle-fork scan (the paper's case study, Sec. 3) with the
     plan ``data/plans/fork.yaml`` (flanks poly3, parting-line crest poly4)."""
