@@ -33,7 +33,7 @@ from deburr_lab.errors import DataError, PlanError
 
 __all__ = [
     "Region", "RegionPlan", "RegionResult", "PlanResult", "ScanPlanResult",
-    "load_plan", "save_plan", "plan_from_dict", "validate", "region_masks",
+    "load_plan", "save_plan", "plan_from_dict", "plan_from_section", "validate", "region_masks",
     "fit_with_plan", "fit_scan_with_plan", "AUTO",
 ]
 
@@ -353,6 +353,41 @@ def plan_from_dict(data, path=None):
         raise PlanError(path, err.message) from None
     regions.sort(key=lambda r: probe.x_range(r))
     return dataclasses.replace(probe, regions=tuple(regions))
+
+
+def plan_from_section(breakpoints, models, name="plan", min_width=1e-6, **settings):
+    """A plan with one region per segment of a CAD section's breakpoint polyline.
+
+    Parameters
+    ----------
+    breakpoints : (K, 2) array_like
+        Section vertices ``(x, z)`` in profile coordinates, mm, in order along the contour - e.g.
+        the first point of each :class:`deburr_lab.sections.Section` segment plus the last one.
+        Segment k joins vertices k and k + 1.
+    models : str or sequence of str
+        One model for every segment, or one per segment (K - 1).
+    name : str
+    min_width : float
+        Segments narrower than this in x (walls seen edge-on by the sensor) get no region.
+    **settings
+        Region settings shared by all regions (``eps``, ``sensor``, ``tool_radius``, ...).
+
+    Returns
+    -------
+    RegionPlan
+        Regions named ``segment<k>`` with ``segment=k``.
+    """
+    section = tuple((float(x), float(z)) for x, z in np.asarray(breakpoints, dtype=float))
+    n = len(section) - 1
+    if n < 1:
+        raise PlanError(None, f"a section needs at least 2 breakpoints, got {len(section)}")
+    models = [models] * n if isinstance(models, str) else list(models)
+    if len(models) != n:
+        raise PlanError(None, f"{len(models)} models given for {n} segments")
+    regions = tuple(Region(f"segment{k}", segment=k, model=models[k], **settings)
+                    for k in range(n)
+                    if abs(section[k + 1][0] - section[k][0]) > min_width)
+    return RegionPlan(regions=regions, name=name, section=section)
 
 
 def load_plan(path):

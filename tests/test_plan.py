@@ -351,3 +351,19 @@ def test_cli_bad_plan_usage(tmp_path, rng, capsys, extra, message):
     if "BAD" in paths and extra and extra[-1] == str(bad):
         assert str(bad) in err
     assert not out.exists()
+
+
+def test_plan_from_section_fits_a_groove_by_segment(rng):
+    """The groove's CAD section: top, wall, floor, wall, top. The walls are vertical (no region);
+    the three faces are fitted by segment exactly as by x-range."""
+    breakpoints = [(-10.0, 5.0), (-3.0, 5.0), (-3.0, -5.0), (3.0, -5.0), (3.0, 5.0), (10.0, 5.0)]
+    plan = P.plan_from_section(breakpoints, "line", name="cad", sensor=(0.0, 50.0))
+    assert plan.names == ("segment0", "segment2", "segment4")
+    assert [plan.x_range(r) for r in plan.regions] == [(-10.0, -3.0), (-3.0, 3.0), (3.0, 10.0)]
+    x, z, _ = groove_profile(rng)
+    d = P.fit_with_plan(x, z, None, plan, rng=2).to_json_dict()
+    assert d["params"]["segment0.rho"] == pytest.approx(5.0, abs=0.01)
+    assert d["params"]["segment2.rho"] == pytest.approx(-5.0, abs=0.01)
+    assert [b["region"] for b in d["burrs"]] == ["segment0"]
+    with pytest.raises(PlanError, match="2 models given for 5 segments"):
+        P.plan_from_section(breakpoints, ["line", "line"])
