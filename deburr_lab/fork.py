@@ -166,6 +166,12 @@ class ForkBlade:
         Columns: local x (``side * V``: across the parting line), local y (``T``: the section
         normal, along the path), local z (``side * U``: outward, towards the sensor), origin. The
         frame is right-handed for both sides.
+
+        The planes are the loft's own section planes (normal to the centreline), so the section
+        curve is exactly the superellipse. The parting line's tangent ``c' + a' U`` leans from
+        ``T`` by the taper angle ``atan(|a'| / |c'|)`` (1.1 deg for the default blade): the planes
+        are normal to the parting line to within that angle, and the outward normal there is
+        ``U`` to within it too.
         """
         U, V, T = self.axes(t)
         F = np.zeros((len(T), 4, 4))
