@@ -7,8 +7,8 @@ max_trials = 10,000. Writes ``benchmarks/results.md``.
 
 Usage::
 
-    python benchmarks/bench_ransac.py            # default size, ~3-5 minutes
-    python benchmarks/bench_ransac.py --quick    # ~20 seconds
+    python benchmarks/bench_ransac.py            # default size (200 profiles/family), ~3-5 min
+    python benchmarks/bench_ransac.py --quick    # ~20 seconds (6 profiles, no start-up timing)
 """
 import argparse
 import math
@@ -190,43 +190,61 @@ def score(prof, model, thr):
     return rms, int(np.sum(pred & truth)), int(np.sum(pred & ~truth)), int(np.sum(~pred & truth))
 
 
+def _timed(fn, *args):
+    """(result, CPU seconds, wall seconds). CPU time (this process) is the headline: the machine is
+    shared, and wall time then measures the neighbours as much as the code."""
+    c0, w0 = time.process_time(), time.perf_counter()
+    out = fn(*args)
+    return out, time.process_time() - c0, time.perf_counter() - w0
+
+
 def run_family(family, profiles, methods, log):
-    rows = {}
-    for name, fn in methods.items():
-        times, rmss, tp, fp, fn_, fails, n = [], [], 0, 0, 0, 0, 0
-        for i, prof in enumerate(profiles):
-            pts = prof.points
-            thr = threshold_of(prof)
-            t0 = time.perf_counter()
-            model = fn(family, pts, thr, 1000 + i)
-            dt = time.perf_counter() - t0
-            if isinstance(model, str):
-                break
-            n += 1
-            times.append(dt)
-            if model is None:
-                fails += 1
-                rmss.append(math.nan)
+    """Each profile is fitted by every method back to back (interleaved), so that changing load
+    on the shared machine hits all methods alike."""
+    acc = {name: dict(cpu=[], wall=[], rms=[], tp=0, fp=0, fn=0, fails=0, na=False)
+           for name in methods}
+    for i, prof in enumerate(profiles):
+        pts = prof.points
+        thr = threshold_of(prof)
+        for name, fn in methods.items():
+            a = acc[name]
+            if a["na"]:
                 continue
-            rms, a, b, c = score(prof, model, thr)
-            rmss.append(rms)
-            fails += int(not rms < FAIL_RMS)
-            tp, fp, fn_ = tp + a, fp + b, fn_ + c
-        if n == 0:
+            model, cpu, wall = _timed(fn, family, pts, thr, 1000 + i)
+            if isinstance(model, str):
+                a["na"] = True
+                continue
+            a["cpu"].append(cpu)
+            a["wall"].append(wall)
+            if model is None:
+                a["fails"] += 1
+                a["rms"].append(math.nan)
+                continue
+            rms, tp, fp, fn_ = score(prof, model, thr)
+            a["rms"].append(rms)
+            a["fails"] += int(not rms < FAIL_RMS)
+            a["tp"] += tp
+            a["fp"] += fp
+            a["fn"] += fn_
+    rows = {}
+    for name, a in acc.items():
+        if a["na"] or not a["cpu"]:
             rows[name] = None
             continue
-        t = np.array(times)
-        r = np.array(rmss)
+        t = np.array(a["cpu"])
+        r = np.array(a["rms"])
+        tp, fp, fn_ = a["tp"], a["fp"], a["fn"]
         prec = tp / (tp + fp) if tp + fp else math.nan
         rec = tp / (tp + fn_) if tp + fn_ else math.nan
         f1 = 2 * prec * rec / (prec + rec) if prec + rec else math.nan
-        rows[name] = dict(n=n, median_ms=1e3 * float(np.median(t)), pps=1.0 / float(np.mean(t)),
+        rows[name] = dict(n=len(t), median_ms=1e3 * float(np.median(t)),
+                          wall_ms=1e3 * float(np.median(a["wall"])), pps=1.0 / float(np.mean(t)),
                           rms_med=1e3 * float(np.nanmedian(r)) if np.isfinite(r).any() else math.nan,
                           rms_p90=1e3 * float(np.nanpercentile(np.where(np.isfinite(r), r, 1e9), 90)),
-                          precision=prec, recall=rec, f1=f1, failures=fails)
-        log(f"  {family:12s} {name:10s} median {rows[name]['median_ms']:9.3f} ms  "
-            f"RMS p50/p90 {rows[name]['rms_med']:.2f}/{rows[name]['rms_p90']:.2f} um  "
-            f"F1 {f1:.3f}  failures {fails}/{n}")
+                          precision=prec, recall=rec, f1=f1, failures=a["fails"])
+        log(f"  {family:12s} {name:10s} median {rows[name]['median_ms']:9.3f} ms CPU "
+            f"({rows[name]['wall_ms']:.3f} wall)  RMS p50/p90 {rows[name]['rms_med']:.2f}/"
+            f"{rows[name]['rms_p90']:.2f} um  F1 {f1:.3f}  failures {a['fails']}/{len(t)}")
     return rows
 
 
@@ -240,13 +258,13 @@ def run_tracking(families, n_profiles, seed, log):
         thr = 0.015
         tracker = R.Tracker(family, threshold=thr, rng=seed)
         tracker.fit(pts[0])  # the first section is a cold start; time the tracked ones
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         warm = [tracker.fit(p) for p in pts[1:]]
-        t_warm = time.perf_counter() - t0
+        t_warm = time.process_time() - t0
         gen = np.random.default_rng(seed)
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         cold = [R.ransac(p, family, threshold=thr, rng=gen) for p in pts[1:]]
-        t_cold = time.perf_counter() - t0
+        t_cold = time.process_time() - t0
         diff = max(float(np.max(np.abs(w.model.residuals(s.true_curve(200))
                                        - c.model.residuals(s.true_curve(200)))))
                    for w, c, s in zip(warm, cold, sweep[1:]))
@@ -335,6 +353,9 @@ def write_report(path, args, fam_rows, tracking, startup, cli, wall):
         "5-50 % outliers (burrs: triangle/round/flash, sub-surface multipath clutter, spikes),",
         "0-3 dropout gaps. Every method gets the same points, threshold (3 x noise, >= 3 um),",
         f"P = {PROBABILITY} and max_trials = {MAX_TRIALS:,}.",
+        "Times are CPU seconds of the benchmark process (`time.process_time`), each profile fitted",
+        "by every method back to back: the 2 cores are shared with other jobs, so wall time (also",
+        "listed) depends on the neighbours; ratios are taken on CPU time.",
         "Boundary RMS: orthogonal distance of the true curve to the fitted one (um).",
         "Burrs: `deburr_lab.burrs.detect_burrs` with eps = threshold on each method's model; truth",
         "= planted burr points displaced by more than eps; micro-averaged over the profiles.",
@@ -346,22 +367,24 @@ def write_report(path, args, fam_rows, tracking, startup, cli, wall):
     for family, rows in fam_rows.items():
         ref = rows.get("deburr_lab")
         lines += [f"## {family}", "",
-                  "| method | profiles | median ms/profile | profiles/s | RMS p50 (um) | RMS p90 (um) "
-                  "| burr P | burr R | burr F1 | failures | time ratio |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|"]
+                  "| method | profiles | median ms/profile (CPU) | median ms (wall) | profiles/s (CPU) "
+                  "| RMS p50 (um) | RMS p90 (um) | burr P | burr R | burr F1 | failures | time ratio |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for name, row in rows.items():
             if row is None:
-                lines.append(f"| {name} | n/a (no such model) | | | | | | | | | |")
+                lines.append(f"| {name} | n/a (no such model) | | | | | | | | | | |")
                 continue
             ratio = row["median_ms"] / ref["median_ms"] if ref and name != "deburr_lab" else None
             lines.append(
-                f"| {name} | {row['n']} | {_fmt(row['median_ms'], '.3f')} | {_fmt(row['pps'], ',.0f')} "
+                f"| {name} | {row['n']} | {_fmt(row['median_ms'], '.3f')} | {_fmt(row['wall_ms'], '.3f')} "
+                f"| {_fmt(row['pps'], ',.0f')} "
                 f"| {_fmt(row['rms_med'], '.2f')} | {_fmt(row['rms_p90'], '.2f')} "
                 f"| {_fmt(row['precision'], '.3f')} | {_fmt(row['recall'], '.3f')} "
                 f"| {_fmt(row['f1'], '.3f')} | {row['failures']} "
                 f"| {_fmt(ratio, '.1f') + 'x' if ratio else '-'} |")
         lines.append("")
-    lines += ["## Tracking (sweep of similar 3,200-point sections, 20 % outliers, 5 um noise)", "",
+    lines += ["## Tracking (sweep of similar 3,200-point sections, 20 % outliers, 5 um noise; CPU time)",
+              "",
               "| family | sections | us/profile tracked | profiles/s tracked | hypotheses/section "
               "| cold fallbacks | us/profile cold | max |tracked - cold| (um) |",
               "|---|---|---|---|---|---|---|---|"]
@@ -398,9 +421,11 @@ def main(argv=None):
     ap.add_argument("--no-cli", action="store_true")
     ap.add_argument("--no-startup", action="store_true")
     args = ap.parse_args(argv)
-    n = args.profiles or (6 if args.quick else 40)
-    n_super = 1 if args.quick else 2
-    n_track = 300 if args.quick else 3000
+    n = args.profiles or (6 if args.quick else 200)
+    # superellipse runs the numpy path over models.Superellipse, whose minimal-sample fit is a
+    # nonlinear least squares (~0.5-1 s each): a couple of profiles only, none in --quick.
+    n_super = 0 if args.quick else 2
+    n_track = 200 if args.quick else 1000
     start = time.perf_counter()
     log = lambda s: print(s, flush=True)  # noqa: E731
     # Compile (or load) the kernels before timing anything.
@@ -409,6 +434,9 @@ def main(argv=None):
     fam_rows = {}
     for family in families:
         k = n_super if family == "superellipse" else n
+        if k == 0:
+            log(f"[bench] {family}: skipped in --quick")
+            continue
         log(f"[bench] {family}: {k} profiles")
         profiles = make_profiles(family, k, args.seed)
         methods = METHODS if family != "superellipse" else {"deburr_lab": ours,
@@ -418,11 +446,11 @@ def main(argv=None):
     log("[bench] tracking")
     tracking = run_tracking([f for f in ("line", "poly4", "circle") if f in families] or ["line"],
                             n_track, args.seed, log)
-    startup = None if args.no_startup else run_startup(log)
+    startup = None if (args.no_startup or args.quick) else run_startup(log)
     cli = None
     if not args.no_cli:
         try:
-            cli = run_cli(10, 60 if args.quick else 400, args.seed, log)
+            cli = run_cli(10, 40 if args.quick else 400, args.seed, log)
         except (subprocess.CalledProcessError, ImportError) as exc:
             log(f"  CLI benchmark skipped: {exc}")
     wall = time.perf_counter() - start

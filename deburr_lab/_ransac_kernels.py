@@ -42,6 +42,9 @@ COLLINEAR_SIN = 1e-6
 # The final local optimisation (and the one from a previous section's model) starts with a
 # refit on the points within WIDE thresholds.
 WIDE = 3.0
+# Early rejection of a hypothesis after each block of 128 points (see _cost): Hoeffding bound
+# exp(-2 * 2.5**2) = 4e-6 of rejecting one that is not worse than the best.
+EARLY_SIGMAS = 2.5
 # A previous model whose refined inliers are fewer than this fraction of the points does not
 # describe the section: the loop then samples globally (a cold start with an incumbent).
 MIN_POOL_RATIO = 0.3
@@ -177,7 +180,7 @@ def _cost(family, prm, deg, inv_s, U, Z, t2, msac, bail):
     """
     n = U.shape[0]
     cost = 0.0
-    blk = 256
+    blk = 128
     out_cost = t2 if msac else 1.0
     i = 0
     while i < n:
@@ -212,7 +215,11 @@ def _cost(family, prm, deg, inv_s, U, Z, t2, msac, bail):
                 else:
                     cost += out_cost
         i = end
-        if cost > bail:
+        # Exact: already worse than the best. Early: the points are in stratified order, so the
+        # first i points are a sample of the profile; a hypothesis whose partial cost exceeds
+        # the best's share by EARLY_SIGMAS * sqrt(i) * t**2 is worse with probability
+        # > 1 - exp(-2 EARLY_SIGMAS**2) (Hoeffding, per-point costs in [0, t**2]).
+        if cost > bail or cost > bail * (i / n) + EARLY_SIGMAS * math.sqrt(i) * out_cost:
             return cost, False
     return cost, True
 
@@ -275,7 +282,7 @@ def _from_sample(family, U, Z, idx, ns, deg, out, A, rhs):
 
 
 @njit(**_JIT)
-def _refit(family, U, Z, mask, deg, out, A, rhs, polish):
+def _refit(family, U, Z, mask, deg, out, A, rhs, polish, S):
     """Least-squares model on the points of ``mask`` into ``out``; False if it cannot be fitted.
 
     line: total least squares; polynomial: vertical least squares (normal equations from power
@@ -284,29 +291,15 @@ def _refit(family, U, Z, mask, deg, out, A, rhs, polish):
     """
     n = U.shape[0]
     if family == FAMILY_LINE:
-        cnt = 0
-        sx = 0.0
-        sz = 0.0
-        sxx = 0.0
-        szz = 0.0
-        sxz = 0.0
-        for k in range(n):
-            if mask[k]:
-                x = U[k]
-                z = Z[k]
-                cnt += 1
-                sx += x
-                sz += z
-                sxx += x * x
-                szz += z * z
-                sxz += x * z
+        # Total least squares from the inliers' moments (S, filled by _score_mask).
+        cnt = S[0]
         if cnt < 2:
             return False
-        mx = sx / cnt
-        mz = sz / cnt
-        cxx = sxx / cnt - mx * mx
-        czz = szz / cnt - mz * mz
-        cxz = sxz / cnt - mx * mz
+        mx = S[1] / cnt
+        mz = S[2] / cnt
+        cxx = S[3] / cnt - mx * mx
+        czz = S[4] / cnt - mz * mz
+        cxz = S[5] / cnt - mx * mz
         theta = 0.5 * math.atan2(2.0 * cxz, cxx - czz)
         a = -math.sin(theta)
         b = math.cos(theta)
@@ -416,10 +409,12 @@ def _refit(family, U, Z, mask, deg, out, A, rhs, polish):
 
 
 @njit(**_JIT)
-def _score_mask(family, prm, deg, inv_s, U, Z, t2, msac, mask):
+def _score_mask(family, prm, deg, inv_s, U, Z, t2, msac, mask, S):
     """Full cost of a hypothesis, its inlier count, and its inlier mask written into ``mask``.
 
-    One loop per family (not a per-point dispatch) so that each loop compiles tight.
+    One loop per family (not a per-point dispatch) so that each loop compiles tight. For a line,
+    ``S`` (6,) receives the inliers' moments (n, sx, sz, sxx, szz, sxz): the least-squares refit
+    then needs no pass of its own.
     """
     n = U.shape[0]
     cost = 0.0
@@ -429,31 +424,34 @@ def _score_mask(family, prm, deg, inv_s, U, Z, t2, msac, mask):
         a = prm[0]
         b = prm[1]
         c = prm[2]
-        c0 = 0.0
-        c1 = 0.0
-        k = 0
-        while k + 2 <= n:
-            d = a * U[k] + b * Z[k] - c
+        sx = 0.0
+        sz = 0.0
+        sxx = 0.0
+        szz = 0.0
+        sxz = 0.0
+        for k in range(n):
+            x = U[k]
+            z = Z[k]
+            d = a * x + b * z - c
             e = d * d
             inl = e < t2
             mask[k] = inl
-            cnt += inl
-            c0 += min(e, t2) if msac else (0.0 if inl else 1.0)
-            d = a * U[k + 1] + b * Z[k + 1] - c
-            e = d * d
-            inl = e < t2
-            mask[k + 1] = inl
-            cnt += inl
-            c1 += min(e, t2) if msac else (0.0 if inl else 1.0)
-            k += 2
-        if k < n:
-            d = a * U[k] + b * Z[k] - c
-            e = d * d
-            inl = e < t2
-            mask[k] = inl
-            cnt += inl
-            c0 += min(e, t2) if msac else (0.0 if inl else 1.0)
-        cost = c0 + c1
+            if inl:
+                cnt += 1
+                cost += e if msac else 0.0
+                sx += x
+                sz += z
+                sxx += x * x
+                szz += z * z
+                sxz += x * z
+            else:
+                cost += out_cost
+        S[0] = cnt
+        S[1] = sx
+        S[2] = sz
+        S[3] = sxx
+        S[4] = szz
+        S[5] = sxz
     elif family == FAMILY_CIRCLE:
         xc = prm[0]
         zc = prm[1]
@@ -502,7 +500,7 @@ def _t_max(log1mp, ratio, ns, cap):
 
 
 @njit(**_JIT)
-def _draw(n_pool, pool, ns, idx, spread, order):
+def _draw(n_pool, pool, ns, idx, spread, order, stride, q, rem):
     """Draw ns distinct indices; ``spread`` keeps them apart along x (index gap >= pool/(3 ns))."""
     min_gap = n_pool // (3 * ns) if spread else 0
     for attempt in range(64):
@@ -533,47 +531,62 @@ def _draw(n_pool, pool, ns, idx, spread, order):
     for i in range(ns):
         p = idx[i]
         if pool.shape[0] > 0:
-            p = pool[p]
-        if order.shape[0] > 0:
-            p = order[p]
+            p = pool[p]  # pool entries are already working positions
+        else:
+            if order.shape[0] > 0:
+                p = order[p]
+            p = _position(p, stride, q, rem)
         idx[i] = p
 
 
 @njit(**_JIT)
+def _position(i, stride, q, rem):
+    """Working position of input point i in the stratified order (see ``run``)."""
+    r = i % stride
+    return r * q + min(r, rem) + i // stride
+
+
+@njit(**_JIT)
 def _local_opt(family, U, Z, deg, inv_s, t2, msac, best, best_mask, cost, cnt, lo, lo_mask, A, rhs,
-               steps, polish, wide):
-    """Refit on the inliers while that lowers the cost; best/best_mask updated in place.
+               steps, polish, wide, Sb, Sl):
+    """Refit on the inliers while that lowers the cost; best/best_mask (and the line moments Sb)
+    updated in place.
 
     ``wide`` > 1 first refits on the points within ``wide * threshold`` (a model a few thresholds
     off, e.g. the previous section's, holds only a band of the true inliers at the threshold).
-    The loop stops when a refit does not lower the cost or does not change the inlier count.
+    The loop stops when a refit does not lower the cost or the inlier count settles.
     """
     k = best.shape[0]
     refits = 0
     if wide > 1.0 and steps > 0:
-        _score_mask(family, best, deg, inv_s, U, Z, t2 * wide * wide, msac, lo_mask)
-        if _refit(family, U, Z, lo_mask, deg, lo, A, rhs, polish):
+        _score_mask(family, best, deg, inv_s, U, Z, t2 * wide * wide, msac, lo_mask, Sl)
+        if _refit(family, U, Z, lo_mask, deg, lo, A, rhs, polish, Sl):
             refits += 1
-            c, m = _score_mask(family, lo, deg, inv_s, U, Z, t2, msac, lo_mask)
+            c, m = _score_mask(family, lo, deg, inv_s, U, Z, t2, msac, lo_mask, Sl)
             if c < cost:
                 cost = c
                 cnt = m
                 for j in range(k):
                     best[j] = lo[j]
                 best_mask[:] = lo_mask
+                Sb[:] = Sl
     for _ in range(steps):
-        if not _refit(family, U, Z, best_mask, deg, lo, A, rhs, polish):
+        if not _refit(family, U, Z, best_mask, deg, lo, A, rhs, polish, Sb):
             break
         refits += 1
-        c, m = _score_mask(family, lo, deg, inv_s, U, Z, t2, msac, lo_mask)
+        c, m = _score_mask(family, lo, deg, inv_s, U, Z, t2, msac, lo_mask, Sl)
         if c < cost:
             cost = c
             # Another round only if the inlier set still moved noticeably (> 0.2 %).
+            # (A line refit costs no pass of its own: it stops only when the count is unchanged.)
             settled = abs(m - cnt) <= max(2, cnt // 500)
+            if family == FAMILY_LINE:
+                settled = m == cnt
             cnt = m
             for j in range(k):
                 best[j] = lo[j]
             best_mask[:] = lo_mask
+            Sb[:] = Sl
             if settled:
                 break
         else:
@@ -646,6 +659,12 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
     xhi = -math.inf
     sorted_x = True
     prev = -math.inf
+    # Stratified order: working position of point i is (i % stride, i // stride) row-major, so
+    # every prefix of the working arrays samples the whole profile (early rejection relies on it).
+    stride = max(1, n // 128)
+    q = n // stride
+    rem = n % stride
+    perm = np.empty(n, np.int64)
     for i in range(n):
         x = P[i, 0]
         z = P[i, 1]
@@ -656,8 +675,13 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
         prev = x
         xlo = min(xlo, x)
         xhi = max(xhi, x)
-        U[i] = x - cx
-        Z[i] = z - cz
+    pos = 0
+    for r in range(stride):  # residue r holds points r, r + stride, r + 2 stride, ...
+        for i in range(r, n, stride):
+            perm[pos] = i
+            U[pos] = P[i, 0] - cx
+            Z[pos] = P[i, 1] - cz
+            pos += 1
     s = 1.0
     if family == FAMILY_POLY:
         mid = 0.5 * (xlo + xhi)
@@ -669,12 +693,15 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
     inv_s = 1.0 / s
     order = np.empty(0, np.int64)
     if spread and not sorted_x:
-        order = np.argsort(U)
+        order = np.argsort(P[:, 0])
 
     best = np.zeros(k)
     cand = np.zeros(k)
     lo = np.zeros(k)
     lo_mask = np.empty(n, np.bool_)
+    wmask = np.empty(n, np.bool_)  # inliers of the best model, in working order
+    Sb = np.zeros(6)  # line moments of the best model's inliers
+    Sl = np.zeros(6)
     A = np.zeros((MAX_DEGREE + 1, MAX_DEGREE + 1))
     rhs = np.zeros(MAX_DEGREE + 1)
     idx = np.zeros(ns, np.int64)
@@ -712,20 +739,20 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
                     best[q] = best[q] * shift + best[q - 1] * s
                 best[0] = best[0] * shift + init[j]
             best[0] -= cz
-        best_cost, best_cnt = _score_mask(family, best, deg, inv_s, U, Z, t2, msac, mask)
+        best_cost, best_cnt = _score_mask(family, best, deg, inv_s, U, Z, t2, msac, wmask, Sb)
         have = True
         if refine:
             # A previous section's model is often a few thresholds off: start from a wide band.
-            best_cost, best_cnt, r = _local_opt(family, U, Z, deg, inv_s, t2, msac, best, mask,
+            best_cost, best_cnt, r = _local_opt(family, U, Z, deg, inv_s, t2, msac, best, wmask,
                                                 best_cost, best_cnt, lo, lo_mask, A, rhs, steps, 3,
-                                                WIDE)
+                                                WIDE, Sb, Sl)
             n_refits += r
             polished = True
         if best_cnt >= ns and best_cnt >= MIN_POOL_RATIO * n:
             # Sample near the (refined) previous model: from its inliers. A sample from this
             # pool is all-inlier with probability 1, so t_max asks for one more hypothesis, a
             # check that no better model sits in the pool.
-            pool = np.flatnonzero(mask)
+            pool = np.flatnonzero(wmask)
             n_pool = pool.shape[0]
             order = np.empty(0, np.int64)
             t_max = min(max_trials, iters + 1)
@@ -735,14 +762,14 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
             t_max = min(max_trials, iters + _t_max(log1mp, best_cnt / n, ns, max_trials))
     while iters < t_max:
         iters += 1
-        _draw(n_pool, pool, ns, idx, spread, order)
+        _draw(n_pool, pool, ns, idx, spread, order, stride, q, rem)
         if not _from_sample(family, U, Z, idx, ns, deg, cand, A, rhs):
             n_degen += 1
             continue
         c, complete = _cost(family, cand, deg, inv_s, U, Z, t2, msac, best_cost)
         if not complete or c >= best_cost:
             continue
-        best_cost, best_cnt = _score_mask(family, cand, deg, inv_s, U, Z, t2, msac, mask)
+        best_cost, best_cnt = _score_mask(family, cand, deg, inv_s, U, Z, t2, msac, wmask, Sb)
         have = True
         for j in range(k):
             best[j] = cand[j]
@@ -752,8 +779,8 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
         # Refit now only when more inliers could still shorten the loop noticeably; the final
         # polish below refits the winner anyway.
         if refine and t_max - iters > LO_MIN_SAVING:
-            best_cost, best_cnt, r = _local_opt(family, U, Z, deg, inv_s, t2, msac, best, mask,
-                                                best_cost, best_cnt, lo, lo_mask, A, rhs, 1, 0, 0.0)
+            best_cost, best_cnt, r = _local_opt(family, U, Z, deg, inv_s, t2, msac, best, wmask,
+                                                best_cost, best_cnt, lo, lo_mask, A, rhs, 1, 0, 0.0, Sb, Sl)
             n_refits += r
             if n_pool == n:
                 t_max = min(max_trials, _t_max(log1mp, best_cnt / n, ns, max_trials))
@@ -764,10 +791,12 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
     if refine and not polished:
         # Final polish: full local optimisation (Gauss-Newton for circles).
         # (Lines skip the wide start here: a winner from a cold line loop sits within the noise.)
-        best_cost, best_cnt, r = _local_opt(family, U, Z, deg, inv_s, t2, msac, best, mask,
+        best_cost, best_cnt, r = _local_opt(family, U, Z, deg, inv_s, t2, msac, best, wmask,
                                             best_cost, best_cnt, lo, lo_mask, A, rhs, steps, 3,
-                                            WIDE if family != FAMILY_LINE else 0.0)
+                                            WIDE if family != FAMILY_LINE else 0.0, Sb, Sl)
         n_refits += r
+    for p in range(n):
+        mask[perm[p]] = wmask[p]
     ilo = math.inf
     ihi = -math.inf
     jlo = math.inf
