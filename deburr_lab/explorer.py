@@ -367,7 +367,9 @@ class ScanExplorer:
             "tool_radius": float(wd["tool_radius"].value),
         }
         region = self.plan.region(self.state["region"])
-        if region.segment is None:
+        # Only a move of the range slider changes the range: the slider clamps a plan range that
+        # reaches past the scan, and another setting's change must not write that clamp back.
+        if region.segment is None and change.get("owner") is wd["x_range"]:
             changes.update(x_min=float(lo), x_max=float(hi))
         try:
             self.plan = self.plan.replace_region(region.name, **changes)

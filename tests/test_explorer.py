@@ -156,3 +156,13 @@ def test_residual_criteria_flag_the_wrong_model(rng):
     import html
 
     assert html.escape(ex.stats[1]["residual_reasons"][0]) in ex.widgets["stats"].value
+
+
+def test_changing_the_model_keeps_a_range_wider_than_the_scan(rng):
+    from deburr_lab.explorer import ScanExplorer
+
+    wide = P.RegionPlan(regions=(P.Region("all", -50.0, 50.0, model="line"),))
+    ex = ScanExplorer(_scan(rng), wide, rng=0, figsize=(4, 3), dpi=40)
+    assert ex.widgets["x_range"].value[0] > -50.0          # the slider shows the scan's extent
+    ex.widgets["model"].value = "poly2"
+    assert ex.plan.x_range("all") == (-50.0, 50.0)
