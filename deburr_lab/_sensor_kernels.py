@@ -20,6 +20,7 @@ VIEW = 4        # camera views the face beyond view_angle_deg (or from behind)
 DIM = 5         # returned intensity below min_intensity (specular face reflecting away)
 SHADOW = 6      # the camera does not see the lit point
 REASONS = ("valid", "miss", "range", "steep", "view", "dim", "shadow")
+INVALID_ID = np.uint32(0xFFFFFFFF)   # open3d RaycastingScene.INVALID_ID
 
 
 @njit(**_JIT)
@@ -41,10 +42,13 @@ def shade(prim, m, o2, d2, axes, shift, normals, v0, cam, range_half, cos_steep,
           specular, lobe_sigma, min_intensity, t_near):
     """Profile points of the first hits and why the others drop out.
 
+    ``prim`` is open3d's uint32 primitive id per ray (0xFFFFFFFF on a miss).
+
     Returns
     -------
     px, pz : (R,) float64
-        Hit point in profile coordinates (recomputed in float64 on the hit triangle's plane).
+        Hit point in profile coordinates (recomputed in float64 on the hit triangle's plane);
+        where nothing is measured, px is where the ray crosses z = 0 and pz is NaN.
     reason : (R,) int8
         VALID for points still to pass the shadow test, else the dropout reason.
     shadow : (K, 6) float32
@@ -53,18 +57,22 @@ def shade(prim, m, o2, d2, axes, shift, normals, v0, cam, range_half, cos_steep,
         Ray index of each shadow ray.
     """
     r_total = prim.shape[0]
-    px = np.full(r_total, np.nan)
+    px = np.empty(r_total)
     pz = np.full(r_total, np.nan)
     reason = np.full(r_total, MISS, np.int8)
     shadow = np.empty((r_total, 6), np.float32)
     candidates = np.empty(r_total, np.int64)
+    x_ref = np.empty(m)
+    for j in range(m):
+        x_ref[j] = o2[j, 0] - d2[j, 0] * o2[j, 1] / d2[j, 1]
     k = 0
     for ray in range(r_total):
-        f = prim[ray]
-        if f < 0:
-            continue
         i = ray // m
         j = ray - i * m
+        px[ray] = x_ref[j]
+        if prim[ray] == INVALID_ID:
+            continue
+        f = np.int64(prim[ray])
         nx = normals[f, 0] * axes[i, 0, 0] + normals[f, 1] * axes[i, 0, 1] + normals[f, 2] * axes[i, 0, 2]
         ny = normals[f, 0] * axes[i, 1, 0] + normals[f, 1] * axes[i, 1, 1] + normals[f, 2] * axes[i, 1, 2]
         nz = normals[f, 0] * axes[i, 2, 0] + normals[f, 1] * axes[i, 2, 1] + normals[f, 2] * axes[i, 2, 2]
@@ -78,8 +86,6 @@ def shade(prim, m, o2, d2, axes, shift, normals, v0, cam, range_half, cos_steep,
         t = (c - nx * ox - nz * oz) / denom
         x = ox + t * dx
         z = oz + t * dz
-        px[ray] = x
-        pz[ray] = z
         if abs(z) > range_half:
             reason[ray] = RANGE
             continue
@@ -104,6 +110,8 @@ def shade(prim, m, o2, d2, axes, shift, normals, v0, cam, range_half, cos_steep,
             reason[ray] = DIM
             continue
         reason[ray] = VALID
+        px[ray] = x
+        pz[ray] = z
         reach = dist - t_near
         for cc in range(3):
             view = vx * axes[i, 0, cc] + vy * axes[i, 1, cc] + vz * axes[i, 2, cc]

@@ -215,19 +215,18 @@ class SensorScene:
                                  o3d.core.Tensor(faces.astype(np.uint32)))
 
     def first_hits(self, rays):
-        """Hit triangle of each ray ``(R, 6)`` float32 in shifted coordinates; -1 on a miss."""
+        """Hit triangle of each ray ``(R, 6)`` float32 in shifted coordinates, uint32
+        (``RaycastingScene.INVALID_ID`` on a miss)."""
         import open3d as o3d
 
-        result = self.scene.cast_rays(o3d.core.Tensor(rays))
-        prim = result["primitive_ids"].numpy().astype(np.int64)
-        prim[prim == o3d.t.geometry.RaycastingScene.INVALID_ID] = -1
-        return prim
+        return self.scene.cast_rays(o3d.core.Tensor.from_numpy(rays))["primitive_ids"].numpy()
 
     def occluded(self, rays):
         """True where a shadow ray ``(K, 6)`` (shifted coordinates, t = 1 at its end) is blocked."""
         import open3d as o3d
 
-        occ = self.scene.test_occlusions(o3d.core.Tensor(rays), tnear=0.0, tfar=_SHADOW_T_FAR)
+        occ = self.scene.test_occlusions(o3d.core.Tensor.from_numpy(np.ascontiguousarray(rays)),
+                                         tnear=0.0, tfar=_SHADOW_T_FAR)
         return occ.numpy().astype(bool)
 
 
@@ -276,12 +275,13 @@ def _measure(sensor, scene, poses, rng):
         np.cos(np.radians(sensor.view_angle_deg)), sensor.specular,
         np.radians(sensor.specular_width_deg), sensor.min_intensity, _SHADOW_T_NEAR)
     if len(cand):
-        reason[cand[scene.occluded(shadow)]] = K.SHADOW
+        blocked = cand[scene.occluded(shadow)]
+        reason[blocked] = K.SHADOW
+        px[blocked] = (o2[:, 0] - d2[:, 0] * o2[:, 1] / d2[:, 1])[blocked % m]   # x at z = 0
+        pz[blocked] = np.nan
     valid = reason == K.VALID
-    x = np.tile(o2[:, 0] + d2[:, 0] * (o2[:, 1] / -d2[:, 1]), n)
-    x[valid] = px[valid]
-    z = np.where(valid, pz, np.nan)
-    k = int(valid.sum())
+    x, z = px, pz
+    k = int(np.count_nonzero(valid))
     if sensor.noise > 0:
         z[valid] += rng.normal(0.0, sensor.noise, k)
     if sensor.spike_rate > 0:
