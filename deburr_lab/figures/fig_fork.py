@@ -226,7 +226,7 @@ def fork_burr_map_figure(run):
     plotter.add_mesh(line.tube(radius=1.2), scalars="height_mm", cmap="inferno", clim=(0, 1.0),
                      scalar_bar_args={"title": "burr height (mm)", "color": "black",
                                       "vertical": True, "position_x": 0.82, "position_y": 0.2})
-    _set_camera(plotter, _FULL_VIEW)
+    _set_camera(plotter, {**_FULL_VIEW, "zoom": 1.3})
     img = plotter.screenshot(return_img=True)
     plotter.close()
 
@@ -241,7 +241,9 @@ def fork_burr_map_figure(run):
     truth = run.case.truth[0]
     ax1.plot(truth.s, truth.height, "-", color="0.3", lw=1.0, label="planted (truth)")
     ax1.plot(r.s[r.burr], r.height[r.burr], ".", ms=3, color="tab:red", label="detected")
-    ax1.plot(truth.s, run.residual, "-", color="tab:orange", lw=1.0, label="left after the cut")
+    swept = (truth.s >= r.s[0]) & (truth.s <= r.s[-1])
+    ax1.plot(truth.s[swept], run.residual[swept], "-", color="tab:orange", lw=1.0,
+             label="left after the cut")
     ax2.plot(r.s, 1e3 * (run.surface_distance - r.radius), "-", color="tab:blue", lw=0.8)
     ax2.axhline(0.0, color="0.5", lw=0.5)
     ax2.set_ylabel("centre - r (um)")
