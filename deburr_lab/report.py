@@ -202,7 +202,14 @@ def _fig_region(scan, scan_result, k, fit_path, res_path):
     else:
         msg = f" - not fitted: {rr.summary['error']}"
     ax.set_xlim(lo, hi)
-    zs = z[ok]
+    # Zoom on the fit: inliers and burr points (stray points far off, e.g. reflections, would
+    # flatten the view; they are counted in the title instead).
+    zs = z[ok & (result.inlier[rows] | result.burr[rows])] if rr.ok else z[ok]
+    if rr.ok and zs.size:
+        pad = max(0.2, 0.1 * float(zs.max() - zs.min()))
+        n_off = int(np.sum(ok & ((z < zs.min() - pad) | (z > zs.max() + pad))))
+        if n_off:
+            msg = f" - {n_off} stray points off the plot"
     if zs.size:
         pad = max(0.2, 0.1 * float(zs.max() - zs.min()))
         ax.set_ylim(float(zs.min()) - pad, float(zs.max()) + pad)
