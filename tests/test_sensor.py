@@ -228,3 +228,14 @@ def test_cached_scene_follows_the_mesh_and_keeps_it_copyable():
     frame[:3, :3] = [[0, 1, 0], [0, 0, 1], [1, 0, 0]]   # columns: x = world z, y = world x, z = world y
     top = S.cut_sections(plate, frame[None], half_width=5.0)[0]
     assert top.points[:, 0].max() == pytest.approx(3.0)
+
+
+def test_camera_offset_along_the_scan_direction_looks_down_the_slot():
+    # The same 2 x 10 mm slot (along y), camera 19.1 mm behind the laser plane instead of beside
+    # it: the line of sight runs along the slot, so its bottom is measured at z = -10.
+    block = _slot_block(width=2.0, depth=10.0)
+    behind = replace(QUIET, camera_offset=(0.0, QUIET.standoff * np.tan(np.radians(25.0)), QUIET.standoff))
+    x, z, valid = behind.profile(block, _looking_down())
+    bottom = np.abs(x) < 0.9
+    assert bottom.sum() > 100 and valid[bottom].all()
+    np.testing.assert_allclose(z[bottom], -10.0, atol=1e-9)
