@@ -119,8 +119,9 @@ def fig04_sensor(out=None, **params):
     sensor = replace(LJX8080, noise=params.get("noise", 0.005), spike_rate=params.get("spike_rate", 0.001))
     mesh, edges = machined_part()
     part, line, _ = casting_regions()
-    # (a) a straight stretch of the longest top edge (clear of the side holes), (b) a long side.
-    cases = [("(a) processed edge", mesh, edges[0], 0.2), ("(b) parting line", part, line, 0.3)]
+    # (a) a pocket rim of featuretype: the camera, offset along +x, cannot see the faces beyond
+    # the rim on the -x side (shadow dropouts); (b) a long side of the casting's parting line.
+    cases = [("(a) processed edge", mesh, edges[6], 0.8), ("(b) parting line", part, line, 0.3)]
     fig, axes = plt.subplots(2, 2, figsize=(11.5, 9.0), gridspec_kw={"height_ratios": [1.35, 1.0]})
     for col, (title, m, region, fraction) in enumerate(cases):
         pose, result, section = _scene_profile(m, region, fraction, sensor, SEED + col)
