@@ -15,6 +15,7 @@ callbacks driven from code (``explorer.widgets["profile"].value = 10``).
 import dataclasses
 import html
 import io
+import os
 
 import numpy as np
 
@@ -236,9 +237,10 @@ class ScanExplorer:
 
     Parameters
     ----------
-    scan : deburr_lab.io.Scan
-    plan : deburr_lab.plan.RegionPlan, optional
-        Starting plan (default: :func:`default_plan`, one ``auto`` region over the scan).
+    scan : deburr_lab.io.Scan or path
+        The scan, or any file :func:`deburr_lab.io.read_scan` reads (CSV, NPZ, SICK JSON, PLY/PCD).
+    plan : deburr_lab.plan.RegionPlan or path, optional
+        Starting plan or plan file (default: :func:`default_plan`, one ``auto`` region).
     rng : {numpy.random.Generator, int}, optional
         Seed of every refit (the same seed each time, so moving a slider back restores the fit).
     figsize : (2,) tuple of float
@@ -270,8 +272,14 @@ class ScanExplorer:
         from matplotlib.figure import Figure
 
         from deburr_lab.models import MODELS
-        from deburr_lab.plan import validate
+        from deburr_lab.plan import RegionPlan, load_plan, validate
 
+        if isinstance(scan, (str, os.PathLike)):
+            from deburr_lab.io import read_scan
+
+            scan = read_scan(scan)
+        if plan is not None and not isinstance(plan, RegionPlan):
+            plan = load_plan(plan)
         if len(scan) == 0:
             raise PlanError(scan.source, "scan has no profiles")
         self.scan = scan

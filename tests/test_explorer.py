@@ -166,3 +166,15 @@ def test_changing_the_model_keeps_a_range_wider_than_the_scan(rng):
     assert ex.widgets["x_range"].value[0] > -50.0          # the slider shows the scan's extent
     ex.widgets["model"].value = "poly2"
     assert ex.plan.x_range("all") == (-50.0, 50.0)
+
+
+def test_explorer_opens_scan_and_plan_files(rng, tmp_path):
+    from deburr_lab.explorer import ScanExplorer
+    from deburr_lab.io import write_scan_npz
+
+    write_scan_npz(_scan(rng), tmp_path / "s.npz")
+    P.save_plan(_plan(), tmp_path / "p.json")
+    ex = ScanExplorer(tmp_path / "s.npz", tmp_path / "p.json", figsize=(4, 3), dpi=40)
+    assert ex.plan == _plan() and len(ex.scan) == 5
+    ex.widgets["profile"].value = 3
+    assert [s["region"] for s in ex.result.burr_segments] == ["flat"]
