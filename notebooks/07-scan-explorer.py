@@ -52,6 +52,20 @@ for row in explorer.stats:
 display(Image(explorer.render_png()))
 
 # %% [markdown]
+# Why the plan fits the left face with poly2: the face is bowed by ~0.4 mm. Switch its model to a
+# line and back and compare the residual-plot criteria (paper Sec. 2.1 step 4) - the line leaves
+# about twice the predictable structure. On this real machined face no low order is perfectly
+# random (surface texture), so the plan takes the lowest order that removes the bow.
+
+# %%
+explorer.widgets["region"].value = "left_face"
+for model in ("line", "poly2"):
+    explorer.widgets["model"].value = model
+    row = explorer.stats[0]
+    print(f"{model:6s} R2 = {row['r2']:.4f}  burrs = {row['n_burrs']}  residual plot: "
+          + ("random" if row["residuals_ok"] else "; ".join(row["residual_reasons"])))
+
+# %% [markdown]
 # Try another model on the groove floor: the selector refits only that region.
 
 # %%
