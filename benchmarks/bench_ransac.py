@@ -386,7 +386,7 @@ def write_report(path, args, fam_rows, tracking, startup, cli, wall):
     lines += ["## Tracking (sweep of similar 3,200-point sections, 20 % outliers, 5 um noise; CPU time)",
               "",
               "| family | sections | us/profile tracked | profiles/s tracked | hypotheses/section "
-              "| cold fallbacks | us/profile cold | max |tracked - cold| (um) |",
+              "| cold fallbacks | us/profile cold | max abs(tracked - cold) (um) |",
               "|---|---|---|---|---|---|---|---|"]
     for family, t in tracking.items():
         lines.append(f"| {family} | {t['n']} | {t['us_warm']:.1f} | {t['pps_warm']:,.0f} | "
@@ -405,9 +405,9 @@ def write_report(path, args, fam_rows, tracking, startup, cli, wall):
                   "(fit, burrs and tool path).", ""]
         sk = fam_rows.get("line", {}).get("skimage")
         if sk:
-            lines += [f"- skimage line fit alone: {sk['median_ms']:.3f} ms/profile, "
-                      f"{sk['median_ms'] / cli['per_profile_ms']:.1f}x the CLI's whole per-profile time.",
-                      ""]
+            lines += [f"- skimage's line fit alone takes {sk['median_ms']:.3f} ms/profile (CPU): the "
+                      f"CLI's whole per-profile time is {cli['per_profile_ms'] / sk['median_ms']:.1f}x "
+                      "that (the CLI runs the pipeline: fit, burr test, tool path, NPZ output).", ""]
     Path(path).write_text("\n".join(lines))
 
 

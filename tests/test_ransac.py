@@ -301,3 +301,29 @@ def test_cutter_circle_is_tangent_to_both_faces_in_a_concave_corner():
         assert abs(abs(line.residuals(centre[None])[0]) - 3.0) < 1e-9
     # Centre on the bisector, r / sin(45 deg) above the vertex.
     assert np.allclose(centre, [0.0, 3.0 / math.sin(math.pi / 4)], atol=1e-9)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("family", ["line", "poly4", "circle", "corner"])
+def test_200_profile_statistics(family):
+    """Benchmark mix (noise 2-10 um, 5-50 % outliers, dropouts): <= 1 % failures, p90 boundary
+    RMS under 1 um and no planted clutter or spike among the inliers."""
+    gen = np.random.default_rng(77)
+    rms, fails = [], 0
+    for _ in range(200):
+        prof = make_profile(family, width=float(gen.uniform(30, 39)),
+                            noise=float(gen.uniform(0.002, 0.010)),
+                            outlier_fraction=float(gen.uniform(0.05, 0.5)),
+                            dropouts=int(gen.integers(0, 4)), rng=int(gen.integers(2**62)))
+        thr = max(3 * prof.noise, R.THRESHOLD_FLOOR)
+        if family == "corner":
+            fit = R.fit_corner(prof.points, threshold=thr, rng=gen)
+        else:
+            fit = R.ransac(prof.points, family, threshold=thr, rng=gen)
+        if not fit:
+            fails += 1
+            continue
+        rms.append(_boundary_rms(fit.model, prof))
+        assert not np.any(fit.inliers & (prof.clutter | prof.spike)[prof.valid])
+    assert fails <= 2
+    assert np.percentile(rms, 90) < 0.001
