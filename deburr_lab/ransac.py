@@ -782,6 +782,13 @@ def fit_corner(points, *, threshold=None, probability=0.99, max_trials=10_000, r
             continue
         in2 = np.zeros(n, bool)
         in2[drop] = True
+        # A face is a ray: points near a line's extension beyond the vertex (clutter under the
+        # other face, spikes) are not on that face.
+        u1 = np.array([math.cos(a1), math.sin(a1)])
+        u2 = np.array([math.cos(a2), math.sin(a2)])
+        in1 = in1 & ((pts - v) @ u1 > -thr)
+        in2 &= (pts - v) @ u2 > -thr
+        p1, p2 = pts[in1], pts[in2]
         cov = _vertex_cov(l1, p1, l2, p2, v)
         corner = models.Corner.from_params(xc=float(v[0]), zc=float(v[1]), phi1=a1, phi2=a2)
         return CornerResult(model=corner, lines=(l1, l2), fits=(fit1, fit2), inliers1=in1,
