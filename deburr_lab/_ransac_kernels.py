@@ -172,6 +172,64 @@ def _line_block(a, b, c, U, Z, i, end, t2, msac):
 
 
 @njit(**_JIT)
+def _poly_block(coef, deg, inv_s, U, Z, i, end, t2, msac):
+    """Truncated cost of z = p(u) over points i..end-1, four points per step.
+
+    Horner is a chain of dependent multiply-adds; interleaving four points gives the CPU four
+    independent chains. Inliers need d**2 = v**2 / g < t**2 with g = 1 + (dz/dx)**2: compared
+    without dividing, the division only for inliers.
+    """
+    out_cost = t2 if msac else 1.0
+    cost = 0.0
+    k = i
+    cd = coef[deg]
+    while k + 4 <= end:
+        u0 = U[k]
+        u1 = U[k + 1]
+        u2 = U[k + 2]
+        u3 = U[k + 3]
+        p0 = cd
+        p1 = cd
+        p2 = cd
+        p3 = cd
+        q0 = 0.0
+        q1 = 0.0
+        q2 = 0.0
+        q3 = 0.0
+        for j in range(deg - 1, -1, -1):
+            c = coef[j]
+            q0 = q0 * u0 + p0
+            q1 = q1 * u1 + p1
+            q2 = q2 * u2 + p2
+            q3 = q3 * u3 + p3
+            p0 = p0 * u0 + c
+            p1 = p1 * u1 + c
+            p2 = p2 * u2 + c
+            p3 = p3 * u3 + c
+        for v, q in ((Z[k] - p0, q0), (Z[k + 1] - p1, q1), (Z[k + 2] - p2, q2),
+                     (Z[k + 3] - p3, q3)):
+            sl = q * inv_s
+            g = 1.0 + sl * sl
+            v2 = v * v
+            if v2 < t2 * g:
+                if msac:
+                    cost += v2 / g
+            else:
+                cost += out_cost
+        k += 4
+    while k < end:
+        v, g = _poly_vg(coef, deg, U[k], Z[k], inv_s)
+        v2 = v * v
+        if v2 < t2 * g:
+            if msac:
+                cost += v2 / g
+        else:
+            cost += out_cost
+        k += 1
+    return cost
+
+
+@njit(**_JIT)
 def _cost(family, prm, deg, inv_s, U, Z, t2, msac, bail):
     """Truncated cost of a hypothesis; stops early once the cost exceeds ``bail``.
 
@@ -205,15 +263,7 @@ def _cost(family, prm, deg, inv_s, U, Z, t2, msac, bail):
                 else:
                     cost += out_cost
         else:
-            for k in range(i, end):
-                # d**2 = v**2 / g with g = 1 + slope**2: compare without dividing.
-                v, g = _poly_vg(prm, deg, U[k], Z[k], inv_s)
-                v2 = v * v
-                if v2 < t2 * g:
-                    if msac:
-                        cost += v2 / g
-                else:
-                    cost += out_cost
+            cost += _poly_block(prm, deg, inv_s, U, Z, i, end, t2, msac)
         i = end
         # Exact: already worse than the best. Early: the points are in stratified order, so the
         # first i points are a sample of the profile; a hypothesis whose partial cost exceeds
@@ -469,16 +519,56 @@ def _score_mask(family, prm, deg, inv_s, U, Z, t2, msac, mask, S):
             else:
                 cost += out_cost
     else:
-        for k in range(n):
-            v, g = _poly_vg(prm, deg, U[k], Z[k], inv_s)
-            v2 = v * v
-            inl = v2 < t2 * g
-            mask[k] = inl
-            if inl:
-                cnt += 1
-                cost += v2 / g if msac else 0.0
-            else:
-                cost += out_cost
+        # Four points per step (independent Horner chains), as in _poly_block.
+        cd = prm[deg]
+        k = 0
+        while k < n:
+            m = min(4, n - k)
+            p0 = cd
+            p1 = cd
+            p2 = cd
+            p3 = cd
+            q0 = 0.0
+            q1 = 0.0
+            q2 = 0.0
+            q3 = 0.0
+            u0 = U[k]
+            u1 = U[k + 1] if m > 1 else 0.0
+            u2 = U[k + 2] if m > 2 else 0.0
+            u3 = U[k + 3] if m > 3 else 0.0
+            for j in range(deg - 1, -1, -1):
+                c = prm[j]
+                q0 = q0 * u0 + p0
+                q1 = q1 * u1 + p1
+                q2 = q2 * u2 + p2
+                q3 = q3 * u3 + p3
+                p0 = p0 * u0 + c
+                p1 = p1 * u1 + c
+                p2 = p2 * u2 + c
+                p3 = p3 * u3 + c
+            for jj in range(m):
+                if jj == 0:
+                    v = Z[k] - p0
+                    sl = q0 * inv_s
+                elif jj == 1:
+                    v = Z[k + 1] - p1
+                    sl = q1 * inv_s
+                elif jj == 2:
+                    v = Z[k + 2] - p2
+                    sl = q2 * inv_s
+                else:
+                    v = Z[k + 3] - p3
+                    sl = q3 * inv_s
+                g = 1.0 + sl * sl
+                v2 = v * v
+                inl = v2 < t2 * g
+                mask[k + jj] = inl
+                if inl:
+                    cnt += 1
+                    cost += v2 / g if msac else 0.0
+                else:
+                    cost += out_cost
+            k += m
     return cost, cnt
 
 
