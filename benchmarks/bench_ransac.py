@@ -10,18 +10,24 @@ Usage::
     python benchmarks/bench_ransac.py            # default size (200 profiles/family), ~3-5 min
     python benchmarks/bench_ransac.py --quick    # ~20 seconds (6 profiles, no start-up timing)
 """
-import argparse
-import math
 import os
-import platform
-import subprocess
-import sys
-import tempfile
-import textwrap
-import time
-from pathlib import Path
 
-import numpy as np
+# One thread per fit for every method: an idle multi-threaded BLAS keeps its threads spinning
+# after each call, which bills CPU time (and takes a core) from whatever runs next.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402
+import math  # noqa: E402
+import platform  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
+import textwrap  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
@@ -347,7 +353,7 @@ def write_report(path, args, fam_rows, tracking, startup, cli, wall):
         f"Written by `benchmarks/bench_ransac.py{' --quick' if args.quick else ''}` "
         f"(seed {args.seed}); do not edit by hand. Wall time {wall:.0f} s.",
         f"Machine: {platform.machine()}, {os.cpu_count()} CPUs (shared), Python "
-        f"{platform.python_version()}, numpy {np.__version__}; one thread per fit.",
+        f"{platform.python_version()}, numpy {np.__version__}; one thread per fit (BLAS threads = 1).",
         "",
         "Profiles: `deburr_lab.synthetic.make_profile`, 3,200 points over 30-39 mm, noise 2-10 um,",
         "5-50 % outliers (burrs: triangle/round/flash, sub-surface multipath clutter, spikes),",
