@@ -63,13 +63,12 @@ def threshold_of(prof):
 
 # ------------------------------------------------------------------------------ methods
 def ours(family, pts, thr, seed):
-    gen = np.random.default_rng(seed)
     if family == "corner":
         res = R.fit_corner(pts, threshold=thr, probability=PROBABILITY, max_trials=MAX_TRIALS,
-                           rng=gen)
+                           rng=seed)
         return res.model if res else None
     res = R.ransac(pts, family, threshold=thr, probability=PROBABILITY, max_trials=MAX_TRIALS,
-                   rng=gen)
+                   rng=seed)
     return res.model if res else None
 
 

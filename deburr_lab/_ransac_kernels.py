@@ -755,22 +755,25 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
     q = n // stride
     rem = n % stride
     perm = np.empty(n, np.int64)
-    for i in range(n):
-        x = P[i, 0]
-        z = P[i, 1]
-        if not (math.isfinite(x) and math.isfinite(z)):
-            return NOT_FINITE, out, 0, 0, math.inf, 0, 0, 0
-        if x < prev:
-            sorted_x = False
-        prev = x
-        xlo = min(xlo, x)
-        xhi = max(xhi, x)
+    if family == FAMILY_POLY:
+        # x extent and order (the scale and the spread samples need them)
+        for i in range(n):
+            x = P[i, 0]
+            if x < prev:
+                sorted_x = False
+            prev = x
+            xlo = min(xlo, x)
+            xhi = max(xhi, x)
     pos = 0
     for r in range(stride):  # residue r holds points r, r + stride, r + 2 stride, ...
         for i in range(r, n, stride):
+            x = P[i, 0]
+            z = P[i, 1]
+            if not (math.isfinite(x) and math.isfinite(z)):
+                return NOT_FINITE, out, 0, 0, math.inf, 0, 0, 0
             perm[pos] = i
-            U[pos] = P[i, 0] - cx
-            Z[pos] = P[i, 1] - cz
+            U[pos] = x - cx
+            Z[pos] = z - cz
             pos += 1
     s = 1.0
     if family == FAMILY_POLY:
@@ -834,7 +837,7 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
         if refine:
             # A previous section's model is often a few thresholds off: start from a wide band.
             best_cost, best_cnt, r = _local_opt(family, U, Z, deg, inv_s, t2, msac, best, wmask,
-                                                best_cost, best_cnt, lo, lo_mask, A, rhs, steps, 3,
+                                                best_cost, best_cnt, lo, lo_mask, A, rhs, steps, 1,
                                                 WIDE, Sb, Sl)
             n_refits += r
             polished = True
@@ -882,17 +885,19 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
         # Final polish: full local optimisation (Gauss-Newton for circles).
         # (Lines skip the wide start here: a winner from a cold line loop sits within the noise.)
         best_cost, best_cnt, r = _local_opt(family, U, Z, deg, inv_s, t2, msac, best, wmask,
-                                            best_cost, best_cnt, lo, lo_mask, A, rhs, steps, 3,
+                                            best_cost, best_cnt, lo, lo_mask, A, rhs, steps, 1,
                                             WIDE if family != FAMILY_LINE else 0.0, Sb, Sl)
         n_refits += r
-    for p in range(n):
-        mask[perm[p]] = wmask[p]
+    # Inliers back in input order, and their extent.
     ilo = math.inf
     ihi = -math.inf
     jlo = math.inf
     jhi = -math.inf
-    for i in range(n):
-        if mask[i]:
+    for p in range(n):
+        i = perm[p]
+        inl = wmask[p]
+        mask[i] = inl
+        if inl:
             x = P[i, 0]
             z = P[i, 1]
             ilo = min(ilo, x)

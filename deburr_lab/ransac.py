@@ -223,6 +223,10 @@ def _check_points(points):
 
 
 def _rng_seed(rng):
+    """Seed of the compiled sampler: an int seeds it directly (building a Generator costs
+    ~10 us, as much as a tracked fit); a Generator gives one draw; None fresh entropy."""
+    if isinstance(rng, (int, np.integer)) and not isinstance(rng, bool):
+        return int(rng) % 2**32, None
     gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
     return int(gen.bit_generator.random_raw() & 0xFFFFFFFF), gen
 
