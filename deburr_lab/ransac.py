@@ -627,12 +627,14 @@ class CornerResult:
 def _line_cov_terms(line, pts):
     """Centroid, unit direction, residual variance, n and S_tt of a TLS line's inliers."""
     d = line.direction
-    c = pts.mean(axis=0)
-    r = line.residuals(pts)
+    nrm = line.unit_normal
     n = pts.shape[0]
-    var = float(np.sum(r * r) / max(n - 2, 1))
-    t = (pts - c) @ d
-    return c, d, var, n, float(np.sum(t * t))
+    c = pts.sum(axis=0) / n
+    q = pts - c
+    r = q @ nrm  # residuals about the centroid: the TLS line passes through it
+    t = q @ d
+    var = float(r @ r) / max(n - 2, 1)
+    return c, d, var, n, float(t @ t)
 
 
 def _vertex_cov(l1, p1, l2, p2, vertex):
@@ -651,20 +653,36 @@ def _vertex_cov(l1, p1, l2, p2, vertex):
     return ninv @ np.diag(var_e) @ ninv.T
 
 
+def _thin(a, k=256):
+    """Every m-th element so that about k remain: quantiles of a face's inliers from a subsample
+    (a strided subsample of a profile keeps its spatial spread; exact order statistics of
+    thousands of points cost more than the fit)."""
+    step = max(1, a.shape[0] // k)
+    return a[::step]
+
+
 def _ray_angle(line, pts, vertex):
     """Direction angle of the ray from ``vertex`` along ``line`` towards ``pts``; and the fraction
     of pts on that side."""
     d = line.direction
     t = (pts - vertex) @ d
-    side = 1.0 if np.median(t) >= 0 else -1.0
-    frac = float(np.mean(t * side > 0))
+    side = 1.0 if np.count_nonzero(t >= 0) * 2 >= t.shape[0] else -1.0
+    frac = float(np.count_nonzero(t * side > 0)) / max(t.shape[0], 1)
     return math.atan2(side * d[1], side * d[0]), frac
+
+
+def _span(x):
+    """2-98 % range of x (order statistics of a subsample; np.percentile's overhead is larger
+    than the whole fit)."""
+    t = np.sort(_thin(x))
+    m = t.shape[0] - 1
+    return float(t[int(0.02 * m)]), float(t[int(math.ceil(0.98 * m))])
 
 
 def _x_overlap(a, b):
     """Fraction of the x of ``b`` inside the 2-98 % x-span of ``a``."""
-    lo, hi = np.percentile(a, [2, 98])
-    return float(np.mean((b >= lo) & (b <= hi)))
+    lo, hi = _span(a)
+    return float(np.count_nonzero((b >= lo) & (b <= hi))) / max(b.shape[0], 1)
 
 
 def fit_corner(points, *, threshold=None, probability=0.99, max_trials=10_000, rng=None,
@@ -706,9 +724,7 @@ def fit_corner(points, *, threshold=None, probability=0.99, max_trials=10_000, r
     """
     from deburr_lab import models
 
-    pts = _check_points(points)
-    if not np.isfinite(pts).all():
-        raise DataError(None, "points contain NaN or inf (drop dropouts before fitting)")
+    pts = _check_points(points)  # (non-finite points: the first ransac call raises)
     gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
     n = pts.shape[0]
     min_face = max(10, n // 100) if min_face is None else int(min_face)
@@ -756,7 +772,7 @@ def fit_corner(points, *, threshold=None, probability=0.99, max_trials=10_000, r
             why = "ghost: lies under the first face (x-spans overlap)"
         else:
             # Points above the candidate within its x-span, not on either face.
-            lo, hi = np.percentile(p2[:, 0], [2, 98])
+            lo, hi = _span(p2[:, 0])
             rest = remaining[~fit2.inliers]
             r = pts[rest]
             above = r[(r[:, 0] >= lo) & (r[:, 0] <= hi) & (l2.residuals(r) > thr)]
@@ -772,8 +788,8 @@ def fit_corner(points, *, threshold=None, probability=0.99, max_trials=10_000, r
             if not isinstance(v, np.ndarray):
                 why = "parallel to the first face"
             else:
-                g1 = float(np.min(np.hypot(*(p1 - v).T)))
-                g2 = float(np.min(np.hypot(*(p2 - v).T)))
+                g1 = math.sqrt(float(np.min(np.einsum("ij,ij->i", p1 - v, p1 - v))))
+                g2 = math.sqrt(float(np.min(np.einsum("ij,ij->i", p2 - v, p2 - v))))
                 a1, f1 = _ray_angle(l1, p1, v)
                 a2, f2 = _ray_angle(l2, p2, v)
                 if max(g1, g2) > max_gap:
