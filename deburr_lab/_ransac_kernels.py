@@ -764,17 +764,24 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
             prev = x
             xlo = min(xlo, x)
             xhi = max(xhi, x)
-    pos = 0
-    for r in range(stride):  # residue r holds points r, r + stride, r + 2 stride, ...
-        for i in range(r, n, stride):
-            x = P[i, 0]
-            z = P[i, 1]
-            if not (math.isfinite(x) and math.isfinite(z)):
-                return NOT_FINITE, out, 0, 0, math.inf, 0, 0, 0
-            perm[pos] = i
-            U[pos] = x - cx
-            Z[pos] = z - cz
-            pos += 1
+    # Read the input in order (a fresh profile is not in cache: sequential reads let the
+    # prefetcher work) and scatter into the working arrays: point i = j * stride + r goes to
+    # r * q + min(r, rem) + j.
+    r = 0
+    j = 0
+    for i in range(n):
+        x = P[i, 0]
+        z = P[i, 1]
+        if not (math.isfinite(x) and math.isfinite(z)):
+            return NOT_FINITE, out, 0, 0, math.inf, 0, 0, 0
+        pos = r * q + min(r, rem) + j
+        perm[pos] = i
+        U[pos] = x - cx
+        Z[pos] = z - cz
+        r += 1
+        if r == stride:
+            r = 0
+            j += 1
     s = 1.0
     if family == FAMILY_POLY:
         mid = 0.5 * (xlo + xhi)
