@@ -117,14 +117,24 @@ def estimate_threshold(points, sigmas=THRESHOLD_SIGMAS, floor=THRESHOLD_FLOOR):
     if np.any(x[1:] < x[:-1]):
         z = z[np.argsort(x, kind="stable")]
     d2 = np.abs(z[:-2] - 2.0 * z[1:-1] + z[2:])
-    sigma = np.quantile(d2, _NOISE_QUANTILE) / _ABS_NORMAL_Q / math.sqrt(6.0)
+    k = int(_NOISE_QUANTILE * (d2.shape[0] - 1))
+    sigma = float(np.partition(d2, k)[k]) / _ABS_NORMAL_Q / math.sqrt(6.0)
     return float(max(sigmas * sigma, floor))
 
 
+def _median(a):
+    k = a.shape[0] // 2
+    return float(np.partition(a, k)[k])
+
+
 def _threshold_from_inliers(fit, pts, sigmas=THRESHOLD_SIGMAS, floor=THRESHOLD_FLOOR):
-    """``max(sigmas * 1.4826 * median|r|, floor)`` over the inliers' orthogonal residuals."""
-    res = np.asarray(fit.model.residuals(pts[fit.inliers]), float)
-    sigma = 1.4826 * float(np.median(np.abs(res - np.median(res))))
+    """``max(sigmas * 1.4826 * MAD(r), floor)`` over the inliers' orthogonal residuals (at most
+    ~500 of them, a strided subsample: the MAD of 500 normal residuals is within ~5 % of the
+    noise, and the threshold only needs that)."""
+    idx = np.flatnonzero(fit.inliers)
+    idx = idx[:: max(1, idx.shape[0] // 500)]
+    res = np.asarray(fit.model.residuals(pts[idx]), float)
+    sigma = 1.4826 * _median(np.abs(res - _median(res)))
     return max(sigmas * sigma, floor)
 
 
@@ -306,7 +316,10 @@ def ransac(points, model, *, threshold=None, probability=0.99, max_trials=10_000
     model : str or CurveModel class
         A name of :data:`deburr_lab.models.MODELS` ("line", "poly4", "circle", "ellipse", ...) or a class.
     threshold : float, optional
-        Inlier distance, mm (orthogonal). None: :func:`estimate_threshold` (3 robust sigmas, >= 3 um).
+        Inlier distance, mm (orthogonal). None: two stages, a first guess from the raw points
+        (:func:`estimate_threshold`: 3 sigmas from the 10 % quantile of second differences), then
+        ``3 * 1.4826 * MAD`` of the first fit's inlier residuals; refit when that differs by more
+        than 25 %. Never below :data:`THRESHOLD_FLOOR` (3 um).
     probability : float
         P, the wanted probability of drawing at least one all-inlier sample.
     max_trials : int
