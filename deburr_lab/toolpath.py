@@ -189,7 +189,13 @@ def _dense_nominal(model, x_range, near=None):
         if near is None or len(near) == 0:
             return poly
         probe_near = near[np.linspace(0, len(near) - 1, min(len(near), 64)).astype(int)]
-        if np.median(_polyline_distance(probe_near, poly)) < 1e-6 * max(1.0, length):
+        if getattr(model, "name", None) == "line":
+            # A line's polyline is one straight segment: the distance to its end points' segment
+            # is the distance to the polyline (to ~1e-16 mm), without a 64 x n vertex search.
+            d = _point_segment_distance(probe_near, poly[:1], poly[-1:])
+        else:
+            d = _polyline_distance(probe_near, poly)
+        if np.median(d) < 1e-6 * max(1.0, length):
             return poly
     if near is None or len(near) == 0:
         raise DataError(None, f"{getattr(model, 'name', 'model')}: no curve over x in [{lo:g}, {hi:g}]")
