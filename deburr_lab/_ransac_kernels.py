@@ -931,3 +931,53 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
         out[0] += cz
         out[k] = cx
     return OK, out, iters, t_max, best_cost, best_cnt, n_degen, n_refits
+
+
+@njit(**_JIT)
+def circle_arc_ends(P, mask, xc, zc):
+    """``(ok, fx, fz, lx, lz)``: offsets from the centre of the first and last inlier
+    counter-clockwise, when the inliers lie in an open half-plane through the centre (then they
+    cover less than half the circle and the gap between those two is the largest one); ``ok``
+    False otherwise.
+
+    In the half-plane ``dot(p - c, m) > 0`` (m: the inliers' mean direction) the angular order
+    is the sign of the cross product, so only two ``atan2`` are needed instead of one per point
+    and a sort (``Circle._fit_arc``); the caller takes them with numpy's arctan2, as _fit_arc.
+    """
+    n = P.shape[0]
+    mx = 0.0
+    mz = 0.0
+    cnt = 0
+    for i in range(n):
+        if mask[i]:
+            mx += P[i, 0] - xc
+            mz += P[i, 1] - zc
+            cnt += 1
+    if cnt == 0:
+        return False, 0.0, 0.0, 0.0, 0.0
+    fx = 0.0
+    fz = 0.0
+    lx = 0.0
+    lz = 0.0
+    have = False
+    for i in range(n):
+        if not mask[i]:
+            continue
+        dx = P[i, 0] - xc
+        dz = P[i, 1] - zc
+        if not dx * mx + dz * mz > 0.0:
+            return False, 0.0, 0.0, 0.0, 0.0
+        if not have:
+            fx = dx
+            fz = dz
+            lx = dx
+            lz = dz
+            have = True
+            continue
+        if fx * dz - fz * dx < 0.0:  # clockwise of the first so far
+            fx = dx
+            fz = dz
+        if lx * dz - lz * dx > 0.0:  # counter-clockwise of the last so far
+            lx = dx
+            lz = dz
+    return True, fx, fz, lx, lz

@@ -431,7 +431,7 @@ def _ransac_kernel(pts, name, family, deg, threshold, probability, max_trials, s
             t = [x * sp - z * cp for x in (xlo, xhi) for z in (zlo, zhi)]
             fitted.t_range = (min(t), max(t))
         elif family == 2 and hasattr(fitted, "_fit_arc"):
-            fitted._fit_arc(pts[mask])  # the arc the inliers cover (for evaluate())
+            _set_arc(K, fitted, pts, mask)  # the arc the inliers cover (for evaluate())
     need = _min_inliers(min_inliers, ns)
     if n_inl < need:
         return _failure(None, n, iters, t_max, threshold,
@@ -441,6 +441,26 @@ def _ransac_kernel(pts, name, family, deg, threshold, probability, max_trials, s
                         score=float(cost), success=True, reason=None, threshold=threshold,
                         n_inliers=int(n_inl), trials_degenerate=int(n_degen), refits=int(n_refits),
                         scoring=scoring)
+
+
+_TWO_PI = 2.0 * math.pi
+
+
+def _set_arc(K, circle, pts, mask):
+    """``circle.arc`` as ``Circle._fit_arc(pts[mask])`` sets it: the smallest arc covering the
+    inliers' angles. When they lie in a half-plane through the centre (a sensor's view of a
+    circle always does), the compiled :func:`circle_arc_ends` finds the two end points and the
+    same formulas as ``_fit_arc`` give the arc (~150 us less than its per-point arctan2 and sort);
+    otherwise ``_fit_arc`` runs."""
+    ok, fx, fz, lx, lz = K.circle_arc_ends(pts, mask, circle.xc, circle.zc)
+    if not ok:
+        circle._fit_arc(pts[mask])
+        return
+    start, last = (float(a) for a in np.mod(np.arctan2([fz, lz], [fx, lx]), _TWO_PI))
+    # _fit_arc: a = sorted angles; the largest gap runs from `last` to `start` (wrapping at 2 pi
+    # when start is the smallest angle), end = start + 2 pi - gap.
+    gap = start - last if start > last else (start + _TWO_PI) - last
+    circle.arc = (start, float(start + _TWO_PI - gap))
 
 
 def _cost_of(res, t2, msac):
