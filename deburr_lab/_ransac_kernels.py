@@ -52,6 +52,9 @@ MIN_POOL_RATIO = 0.3
 LO_MIN_SAVING = 10
 
 _JIT = dict(cache=True, nogil=True, fastmath=False)
+# Scoring passes: sums may be reassociated (so the compiler vectorises them, 4-8 points per
+# instruction); still deterministic for a given machine and cache, but not the sequential order.
+_JIT_SUM = dict(cache=True, nogil=True, fastmath={"reassoc", "nsz", "contract"})
 
 
 @njit(**_JIT)
@@ -123,7 +126,7 @@ def _dist(family, prm, deg, inv_s, u, z):
     return math.sqrt(dx * dx + dz * dz) - prm[2]
 
 
-@njit(**_JIT)
+@njit(**_JIT_SUM)
 def _line_block(a, b, c, U, Z, i, end, t2, msac):
     """Truncated cost of the line a X + b Z = c over points i..end-1 (no inlier count: the hot loop).
 
@@ -171,7 +174,7 @@ def _line_block(a, b, c, U, Z, i, end, t2, msac):
     return float(out)
 
 
-@njit(**_JIT)
+@njit(**_JIT_SUM)
 def _poly_block(coef, deg, inv_s, U, Z, i, end, t2, msac):
     """Truncated cost of z = p(u) over points i..end-1, four points per step.
 
@@ -229,7 +232,7 @@ def _poly_block(coef, deg, inv_s, U, Z, i, end, t2, msac):
     return cost
 
 
-@njit(**_JIT)
+@njit(**_JIT_SUM)
 def _cost(family, prm, deg, inv_s, U, Z, t2, msac, bail):
     """Truncated cost of a hypothesis; stops early once the cost exceeds ``bail``.
 
@@ -331,7 +334,7 @@ def _from_sample(family, U, Z, idx, ns, deg, out, A, rhs):
     return True
 
 
-@njit(**_JIT)
+@njit(**_JIT_SUM)
 def _refit(family, U, Z, mask, deg, out, A, rhs, polish, S):
     """Least-squares model on the points of ``mask`` into ``out``; False if it cannot be fitted.
 
@@ -458,7 +461,7 @@ def _refit(family, U, Z, mask, deg, out, A, rhs, polish, S):
     return True
 
 
-@njit(**_JIT)
+@njit(**_JIT_SUM)
 def _score_mask(family, prm, deg, inv_s, U, Z, t2, msac, mask, S):
     """Full cost of a hypothesis, its inlier count, and its inlier mask written into ``mask``.
 
@@ -479,6 +482,10 @@ def _score_mask(family, prm, deg, inv_s, U, Z, t2, msac, mask, S):
         sxx = 0.0
         szz = 0.0
         sxz = 0.0
+        # Branch-free: inliers and outliers mix at random, and a mispredicted branch per
+        # outlier cost more than the pass itself. Adding w * x with w = 0 leaves a sum unchanged,
+        # so the sums are the ones of the branching loop, bit for bit.
+        in_cost = 1.0 if msac else 0.0
         for k in range(n):
             x = U[k]
             z = Z[k]
@@ -486,16 +493,14 @@ def _score_mask(family, prm, deg, inv_s, U, Z, t2, msac, mask, S):
             e = d * d
             inl = e < t2
             mask[k] = inl
-            if inl:
-                cnt += 1
-                cost += e if msac else 0.0
-                sx += x
-                sz += z
-                sxx += x * x
-                szz += z * z
-                sxz += x * z
-            else:
-                cost += out_cost
+            w = 1.0 if inl else 0.0
+            cnt += 1 if inl else 0
+            cost += e * in_cost if inl else out_cost
+            sx += w * x
+            sz += w * z
+            sxx += w * (x * x)
+            szz += w * (z * z)
+            sxz += w * (x * z)
         S[0] = cnt
         S[1] = sx
         S[2] = sz
@@ -506,6 +511,7 @@ def _score_mask(family, prm, deg, inv_s, U, Z, t2, msac, mask, S):
         xc = prm[0]
         zc = prm[1]
         r = prm[2]
+        in_cost = 1.0 if msac else 0.0
         for k in range(n):
             dx = U[k] - xc
             dz = Z[k] - zc
@@ -513,11 +519,8 @@ def _score_mask(family, prm, deg, inv_s, U, Z, t2, msac, mask, S):
             d2 = d * d
             inl = d2 < t2
             mask[k] = inl
-            if inl:
-                cnt += 1
-                cost += d2 if msac else 0.0
-            else:
-                cost += out_cost
+            cnt += 1 if inl else 0
+            cost += d2 * in_cost if inl else out_cost
     else:
         # Four points per step (independent Horner chains), as in _poly_block.
         cd = prm[deg]
