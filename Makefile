@@ -7,7 +7,7 @@ export MPLBACKEND := Agg
 export PYVISTA_OFF_SCREEN := true
 export NUMBA_CACHE_DIR := $(CURDIR)/$(VENV)/numba-cache
 
-.PHONY: figures test test-slow notebooks bench lab clean-venv
+.PHONY: figures test test-fast notebooks bench lab clean-venv
 
 $(STAMP): environment.txt pyproject.toml scripts/bootstrap.sh
 	bash scripts/bootstrap.sh
@@ -22,14 +22,17 @@ test: $(STAMP) notebooks
 	$(PY) -m pytest tests
 	DEBURR_LAB_FIGURES=$$(mktemp -d) $(PY) -m pytest -p no:cacheprovider -p no:dash --nbmake --nbmake-timeout=600 notebooks/*.ipynb -o "filterwarnings=" -o "addopts="
 
-test-slow: $(STAMP)
-	$(PY) -m pytest tests -m slow
+# Unit tests without the long statistical runs (marker `slow`), for quick iteration.
+test-fast: $(STAMP)
+	$(PY) -m pytest tests -m "not slow"
 
 notebooks: $(STAMP)
 	$(PY) -m jupytext --quiet --to ipynb notebooks/[0-9]*.py
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_ransac.py
+	$(PY) benchmarks/bench_cad.py
+	$(PY) benchmarks/bench_sweep.py
 
 lab: $(STAMP) notebooks
 	$(VENV)/bin/jupyter lab notebooks/
