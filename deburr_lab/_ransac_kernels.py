@@ -757,7 +757,6 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
     stride = max(1, n // 128)
     q = n // stride
     rem = n % stride
-    perm = np.empty(n, np.int64)
     if family == FAMILY_POLY:
         # x extent and order (the scale and the spread samples need them)
         for i in range(n):
@@ -770,21 +769,23 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
     # Read the input in order (a fresh profile is not in cache: sequential reads let the
     # prefetcher work) and scatter into the working arrays: point i = j * stride + r goes to
     # r * q + min(r, rem) + j.
+    # (x - x is 0 for a finite x and NaN otherwise: one test after the loop, no branch per point.)
+    bad = 0.0
     r = 0
-    j = 0
+    pos = 0
     for i in range(n):
         x = P[i, 0]
         z = P[i, 1]
-        if not (math.isfinite(x) and math.isfinite(z)):
-            return NOT_FINITE, out, 0, 0, math.inf, 0, 0, 0
-        pos = r * q + min(r, rem) + j
-        perm[pos] = i
+        bad += (x - x) + (z - z)
         U[pos] = x - cx
         Z[pos] = z - cz
         r += 1
+        pos += q + (1 if r <= rem else 0)
         if r == stride:
             r = 0
-            j += 1
+            pos = (i + 1) // stride
+    if not bad == 0.0:
+        return NOT_FINITE, out, 0, 0, math.inf, 0, 0, 0
     s = 1.0
     if family == FAMILY_POLY:
         mid = 0.5 * (xlo + xhi)
@@ -903,10 +904,16 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
     ihi = -math.inf
     jlo = math.inf
     jhi = -math.inf
-    for p in range(n):
-        i = perm[p]
+    r = 0
+    p = 0
+    for i in range(n):
         inl = wmask[p]
         mask[i] = inl
+        r += 1
+        p += q + (1 if r <= rem else 0)
+        if r == stride:
+            r = 0
+            p = (i + 1) // stride
         if inl:
             x = P[i, 0]
             z = P[i, 1]
