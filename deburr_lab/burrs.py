@@ -377,11 +377,12 @@ def _chains(exceed, max_gap):
 
 
 def _longest_run(exceed):
-    best = run = 0
-    for value in exceed:
-        run = run + 1 if value else 0
-        best = max(best, run)
-    return best
+    e = np.asarray(exceed, dtype=bool).ravel()
+    if not e.any():
+        return 0
+    # run lengths from the edges of the True runs (no Python loop over the points)
+    edges = np.flatnonzero(np.diff(np.concatenate(([False], e, [False])).astype(np.int8)))
+    return int((edges[1::2] - edges[::2]).max())
 
 
 def detect_burrs(x, z, valid=None, model=None, *, eps="auto", sensor=None, inliers=None,
@@ -456,7 +457,10 @@ def detect_burrs(x, z, valid=None, model=None, *, eps="auto", sensor=None, inlie
     if isinstance(eps, str):
         if eps != "auto":
             raise DataError(None, f"eps must be a number of mm or 'auto', got {eps!r}")
-        eps_value = auto_epsilon(scale_from, sensor_precision=sensor_precision, k=k)
+        if sensor_precision < 0 or k <= 0:
+            raise ValueError("sensor_precision must be >= 0 and k > 0")
+        # auto_epsilon(scale_from) without computing the same MAD a second time
+        eps_value = float(k * max(sigma, float(sensor_precision)))
         eps_rule = f"auto: {k:g} * max(1.4826 MAD(inlier residuals), sensor precision {sensor_precision:g} mm)"
     else:
         eps_value = float(eps)
