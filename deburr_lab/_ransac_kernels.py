@@ -839,8 +839,8 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
             for j in range(k):
                 best[j] = 0.0
             for j in range(deg, -1, -1):
-                for q in range(deg, 0, -1):
-                    best[q] = best[q] * shift + best[q - 1] * s
+                for jj in range(deg, 0, -1):  # (not q: the stratified order's row length)
+                    best[jj] = best[jj] * shift + best[jj - 1] * s
                 best[0] = best[0] * shift + init[j]
             best[0] -= cz
         best_cost, best_cnt = _score_mask(family, best, deg, inv_s, U, Z, t2, msac, wmask, Sb)

@@ -437,10 +437,21 @@ def _ransac_kernel(pts, name, family, deg, threshold, probability, max_trials, s
         return _failure(None, n, iters, t_max, threshold,
                         f"too few inliers ({n_inl} < {need})", scoring, n_degen, model=fitted,
                         inliers=mask, n_inliers=n_inl, score=cost, refits=n_refits)
-    return RansacResult(model=fitted, inliers=mask, iterations=int(iters), t_max=int(t_max),
-                        score=float(cost), success=True, reason=None, threshold=threshold,
-                        n_inliers=int(n_inl), trials_degenerate=int(n_degen), refits=int(n_refits),
-                        scoring=scoring)
+    return _ok_result(fitted, mask, iters, t_max, cost, threshold, n_inl, n_degen, n_refits,
+                      scoring)
+
+
+_FIELDS = tuple(RansacResult.__dataclass_fields__)
+
+
+def _ok_result(model, mask, iters, t_max, cost, threshold, n_inl, n_degen, n_refits, scoring):
+    """A successful :class:`RansacResult`, built without the frozen dataclass's per-field
+    ``object.__setattr__`` (2 us, a tenth of a tracked fit): the same instance state."""
+    res = object.__new__(RansacResult)
+    res.__dict__.update(zip(_FIELDS, (model, mask, int(iters), int(t_max), float(cost), True, None,
+                                      threshold, int(n_inl), int(n_degen), int(n_refits), scoring,
+                                      {})))
+    return res
 
 
 _TWO_PI = 2.0 * math.pi
@@ -1036,7 +1047,8 @@ class Tracker:
             self.family = self.family or getattr(fit.model, "name", None)
             inl = getattr(fit, "inliers", None)
             if inl is not None and len(inl):
-                self.ratio = float(np.count_nonzero(inl)) / len(inl)
+                cnt = fit.n_inliers if isinstance(fit, RansacResult) else np.count_nonzero(inl)
+                self.ratio = float(cnt) / len(inl)
 
     def fit(self, points, rng=None):
         """Fit one section; returns the :class:`RansacResult` (falsy on failure)."""
