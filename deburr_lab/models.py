@@ -57,7 +57,9 @@ ELLIPSE_ROOT_RTOL = 1e-13  # relative step that ends it: 1e-13 of a unit ellipse
 SUPER_FOOT_ITER = 60       # safeguarded Newton steps of a superellipse foot point: 3-6 from the
                            # point's own coordinate; bisection alone would reach 2**-60.
 SUPER_FOOT_XTOL = 1e-14    # ... ending when a step is below 1e-14 of the semi-axis (0.3 pm at 30 mm).
-SUPER_SAMPLE_ITER = 12     # damped Gauss-Newton steps of a six-point superellipse hypothesis.
+SUPER_DEEP = 0.1           # a point with |u/a|^p + |v/b|^p < 1 - SUPER_DEEP is deep inside: its
+SUPER_SCAN = 16            # foot is bracketed by a scan of each piece at SUPER_SCAN + 1 points.
+SUPER_SAMPLE_NFEV = 40     # MINPACK evaluations of a six-point superellipse hypothesis.
 SUPER_SAMPLE_TOL = 1e-3    # ... whose largest distance to its points (scaled) must end below it:
                            # 1e-4 of a ~10 mm sample is 1 um, below the sensor noise.
 SUPER_SUBSAMPLE = 300      # points of the superellipse fit's coarse stage (choice of start) ...
@@ -1046,22 +1048,40 @@ def _super_kernel_py(pts, xc, zc, a, b, theta, p, want_jac, res, foot, nrm, jac)
         qu, qv = abs(u), abs(v)
         best = math.inf
         fu = fv = nu = nv = 0.0
+        # deep inside, the squared distance along a piece may have several minima: a coarse scan
+        # picks the bracket; elsewhere it has one and the point's own coordinate is the seed
+        deep = (qu / a) ** p + (qv / b) ** p < 1.0 - SUPER_DEEP
         for k in range(2):
             if k == 0:
                 X, Y, A, B, lo, hi = qu, qv, a, b, 0.0, ends[0]
             else:
                 X, Y, A, B, lo, hi = qv, qu, b, a, 0.0, ends[1]
-            # the far end first: when the squared distance still falls there, the foot lies on
-            # the other piece (or at the split point) and this piece needs no iteration
-            x = hi
-            r = x / A
-            rp1 = r ** (p - 1.0)
-            h = max(1.0 - rp1 * r, 1e-300)
-            hq = h ** (1.0 / p)
-            g = B * hq
-            g1 = -B / A * rp1 * hq / h
-            if (x - X) + (g - Y) * g1 > 0.0:
-                x = min(max(X, lo), hi)
+            iterate = True
+            if deep:
+                jbest, dbest = 0, math.inf
+                for j in range(SUPER_SCAN + 1):
+                    x = hi * j / SUPER_SCAN
+                    r = x / A
+                    h = max(1.0 - r ** p, 0.0)
+                    dj = (x - X) ** 2 + (B * h ** (1.0 / p) - Y) ** 2
+                    if dj < dbest:
+                        jbest, dbest = j, dj
+                step = hi / SUPER_SCAN
+                x, lo, hi = step * jbest, step * max(jbest - 1, 0), step * min(jbest + 1, SUPER_SCAN)
+            else:
+                # the far end first: when the squared distance still falls there, the foot lies
+                # on the other piece (or at the split point) and this piece needs no iteration
+                x = hi
+                r = x / A
+                rp1 = r ** (p - 1.0)
+                h = max(1.0 - rp1 * r, 1e-300)
+                hq = h ** (1.0 / p)
+                g = B * hq
+                g1 = -B / A * rp1 * hq / h
+                iterate = (x - X) + (g - Y) * g1 > 0.0
+                if iterate:
+                    x = min(max(X, lo), hi)
+            if iterate:
                 for _ in range(SUPER_FOOT_ITER):
                     r = x / A
                     rp1 = r ** (p - 1.0)
@@ -1175,7 +1195,7 @@ class Superellipse(_ClosedCurve):
 
         The conic through the points, when it is an ellipse, starts ``p`` at 2; otherwise a
         symmetric arc over the chord of the outermost points starts it at 4. Then at most
-        :data:`SUPER_SAMPLE_ITER` damped Gauss-Newton steps in all six parameters. A failure
+        :data:`SUPER_SAMPLE_NFEV` MINPACK Levenberg-Marquardt evaluations in all six parameters. A failure
         (with the reason) when the sample is degenerate or the steps do not reach the points.
         """
         pts = as_points(points)
@@ -1201,9 +1221,7 @@ class Superellipse(_ClosedCurve):
             if not starts:
                 return EstimateFailure("degenerate sample (no arc over the chord)")
             x0 = starts[0]
-        sw = np.ones(6)
-        prm = _gauss_newton(lambda pp: _super_res_jac(q, pp), x0, sw, max_iter=SUPER_SAMPLE_ITER,
-                            project=_super_clamp)
+        prm = _super_lm(q, np.ones(6), x0, SUPER_SAMPLE_NFEV)
         if prm is None:
             return EstimateFailure("superellipse steps diverged")
         if min(prm[2], prm[3]) <= SUPER_MIN_AXIS:

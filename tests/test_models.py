@@ -153,17 +153,94 @@ def test_superellipse_top_arc_fits_to_noise():
     assert s.p == pytest.approx(prof.params["p"], abs=0.1)
 
 
-def test_superellipse_polyline_distance_is_accurate():
-    """The dense polyline's distance agrees with a brute-force 200,000-point curve to < 0.05 um."""
+def _superellipse_normal_offsets(s, t, d):
+    """Points ``C(t) + d n(t)`` (outward unit normal n from the implicit function's gradient)."""
+    foot = s._param_points(t)
+    uv = s._frame(foot)
+    gu = np.sign(uv[:, 0]) * np.abs(uv[:, 0] / s.a) ** (s.p - 1) / s.a
+    gv = np.sign(uv[:, 1]) * np.abs(uv[:, 1] / s.b) ** (s.p - 1) / s.b
+    c, sn = math.cos(s.theta), math.sin(s.theta)
+    n = np.column_stack([gu * c - gv * sn, gu * sn + gv * c])
+    n /= np.hypot(n[:, 0], n[:, 1])[:, None]
+    return foot + d[:, None] * n, foot, n
+
+
+@pytest.mark.parametrize("p", [1.5, 2.0, 3.3, 5.0, 9.0])
+def test_superellipse_distance_is_exact_along_normals(p):
+    """Known answer: a point d along the curve's normal at C(t) is at signed distance d, foot C(t)
+    (inside: d below the smallest radius of curvature; outside a convex curve: any d)."""
+    s = M.Superellipse(X0, Z0, 10.0, 6.0, 0.3, p)
+    rng = np.random.default_rng(7)
+    t = rng.uniform(0, 2 * np.pi, 2000)
+    # p < 2: the vertices have infinite curvature, so only outside offsets keep their foot
+    d = rng.uniform(-0.05 if p >= 2 else 0.0, 2.0, t.size)
+    pts, foot, n = _superellipse_normal_offsets(s, t, d)
+    assert np.max(np.abs(s.residuals(pts) - d)) < 1e-10
+    assert np.max(np.abs(s.project(pts) - foot)) < 1e-8
+    assert np.max(np.abs(s.normal(pts) - n)) < 1e-8
+
+
+def test_superellipse_truth_points_have_zero_residual():
+    """Noise-free synthetic profiles lie on their truth: residuals ~1e-11 mm (the 4,096-vertex
+    polyline the model used before was up to 0.035 um off on these parts of 20-30 mm)."""
+    from deburr_lab.synthetic import make_profile
+
+    worst = max(np.max(np.abs(M.Superellipse.from_params(**prof.params).residuals(prof.points)))
+                for prof in (make_profile("superellipse", noise=0, rng=k) for k in range(20)))
+    assert worst < 1e-9
+
+
+def test_superellipse_distance_matches_brute_force():
+    """Exact distance: never above the distance to any curve point, and within the 2,000,000-point
+    curve's own sampling error (spacing ~25 nm) of the nearest one; far and inside points too."""
     s = M.Superellipse(0.0, 0.0, 10.0, 6.0, 0.3, 5.0)
     rng = np.random.default_rng(2)
-    t = rng.uniform(0, 2 * np.pi, 300)
-    pts = s._param_points(t) + rng.normal(0, 0.2, (300, 2))
-    dense = s._param_points(np.linspace(0, 2 * np.pi, 200_000, endpoint=False))
+    t = rng.uniform(0, 2 * np.pi, 500)
+    pts = s._param_points(t) + rng.normal(0, 0.5, (500, 2))
+    pts = np.vstack([pts, rng.uniform(-15, 15, (200, 2))])
+    dense = s._param_points(np.linspace(0, 2 * np.pi, 2_000_000, endpoint=False))
     from scipy.spatial import cKDTree
 
     brute = cKDTree(dense).query(pts)[0]
-    assert np.max(np.abs(np.abs(s.residuals(pts)) - brute)) < 5e-5
+    res = s.residuals(pts)
+    assert np.all(np.abs(res) <= brute + 1e-12)
+    assert np.max(brute - np.abs(res)) < 2e-5
+    inside = s._implicit(s._frame(pts)) < 0
+    assert np.array_equal(res < 0, inside)
+
+
+def test_superellipse_jacobian_matches_finite_differences():
+    s = M.Superellipse(X0, Z0, 10.0, 6.0, 0.3, 4.5)
+    rng = np.random.default_rng(8)
+    pts = s._param_points(rng.uniform(0, 2 * np.pi, 300)) + rng.normal(0, 0.3, (300, 2))
+    res, jac = s._res_jac(pts)
+    base = np.array([s.xc, s.zc, s.a, s.b, s.theta, s.p])
+    h = 1e-6
+    for j in range(6):
+        up, dn = base.copy(), base.copy()
+        up[j] += h
+        dn[j] -= h
+        fd = (M.Superellipse(*up).residuals(pts) - M.Superellipse(*dn).residuals(pts)) / (2 * h)
+        assert np.max(np.abs(fd - jac[:, j])) < 1e-6 * max(1.0, np.max(np.abs(fd))), j
+
+
+def test_superellipse_from_sample_interpolates_six_points():
+    truth = M.Superellipse(X0, Z0, 12.0, 8.0, 0.2, 4.0)
+    for t in (np.linspace(0.2, 2.9, 6), np.array([0.1, 0.9, 1.5, 2.2, 3.3, 4.4])):
+        s = M.Superellipse.from_sample(truth._param_points(t))
+        assert s
+        for k, v in truth.params.items():
+            assert s.params[k] == pytest.approx(v, abs=1e-8), k
+
+
+@pytest.mark.parametrize("pts, reason", [
+    (np.column_stack([np.linspace(0, 5, 6), 2 * np.linspace(0, 5, 6) + 1]), "degenerate"),
+    (np.zeros((6, 2)), "coincident"),
+    (np.ones((5, 2)), "needs 6"),
+])
+def test_superellipse_degenerate_samples_fail(pts, reason):
+    s = M.Superellipse.from_sample(pts)
+    assert not s and reason in s.message
 
 
 @pytest.mark.parametrize("seed", range(5))
@@ -213,16 +290,14 @@ def test_project_normal_residual_consistency(family):
     assert res.shape == (pts.shape[0],) and foot.shape == nrm.shape == pts.shape
     assert np.allclose(np.hypot(*nrm.T), 1.0)
     # foot points lie on the curve; p = foot + residual * normal (orthogonal, signed distance)
-    tol = 2e-6 if family == "superellipse" else 1e-9     # superellipse: polyline foot points
-    assert np.max(np.abs(model.residuals(foot))) < tol
-    assert np.allclose(foot + res[:, None] * nrm, pts, atol=max(tol, 1e-9))
+    assert np.max(np.abs(model.residuals(foot))) < 1e-9
+    assert np.allclose(foot + res[:, None] * nrm, pts, atol=1e-9)
     # no point of the curve is closer than the foot point
     dense = model.evaluate(n=20000)
     from scipy.spatial import cKDTree
 
     brute = cKDTree(dense).query(pts)[0]
-    # the superellipse's polyline lies inside the convex curve: up to 0.01 um farther
-    assert np.all(np.abs(res) <= brute + (2e-5 if family == "superellipse" else 1e-6))
+    assert np.all(np.abs(res) <= brute + 1e-6)
 
 
 def test_polynomial_residual_is_orthogonal_not_vertical():
@@ -248,7 +323,7 @@ def test_sign_conventions():
     ell = M.Ellipse.from_params(xc=0, zc=0, a=2, b=1, theta=0)
     assert ell.residuals([[3, 0], [0, 0.5]]) == pytest.approx([1.0, -0.5])
     sup = M.Superellipse.from_params(xc=0, zc=0, a=2, b=1, theta=0, p=4)
-    assert sup.residuals([[3, 0], [0, 0.5]]) == pytest.approx([1.0, -0.5], abs=1e-7)
+    assert sup.residuals([[3, 0], [0, 0.5]]) == pytest.approx([1.0, -0.5], abs=1e-12)
     # a V-groove opening upwards: rays to the upper left and upper right of the vertex
     corner = M.Corner.from_params(xc=0, zc=0, phi1=math.radians(135), phi2=math.radians(45))
     inside, outside = corner.residuals([[0, 1], [0, -1]])
