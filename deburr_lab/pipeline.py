@@ -263,11 +263,13 @@ def _polish(points, model, fit, rounds=2):
 
     def cost(m):
         r = np.asarray(m.residuals(points), dtype=float)
-        return float(np.minimum(r * r, t2).sum()), r * r < t2
+        r2 = r * r
+        return float(np.minimum(r2, t2).sum()), r2 < t2
 
     best_cost, inliers = cost(model)
+    need = max(2 * int(type(model).min_samples), 5)
     for _ in range(rounds):
-        if inliers.sum() < max(2 * int(type(model).min_samples), 5):
+        if np.count_nonzero(inliers) < need:
             break
         candidate = type(model).from_estimate(points[inliers])
         if not candidate:
