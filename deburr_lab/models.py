@@ -1161,11 +1161,12 @@ class Superellipse(_ClosedCurve):
     Parameters ``xc, zc, a, b, theta, p`` (``p = 2`` is the ellipse, large p nears a rectangle).
     Residuals are exact orthogonal distances (foot points by a safeguarded Newton iteration on
     the curve, :func:`_super_kernel_py`; ~1e-11 mm on points of the curve), positive outside.
-    ``from_sample`` (6 points): the conic through them as the ellipse start (or a symmetric arc
-    over their chord when that conic is no ellipse), then damped Gauss-Newton in all six
-    parameters. ``from_estimate``: the better of an ellipse fit and the chord starts on a
-    subsample, refined by Levenberg-Marquardt on every point; the other starts are tried only
-    when that result is poor (see :data:`SUPER_POOR_FACTOR`).
+    ``from_sample`` (6 points, ~1.5 ms): the conic through them as the ellipse start (or a
+    symmetric arc over their chord when that conic is no ellipse), then MINPACK
+    Levenberg-Marquardt in all six parameters. ``from_estimate`` (~20 ms on 3,000 points):
+    ranked starts refined on a subsample until one fits within the points' noise, then polished
+    on every point (see :data:`SUPER_POOR_FACTOR`). The distance kernel is compiled with numba
+    on first use (~1 s once, cached on disk).
     """
 
     name = "superellipse"
@@ -1344,14 +1345,6 @@ def _super_eval(pts, xc, zc, a, b, theta, p, want_jac):
 def _super_res_jac(q, prm, want_jac=True):
     res, _, _, jac = _super_eval(q, *prm, want_jac)
     return res, jac
-
-
-def _super_clamp(prm):
-    """Parameters kept in bounds: axes in [1e-6, MAX_RADIUS_FACTOR], p in SUPER_P_BOUNDS."""
-    out = prm.copy()
-    out[2:4] = np.clip(out[2:4], 1e-6, MAX_RADIUS_FACTOR)
-    out[5] = min(max(out[5], SUPER_P_BOUNDS[0]), SUPER_P_BOUNDS[1])
-    return out
 
 
 def _super_cost(q, sw, prm):
