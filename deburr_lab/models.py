@@ -1160,7 +1160,10 @@ class Superellipse(_ClosedCurve):
 
     Parameters ``xc, zc, a, b, theta, p`` (``p = 2`` is the ellipse, large p nears a rectangle).
     Residuals are exact orthogonal distances (foot points by a safeguarded Newton iteration on
-    the curve, :func:`_super_kernel_py`; ~1e-11 mm on points of the curve), positive outside.
+    the curve, :func:`_super_kernel_py`; ~1e-11 mm on points of the curve), positive outside,
+    for the convex shapes ``p >= 1`` that the fits are bounded to (:data:`SUPER_P_BOUNDS`); for
+    a star-shaped ``p < 1`` (only via :meth:`from_params`) they are the distance to a point of
+    the curve that is locally nearest, an upper bound.
     ``from_sample`` (6 points, ~1.5 ms): the conic through them as the ellipse start (or a
     symmetric arc over their chord when that conic is no ellipse), then MINPACK
     Levenberg-Marquardt in all six parameters. ``from_estimate`` (~20 ms on 3,000 points):
