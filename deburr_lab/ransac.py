@@ -133,7 +133,7 @@ def _threshold_from_inliers(fit, pts, sigmas=THRESHOLD_SIGMAS, floor=THRESHOLD_F
     noise, and the threshold only needs that)."""
     idx = np.flatnonzero(fit.inliers)
     idx = idx[:: max(1, idx.shape[0] // 500)]
-    res = np.asarray(fit.model.residuals(pts[idx]), float)
+    res = np.asarray(fit.model.residuals(_rows(pts, idx)), float)
     sigma = 1.4826 * _median(np.abs(res - _median(res)))
     return max(sigmas * sigma, floor)
 
@@ -668,15 +668,34 @@ class CornerResult:
         }
 
 
+def _rows(a, sel):
+    """``a[sel]`` for an (N, 2) array and a boolean or integer selection: ``np.take`` on the
+    row indices is ~5x faster than numpy's fancy indexing of a 2-D array (same rows)."""
+    sel = np.asarray(sel)
+    return np.take(a, np.flatnonzero(sel) if sel.dtype == bool else sel, axis=0)
+
+
+def _nearest(pts, v):
+    """Distance from ``v`` to the nearest of ``pts`` (N, 2), mm (column arithmetic: no (N, 2)
+    temporaries)."""
+    dx = pts[:, 0] - v[0]
+    dz = pts[:, 1] - v[1]
+    return math.sqrt(float(np.min(dx * dx + dz * dz)))
+
+
 def _line_cov_terms(line, pts):
     """Centroid, unit direction, residual variance, n and S_tt of a TLS line's inliers."""
     d = line.direction
     nrm = line.unit_normal
     n = pts.shape[0]
-    c = pts.sum(axis=0) / n
-    q = pts - c
-    r = q @ nrm  # residuals about the centroid: the TLS line passes through it
-    t = q @ d
+    x = pts[:, 0]
+    z = pts[:, 1]
+    c = np.array([x.sum() / n, z.sum() / n])
+    qx = x - c[0]
+    qz = z - c[1]
+    # Column arithmetic (no (N, 2) temporaries or matrix-vector products: ~2x faster).
+    r = qx * nrm[0] + qz * nrm[1]  # residuals about the centroid: the TLS line passes through it
+    t = qx * d[0] + qz * d[1]
     var = float(r @ r) / max(n - 2, 1)
     return c, d, var, n, float(t @ t)
 
@@ -709,7 +728,7 @@ def _ray_angle(line, pts, vertex):
     """Direction angle of the ray from ``vertex`` along ``line`` towards ``pts``; and the fraction
     of pts on that side."""
     d = line.direction
-    t = (pts - vertex) @ d
+    t = (pts[:, 0] - vertex[0]) * d[0] + (pts[:, 1] - vertex[1]) * d[1]
     side = 1.0 if np.count_nonzero(t >= 0) * 2 >= t.shape[0] else -1.0
     frac = float(np.count_nonzero(t * side > 0)) / max(t.shape[0], 1)
     return math.atan2(side * d[1], side * d[0]), frac
@@ -791,21 +810,21 @@ def fit_corner(points, *, threshold=None, probability=0.99, max_trials=10_000, r
     thr = fit1.threshold
     in1 = fit1.inliers
     l1 = fit1.model
-    p1 = pts[in1]
+    p1 = _rows(pts, in1)
     iters = fit1.iterations
     rejected = []
     remaining = np.flatnonzero(~in1)
     for _ in range(int(max_candidates)):
         if remaining.size < min_face:
             break
-        sub = pts[remaining]
+        sub = _rows(pts, remaining)
         fit2 = ransac(sub, "line", threshold=thr, rng=gen, **kw)
         iters += fit2.iterations
         if not fit2:
             rejected.append(f"second face: {fit2.reason}")
             break
         l2 = fit2.model
-        p2 = sub[fit2.inliers]
+        p2 = _rows(sub, fit2.inliers)
         drop = remaining[fit2.inliers]
         why = None
         n1, n2 = l1.unit_normal, l2.unit_normal
@@ -818,8 +837,8 @@ def fit_corner(points, *, threshold=None, probability=0.99, max_trials=10_000, r
             # Points above the candidate within its x-span, not on either face.
             lo, hi = _span(p2[:, 0])
             rest = remaining[~fit2.inliers]
-            r = pts[rest]
-            above = r[(r[:, 0] >= lo) & (r[:, 0] <= hi) & (l2.residuals(r) > thr)]
+            r = _rows(pts, rest)
+            above = _rows(r, (r[:, 0] >= lo) & (r[:, 0] <= hi) & (l2.residuals(r) > thr))
             if above.shape[0] >= max(min_face, CORNER_TOP_FRACTION * p2.shape[0]):
                 top = ransac(above, "line", threshold=thr, rng=gen, **kw)
                 iters += top.iterations
@@ -832,8 +851,8 @@ def fit_corner(points, *, threshold=None, probability=0.99, max_trials=10_000, r
             if not isinstance(v, np.ndarray):
                 why = "parallel to the first face"
             else:
-                g1 = math.sqrt(float(np.min(np.einsum("ij,ij->i", p1 - v, p1 - v))))
-                g2 = math.sqrt(float(np.min(np.einsum("ij,ij->i", p2 - v, p2 - v))))
+                g1 = _nearest(p1, v)
+                g2 = _nearest(p2, v)
                 a1, f1 = _ray_angle(l1, p1, v)
                 a2, f2 = _ray_angle(l2, p2, v)
                 if max(g1, g2) > max_gap:
@@ -850,9 +869,11 @@ def fit_corner(points, *, threshold=None, probability=0.99, max_trials=10_000, r
         # other face, spikes) are not on that face.
         u1 = np.array([math.cos(a1), math.sin(a1)])
         u2 = np.array([math.cos(a2), math.sin(a2)])
-        in1 = in1 & ((pts - v) @ u1 > -thr)
-        in2 &= (pts - v) @ u2 > -thr
-        p1, p2 = pts[in1], pts[in2]
+        rx = pts[:, 0] - v[0]
+        rz = pts[:, 1] - v[1]
+        in1 = in1 & (rx * u1[0] + rz * u1[1] > -thr)
+        in2 &= rx * u2[0] + rz * u2[1] > -thr
+        p1, p2 = _rows(pts, in1), _rows(pts, in2)
         cov = _vertex_cov(l1, p1, l2, p2, v)
         corner = models.Corner.from_params(xc=float(v[0]), zc=float(v[1]), phi1=a1, phi2=a2)
         return CornerResult(model=corner, lines=(l1, l2), fits=(fit1, fit2), inliers1=in1,
