@@ -175,7 +175,9 @@ def _r_squared(points, model, inliers):
     """The paper's ``1 - SS_res / SS_tot`` on the inliers (orthogonal residuals, observed z)."""
     from deburr_lab.selection import r_squared
 
-    pts = points[inliers] if inliers is not None and inliers.any() else points
+    # (np.take on row indices: numpy's 2-D boolean indexing costs ~5x more, same rows)
+    pts = (np.take(points, np.flatnonzero(inliers), axis=0)
+           if inliers is not None and inliers.any() else points)
     return float(r_squared(np.asarray(model.residuals(pts), dtype=float), pts[:, 1]))
 
 
@@ -271,7 +273,7 @@ def _polish(points, model, fit, rounds=2):
     for _ in range(rounds):
         if np.count_nonzero(inliers) < need:
             break
-        candidate = type(model).from_estimate(points[inliers])
+        candidate = type(model).from_estimate(np.take(points, np.flatnonzero(inliers), axis=0))
         if not candidate:
             break
         c, new_inliers = cost(candidate)

@@ -145,6 +145,13 @@ def _ray_distance(points, vertex, direction):
 DENSE_SPACING = 0.002
 
 
+def _finite_rows(a):
+    """Rows of ``a`` (N, 2) without NaN/inf: ``a`` itself when all are finite (the usual case),
+    else the selected rows (np.take: numpy's 2-D boolean indexing costs ~5x more)."""
+    ok = np.isfinite(a).all(axis=1)
+    return a if ok.all() else np.take(a, np.flatnonzero(ok), axis=0)
+
+
 def _point_segment_distance(p, a, b):
     ab = b - a
     denom = np.maximum(np.sum(ab * ab, axis=1), 1e-300)
@@ -278,7 +285,7 @@ def _resample(polyline, step):
 def _projected_polyline(model, points, step):
     """The visible contour from the projections of the profile points, every ``step`` mm."""
     feet = np.asarray(model.project(points), dtype=float)
-    feet = feet[np.all(np.isfinite(feet), axis=1)]
+    feet = _finite_rows(feet)
     if len(feet) == 0:
         raise DataError(None, "the model does not project the profile points onto a contour")
     if len(feet) == 1:
@@ -303,7 +310,7 @@ def _snap(model, pts):
 def _contour_feet(model, points, step):
     """Points on the visible contour every ``step`` mm of arc length, and its dense polyline."""
     feet = np.asarray(model.project(points), dtype=float)
-    feet = feet[np.all(np.isfinite(feet), axis=1)]
+    feet = _finite_rows(feet)
     if len(feet) == 0:
         raise DataError(None, "the model does not project the profile points onto a contour")
     extent = (float(feet[:, 0].min()), float(feet[:, 0].max()))
@@ -413,7 +420,7 @@ def cutter_path(model, *, sensor, radius=3.0, step=0.1, mode="flank", x_ranges=N
     if points is None:
         points = np.asarray(model.evaluate(), dtype=float)
     points = np.asarray(points, dtype=float)
-    points = points[np.all(np.isfinite(points), axis=1)]
+    points = _finite_rows(points)
     dense = None
     if _is_corner(model):
         feet, normals = _corner_path(model, sign, points, radius, step)
