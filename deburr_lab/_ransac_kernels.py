@@ -335,6 +335,82 @@ def _from_sample(family, U, Z, idx, ns, deg, out, A, rhs):
 
 
 @njit(**_JIT_SUM)
+def _poly_sums(U, Z, mask, deg, S, rhs):
+    """Power sums ``S[j] = sum u**j`` (j <= 2 deg) and ``rhs[j] = sum z u**j`` (j <= deg) over the
+    points of ``mask``; returns their count.
+
+    Scalar accumulators (a sum kept in an array is a load and a store per point) and no branch:
+    a point outside the mask enters with weight 0. Powers beyond the degree are computed and
+    dropped (cheaper than a data-dependent loop, and |u| <= 1 keeps them finite).
+    """
+    n = U.shape[0]
+    cnt = 0
+    s0 = s1 = s2 = s3 = s4 = s5 = s6 = s7 = s8 = s9 = s10 = s11 = s12 = 0.0
+    r0 = r1 = r2 = r3 = r4 = r5 = r6 = 0.0
+    for k in range(n):
+        inl = mask[k]
+        cnt += 1 if inl else 0
+        w = 1.0 if inl else 0.0
+        u = U[k]
+        z = Z[k]
+        v1 = w * u
+        v2 = v1 * u
+        v3 = v2 * u
+        v4 = v3 * u
+        v5 = v4 * u
+        v6 = v5 * u
+        s0 += w
+        s1 += v1
+        s2 += v2
+        s3 += v3
+        s4 += v4
+        s5 += v5
+        s6 += v6
+        r0 += w * z
+        r1 += v1 * z
+        r2 += v2 * z
+        r3 += v3 * z
+        r4 += v4 * z
+        r5 += v5 * z
+        r6 += v6 * z
+        if deg > 3:
+            v7 = v6 * u
+            v8 = v7 * u
+            s7 += v7
+            s8 += v8
+            if deg > 4:
+                v9 = v8 * u
+                v10 = v9 * u
+                v11 = v10 * u
+                v12 = v11 * u
+                s9 += v9
+                s10 += v10
+                s11 += v11
+                s12 += v12
+    S[0] = s0
+    S[1] = s1
+    S[2] = s2
+    S[3] = s3
+    S[4] = s4
+    S[5] = s5
+    S[6] = s6
+    S[7] = s7
+    S[8] = s8
+    S[9] = s9
+    S[10] = s10
+    S[11] = s11
+    S[12] = s12
+    rhs[0] = r0
+    rhs[1] = r1
+    rhs[2] = r2
+    rhs[3] = r3
+    rhs[4] = r4
+    rhs[5] = r5
+    rhs[6] = r6
+    return cnt
+
+
+@njit(**_JIT_SUM)
 def _refit(family, U, Z, mask, deg, out, A, rhs, polish, S):
     """Least-squares model on the points of ``mask`` into ``out``; False if it cannot be fitted.
 
@@ -363,22 +439,7 @@ def _refit(family, U, Z, mask, deg, out, A, rhs, polish, S):
     if family == FAMILY_POLY:
         m = deg + 1
         S = np.zeros(2 * MAX_DEGREE + 1)
-        cnt = 0
-        for i in range(m):
-            rhs[i] = 0.0
-        for k in range(n):
-            if mask[k]:
-                cnt += 1
-                u = U[k]
-                z = Z[k]
-                v = 1.0
-                for j in range(m):
-                    S[j] += v
-                    rhs[j] += v * z
-                    v *= u
-                for j in range(m, 2 * deg + 1):
-                    S[j] += v
-                    v *= u
+        cnt = _poly_sums(U, Z, mask, deg, S, rhs)
         if cnt < m:
             return False
         for i in range(m):
