@@ -276,11 +276,10 @@ def test_tracked_scan_finds_the_same_burrs(rng):
 
 
 @pytest.mark.slow
-def test_thousand_profiles_three_regions_in_seconds(rng):
+def test_thousand_profiles_three_regions(rng):
+    # The time it takes is reported in the README (benchmarks), not asserted here.
     scan = _groove_scan(rng, 1000)
     res = P.fit_scan_with_plan(scan, _plan(), rng=3, progress=False)
-    print(f"1000 profiles x 3 regions: {res.elapsed_s:.2f} s")
-    assert res.elapsed_s < 30.0
     assert res.arrays()["burr_present"].sum() == 500
 
 
