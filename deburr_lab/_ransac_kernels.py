@@ -975,13 +975,13 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
         if r == stride:
             r = 0
             p = (i + 1) // stride
-        if inl:
-            x = P[i, 0]
-            z = P[i, 1]
-            ilo = min(ilo, x)
-            ihi = max(ihi, x)
-            jlo = min(jlo, z)
-            jhi = max(jhi, z)
+        # branch-free: an outlier enters as +-inf (no effect on the extremes)
+        x = P[i, 0]
+        z = P[i, 1]
+        ilo = min(ilo, x if inl else math.inf)
+        ihi = max(ihi, x if inl else -math.inf)
+        jlo = min(jlo, z if inl else math.inf)
+        jhi = max(jhi, z if inl else -math.inf)
     out[nout] = ilo
     out[nout + 1] = ihi
     out[nout + 2] = jlo
