@@ -710,10 +710,21 @@ def _vertex_cov(l1, p1, l2, p2, vertex):
     var_e = []
     for line, pts in ((l1, p1), (l2, p2)):
         c, d, var, n, stt = _line_cov_terms(line, pts)
-        u = float((vertex - c) @ d)
+        u = float((vertex[0] - c[0]) * d[0] + (vertex[1] - c[1]) * d[1])
         var_e.append(var * (1.0 / n + (u * u / stt if stt > 0 else 0.0)))
-    ninv = np.linalg.inv(np.array([l1.unit_normal, l2.unit_normal]))
-    return ninv @ np.diag(var_e) @ ninv.T
+    # N^-1 of the 2 x 2 normal matrix in closed form (np.linalg.inv costs more than the fit of
+    # a face's covariance terms); columns of N^-1 are g1, g2: Cov = var1 g1 g1^T + var2 g2 g2^T.
+    (a, b), (c2, d2) = (float(v) for v in l1.unit_normal), (float(v) for v in l2.unit_normal)
+    det = a * d2 - b * c2
+    if det == 0.0:
+        raise np.linalg.LinAlgError("Singular matrix")
+    g1 = (d2 / det, -c2 / det)
+    g2 = (-b / det, a / det)
+    v1, v2 = var_e
+    cxx = v1 * g1[0] * g1[0] + v2 * g2[0] * g2[0]
+    cxz = v1 * g1[0] * g1[1] + v2 * g2[0] * g2[1]
+    czz = v1 * g1[1] * g1[1] + v2 * g2[1] * g2[1]
+    return np.array([[cxx, cxz], [cxz, czz]])
 
 
 def _thin(a, k=256):
