@@ -42,6 +42,8 @@ PROBABILITY = 0.99
 MAX_TRIALS = 10_000
 # A fit whose boundary is further than this from the truth (RMS) found the wrong structure.
 FAIL_RMS = 0.05  # mm, 5x the largest noise
+# Methods also timed on an immediate second identical call (warm caches).
+AGAIN = ("deburr_lab", "skimage")
 
 
 # ------------------------------------------------------------------------------ profiles
@@ -206,7 +208,7 @@ def _timed(fn, *args):
 def run_family(family, profiles, methods, log):
     """Each profile is fitted by every method back to back (interleaved), so that changing load
     on the shared machine hits all methods alike."""
-    acc = {name: dict(cpu=[], wall=[], rms=[], tp=0, fp=0, fn=0, fails=0, na=False)
+    acc = {name: dict(cpu=[], wall=[], rms=[], tp=0, fp=0, fn=0, fails=0, na=False, again=[])
            for name in methods}
     for i, prof in enumerate(profiles):
         pts = prof.points
@@ -221,6 +223,10 @@ def run_family(family, profiles, methods, log):
                 continue
             a["cpu"].append(cpu)
             a["wall"].append(wall)
+            if name in AGAIN:
+                # The same fit once more right away: code and data in cache (the interleaved
+                # time above includes the cache misses after the other methods ran).
+                a["again"].append(_timed(fn, family, pts, thr, 1000 + i)[1])
             if model is None:
                 a["fails"] += 1
                 a["rms"].append(math.nan)
@@ -246,7 +252,8 @@ def run_family(family, profiles, methods, log):
                           wall_ms=1e3 * float(np.median(a["wall"])), pps=1.0 / float(np.mean(t)),
                           rms_med=1e3 * float(np.nanmedian(r)) if np.isfinite(r).any() else math.nan,
                           rms_p90=1e3 * float(np.nanpercentile(np.where(np.isfinite(r), r, 1e9), 90)),
-                          precision=prec, recall=rec, f1=f1, failures=a["fails"])
+                          precision=prec, recall=rec, f1=f1, failures=a["fails"],
+                          again_ms=1e3 * float(np.median(a["again"])) if a["again"] else None)
         log(f"  {family:12s} {name:10s} median {rows[name]['median_ms']:9.3f} ms CPU "
             f"({rows[name]['wall_ms']:.3f} wall)  RMS p50/p90 {rows[name]['rms_med']:.2f}/"
             f"{rows[name]['rms_p90']:.2f} um  F1 {f1:.3f}  failures {a['fails']}/{len(t)}")
@@ -388,6 +395,11 @@ def write_report(path, args, fam_rows, tracking, startup, cli, wall):
                 f"| {_fmt(row['f1'], '.3f')} | {row['failures']} "
                 f"| {_fmt(ratio, '.1f') + 'x' if ratio else '-'} |")
         lines.append("")
+        warm = {n: r["again_ms"] for n, r in rows.items() if r and r.get("again_ms")}
+        if "deburr_lab" in warm:
+            txt = ", ".join(f"{n} {v:.3f}" + (f" ({v / warm['deburr_lab']:.1f}x)" if n != "deburr_lab"
+                                             else "") for n, v in warm.items())
+            lines += [f"Same profile fitted again at once (warm caches), median ms (CPU): {txt}.", ""]
     lines += ["## Tracking (sweep of similar 3,200-point sections, 20 % outliers, 5 um noise; CPU time)",
               "",
               "| family | sections | us/profile tracked | profiles/s tracked | hypotheses/section "
