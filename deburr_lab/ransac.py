@@ -34,6 +34,12 @@ THRESHOLD_FLOOR = 0.003
 THRESHOLD_SIGMAS = 3.0
 # Local-optimisation rounds per new best model (rarely more than two improve).
 LO_STEPS = 3
+# Automatic threshold: when the first fit keeps fewer than this fraction of the points, its
+# threshold is taken to be below the data's scatter and is widened (at most MAX_WIDENINGS times).
+# 0.35 sits well under the 50 %-outlier design point, so seeded synthetic profiles (<= 50 %
+# outliers) never trigger it; real SICK rows with a 3 um first guess keep 5-30 %.
+MIN_INLIER_FRACTION = 0.35
+MAX_WIDENINGS = 3
 
 _KERNEL_FAMILIES = {"line": (0, 1), "circle": (2, 0)}
 _KERNEL_FAMILIES.update({f"poly{d}": (1, d) for d in range(1, 7)})
@@ -133,6 +139,15 @@ def _threshold_from_inliers(fit, pts, sigmas=THRESHOLD_SIGMAS, floor=THRESHOLD_F
     noise, and the threshold only needs that)."""
     idx = np.flatnonzero(fit.inliers)
     idx = idx[:: max(1, idx.shape[0] // 500)]
+    res = np.asarray(fit.model.residuals(_rows(pts, idx)), float)
+    sigma = 1.4826 * _median(np.abs(res - _median(res)))
+    return max(sigmas * sigma, floor)
+
+
+def _threshold_from_all(fit, pts, sigmas=THRESHOLD_SIGMAS, floor=THRESHOLD_FLOOR):
+    """``max(sigmas * 1.4826 * MAD(r), floor)`` over every point's residual to ``fit.model``
+    (strided subsample of ~1,000): robust while fewer than half the points are outliers."""
+    idx = np.arange(0, pts.shape[0], max(1, pts.shape[0] // 1000))
     res = np.asarray(fit.model.residuals(_rows(pts, idx)), float)
     sigma = 1.4826 * _median(np.abs(res - _median(res)))
     return max(sigmas * sigma, floor)
@@ -372,7 +387,20 @@ def ransac(points, model, *, threshold=None, probability=0.99, max_trials=10_000
         if not first:
             return first
         t1 = _threshold_from_inliers(first, pts)
-        if abs(t1 - t0) <= 0.25 * t0:
+        for _ in range(MAX_WIDENINGS):
+            # Far fewer inliers than the 50 % design point: the first guess sits below the data's
+            # real scatter (surface texture, quantised heights: real SICK rows give sigma_hat ~ 0
+            # from second differences). Widen to 3 robust sigmas of *all* residuals to the current
+            # model (a breakdown point of 50 %), refit, and repeat while that still holds.
+            if first.n_inliers >= MIN_INLIER_FRACTION * n:
+                break
+            t1 = max(t1, _threshold_from_all(first, pts))
+            wider = ransac(pts, model, threshold=t1, rng=gen, initial=first.model, **kw)
+            if not wider:
+                break
+            first = wider
+            t1 = max(_threshold_from_inliers(first, pts), first.threshold)
+        if abs(t1 - first.threshold) <= 0.25 * first.threshold:
             return first
         second = ransac(pts, model, threshold=t1, rng=gen, initial=first.model, **kw)
         return second if second else first

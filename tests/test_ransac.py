@@ -327,3 +327,22 @@ def test_200_profile_statistics(family):
         assert not np.any(fit.inliers & (prof.clutter | prof.spike)[prof.valid])
     assert fails <= 2
     assert np.percentile(rms, 90) < 0.001
+
+
+def test_automatic_threshold_widens_on_real_quantised_rows(monkeypatch):
+    """Real SICK heights are quantised (z step 4.5 um) and textured: second differences give a
+    noise estimate of ~0, and a 3 um first threshold keeps < 10 % of the plane under the lying
+    cylinder (AnalyzeHeightMap row 450, x in (-35, -3) mm: a flat face, see fig03_residuals_real).
+    The automatic rule must widen it to the data's scatter."""
+    from deburr_lab import io
+    from deburr_lab import ransac as R
+
+    pts = io.load_sick("AnalyzeHeightMap").profile(450).points
+    seg = pts[(pts[:, 0] > -35) & (pts[:, 0] < -3)]
+    fit = R.ransac(seg, "line", rng=0)
+    assert fit
+    assert fit.n_inliers >= 0.8 * seg.shape[0]
+    assert fit.threshold > 0.02
+    monkeypatch.setattr(R, "MIN_INLIER_FRACTION", 0.0)      # the rule without the widening
+    narrow = R.ransac(seg, "line", rng=0)
+    assert narrow.n_inliers < 0.35 * seg.shape[0]
