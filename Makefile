@@ -5,7 +5,6 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.deburr-lab-installed
 export MPLBACKEND := Agg
 export PYVISTA_OFF_SCREEN := true
-export NUMBA_CACHE_DIR := $(CURDIR)/$(VENV)/numba-cache
 
 .PHONY: figures test test-fast notebooks bench lab clean-venv
 

@@ -29,4 +29,7 @@ if [ ! -x .venv/bin/python ]; then
 fi
 .venv/bin/python -m pip install --quiet --disable-pip-version-check -r environment.txt
 .venv/bin/python -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
+# Compile the numba kernels now (~20 s once) so that no later run pays for the JIT: numba caches
+# them next to the sources, where the CLI, notebooks and tests all load them in < 1 s.
+.venv/bin/python -m deburr_lab.warmup
 echo "bootstrap: .venv ready"

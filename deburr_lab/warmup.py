@@ -1,0 +1,71 @@
+"""Compile and cache every numba kernel once, so that no user run pays for the JIT.
+
+``make`` runs ``python -m deburr_lab.warmup`` right after installing (scripts/bootstrap.sh). numba
+writes the compiled code next to the sources (``__pycache__``, ``cache=True``), where every later
+process - the command line, notebooks, tests - loads it in well under a second instead of
+compiling for ~15 s. Each step goes through the public API on a tiny seeded input.
+"""
+import sys
+import time
+
+__all__ = ["warm_up"]
+
+
+def _ransac():
+    from deburr_lab import ransac, synthetic
+
+    for family in ("line", "poly4", "circle"):
+        prof = synthetic.make_profile(family, n_points=400, burrs=1, rng=0)
+        assert ransac.ransac(prof.points, family, rng=0), family
+    tracker = ransac.Tracker("line")
+    prof = synthetic.make_profile("line", n_points=400, rng=1)
+    tracker.fit(prof.points, rng=0)
+    tracker.fit(prof.points, rng=0)
+
+
+def _superellipse():
+    from deburr_lab import models, synthetic
+
+    prof = synthetic.make_profile("superellipse", n_points=200, rng=0)
+    models.Superellipse.from_params(**prof.params).residuals(prof.points)
+
+
+def _csv_parser():
+    from deburr_lab import io
+
+    kernel = io._compiled_kernel()
+    if kernel is not None:
+        io._parse_with_kernel("1.5,2.25\n3,4\n", 2)
+
+
+def _sensor():
+    import numpy as np
+    import trimesh
+
+    from deburr_lab import sensor
+
+    box = trimesh.creation.box(extents=(40.0, 40.0, 10.0))
+    pose = np.eye(4)
+    pose[2, 3] = 5.0
+    sensor.scan_mesh(box, pose[None], sensor.LaserLineSensor(n_points=64), rng=0)
+
+
+STEPS = (("ransac kernels", _ransac), ("superellipse distance", _superellipse),
+         ("CSV parser", _csv_parser), ("sensor shading", _sensor))
+
+
+def warm_up(verbose=True):
+    """Run every compiled path once; returns ``{step: seconds}``."""
+    times = {}
+    for name, step in STEPS:
+        t0 = time.perf_counter()
+        step()
+        times[name] = time.perf_counter() - t0
+        if verbose:
+            print(f"warmup: {name}: {times[name]:.1f} s", flush=True)
+    return times
+
+
+if __name__ == "__main__":
+    warm_up()
+    sys.exit(0)
