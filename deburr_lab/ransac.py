@@ -34,6 +34,10 @@ THRESHOLD_FLOOR = 0.003
 THRESHOLD_SIGMAS = 3.0
 # Local-optimisation rounds per new best model (rarely more than two improve).
 LO_STEPS = 3
+# The numpy path (ellipse, superellipse) refits up to this many times while the cost drops: a
+# superellipse hypothesis from six points covers part of the arc, and its inlier band widens
+# refit by refit (3 refits left 3 of 40 seeded profiles > 5 um off the truth, 10 refits none).
+LO_STEPS_NUMPY = 10
 # Automatic threshold: when the first fit keeps fewer than this fraction of the points, its
 # threshold is taken to be below the data's scatter and is widened (at most MAX_WIDENINGS times).
 # 0.35 sits well under the 50 %-outlier design point, so seeded synthetic profiles (<= 50 %
@@ -537,7 +541,7 @@ def _ransac_numpy(pts, cls, threshold, probability, max_trials, scoring, refine,
         nonlocal n_refits
         if not refine:
             return model, cost, mask
-        for _ in range(LO_STEPS):
+        for _ in range(LO_STEPS_NUMPY):
             if mask.sum() < ns:
                 break
             cand = cls.from_estimate(pts[mask])

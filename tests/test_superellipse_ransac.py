@@ -14,9 +14,8 @@ def _profile(k=0):
 
 def test_ransac_superellipse_recovers_truth():
     """10 seeded profiles (5 um noise, 3 burrs, outliers): RMS distance of the true boundary to the
-    fit. Measured: median 0.25 um, 9 of 10 below 5 um; the one above (seed 5, 8.8 um) ends with a
-    fit biased towards its hypothesis - ransac's 3 local-optimisation refits stop before the
-    inlier set spans the whole arc (10 refits: all 40 of seeds 0-39 below 2.3 um)."""
+    fit. With up to 10 local-optimisation refits (ransac.LO_STEPS_NUMPY) all 40 of seeds 0-39
+    measured below 2.3 um (median 0.22 um)."""
     rms = []
     for k in range(10):
         prof = _profile(k)
@@ -25,7 +24,7 @@ def test_ransac_superellipse_recovers_truth():
         rms.append(1e3 * np.sqrt(np.mean(fit.model.residuals(prof.true_curve()) ** 2)))
     rms = np.array(rms)
     assert np.median(rms) < 1.0
-    assert np.count_nonzero(rms < 5.0) >= 8
+    assert np.all(rms < 5.0)
 
 
 def test_ransac_superellipse_is_reproducible():
