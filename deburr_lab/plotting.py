@@ -77,19 +77,11 @@ def plot_selection_table(selection, ax=None, columns=("name", "n_params", "r2", 
 
     Returns the ``matplotlib.table.Table``; the accepted row is highlighted.
     """
-    import math
+    from deburr_lab.selection import format_cell
 
     ax = new_axes(ax)
     ax.axis("off")
-
-    def cell(v):
-        if isinstance(v, (bool, np.bool_)):
-            return "yes" if v else "no"
-        if isinstance(v, float):
-            return "-" if math.isnan(v) else f"{v:.3g}"
-        return str(v)
-
-    rows = [[cell(r.get(c, "")) for c in columns] for r in selection.table]
+    rows = [[format_cell(r.get(c, ""), digits=3) for c in columns] for r in selection.table]
     table = ax.table(cellText=rows, colLabels=list(columns), loc="center", cellLoc="center")
     table.auto_set_font_size(False)
     table.set_fontsize(fontsize)

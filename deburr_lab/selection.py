@@ -481,16 +481,19 @@ class Selection:
                 f"rule={self.rule!r}, candidates={[r['name'] for r in self.table]})")
 
 
+def format_cell(v, digits=4):
+    """One table cell as text: booleans as yes/no, NaN as "-", floats in ``digits`` significant digits."""
+    if isinstance(v, (bool, np.bool_)):
+        return "yes" if v else "no"
+    if isinstance(v, float):
+        return "-" if math.isnan(v) else f"{v:.{digits}g}"
+    return str(v)
+
+
 def format_table(rows, columns=TABLE_COLUMNS):
     """Fixed-width text table of dict ``rows`` over ``columns`` (floats in 4 significant digits)."""
-    def cell(v):
-        if isinstance(v, (bool, np.bool_)):
-            return "yes" if v else "no"
-        if isinstance(v, float):
-            return "-" if math.isnan(v) else f"{v:.4g}"
-        return str(v)
-
-    cells = [[str(c) for c in columns]] + [[cell(r.get(c, "")) for c in columns] for r in rows]
+    cells = ([[str(c) for c in columns]]
+             + [[format_cell(r.get(c, "")) for c in columns] for r in rows])
     widths = [max(len(row[i]) for row in cells) for i in range(len(columns))]
     lines = ["  ".join(v.ljust(w) for v, w in zip(row, widths)).rstrip() for row in cells]
     lines.insert(1, "  ".join("-" * w for w in widths))
