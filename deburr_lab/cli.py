@@ -74,6 +74,19 @@ def _eps(text):
     return value
 
 
+def _threshold(text):
+    if text.strip().lower() == "auto":
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"--threshold must be a number of mm or 'auto', got {text!r}") from None
+    if not (_finite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"--threshold must be > 0 mm, got {text!r}")
+    return value
+
+
 def _radius(text):
     try:
         value = float(text)
@@ -105,6 +118,9 @@ def _add_fit_options(p):
     p.add_argument("--sensor", type=_sensor, default=None, metavar="X,Z",
                    help="sensor position in profile coordinates, mm (write --sensor=X,Z for "
                         "negative X); default above the profile")
+    p.add_argument("--threshold", type=_threshold, default=None, metavar="MM|auto",
+                   help="RANSAC inlier distance in mm, or auto: 3 robust noise sigmas, widened when "
+                        "the first fit keeps < 35 %% of the points (default auto)")
     p.add_argument("--tool-radius", type=_radius, default=3.0, metavar="MM",
                    help="cutter radius in mm (default 3: a 6 mm end mill)")
     p.add_argument("--seed", type=_seed, default=0, metavar="N", help="RANSAC seed (default 0)")
@@ -123,6 +139,7 @@ def _plan_of(args):
         return None
     given = [opt for opt, on in (("--model", args.model is not None), ("--eps", args.eps != "auto"),
                                  ("--sensor", args.sensor is not None),
+                                 ("--threshold", args.threshold is not None),
                                  ("--tool-radius", args.tool_radius != 3.0)) if on]
     if given:
         raise DataError(args.plan, f"{', '.join(given)} cannot be combined with --plan (the plan sets "
@@ -133,7 +150,8 @@ def _plan_of(args):
 
 
 def _fit_kwargs(args):
-    return dict(model=args.model, eps=args.eps, sensor=args.sensor, tool_radius=args.tool_radius)
+    return dict(model=args.model, eps=args.eps, sensor=args.sensor, tool_radius=args.tool_radius,
+                threshold=args.threshold)
 
 
 def _add_profile(sub):

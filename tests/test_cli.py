@@ -263,3 +263,29 @@ def test_process_scan_tracks_the_model_and_is_reproducible():
     assert failed["error"] and tuple(failed)[:-1] == JSON_KEYS and 1 not in failed["burr"]
     assert [r.to_json_dict() for r in results[:3]] == [r.to_json_dict() for r in first[:3]]
     assert not any(isinstance(r, ProfileFailure) for r in results[4:])
+
+
+def test_threshold_option_sets_the_ransac_inlier_distance(profile_csv, burry, tmp_path, capsys):
+    """--threshold MM is the RANSAC inlier distance: a band of 2 um (under half the 5 um noise)
+    keeps far fewer inliers than the automatic 3-sigma band; 'auto' equals leaving it out."""
+    outs = {}
+    for name, extra in (("default", []), ("auto", ["--threshold", "auto"]),
+                        ("narrow", ["--threshold", "0.002"])):
+        out = tmp_path / f"{name}.json"
+        code, _, err = _run(["profile", profile_csv, "--model", "poly4", *extra, "--json", out],
+                            capsys)
+        assert code == 0 and err == ""
+        outs[name] = json.loads(out.read_text())
+    assert outs["auto"] == outs["default"]
+    n_valid = int(burry.valid.sum())
+    assert sum(outs["default"]["inlier"]) > 0.8 * n_valid
+    assert sum(outs["narrow"]["inlier"]) < 0.5 * n_valid
+
+
+@pytest.mark.parametrize("value", ["-1", "0", "abc", "nan"])
+def test_bad_threshold_is_one_line_exit_2(profile_csv, tmp_path, capsys, value):
+    out = tmp_path / "o.json"
+    code, _, err = _run(["profile", profile_csv, "--model", "line", f"--threshold={value}",
+                         "--json", out], capsys)
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "--threshold" in err
+    assert not out.exists()
