@@ -62,39 +62,31 @@ def _finite(v):
     return v == v and v not in (float("inf"), float("-inf"))
 
 
-def _eps(text):
-    if text.strip().lower() == "auto":
-        return "auto"
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--eps must be a number of mm or 'auto', got {text!r}") from None
-    if not (_finite(value) and value >= 0):
-        raise argparse.ArgumentTypeError(f"--eps must be a finite number >= 0, got {text!r}")
-    return value
+_NO_AUTO = object()
 
 
-def _threshold(text):
-    if text.strip().lower() == "auto":
-        return None
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"--threshold must be a number of mm or 'auto', got {text!r}") from None
-    if not (_finite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"--threshold must be > 0 mm, got {text!r}")
-    return value
+def _mm_option(option, *, zero_ok=False, auto=_NO_AUTO):
+    """An argparse type for a length in mm (finite, > 0 or >= 0), optionally also the word 'auto'."""
+    words = "a number of mm" + ("" if auto is _NO_AUTO else " or 'auto'")
+    bound = ">= 0" if zero_ok else "> 0 mm"
+
+    def parse(text):
+        if auto is not _NO_AUTO and text.strip().lower() == "auto":
+            return auto
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{option} must be {words}, got {text!r}") from None
+        if not (_finite(value) and (value >= 0 if zero_ok else value > 0)):
+            raise argparse.ArgumentTypeError(f"{option} must be a finite number {bound}, got {text!r}")
+        return value
+
+    return parse
 
 
-def _radius(text):
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--tool-radius must be a number of mm, got {text!r}") from None
-    if not (_finite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"--tool-radius must be > 0 mm, got {text!r}")
-    return value
+_eps = _mm_option("--eps", zero_ok=True, auto="auto")
+_threshold = _mm_option("--threshold", auto=None)
+_radius = _mm_option("--tool-radius")
 
 
 def _seed(text):
