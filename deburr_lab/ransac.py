@@ -137,24 +137,25 @@ def _median(a):
     return float(np.partition(a, k)[k])
 
 
-def _threshold_from_inliers(fit, pts, sigmas=THRESHOLD_SIGMAS, floor=THRESHOLD_FLOOR):
-    """``max(sigmas * 1.4826 * MAD(r), floor)`` over the inliers' orthogonal residuals (at most
-    ~500 of them, a strided subsample: the MAD of 500 normal residuals is within ~5 % of the
-    noise, and the threshold only needs that)."""
+def _robust_threshold(fit, pts, idx, sigmas=THRESHOLD_SIGMAS, floor=THRESHOLD_FLOOR):
+    """``max(sigmas * 1.4826 * MAD(r), floor)`` over the residuals of rows ``idx`` to ``fit.model``."""
+    res = np.asarray(fit.model.residuals(_rows(pts, idx)), float)
+    sigma = 1.4826 * _median(np.abs(res - _median(res)))
+    return max(sigmas * sigma, floor)
+
+
+def _threshold_from_inliers(fit, pts):
+    """Robust threshold over the inliers' orthogonal residuals (at most ~500 of them, a strided
+    subsample: the MAD of 500 normal residuals is within ~5 % of the noise, and the threshold only
+    needs that)."""
     idx = np.flatnonzero(fit.inliers)
-    idx = idx[:: max(1, idx.shape[0] // 500)]
-    res = np.asarray(fit.model.residuals(_rows(pts, idx)), float)
-    sigma = 1.4826 * _median(np.abs(res - _median(res)))
-    return max(sigmas * sigma, floor)
+    return _robust_threshold(fit, pts, idx[:: max(1, idx.shape[0] // 500)])
 
 
-def _threshold_from_all(fit, pts, sigmas=THRESHOLD_SIGMAS, floor=THRESHOLD_FLOOR):
-    """``max(sigmas * 1.4826 * MAD(r), floor)`` over every point's residual to ``fit.model``
-    (strided subsample of ~1,000): robust while fewer than half the points are outliers."""
-    idx = np.arange(0, pts.shape[0], max(1, pts.shape[0] // 1000))
-    res = np.asarray(fit.model.residuals(_rows(pts, idx)), float)
-    sigma = 1.4826 * _median(np.abs(res - _median(res)))
-    return max(sigmas * sigma, floor)
+def _threshold_from_all(fit, pts):
+    """Robust threshold over every point's residual (strided subsample of ~1,000): robust while
+    fewer than half the points are outliers."""
+    return _robust_threshold(fit, pts, np.arange(0, pts.shape[0], max(1, pts.shape[0] // 1000)))
 
 
 @dataclass(frozen=True, repr=False)
