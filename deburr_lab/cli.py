@@ -193,14 +193,17 @@ def write_atomic(path, data):
 
 
 def write_npz(arrays):
-    """``.npz`` bytes of ``{name: array}`` with fixed zip timestamps (np.savez stamps the clock)."""
+    """``.npz`` bytes of ``{name: array}`` with fixed zip timestamps (np.savez stamps the clock).
+
+    Members are stored uncompressed (``ZIP_STORED``, as ``np.savez`` does): deflating a scan's
+    distances cost ~0.6 ms per profile, four times the rest of ``scan --npz``."""
     import numpy as np
 
     buf = _io.BytesIO()
-    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_STORED) as zf:
         for name, arr in arrays.items():
             info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
-            info.compress_type = zipfile.ZIP_DEFLATED
+            info.compress_type = zipfile.ZIP_STORED
             info.external_attr = 0o644 << 16
             member = _io.BytesIO()
             np.lib.format.write_array(member, np.asarray(arr), allow_pickle=False)
@@ -267,6 +270,9 @@ def _run_scan(args):
         else:
             write_atomic(args.npz_out, write_npz(result.arrays()))
         return 0
+    if args.npz_out and _fast_model(args.model):
+        write_atomic(args.npz_out, write_npz(_fast_scan_arrays(args)))
+        return 0
     scan, results = _scan_results(args)
     if args.json_out:
         profiles = [{"profile": int(pid), **r.to_json_dict()} for pid, r in zip(scan.ids, results)]
@@ -274,6 +280,33 @@ def _run_scan(args):
     else:
         write_atomic(args.npz_out, write_npz(_scan_arrays(scan, results)))
     return 0
+
+
+def _fast_model(model):
+    from deburr_lab.fastscan import FAST_MODELS
+
+    return str(model).lower() in FAST_MODELS
+
+
+def _fast_scan_arrays(args):
+    """``scan --npz`` for the compiled families: :func:`deburr_lab.fastscan.scan_arrays` (the
+    same arrays as :func:`_scan_arrays` of the pipeline's results, without the per-profile
+    objects and the cutter path, which the NPZ does not carry)."""
+    from deburr_lab.errors import DataError
+    from deburr_lab.fastscan import _scan
+    from deburr_lab.io import read_scan
+    from deburr_lab.pipeline import check_model_name
+
+    name = check_model_name(args.model, args.input)
+    scan = read_scan(args.input)
+    if len(scan) == 0:
+        raise DataError(args.input, "the scan has no profiles")
+    arrays, messages = _scan(scan, name, eps=args.eps, sensor=args.sensor,
+                             threshold=args.threshold, rng=args.seed, source=args.input)
+    if len(messages) == len(scan):
+        reasons = sorted(set(messages))
+        raise DataError(args.input, f"no profile could be processed ({'; '.join(reasons[:3])})")
+    return arrays
 
 
 def _scan_arrays(scan, results):

@@ -7,7 +7,9 @@
    order first, stopping at the first adequate one; when none is adequate, the one with the lowest
    BIC), then RANSAC fits that family: ``auto`` costs the selection plus one RANSAC run;
 2. the robust fit: :func:`deburr_lab.ransac.ransac` (``"corner"``: :func:`deburr_lab.ransac.fit_corner`,
-   the paper's two sequential line fits), then a least-squares polish on the consensus set;
+   the paper's two sequential line fits); families on the numpy path (corner, ellipse,
+   superellipse) then get a least-squares polish on the consensus set, the compiled families
+   (line, poly1..poly6, circle) keep the kernel's model (its loop ends with that refit);
 3. burrs: :func:`deburr_lab.burrs.detect_burrs` (oriented sign test, epsilon, segments, p-value);
 4. the cutter path: :func:`deburr_lab.toolpath.cutter_path` (flank placement over the burr
    segments plus a lead of 1 mm).
@@ -24,8 +26,8 @@ import numpy as np
 
 from deburr_lab.errors import DataError
 
-__all__ = ["ProfileResult", "ProfileFailure", "process_profile", "process_scan", "JSON_KEYS",
-           "MODEL_NAMES", "check_model_name"]
+__all__ = ["ProfileResult", "ProfileFailure", "process_profile", "process_scan", "profile_seeds",
+           "JSON_KEYS", "MODEL_NAMES", "check_model_name"]
 
 #: Keys of the per-profile JSON, in output order (the command line's contract).
 JSON_KEYS = ("model", "params", "r2", "eps_mm", "n_points", "n_valid", "iterations", "inlier",
@@ -73,9 +75,9 @@ class ProfileResult:
     model : CurveModel
         The fitted nominal boundary.
     fit : RansacResult or CornerResult
-        The robust fit (``iterations``, ``threshold``...). ``model`` may differ from ``fit.model``:
-        the pipeline polishes it by least squares on the consensus set (kept only when the
-        MSAC cost drops).
+        The robust fit (``iterations``, ``threshold``...). ``model`` may differ from ``fit.model``
+        for the numpy-path families: the pipeline polishes it by least squares on the consensus
+        set (kept only when the MSAC cost drops).
     inlier : (M,) bool
         Points within the fit's threshold of ``model``, per input row (False at dropouts).
     r2 : float
@@ -247,7 +249,15 @@ def _fit(points, name, threshold, probability, rng, tracker, source):
     if not fit or model is None:
         reason = getattr(fit, "reason", None) or "no model found"
         raise DataError(source, f"{name} fit failed: {reason}")
+    if name in _KERNEL_MODELS:
+        # The compiled kernel already ends with a least-squares local optimisation on its
+        # inliers: its model and mask are final (what deburr_lab.fastscan reproduces).
+        return fit, model, np.asarray(fit.inliers, dtype=bool)
     return (fit, *_polish(points, model, fit))
+
+
+#: Families fitted by the compiled RANSAC kernel (refine on): no extra least-squares polish.
+_KERNEL_MODELS = ("line", "poly1", "poly2", "poly3", "poly4", "poly5", "poly6", "circle")
 
 
 def _polish(points, model, fit, rounds=2):
@@ -392,6 +402,12 @@ def _process_profile(x, z, valid=None, *, model="line", eps="auto", sensor=None,
                          source=source)
 
 
+def profile_seeds(rng, n):
+    """``(n,)`` int64 seeds of a scan's profiles: ``np.random.default_rng(rng).integers(0, 2**32,
+    size=n)`` (one draw for the whole scan; a Generator per profile costs ~26 us)."""
+    return np.random.default_rng(rng).integers(0, 2**32, size=int(n))
+
+
 def process_scan(scan, *, model="line", rng=None, track=True, progress=None, source=None, **kwargs):
     """Run :func:`process_profile` on every profile of a scan, in order.
 
@@ -401,7 +417,9 @@ def process_scan(scan, *, model="line", rng=None, track=True, progress=None, sou
     model : str, optional
         As for :func:`process_profile` (``"auto"`` selects per profile).
     rng : {numpy.random.Generator, int}, optional
-        Seeds profile ``i`` with child ``i`` of ``np.random.default_rng(rng).spawn(len(scan))``.
+        Profile ``i`` gets the int seed :func:`profile_seeds` ``(rng, len(scan))[i]`` (one
+        vectorised draw ``np.random.default_rng(rng).integers(0, 2**32, size=n)``; an int seeds
+        the compiled sampler directly, so its warm and cold fits use the same seed).
     track : bool, optional
         Track the model from profile to profile (one :class:`ransac.Tracker` per family).
     progress : bool or None, optional
@@ -421,14 +439,14 @@ def process_scan(scan, *, model="line", rng=None, track=True, progress=None, sou
     source = scan.source if source is None else source
     requested = check_model_name(model, source)
     n = len(scan)
-    rngs = np.random.default_rng(rng).spawn(n) if n else []
+    seeds = profile_seeds(rng, n).tolist()
     trackers = {} if track else None
     disable = (not progress) if progress is not None else (None if n > 20 else True)
     with tqdm(total=n, disable=disable, unit="profile", leave=False) as bar:
         for i in range(n):
             prof = scan.profile(i)
             try:
-                yield process_profile(prof.x, prof.z, prof.valid, model=requested, rng=rngs[i],
+                yield process_profile(prof.x, prof.z, prof.valid, model=requested, rng=seeds[i],
                                       tracker=trackers, source=source, profile_id=int(prof.id),
                                       **kwargs)
             except DataError as err:

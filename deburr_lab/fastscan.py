@@ -1,0 +1,310 @@
+"""The scan's NPZ arrays without the per-profile objects: the fast path of ``scan --npz``.
+
+:func:`scan_arrays` gives exactly what ``cli._scan_arrays(scan, list(pipeline.process_scan(...)))``
+gives for the compiled model families (``line``, ``poly1``..``poly6``, ``circle``), at a fraction
+of the cost: per profile, one compiled call gathers the valid points, the tracked RANSAC fit calls
+:func:`deburr_lab._ransac_kernels.run` directly (the logic of :meth:`deburr_lab.ransac.Tracker.fit`:
+warm start from the previous model, accepted when it keeps >= 0.8 x the previous inlier ratio,
+else a cold start and the better score wins; the first successful cold fit's automatic threshold
+is kept), and one compiled call (:func:`deburr_lab._fastscan_kernels.finish`) computes the
+oriented distances, epsilon, burr chains, p-value inputs and r2 straight into the output rows.
+No model objects, results or Generators are made per profile; the cutter path (not part of the
+NPZ) is not computed.
+
+The seeds are the pipeline's: profile ``i`` uses ``np.random.default_rng(rng).integers(0, 2**32,
+size=n)[i]`` (:func:`deburr_lab.pipeline.profile_seeds`), the same int for its warm and cold fits.
+
+Anything else (other families, ``"auto"``, malformed options) runs the reference path, so the
+result is always the reference's.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["scan_arrays", "FAST_MODELS"]
+
+#: Model names with a fast path.
+FAST_MODELS = ("line", "poly1", "poly2", "poly3", "poly4", "poly5", "poly6", "circle")
+
+# The pipeline's Tracker: warm result accepted at >= ACCEPT x the previous inlier ratio.
+ACCEPT = 0.8
+_LINE, _POLY, _CIRCLE = 0, 1, 2
+
+
+def _family(name):
+    if name == "line":
+        return _LINE, 1, 2
+    if name == "circle":
+        return _CIRCLE, 0, 3
+    deg = int(name[4:])
+    return _POLY, deg, deg + 1
+
+
+def _line_canonical(phi, rho):
+    # models._line_canonical (a Line's constructor), operation by operation
+    nx, nz = math.cos(phi), math.sin(phi)
+    if abs(nz) <= 1e-15:
+        return (0.0, rho) if nx > 0 else (0.0, -rho)
+    if nz < 0:
+        phi, rho = phi + math.pi, -rho
+    return math.atan2(math.sin(phi), math.cos(phi)), rho
+
+
+def _from_kernel(family, deg, w):
+    """Kernel output ``w`` -> (prm for ``finish``, init for the next warm start), as
+    ``ransac._build_model`` then ``ransac._kernel_vector`` would give them."""
+    if family == _LINE:
+        phi, rho = _line_canonical(math.atan2(float(w[1]), float(w[0])), float(w[2]))
+        v = np.array([math.cos(phi), math.sin(phi), rho])
+        return v, v
+    if family == _CIRCLE:
+        v = w[:3].copy()
+        return v, v
+    init = w[: deg + 2].copy()
+    prm = np.empty(deg + 3)
+    prm[: deg + 2] = init
+    prm[deg + 2] = 1.0
+    return prm, init
+
+
+def _from_model(family, deg, model):
+    """A fitted model object (from ``ransac.ransac``) -> (prm, init)."""
+    if family == _LINE:
+        v = np.array([math.cos(model.phi), math.sin(model.phi), model.rho])
+        return v, v
+    if family == _CIRCLE:
+        v = np.array([model.xc, model.zc, model.r])
+        return v, v
+    prm = np.empty(deg + 3)
+    prm[: deg + 1] = model.coef_t
+    prm[deg + 1] = model.x0
+    prm[deg + 2] = model.scale
+    init = np.array([float(a) for a in (model.coef_t / model.scale ** np.arange(deg + 1))]
+                    + [model.x0])
+    return prm, init
+
+
+def _reference(scan, model, eps, sensor, threshold, probability, rng, source):
+    from deburr_lab.cli import _scan_arrays
+    from deburr_lab.pipeline import process_scan
+
+    results = list(process_scan(scan, model=model, rng=rng, eps=eps, sensor=sensor,
+                                threshold=threshold, probability=probability, source=source,
+                                progress=False))
+    messages = [r.message for r in results if not hasattr(r, "burrs")]
+    return _scan_arrays(scan, results), messages
+
+
+def _fast_options(model, eps, sensor, threshold, probability):
+    """(sensor tuple or None, eps float or None) when the fast path applies, else None."""
+    if not isinstance(model, str) or model.lower() not in FAST_MODELS:
+        return None
+    if isinstance(eps, str):
+        if eps != "auto":
+            return None
+        eps_value = None
+    else:
+        try:
+            eps_value = float(eps)
+        except (TypeError, ValueError):
+            return None
+        if not (math.isfinite(eps_value) and eps_value >= 0):
+            return None
+    if sensor is not None:
+        try:
+            sensor = tuple(float(v) for v in np.ravel(sensor))
+        except (TypeError, ValueError):
+            return None
+        if len(sensor) != 2:
+            return None
+    if threshold is not None:
+        try:
+            t = float(threshold)
+        except (TypeError, ValueError):
+            return None
+        if not (math.isfinite(t) and t > 0):
+            return None
+    if isinstance(probability, bool) or not (0.0 < probability < 1.0):
+        return None
+    return sensor, eps_value
+
+
+def scan_arrays(scan, model, *, eps="auto", sensor=None, threshold=None, probability=0.99,
+                rng=None):
+    """The ``scan --npz`` arrays of a scan: ``cli._scan_arrays(scan, list(process_scan(...)))``.
+
+    Parameters
+    ----------
+    scan : io.Scan
+    model : str
+        Fast for ``line``, ``poly1``..``poly6`` and ``circle``; any other name runs the
+        reference pipeline.
+    eps, sensor, threshold, probability, rng
+        As for :func:`deburr_lab.pipeline.process_scan` (``rng``: an int, a Generator or None).
+
+    Returns
+    -------
+    dict
+        ``profile``, ``inlier``, ``burr``, ``distance_mm``, ``model``, ``r2``, ``eps_mm``,
+        ``iterations``, ``burr_present``, ``pvalue``, ``n_burrs`` (keys, dtypes and shapes of
+        ``cli._scan_arrays``). A profile that cannot be processed keeps the empty values.
+    """
+    return _scan(scan, model, eps=eps, sensor=sensor, threshold=threshold,
+                 probability=probability, rng=rng)[0]
+
+
+def _scan(scan, model, *, eps="auto", sensor=None, threshold=None, probability=0.99, rng=None,
+          source=None):
+    """``(arrays, failure messages)``: :func:`scan_arrays` plus why profiles failed (in order)."""
+    opts = _fast_options(model, eps, sensor, threshold, probability)
+    if opts is None:
+        return _reference(scan, model, eps, sensor, threshold, probability, rng, source)
+    from deburr_lab import _fastscan_kernels as FK
+    from deburr_lab import _ransac_kernels as RK
+    from deburr_lab import burrs as burrs_mod
+    from deburr_lab import models as models_mod
+    from deburr_lab import ransac as ransac_mod
+    from deburr_lab.pipeline import profile_seeds
+
+    sensor, eps_value = opts
+    name = model.lower()
+    family, deg, ns = _family(name)
+    need = max(2 * ns, 5)
+    spread = family == _POLY
+    log1mp = math.log1p(-probability)
+    max_trials = int(ransac_mod.ransac.__kwdefaults__["max_trials"])
+    lo_steps = int(ransac_mod.LO_STEPS)
+    thr = None if threshold is None else float(threshold)
+    eps_auto = eps_value is None
+    eps_user = 0.0 if eps_auto else eps_value
+    has_sensor = sensor is not None
+    sx, sz = sensor if has_sensor else (0.0, 0.0)
+    k_eps, precision = float(burrs_mod.EPS_K), float(burrs_mod.SENSOR_PRECISION)
+    mad = float(burrs_mod.MAD_TO_SIGMA)
+    iters_foot, xtol = int(models_mod.FOOT_NEWTON_ITER), float(models_mod.FOOT_XTOL)
+    pvalue_of = burrs_mod.longest_run_pvalue
+    sqrt2 = math.sqrt(2.0)
+    run, finish, gather = RK.run, FK.finish, FK.gather
+    no_init = np.zeros(1)
+
+    X = np.ascontiguousarray(scan.x, dtype=np.float64)
+    Z = np.ascontiguousarray(scan.z, dtype=np.float64)
+    V = np.ascontiguousarray(scan.valid, dtype=np.bool_)
+    counts = [int(c) for c in scan.counts]
+    n, m = Z.shape
+    inlier = np.zeros((n, m), dtype=bool)
+    burr = np.zeros((n, m), dtype=bool)
+    distance = np.full((n, m), np.nan)
+    model_arr = np.full(n, "", dtype="<U12")
+    r2, eps_out, pvalue = (np.full(n, np.nan) for _ in range(3))
+    iterations = np.zeros(n, dtype=np.int64)
+    present = np.zeros(n, dtype=bool)
+    n_burrs = np.zeros(n, dtype=np.int64)
+    P = np.empty((m, 2))
+    rows = np.empty(m, dtype=np.int64)
+    masks = (np.empty(m, dtype=np.bool_), np.empty(m, dtype=np.bool_))
+    seeds = profile_seeds(rng, n).tolist()
+    messages = []
+
+    # Tracker state: the last good model (init vector for the kernel) and its inlier ratio.
+    have_model = False
+    init = no_init
+    ratio = None
+    for i in range(n):
+        k = counts[i]
+        if k == 0:
+            messages.append("the profile has no points")
+            continue
+        nv = gather(X, Z, V, i, k, P, rows)
+        if nv == 0:
+            messages.append(f"all {k} points are dropouts")
+            continue
+        if nv < need:
+            messages.append(f"only {nv} valid points: model {name!r} needs at least {need}")
+            continue
+        pts = P[:nv]
+        seed = seeds[i]
+        # --- Tracker.fit ---
+        warm = None     # (w or result, mask, iterations, score, n_inliers)
+        accepted = False
+        if have_model:
+            mk = masks[0][:nv]
+            status, w, it, _t, cost, n_inl, n_deg, _r = run(
+                family, pts, deg, thr, log1mp, max_trials, True, True, seed, spread, init, True,
+                lo_steps, mk)
+            if math.isfinite(cost) and not (n_inl == 0 and n_deg >= it) and n_inl >= need:
+                warm = (w, mk, it, float(cost), n_inl)
+                accepted = ratio is None or n_inl / nv >= ACCEPT * ratio
+        from_kernel = True
+        if accepted:
+            best = warm
+        else:
+            reason = None
+            cold = None
+            if thr is None:
+                res = ransac_mod.ransac(pts, name, threshold=None, probability=probability,
+                                        rng=seed)
+                if res:
+                    cold = (res, res.inliers, res.iterations, res.score, res.n_inliers)
+                else:
+                    reason = res.reason
+            else:
+                mk = masks[1][:nv]
+                status, w, it, _t, cost, n_inl, n_deg, _r = run(
+                    family, pts, deg, thr, log1mp, max_trials, True, True, seed, spread, no_init,
+                    False, lo_steps, mk)
+                if not math.isfinite(cost) or (n_inl == 0 and n_deg >= it):
+                    reason = "all samples degenerate"
+                elif n_inl < need:
+                    reason = f"too few inliers ({n_inl} < {need})"
+                else:
+                    cold = (w, mk, it, float(cost), n_inl)
+            if warm is not None and (cold is None or warm[3] <= cold[3]):
+                best = warm
+            elif cold is not None:
+                best = cold
+                if thr is None:
+                    from_kernel = False
+                    thr = float(cold[0].threshold)
+            else:
+                messages.append(f"{name} fit failed: {reason or 'no model found'}")
+                continue
+        if from_kernel:
+            best_prm, init = _from_kernel(family, deg, best[0])
+        else:
+            best_prm, init = _from_model(family, deg, best[0].model)
+        ratio = best[4] / nv
+        have_model = True
+        mask = best[1]
+        if mask.dtype != np.bool_ or not mask.flags.c_contiguous:
+            mask = np.ascontiguousarray(mask, dtype=np.bool_)
+        # --- burrs, distances, r2 ---
+        (status, _sign, psx, psz, e, sigma, longest, nb, rr) = finish(
+            family, deg, best_prm, P, nv, rows, mask, sx, sz, has_sensor, eps_auto, eps_user,
+            k_eps, precision, mad, 2, 4, iters_foot, xtol, inlier[i], burr[i], distance[i])
+        if status != FK.OK:
+            messages.append(f"sensor {(float(psx), float(psz))} lies on the fitted boundary: "
+                            "its side is undefined")
+            continue
+        if longest:
+            if sigma > 0:
+                p0 = 0.5 * math.erfc(e / (sigma * sqrt2))
+            else:
+                p0 = 0.0 if e > 0 else 0.5
+            pv = pvalue_of(longest, nv, p0)
+            present[i] = pv < 0.01
+        else:
+            pv = 1.0
+        model_arr[i] = name
+        r2[i] = rr
+        eps_out[i] = e
+        pvalue[i] = pv
+        iterations[i] = best[2]
+        n_burrs[i] = nb
+    arrays = {"profile": np.asarray(scan.ids, dtype=np.int64), "inlier": inlier, "burr": burr,
+              "distance_mm": distance, "model": model_arr, "r2": r2, "eps_mm": eps_out,
+              "iterations": iterations, "burr_present": present, "pvalue": pvalue,
+              "n_burrs": n_burrs}
+    return arrays, messages
