@@ -4,8 +4,8 @@ Private to :mod:`deburr_lab.ransac`; the only module that imports numba, so that
 public module stays cheap for the families that run on the numpy path.
 
 ``run`` takes and returns models in absolute parameters; inside, everything works in *working
-coordinates*: the centre ``(cx, cz)`` is subtracted and, for polynomials, x is scaled to
-``u = (x - x0) / s`` with ``u`` in [-1, 1]. Working parameter vectors:
+coordinates*: the centre ``(cx, cz)`` of the points' bounding box is subtracted and, for
+polynomials, x is scaled to ``u = (x - cx) / s`` with ``u`` in [-1, 1]. Working parameter vectors:
 
 - line (family 0): ``(a, b, c)`` with ``a X + b Z = c`` and ``a**2 + b**2 = 1``.
 - polynomial (family 1): ``(c0, ..., cd)`` with ``Z = sum c_k u**k``.
@@ -14,6 +14,15 @@ coordinates*: the centre ``(cx, cz)`` is subtracted and, for polynomials, x is s
 Distances: line exact; circle exact (``|d - r|``); polynomial the first-order orthogonal distance
 ``v / sqrt(1 + (dz/dx)**2)`` with ``v`` the vertical residual (error ~ v**2 * curvature, far below
 the noise at the thresholds used).
+
+Where the time goes (3,200 points): a hypothesis is scored by one branch-free pass over float32
+copies of the working coordinates (:func:`_cost32`: the truncated cost only, 8 points per AVX
+instruction; ~0.2 us for a line, ~0.6 us for a circle, ~1 us for a polynomial of any degree up to
+6, evaluated as a zero-padded sextic so the loop has no inner loop). Only a hypothesis that beats
+the best is scored again in float64 with its inlier mask (:func:`_score_mask`), and only then is
+the mask used for a least-squares refit (local optimisation). Divisions use numpy's error model
+(no ZeroDivisionError check per point, which blocks vectorisation). Working coordinates are
+centred, so float32 keeps ~2 nm at 20 mm from the centre, far below the 3 um threshold floor.
 
 Random numbers come from numba's own Mersenne Twister, seeded from the caller's
 ``numpy.random.Generator``: same seed, same samples.
@@ -31,6 +40,11 @@ FAMILY_CIRCLE = 2
 OK = 0
 NOT_FINITE = 1
 
+# Pre-test of a hypothesis on an evenly spaced subsample of this many points (profiles of at
+# least four times as many points), rejecting at PRETEST_SIGMAS (Hoeffding bound exp(-2 * 2.5**2)
+# = 4e-6 of rejecting one that is not worse than the best).
+PRETEST_POINTS = 256
+PRETEST_SIGMAS = 2.5
 # Largest polynomial degree with an in-kernel minimal solver (sizes the scratch arrays).
 MAX_DEGREE = 6
 # Degenerate minimal samples: points closer than this (mm), poly sample x closer than this in
@@ -42,20 +56,21 @@ COLLINEAR_SIN = 1e-6
 # The final local optimisation (and the one from a previous section's model) starts with a
 # refit on the points within WIDE thresholds.
 WIDE = 3.0
-# Early rejection of a hypothesis after each block of 128 points (see _cost): Hoeffding bound
-# exp(-2 * 2.5**2) = 4e-6 of rejecting one that is not worse than the best.
-EARLY_SIGMAS = 2.5
 # A previous model whose refined inliers are fewer than this fraction of the points does not
 # describe the section: the loop then samples globally (a cold start with an incumbent).
 MIN_POOL_RATIO = 0.3
-# In-loop local optimisation runs only when t_max still exceeds the iterations by this much.
-LO_MIN_SAVING = 10
+# In-loop local optimisation runs only when t_max still exceeds the iterations by this much (a
+# local optimisation costs about as much as 15-30 hypotheses; the final polish refits the winner
+# in any case).
+LO_MIN_SAVING = 100
 
-_JIT = dict(cache=True, nogil=True, fastmath=False)
+_JIT = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
 # Scoring passes: sums may be reassociated (so the compiler vectorises them, 4-8 points per
 # instruction); still deterministic for a given machine and cache, but not the sequential order.
-_JIT_SUM = dict(cache=True, nogil=True, fastmath={"reassoc", "nsz", "contract"})
-
+_JIT_SUM = dict(cache=True, nogil=True, fastmath={"reassoc", "nsz", "contract"}, error_model="numpy")
+# The float32 hot loop may also use reciprocal approximations of its divisions.
+_JIT_VEC = dict(cache=True, nogil=True, fastmath={"reassoc", "nsz", "contract", "arcp"},
+                error_model="numpy")
 
 @njit(**_JIT)
 def _solve_inplace(A, b, n):
@@ -90,191 +105,83 @@ def _solve_inplace(A, b, n):
         b[k] = s / A[k, k]
     return True
 
+@njit(**_JIT_VEC)
+def _cost32(family, prm, deg, inv_s, U, Z, t2, msac):
+    """Truncated cost of a hypothesis over the float32 working points: the hot loop.
 
-@njit(**_JIT)
-def _poly_dist(coef, deg, u, z, inv_s):
-    """First-order orthogonal distance of (u, z) to z = p(u), with dz/dx = p'(u) * inv_s."""
-    p = coef[deg]
-    dp = 0.0
-    for k in range(deg - 1, -1, -1):
-        dp = dp * u + p
-        p = p * u + coef[k]
-    slope = dp * inv_s
-    return (z - p) / math.sqrt(1.0 + slope * slope)
-
-
-@njit(**_JIT)
-def _poly_vg(coef, deg, u, z, inv_s):
-    """Vertical residual v and g = 1 + (dz/dx)**2 at u: the orthogonal distance is v / sqrt(g)."""
-    p = coef[deg]
-    dp = 0.0
-    for k in range(deg - 1, -1, -1):
-        dp = dp * u + p
-        p = p * u + coef[k]
-    slope = dp * inv_s
-    return z - p, 1.0 + slope * slope
-
-
-@njit(**_JIT)
-def _dist(family, prm, deg, inv_s, u, z):
-    if family == FAMILY_LINE:
-        return prm[0] * u + prm[1] * z - prm[2]
-    if family == FAMILY_POLY:
-        return _poly_dist(prm, deg, u, z, inv_s)
-    dx = u - prm[0]
-    dz = z - prm[1]
-    return math.sqrt(dx * dx + dz * dz) - prm[2]
-
-
-@njit(**_JIT_SUM)
-def _line_block(a, b, c, U, Z, i, end, t2, msac):
-    """Truncated cost of the line a X + b Z = c over points i..end-1 (no inlier count: the hot loop).
-
-    Eight independent partial sums: without fastmath the compiler may not reorder a float sum,
-    and a single accumulator would make every point wait for the previous addition.
-    """
-    k = i
-    if msac:
-        s0 = 0.0
-        s1 = 0.0
-        s2 = 0.0
-        s3 = 0.0
-        s4 = 0.0
-        s5 = 0.0
-        s6 = 0.0
-        s7 = 0.0
-        while k + 8 <= end:
-            d = a * U[k] + b * Z[k] - c
-            s0 += min(d * d, t2)
-            d = a * U[k + 1] + b * Z[k + 1] - c
-            s1 += min(d * d, t2)
-            d = a * U[k + 2] + b * Z[k + 2] - c
-            s2 += min(d * d, t2)
-            d = a * U[k + 3] + b * Z[k + 3] - c
-            s3 += min(d * d, t2)
-            d = a * U[k + 4] + b * Z[k + 4] - c
-            s4 += min(d * d, t2)
-            d = a * U[k + 5] + b * Z[k + 5] - c
-            s5 += min(d * d, t2)
-            d = a * U[k + 6] + b * Z[k + 6] - c
-            s6 += min(d * d, t2)
-            d = a * U[k + 7] + b * Z[k + 7] - c
-            s7 += min(d * d, t2)
-            k += 8
-        while k < end:
-            d = a * U[k] + b * Z[k] - c
-            s0 += min(d * d, t2)
-            k += 1
-        return ((s0 + s1) + (s2 + s3)) + ((s4 + s5) + (s6 + s7))
-    out = 0
-    while k < end:
-        d = a * U[k] + b * Z[k] - c
-        out += d * d >= t2
-        k += 1
-    return float(out)
-
-
-@njit(**_JIT_SUM)
-def _poly_block(coef, deg, inv_s, U, Z, i, end, t2, msac):
-    """Truncated cost of z = p(u) over points i..end-1, four points per step.
-
-    Horner is a chain of dependent multiply-adds; interleaving four points gives the CPU four
-    independent chains. Inliers need d**2 = v**2 / g < t**2 with g = 1 + (dz/dx)**2: compared
-    without dividing, the division only for inliers.
-    """
-    out_cost = t2 if msac else 1.0
-    cost = 0.0
-    k = i
-    cd = coef[deg]
-    while k + 4 <= end:
-        u0 = U[k]
-        u1 = U[k + 1]
-        u2 = U[k + 2]
-        u3 = U[k + 3]
-        p0 = cd
-        p1 = cd
-        p2 = cd
-        p3 = cd
-        q0 = 0.0
-        q1 = 0.0
-        q2 = 0.0
-        q3 = 0.0
-        for j in range(deg - 1, -1, -1):
-            c = coef[j]
-            q0 = q0 * u0 + p0
-            q1 = q1 * u1 + p1
-            q2 = q2 * u2 + p2
-            q3 = q3 * u3 + p3
-            p0 = p0 * u0 + c
-            p1 = p1 * u1 + c
-            p2 = p2 * u2 + c
-            p3 = p3 * u3 + c
-        for v, q in ((Z[k] - p0, q0), (Z[k + 1] - p1, q1), (Z[k + 2] - p2, q2),
-                     (Z[k + 3] - p3, q3)):
-            sl = q * inv_s
-            g = 1.0 + sl * sl
-            v2 = v * v
-            if v2 < t2 * g:
-                if msac:
-                    cost += v2 / g
-            else:
-                cost += out_cost
-        k += 4
-    while k < end:
-        v, g = _poly_vg(coef, deg, U[k], Z[k], inv_s)
-        v2 = v * v
-        if v2 < t2 * g:
-            if msac:
-                cost += v2 / g
-        else:
-            cost += out_cost
-        k += 1
-    return cost
-
-
-@njit(**_JIT_SUM)
-def _cost(family, prm, deg, inv_s, U, Z, t2, msac, bail):
-    """Truncated cost of a hypothesis; stops early once the cost exceeds ``bail``.
-
-    Returns (cost, complete). MSAC: sum of min(d**2, t**2); RANSAC: the number of outliers.
-    Inliers are counted only when a hypothesis becomes the best (:func:`_score_mask`).
+    Returns (cost, inliers). MSAC: sum of min(d**2, t**2); RANSAC: the number of outliers. One
+    branch-free pass, no inlier mask (the mask is written for the winner, :func:`_score_mask`).
+    Polynomials are evaluated as sextics with zero-padded coefficients (a fixed Horner chain the
+    compiler vectorises; a loop over the degree inside the point loop would not be).
     """
     n = U.shape[0]
-    cost = 0.0
-    blk = 128
-    out_cost = t2 if msac else 1.0
-    i = 0
-    while i < n:
-        end = min(i + blk, n)
-        if family == FAMILY_LINE:
-            cost += _line_block(prm[0], prm[1], prm[2], U, Z, i, end, t2, msac)
-        elif family == FAMILY_CIRCLE:
-            xc = prm[0]
-            zc = prm[1]
-            r = prm[2]
-            # |rho - r| < t  <=>  lo2 < rho**2 < hi2: the square root only for inliers.
-            lo2 = max(r - math.sqrt(t2), 0.0) ** 2
-            hi2 = (r + math.sqrt(t2)) ** 2
-            for k in range(i, end):
-                dx = U[k] - xc
-                dz = Z[k] - zc
-                rho2 = dx * dx + dz * dz
-                if lo2 < rho2 < hi2:
-                    if msac:
-                        d = math.sqrt(rho2) - r
-                        cost += d * d
-                else:
-                    cost += out_cost
-        else:
-            cost += _poly_block(prm, deg, inv_s, U, Z, i, end, t2, msac)
-        i = end
-        # Exact: already worse than the best. Early: the points are in stratified order, so the
-        # first i points are a sample of the profile; a hypothesis whose partial cost exceeds
-        # the best's share by EARLY_SIGMAS * sqrt(i) * t**2 is worse with probability
-        # > 1 - exp(-2 EARLY_SIGMAS**2) (Hoeffding, per-point costs in [0, t**2]).
-        if cost > bail or cost > bail * (i / n) + EARLY_SIGMAS * math.sqrt(i) * out_cost:
-            return cost, False
-    return cost, True
+    t2f = np.float32(t2)
+    out = t2f if msac else np.float32(1.0)
+    inw = np.float32(1.0) if msac else np.float32(0.0)
+    s = np.float32(0.0)
+    m = 0
+    if family == FAMILY_LINE:
+        a = np.float32(prm[0])
+        b = np.float32(prm[1])
+        c = np.float32(prm[2])
+        for k in range(n):
+            d = a * U[k] + b * Z[k] - c
+            e = d * d
+            s += e * inw if e < t2f else out
+            m += 1 if e < t2f else 0
+    elif family == FAMILY_CIRCLE:
+        xc = np.float32(prm[0])
+        zc = np.float32(prm[1])
+        r = np.float32(prm[2])
+        for k in range(n):
+            dx = U[k] - xc
+            dz = Z[k] - zc
+            d = np.sqrt(dx * dx + dz * dz) - r
+            e = d * d
+            s += e * inw if e < t2f else out
+            m += 1 if e < t2f else 0
+    else:
+        c0, c1, c2, c3, c4, c5, c6 = _sextic(prm, deg)
+        si = inv_s
+        f0 = np.float32(c0)
+        f1 = np.float32(c1)
+        f2 = np.float32(c2)
+        f3 = np.float32(c3)
+        f4 = np.float32(c4)
+        f5 = np.float32(c5)
+        f6 = np.float32(c6)
+        g1 = np.float32(c1 * si)
+        g2 = np.float32(2.0 * c2 * si)
+        g3 = np.float32(3.0 * c3 * si)
+        g4 = np.float32(4.0 * c4 * si)
+        g5 = np.float32(5.0 * c5 * si)
+        g6 = np.float32(6.0 * c6 * si)
+        one = np.float32(1.0)
+        for k in range(n):
+            u = U[k]
+            p = (((((f6 * u + f5) * u + f4) * u + f3) * u + f2) * u + f1) * u + f0
+            q = ((((g6 * u + g5) * u + g4) * u + g3) * u + g2) * u + g1
+            v = Z[k] - p
+            e = v * v / (one + q * q)
+            s += e * inw if e < t2f else out
+            m += 1 if e < t2f else 0
+    return float(s), m
+
+
+@njit(**_JIT)
+def _sextic(prm, deg):
+    """Coefficients c0..c6 of a polynomial of degree <= 6, zero-padded."""
+    return (prm[0], prm[1] if deg >= 1 else 0.0, prm[2] if deg >= 2 else 0.0,
+            prm[3] if deg >= 3 else 0.0, prm[4] if deg >= 4 else 0.0,
+            prm[5] if deg >= 5 else 0.0, prm[6] if deg >= 6 else 0.0)
+
+
+@njit(**_JIT)
+def _finite_params(prm, k):
+    for j in range(k):
+        if not math.isfinite(prm[j]):
+            return False
+    return True
 
 
 @njit(**_JIT)
@@ -526,14 +433,14 @@ def _refit(family, U, Z, mask, deg, out, A, rhs, polish, S):
 def _score_mask(family, prm, deg, inv_s, U, Z, t2, msac, mask, S):
     """Full cost of a hypothesis, its inlier count, and its inlier mask written into ``mask``.
 
-    One loop per family (not a per-point dispatch) so that each loop compiles tight. For a line,
-    ``S`` (6,) receives the inliers' moments (n, sx, sz, sxx, szz, sxz): the least-squares refit
-    then needs no pass of its own.
+    float64, branch-free loops (one per family). For a line, ``S`` (6,) receives the inliers'
+    moments (n, sx, sz, sxx, szz, sxz): the least-squares refit then needs no pass of its own.
     """
     n = U.shape[0]
     cost = 0.0
     cnt = 0
     out_cost = t2 if msac else 1.0
+    in_cost = 1.0 if msac else 0.0
     if family == FAMILY_LINE:
         a = prm[0]
         b = prm[1]
@@ -543,10 +450,7 @@ def _score_mask(family, prm, deg, inv_s, U, Z, t2, msac, mask, S):
         sxx = 0.0
         szz = 0.0
         sxz = 0.0
-        # Branch-free: inliers and outliers mix at random, and a mispredicted branch per
-        # outlier cost more than the pass itself. Adding w * x with w = 0 leaves a sum unchanged,
-        # so the sums are the ones of the branching loop, bit for bit.
-        in_cost = 1.0 if msac else 0.0
+        # Adding w * x with w = 0 leaves a sum unchanged: the sums of the branching loop.
         for k in range(n):
             x = U[k]
             z = Z[k]
@@ -572,7 +476,6 @@ def _score_mask(family, prm, deg, inv_s, U, Z, t2, msac, mask, S):
         xc = prm[0]
         zc = prm[1]
         r = prm[2]
-        in_cost = 1.0 if msac else 0.0
         for k in range(n):
             dx = U[k] - xc
             dz = Z[k] - zc
@@ -583,56 +486,23 @@ def _score_mask(family, prm, deg, inv_s, U, Z, t2, msac, mask, S):
             cnt += 1 if inl else 0
             cost += d2 * in_cost if inl else out_cost
     else:
-        # Four points per step (independent Horner chains), as in _poly_block.
-        cd = prm[deg]
-        k = 0
-        while k < n:
-            m = min(4, n - k)
-            p0 = cd
-            p1 = cd
-            p2 = cd
-            p3 = cd
-            q0 = 0.0
-            q1 = 0.0
-            q2 = 0.0
-            q3 = 0.0
-            u0 = U[k]
-            u1 = U[k + 1] if m > 1 else 0.0
-            u2 = U[k + 2] if m > 2 else 0.0
-            u3 = U[k + 3] if m > 3 else 0.0
-            for j in range(deg - 1, -1, -1):
-                c = prm[j]
-                q0 = q0 * u0 + p0
-                q1 = q1 * u1 + p1
-                q2 = q2 * u2 + p2
-                q3 = q3 * u3 + p3
-                p0 = p0 * u0 + c
-                p1 = p1 * u1 + c
-                p2 = p2 * u2 + c
-                p3 = p3 * u3 + c
-            for jj in range(m):
-                if jj == 0:
-                    v = Z[k] - p0
-                    sl = q0 * inv_s
-                elif jj == 1:
-                    v = Z[k + 1] - p1
-                    sl = q1 * inv_s
-                elif jj == 2:
-                    v = Z[k + 2] - p2
-                    sl = q2 * inv_s
-                else:
-                    v = Z[k + 3] - p3
-                    sl = q3 * inv_s
-                g = 1.0 + sl * sl
-                v2 = v * v
-                inl = v2 < t2 * g
-                mask[k + jj] = inl
-                if inl:
-                    cnt += 1
-                    cost += v2 / g if msac else 0.0
-                else:
-                    cost += out_cost
-            k += m
+        c0, c1, c2, c3, c4, c5, c6 = _sextic(prm, deg)
+        g1 = c1 * inv_s
+        g2 = 2.0 * c2 * inv_s
+        g3 = 3.0 * c3 * inv_s
+        g4 = 4.0 * c4 * inv_s
+        g5 = 5.0 * c5 * inv_s
+        g6 = 6.0 * c6 * inv_s
+        for k in range(n):
+            u = U[k]
+            p = (((((c6 * u + c5) * u + c4) * u + c3) * u + c2) * u + c1) * u + c0
+            q = ((((g6 * u + g5) * u + g4) * u + g3) * u + g2) * u + g1
+            v = Z[k] - p
+            e = v * v / (1.0 + q * q)
+            inl = e < t2
+            mask[k] = inl
+            cnt += 1 if inl else 0
+            cost += e * in_cost if inl else out_cost
     return cost, cnt
 
 
@@ -654,9 +524,14 @@ def _t_max(log1mp, ratio, ns, cap):
 
 
 @njit(**_JIT)
-def _draw(n_pool, pool, ns, idx, spread, order, stride, q, rem):
-    """Draw ns distinct indices; ``spread`` keeps them apart along x (index gap >= pool/(3 ns))."""
+def _draw(n_pool, pool, ns, idx, spread, order):
+    """Draw ns distinct point indices; ``spread`` keeps them apart along x (rank gap >= pool/(3 ns)).
+
+    Indices are drawn in [0, n_pool) and mapped through ``pool`` (a previous model's inliers) or
+    ``order`` (the x order of an unsorted profile) when given.
+    """
     min_gap = n_pool // (3 * ns) if spread else 0
+    ok = False
     for attempt in range(64):
         ok = True
         for i in range(ns):
@@ -682,22 +557,12 @@ def _draw(n_pool, pool, ns, idx, spread, order, stride, q, rem):
             if not dup:
                 idx[i] = j
                 i += 1
-    for i in range(ns):
-        p = idx[i]
-        if pool.shape[0] > 0:
-            p = pool[p]  # pool entries are already working positions
-        else:
-            if order.shape[0] > 0:
-                p = order[p]
-            p = _position(p, stride, q, rem)
-        idx[i] = p
-
-
-@njit(**_JIT)
-def _position(i, stride, q, rem):
-    """Working position of input point i in the stratified order (see ``run``)."""
-    r = i % stride
-    return r * q + min(r, rem) + i // stride
+    if pool.shape[0] > 0:
+        for i in range(ns):
+            idx[i] = pool[idx[i]]
+    elif order.shape[0] > 0:
+        for i in range(ns):
+            idx[i] = order[idx[i]]
 
 
 @njit(**_JIT)
@@ -802,69 +667,84 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
     # Parameters, then the extent of the inliers (xmin, xmax, zmin, zmax).
     nout = k + 1 if family == FAMILY_POLY else k
     out = np.zeros(nout + 4)
-    # Frame, in one pass: centre on the first point (any data point keeps mm coordinates exact
-    # enough in float64), finite check, x extent and order. Polynomials then re-centre at the
-    # middle of the x extent and scale x to [-1, 1].
-    cx = P[0, 0]
-    cz = P[0, 1]
+    # Pass 1 over the (N, 2) input: de-interleave into working arrays relative to the first
+    # point, with the finite check (x - x is 0 for a finite x, NaN otherwise) and the x order,
+    # branch-free and without loop-carried state so that it vectorises.
+    x0 = P[0, 0]
+    z0 = P[0, 1]
     U = np.empty(n)
     Z = np.empty(n)
-    xlo = math.inf
-    xhi = -math.inf
-    sorted_x = True
-    prev = -math.inf
-    # Stratified order: working position of point i is (i % stride, i // stride) row-major, so
-    # every prefix of the working arrays samples the whole profile (early rejection relies on it).
-    stride = max(1, n // 128)
-    q = n // stride
-    rem = n % stride
-    if family == FAMILY_POLY:
-        # x extent and order (the scale and the spread samples need them)
-        for i in range(n):
-            x = P[i, 0]
-            if x < prev:
-                sorted_x = False
-            prev = x
-            xlo = min(xlo, x)
-            xhi = max(xhi, x)
-    # Read the input in order (a fresh profile is not in cache: sequential reads let the
-    # prefetcher work) and scatter into the working arrays: point i = j * stride + r goes to
-    # r * q + min(r, rem) + j.
-    # (x - x is 0 for a finite x and NaN otherwise: one test after the loop, no branch per point.)
     bad = 0.0
-    r = 0
-    pos = 0
+    unsorted = 0
     for i in range(n):
         x = P[i, 0]
         z = P[i, 1]
         bad += (x - x) + (z - z)
-        U[pos] = x - cx
-        Z[pos] = z - cz
-        r += 1
-        pos += q + (1 if r <= rem else 0)
-        if r == stride:
-            r = 0
-            pos = (i + 1) // stride
+        U[i] = x - x0
+        Z[i] = z - z0
+    for i in range(1, n):
+        unsorted += 1 if U[i] < U[i - 1] else 0
     if not bad == 0.0:
         return NOT_FINITE, out, 0, 0, math.inf, 0, 0, 0
+    # Pass 2 over the contiguous working arrays: the centre (float32 then keeps ~1e-7 of the
+    # extent), polynomials with x scaled to [-1, 1]; float32 copies for the hot loop. The centre
+    # is the mean (a sum vectorises, a min/max does not); a polynomial's x centre is the middle of
+    # the x range (its end points when the profile is sorted, as scans are).
+    su = 0.0
+    sz = 0.0
+    for i in range(n):
+        su += U[i]
+        sz += Z[i]
+    du = su / n
+    dz = sz / n
+    ulo = 0.0
+    uhi = 0.0
+    if family == FAMILY_POLY:
+        if unsorted == 0:
+            ulo = U[0]
+            uhi = U[n - 1]
+        else:
+            ulo = math.inf
+            uhi = -math.inf
+            for i in range(n):
+                ulo = min(ulo, U[i])
+                uhi = max(uhi, U[i])
+        du = 0.5 * (ulo + uhi)
+    cx = x0 + du
+    cz = z0 + dz
     s = 1.0
     if family == FAMILY_POLY:
-        mid = 0.5 * (xlo + xhi)
-        s = max(0.5 * (xhi - xlo), 1e-9)
-        shift_u = mid - cx
-        for i in range(n):
-            U[i] = (U[i] - shift_u) / s
-        cx = mid
+        s = max(0.5 * (uhi - ulo), 1e-9)
     inv_s = 1.0 / s
+    U32 = np.empty(n, np.float32)
+    Z32 = np.empty(n, np.float32)
+    for i in range(n):
+        u = (U[i] - du) * inv_s
+        z = Z[i] - dz
+        U[i] = u
+        Z[i] = z
+        U32[i] = u
+        Z32[i] = z
+    # An evenly spaced subsample for the pre-test of each hypothesis (see PRETEST_POINTS).
+    m_sub = min(n, PRETEST_POINTS)
+    Us = np.empty(m_sub, np.float32)
+    Zs = np.empty(m_sub, np.float32)
+    for i in range(m_sub):
+        j = (i * n) // m_sub
+        Us[i] = U32[j]
+        Zs[i] = Z32[j]
+    margin = PRETEST_SIGMAS * math.sqrt(m_sub) * (threshold * threshold if msac else 1.0)
+    use_pretest = n >= 4 * m_sub
     order = np.empty(0, np.int64)
-    if spread and not sorted_x:
-        order = np.argsort(P[:, 0])
+    if spread and unsorted > n // 100:
+        # Spread samples keep their distance in index; on a profile in x order up to a few
+        # clutter points (< 1 %) that is their distance in x, otherwise sample in x order.
+        order = np.argsort(U)
 
     best = np.zeros(k)
     cand = np.zeros(k)
     lo = np.zeros(k)
     lo_mask = np.empty(n, np.bool_)
-    wmask = np.empty(n, np.bool_)  # inliers of the best model, in working order
     Sb = np.zeros(6)  # line moments of the best model's inliers
     Sl = np.zeros(6)
     A = np.zeros((MAX_DEGREE + 1, MAX_DEGREE + 1))
@@ -872,7 +752,9 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
     idx = np.zeros(ns, np.int64)
     np.random.seed(seed)
     t2 = threshold * threshold
-    best_cost = math.inf
+    best_cost = math.inf   # float64 cost of the best model (its mask is in ``mask``)
+    best32 = math.inf      # the same model's float32 cost: what hypotheses are compared with
+    scored = True          # ``mask``, best_cost and best_cnt belong to ``best``
     best_cnt = 0
     have = False
     iters = 0
@@ -900,24 +782,25 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
             for j in range(k):
                 best[j] = 0.0
             for j in range(deg, -1, -1):
-                for jj in range(deg, 0, -1):  # (not q: the stratified order's row length)
+                for jj in range(deg, 0, -1):
                     best[jj] = best[jj] * shift + best[jj - 1] * s
                 best[0] = best[0] * shift + init[j]
             best[0] -= cz
-        best_cost, best_cnt = _score_mask(family, best, deg, inv_s, U, Z, t2, msac, wmask, Sb)
+        best_cost, best_cnt = _score_mask(family, best, deg, inv_s, U, Z, t2, msac, mask, Sb)
         have = True
         if refine:
             # A previous section's model is often a few thresholds off: start from a wide band.
-            best_cost, best_cnt, r = _local_opt(family, U, Z, deg, inv_s, t2, msac, best, wmask,
+            best_cost, best_cnt, r = _local_opt(family, U, Z, deg, inv_s, t2, msac, best, mask,
                                                 best_cost, best_cnt, lo, lo_mask, A, rhs, steps, 1,
                                                 WIDE, Sb, Sl)
             n_refits += r
             polished = True
+        best32 = _cost32(family, best, deg, inv_s, U32, Z32, t2, msac)[0]
         if best_cnt >= ns and best_cnt >= MIN_POOL_RATIO * n:
             # Sample near the (refined) previous model: from its inliers. A sample from this
             # pool is all-inlier with probability 1, so t_max asks for one more hypothesis, a
             # check that no better model sits in the pool.
-            pool = np.flatnonzero(wmask)
+            pool = np.flatnonzero(mask)
             n_pool = pool.shape[0]
             order = np.empty(0, np.int64)
             t_max = min(max_trials, iters + 1)
@@ -927,28 +810,43 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
             t_max = min(max_trials, iters + _t_max(log1mp, best_cnt / n, ns, max_trials))
     while iters < t_max:
         iters += 1
-        _draw(n_pool, pool, ns, idx, spread, order, stride, q, rem)
-        if not _from_sample(family, U, Z, idx, ns, deg, cand, A, rhs):
+        _draw(n_pool, pool, ns, idx, spread, order)
+        if not _from_sample(family, U, Z, idx, ns, deg, cand, A, rhs) or not _finite_params(cand, k):
             n_degen += 1
             continue
-        c, complete = _cost(family, cand, deg, inv_s, U, Z, t2, msac, best_cost)
-        if not complete or c >= best_cost:
+        if use_pretest and have:
+            # Pre-test (Hoeffding, per-point costs in [0, t**2]): a hypothesis whose cost on the
+            # subsample exceeds the best's share by PRETEST_SIGMAS * sqrt(m) * t**2 is worse
+            # on all points with probability > 1 - exp(-2 PRETEST_SIGMAS**2) = 1 - 4e-6.
+            cs, _ = _cost32(family, cand, deg, inv_s, Us, Zs, t2, msac)
+            if cs > best32 * (m_sub / n) + margin:
+                continue
+        c, m = _cost32(family, cand, deg, inv_s, U32, Z32, t2, msac)
+        if not c < best32:
             continue
-        best_cost, best_cnt = _score_mask(family, cand, deg, inv_s, U, Z, t2, msac, wmask, Sb)
+        # A new best: its float32 inlier count updates t_max. Its float64 mask is written only
+        # when a local optimisation runs now (worth ~15 hypotheses of time: only while t_max is
+        # still far away) or at the end for the winner.
+        best32 = c
         have = True
         for j in range(k):
             best[j] = cand[j]
         polished = False
+        scored = False
         if n_pool == n:
-            t_max = min(max_trials, _t_max(log1mp, best_cnt / n, ns, max_trials))
-        # Refit now only when more inliers could still shorten the loop noticeably; the final
-        # polish below refits the winner anyway.
+            t_max = min(max_trials, _t_max(log1mp, m / n, ns, max_trials))
         if refine and t_max - iters > LO_MIN_SAVING:
-            best_cost, best_cnt, r = _local_opt(family, U, Z, deg, inv_s, t2, msac, best, wmask,
-                                                best_cost, best_cnt, lo, lo_mask, A, rhs, 1, 0, 0.0, Sb, Sl)
+            best_cost, best_cnt = _score_mask(family, best, deg, inv_s, U, Z, t2, msac, mask, Sb)
+            best_cost, best_cnt, r = _local_opt(family, U, Z, deg, inv_s, t2, msac, best, mask,
+                                                best_cost, best_cnt, lo, lo_mask, A, rhs, 1, 0,
+                                                0.0, Sb, Sl)
             n_refits += r
+            scored = True
+            best32, m = _cost32(family, best, deg, inv_s, U32, Z32, t2, msac)
             if n_pool == n:
                 t_max = min(max_trials, _t_max(log1mp, best_cnt / n, ns, max_trials))
+    if have and not scored:
+        best_cost, best_cnt = _score_mask(family, best, deg, inv_s, U, Z, t2, msac, mask, Sb)
     if not have:
         for i in range(n):
             mask[i] = False
@@ -956,32 +854,25 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
     if refine and not polished:
         # Final polish: full local optimisation (Gauss-Newton for circles).
         # (Lines skip the wide start here: a winner from a cold line loop sits within the noise.)
-        best_cost, best_cnt, r = _local_opt(family, U, Z, deg, inv_s, t2, msac, best, wmask,
+        best_cost, best_cnt, r = _local_opt(family, U, Z, deg, inv_s, t2, msac, best, mask,
                                             best_cost, best_cnt, lo, lo_mask, A, rhs, steps, 1,
                                             WIDE if family != FAMILY_LINE else 0.0, Sb, Sl)
         n_refits += r
-    # Inliers back in input order, and their extent.
+    # The inliers' extent (branch-free: an outlier enters as +-inf), back in mm.
     ilo = math.inf
     ihi = -math.inf
     jlo = math.inf
     jhi = -math.inf
-    r = 0
-    p = 0
     for i in range(n):
-        inl = wmask[p]
-        mask[i] = inl
-        r += 1
-        p += q + (1 if r <= rem else 0)
-        if r == stride:
-            r = 0
-            p = (i + 1) // stride
-        # branch-free: an outlier enters as +-inf (no effect on the extremes)
-        x = P[i, 0]
-        z = P[i, 1]
-        ilo = min(ilo, x if inl else math.inf)
-        ihi = max(ihi, x if inl else -math.inf)
-        jlo = min(jlo, z if inl else math.inf)
-        jhi = max(jhi, z if inl else -math.inf)
+        inl = mask[i]
+        ilo = min(ilo, U[i] if inl else math.inf)
+        ihi = max(ihi, U[i] if inl else -math.inf)
+        jlo = min(jlo, Z[i] if inl else math.inf)
+        jhi = max(jhi, Z[i] if inl else -math.inf)
+    ilo = ilo * s + cx
+    ihi = ihi * s + cx
+    jlo = jlo + cz
+    jhi = jhi + cz
     out[nout] = ilo
     out[nout + 1] = ihi
     out[nout + 2] = jlo
