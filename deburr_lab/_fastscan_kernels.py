@@ -42,8 +42,16 @@ _JIT = dict(cache=True, nogil=True, fastmath=False)
 @njit(**_JIT)
 def gather(X, Z, V, i, k, P, rows):
     """Valid rows (``V`` and finite x, z) of the first ``k`` rows of profile ``i`` into
-    ``P[:nv]`` (x, z) and ``rows[:nv]``; returns ``nv``."""
+    ``P[:nv]`` (x, z) and ``rows[:nv]``.
+
+    Returns ``(nv, sx, sz)`` with ``(sx, sz)`` :func:`deburr_lab.burrs.default_sensor` of the
+    points: ``(mean x, max z + max(x span, z span, 10 mm))`` (NaN when ``nv == 0``)."""
     nv = 0
+    sxs = 0.0
+    xlo = math.inf
+    xhi = -math.inf
+    zlo = math.inf
+    zhi = -math.inf
     for j in range(k):
         x = X[i, j]
         z = Z[i, j]
@@ -52,7 +60,15 @@ def gather(X, Z, V, i, k, P, rows):
             P[nv, 1] = z
             rows[nv] = j
             nv += 1
-    return nv
+            sxs += x
+            xlo = min(xlo, x)
+            xhi = max(xhi, x)
+            zlo = min(zlo, z)
+            zhi = max(zhi, z)
+    if nv == 0:
+        return 0, math.nan, math.nan
+    span = max(xhi - xlo, zhi - zlo, 10.0)
+    return nv, sxs / nv, zhi + span
 
 
 # ------------------------------------------------------------------ polynomial foot points
@@ -199,11 +215,173 @@ def _residuals(family, deg, prm, px, pz, iters, xtol, out):
         _poly_residuals(prm, deg, px, pz, iters, xtol, out)
 
 
+# ------------------------------------------------------------------ exact median, branch-free
+@njit(**_JIT)
+def _kth(vals, n, k, centre, s1, s2):
+    """k-th smallest (0-based) of ``w = |vals[:n] - centre|`` (``centre`` NaN: of ``vals``
+    itself); ``vals`` is kept, ``s1`` and ``s2`` are scratch.
+
+    Quickselect whose partition has no data-dependent branch (each value is written to both
+    ends, the pointers advance by the comparison's result): profile residuals are noise, so a
+    branching partition mispredicts about every other point (~3x slower). The first pass reads
+    ``vals`` (taking ``|v - centre|`` on the fly), the others alternate between the scratch
+    arrays.
+    """
+    absdev = centre == centre
+    src = vals
+    dst = s1
+    lo = 0
+    hi = n
+    first = True
+    while hi - lo > 16:
+        x = src[lo]
+        y = src[(lo + hi) >> 1]
+        z = src[hi - 1]
+        if first and absdev:
+            x = abs(x - centre)
+            y = abs(y - centre)
+            z = abs(z - centre)
+        p = max(min(x, y), min(max(x, y), z))      # median of three
+        left = lo
+        right = hi - 1
+        if first and absdev:
+            for j in range(lo, hi):
+                v = abs(src[j] - centre)
+                b = 1 if v < p else 0
+                dst[left] = v
+                dst[right] = v
+                left += b
+                right -= 1 - b
+        else:
+            for j in range(lo, hi):
+                v = src[j]
+                b = 1 if v < p else 0
+                dst[left] = v
+                dst[right] = v
+                left += b
+                right -= 1 - b
+        first = False
+        other = s2 if dst is s1 else s1
+        if left == lo:
+            # nothing below the pivot (it is the minimum): split off the values equal to it
+            right = hi - 1
+            for j in range(lo, hi):
+                v = dst[j]
+                b = 1 if v <= p else 0
+                other[left] = v
+                other[right] = v
+                left += b
+                right -= 1 - b
+            if k < left:
+                return p
+            lo = left
+            src = other
+            dst = s2 if other is s1 else s1
+            continue
+        if k < left:
+            hi = left
+        else:
+            lo = left
+        src = dst
+        dst = other
+    if first:
+        for j in range(lo, hi):
+            s1[j] = abs(vals[j] - centre) if absdev else vals[j]
+        src = s1
+    # insertion sort of the rest
+    for i in range(lo + 1, hi):
+        v = src[i]
+        j = i - 1
+        while j >= lo and src[j] > v:
+            src[j + 1] = src[j]
+            j -= 1
+        src[j + 1] = v
+    return src[k]
+
+
+# Buckets of the histogram selection (the bucket of the wanted rank holds ~1 % of the residuals).
+_NB = 256
+
+
+@njit(**_JIT)
+def _bucket_kth(vals, n, centre, absdev, lo, inv, bucket, r, s1, s2, s3):
+    """r-th smallest value of histogram bucket ``bucket`` (branch-free compaction, then
+    :func:`_kth` on the few values collected)."""
+    m = 0
+    for j in range(n):
+        v = abs(vals[j] - centre) if absdev else vals[j]
+        b = min(int((v - lo) * inv), _NB - 1)
+        s1[m] = v
+        m += 1 if b == bucket else 0
+    return _kth(s1, m, r, math.nan, s2, s3)
+
+
+@njit(**_JIT)
+def _median(vals, n, centre, s1, s2):
+    """``np.median(w)`` exactly for ``w = |vals[:n] - centre|`` (``centre`` NaN: ``vals[:n]``):
+    the middle value, or the mean of the two middle values as ``(a + b) / 2``.
+
+    Histogram selection: the values' range in ``_NB`` equal buckets (``int((v - lo) * inv)``
+    is monotone in v, so bucket order is value order), the counts give the bucket of each
+    middle rank and its rank inside, and only that bucket's values are selected from. Three
+    passes without data-dependent branches (a quickselect's partition mispredicts on noise).
+    ``vals`` is kept; ``s1`` and ``s2`` (>= n) are scratch.
+    """
+    absdev = centre == centre
+    half = n >> 1
+    ka = half if n & 1 else half - 1
+    kb = half
+    lo = math.inf
+    hi = -math.inf
+    for j in range(n):
+        v = abs(vals[j] - centre) if absdev else vals[j]
+        lo = min(lo, v)
+        hi = max(hi, v)
+    if not hi > lo:
+        return lo
+    inv = _NB / (hi - lo)
+    if not math.isfinite(inv):
+        # a range too narrow for the bucket scale: plain selection
+        for j in range(n):
+            s1[j] = abs(vals[j] - centre) if absdev else vals[j]
+        s3 = np.empty(n)
+        a = _kth(s1, n, ka, math.nan, s2, s3)
+        b = a if kb == ka else _kth(s1, n, kb, math.nan, s2, s3)
+        return a if kb == ka else (a + b) / 2
+    counts = np.zeros(_NB, np.int64)
+    for j in range(n):
+        v = abs(vals[j] - centre) if absdev else vals[j]
+        counts[min(int((v - lo) * inv), _NB - 1)] += 1
+    ba = -1
+    bb = -1
+    below_a = 0
+    below_b = 0
+    cum = 0
+    for b in range(_NB):
+        c = counts[b]
+        if ba < 0 and ka < cum + c:
+            ba = b
+            below_a = cum
+        if kb < cum + c:
+            bb = b
+            below_b = cum
+            break
+        cum += c
+    s3 = np.empty(n)
+    a = _bucket_kth(vals, n, centre, absdev, lo, inv, ba, ka - below_a, s1, s2, s3)
+    if kb == ka:
+        return a
+    if bb == ba:
+        b = _kth(s1, int(counts[ba]), kb - below_b, math.nan, s2, s3)
+    else:
+        b = _bucket_kth(vals, n, centre, absdev, lo, inv, bb, kb - below_b, s1, s2, s3)
+    return (a + b) / 2
+
+
 # ------------------------------------------------------------------ one profile's outputs
 @njit(**_JIT)
-def finish(family, deg, prm, P, nv, rows, mask, sx, sz, has_sensor, eps_auto, eps_user, k_eps,
-           precision, mad_to_sigma, max_gap, min_points, iters, xtol, inl_row, burr_row,
-           dist_row):
+def finish(family, deg, prm, P, nv, rows, mask, sx, sz, eps_auto, eps_user, k_eps, precision,
+           mad_to_sigma, max_gap, min_points, iters, xtol, inl_row, burr_row, dist_row):
     """Distances, epsilon, burrs and r2 of one fitted profile (see the module docstring).
 
     Parameters
@@ -212,32 +390,17 @@ def finish(family, deg, prm, P, nv, rows, mask, sx, sz, has_sensor, eps_auto, ep
         Valid points in ``P[:nv]``; ``rows[:nv]`` their input rows.
     mask : (nv,) bool
         The fit's inliers.
-    sx, sz, has_sensor : sensor position (ignored when not ``has_sensor``: the default sensor).
+    sx, sz : float
+        Sensor position.
     eps_auto, eps_user : automatic epsilon, or the user's value.
     inl_row, burr_row, dist_row : (M,) outputs (rows not written stay as they are).
 
     Returns
     -------
-    status, sign, sensor x, sensor z, eps, sigma, longest run, n_burrs, r2
+    status, eps, sigma, longest run, n_burrs, r2
     """
-    px = P[:nv, 0].copy()
-    pz = P[:nv, 1].copy()
-    if not has_sensor:
-        # burrs.default_sensor: (mean x, max z + max(x span, z span, 10 mm))
-        sxs = 0.0
-        xlo = math.inf
-        xhi = -math.inf
-        zlo = math.inf
-        zhi = -math.inf
-        for j in range(nv):
-            sxs += px[j]
-            xlo = min(xlo, px[j])
-            xhi = max(xhi, px[j])
-            zlo = min(zlo, pz[j])
-            zhi = max(zhi, pz[j])
-        span = max(xhi - xlo, zhi - zlo, 10.0)
-        sx = sxs / nv
-        sz = zhi + span
+    px = P[:nv, 0]
+    pz = P[:nv, 1]
     one_x = np.empty(1)
     one_z = np.empty(1)
     one = np.empty(1)
@@ -246,29 +409,39 @@ def finish(family, deg, prm, P, nv, rows, mask, sx, sz, has_sensor, eps_auto, ep
     _residuals(family, deg, prm, one_x, one_z, iters, xtol, one)
     v = one[0]
     if not math.isfinite(v) or abs(v) < 1e-12:
-        return SENSOR_ON_BOUNDARY, 0, sx, sz, 0.0, 0.0, 0, 0, math.nan
-    sign = 1 if v > 0 else -1
+        return SENSOR_ON_BOUNDARY, 0.0, 0.0, 0, 0, math.nan
+    sign = 1.0 if v > 0 else -1.0
     res = np.empty(nv)
     _residuals(family, deg, prm, px, pz, iters, xtol, res)
+    # oriented distances; the inliers' finite ones (compacted, branch-free) for the noise scale;
+    # for lines and circles also the r2 sums (residuals are per point: the inliers' own)
     d = np.empty(nv)
-    n_inl = 0
-    for j in range(nv):
-        d[j] = sign * res[j]
-        if mask[j]:
-            n_inl += 1
-    # robust scale of the inliers' distances (all of them when there is no inlier)
-    tmp = np.empty(nv)
+    tmp = np.empty(nv + 1)
     nt = 0
+    n_inl = 0
+    ss_res = 0.0
+    sum_z = 0.0
     for j in range(nv):
-        if (n_inl == 0 or mask[j]) and math.isfinite(d[j]):
+        r = res[j]
+        dj = sign * r
+        d[j] = dj
+        inl = mask[j]
+        n_inl += 1 if inl else 0
+        tmp[nt] = dj
+        nt += 1 if (inl and math.isfinite(dj)) else 0
+        ss_res += r * r if inl else 0.0
+        sum_z += pz[j] if inl else 0.0
+    if n_inl == 0:
+        nt = 0
+        for j in range(nv):
             tmp[nt] = d[j]
-            nt += 1
+            nt += 1 if math.isfinite(d[j]) else 0
     sigma = 0.0
     if nt > 0:
-        med = np.median(tmp[:nt])
-        for j in range(nt):
-            tmp[j] = abs(tmp[j] - med)
-        sigma = mad_to_sigma * np.median(tmp[:nt])
+        s1 = np.empty(nt)
+        s2 = np.empty(nt)
+        med = _median(tmp, nt, math.nan, s1, s2)
+        sigma = mad_to_sigma * _median(tmp, nt, med, s1, s2)
     if eps_auto:
         eps = k_eps * (sigma if not precision > sigma else precision)
     else:
@@ -306,44 +479,36 @@ def finish(family, deg, prm, P, nv, rows, mask, sx, sz, has_sensor, eps_auto, ep
                     run = 0
         j = last + 1
     # r2 on the inliers (all points when there is none): orthogonal residuals, observed z
-    if n_inl > 0:
+    if n_inl == 0:
+        ss_res = 0.0
+        sum_z = 0.0
+        for j in range(nv):
+            ss_res += res[j] * res[j]
+            sum_z += pz[j]
+    elif family == FAMILY_POLY:
+        # Polynomial.residuals of the inliers alone (its Newton stopping rule is per call)
         qx = np.empty(n_inl)
         qz = np.empty(n_inl)
         q = 0
         for j in range(nv):
-            if mask[j]:
-                qx[q] = px[j]
-                qz[q] = pz[j]
-                q += 1
-        if family == FAMILY_POLY:
-            e = np.empty(n_inl)
-            _residuals(family, deg, prm, qx, qz, iters, xtol, e)
-        else:
-            e = np.empty(n_inl)
-            q = 0
-            for j in range(nv):
-                if mask[j]:
-                    e[q] = res[j]
-                    q += 1
-    else:
-        qx = px
-        qz = pz
-        e = res
-    m = qz.shape[0]
-    mean = 0.0
-    for j in range(m):
-        mean += qz[j]
-    mean /= m
+            qx[q] = px[j]
+            qz[q] = pz[j]
+            q += 1 if mask[j] else 0
+        e = np.empty(n_inl)
+        _residuals(family, deg, prm, qx, qz, iters, xtol, e)
+        ss_res = 0.0
+        for j in range(n_inl):
+            ss_res += e[j] * e[j]
+    cnt = n_inl if n_inl > 0 else nv
+    mean = sum_z / cnt
     ss_tot = 0.0
-    ss_res = 0.0
-    for j in range(m):
-        y = qz[j] - mean
-        ss_tot += y * y
-        ss_res += e[j] * e[j]
-    r2 = math.nan if ss_tot == 0.0 else 1.0 - ss_res / ss_tot
     for j in range(nv):
-        r = rows[j]
-        inl_row[r] = mask[j]
-        burr_row[r] = burr[j]
-        dist_row[r] = np.rint(d[j] * 1e6) / 1e6
-    return OK, sign, sx, sz, eps, sigma, longest, n_burrs, r2
+        y = pz[j] - mean
+        inl = mask[j] or n_inl == 0
+        ss_tot += y * y if inl else 0.0
+        rr = rows[j]
+        inl_row[rr] = mask[j]
+        burr_row[rr] = burr[j]
+        dist_row[rr] = np.rint(d[j] * 1e6) / 1e6
+    r2 = math.nan if ss_tot == 0.0 else 1.0 - ss_res / ss_tot
+    return OK, eps, sigma, longest, n_burrs, r2

@@ -27,7 +27,7 @@ import tempfile
 import zipfile
 from pathlib import Path
 
-__all__ = ["main", "build_parser", "COMMANDS", "write_atomic", "write_npz"]
+__all__ = ["main", "build_parser", "COMMANDS", "write_atomic", "write_npz", "write_npz_to"]
 
 PROG = "deburr-lab"
 EXIT_BAD_INPUT = 2
@@ -169,7 +169,8 @@ def _json_bytes(obj):
 
 
 def write_atomic(path, data):
-    """Write ``data`` (bytes) to ``path`` through a temporary file in the same folder + os.replace."""
+    """Write ``data`` (bytes, or a callable ``data(fh)`` that writes to the open binary file) to
+    ``path`` through a temporary file in the same folder + os.replace."""
     path = Path(path)
     folder = path.parent if str(path.parent) else Path(".")
     if not folder.is_dir():
@@ -177,7 +178,10 @@ def write_atomic(path, data):
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
     try:
         with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
+            if callable(data):
+                data(fh)
+            else:
+                fh.write(data)
         # mkstemp makes the file private (0600); give it the permissions of a normal new file.
         umask = os.umask(0)
         os.umask(umask)
@@ -197,18 +201,36 @@ def write_npz(arrays):
 
     Members are stored uncompressed (``ZIP_STORED``, as ``np.savez`` does): deflating a scan's
     distances cost ~0.6 ms per profile, four times the rest of ``scan --npz``."""
+    buf = _io.BytesIO()
+    write_npz_to(buf, arrays)
+    return buf.getvalue()
+
+
+def write_npz_to(fh, arrays):
+    """Write the :func:`write_npz` archive to the seekable binary file ``fh`` (same bytes).
+
+    A C-contiguous array goes from its own memory into the archive (its ``.npy`` header, then a
+    view of the data: no copy); others through ``np.lib.format.write_array``."""
     import numpy as np
 
-    buf = _io.BytesIO()
-    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_STORED) as zf:
+    fmt = np.lib.format
+    with zipfile.ZipFile(fh, "w", compression=zipfile.ZIP_STORED) as zf:
         for name, arr in arrays.items():
             info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
             info.compress_type = zipfile.ZIP_STORED
             info.external_attr = 0o644 << 16
-            member = _io.BytesIO()
-            np.lib.format.write_array(member, np.asarray(arr), allow_pickle=False)
-            zf.writestr(info, member.getvalue())
-    return buf.getvalue()
+            arr = np.asarray(arr)
+            head = _io.BytesIO()
+            if arr.flags.c_contiguous and arr.dtype != object:
+                fmt.write_array_header_1_0(head, fmt.header_data_from_array_1_0(arr))
+                parts = (head.getvalue(), memoryview(arr.reshape(-1)).cast("B"))
+            else:
+                fmt.write_array(head, arr, allow_pickle=False)
+                parts = (head.getvalue(),)
+            info.file_size = sum(len(p) for p in parts)
+            with zf.open(info, mode="w") as dest:
+                for p in parts:
+                    dest.write(p)
 
 
 def _run_profile(args):
@@ -268,17 +290,20 @@ def _run_scan(args):
         if args.json_out:
             write_atomic(args.json_out, _json_bytes(result.to_json_dict()))
         else:
-            write_atomic(args.npz_out, write_npz(result.arrays()))
+            arrays = result.arrays()
+            write_atomic(args.npz_out, lambda fh: write_npz_to(fh, arrays))
         return 0
     if args.npz_out and _fast_model(args.model):
-        write_atomic(args.npz_out, write_npz(_fast_scan_arrays(args)))
+        arrays = _fast_scan_arrays(args)
+        write_atomic(args.npz_out, lambda fh: write_npz_to(fh, arrays))
         return 0
     scan, results = _scan_results(args)
     if args.json_out:
         profiles = [{"profile": int(pid), **r.to_json_dict()} for pid, r in zip(scan.ids, results)]
         write_atomic(args.json_out, _json_bytes({"profiles": profiles}))
     else:
-        write_atomic(args.npz_out, write_npz(_scan_arrays(scan, results)))
+        arrays = _scan_arrays(scan, results)
+        write_atomic(args.npz_out, lambda fh: write_npz_to(fh, arrays))
     return 0
 
 

@@ -217,7 +217,7 @@ def _scan(scan, model, *, eps="auto", sensor=None, threshold=None, probability=0
         if k == 0:
             messages.append("the profile has no points")
             continue
-        nv = gather(X, Z, V, i, k, P, rows)
+        nv, dsx, dsz = gather(X, Z, V, i, k, P, rows)
         if nv == 0:
             messages.append(f"all {k} points are dropouts")
             continue
@@ -281,11 +281,13 @@ def _scan(scan, model, *, eps="auto", sensor=None, threshold=None, probability=0
         if mask.dtype != np.bool_ or not mask.flags.c_contiguous:
             mask = np.ascontiguousarray(mask, dtype=np.bool_)
         # --- burrs, distances, r2 ---
-        (status, _sign, psx, psz, e, sigma, longest, nb, rr) = finish(
-            family, deg, best_prm, P, nv, rows, mask, sx, sz, has_sensor, eps_auto, eps_user,
-            k_eps, precision, mad, 2, 4, iters_foot, xtol, inlier[i], burr[i], distance[i])
+        if not has_sensor:
+            sx, sz = dsx, dsz
+        status, e, sigma, longest, nb, rr = finish(
+            family, deg, best_prm, P, nv, rows, mask, sx, sz, eps_auto, eps_user, k_eps,
+            precision, mad, 2, 4, iters_foot, xtol, inlier[i], burr[i], distance[i])
         if status != FK.OK:
-            messages.append(f"sensor {(float(psx), float(psz))} lies on the fitted boundary: "
+            messages.append(f"sensor {(float(sx), float(sz))} lies on the fitted boundary: "
                             "its side is undefined")
             continue
         if longest:

@@ -23,6 +23,17 @@ def _ransac():
     tracker.fit(prof.points, rng=0)
 
 
+def _fastscan():
+    from deburr_lab import fastscan, synthetic
+
+    for family in ("line", "poly4", "circle"):
+        kw = dict(width=12.0) if family == "circle" else {}
+        scan = synthetic.to_scan(synthetic.make_sweep(family, 3, n_points=300, burrs=1, rng=0,
+                                                      **kw))
+        assert fastscan.scan_arrays(scan, family, rng=0)["model"][0] == family, family
+        fastscan.scan_arrays(scan, family, rng=0, threshold=0.02, eps=0.01, sensor=(0.0, 50.0))
+
+
 def _superellipse():
     from deburr_lab import models, synthetic
 
@@ -50,7 +61,7 @@ def _sensor():
     sensor.scan_mesh(box, pose[None], sensor.LaserLineSensor(n_points=64), rng=0)
 
 
-STEPS = (("ransac kernels", _ransac), ("superellipse distance", _superellipse),
+STEPS = (("ransac kernels", _ransac), ("fast scan kernels", _fastscan), ("superellipse distance", _superellipse),
          ("CSV parser", _csv_parser), ("sensor shading", _sensor))
 
 

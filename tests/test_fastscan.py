@@ -1,0 +1,125 @@
+"""deburr_lab.fastscan: the scan --npz fast path gives the reference pipeline's arrays."""
+import numpy as np
+import pytest
+
+from deburr_lab.cli import _scan_arrays, main
+from deburr_lab.fastscan import FAST_MODELS, scan_arrays
+from deburr_lab.io import Scan, read_scan, write_scan_npz
+from deburr_lab.pipeline import process_scan
+from deburr_lab.synthetic import make_sweep, to_scan
+
+FLOAT_KEYS = ("distance_mm", "r2", "eps_mm", "pvalue")
+
+
+def _scan(family, seed, n_profiles=4, n_points=500, shift=0.0):
+    """Burrs, spikes, clutter and dropouts on every profile; profile 1 is all dropouts."""
+    kw = dict(width=12.0) if family == "circle" else {}
+    sweep = make_sweep(family, n_profiles, n_points=n_points, rng=seed, burrs=2, dropouts=3,
+                       spikes=3, outlier_fraction=0.3, **kw)
+    scan = to_scan(sweep)
+    z = np.array(scan.z) + shift
+    z[1] = np.nan
+    return Scan(x=scan.x, z=z, valid=np.isfinite(z), y=scan.y, ids=scan.ids, counts=scan.counts)
+
+
+def _reference(scan, model, **kw):
+    return _scan_arrays(scan, list(process_scan(scan, model=model, **kw)))
+
+
+def _assert_same(fast, ref):
+    assert list(fast) == list(ref)
+    for key, want in ref.items():
+        got = fast[key]
+        assert got.dtype == want.dtype and got.shape == want.shape, key
+        if key in FLOAT_KEYS:
+            close = np.isclose(got, want, rtol=0.0, atol=1e-9, equal_nan=True)
+            rounded = np.round(got, 6) == np.round(want, 6)
+            assert np.all(close | rounded), key
+        else:
+            np.testing.assert_array_equal(got, want, err_msg=key)
+
+
+OPTIONS = [
+    dict(),                                            # threshold auto, eps auto, sensor above
+    dict(threshold=0.02),                              # fixed threshold
+    dict(eps=0.015),                                   # fixed eps
+    dict(sensor=(0.0, -200.0)),                        # sensor below: the sign flips
+    dict(sensor=(1.0, 150.0), threshold=0.015, eps=0.02),
+]
+
+
+@pytest.mark.parametrize("family", ["line", "poly4", "circle"])
+@pytest.mark.parametrize("opts", OPTIONS, ids=lambda o: ",".join(sorted(o)) or "defaults")
+def test_scan_arrays_equal_the_pipeline(family, opts):
+    scan = _scan(family, seed=11)
+    ref = _reference(scan, family, rng=5, **opts)
+    fast = scan_arrays(scan, family, rng=5, **opts)
+    _assert_same(fast, ref)
+    # the scan exercises what it should: burrs found, the all-dropout profile left empty
+    assert fast["n_burrs"].sum() > 0 and fast["burr"].any()
+    assert fast["model"][1] == "" and not fast["inlier"][1].any()
+    assert np.isnan(fast["distance_mm"][1]).all()
+    assert set(fast["model"][[0, 2, 3]]) == {family}
+
+
+@pytest.mark.parametrize("family", ["poly1", "poly2", "poly6"])
+def test_other_polynomial_degrees(family):
+    scan = _scan(family, seed=4, n_profiles=3, n_points=400)
+    _assert_same(scan_arrays(scan, family, rng=2), _reference(scan, family, rng=2))
+
+
+def test_generator_and_none_seeds_follow_the_pipeline():
+    scan = _scan("line", seed=3, n_profiles=3, n_points=300)
+    gen_ref = _reference(scan, "line", rng=np.random.default_rng(8))
+    _assert_same(scan_arrays(scan, "line", rng=np.random.default_rng(8)), gen_ref)
+
+
+def test_other_models_and_bad_options_run_the_reference():
+    scan = _scan("line", seed=6, n_profiles=3, n_points=300)
+    assert "ellipse" not in FAST_MODELS
+    _assert_same(scan_arrays(scan, "ellipse", rng=1), _reference(scan, "ellipse", rng=1))
+    # a bad eps fails every profile in the reference: same (empty) arrays
+    bad = scan_arrays(scan, "line", eps="big", rng=1)
+    _assert_same(bad, _reference(scan, "line", eps="big", rng=1))
+    assert not bad["model"].any()
+
+
+def test_rigid_shift_in_z_keeps_the_burr_masks():
+    base = scan_arrays(_scan("poly4", seed=9), "poly4", rng=3)
+    moved = scan_arrays(_scan("poly4", seed=9, shift=25.0), "poly4", rng=3)
+    np.testing.assert_array_equal(moved["burr"], base["burr"])
+    np.testing.assert_array_equal(moved["n_burrs"], base["n_burrs"])
+
+
+@pytest.mark.parametrize("family", ["line", "circle"])
+def test_cli_npz_is_the_fast_arrays_and_byte_stable(family, tmp_path, capsys):
+    scan = _scan(family, seed=12, n_profiles=3, n_points=400)
+    src = tmp_path / "scan.npz"
+    write_scan_npz(scan, src)
+    outs = []
+    for k in range(2):
+        out = tmp_path / f"out{k}.npz"
+        assert main(["scan", str(src), "--model", family, "--seed", "7", "--npz", str(out)]) == 0
+        outs.append(out.read_bytes())
+    assert outs[0] == outs[1]
+    want = scan_arrays(read_scan(src), family, rng=7)
+    with np.load(tmp_path / "out0.npz") as got:
+        assert sorted(got.files) == sorted(want)
+        for key, arr in want.items():
+            assert got[key].dtype == arr.dtype and got[key].shape == arr.shape, key
+            np.testing.assert_array_equal(got[key], arr, err_msg=key)
+    # the reference pipeline agrees with the file too
+    _assert_same({k: want[k] for k in want}, _reference(read_scan(src), family, rng=7))
+
+
+def test_cli_scan_where_no_profile_fits_is_a_one_line_error(tmp_path, capsys):
+    x = np.linspace(0.0, 10.0, 40)
+    z = np.full((2, 40), np.nan)
+    z[:, :3] = 0.0                       # 3 valid points per profile: a line needs 5
+    src = tmp_path / "few.npz"
+    np.savez(src, x=x, z=z)
+    out = tmp_path / "out.npz"
+    assert main(["scan", str(src), "--model", "line", "--npz", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "no profile could be processed" in err and str(src) in err
+    assert "only 3 valid points" in err and not out.exists()
