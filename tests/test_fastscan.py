@@ -123,3 +123,28 @@ def test_cli_scan_where_no_profile_fits_is_a_one_line_error(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and "no profile could be processed" in err and str(src) in err
     assert "only 3 valid points" in err and not out.exists()
+
+
+def test_npz_writer_gives_zipfiles_bytes():
+    """write_npz's own ZIP writer (threaded CRC, headers patched) = zipfile's archive, byte for
+    byte; arrays it cannot stream (Fortran order, strided) go through zipfile itself."""
+    import io
+
+    from deburr_lab.cli import _write_npz_zipfile, write_npz
+
+    def reference(arrays):
+        buf = io.BytesIO()
+        _write_npz_zipfile(buf, arrays)
+        return buf.getvalue()
+
+    arrays = scan_arrays(_scan("line", seed=2, n_profiles=3, n_points=300), "line", rng=1)
+    assert write_npz(arrays) == reference(arrays)
+    odd = {"empty": np.zeros((0, 3)), "scalar": np.array(3.5),
+           "text": np.array(["ab", ""], dtype="<U12"), "flags": np.array([True, False])}
+    assert write_npz(odd) == reference(odd)
+    with np.load(io.BytesIO(write_npz(odd))) as got:
+        for key, want in odd.items():
+            np.testing.assert_array_equal(got[key], want)
+    odd["fortran"] = np.asfortranarray(np.arange(12.0).reshape(3, 4))
+    odd["strided"] = np.arange(10)[::2]
+    assert write_npz(odd) == reference(odd)
