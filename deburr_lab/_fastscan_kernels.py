@@ -304,39 +304,32 @@ _NB = 256
 
 
 @njit(**_JIT)
-def _bucket_kth(vals, n, centre, absdev, lo, inv, bucket, r, s1, s2, s3):
-    """r-th smallest value of histogram bucket ``bucket`` (branch-free compaction, then
-    :func:`_kth` on the few values collected)."""
+def _bucket_kth(vals, n, centre, absdev, ids, bucket, r, s1, s2, s3):
+    """r-th smallest value of histogram bucket ``bucket`` (``ids``: each value's bucket;
+    branch-free compaction, then :func:`_kth` on the few values collected)."""
     m = 0
     for j in range(n):
-        v = abs(vals[j] - centre) if absdev else vals[j]
-        b = min(int((v - lo) * inv), _NB - 1)
-        s1[m] = v
-        m += 1 if b == bucket else 0
+        s1[m] = abs(vals[j] - centre) if absdev else vals[j]
+        m += 1 if ids[j] == bucket else 0
     return _kth(s1, m, r, math.nan, s2, s3)
 
 
 @njit(**_JIT)
-def _median(vals, n, centre, s1, s2):
-    """``np.median(w)`` exactly for ``w = |vals[:n] - centre|`` (``centre`` NaN: ``vals[:n]``):
-    the middle value, or the mean of the two middle values as ``(a + b) / 2``.
+def _median(vals, n, centre, lo, hi, s1, s2):
+    """``np.median(w)`` exactly for ``w = |vals[:n] - centre|`` (``centre`` NaN: ``vals[:n]``),
+    given bounds ``lo <= w <= hi``: the middle value, or the mean of the two middle values as
+    ``(a + b) / 2``.
 
-    Histogram selection: the values' range in ``_NB`` equal buckets (``int((v - lo) * inv)``
-    is monotone in v, so bucket order is value order), the counts give the bucket of each
-    middle rank and its rank inside, and only that bucket's values are selected from. Three
-    passes without data-dependent branches (a quickselect's partition mispredicts on noise).
+    Histogram selection: [lo, hi] in ``_NB`` equal buckets (``int((w - lo) * inv)`` is
+    monotone in w, so bucket order is value order), the counts give the bucket of each middle
+    rank and its rank inside, and only that bucket's values are selected from. Two passes over
+    the values without data-dependent branches (a quickselect's partition mispredicts on noise).
     ``vals`` is kept; ``s1`` and ``s2`` (>= n) are scratch.
     """
     absdev = centre == centre
     half = n >> 1
     ka = half if n & 1 else half - 1
     kb = half
-    lo = math.inf
-    hi = -math.inf
-    for j in range(n):
-        v = abs(vals[j] - centre) if absdev else vals[j]
-        lo = min(lo, v)
-        hi = max(hi, v)
     if not hi > lo:
         return lo
     inv = _NB / (hi - lo)
@@ -349,9 +342,12 @@ def _median(vals, n, centre, s1, s2):
         b = a if kb == ka else _kth(s1, n, kb, math.nan, s2, s3)
         return a if kb == ka else (a + b) / 2
     counts = np.zeros(_NB, np.int64)
+    ids = np.empty(n, np.uint8)
     for j in range(n):
         v = abs(vals[j] - centre) if absdev else vals[j]
-        counts[min(int((v - lo) * inv), _NB - 1)] += 1
+        b = min(int((v - lo) * inv), _NB - 1)
+        ids[j] = b
+        counts[b] += 1
     ba = -1
     bb = -1
     below_a = 0
@@ -368,13 +364,13 @@ def _median(vals, n, centre, s1, s2):
             break
         cum += c
     s3 = np.empty(n)
-    a = _bucket_kth(vals, n, centre, absdev, lo, inv, ba, ka - below_a, s1, s2, s3)
+    a = _bucket_kth(vals, n, centre, absdev, ids, ba, ka - below_a, s1, s2, s3)
     if kb == ka:
         return a
     if bb == ba:
         b = _kth(s1, int(counts[ba]), kb - below_b, math.nan, s2, s3)
     else:
-        b = _bucket_kth(vals, n, centre, absdev, lo, inv, bb, kb - below_b, s1, s2, s3)
+        b = _bucket_kth(vals, n, centre, absdev, ids, bb, kb - below_b, s1, s2, s3)
     return (a + b) / 2
 
 
@@ -421,6 +417,8 @@ def finish(family, deg, prm, P, nv, rows, mask, sx, sz, eps_auto, eps_user, k_ep
     n_inl = 0
     ss_res = 0.0
     sum_z = 0.0
+    lo = math.inf
+    hi = -math.inf
     for j in range(nv):
         r = res[j]
         dj = sign * r
@@ -428,20 +426,30 @@ def finish(family, deg, prm, P, nv, rows, mask, sx, sz, eps_auto, eps_user, k_ep
         inl = mask[j]
         n_inl += 1 if inl else 0
         tmp[nt] = dj
-        nt += 1 if (inl and math.isfinite(dj)) else 0
+        keep = inl and math.isfinite(dj)
+        nt += 1 if keep else 0
+        lo = min(lo, dj if keep else math.inf)
+        hi = max(hi, dj if keep else -math.inf)
         ss_res += r * r if inl else 0.0
         sum_z += pz[j] if inl else 0.0
     if n_inl == 0:
         nt = 0
         for j in range(nv):
             tmp[nt] = d[j]
-            nt += 1 if math.isfinite(d[j]) else 0
+            keep = math.isfinite(d[j])
+            nt += 1 if keep else 0
+            lo = min(lo, d[j] if keep else math.inf)
+            hi = max(hi, d[j] if keep else -math.inf)
     sigma = 0.0
     if nt > 0:
         s1 = np.empty(nt)
         s2 = np.empty(nt)
-        med = _median(tmp, nt, math.nan, s1, s2)
-        sigma = mad_to_sigma * _median(tmp, nt, med, s1, s2)
+        med = _median(tmp, nt, math.nan, lo, hi, s1, s2)
+        # |d - med| lies in [0, max(med - lo, hi - med)] (rounded up a little: any upper bound
+        # serves, and the rounding of |d - med| may exceed the exact difference by an ulp)
+        top = max(med - lo, hi - med)
+        sigma = mad_to_sigma * _median(tmp, nt, med, 0.0, top + abs(top) * 1e-12 + 5e-324,
+                                       s1, s2)
     if eps_auto:
         eps = k_eps * (sigma if not precision > sigma else precision)
     else:
