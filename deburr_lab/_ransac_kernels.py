@@ -24,8 +24,8 @@ the mask used for a least-squares refit (local optimisation). Divisions use nump
 (no ZeroDivisionError check per point, which blocks vectorisation). Working coordinates are
 centred, so float32 keeps ~2 nm at 20 mm from the centre, far below the 3 um threshold floor.
 
-Random numbers come from numba's own Mersenne Twister, seeded from the caller's
-``numpy.random.Generator``: same seed, same samples.
+Random numbers come from a splitmix64 generator in the kernel (seeding numba's Mersenne Twister
+cost 1 us a call), seeded from the caller's ``numpy.random.Generator``: same seed, same samples.
 """
 import math
 
@@ -357,31 +357,42 @@ def _refit(family, U, Z, mask, deg, out, A, rhs, polish, S):
         for j in range(m):
             out[j] = rhs[j]
         return True
-    for i in range(3):
-        rhs[i] = 0.0
-        for j in range(3):
-            A[i, j] = 0.0
+    # Kasa (algebraic) fit from the inliers' sums; branch-free (an outlier enters with weight 0)
+    # and with scalar accumulators, so the pass vectorises.
     cnt = 0
+    sxx = sxz = sx = szz = sz = s1 = bx = bz = b1 = 0.0
     for k in range(n):
-        if mask[k]:
-            cnt += 1
-            x = U[k]
-            z = Z[k]
-            w = -(x * x + z * z)
-            A[0, 0] += x * x
-            A[0, 1] += x * z
-            A[0, 2] += x
-            A[1, 1] += z * z
-            A[1, 2] += z
-            A[2, 2] += 1.0
-            rhs[0] += x * w
-            rhs[1] += z * w
-            rhs[2] += w
+        inl = mask[k]
+        cnt += 1 if inl else 0
+        wt = 1.0 if inl else 0.0
+        x = U[k]
+        z = Z[k]
+        wx = wt * x
+        wz = wt * z
+        w = -(x * x + z * z)
+        sxx += wx * x
+        sxz += wx * z
+        sx += wx
+        szz += wz * z
+        sz += wz
+        s1 += wt
+        bx += wx * w
+        bz += wz * w
+        b1 += wt * w
     if cnt < 3:
         return False
-    A[1, 0] = A[0, 1]
-    A[2, 0] = A[0, 2]
-    A[2, 1] = A[1, 2]
+    A[0, 0] = sxx
+    A[0, 1] = sxz
+    A[0, 2] = sx
+    A[1, 0] = sxz
+    A[1, 1] = szz
+    A[1, 2] = sz
+    A[2, 0] = sx
+    A[2, 1] = sz
+    A[2, 2] = s1
+    rhs[0] = bx
+    rhs[1] = bz
+    rhs[2] = b1
     if not _solve_inplace(A, rhs, 3):
         return False
     xc = -0.5 * rhs[0]
@@ -391,33 +402,38 @@ def _refit(family, U, Z, mask, deg, out, A, rhs, polish, S):
         return False
     r = math.sqrt(r2)
     for _ in range(polish):
-        for i in range(3):
-            rhs[i] = 0.0
-            for j in range(3):
-                A[i, j] = 0.0
+        # Gauss-Newton on the geometric distances |p - c| - r (same branch-free pass).
+        a00 = a01 = a02 = a11 = a12 = a22 = g0 = g1 = g2 = 0.0
         for k in range(n):
-            if not mask[k]:
-                continue
             ex = U[k] - xc
             ez = Z[k] - zc
             dd = math.sqrt(ex * ex + ez * ez)
-            if dd == 0.0:
-                continue
-            j0 = -ex / dd
-            j1 = -ez / dd
-            res = dd - r
-            A[0, 0] += j0 * j0
-            A[0, 1] += j0 * j1
-            A[0, 2] -= j0
-            A[1, 1] += j1 * j1
-            A[1, 2] -= j1
-            A[2, 2] += 1.0
-            rhs[0] -= j0 * res
-            rhs[1] -= j1 * res
-            rhs[2] += res
-        A[1, 0] = A[0, 1]
-        A[2, 0] = A[0, 2]
-        A[2, 1] = A[1, 2]
+            wt = 1.0 if (mask[k] and dd > 0.0) else 0.0
+            inv = wt / (dd if dd > 0.0 else 1.0)
+            j0 = -ex * inv
+            j1 = -ez * inv
+            res = (dd - r) * wt
+            a00 += j0 * j0
+            a01 += j0 * j1
+            a02 -= j0
+            a11 += j1 * j1
+            a12 -= j1
+            a22 += wt
+            g0 -= j0 * res
+            g1 -= j1 * res
+            g2 += res
+        A[0, 0] = a00
+        A[0, 1] = a01
+        A[0, 2] = a02
+        A[1, 0] = a01
+        A[1, 1] = a11
+        A[1, 2] = a12
+        A[2, 0] = a02
+        A[2, 1] = a12
+        A[2, 2] = a22
+        rhs[0] = g0
+        rhs[1] = g1
+        rhs[2] = g2
         if not _solve_inplace(A, rhs, 3):
             break
         xc += rhs[0]
@@ -524,7 +540,51 @@ def _t_max(log1mp, ratio, ns, cap):
 
 
 @njit(**_JIT)
-def _draw(n_pool, pool, ns, idx, spread, order):
+def _seed(rs, seed):
+    """State of the sampler's generator (splitmix64) from a 32-bit seed."""
+    rs[0] = np.uint64(seed) * np.uint64(0x9E3779B97F4A7C15) + np.uint64(0x632BE59BD9B4E019)
+
+
+@njit(**_JIT)
+def _randint(rs, n):
+    """Uniform integer in [0, n) (n < 2**32): splitmix64 (Steele, Lea & Flood 2014), the top 32
+    bits scaled by n (Lemire's multiply-shift; bias below 2**-32 * n)."""
+    x = rs[0] + np.uint64(0x9E3779B97F4A7C15)
+    rs[0] = x
+    x = (x ^ (x >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    x = (x ^ (x >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    x = x ^ (x >> np.uint64(31))
+    return np.int64(((x >> np.uint64(32)) * np.uint64(n)) >> np.uint64(32))
+
+
+@njit(**_JIT)
+def _frame(P, cx, cz, inv_s, U, Z, U32, Z32):
+    """One pass over the (N, 2) input into the working arrays (float64 and float32 copies);
+    returns the number of descents in x (0: the profile is in x order), or -1 when a coordinate
+    is not finite (x - x is 0 for a finite x and NaN otherwise; an integer count, so that the
+    loop vectorises without reassociating float sums, under which the test could be folded away)."""
+    n = P.shape[0]
+    bad = 0
+    for i in range(n):
+        x = P[i, 0]
+        z = P[i, 1]
+        bad += 0 if ((x - x) + (z - z)) == 0.0 else 1
+        u = (x - cx) * inv_s
+        w = z - cz
+        U[i] = u
+        Z[i] = w
+        U32[i] = u
+        Z32[i] = w
+    if bad:
+        return -1
+    unsorted = 0
+    for i in range(1, n):
+        unsorted += 1 if U[i] < U[i - 1] else 0
+    return unsorted
+
+
+@njit(**_JIT)
+def _draw(rs, n_pool, pool, ns, idx, spread, order):
     """Draw ns distinct point indices; ``spread`` keeps them apart along x (rank gap >= pool/(3 ns)).
 
     Indices are drawn in [0, n_pool) and mapped through ``pool`` (a previous model's inliers) or
@@ -535,7 +595,7 @@ def _draw(n_pool, pool, ns, idx, spread, order):
     for attempt in range(64):
         ok = True
         for i in range(ns):
-            j = np.random.randint(0, n_pool)
+            j = _randint(rs, n_pool)
             for k in range(i):
                 if idx[k] == j or (min_gap > 0 and abs(idx[k] - j) < min_gap):
                     ok = False
@@ -549,7 +609,7 @@ def _draw(n_pool, pool, ns, idx, spread, order):
         # Crowded pool: fall back to distinct indices without the gap rule.
         i = 0
         while i < ns:
-            j = np.random.randint(0, n_pool)
+            j = _randint(rs, n_pool)
             dup = False
             for k in range(i):
                 if idx[k] == j:
@@ -563,6 +623,41 @@ def _draw(n_pool, pool, ns, idx, spread, order):
     elif order.shape[0] > 0:
         for i in range(ns):
             idx[i] = order[idx[i]]
+
+
+@njit(**_JIT)
+def _draw_inliers(rs, mask, cnt, ns, idx, spread):
+    """Draw ns distinct indices among the True entries of ``mask`` (``cnt`` of them, at least 30 %
+    of the points) by rejection; ``spread`` keeps them >= cnt / (3 ns) inliers apart in index."""
+    n = mask.shape[0]
+    min_gap = (cnt // (3 * ns)) * n // max(cnt, 1) if spread else 0
+    for attempt in range(64):
+        ok = True
+        for i in range(ns):
+            j = _randint(rs, n)
+            while not mask[j]:
+                j = _randint(rs, n)
+            for kk in range(i):
+                if idx[kk] == j or (min_gap > 0 and abs(idx[kk] - j) < min_gap):
+                    ok = False
+                    break
+            if not ok:
+                break
+            idx[i] = j
+        if ok:
+            return
+    i = 0
+    while i < ns:
+        j = _randint(rs, n)
+        if not mask[j]:
+            continue
+        dup = False
+        for kk in range(i):
+            if idx[kk] == j:
+                dup = True
+        if not dup:
+            idx[i] = j
+            i += 1
 
 
 @njit(**_JIT)
@@ -597,10 +692,7 @@ def _local_opt(family, U, Z, deg, inv_s, t2, msac, best, best_mask, cost, cnt, l
         if c < cost:
             cost = c
             # Another round only if the inlier set still moved noticeably (> 0.2 %).
-            # (A line refit costs no pass of its own: it stops only when the count is unchanged.)
             settled = abs(m - cnt) <= max(2, cnt // 500)
-            if family == FAMILY_LINE:
-                settled = m == cnt
             cnt = m
             for j in range(k):
                 best[j] = lo[j]
@@ -649,7 +741,8 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
     params : (K + 4,) float64
         Absolute parameters: line ``(a, b, rho)`` with ``a x + b z = rho``; circle ``(xc, zc, r)``;
         polynomial ``(a_0 .. a_d, x0)`` with ``z = sum a_k (x - x0)**k``; then the inliers'
-        extent ``(xmin, xmax, zmin, zmax)``.
+        x extent and z at its two ends ``(xmin, xmax, z(xmin), z(xmax))`` (zeros without
+        inliers).
     iterations, t_max : int
     cost : float
     n_inliers, n_degenerate, n_refits : int
@@ -664,67 +757,40 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
     else:
         ns = deg + 1
         k = deg + 1
-    # Parameters, then the extent of the inliers (xmin, xmax, zmin, zmax).
+    # Parameters, then the inliers' x extent and z at its ends.
     nout = k + 1 if family == FAMILY_POLY else k
-    out = np.zeros(nout + 4)
-    # Pass 1 over the (N, 2) input: de-interleave into working arrays relative to the first
-    # point, with the finite check (x - x is 0 for a finite x, NaN otherwise) and the x order,
-    # branch-free and without loop-carried state so that it vectorises.
-    x0 = P[0, 0]
-    z0 = P[0, 1]
-    U = np.empty(n)
-    Z = np.empty(n)
-    bad = 0.0
-    unsorted = 0
-    for i in range(n):
-        x = P[i, 0]
-        z = P[i, 1]
-        bad += (x - x) + (z - z)
-        U[i] = x - x0
-        Z[i] = z - z0
-    for i in range(1, n):
-        unsorted += 1 if U[i] < U[i - 1] else 0
-    if not bad == 0.0:
-        return NOT_FINITE, out, 0, 0, math.inf, 0, 0, 0
-    # Pass 2 over the contiguous working arrays: the centre (float32 then keeps ~1e-7 of the
-    # extent), polynomials with x scaled to [-1, 1]; float32 copies for the hot loop. The centre
-    # is the mean (a sum vectorises, a min/max does not); a polynomial's x centre is the middle of
-    # the x range (its end points when the profile is sorted, as scans are).
-    su = 0.0
-    sz = 0.0
-    for i in range(n):
-        su += U[i]
-        sz += Z[i]
-    du = su / n
-    dz = sz / n
-    ulo = 0.0
-    uhi = 0.0
-    if family == FAMILY_POLY:
-        if unsorted == 0:
-            ulo = U[0]
-            uhi = U[n - 1]
-        else:
-            ulo = math.inf
-            uhi = -math.inf
-            for i in range(n):
-                ulo = min(ulo, U[i])
-                uhi = max(uhi, U[i])
-        du = 0.5 * (ulo + uhi)
-    cx = x0 + du
-    cz = z0 + dz
+    # (circle: then the arc the inliers cover, ``(ok, start, end)``, see _arc)
+    out = np.zeros(nout + 4 + (3 if family == FAMILY_CIRCLE else 0))
+    # Working frame: line and circle relative to the first point; a polynomial centred at the
+    # middle of its x range and scaled to [-1, 1] (the end points' x for a profile in x order,
+    # checked below). float32 keeps ~1e-7 of the distances: < 5 nm over a 40 mm profile.
+    cx = P[0, 0]
+    cz = P[0, 1]
     s = 1.0
     if family == FAMILY_POLY:
-        s = max(0.5 * (uhi - ulo), 1e-9)
-    inv_s = 1.0 / s
+        xa = P[0, 0]
+        xb = P[n - 1, 0]
+        cx = 0.5 * (xa + xb)
+        s = 0.5 * (xb - xa)
+        if not s > 1e-9:
+            s = 1.0  # not in x order (or a single x): recomputed below
+    U = np.empty(n)
+    Z = np.empty(n)
     U32 = np.empty(n, np.float32)
     Z32 = np.empty(n, np.float32)
-    for i in range(n):
-        u = (U[i] - du) * inv_s
-        z = Z[i] - dz
-        U[i] = u
-        Z[i] = z
-        U32[i] = u
-        Z32[i] = z
+    unsorted = _frame(P, cx, cz, 1.0 / s, U, Z, U32, Z32)
+    if unsorted < 0:
+        return NOT_FINITE, out, 0, 0, math.inf, 0, 0, 0
+    if family == FAMILY_POLY and unsorted > 0:
+        ulo = math.inf
+        uhi = -math.inf
+        for i in range(n):
+            ulo = min(ulo, P[i, 0])
+            uhi = max(uhi, P[i, 0])
+        cx = 0.5 * (ulo + uhi)
+        s = max(0.5 * (uhi - ulo), 1e-9)
+        _frame(P, cx, cz, 1.0 / s, U, Z, U32, Z32)
+    inv_s = 1.0 / s
     # An evenly spaced subsample for the pre-test of each hypothesis (see PRETEST_POINTS).
     m_sub = min(n, PRETEST_POINTS)
     Us = np.empty(m_sub, np.float32)
@@ -750,7 +816,8 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
     A = np.zeros((MAX_DEGREE + 1, MAX_DEGREE + 1))
     rhs = np.zeros(MAX_DEGREE + 1)
     idx = np.zeros(ns, np.int64)
-    np.random.seed(seed)
+    rs = np.empty(1, np.uint64)
+    _seed(rs, seed)
     t2 = threshold * threshold
     best_cost = math.inf   # float64 cost of the best model (its mask is in ``mask``)
     best32 = math.inf      # the same model's float32 cost: what hypotheses are compared with
@@ -763,6 +830,7 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
     t_max = max_trials
     pool = np.empty(0, np.int64)
     n_pool = n
+    pool_mask = False      # sample from the inliers of ``mask`` (tracking)
     steps = lo_steps if refine else 0
     polished = False
     if has_init:
@@ -786,23 +854,33 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
                     best[jj] = best[jj] * shift + best[jj - 1] * s
                 best[0] = best[0] * shift + init[j]
             best[0] -= cz
-        best_cost, best_cnt = _score_mask(family, best, deg, inv_s, U, Z, t2, msac, mask, Sb)
         have = True
         if refine:
-            # A previous section's model is often a few thresholds off: start from a wide band.
+            # A previous section's model is often a few thresholds off: refit on a wide band
+            # first, and keep that when it is not worse than the previous model (compared in
+            # float32, so the previous model's own mask pass is needed only when it wins).
+            init32, _ = _cost32(family, best, deg, inv_s, U32, Z32, t2, msac)
+            _score_mask(family, best, deg, inv_s, U, Z, t2 * WIDE * WIDE, msac, lo_mask, Sl)
+            if _refit(family, U, Z, lo_mask, deg, lo, A, rhs, 1, Sl):
+                n_refits += 1
+                lo32, _ = _cost32(family, lo, deg, inv_s, U32, Z32, t2, msac)
+                if lo32 <= init32:
+                    for j in range(k):
+                        best[j] = lo[j]
+            best_cost, best_cnt = _score_mask(family, best, deg, inv_s, U, Z, t2, msac, mask, Sb)
             best_cost, best_cnt, r = _local_opt(family, U, Z, deg, inv_s, t2, msac, best, mask,
                                                 best_cost, best_cnt, lo, lo_mask, A, rhs, steps, 1,
-                                                WIDE, Sb, Sl)
+                                                0.0, Sb, Sl)
             n_refits += r
             polished = True
+        else:
+            best_cost, best_cnt = _score_mask(family, best, deg, inv_s, U, Z, t2, msac, mask, Sb)
         best32 = _cost32(family, best, deg, inv_s, U32, Z32, t2, msac)[0]
         if best_cnt >= ns and best_cnt >= MIN_POOL_RATIO * n:
             # Sample near the (refined) previous model: from its inliers. A sample from this
             # pool is all-inlier with probability 1, so t_max asks for one more hypothesis, a
             # check that no better model sits in the pool.
-            pool = np.flatnonzero(mask)
-            n_pool = pool.shape[0]
-            order = np.empty(0, np.int64)
+            pool_mask = True
             t_max = min(max_trials, iters + 1)
         else:
             # The previous model does not describe this section: sample globally, keeping it
@@ -810,7 +888,10 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
             t_max = min(max_trials, iters + _t_max(log1mp, best_cnt / n, ns, max_trials))
     while iters < t_max:
         iters += 1
-        _draw(n_pool, pool, ns, idx, spread, order)
+        if pool_mask:
+            _draw_inliers(rs, mask, best_cnt, ns, idx, spread)
+        else:
+            _draw(rs, n_pool, pool, ns, idx, spread, order)
         if not _from_sample(family, U, Z, idx, ns, deg, cand, A, rhs) or not _finite_params(cand, k):
             n_degen += 1
             continue
@@ -833,7 +914,7 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
             best[j] = cand[j]
         polished = False
         scored = False
-        if n_pool == n:
+        if not pool_mask:
             t_max = min(max_trials, _t_max(log1mp, m / n, ns, max_trials))
         if refine and t_max - iters > LO_MIN_SAVING:
             best_cost, best_cnt = _score_mask(family, best, deg, inv_s, U, Z, t2, msac, mask, Sb)
@@ -843,7 +924,7 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
             n_refits += r
             scored = True
             best32, m = _cost32(family, best, deg, inv_s, U32, Z32, t2, msac)
-            if n_pool == n:
+            if not pool_mask:
                 t_max = min(max_trials, _t_max(log1mp, best_cnt / n, ns, max_trials))
     if have and not scored:
         best_cost, best_cnt = _score_mask(family, best, deg, inv_s, U, Z, t2, msac, mask, Sb)
@@ -858,21 +939,34 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
                                             best_cost, best_cnt, lo, lo_mask, A, rhs, steps, 1,
                                             WIDE if family != FAMILY_LINE else 0.0, Sb, Sl)
         n_refits += r
-    # The inliers' extent (branch-free: an outlier enters as +-inf), back in mm.
-    ilo = math.inf
-    ihi = -math.inf
-    jlo = math.inf
-    jhi = -math.inf
-    for i in range(n):
-        inl = mask[i]
-        ilo = min(ilo, U[i] if inl else math.inf)
-        ihi = max(ihi, U[i] if inl else -math.inf)
-        jlo = min(jlo, Z[i] if inl else math.inf)
-        jhi = max(jhi, Z[i] if inl else -math.inf)
-    ilo = ilo * s + cx
-    ihi = ihi * s + cx
-    jlo = jlo + cz
-    jhi = jhi + cz
+    # The inliers' x extent, back in mm, and z at those two points: on a profile in x order
+    # the first and last inliers (found from both ends), otherwise a pass for the extremes.
+    ilo = 0.0
+    ihi = 0.0
+    jlo = 0.0
+    jhi = 0.0
+    if best_cnt > 0:
+        first = 0
+        last = n - 1
+        if unsorted == 0:
+            while not mask[first]:
+                first += 1
+            while not mask[last]:
+                last -= 1
+        else:
+            ulo = math.inf
+            uhi = -math.inf
+            for i in range(n):
+                if mask[i] and U[i] < ulo:
+                    ulo = U[i]
+                    first = i
+                if mask[i] and U[i] > uhi:
+                    uhi = U[i]
+                    last = i
+        ilo = U[first] * s + cx
+        ihi = U[last] * s + cx
+        jlo = Z[first] + cz
+        jhi = Z[last] + cz
     out[nout] = ilo
     out[nout + 1] = ihi
     out[nout + 2] = jlo
@@ -885,6 +979,10 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
         out[0] = best[0] + cx
         out[1] = best[1] + cz
         out[2] = best[2]
+        ok, a0, a1 = _arc(U, Z, mask, best[0], best[1])
+        out[nout + 4] = 1.0 if ok else 0.0
+        out[nout + 5] = a0
+        out[nout + 6] = a1
     else:
         f = 1.0
         for j in range(k):
@@ -896,7 +994,23 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
 
 
 @njit(**_JIT)
-def circle_arc_ends(P, mask, xc, zc):
+def _arc(U, Z, mask, xc, zc):
+    """``(ok, start, end)``: the arc (angles, rad, ``0 <= start < 2 pi``, ``end > start``) the
+    inliers of a circle centred at ``(xc, zc)`` cover, as ``Circle._fit_arc`` defines it (the
+    complement of the largest angular gap); ``ok`` False when the inliers are not within an open
+    half-plane through the centre (then the caller runs ``_fit_arc``)."""
+    ok, fx, fz, lx, lz = circle_arc_ends_xy(U, Z, mask, xc, zc)
+    if not ok:
+        return False, 0.0, 0.0
+    two_pi = 2.0 * math.pi
+    start = math.atan2(fz, fx) % two_pi
+    last = math.atan2(lz, lx) % two_pi
+    gap = start - last if start > last else (start + two_pi) - last
+    return True, start, start + two_pi - gap
+
+
+@njit(**_JIT)
+def circle_arc_ends_xy(X, Z, mask, xc, zc):
     """``(ok, fx, fz, lx, lz)``: offsets from the centre of the first and last inlier
     counter-clockwise, when the inliers lie in an open half-plane through the centre (then they
     cover less than half the circle and the gap between those two is the largest one); ``ok``
@@ -906,14 +1020,14 @@ def circle_arc_ends(P, mask, xc, zc):
     is the sign of the cross product, so only two ``atan2`` are needed instead of one per point
     and a sort (``Circle._fit_arc``); the caller takes them with numpy's arctan2, as _fit_arc.
     """
-    n = P.shape[0]
+    n = X.shape[0]
     mx = 0.0
     mz = 0.0
     cnt = 0
     for i in range(n):
         if mask[i]:
-            mx += P[i, 0] - xc
-            mz += P[i, 1] - zc
+            mx += X[i] - xc
+            mz += Z[i] - zc
             cnt += 1
     if cnt == 0:
         return False, 0.0, 0.0, 0.0, 0.0
@@ -925,8 +1039,8 @@ def circle_arc_ends(P, mask, xc, zc):
     for i in range(n):
         if not mask[i]:
             continue
-        dx = P[i, 0] - xc
-        dz = P[i, 1] - zc
+        dx = X[i] - xc
+        dz = Z[i] - zc
         if not dx * mx + dz * mz > 0.0:
             return False, 0.0, 0.0, 0.0, 0.0
         if not have:

@@ -297,14 +297,22 @@ def _build_model(name, family, deg, w):
         cls = _MODEL_CLASSES[name] = models.get_model(name)
     if family == 0:
         a, b = float(w[0]), float(w[1])
-        return cls(math.atan2(b, a), float(w[2]))
-    if family == 2:
-        return cls(float(w[0]), float(w[1]), float(w[2]))
-    return cls(float(w[deg + 1]), w[: deg + 1], 1.0)
+        model = cls(math.atan2(b, a), float(w[2]))
+    elif family == 2:
+        model = cls(float(w[0]), float(w[1]), float(w[2]))
+    else:
+        model = cls(float(w[deg + 1]), w[: deg + 1], 1.0)
+    # The kernel's own parameter vector: a tracker passes it back as ``init`` without going
+    # through the named parameters (see _kernel_vector).
+    model._kernel_vector = w[: deg + 2] if family == 1 else w[:3]
+    return model
 
 
 def _kernel_vector(family, deg, model):
     """A model of the family -> absolute kernel parameters (the layout ``run`` returns)."""
+    cached = getattr(model, "_kernel_vector", None)
+    if cached is not None:
+        return cached
     p = model.params
     if family == 0:
         return np.array([math.cos(p["phi"]), math.sin(p["phi"]), p["rho"]])
@@ -458,13 +466,16 @@ def _ransac_kernel(pts, name, family, deg, threshold, probability, max_trials, s
         xlo, xhi, zlo, zhi = (float(v) for v in w[-4:])
         fitted.x_range = (xlo, xhi)
         if family == 0:
-            # Extent along the line: t = x sin(phi) - z cos(phi) over the inliers' bounding box
-            # (the box corners on the line's diagonal are its end points).
+            # Extent along the line: t = x sin(phi) - z cos(phi) at the inliers' two x ends.
             sp, cp = math.sin(fitted.phi), math.cos(fitted.phi)
-            t = [x * sp - z * cp for x in (xlo, xhi) for z in (zlo, zhi)]
+            t = (xlo * sp - zlo * cp, xhi * sp - zhi * cp)
             fitted.t_range = (min(t), max(t))
         elif family == 2 and hasattr(fitted, "_fit_arc"):
-            _set_arc(K, fitted, pts, mask)  # the arc the inliers cover (for evaluate())
+            # The arc the inliers cover (for evaluate()), from the kernel when it could tell.
+            if w[7] > 0.0:
+                fitted.arc = (float(w[8]), float(w[9]))
+            else:
+                fitted._fit_arc(pts[mask])
     need = _min_inliers(min_inliers, ns)
     if n_inl < need:
         return _failure(None, n, iters, t_max, threshold,
@@ -485,26 +496,6 @@ def _ok_result(model, mask, iters, t_max, cost, threshold, n_inl, n_degen, n_ref
                                       threshold, int(n_inl), int(n_degen), int(n_refits), scoring,
                                       {})))
     return res
-
-
-_TWO_PI = 2.0 * math.pi
-
-
-def _set_arc(K, circle, pts, mask):
-    """``circle.arc`` as ``Circle._fit_arc(pts[mask])`` sets it: the smallest arc covering the
-    inliers' angles. When they lie in a half-plane through the centre (a sensor's view of a
-    circle always does), the compiled :func:`circle_arc_ends` finds the two end points and the
-    same formulas as ``_fit_arc`` give the arc (~150 us less than its per-point arctan2 and sort);
-    otherwise ``_fit_arc`` runs."""
-    ok, fx, fz, lx, lz = K.circle_arc_ends(pts, mask, circle.xc, circle.zc)
-    if not ok:
-        circle._fit_arc(pts[mask])
-        return
-    start, last = (float(a) for a in np.mod(np.arctan2([fz, lz], [fx, lx]), _TWO_PI))
-    # _fit_arc: a = sorted angles; the largest gap runs from `last` to `start` (wrapping at 2 pi
-    # when start is the smallest angle), end = start + 2 pi - gap.
-    gap = start - last if start > last else (start + _TWO_PI) - last
-    circle.arc = (start, float(start + _TWO_PI - gap))
 
 
 def _cost_of(res, t2, msac):

@@ -264,11 +264,13 @@ def test_tracker_falls_back_to_a_cold_start_when_the_section_changes():
     tracker = R.Tracker("line", threshold=0.015, rng=0)
     tracker.fit(a.points)
     res = tracker.fit(b.points)
-    # The previous line holds almost none of the new points: the loop samples globally (it is a
-    # cold start with the old model as the one to beat) and finds the new line.
+    # The previous line holds almost none of the new points: either the wide-band refit from the
+    # crossing lands on the new line, or the loop samples globally (a cold start with the old
+    # model as the one to beat); in both cases the new line, with the inliers of a cold start.
     assert res
     assert abs(res.model.params["phi"] - 1.9) < 1e-3
-    assert res.iterations > 2
+    cold = R.ransac(b.points, "line", threshold=0.015, rng=5)
+    assert abs(res.n_inliers - cold.n_inliers) <= 0.002 * cold.n_inliers
     cold = R.ransac(b.points, "line", threshold=0.015, rng=1)
     assert np.mean(res.inliers != cold.inliers) < 0.002
 
