@@ -36,7 +36,7 @@ FAMILY_CIRCLE = 2
 OK = 0
 SENSOR_ON_BOUNDARY = 1
 
-_JIT = dict(cache=True, nogil=True, fastmath=False)
+_JIT = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
 
 
 @njit(**_JIT)

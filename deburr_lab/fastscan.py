@@ -174,8 +174,10 @@ def _scan(scan, model, *, eps="auto", sensor=None, threshold=None, probability=0
     need = max(2 * ns, 5)
     spread = family == _POLY
     log1mp = math.log1p(-probability)
-    max_trials = int(ransac_mod.ransac.__kwdefaults__["max_trials"])
-    lo_steps = int(ransac_mod.LO_STEPS)
+    # ransac()'s defaults, as Tracker.fit uses them
+    max_trials = int((getattr(ransac_mod.ransac, "__kwdefaults__", None) or {}).get(
+        "max_trials", 10_000))
+    lo_steps = int(getattr(ransac_mod, "LO_STEPS", 3))
     thr = None if threshold is None else float(threshold)
     eps_auto = eps_value is None
     eps_user = 0.0 if eps_auto else eps_value
