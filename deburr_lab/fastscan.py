@@ -54,35 +54,31 @@ def _line_canonical(phi, rho):
 
 def _from_kernel(family, deg, w):
     """Kernel output ``w`` -> (prm for ``finish``, init for the next warm start), as
-    ``ransac._build_model`` then ``ransac._kernel_vector`` would give them."""
+    ``ransac._build_model`` then ``ransac._kernel_vector`` give them: the residuals are the
+    model's (a line's canonical ``phi``), the warm start is the kernel's own vector."""
     if family == _LINE:
         phi, rho = _line_canonical(math.atan2(float(w[1]), float(w[0])), float(w[2]))
-        v = np.array([math.cos(phi), math.sin(phi), rho])
-        return v, v
+        return np.array([math.cos(phi), math.sin(phi), rho]), w[:3]
     if family == _CIRCLE:
-        v = w[:3].copy()
-        return v, v
-    init = w[: deg + 2].copy()
+        return w[:3], w[:3]
+    init = w[: deg + 2]
     prm = np.empty(deg + 3)
     prm[: deg + 2] = init
     prm[deg + 2] = 1.0
     return prm, init
 
 
-def _from_model(family, deg, model):
+def _from_model(family, deg, model, ransac_mod):
     """A fitted model object (from ``ransac.ransac``) -> (prm, init)."""
+    init = ransac_mod._kernel_vector(family, deg, model)
     if family == _LINE:
-        v = np.array([math.cos(model.phi), math.sin(model.phi), model.rho])
-        return v, v
+        return np.array([math.cos(model.phi), math.sin(model.phi), model.rho]), init
     if family == _CIRCLE:
-        v = np.array([model.xc, model.zc, model.r])
-        return v, v
+        return np.array([model.xc, model.zc, model.r]), init
     prm = np.empty(deg + 3)
     prm[: deg + 1] = model.coef_t
     prm[deg + 1] = model.x0
     prm[deg + 2] = model.scale
-    init = np.array([float(a) for a in (model.coef_t / model.scale ** np.arange(deg + 1))]
-                    + [model.x0])
     return prm, init
 
 
@@ -276,7 +272,7 @@ def _scan(scan, model, *, eps="auto", sensor=None, threshold=None, probability=0
         if from_kernel:
             best_prm, init = _from_kernel(family, deg, best[0])
         else:
-            best_prm, init = _from_model(family, deg, best[0].model)
+            best_prm, init = _from_model(family, deg, best[0].model, ransac_mod)
         ratio = best[4] / nv
         have_model = True
         mask = best[1]

@@ -148,3 +148,25 @@ def test_npz_writer_gives_zipfiles_bytes():
     odd["fortran"] = np.asfortranarray(np.arange(12.0).reshape(3, 4))
     odd["strided"] = np.arange(10)[::2]
     assert write_npz(odd) == reference(odd)
+
+
+@pytest.mark.parametrize("family", ["line", "poly4", "circle"])
+def test_section_changes_follow_the_trackers_cold_fallback(family):
+    """Two different parts in one scan: at the change the warm start keeps few inliers, a cold
+    start runs and the better score wins - as Tracker.fit decides."""
+    from deburr_lab.ransac import Tracker
+
+    kw = dict(width=12.0) if family == "circle" else {}
+    first = make_sweep(family, 3, n_points=400, rng=21, burrs=1, **kw)
+    second = make_sweep(family, 3, n_points=400, rng=22, burrs=1, outlier_fraction=0.45,
+                        z_offset=3.0, **kw)
+    scan = to_scan(first + second)
+    for opts in (dict(), dict(threshold=0.02)):
+        _assert_same(scan_arrays(scan, family, rng=4, **opts),
+                     _reference(scan, family, rng=4, **opts))
+    # the scan does exercise the fallback: the reference tracker goes cold at the change
+    tracker = Tracker(family, threshold=0.02)
+    for i in range(len(scan)):
+        p = scan.profile(i)
+        tracker.fit(np.column_stack([p.x[p.valid], p.z[p.valid]]), rng=i)
+    assert tracker.n_cold >= 2
