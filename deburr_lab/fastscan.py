@@ -20,6 +20,8 @@ result is always the reference's.
 from __future__ import annotations
 
 import math
+import queue
+import threading
 
 import numpy as np
 
@@ -30,6 +32,9 @@ FAST_MODELS = ("line", "poly1", "poly2", "poly3", "poly4", "poly5", "poly6", "ci
 
 # The pipeline's Tracker: warm result accepted at >= ACCEPT x the previous inlier ratio.
 ACCEPT = 0.8
+# Profiles per batch handed to the burr thread, and the smallest scan that starts the thread.
+BATCH = 16
+THREAD_MIN_PROFILES = 48
 _LINE, _POLY, _CIRCLE = 0, 1, 2
 
 
@@ -200,109 +205,167 @@ def _scan(scan, model, *, eps="auto", sensor=None, threshold=None, probability=0
     iterations = np.zeros(n, dtype=np.int64)
     present = np.zeros(n, dtype=bool)
     n_burrs = np.zeros(n, dtype=np.int64)
-    P = np.empty((m, 2))
-    rows = np.empty(m, dtype=np.int64)
     masks = (np.empty(m, dtype=np.bool_), np.empty(m, dtype=np.bool_))
     seeds = profile_seeds(rng, n).tolist()
-    messages = []
+    messages = [None] * n
 
+    def finish_batch(buf, items):
+        """Burrs, distances and r2 of a batch of fitted profiles (one compiled call each)."""
+        Pb, rowsb, maskb = buf
+        for slot, (i, nv, prm, sx, sz, its) in enumerate(items):
+            status, e, sigma, longest, nb, rr = finish(
+                family, deg, prm, Pb[slot], nv, rowsb[slot], maskb[slot, :nv], sx, sz, eps_auto,
+                eps_user, k_eps, precision, mad, 2, 4, iters_foot, xtol, inlier[i], burr[i],
+                distance[i])
+            if status != FK.OK:
+                messages[i] = (f"sensor {(float(sx), float(sz))} lies on the fitted boundary: "
+                               "its side is undefined")
+                continue
+            if longest:
+                if sigma > 0:
+                    p0 = 0.5 * math.erfc(e / (sigma * sqrt2))
+                else:
+                    p0 = 0.0 if e > 0 else 0.5
+                pv = pvalue_of(longest, nv, p0)
+                present[i] = pv < 0.01
+            else:
+                pv = 1.0
+            model_arr[i] = name
+            r2[i] = rr
+            eps_out[i] = e
+            pvalue[i] = pv
+            iterations[i] = its
+            n_burrs[i] = nb
+
+    # The fits are sequential (each starts from the previous model); the burr step of a batch
+    # of fitted profiles runs in a second thread while the next batch is fitted (both are
+    # compiled calls that release the GIL). Results do not depend on the timing: every
+    # profile's outputs go to its own rows.
+    batch = BATCH
+    threaded = n >= THREAD_MIN_PROFILES
+    bufs = [(np.empty((batch, m, 2)), np.empty((batch, m), dtype=np.int64),
+             np.empty((batch, m), dtype=np.bool_)) for _ in range(2 if threaded else 1)]
+    if threaded:
+        free, work, failed = queue.SimpleQueue(), queue.SimpleQueue(), []
+        for b in bufs:
+            free.put(b)
+
+        def worker():
+            while True:
+                job = work.get()
+                if job is None:
+                    return
+                try:
+                    if not failed:
+                        finish_batch(*job)
+                except BaseException as exc:    # re-raised by the fitting thread
+                    failed.append(exc)
+                free.put(job[0])
+
+        thread = threading.Thread(target=worker, name="fastscan-burrs", daemon=True)
+        thread.start()
+
+        def flush(buf, items):
+            work.put((buf, items))
+            if failed:
+                raise failed[0]
+            return free.get()
+    else:
+        def flush(buf, items):
+            finish_batch(buf, items)
+            return buf
+
+    buf = bufs[0] if not threaded else free.get()
+    items = []
     # Tracker state: the last good model (init vector for the kernel) and its inlier ratio.
     have_model = False
     init = no_init
     ratio = None
-    for i in range(n):
-        k = counts[i]
-        if k == 0:
-            messages.append("the profile has no points")
-            continue
-        nv, dsx, dsz = gather(X, Z, V, i, k, P, rows)
-        if nv == 0:
-            messages.append(f"all {k} points are dropouts")
-            continue
-        if nv < need:
-            messages.append(f"only {nv} valid points: model {name!r} needs at least {need}")
-            continue
-        pts = P[:nv]
-        seed = seeds[i]
-        # --- Tracker.fit ---
-        warm = None     # (w or result, mask, iterations, score, n_inliers)
-        accepted = False
-        if have_model:
-            mk = masks[0][:nv]
-            status, w, it, _t, cost, n_inl, n_deg, _r = run(
-                family, pts, deg, thr, log1mp, max_trials, True, True, seed, spread, init, True,
-                lo_steps, mk)
-            if math.isfinite(cost) and not (n_inl == 0 and n_deg >= it) and n_inl >= need:
-                warm = (w, mk, it, float(cost), n_inl)
-                accepted = ratio is None or n_inl / nv >= ACCEPT * ratio
-        from_kernel = True
-        if accepted:
-            best = warm
-        else:
-            reason = None
-            cold = None
-            if thr is None:
-                res = ransac_mod.ransac(pts, name, threshold=None, probability=probability,
-                                        rng=seed)
-                if res:
-                    cold = (res, res.inliers, res.iterations, res.score, res.n_inliers)
-                else:
-                    reason = res.reason
-            else:
-                mk = masks[1][:nv]
-                status, w, it, _t, cost, n_inl, n_deg, _r = run(
-                    family, pts, deg, thr, log1mp, max_trials, True, True, seed, spread, no_init,
-                    False, lo_steps, mk)
-                if not math.isfinite(cost) or (n_inl == 0 and n_deg >= it):
-                    reason = "all samples degenerate"
-                elif n_inl < need:
-                    reason = f"too few inliers ({n_inl} < {need})"
-                else:
-                    cold = (w, mk, it, float(cost), n_inl)
-            if warm is not None and (cold is None or warm[3] <= cold[3]):
-                best = warm
-            elif cold is not None:
-                best = cold
-                if thr is None:
-                    from_kernel = False
-                    thr = float(cold[0].threshold)
-            else:
-                messages.append(f"{name} fit failed: {reason or 'no model found'}")
+    try:
+        for i in range(n):
+            k = counts[i]
+            if k == 0:
+                messages[i] = "the profile has no points"
                 continue
-        if from_kernel:
-            best_prm, init = _from_kernel(family, deg, best[0])
-        else:
-            best_prm, init = _from_model(family, deg, best[0].model, ransac_mod)
-        ratio = best[4] / nv
-        have_model = True
-        mask = best[1]
-        if mask.dtype != np.bool_ or not mask.flags.c_contiguous:
-            mask = np.ascontiguousarray(mask, dtype=np.bool_)
-        # --- burrs, distances, r2 ---
-        if not has_sensor:
-            sx, sz = dsx, dsz
-        status, e, sigma, longest, nb, rr = finish(
-            family, deg, best_prm, P, nv, rows, mask, sx, sz, eps_auto, eps_user, k_eps,
-            precision, mad, 2, 4, iters_foot, xtol, inlier[i], burr[i], distance[i])
-        if status != FK.OK:
-            messages.append(f"sensor {(float(sx), float(sz))} lies on the fitted boundary: "
-                            "its side is undefined")
-            continue
-        if longest:
-            if sigma > 0:
-                p0 = 0.5 * math.erfc(e / (sigma * sqrt2))
+            slot = len(items)
+            P = buf[0][slot]
+            nv, dsx, dsz = gather(X, Z, V, i, k, P, buf[1][slot])
+            if nv == 0:
+                messages[i] = f"all {k} points are dropouts"
+                continue
+            if nv < need:
+                messages[i] = f"only {nv} valid points: model {name!r} needs at least {need}"
+                continue
+            pts = P[:nv]
+            seed = seeds[i]
+            # --- Tracker.fit ---
+            warm = None     # (w or result, mask, iterations, score, n_inliers)
+            accepted = False
+            if have_model:
+                mk = masks[0][:nv]
+                status, w, it, _t, cost, n_inl, n_deg, _r = run(
+                    family, pts, deg, thr, log1mp, max_trials, True, True, seed, spread, init,
+                    True, lo_steps, mk)
+                if math.isfinite(cost) and not (n_inl == 0 and n_deg >= it) and n_inl >= need:
+                    warm = (w, mk, it, float(cost), n_inl)
+                    accepted = ratio is None or n_inl / nv >= ACCEPT * ratio
+            from_kernel = True
+            if accepted:
+                best = warm
             else:
-                p0 = 0.0 if e > 0 else 0.5
-            pv = pvalue_of(longest, nv, p0)
-            present[i] = pv < 0.01
-        else:
-            pv = 1.0
-        model_arr[i] = name
-        r2[i] = rr
-        eps_out[i] = e
-        pvalue[i] = pv
-        iterations[i] = best[2]
-        n_burrs[i] = nb
+                reason = None
+                cold = None
+                if thr is None:
+                    res = ransac_mod.ransac(pts, name, threshold=None, probability=probability,
+                                            rng=seed)
+                    if res:
+                        cold = (res, res.inliers, res.iterations, res.score, res.n_inliers)
+                    else:
+                        reason = res.reason
+                else:
+                    mk = masks[1][:nv]
+                    status, w, it, _t, cost, n_inl, n_deg, _r = run(
+                        family, pts, deg, thr, log1mp, max_trials, True, True, seed, spread,
+                        no_init, False, lo_steps, mk)
+                    if not math.isfinite(cost) or (n_inl == 0 and n_deg >= it):
+                        reason = "all samples degenerate"
+                    elif n_inl < need:
+                        reason = f"too few inliers ({n_inl} < {need})"
+                    else:
+                        cold = (w, mk, it, float(cost), n_inl)
+                if warm is not None and (cold is None or warm[3] <= cold[3]):
+                    best = warm
+                elif cold is not None:
+                    best = cold
+                    if thr is None:
+                        from_kernel = False
+                        thr = float(cold[0].threshold)
+                else:
+                    messages[i] = f"{name} fit failed: {reason or 'no model found'}"
+                    continue
+            if from_kernel:
+                best_prm, init = _from_kernel(family, deg, best[0])
+            else:
+                best_prm, init = _from_model(family, deg, best[0].model, ransac_mod)
+            ratio = best[4] / nv
+            have_model = True
+            buf[2][slot, :nv] = best[1]
+            if has_sensor:
+                items.append((i, nv, best_prm, sx, sz, best[2]))
+            else:
+                items.append((i, nv, best_prm, dsx, dsz, best[2]))
+            if len(items) == batch:
+                buf = flush(buf, items)
+                items = []
+        if items:
+            buf = flush(buf, items)
+    finally:
+        if threaded:
+            work.put(None)
+            thread.join()
+    if threaded and failed:
+        raise failed[0]
+    messages = [msg for msg in messages if msg is not None]
     arrays = {"profile": np.asarray(scan.ids, dtype=np.int64), "inlier": inlier, "burr": burr,
               "distance_mm": distance, "model": model_arr, "r2": r2, "eps_mm": eps_out,
               "iterations": iterations, "burr_present": present, "pvalue": pvalue,

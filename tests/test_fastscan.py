@@ -170,3 +170,19 @@ def test_section_changes_follow_the_trackers_cold_fallback(family):
         p = scan.profile(i)
         tracker.fit(np.column_stack([p.x[p.valid], p.z[p.valid]]), rng=i)
     assert tracker.n_cold >= 2
+
+
+@pytest.mark.parametrize("family", ["line", "poly4"])
+def test_threaded_burr_step_gives_the_same_arrays(family, monkeypatch):
+    """Large scans run the burr step of each batch in a second thread: same arrays (small
+    batches here so that both buffers and the hand-over are exercised)."""
+    import deburr_lab.fastscan as fastscan
+
+    scan = _scan(family, seed=15, n_profiles=7, n_points=300)
+    serial = scan_arrays(scan, family, rng=6, sensor=(0.0, -150.0))
+    monkeypatch.setattr(fastscan, "THREAD_MIN_PROFILES", 1)
+    monkeypatch.setattr(fastscan, "BATCH", 2)
+    threaded = scan_arrays(scan, family, rng=6, sensor=(0.0, -150.0))
+    for key, want in serial.items():
+        np.testing.assert_array_equal(threaded[key], want, err_msg=key)
+    _assert_same(threaded, _reference(scan, family, rng=6, sensor=(0.0, -150.0)))
