@@ -564,15 +564,16 @@ def _frame(P, cx, cz, inv_s, U, Z, U32, Z32):
     is not finite (x - x is 0 for a finite x and NaN otherwise; an integer count, so that the
     loop vectorises without reassociating float sums, under which the test could be folded away)."""
     n = P.shape[0]
+    # Two loops: the de-interleave alone, then the float32 copies with the check, each of which
+    # the compiler vectorises (one loop with four output streams took twice as long).
+    for i in range(n):
+        U[i] = (P[i, 0] - cx) * inv_s
+        Z[i] = P[i, 1] - cz
     bad = 0
     for i in range(n):
-        x = P[i, 0]
-        z = P[i, 1]
-        bad += 0 if ((x - x) + (z - z)) == 0.0 else 1
-        u = (x - cx) * inv_s
-        w = z - cz
-        U[i] = u
-        Z[i] = w
+        u = U[i]
+        w = Z[i]
+        bad += 0 if ((u - u) + (w - w)) == 0.0 else 1
         U32[i] = u
         Z32[i] = w
     if bad:
@@ -945,9 +946,9 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
     ihi = 0.0
     jlo = 0.0
     jhi = 0.0
+    first = 0
+    last = n - 1
     if best_cnt > 0:
-        first = 0
-        last = n - 1
         if unsorted == 0:
             while not mask[first]:
                 first += 1
@@ -979,7 +980,7 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
         out[0] = best[0] + cx
         out[1] = best[1] + cz
         out[2] = best[2]
-        ok, a0, a1 = _arc(U, Z, mask, best[0], best[1])
+        ok, a0, a1 = _arc_ends(U, Z, mask, best[0], best[1], first, last, best_cnt)
         out[nout + 4] = 1.0 if ok else 0.0
         out[nout + 5] = a0
         out[nout + 6] = a1
@@ -994,66 +995,164 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
 
 
 @njit(**_JIT)
+def _arc_ends(U, Z, mask, xc, zc, first, last, cnt):
+    """:func:`_arc`, shortcut for a sensor's view: when every inlier lies above the centre (or
+    every one below), the angle is monotonic in x and the arc ends are the inliers of smallest
+    and largest x (``first``, ``last``), so one counting pass replaces the arc's two passes."""
+    if cnt == 0:
+        return False, 0.0, 0.0
+    up = 0
+    down = 0
+    for i in range(U.shape[0]):
+        inl = mask[i]
+        dz = Z[i] - zc
+        up += 1 if (inl and dz > 0.0) else 0
+        down += 1 if (inl and dz < 0.0) else 0
+    two_pi = 2.0 * math.pi
+    if up == cnt or down == cnt:
+        af = math.atan2(Z[first] - zc, U[first] - xc) % two_pi
+        al = math.atan2(Z[last] - zc, U[last] - xc) % two_pi
+        # upper half: angle decreases with x (start at the last point); lower half: increases
+        return (True, al, af) if up == cnt else (True, af, al)
+    return _arc(U, Z, mask, xc, zc)
+
+
+@njit(**_JIT)
 def _arc(U, Z, mask, xc, zc):
     """``(ok, start, end)``: the arc (angles, rad, ``0 <= start < 2 pi``, ``end > start``) the
     inliers of a circle centred at ``(xc, zc)`` cover, as ``Circle._fit_arc`` defines it (the
     complement of the largest angular gap); ``ok`` False when the inliers are not within an open
-    half-plane through the centre (then the caller runs ``_fit_arc``)."""
-    ok, fx, fz, lx, lz = circle_arc_ends_xy(U, Z, mask, xc, zc)
-    if not ok:
-        return False, 0.0, 0.0
-    two_pi = 2.0 * math.pi
-    start = math.atan2(fz, fx) % two_pi
-    last = math.atan2(lz, lx) % two_pi
-    gap = start - last if start > last else (start + two_pi) - last
-    return True, start, start + two_pi - gap
+    half-plane through the centre (then the caller runs ``_fit_arc``).
 
-
-@njit(**_JIT)
-def circle_arc_ends_xy(X, Z, mask, xc, zc):
-    """``(ok, fx, fz, lx, lz)``: offsets from the centre of the first and last inlier
-    counter-clockwise, when the inliers lie in an open half-plane through the centre (then they
-    cover less than half the circle and the gap between those two is the largest one); ``ok``
-    False otherwise.
-
-    In the half-plane ``dot(p - c, m) > 0`` (m: the inliers' mean direction) the angular order
-    is the sign of the cross product, so only two ``atan2`` are needed instead of one per point
-    and a sort (``Circle._fit_arc``); the caller takes them with numpy's arctan2, as _fit_arc.
+    Inside the half-plane ``dot(p - c, m) > 0`` (m: the inliers' mean direction) the angle from
+    m is ``atan(cross / dot)``, monotonic in the ratio: two branch-free passes and two atan
+    calls instead of an arctan2 per point and a sort.
     """
-    n = X.shape[0]
+    n = U.shape[0]
     mx = 0.0
     mz = 0.0
     cnt = 0
     for i in range(n):
-        if mask[i]:
-            mx += X[i] - xc
-            mz += Z[i] - zc
-            cnt += 1
-    if cnt == 0:
-        return False, 0.0, 0.0, 0.0, 0.0
-    fx = 0.0
-    fz = 0.0
-    lx = 0.0
-    lz = 0.0
-    have = False
+        w = 1.0 if mask[i] else 0.0
+        mx += w * (U[i] - xc)
+        mz += w * (Z[i] - zc)
+        cnt += 1 if mask[i] else 0
+    if cnt == 0 or (mx == 0.0 and mz == 0.0):
+        return False, 0.0, 0.0
+    tlo = math.inf
+    thi = -math.inf
+    behind = 0
     for i in range(n):
-        if not mask[i]:
-            continue
-        dx = X[i] - xc
+        inl = mask[i]
+        dx = U[i] - xc
         dz = Z[i] - zc
-        if not dx * mx + dz * mz > 0.0:
-            return False, 0.0, 0.0, 0.0, 0.0
-        if not have:
-            fx = dx
-            fz = dz
-            lx = dx
-            lz = dz
-            have = True
+        dot = dx * mx + dz * mz
+        cr = mx * dz - mz * dx
+        behind += 1 if (inl and not dot > 0.0) else 0
+        t = cr / dot if dot > 0.0 else 0.0
+        tlo = min(tlo, t if inl else math.inf)
+        thi = max(thi, t if inl else -math.inf)
+    if behind:
+        return False, 0.0, 0.0
+    two_pi = 2.0 * math.pi
+    base = math.atan2(mz, mx)
+    a0 = math.atan(tlo)
+    start = (base + a0) % two_pi
+    return True, start, start + (math.atan(thi) - a0)
+
+
+# Status codes of ``run_track`` per profile (besides OK and NOT_FINITE).
+FAILED = 2
+
+
+@njit(**_JIT)
+def run_track(family, P3, counts, deg, threshold, log1mp, max_trials, msac, refine, seeds, spread,
+              lo_steps, accept, min_inl, params_out, cost_out, stats_out, mask_out):
+    """Fit a sweep of sections, each starting from the previous section's model (tracking).
+
+    The rules of :class:`deburr_lab.ransac.Tracker`, in one compiled loop: profile ``i`` is
+    ``P3[i, :counts[i]]``; a warm fit (``run`` with the last good model as ``init``, seed
+    ``seeds[i, 0]``) is kept when it succeeds with an inlier ratio >= ``accept`` x the last good
+    one; otherwise a cold fit (seed ``seeds[i, 1]``) runs too and the better score of the
+    successful ones wins. A fit succeeds with at least ``min_inl`` inliers.
+
+    Outputs per profile: ``params_out[i]`` the ``params`` of ``run``; ``cost_out[i]``;
+    ``stats_out[i] = (status, iterations, t_max, n_inliers, n_degenerate, n_refits, cold)``
+    (status OK, NOT_FINITE or FAILED; cold 1 when the cold fit's result was kept or was the only
+    one run); ``mask_out[i, :counts[i]]`` the inliers.
+    """
+    n_prof = P3.shape[0]
+    width = params_out.shape[1]
+    prev = np.zeros(width)
+    have_prev = False
+    prev_ratio = 0.0
+    m_max = P3.shape[1]
+    spare = np.empty(m_max, np.bool_)
+    ns = 2 if family == FAMILY_LINE else (3 if family == FAMILY_CIRCLE else deg + 1)
+    for i in range(n_prof):
+        n = counts[i]
+        P = P3[i, :n]
+        mask = mask_out[i, :n]
+        mask[:] = False
+        if n < max(ns, min_inl):
+            stats_out[i, 0] = FAILED
             continue
-        if fx * dz - fz * dx < 0.0:  # clockwise of the first so far
-            fx = dx
-            fz = dz
-        if lx * dz - lz * dx > 0.0:  # counter-clockwise of the last so far
-            lx = dx
-            lz = dz
-    return True, fx, fz, lx, lz
+        warm_ok = False
+        warm_cost = math.inf
+        if have_prev:
+            st, w, it, tm, c, ni, nd, nr = run(family, P, deg, threshold, log1mp, max_trials, msac,
+                                               refine, seeds[i, 0], spread, prev, True, lo_steps,
+                                               mask)
+            if st == NOT_FINITE:
+                stats_out[i, 0] = NOT_FINITE
+                continue
+            warm_ok = ni >= min_inl and math.isfinite(c)
+            if warm_ok and ni >= accept * prev_ratio * n:
+                params_out[i, :] = w
+                cost_out[i] = c
+                stats_out[i, 0] = OK
+                stats_out[i, 1] = it
+                stats_out[i, 2] = tm
+                stats_out[i, 3] = ni
+                stats_out[i, 4] = nd
+                stats_out[i, 5] = nr
+                stats_out[i, 6] = 0
+                prev[:] = w
+                prev_ratio = ni / n
+                continue
+            if warm_ok:
+                warm_cost = c
+                params_out[i, :] = w
+                cost_out[i] = c
+                stats_out[i, 0] = OK
+                stats_out[i, 1] = it
+                stats_out[i, 2] = tm
+                stats_out[i, 3] = ni
+                stats_out[i, 4] = nd
+                stats_out[i, 5] = nr
+                stats_out[i, 6] = 0
+        cmask = spare[:n]
+        st, w, it, tm, c, ni, nd, nr = run(family, P, deg, threshold, log1mp, max_trials, msac,
+                                           refine, seeds[i, 1], spread, prev, False, lo_steps,
+                                           cmask)
+        if st == NOT_FINITE:
+            stats_out[i, 0] = NOT_FINITE
+            continue
+        cold_ok = ni >= min_inl and math.isfinite(c)
+        if warm_ok and (not cold_ok or warm_cost <= c):
+            pass  # the warm result (already written) stays
+        else:
+            mask[:] = cmask
+            params_out[i, :] = w
+            cost_out[i] = c
+            stats_out[i, 0] = OK if cold_ok else FAILED
+            stats_out[i, 1] = it
+            stats_out[i, 2] = tm
+            stats_out[i, 3] = ni
+            stats_out[i, 4] = nd
+            stats_out[i, 5] = nr
+            stats_out[i, 6] = 1
+        if stats_out[i, 0] == OK:
+            prev[:] = params_out[i, :]
+            prev_ratio = stats_out[i, 3] / n
+            have_prev = True

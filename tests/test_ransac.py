@@ -258,6 +258,54 @@ def test_tracker_matches_cold_start_on_a_sweep(family):
     assert warm.iterations <= 3
 
 
+@pytest.mark.parametrize("family", ["line", "poly4", "circle"])
+def test_track_batch_matches_cold_starts_and_planted_truth(family):
+    sweep = make_sweep(family, 15, drift=0.01, rng=22, outlier_fraction=0.3)
+    res = R.track([p.points for p in sweep], family, threshold=0.015, rng=3)
+    assert len(res) == 15 and res.success.all() and res.cold.tolist() == [True] + [False] * 14
+    assert (res.iterations[1:] <= 3).all()
+    for i, prof in enumerate(sweep):
+        cold = R.ransac(prof.points, family, threshold=0.015, rng=i)
+        k = prof.points.shape[0]
+        assert np.mean(res.inliers[i, :k] != cold.inliers) < 0.002
+        assert abs(int(res.n_inliers[i]) - cold.n_inliers) <= 0.002 * k
+        curve = prof.true_curve(300)
+        model = res.model(i)
+        # planted truth recovered to a fraction of the 5 um noise
+        assert np.sqrt(np.mean(model.residuals(curve) ** 2)) < 2e-3
+        # planted outliers never among the inliers (burr points clear of the band, clutter, spikes)
+        clear = (prof.displacement > 0.015 + 5 * prof.noise)[prof.valid]
+        gross = (prof.clutter | prof.spike)[prof.valid]
+        assert not np.any(res.inliers[i, :k] & (clear | gross))
+        one = res.result(i)
+        assert one and one.n_inliers == res.n_inliers[i] and one.model.name == family
+    named = dict(zip(res.param_names, res.params[5]))
+    assert named == pytest.approx(res.model(5).params, rel=1e-12, abs=1e-12)
+
+
+def test_track_same_seed_same_result_and_failures_reported():
+    sweep = make_sweep("line", 6, drift=0.01, rng=23, outlier_fraction=0.2)
+    secs = [p.points for p in sweep]
+    secs[3] = secs[3][:3]                          # too few points for min_inliers
+    bad = secs[4].copy()
+    bad[10, 1] = np.nan
+    secs[4] = bad
+    a = R.track(secs, "line", threshold=0.015, rng=7)
+    b = R.track(secs, "line", threshold=0.015, rng=7)
+    np.testing.assert_array_equal(a.params, b.params)
+    np.testing.assert_array_equal(a.inliers, b.inliers)
+    assert a.success.tolist() == [True, True, True, False, False, True]
+    assert "NaN" in a.reason[4] and "too few" in a.reason[3]
+    assert a.model(3) is None and not a.result(4)
+    assert not a.inliers[3].any() and not a.inliers[4].any()
+    # the section after the failures still tracks (from section 2's model)
+    assert not a.cold[5]
+    with pytest.raises(DataError, match="compiled families"):
+        R.track(secs, "ellipse", threshold=0.015)
+    auto = R.track(secs[:3], "line", rng=0)        # automatic threshold from the first section
+    assert auto.success.all() and 0.003 <= auto.threshold < 0.05
+
+
 def test_tracker_falls_back_to_a_cold_start_when_the_section_changes():
     a = make_profile("line", params={"phi": 1.5, "rho": 0.0}, outlier_fraction=0.2, rng=1)
     b = make_profile("line", params={"phi": 1.9, "rho": 3.0}, outlier_fraction=0.2, rng=2)
