@@ -9,7 +9,10 @@ else a cold start and the better score wins; the first successful cold fit's aut
 is kept), and one compiled call (:func:`deburr_lab._fastscan_kernels.finish`) computes the
 oriented distances, epsilon, burr chains, p-value inputs and r2 straight into the output rows.
 No model objects, results or Generators are made per profile; the cutter path (not part of the
-NPZ) is not computed.
+NPZ) is not computed. The fits are sequential (each starts from the previous model); on scans of
+:data:`THREAD_MIN_PROFILES` or more, the burr step of each batch of :data:`BATCH` fitted profiles
+runs in a second thread while the next batch is fitted (compiled calls release the GIL; each
+profile writes only its own rows, so the result does not depend on the timing).
 
 The seeds are the pipeline's: profile ``i`` uses ``np.random.default_rng(rng).integers(0, 2**32,
 size=n)[i]`` (:func:`deburr_lab.pipeline.profile_seeds`), the same int for its warm and cold fits.
