@@ -187,7 +187,10 @@ def _scan(scan, model, *, eps="auto", sensor=None, threshold=None, probability=0
     eps_user = 0.0 if eps_auto else eps_value
     has_sensor = sensor is not None
     sx, sz = sensor if has_sensor else (0.0, 0.0)
-    k_eps, precision = float(burrs_mod.EPS_K), float(burrs_mod.SENSOR_PRECISION)
+    # detect_burrs' defaults (what the pipeline uses)
+    bkw = burrs_mod.detect_burrs.__kwdefaults__
+    k_eps, precision = float(bkw["k"]), float(bkw["sensor_precision"])
+    min_points, max_gap, alpha = int(bkw["min_points"]), int(bkw["max_gap"]), bkw["alpha"]
     mad = float(burrs_mod.MAD_TO_SIGMA)
     iters_foot, xtol = int(models_mod.FOOT_NEWTON_ITER), float(models_mod.FOOT_XTOL)
     pvalue_of = burrs_mod.longest_run_pvalue
@@ -218,8 +221,8 @@ def _scan(scan, model, *, eps="auto", sensor=None, threshold=None, probability=0
         for slot, (i, nv, prm, sx, sz, its) in enumerate(items):
             status, e, sigma, longest, nb, rr = finish(
                 family, deg, prm, Pb[slot], nv, rowsb[slot], maskb[slot, :nv], sx, sz, eps_auto,
-                eps_user, k_eps, precision, mad, 2, 4, iters_foot, xtol, inlier[i], burr[i],
-                distance[i])
+                eps_user, k_eps, precision, mad, max_gap, min_points, iters_foot, xtol,
+                inlier[i], burr[i], distance[i])
             if status != FK.OK:
                 messages[i] = (f"sensor {(float(sx), float(sz))} lies on the fitted boundary: "
                                "its side is undefined")
@@ -230,7 +233,7 @@ def _scan(scan, model, *, eps="auto", sensor=None, threshold=None, probability=0
                 else:
                     p0 = 0.0 if e > 0 else 0.5
                 pv = pvalue_of(longest, nv, p0)
-                present[i] = pv < 0.01
+                present[i] = pv < alpha
             else:
                 pv = 1.0
             model_arr[i] = name
