@@ -23,6 +23,22 @@ def _ransac():
     tracker.fit(prof.points, rng=0)
 
 
+def _corner():
+    import numpy as np
+
+    from deburr_lab import corner, synthetic
+
+    prof = synthetic.make_profile("corner", n_points=600, rng=0)
+    assert corner.fit_corner(prof.points, threshold=0.015, rng=0)
+    # A rejected candidate (a ghost line under the first face) and the clutter fit.
+    x = np.linspace(-16.0, 10.0, 520)
+    x2 = np.linspace(10.0, 16.0, 121)[1:]
+    xg = np.linspace(-10.0, 0.0, 160)
+    pts = np.concatenate([np.column_stack((x, 0.0 * x)), np.column_stack((x2, 10.0 - x2)),
+                          np.column_stack((xg, -1.0 + 0.1 * xg))])
+    corner.fit_corner(pts, threshold=0.015, rng=0)
+
+
 def _fastscan():
     from deburr_lab import fastscan, synthetic
 
@@ -62,7 +78,7 @@ def _sensor():
 
 
 STEPS = (("ransac kernels", _ransac), ("fast scan kernels", _fastscan), ("superellipse distance", _superellipse),
-         ("CSV parser", _csv_parser), ("sensor shading", _sensor))
+         ("CSV parser", _csv_parser), ("sensor shading", _sensor), ("corner kernels", _corner))
 
 
 def warm_up(verbose=True):

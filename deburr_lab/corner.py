@@ -1,0 +1,257 @@
+"""Two-line processed edge (paper 2.4, Fig. 13): the fast implementation of ``fit_corner``.
+
+Same function, same results as :func:`deburr_lab.ransac.fit_corner` (the reference, which
+delegates here): the same line fits with the same seeds, the same guards in the same order, the
+same :class:`~deburr_lab.ransac.CornerResult`. What changed is where the time goes: the line
+fits call the compiled loop (:func:`deburr_lab._ransac_kernels.run`) directly, and all the
+per-candidate arithmetic around them - the points left by the first face, the x-overlap and
+x-spans, the points above a candidate, the vertex, the nearest inliers, the ray tests, the ray
+clipping of the masks and the covariance sums - runs in three compiled passes
+(:mod:`deburr_lab._corner_kernels`) instead of ~100 numpy calls. A 3,200-point profile then costs
+the two line fits and ~10 us besides.
+
+The vertex and its covariance agree with the reference up to float rounding (closed-form 2 x 2
+solve and sequential sums instead of LAPACK and numpy's pairwise sums); models, masks, counts and
+reasons are the same.
+"""
+import math
+
+import numpy as np
+
+from deburr_lab.errors import DataError
+from deburr_lab.ransac import (CORNER_MAX_X_OVERLAP, CORNER_MIN_SIN, CORNER_RAY_FRACTION,
+                               CORNER_TOP_COVER, CORNER_TOP_FRACTION, LO_STEPS, CornerResult,
+                               _build_model, _check_points, _failure, _min_inliers, _NO_INIT,
+                               _ok_result, ransac)
+
+__all__ = ["fit_corner"]
+
+_K = None       # deburr_lab._ransac_kernels (imported on first use: numba)
+_CK = None      # deburr_lab._corner_kernels
+_CORNER = None  # models.Corner
+_CORNER_FIELDS = tuple(CornerResult.__dataclass_fields__)
+_PARALLEL_TOL = 1e-9  # models.PARALLEL_TOL
+
+
+def _kernels():
+    global _K, _CK, _CORNER
+    from deburr_lab import _corner_kernels, _ransac_kernels, models
+
+    _K, _CK, _CORNER = _ransac_kernels, _corner_kernels, models.Corner
+    return _K
+
+
+def _fit_line(P, thr, log1mp, max_trials, refine, bg, need):
+    """``ransac(P, "line", threshold=thr, rng=gen, ...)`` for contiguous float64 points, with the
+    seed drawn from ``bg`` (the Generator's bit generator) as ``ransac._rng_seed`` draws it."""
+    n = P.shape[0]
+    if n < 2:
+        return _failure(None, n, 0, 0, thr, f"too few points ({n} < 2 needed for a line sample)",
+                        "msac")
+    K = _K
+    seed = int(bg.random_raw() & 0xFFFFFFFF)
+    mask = np.empty(n, np.bool_)
+    status, w, iters, t_max, cost, n_inl, n_degen, n_refits = K.run(
+        0, P, 0, thr, log1mp, max_trials, True, refine, seed, False, _NO_INIT, False, LO_STEPS,
+        mask)
+    if status == K.NOT_FINITE:
+        raise DataError(None, "points contain NaN or inf (drop dropouts before fitting)")
+    if not math.isfinite(cost) or (n_inl == 0 and n_degen >= iters):
+        return _failure(None, n, iters, t_max, thr, "all samples degenerate", "msac", n_degen)
+    fitted = _build_model("line", 0, 0, w)
+    if n_inl:
+        xlo, xhi, zlo, zhi = (float(v) for v in w[-4:])
+        fitted.x_range = (xlo, xhi)
+        sp, cp = math.sin(fitted.phi), math.cos(fitted.phi)
+        t = (xlo * sp - zlo * cp, xhi * sp - zhi * cp)
+        fitted.t_range = (min(t), max(t))
+    if n_inl < need:
+        return _failure(None, n, iters, t_max, thr, f"too few inliers ({n_inl} < {need})", "msac",
+                        n_degen, model=fitted, inliers=mask, n_inliers=n_inl, score=cost,
+                        refits=n_refits)
+    return _ok_result(fitted, mask, iters, t_max, cost, thr, n_inl, n_degen, n_refits, "msac")
+
+
+def _result(*values):
+    """A :class:`CornerResult` without the frozen dataclass's per-field ``__setattr__``."""
+    res = object.__new__(CornerResult)
+    res.__dict__.update(zip(_CORNER_FIELDS, values))
+    return res
+
+
+def fit_corner(points, *, threshold=None, probability=0.99, max_trials=10_000, rng=None,
+               max_gap=None, max_candidates=4, min_face=None, refine=True):
+    """Two-line processed edge (paper 2.4, Fig. 13): fit a line, remove its inliers, fit again.
+
+    Guards against the known failure where a ghost reflection or a clutter line below the surface
+    wins over a real face. A second-face candidate is rejected, its points removed and the next
+    one tried (up to ``max_candidates``) when
+
+    - it is nearly parallel to the first face (``|sin| < 0.05``);
+    - its inliers lie within the first face's x-span (> 20 %): seen from the sensor the surface
+      is a function of x, so a line under a face is a multipath ghost, not material;
+    - it is not the top of its own x-span: the points above it hold a line with >= 30 % of its
+      inliers spanning >= half of its x-span (it is clutter under the real face);
+    - the faces do not meet near the data: the vertex is more than ``max_gap`` mm from both
+      faces' nearest inliers, or a face's inliers do not lie on one side of the vertex (a ray).
+
+    Parameters
+    ----------
+    points : (N, 2) float array
+    threshold : float, optional
+        Inlier distance, mm; None: estimated by the first line fit (:func:`ransac`).
+    probability, max_trials, refine :
+        As for :func:`ransac`.
+    rng : numpy.random.Generator or int, optional
+    max_gap : float, optional
+        Largest distance, mm, from the vertex to the nearest inlier of each face; default
+        ``max(2 mm, 20 % of the x-span)`` (a burr on the edge or a dropout gap takes the points near
+        the vertex away, so this is a few mm, not a few um).
+    max_candidates : int
+        Second-face candidates tried before giving up.
+    min_face : int, optional
+        Fewest inliers of a face (default: ``max(10, 1 % of N)``).
+
+    Returns
+    -------
+    CornerResult
+    """
+    K = _K or _kernels()
+    CK = _CK
+    pts = _check_points(points)  # (non-finite points: the first line fit raises)
+    gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+    n = pts.shape[0]
+    min_face = max(10, n // 100) if min_face is None else int(min_face)
+    empty = np.zeros(n, bool)
+    nan2 = np.full(2, np.nan)
+
+    def fail(reason, thr, fits=(), in1=empty, rejected=(), iters=0):
+        return CornerResult(model=None, lines=tuple(f.model for f in fits), fits=tuple(fits),
+                            inliers1=in1, inliers2=empty, corner=nan2,
+                            corner_cov=np.full((2, 2), np.nan), success=False, reason=reason,
+                            threshold=float(thr if thr is not None else np.nan),
+                            rejected=tuple(rejected), iterations=iters)
+
+    if threshold is None:
+        fit1 = ransac(pts, "line", threshold=None, rng=gen, probability=probability,
+                      max_trials=max_trials, refine=refine, min_inliers=min_face)
+        if not fit1:
+            return fail(f"first face: {fit1.reason}", fit1.threshold, iters=fit1.iterations)
+        thr = fit1.threshold
+        max_trials = int(max_trials)
+        P = np.ascontiguousarray(pts)
+    else:
+        # ransac()'s checks, in its order.
+        if not (0.0 < probability < 1.0):
+            raise DataError(None, f"probability must lie in (0, 1), got {probability!r}")
+        max_trials = int(max_trials)
+        if max_trials < 1:
+            raise DataError(None, f"max_trials must be >= 1, got {max_trials}")
+        thr = float(threshold)
+        if not thr > 0.0:
+            raise DataError(None, f"threshold must be > 0 mm, got {thr!r}")
+        P = np.ascontiguousarray(pts)
+    log1mp = math.log1p(-probability)
+    refine = bool(refine)
+    need = _min_inliers(min_face, 2)
+    bg = gen.bit_generator
+    if threshold is not None:
+        fit1 = _fit_line(P, thr, log1mp, max_trials, refine, bg, need)
+        if not fit1:
+            return fail(f"first face: {fit1.reason}", fit1.threshold, iters=fit1.iterations)
+    in1 = fit1.inliers
+    l1 = fit1.model
+    iters = fit1.iterations
+    rejected = []
+    n1 = fit1.n_inliers
+    X = np.empty(n)
+    Z = np.empty(n)
+    sub = np.empty((n, 2))
+    subX = np.empty(n)
+    subZ = np.empty(n)
+    idx = np.empty(n, np.int64)
+    m, lo1, hi1, xmin, xmax = CK.prepare(P, in1, n1, X, Z, sub, subX, subZ, idx)
+    if max_gap is None:
+        max_gap = max(2.0, 0.2 * float(xmax - xmin)) if n else 2.0
+    a1, b1 = math.cos(l1.phi), math.sin(l1.phi)
+    r1 = l1.rho
+    d1x, d1z = b1, -a1  # Line.direction
+    above = None
+    out = np.empty(CK.G_SIZE)
+    for _ in range(int(max_candidates)):
+        if m < min_face:
+            break
+        fit2 = _fit_line(sub[:m], thr, log1mp, max_trials, refine, bg, need)
+        iters += fit2.iterations
+        if not fit2:
+            rejected.append(f"second face: {fit2.reason}")
+            break
+        l2 = fit2.model
+        mask2 = fit2.inliers
+        n2 = fit2.n_inliers
+        a2, b2 = math.cos(l2.phi), math.sin(l2.phi)
+        why = None
+        sin = abs(float(a1 * b2 - b1 * a2))
+        if sin < CORNER_MIN_SIN:
+            why = f"parallel to the first face (|sin| = {sin:.3f})"
+        else:
+            if n2 == 0:
+                raise IndexError("index 0 is out of bounds for axis 0 with size 0")
+            if above is None:
+                above = np.empty((m, 2))
+                scratch = np.empty(n)
+            d2x, d2z = b2, -a2
+            CK.guard(X, Z, in1, n1, lo1, hi1, a1, b1, r1, d1x, d1z, sub, subX, subZ, m, mask2,
+                     n2, a2, b2, l2.rho, d2x, d2z, thr, above, out, scratch)
+            (ov, lo, hi, n_above, vok, vx, vz, g1, g2, s1, f1, s2, f2) = out.tolist()
+            if ov / max(n2, 1) > CORNER_MAX_X_OVERLAP:
+                why = "ghost: lies under the first face (x-spans overlap)"
+            elif n_above >= max(min_face, CORNER_TOP_FRACTION * n2):
+                top_pts = above[: int(n_above)]
+                top = _fit_line(top_pts, thr, log1mp, max_trials, refine, bg, need)
+                iters += top.iterations
+                if top and top.n_inliers >= CORNER_TOP_FRACTION * n2:
+                    xt = top_pts[:, 0][top.inliers]
+                    if (xt.max() - xt.min()) >= CORNER_TOP_COVER * (hi - lo):
+                        why = "clutter: a surface lies above it across its x-span"
+            if why is None:
+                if not vok:
+                    why = "parallel to the first face"
+                else:
+                    g1 = math.sqrt(g1)
+                    g2 = math.sqrt(g2)
+                    if max(g1, g2) > max_gap:
+                        why = f"faces meet {max(g1, g2):.2f} mm from the data (> {max_gap:.3g} mm)"
+                    elif min(f1, f2) < CORNER_RAY_FRACTION:
+                        why = "a face extends across the vertex (not a corner)"
+        if why is not None:
+            rejected.append(why)
+            m = CK.drop(sub, subX, subZ, idx, m, mask2)
+            continue
+        # A face is a ray: points near a line's extension beyond the vertex are not on it.
+        phi1 = math.atan2(s1 * d1z, s1 * d1x)
+        phi2 = math.atan2(s2 * d2z, s2 * d2x)
+        in1c = np.empty(n, np.bool_)
+        in2 = np.empty(n, np.bool_)
+        _, _, v1, v2 = CK.finish(X, Z, in1, idx, m, mask2, vx, vz, math.cos(phi1), math.sin(phi1),
+                                 math.cos(phi2), math.sin(phi2), thr, a1, b1, d1x, d1z, a2, b2,
+                                 d2x, d2z, in1c, in2)
+        # Cov = var1 g1 g1^T + var2 g2 g2^T, g1, g2 the columns of N^-1 (ransac._vertex_cov).
+        det = a1 * b2 - b1 * a2
+        if det == 0.0:
+            raise np.linalg.LinAlgError("Singular matrix")
+        g1x, g1z = b2 / det, -a2 / det
+        g2x, g2z = -b1 / det, a1 / det
+        cxx = v1 * g1x * g1x + v2 * g2x * g2x
+        cxz = v1 * g1x * g1z + v2 * g2x * g2z
+        czz = v1 * g1z * g1z + v2 * g2z * g2z
+        cov = np.array([[cxx, cxz], [cxz, czz]])
+        if (math.isfinite(vx) and math.isfinite(vz) and math.isfinite(phi1)
+                and math.isfinite(phi2) and abs(math.sin(phi2 - phi1)) > _PARALLEL_TOL):
+            corner = _CORNER(vx, vz, phi1, phi2)
+        else:  # (raises the reference's DataError)
+            corner = _CORNER.from_params(xc=vx, zc=vz, phi1=phi1, phi2=phi2)
+        return _result(corner, (l1, l2), (fit1, fit2), in1c, in2, np.array([vx, vz]), cov, True,
+                       None, thr, tuple(rejected), iters)
+    reason = "no second face" + (f" ({'; '.join(rejected)})" if rejected else "")
+    return fail(reason, thr, (fit1,), in1, rejected, iters)
