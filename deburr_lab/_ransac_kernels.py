@@ -45,6 +45,12 @@ NOT_FINITE = 1
 # = 4e-6 of rejecting one that is not worse than the best).
 PRETEST_POINTS = 256
 PRETEST_SIGMAS = 2.5
+# Layout of the inliers' least-squares sums that _score_mask fills and _refit uses: line
+# (n, sx, sz, sxx, szz, sxz); circle the Kasa sums and count (0-9); polynomial the power sums
+# S[0..2d], then sum z u**j from POLY_RHS, the count at POLY_COUNT.
+POLY_RHS = 13
+POLY_COUNT = 20
+S_SIZE = 21
 # Largest polynomial degree with an in-kernel minimal solver (sizes the scratch arrays).
 MAX_DEGREE = 6
 # Degenerate minimal samples: points closer than this (mm), poly sample x closer than this in
@@ -242,58 +248,97 @@ def _from_sample(family, U, Z, idx, ns, deg, out, A, rhs):
 
 
 @njit(**_JIT_SUM)
-def _poly_sums(U, Z, mask, deg, S, rhs):
-    """Power sums ``S[j] = sum u**j`` (j <= 2 deg) and ``rhs[j] = sum z u**j`` (j <= deg) over the
-    points of ``mask``; returns their count.
+def _poly_sums(U, Z, mask, deg, S):
+    """Power sums ``S[j] = sum u**j`` (j <= 2 deg), ``S[POLY_RHS + j] = sum z u**j`` (j <= deg)
+    and the count ``S[POLY_COUNT]`` over the points of ``mask``.
 
-    Scalar accumulators (a sum kept in an array is a load and a store per point) and no branch:
-    a point outside the mask enters with weight 0. Powers beyond the degree are computed and
-    dropped (cheaper than a data-dependent loop, and |u| <= 1 keeps them finite).
+    Scalar accumulators and no branch (a point outside the mask enters with weight 0); one loop
+    per degree class so that none has a branch inside and each vectorises.
     """
     n = U.shape[0]
-    cnt = 0
     s0 = s1 = s2 = s3 = s4 = s5 = s6 = s7 = s8 = s9 = s10 = s11 = s12 = 0.0
     r0 = r1 = r2 = r3 = r4 = r5 = r6 = 0.0
-    for k in range(n):
-        inl = mask[k]
-        cnt += 1 if inl else 0
-        w = 1.0 if inl else 0.0
-        u = U[k]
-        z = Z[k]
-        v1 = w * u
-        v2 = v1 * u
-        v3 = v2 * u
-        v4 = v3 * u
-        v5 = v4 * u
-        v6 = v5 * u
-        s0 += w
-        s1 += v1
-        s2 += v2
-        s3 += v3
-        s4 += v4
-        s5 += v5
-        s6 += v6
-        r0 += w * z
-        r1 += v1 * z
-        r2 += v2 * z
-        r3 += v3 * z
-        r4 += v4 * z
-        r5 += v5 * z
-        r6 += v6 * z
-        if deg > 3:
-            v7 = v6 * u
-            v8 = v7 * u
-            s7 += v7
-            s8 += v8
-            if deg > 4:
-                v9 = v8 * u
-                v10 = v9 * u
-                v11 = v10 * u
-                v12 = v11 * u
-                s9 += v9
-                s10 += v10
-                s11 += v11
-                s12 += v12
+    if deg <= 2:
+        for k in range(n):
+            u = U[k]
+            zk = Z[k]
+            w0 = 1.0 if mask[k] else 0.0
+            w1 = w0 * u
+            w2 = w1 * u
+            w3 = w2 * u
+            w4 = w3 * u
+            s0 += w0
+            s1 += w1
+            s2 += w2
+            s3 += w3
+            s4 += w4
+            r0 += w0 * zk
+            r1 += w1 * zk
+            r2 += w2 * zk
+    elif deg <= 4:
+        for k in range(n):
+            u = U[k]
+            zk = Z[k]
+            w0 = 1.0 if mask[k] else 0.0
+            w1 = w0 * u
+            w2 = w1 * u
+            w3 = w2 * u
+            w4 = w3 * u
+            w5 = w4 * u
+            w6 = w5 * u
+            w7 = w6 * u
+            w8 = w7 * u
+            s0 += w0
+            s1 += w1
+            s2 += w2
+            s3 += w3
+            s4 += w4
+            s5 += w5
+            s6 += w6
+            s7 += w7
+            s8 += w8
+            r0 += w0 * zk
+            r1 += w1 * zk
+            r2 += w2 * zk
+            r3 += w3 * zk
+            r4 += w4 * zk
+    else:
+        for k in range(n):
+            u = U[k]
+            zk = Z[k]
+            w0 = 1.0 if mask[k] else 0.0
+            w1 = w0 * u
+            w2 = w1 * u
+            w3 = w2 * u
+            w4 = w3 * u
+            w5 = w4 * u
+            w6 = w5 * u
+            w7 = w6 * u
+            w8 = w7 * u
+            w9 = w8 * u
+            w10 = w9 * u
+            w11 = w10 * u
+            w12 = w11 * u
+            s0 += w0
+            s1 += w1
+            s2 += w2
+            s3 += w3
+            s4 += w4
+            s5 += w5
+            s6 += w6
+            s7 += w7
+            s8 += w8
+            s9 += w9
+            s10 += w10
+            s11 += w11
+            s12 += w12
+            r0 += w0 * zk
+            r1 += w1 * zk
+            r2 += w2 * zk
+            r3 += w3 * zk
+            r4 += w4 * zk
+            r5 += w5 * zk
+            r6 += w6 * zk
     S[0] = s0
     S[1] = s1
     S[2] = s2
@@ -307,14 +352,14 @@ def _poly_sums(U, Z, mask, deg, S, rhs):
     S[10] = s10
     S[11] = s11
     S[12] = s12
-    rhs[0] = r0
-    rhs[1] = r1
-    rhs[2] = r2
-    rhs[3] = r3
-    rhs[4] = r4
-    rhs[5] = r5
-    rhs[6] = r6
-    return cnt
+    S[POLY_RHS] = r0
+    S[POLY_RHS + 1] = r1
+    S[POLY_RHS + 2] = r2
+    S[POLY_RHS + 3] = r3
+    S[POLY_RHS + 4] = r4
+    S[POLY_RHS + 5] = r5
+    S[POLY_RHS + 6] = r6
+    S[POLY_COUNT] = s0
 
 
 @njit(**_JIT_SUM)
@@ -323,7 +368,7 @@ def _refit(family, U, Z, mask, deg, out, A, rhs, polish, S):
 
     line: total least squares; polynomial: vertical least squares (normal equations from power
     sums, u in [-1, 1]); circle: algebraic (Kasa) fit, then ``polish`` Gauss-Newton steps on the
-    geometric distance.
+    geometric distance. ``S`` holds the sums of ``mask`` (filled by :func:`_score_mask` with it).
     """
     n = U.shape[0]
     if family == FAMILY_LINE:
@@ -344,12 +389,13 @@ def _refit(family, U, Z, mask, deg, out, A, rhs, polish, S):
         out[2] = a * mx + b * mz
         return True
     if family == FAMILY_POLY:
+        # Normal equations from the inliers' power sums.
         m = deg + 1
-        S = np.zeros(2 * MAX_DEGREE + 1)
-        cnt = _poly_sums(U, Z, mask, deg, S, rhs)
-        if cnt < m:
+        _poly_sums(U, Z, mask, deg, S)
+        if S[POLY_COUNT] < m:
             return False
         for i in range(m):
+            rhs[i] = S[POLY_RHS + i]
             for j in range(m):
                 A[i, j] = S[i + j]
         if not _solve_inplace(A, rhs, m):
@@ -357,28 +403,17 @@ def _refit(family, U, Z, mask, deg, out, A, rhs, polish, S):
         for j in range(m):
             out[j] = rhs[j]
         return True
-    # Kasa (algebraic) fit from the inliers' sums; branch-free (an outlier enters with weight 0)
-    # and with scalar accumulators, so the pass vectorises.
-    cnt = 0
-    sxx = sxz = sx = szz = sz = s1 = bx = bz = b1 = 0.0
-    for k in range(n):
-        inl = mask[k]
-        cnt += 1 if inl else 0
-        wt = 1.0 if inl else 0.0
-        x = U[k]
-        z = Z[k]
-        wx = wt * x
-        wz = wt * z
-        w = -(x * x + z * z)
-        sxx += wx * x
-        sxz += wx * z
-        sx += wx
-        szz += wz * z
-        sz += wz
-        s1 += wt
-        bx += wx * w
-        bz += wz * w
-        b1 += wt * w
+    # Kasa (algebraic) fit from the inliers' sums (S, filled by _score_mask).
+    cnt = S[9]
+    sxx = S[0]
+    sxz = S[1]
+    sx = S[2]
+    szz = S[3]
+    sz = S[4]
+    s1 = S[5]
+    bx = S[6]
+    bz = S[7]
+    b1 = S[8]
     if cnt < 3:
         return False
     A[0, 0] = sxx
@@ -449,8 +484,9 @@ def _refit(family, U, Z, mask, deg, out, A, rhs, polish, S):
 def _score_mask(family, prm, deg, inv_s, U, Z, t2, msac, mask, S):
     """Full cost of a hypothesis, its inlier count, and its inlier mask written into ``mask``.
 
-    float64, branch-free loops (one per family). For a line, ``S`` (6,) receives the inliers'
-    moments (n, sx, sz, sxx, szz, sxz): the least-squares refit then needs no pass of its own.
+    float64, branch-free loops (one per family). ``S`` (S_SIZE,) receives the inliers'
+    least-squares sums (line moments, circle Kasa sums, polynomial power sums): the refit of
+    the local optimisation then needs no pass of its own.
     """
     n = U.shape[0]
     cost = 0.0
@@ -492,15 +528,41 @@ def _score_mask(family, prm, deg, inv_s, U, Z, t2, msac, mask, S):
         xc = prm[0]
         zc = prm[1]
         r = prm[2]
+        sxx = sxz = sx = szz = sz = bx = bz = b1 = 0.0
         for k in range(n):
-            dx = U[k] - xc
-            dz = Z[k] - zc
+            x = U[k]
+            z = Z[k]
+            dx = x - xc
+            dz = z - zc
             d = math.sqrt(dx * dx + dz * dz) - r
             d2 = d * d
             inl = d2 < t2
             mask[k] = inl
             cnt += 1 if inl else 0
             cost += d2 * in_cost if inl else out_cost
+            # the Kasa sums of the inliers (weight 0 for an outlier)
+            wt = 1.0 if inl else 0.0
+            wx = wt * x
+            wz = wt * z
+            q = -(x * x + z * z)
+            sxx += wx * x
+            sxz += wx * z
+            sx += wx
+            szz += wz * z
+            sz += wz
+            bx += wx * q
+            bz += wz * q
+            b1 += wt * q
+        S[0] = sxx
+        S[1] = sxz
+        S[2] = sx
+        S[3] = szz
+        S[4] = sz
+        S[5] = cnt
+        S[6] = bx
+        S[7] = bz
+        S[8] = b1
+        S[9] = cnt
     else:
         c0, c1, c2, c3, c4, c5, c6 = _sextic(prm, deg)
         g1 = c1 * inv_s
@@ -519,6 +581,8 @@ def _score_mask(family, prm, deg, inv_s, U, Z, t2, msac, mask, S):
             mask[k] = inl
             cnt += 1 if inl else 0
             cost += e * in_cost if inl else out_cost
+        # (the power sums for a refit: _poly_sums, only when a refit runs)
+        S[POLY_COUNT] = -1.0
     return cost, cnt
 
 
@@ -812,8 +876,8 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
     cand = np.zeros(k)
     lo = np.zeros(k)
     lo_mask = np.empty(n, np.bool_)
-    Sb = np.zeros(6)  # line moments of the best model's inliers
-    Sl = np.zeros(6)
+    Sb = np.zeros(S_SIZE)  # least-squares sums of the best model's inliers
+    Sl = np.zeros(S_SIZE)
     A = np.zeros((MAX_DEGREE + 1, MAX_DEGREE + 1))
     rhs = np.zeros(MAX_DEGREE + 1)
     idx = np.zeros(ns, np.int64)
