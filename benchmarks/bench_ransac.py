@@ -42,8 +42,6 @@ PROBABILITY = 0.99
 MAX_TRIALS = 10_000
 # A fit whose boundary is further than this from the truth (RMS) found the wrong structure.
 FAIL_RMS = 0.05  # mm, 5x the largest noise
-# Methods also timed on an immediate second identical call (warm caches).
-AGAIN = ("deburr_lab", "skimage")
 
 
 # ------------------------------------------------------------------------------ profiles
@@ -205,10 +203,36 @@ def _timed(fn, *args):
     return out, time.process_time() - c0, time.perf_counter() - w0
 
 
+STREAM_BLOCK = 10
+
+
+def run_streaming(family, profiles, methods):
+    """CPU seconds per fit when each method fits a block of STREAM_BLOCK profiles in a row, as it
+    would fit a scan's profiles one after the other; the methods take turns block by block (the
+    first method rotating), so that changing load on the shared machine hits all alike."""
+    names = list(methods)
+    cpu = {name: [] for name in names}
+    wall = {name: [] for name in names}
+    for b, start in enumerate(range(0, len(profiles), STREAM_BLOCK)):
+        block = profiles[start:start + STREAM_BLOCK]
+        order = names[b % len(names):] + names[:b % len(names)]
+        for name in order:
+            for j, prof in enumerate(block):
+                model, c, w = _timed(methods[name], family, prof.points, threshold_of(prof),
+                                     1000 + start + j)
+                if isinstance(model, str):
+                    break
+                cpu[name].append(c)
+                wall[name].append(w)
+    return cpu, wall
+
+
 def run_family(family, profiles, methods, log):
-    """Each profile is fitted by every method back to back (interleaved), so that changing load
-    on the shared machine hits all methods alike."""
-    acc = {name: dict(cpu=[], wall=[], rms=[], tp=0, fp=0, fn=0, fails=0, na=False, again=[])
+    """Accuracy, and the time per fit twice: streaming (:func:`run_streaming`, the headline) and
+    interleaved - each profile fitted by every method back to back, then scored, so that every
+    fit starts with its code and data evicted from the caches by the others."""
+    stream_cpu, stream_wall = run_streaming(family, profiles, methods)
+    acc = {name: dict(cpu=[], wall=[], rms=[], tp=0, fp=0, fn=0, fails=0, na=False)
            for name in methods}
     for i, prof in enumerate(profiles):
         pts = prof.points
@@ -223,10 +247,6 @@ def run_family(family, profiles, methods, log):
                 continue
             a["cpu"].append(cpu)
             a["wall"].append(wall)
-            if name in AGAIN:
-                # The same fit once more right away: code and data in cache (the interleaved
-                # time above includes the cache misses after the other methods ran).
-                a["again"].append(_timed(fn, family, pts, thr, 1000 + i)[1])
             if model is None:
                 a["fails"] += 1
                 a["rms"].append(math.nan)
@@ -248,26 +268,36 @@ def run_family(family, profiles, methods, log):
         prec = tp / (tp + fp) if tp + fp else math.nan
         rec = tp / (tp + fn_) if tp + fn_ else math.nan
         f1 = 2 * prec * rec / (prec + rec) if prec + rec else math.nan
-        rows[name] = dict(n=len(t), median_ms=1e3 * float(np.median(t)),
-                          wall_ms=1e3 * float(np.median(a["wall"])), pps=1.0 / float(np.mean(t)),
+        st = np.array(stream_cpu[name])
+        rows[name] = dict(n=len(t), median_ms=1e3 * float(np.median(st)),
+                          wall_ms=1e3 * float(np.median(stream_wall[name])),
+                          pps=1.0 / float(np.mean(st)),
+                          inter_ms=1e3 * float(np.median(t)),
                           rms_med=1e3 * float(np.nanmedian(r)) if np.isfinite(r).any() else math.nan,
                           rms_p90=1e3 * float(np.nanpercentile(np.where(np.isfinite(r), r, 1e9), 90)),
-                          precision=prec, recall=rec, f1=f1, failures=a["fails"],
-                          again_ms=1e3 * float(np.median(a["again"])) if a["again"] else None)
-        log(f"  {family:12s} {name:10s} median {rows[name]['median_ms']:9.3f} ms CPU "
-            f"({rows[name]['wall_ms']:.3f} wall)  RMS p50/p90 {rows[name]['rms_med']:.2f}/"
+                          precision=prec, recall=rec, f1=f1, failures=a["fails"])
+        log(f"  {family:12s} {name:10s} median {rows[name]['median_ms']:9.3f} ms CPU streaming "
+            f"({rows[name]['inter_ms']:.3f} interleaved)  RMS p50/p90 {rows[name]['rms_med']:.2f}/"
             f"{rows[name]['rms_p90']:.2f} um  F1 {f1:.3f}  failures {a['fails']}/{len(t)}")
     return rows
 
 
 # ------------------------------------------------------------------------------ tracking
 def run_tracking(families, n_profiles, seed, log):
+    """A sweep of similar sections: ``ransac.track`` (one compiled call for the sweep, the
+    headline), ``Tracker.fit`` (one Python call per section) and cold starts, CPU time."""
     out = {}
     for family in families:
         sweep = make_sweep(family, n_profiles, drift=0.01, rng=[seed, 7], outlier_fraction=0.2,
                            noise=0.005)
         pts = [np.ascontiguousarray(p.points) for p in sweep]
+        # The sensor's fixed-width profiles as one (S, M, 2) array (what a scan reader gives).
+        P3, counts = R._stack_sections(pts)
         thr = 0.015
+        R.track(P3[:2], family, threshold=thr, counts=counts[:2], rng=seed)   # compile/load
+        t0 = time.process_time()
+        batch = R.track(P3, family, threshold=thr, counts=counts, rng=seed)
+        t_batch = time.process_time() - t0
         tracker = R.Tracker(family, threshold=thr, rng=seed)
         tracker.fit(pts[0])  # the first section is a cold start; time the tracked ones
         t0 = time.process_time()
@@ -277,17 +307,26 @@ def run_tracking(families, n_profiles, seed, log):
         t0 = time.process_time()
         cold = [R.ransac(p, family, threshold=thr, rng=gen) for p in pts[1:]]
         t_cold = time.process_time() - t0
-        diff = max(float(np.max(np.abs(w.model.residuals(s.true_curve(200))
-                                       - c.model.residuals(s.true_curve(200)))))
-                   for w, c, s in zip(warm, cold, sweep[1:]))
+        curves = [s.true_curve(200) for s in sweep[1:]]
+        diff = max(float(np.max(np.abs(batch.model(i + 1).residuals(c)
+                                       - cm.model.residuals(c))))
+                   for i, (cm, c) in enumerate(zip(cold, curves)))
+        diff_warm = max(float(np.max(np.abs(w.model.residuals(c) - cm.model.residuals(c))))
+                        for w, cm, c in zip(warm, cold, curves))
         k = len(pts) - 1
-        out[family] = dict(n=k, us_warm=1e6 * t_warm / k, pps_warm=k / t_warm,
+        out[family] = dict(n=len(pts), us_batch=1e6 * t_batch / len(pts),
+                           pps_batch=len(pts) / t_batch, ok_batch=int(batch.success.sum()),
+                           hyp_batch=float(batch.iterations[1:].mean()),
+                           n_cold_batch=int(batch.cold[1:].sum()),
+                           us_warm=1e6 * t_warm / k, pps_warm=k / t_warm,
                            us_cold=1e6 * t_cold / k, pps_cold=k / t_cold,
                            hyp=float(np.mean([w.iterations for w in warm])),
-                           n_cold=tracker.n_cold - 1, max_diff_um=1e3 * diff)
-        log(f"  tracking {family:8s} {out[family]['us_warm']:8.1f} us/profile "
-            f"({out[family]['pps_warm']:,.0f}/s), cold {out[family]['us_cold']:8.1f} us, "
-            f"max |warm - cold| {out[family]['max_diff_um']:.3f} um")
+                           n_cold=tracker.n_cold - 1, max_diff_um=1e3 * diff,
+                           max_diff_warm_um=1e3 * diff_warm)
+        log(f"  tracking {family:8s} track() {out[family]['us_batch']:7.1f} us/section "
+            f"({out[family]['pps_batch']:,.0f}/s), Tracker.fit {out[family]['us_warm']:7.1f} us "
+            f"({out[family]['pps_warm']:,.0f}/s), cold {out[family]['us_cold']:7.1f} us, "
+            f"max |tracked - cold| {out[family]['max_diff_um']:.3f} um")
     return out
 
 
@@ -365,9 +404,14 @@ def write_report(path, args, fam_rows, tracking, startup, cli, wall):
         "5-50 % outliers (burrs: triangle/round/flash, sub-surface multipath clutter, spikes),",
         "0-3 dropout gaps. Every method gets the same points, threshold (3 x noise, >= 3 um),",
         f"P = {PROBABILITY} and max_trials = {MAX_TRIALS:,}.",
-        "Times are CPU seconds of the benchmark process (`time.process_time`), each profile fitted",
-        "by every method back to back: the 2 cores are shared with other jobs, so wall time (also",
-        "listed) depends on the neighbours; ratios are taken on CPU time.",
+        "Times are CPU seconds of the benchmark process (`time.process_time`; the 2 cores are shared",
+        "with other jobs, so wall time, also listed, depends on the neighbours; ratios are taken on",
+        f"CPU time), measured twice: *streaming* (the headline) - each method fits blocks of",
+        f"{STREAM_BLOCK} profiles in a row, as it would the profiles of a scan, the methods taking",
+        "turns block by block - and *interleaved* - each profile fitted by every method back to",
+        "back and then scored, so that every fit starts with its code and data evicted from the",
+        "caches by the others (a fit of ~0.05 ms pays tens of us for that, one of 2 ms hardly).",
+        "Every fit is a cold start (no tracking).",
         "Boundary RMS: orthogonal distance of the true curve to the fitted one (um).",
         "Burrs: `deburr_lab.burrs.detect_burrs` with eps = threshold on each method's model; truth",
         "= planted burr points displaced by more than eps; micro-averaged over the profiles.",
@@ -379,35 +423,41 @@ def write_report(path, args, fam_rows, tracking, startup, cli, wall):
     for family, rows in fam_rows.items():
         ref = rows.get("deburr_lab")
         lines += [f"## {family}", "",
-                  "| method | profiles | median ms/profile (CPU) | median ms (wall) | profiles/s (CPU) "
-                  "| RMS p50 (um) | RMS p90 (um) | burr P | burr R | burr F1 | failures | time ratio |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+                  "| method | profiles | median ms/profile (CPU, streaming) | median ms (wall) "
+                  "| profiles/s (CPU) | median ms (CPU, interleaved) "
+                  "| RMS p50 (um) | RMS p90 (um) | burr P | burr R | burr F1 | failures "
+                  "| time ratio (streaming) | time ratio (interleaved) |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for name, row in rows.items():
             if row is None:
-                lines.append(f"| {name} | n/a (no such model) | | | | | | | | | | |")
+                lines.append(f"| {name} | n/a (no such model) | | | | | | | | | | | | |")
                 continue
-            ratio = row["median_ms"] / ref["median_ms"] if ref and name != "deburr_lab" else None
+            own = name == "deburr_lab" or not ref
+            ratio = None if own else row["median_ms"] / ref["median_ms"]
+            inter = None if own else row["inter_ms"] / ref["inter_ms"]
             lines.append(
                 f"| {name} | {row['n']} | {_fmt(row['median_ms'], '.3f')} | {_fmt(row['wall_ms'], '.3f')} "
-                f"| {_fmt(row['pps'], ',.0f')} "
+                f"| {_fmt(row['pps'], ',.0f')} | {_fmt(row['inter_ms'], '.3f')} "
                 f"| {_fmt(row['rms_med'], '.2f')} | {_fmt(row['rms_p90'], '.2f')} "
                 f"| {_fmt(row['precision'], '.3f')} | {_fmt(row['recall'], '.3f')} "
                 f"| {_fmt(row['f1'], '.3f')} | {row['failures']} "
-                f"| {_fmt(ratio, '.1f') + 'x' if ratio else '-'} |")
+                f"| {_fmt(ratio, '.1f') + 'x' if ratio else '-'} "
+                f"| {_fmt(inter, '.1f') + 'x' if inter else '-'} |")
         lines.append("")
-        warm = {n: r["again_ms"] for n, r in rows.items() if r and r.get("again_ms")}
-        if "deburr_lab" in warm:
-            txt = ", ".join(f"{n} {v:.3f}" + (f" ({v / warm['deburr_lab']:.1f}x)" if n != "deburr_lab"
-                                             else "") for n, v in warm.items())
-            lines += [f"Same profile fitted again at once (warm caches), median ms (CPU): {txt}.", ""]
     lines += ["## Tracking (sweep of similar 3,200-point sections, 20 % outliers, 5 um noise; CPU time)",
               "",
-              "| family | sections | us/profile tracked | profiles/s tracked | hypotheses/section "
-              "| cold fallbacks | us/profile cold | max abs(tracked - cold) (um) |",
-              "|---|---|---|---|---|---|---|---|"]
+              "`ransac.track` fits the whole sweep in one compiled call (the sections as one (S, M, 2)",
+              "array, as a scan reader delivers them); `Tracker.fit` is one Python call per section",
+              "(returning a RansacResult each); cold = `ransac()` per section without tracking.",
+              "",
+              "| family | sections | us/section track() | sections/s track() | hypotheses/section "
+              "| cold fallbacks | us/section Tracker.fit | sections/s Tracker.fit | us/section cold "
+              "| max abs(tracked - cold) (um) |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
     for family, t in tracking.items():
-        lines.append(f"| {family} | {t['n']} | {t['us_warm']:.1f} | {t['pps_warm']:,.0f} | "
-                     f"{t['hyp']:.1f} | {t['n_cold']} | {t['us_cold']:.1f} | {t['max_diff_um']:.3f} |")
+        lines.append(f"| {family} | {t['n']} | {t['us_batch']:.1f} | {t['pps_batch']:,.0f} | "
+                     f"{t['hyp_batch']:.2f} | {t['n_cold_batch']} | {t['us_warm']:.1f} | "
+                     f"{t['pps_warm']:,.0f} | {t['us_cold']:.1f} | {t['max_diff_um']:.3f} |")
     lines.append("")
     if startup:
         lines += ["## Start-up (numba cache)", "",

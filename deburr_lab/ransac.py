@@ -1239,7 +1239,7 @@ def _stack_sections(points):
 
 
 def track(sections, model, *, threshold=None, counts=None, probability=0.99, max_trials=10_000,
-          scoring="msac", refine=True, rng=None, accept=0.8, min_inliers=None):
+          scoring="msac", refine=True, rng=None, accept=0.8, min_inliers=None, seeds=None):
     """Fit a sweep of similar sections with tracking, in one compiled loop.
 
     The batch form of :class:`Tracker` for the compiled families (line, poly1-poly6, circle):
@@ -1264,6 +1264,10 @@ def track(sections, model, *, threshold=None, counts=None, probability=0.99, max
         Seeds: one draw of (S, 2) 32-bit seeds (warm and cold fit of each section).
     accept : float
         A warm fit is kept when its inlier ratio >= accept x the previous one (:class:`Tracker`).
+    seeds : (S,) or (S, 2) int array, optional
+        The sampler's 32-bit seeds per section (warm, cold) instead of a draw from ``rng``; one
+        column: the same seed for both, as :class:`Tracker` fits with an int ``rng`` (this is how
+        :func:`deburr_lab.pipeline.process_scan` seeds its profiles).
 
     Returns
     -------
@@ -1305,7 +1309,15 @@ def track(sections, model, *, threshold=None, counts=None, probability=0.99, max
     stats = np.zeros((n_sec, 7), dtype=np.int64)
     stats[:, 0] = K.FAILED
     mask = np.zeros(P3.shape[:2], dtype=bool)
-    seeds = gen.integers(0, 2**32, size=(n_sec, 2), dtype=np.int64)
+    if seeds is None:
+        seeds = gen.integers(0, 2**32, size=(n_sec, 2), dtype=np.int64)
+    else:
+        seeds = np.asarray(seeds, dtype=np.int64) % 2**32
+        if seeds.ndim == 1:
+            seeds = np.column_stack((seeds, seeds))
+        if seeds.shape != (n_sec, 2):
+            raise DataError(None, f"seeds must be ({n_sec},) or ({n_sec}, 2), got {seeds.shape}")
+        seeds = np.ascontiguousarray(seeds)
     K.run_track(family, P3, counts, deg, threshold, math.log1p(-probability), int(max_trials),
                 scoring == "msac", bool(refine), seeds, family == 1, LO_STEPS, float(accept),
                 need, kparams, cost, stats, mask)
