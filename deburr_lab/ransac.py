@@ -296,10 +296,10 @@ def _build_model(name, family, deg, w):
 
         cls = _MODEL_CLASSES[name] = models.get_model(name)
     if family == 0:
-        a, b = float(w[0]), float(w[1])
-        model = cls(math.atan2(b, a), float(w[2]))
+        a, b, c = w[:3].tolist()
+        model = cls(math.atan2(b, a), c)
     elif family == 2:
-        model = cls(float(w[0]), float(w[1]), float(w[2]))
+        model = cls(*w[:3].tolist())
     else:
         model = cls(float(w[deg + 1]), w[: deg + 1], 1.0)
     # The kernel's own parameter vector: a tracker passes it back as ``init`` without going
@@ -439,20 +439,23 @@ def _fitted_model(name, family, deg, w, n_inl, pts, mask):
     t range; a circle's arc) for evaluate()."""
     fitted = _build_model(name, family, deg, w)
     if n_inl:
-        # (the circle's arc follows its extent in w)
-        xlo, xhi, zlo, zhi = (float(v) for v in (w[3:7] if family == 2 else w[-4:]))
-        fitted.x_range = (xlo, xhi)
-        if family == 0:
-            # Extent along the line: t = x sin(phi) - z cos(phi) at the inliers' two x ends.
-            sp, cp = math.sin(fitted.phi), math.cos(fitted.phi)
-            t = (xlo * sp - zlo * cp, xhi * sp - zhi * cp)
-            fitted.t_range = (min(t), max(t))
-        elif family == 2 and hasattr(fitted, "_fit_arc"):
-            # The arc the inliers cover, from the kernel when it could tell.
-            if w[7] > 0.0:
-                fitted.arc = (float(w[8]), float(w[9]))
-            else:
-                fitted._fit_arc(pts[mask])
+        if family == 2:
+            xlo, xhi, _, _, arc_ok, a0, a1 = w[3:10].tolist()
+            fitted.x_range = (xlo, xhi)
+            if hasattr(fitted, "_fit_arc"):
+                # The arc the inliers cover, from the kernel when it could tell.
+                if arc_ok > 0.0:
+                    fitted.arc = (a0, a1)
+                else:
+                    fitted._fit_arc(pts[mask])
+        else:
+            xlo, xhi, zlo, zhi = w[-4:].tolist()
+            fitted.x_range = (xlo, xhi)
+            if family == 0:
+                # Extent along the line: t = x sin(phi) - z cos(phi) at the inliers' two x ends.
+                sp, cp = math.sin(fitted.phi), math.cos(fitted.phi)
+                t0, t1 = xlo * sp - zlo * cp, xhi * sp - zhi * cp
+                fitted.t_range = (t0, t1) if t0 <= t1 else (t1, t0)
     return fitted
 
 
@@ -493,16 +496,13 @@ def _ransac_kernel(pts, name, family, deg, threshold, probability, max_trials, s
                       scoring)
 
 
-_FIELDS = tuple(RansacResult.__dataclass_fields__)
-
-
 def _ok_result(model, mask, iters, t_max, cost, threshold, n_inl, n_degen, n_refits, scoring):
     """A successful :class:`RansacResult`, built without the frozen dataclass's per-field
     ``object.__setattr__`` (2 us, a tenth of a tracked fit): the same instance state."""
     res = object.__new__(RansacResult)
-    res.__dict__.update(zip(_FIELDS, (model, mask, int(iters), int(t_max), float(cost), True, None,
-                                      threshold, int(n_inl), int(n_degen), int(n_refits), scoring,
-                                      {})))
+    res.__dict__.update(model=model, inliers=mask, iterations=iters, t_max=t_max, score=cost,
+                        success=True, reason=None, threshold=threshold, n_inliers=n_inl,
+                        trials_degenerate=n_degen, refits=n_refits, scoring=scoring, extra={})
     return res
 
 
