@@ -982,15 +982,21 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
         if not pool_mask:
             t_max = min(max_trials, _t_max(log1mp, m / n, ns, max_trials))
         if refine and t_max - iters > LO_MIN_SAVING:
+            # One cheap local optimisation: the mask pass of the new best gives its inliers'
+            # sums, the refit from them is scored in float32 like any hypothesis.
             best_cost, best_cnt = _score_mask(family, best, deg, inv_s, U, Z, t2, msac, mask, Sb)
-            best_cost, best_cnt, r = _local_opt(family, U, Z, deg, inv_s, t2, msac, best, mask,
-                                                best_cost, best_cnt, lo, lo_mask, A, rhs, 1, 0,
-                                                0.0, Sb, Sl)
-            n_refits += r
             scored = True
-            best32, m = _cost32(family, best, deg, inv_s, U32, Z32, t2, msac)
+            if _refit(family, U, Z, mask, deg, lo, A, rhs, 0, Sb) and _finite_params(lo, k):
+                n_refits += 1
+                c_lo, m_lo = _cost32(family, lo, deg, inv_s, U32, Z32, t2, msac)
+                if c_lo < best32:
+                    best32 = c_lo
+                    m = m_lo
+                    for j in range(k):
+                        best[j] = lo[j]
+                    scored = False
             if not pool_mask:
-                t_max = min(max_trials, _t_max(log1mp, best_cnt / n, ns, max_trials))
+                t_max = min(max_trials, _t_max(log1mp, m / n, ns, max_trials))
     if have and not scored:
         best_cost, best_cnt = _score_mask(family, best, deg, inv_s, U, Z, t2, msac, mask, Sb)
     if not have:
@@ -1019,15 +1025,17 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
             while not mask[last]:
                 last -= 1
         else:
+            # branch-free (inliers and outliers mix at random): an outlier enters as +-inf
             ulo = math.inf
             uhi = -math.inf
             for i in range(n):
-                if mask[i] and U[i] < ulo:
-                    ulo = U[i]
-                    first = i
-                if mask[i] and U[i] > uhi:
-                    uhi = U[i]
-                    last = i
+                inl = mask[i]
+                lo_i = U[i] if inl else math.inf
+                hi_i = U[i] if inl else -math.inf
+                first = i if lo_i < ulo else first
+                ulo = lo_i if lo_i < ulo else ulo
+                last = i if hi_i > uhi else last
+                uhi = hi_i if hi_i > uhi else uhi
         ilo = U[first] * s + cx
         ihi = U[last] * s + cx
         jlo = Z[first] + cz
