@@ -511,3 +511,102 @@ def test_large_long_csv_round_trip(tmp_path):
     path = io.write_scan_csv(scan, tmp_path / "big.csv")
     back = io.read_scan_csv(path)          # the compiled parser path (file > 2 MB)
     np.testing.assert_array_equal(back.z, scan.z)
+
+
+# ------------------------------------------------------------- NPZ reader: direct and compiled
+def _npz_cases(tmp_path):
+    rng = np.random.default_rng(5)
+    n, m = 7, 50
+    x = np.tile(np.linspace(-20.0, 20.0, m), (n, 1))
+    z = rng.normal(size=(n, m))
+    z[1, 3:9] = np.nan
+    z[2, :] = np.nan
+    x[3, 4] = np.inf
+    z[4, 10] = -np.inf
+    counts = np.array([m, m, m, 40, 0, 12, m])
+    cases = {
+        "full": dict(x=x, z=z, y=np.arange(n) * 0.5, ids=np.arange(n) + 3, counts=counts),
+        "x row": dict(x=x[0], z=z),
+        "float32": dict(x=x.astype(np.float32), z=z.astype(np.float32)),
+        "fortran": dict(x=np.asfortranarray(x), z=np.asfortranarray(z)),
+        "one profile": dict(x=x[0], z=z[0]),
+        "metres": dict(x=x * 1e-3, z=z * 1e-3, y=np.arange(n) * 1e-3),
+    }
+    paths = {}
+    for name, arrays in cases.items():
+        paths[name] = tmp_path / f"{name}.npz"
+        np.savez(paths[name], **arrays)
+    paths["compressed"] = tmp_path / "compressed.npz"
+    np.savez_compressed(paths["compressed"], **cases["full"])
+    return paths
+
+
+@pytest.mark.parametrize("units", [None, "mm", "m", "um"])
+def test_npz_compiled_pass_equals_numpy(tmp_path, monkeypatch, units):
+    for name, path in _npz_cases(tmp_path).items():
+        raw = path.read_bytes()
+        out = {}
+        for label, limit in (("numpy", 10**12), ("kernel", 0)):
+            monkeypatch.setattr(io, "_NPZ_KERNEL_MIN_POINTS", limit)
+            try:
+                out[label] = io.read_scan_npz(path, units=units)
+            except DataError as exc:
+                out[label] = str(exc)
+        a, b = out["numpy"], out["kernel"]
+        assert path.read_bytes() == raw                     # the file is only read
+        if isinstance(a, str):
+            assert a == b, name
+            continue
+        assert a.meta == b.meta, name
+        for key in ("x", "z", "valid", "y", "ids", "counts"):
+            va, vb = getattr(a, key), getattr(b, key)
+            assert va.dtype == vb.dtype and va.shape == vb.shape, (name, key)
+            np.testing.assert_array_equal(va, vb, err_msg=f"{name} {key}")
+            assert not vb.flags.writeable
+        assert np.isnan(b.z[~b.valid]).all()
+
+
+def test_npz_direct_read_equals_numpy_load(tmp_path, monkeypatch):
+    for name, path in _npz_cases(tmp_path).items():
+        got = io._load_npz(path)
+        with np.load(path) as data:
+            ref = {k: data[k] for k in data.files}
+        if name == "compressed":
+            assert got is None                              # numpy.load reads it
+            continue
+        arrays, checks = got
+        assert io._crc_failure(checks) is None
+        assert sorted(arrays) == sorted(ref)
+        for key in ref:
+            assert arrays[key].dtype == ref[key].dtype
+            np.testing.assert_array_equal(arrays[key], ref[key])
+
+
+@pytest.mark.parametrize("big", [False, True])
+def test_npz_damaged_member_is_a_crc_error(tmp_path, monkeypatch, big):
+    n, m = (300, 800) if big else (3, 40)           # big: the CRC runs in its own thread
+    x = np.tile(np.linspace(0.0, 30.0, m), (n, 1))
+    path = tmp_path / "s.npz"
+    np.savez(path, x=x, z=np.zeros((n, m)))
+    data = bytearray(path.read_bytes())
+    at = bytes(data).rindex(b"z.npy")   # the central directory entry; the data is before it
+    pos = bytes(data).index(np.zeros(8).tobytes() * 4, bytes(data).index(b"z.npy") + 100)
+    assert pos < at
+    data[pos + 3] ^= 0x10
+    path.write_bytes(bytes(data))
+    with pytest.raises(DataError, match="not a readable NPZ archive .Bad CRC-32 for file 'z.npy'"):
+        io.read_scan_npz(path)
+
+
+def test_scan_owned_takes_arrays_without_copies():
+    x = np.tile(np.arange(5.0), (2, 1))
+    z = np.ones((2, 5))
+    v = np.ones((2, 5), bool)
+    s = io.Scan._owned(x, z, v)
+    assert s.x is x and s.z is z and s.valid is v and not z.flags.writeable
+    # the public constructor still copies
+    z2 = np.ones((2, 5))
+    t = io.Scan(x, z2, v)
+    assert t.z is not z2 and z2.flags.writeable
+    with pytest.raises(DataError, match="shapes differ"):
+        io.Scan._owned(np.zeros((2, 4)), np.ones((2, 5)), np.ones((2, 5), bool))
