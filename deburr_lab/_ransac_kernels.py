@@ -1005,10 +1005,11 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
         return OK, out, iters, t_max, math.inf, 0, n_degen, n_refits
     if refine and not polished:
         # Final polish: full local optimisation (Gauss-Newton for circles).
-        # (Lines skip the wide start here: a winner from a cold line loop sits within the noise.)
+        # (Lines and circles skip the wide start here: their winner from a cold loop sits within
+        # the noise; a polynomial from spread samples can be a few thresholds off at the ends.)
         best_cost, best_cnt, r = _local_opt(family, U, Z, deg, inv_s, t2, msac, best, mask,
                                             best_cost, best_cnt, lo, lo_mask, A, rhs, steps, 1,
-                                            WIDE if family != FAMILY_LINE else 0.0, Sb, Sl)
+                                            WIDE if family == FAMILY_POLY else 0.0, Sb, Sl)
         n_refits += r
     # The inliers' x extent, back in mm, and z at those two points: on a profile in x order
     # the first and last inliers (found from both ends), otherwise a pass for the extremes.
