@@ -837,16 +837,16 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
         xb = P[n - 1, 0]
         cx = 0.5 * (xa + xb)
         s = 0.5 * (xb - xa)
-        if not s > 1e-9:
-            s = 1.0  # not in x order (or a single x): recomputed below
     U = np.empty(n)
     Z = np.empty(n)
     U32 = np.empty(n, np.float32)
     Z32 = np.empty(n, np.float32)
-    unsorted = _frame(P, cx, cz, 1.0 / s, U, Z, U32, Z32)
+    unsorted = _frame(P, cx, cz, 1.0 / s if s > 1e-9 else 1.0, U, Z, U32, Z32)
     if unsorted < 0:
         return NOT_FINITE, out, 0, 0, math.inf, 0, 0, 0
-    if family == FAMILY_POLY and unsorted > 0:
+    if family == FAMILY_POLY and (unsorted > n // 100 or not s > 1e-9):
+        # (a few clutter points out of x order leave the end points' x a fine centre and scale:
+        # |u| may then exceed 1 a little, which costs the normal equations nothing)
         ulo = math.inf
         uhi = -math.inf
         for i in range(n):

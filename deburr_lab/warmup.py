@@ -21,6 +21,7 @@ def _ransac():
     prof = synthetic.make_profile("line", n_points=400, rng=1)
     tracker.fit(prof.points, rng=0)
     tracker.fit(prof.points, rng=0)
+    assert ransac.track([prof.points, prof.points], "line", threshold=0.02, rng=0).success.all()
 
 
 def _corner():
