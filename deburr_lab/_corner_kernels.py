@@ -41,22 +41,30 @@ PARALLEL_TOL = 1e-9
 # Squared distance of the points off a face (the nearest-inlier minimum skips them).
 BIG = 1e308
 
-# Layout of ``guard``'s output vector.
-G_OVERLAP = 0     # second-face inliers inside the first face's x-span (count)
-G_LO2 = 1         # the second face's x-span
-G_HI2 = 2
-G_ABOVE = 3       # points above the candidate in its x-span (count; rows in ``above``)
-G_VERTEX_OK = 4   # 1.0 when the lines intersect (|det| > PARALLEL_TOL)
-G_VX = 5          # vertex
-G_VZ = 6
-G_NEAR1 = 7       # squared distance from the vertex to the nearest inlier of face 1 / face 2
-G_NEAR2 = 8
-G_SIDE1 = 9       # +1 / -1: the side of the vertex (along the line) the face's inliers lie on
-G_FRAC1 = 10      # fraction of the face's inliers strictly on that side
-G_SIDE2 = 11
-G_FRAC2 = 12
-G_SIZE = 13
+# What ``guard`` / ``decide`` found (the reference's rejection reasons, in its order).
+ACCEPT = 0        # a corner: masks and covariance written
+GHOST = 1         # the candidate's inliers lie within the first face's x-span
+CLUTTER_TEST = 2  # enough points above the candidate: the caller fits a line to them, then
+                  # calls ``decide`` unless that line makes the candidate clutter
+NO_VERTEX = 3     # the lines do not intersect
+FAR = 4           # the vertex is more than max_gap from a face's nearest inlier
+NOT_A_RAY = 5     # a face's inliers lie on both sides of the vertex
 
+# Layout of the output vector ``out``.
+O_OVERLAP = 0     # second-face inliers inside the first face's x-span (count)
+O_LO2 = 1         # the second face's x-span
+O_HI2 = 2
+O_ABOVE = 3       # points above the candidate in its x-span (count; rows in ``above``)
+O_VX = 4          # vertex
+O_VZ = 5
+O_GAP = 6         # distance from the vertex to the farther of the faces' nearest inliers, mm
+O_MAX_GAP = 7     # max_gap used (the default computed when asked for)
+O_PHI1 = 8        # ray directions (towards each face's points)
+O_PHI2 = 9
+O_CXX = 10        # vertex covariance
+O_CXZ = 11
+O_CZZ = 12
+O_SIZE = 13
 
 
 @njit(**_JIT)
@@ -78,50 +86,45 @@ def _thin_len(cnt):
 
 
 @njit(**_JIT)
-def _span_of(X, mask, cnt):
-    """``ransac._span`` of ``X[i]`` over the ``cnt`` entries with ``mask`` (in order)."""
+def _span_of(A, mask, cnt):
+    """``ransac._span`` of ``A[i, 0]`` over the ``cnt`` entries with ``mask`` (in order): the
+    inliers of rank 0, step, 2 step, ... (branches: the masks come in long runs, and a pick is
+    rare, so both are predicted)."""
     step, k = _thin_len(cnt)
-    t = np.empty(max(k, 1))
+    t = np.empty(k + 1)
     j = 0
     r = 0
+    nxt = 0
     for i in range(mask.shape[0]):
         if mask[i]:
-            if r == j * step and j < k:
-                t[j] = X[i]
+            if r == nxt and j < k:
+                t[j] = A[i, 0]
                 j += 1
+                nxt += step
             r += 1
     return _span(t, j)
 
 
 @njit(**_JIT)
-def prepare(P, in1, n1, X, Z, sub, subX, subZ, idx):
+def prepare(P, in1, n1, X, Z, sub, idx):
     """Columns of the points (``X``, ``Z``) and the points off the first face (``~in1``) into
-    ``sub[:m]`` (and its columns) with their rows in ``idx[:m]``.
+    ``sub[:m]`` with their rows in ``idx[:m]``.
 
-    ``n1`` is the first face's inlier count (the fit's). Returns ``(m, lo1, hi1, xmin, xmax)``:
-    ``(lo1, hi1)`` the first face's x-span (``ransac._span``), ``(xmin, xmax)`` the x range of
-    all points."""
+    ``n1`` is the first face's inlier count (the fit's). Returns ``(m, lo1, hi1)``:
+    ``(lo1, hi1)`` the first face's x-span (``ransac._span``)."""
     n = P.shape[0]
-    xmin = math.inf
-    xmax = -math.inf
     for i in range(n):
-        x = P[i, 0]
-        X[i] = x
+        X[i] = P[i, 0]
         Z[i] = P[i, 1]
-        xmin = min(xmin, x)
-        xmax = max(xmax, x)
     step, k = _thin_len(n1)
-    t = np.empty(max(k, 1))
+    t = np.empty(k + 1)
     j = 0
     nxt = 0
     m = 0
     for i in range(n):
-        x = X[i]
-        z = Z[i]
+        x = P[i, 0]
         sub[m, 0] = x
-        sub[m, 1] = z
-        subX[m] = x
-        subZ[m] = z
+        sub[m, 1] = P[i, 1]
         idx[m] = i
         f = in1[i]
         # Thinning: every step-th inlier (rank i - m among the inliers).
@@ -131,17 +134,33 @@ def prepare(P, in1, n1, X, Z, sub, subX, subZ, idx):
             nxt += step
         m += np.int64(1) - np.int64(f)
     if n - m != n1:  # (not the fit's count: thin again from the mask)
-        lo1, hi1 = _span_of(X, in1, n - m)
+        lo1, hi1 = _span_of(P, in1, n - m)
     else:
         lo1, hi1 = _span(t, j)
-    return m, lo1, hi1, xmin, xmax
+    return m, lo1, hi1
+
+
+@njit(**_JIT)
+def _min_bits(D, k):
+    """Minimum of the non-negative ``D[:k]`` (``BIG`` when empty) from their bit patterns, which
+    order as integers: a vectorised integer reduction instead of a float compare chain. Leaves
+    ``D[0]`` holding it."""
+    if k == 0:
+        return BIG
+    Dv = D.view(np.int64)
+    b = Dv[0]
+    for i in range(k):
+        v = Dv[i]
+        b = v if v < b else b
+    Dv[0] = b
+    return D[0]
 
 
 @njit(**_JIT)
 def _ray_counts(X, Z, k, mask, n_face, dx, dz, vx, vz, D):
     """``ransac._nearest`` (squared) and ``ransac._ray_angle``'s side and fraction for the
-    entries ``[:k]`` with ``mask`` (exact: comparisons, integer counts and a minimum, taken on
-    the bit patterns of the non-negative squared distances, which order as integers)."""
+    points ``(X[i], Z[i])``, ``i < k``, with ``mask`` (exact: comparisons, integer counts and a
+    minimum)."""
     nonneg = 0
     pos = 0
     neg = 0
@@ -155,88 +174,146 @@ def _ray_counts(X, Z, k, mask, n_face, dx, dz, vx, vz, D):
         nonneg += f & (t >= 0)
         pos += f & (t > 0)
         neg += f & (t < 0)
-    if k == 0:
-        return BIG, 1.0, 0.0
-    Dv = D.view(np.int64)
-    b = Dv[0]
+    return _ray_result(D, k, nonneg, pos, neg, n_face)
+
+
+@njit(**_JIT)
+def _ray_counts_rows(A, k, mask, n_face, dx, dz, vx, vz, D):
+    """:func:`_ray_counts` for the rows ``A[:k]`` of an (N, 2) array."""
+    nonneg = 0
+    pos = 0
+    neg = 0
     for i in range(k):
-        v = Dv[i]
-        b = v if v < b else b
-    Dv[0] = b
-    best = D[0]
+        f = mask[i]
+        ex = A[i, 0] - vx
+        ez = A[i, 1] - vz
+        d = ex * ex + ez * ez
+        D[i] = d if f else BIG
+        t = ex * dx + ez * dz
+        nonneg += f & (t >= 0)
+        pos += f & (t > 0)
+        neg += f & (t < 0)
+    return _ray_result(D, k, nonneg, pos, neg, n_face)
+
+
+@njit(**_JIT)
+def _ray_result(D, k, nonneg, pos, neg, n_face):
+    best = _min_bits(D, k)
     side = 1.0 if nonneg * 2 >= n_face else -1.0
     cnt = pos if side > 0 else neg
     return best, side, float(cnt) / max(n_face, 1)
 
 
 @njit(**_JIT)
-def guard(X, Z, in1, n1, lo1, hi1, a1, b1, r1, d1x, d1z, sub, subX, subZ, m, mask2, n2, a2, b2,
-          r2, d2x, d2z, thr, above, out, D):
-    """The rejection tests' numbers for a second-face candidate, into ``out`` (``G_*``).
+def guard(X, Z, in1, n1, lo1, hi1, a1, b1, r1, sub, m, mask2, n2, a2, b2, r2, thr, min_face,
+          max_overlap, top_fraction, auto_gap, max_gap, ray_fraction, idx, above, D, out, out1,
+          out2):
+    """The rejection tests of a second-face candidate, in the reference's order; returns a
+    status (``ACCEPT``, ``GHOST``, ... ) and fills ``out`` (``O_*``).
 
-    ``X``, ``Z`` / ``in1`` / ``n1``: all points and the first face's inliers; ``sub[:m]``
-    (columns ``subX``, ``subZ``) the points the candidate was fitted on, ``mask2`` its inliers
-    (``n2``). Lines ``a x + b z = r`` (unit normal ``(a, b)`` = ``(cos phi, sin phi)``,
-    direction ``d``) as the models give them. ``above`` receives the points off the candidate,
-    inside its x-span and above it by more than ``thr`` (the clutter test's points, in order);
-    ``D`` is scratch (as long as ``X``)."""
+    ``X``, ``Z`` / ``in1`` / ``n1``: all points (columns) and the first face's inliers, with
+    their x-span ``(lo1, hi1)``; ``sub[:m]`` the points the candidate was fitted on, ``mask2``
+    its inliers (``n2``), ``idx`` their rows. Lines ``a x + b z = r`` with the unit normal
+    ``(a, b) = (cos phi, sin phi)`` of the models (direction ``(b, -a)``). ``above`` receives
+    the points off the candidate, inside its x-span and above it by more than ``thr`` (the
+    clutter test's points, in order); ``D`` is scratch (as long as ``X``). On ``ACCEPT``,
+    ``out1`` / ``out2`` are the two faces' masks over all points, clipped to their rays.
+    ``auto_gap``: max_gap is the default, ``max(2, 0.2 x-range)``."""
     # x-overlap: candidate inliers inside the first face's x-span.
     ov = 0
     for i in range(m):
-        x = subX[i]
+        x = sub[i, 0]
         ov += mask2[i] & (x >= lo1) & (x <= hi1)
-    out[G_OVERLAP] = ov
-    lo2, hi2 = _span_of(subX, mask2, n2)
-    out[G_LO2] = lo2
-    out[G_HI2] = hi2
+    out[O_OVERLAP] = ov
+    if ov / max(n2, 1) > max_overlap:
+        return GHOST
+    lo2, hi2 = _span_of(sub, mask2, n2)
+    out[O_LO2] = lo2
+    out[O_HI2] = hi2
     # Points above the candidate within its x-span, not on either face.
     k = 0
     for i in range(m):
-        x = subX[i]
-        z = subZ[i]
+        x = sub[i, 0]
+        z = sub[i, 1]
         above[k, 0] = x
         above[k, 1] = z
         res = x * a2 + z * b2 - r2
         k += (not mask2[i]) & (x >= lo2) & (x <= hi2) & (res > thr)
-    out[G_ABOVE] = k
+    out[O_ABOVE] = k
+    if k >= max(min_face, top_fraction * n2):
+        return CLUTTER_TEST
+    return decide(X, Z, in1, n1, a1, b1, r1, sub, m, mask2, n2, a2, b2, r2, thr, auto_gap,
+                  max_gap, ray_fraction, idx, D, out, out1, out2)
+
+
+@njit(**_JIT)
+def decide(X, Z, in1, n1, a1, b1, r1, sub, m, mask2, n2, a2, b2, r2, thr, auto_gap, max_gap,
+           ray_fraction, idx, D, out, out1, out2):
+    """The vertex tests of :func:`guard` (after the clutter test) and, for a corner, the
+    clipped masks and the vertex covariance."""
+    d1x = b1
+    d1z = -a1
+    d2x = b2
+    d2z = -a2
     # Vertex: n1 . v = r1, n2 . v = r2 (LU with partial pivoting).
     det = a1 * b2 - b1 * a2
     if not abs(det) > PARALLEL_TOL:
-        out[G_VERTEX_OK] = 0.0
-        for j in range(G_VX, G_SIZE):
-            out[j] = math.nan
-        return
-    out[G_VERTEX_OK] = 1.0
+        return NO_VERTEX
     p00, p01, q0, p10, p11, q1 = a1, b1, r1, a2, b2, r2
     if abs(a2) > abs(a1):
         p00, p01, q0, p10, p11, q1 = a2, b2, r2, a1, b1, r1
     f = p10 / p00
     vz = (q1 - f * q0) / (p11 - f * p01)
     vx = (q0 - p01 * vz) / p00
-    out[G_VX] = vx
-    out[G_VZ] = vz
-    g1, s1, f1 = _ray_counts(X, Z, X.shape[0], in1, n1, d1x, d1z, vx, vz, D)
-    g2, s2, f2 = _ray_counts(subX, subZ, m, mask2, n2, d2x, d2z, vx, vz, D)
-    out[G_NEAR1] = g1
-    out[G_NEAR2] = g2
-    out[G_SIDE1] = s1
-    out[G_FRAC1] = f1
-    out[G_SIDE2] = s2
-    out[G_FRAC2] = f2
+    out[O_VX] = vx
+    out[O_VZ] = vz
+    g1, s1, f1 = _ray_counts(X, Z, in1.shape[0], in1, n1, d1x, d1z, vx, vz, D)
+    g2, s2, f2 = _ray_counts_rows(sub, m, mask2, n2, d2x, d2z, vx, vz, D)
+    g1 = math.sqrt(g1)
+    g2 = math.sqrt(g2)
+    gap = max(g1, g2)
+    out[O_GAP] = gap
+    if auto_gap:
+        max_gap = 2.0
+        if gap > 2.0:  # (the default is at least 2 mm: the x range only when it matters)
+            xmin = math.inf
+            xmax = -math.inf
+            for i in range(in1.shape[0]):
+                xmin = min(xmin, X[i])
+                xmax = max(xmax, X[i])
+            max_gap = max(2.0, 0.2 * (xmax - xmin))
+    out[O_MAX_GAP] = max_gap
+    if gap > max_gap:
+        return FAR
+    if min(f1, f2) < ray_fraction:
+        return NOT_A_RAY
+    # A face is a ray: points near a line's extension beyond the vertex are not on it.
+    phi1 = math.atan2(s1 * d1z, s1 * d1x)
+    phi2 = math.atan2(s2 * d2z, s2 * d2x)
+    out[O_PHI1] = phi1
+    out[O_PHI2] = phi2
+    _clip(X, Z, in1, idx, m, mask2, vx, vz, math.cos(phi1), math.sin(phi1), math.cos(phi2),
+          math.sin(phi2), thr, out1, out2)
+    _, _, v1, v2 = _faces_var(X, Z, out1, out2, a1, b1, d1x, d1z, a2, b2, d2x, d2z, vx, vz)
+    # Cov = var1 g1 g1^T + var2 g2 g2^T, g1, g2 the columns of N^-1 (ransac._vertex_cov).
+    g1x = b2 / det
+    g1z = -a2 / det
+    g2x = -b1 / det
+    g2z = a1 / det
+    out[O_CXX] = v1 * g1x * g1x + v2 * g2x * g2x
+    out[O_CXZ] = v1 * g1x * g1z + v2 * g2x * g2z
+    out[O_CZZ] = v1 * g1z * g1z + v2 * g2z * g2z
+    return ACCEPT
 
 
 @njit(**_JIT)
-def drop(sub, subX, subZ, idx, m, mask2):
-    """Remove a rejected candidate's inliers from the remaining points ``sub[:m]`` (and its
-    columns, ``idx[:m]``), in place, order kept; returns the new count."""
+def drop(sub, idx, m, mask2):
+    """Remove a rejected candidate's inliers from the remaining points ``sub[:m]`` / ``idx[:m]``
+    (in place, order kept); returns the new count."""
     k = 0
     for i in range(m):
-        x = subX[i]
-        z = subZ[i]
-        sub[k, 0] = x
-        sub[k, 1] = z
-        subX[k] = x
-        subZ[k] = z
+        sub[k, 0] = sub[i, 0]
+        sub[k, 1] = sub[i, 1]
         idx[k] = idx[i]
         k += np.int64(1) - np.int64(mask2[i])
     return k
@@ -246,7 +323,7 @@ def drop(sub, subX, subZ, idx, m, mask2):
 def _clip(X, Z, in1, idx, m, mask2, vx, vz, u1x, u1z, u2x, u2z, thr, out1, out2):
     """``out2``: the second face's inliers over all points; both faces clipped to their rays
     (exact comparisons, no sums)."""
-    n = X.shape[0]
+    n = in1.shape[0]
     for i in range(n):
         out2[i] = False
     for j in range(m):
@@ -263,8 +340,10 @@ def _clip(X, Z, in1, idx, m, mask2, vx, vz, u1x, u1z, u2x, u2z, thr, out1, out2)
 @njit(**_JIT_SUM)
 def _faces_var(X, Z, m1, m2, a1, b1, d1x, d1z, a2, b2, d2x, d2z, vx, vz):
     """``(n1, n2, var(e1), var(e2))`` of the two faces at the vertex (``ransac._line_cov_terms``
-    and the variances of ``ransac._vertex_cov``), sums reassociated."""
-    n = X.shape[0]
+    and the variances of ``ransac._vertex_cov``): centroids, then the residual and along-line
+    sums about them (two passes, as the reference: no cancellation even for noise-free
+    faces), sums reassociated."""
+    n = m1.shape[0]
     c1 = 0
     c2 = 0
     sx1 = 0.0
@@ -310,12 +389,102 @@ def _faces_var(X, Z, m1, m2, a1, b1, d1x, d1z, a2, b2, d2x, d2z, vx, vz):
     return c1, c2, v1, v2
 
 
+# ------------------------------------------------------------------------------ seeds
+# numpy's SeedSequence (pool of 4 uint32 words, hashmix / mix) and PCG64 (128-bit LCG, XSL-RR
+# output), so that an int ``rng`` gives the raw draws of ``default_rng(rng)`` without building
+# the Generator (~8 us, as much as the rest of a corner fit). Checked against numpy in the tests.
+_U32 = np.uint64(0xFFFFFFFF)
+_S16 = np.uint64(16)
+_S32 = np.uint64(32)
+_INIT_A = np.uint64(0x43B0D7E5)
+_MULT_A = np.uint64(0x931E8875)
+_INIT_B = np.uint64(0x8B51F9DD)
+_MULT_B = np.uint64(0x58F38DED)
+_MIX_L = np.uint64(0xCA01F9DD)
+_MIX_R = np.uint64(0x4973F715)
+_PCG_MULT_HI = np.uint64(2549297995355413924)
+_PCG_MULT_LO = np.uint64(4865540595714422341)
+
+
 @njit(**_JIT)
-def finish(X, Z, in1, idx, m, mask2, vx, vz, u1x, u1z, u2x, u2z, thr, a1, b1, d1x, d1z, a2, b2,
-           d2x, d2z, out1, out2):
-    """The accepted candidate: ``out2`` its inliers over all points, both faces clipped to
-    their rays (``out1`` = ``in1`` and ``out2`` keep the points whose offset from the vertex
-    along the ray direction ``u`` exceeds ``-thr``); returns ``(n1, n2, var_e1, var_e2)`` of
-    the clipped faces (``ransac._vertex_cov``)."""
-    _clip(X, Z, in1, idx, m, mask2, vx, vz, u1x, u1z, u2x, u2z, thr, out1, out2)
-    return _faces_var(X, Z, out1, out2, a1, b1, d1x, d1z, a2, b2, d2x, d2z, vx, vz)
+def _hashmix(value, hc):
+    value = value ^ hc[0]
+    hc[0] = (hc[0] * _MULT_A) & _U32
+    value = (value * hc[0]) & _U32
+    return value ^ (value >> _S16)
+
+
+@njit(**_JIT)
+def _mix(x, y):
+    r = (_MIX_L * x - _MIX_R * y) & _U32
+    return r ^ (r >> _S16)
+
+
+@njit(**_JIT)
+def _mul64(a, b):
+    """Full 128-bit product of two uint64: ``(hi, lo)``."""
+    a0 = a & _U32
+    a1 = a >> _S32
+    b0 = b & _U32
+    b1 = b >> _S32
+    p00 = a0 * b0
+    p01 = a0 * b1
+    p10 = a1 * b0
+    p11 = a1 * b1
+    mid = (p00 >> _S32) + (p01 & _U32) + (p10 & _U32)
+    lo = (p00 & _U32) | ((mid & _U32) << _S32)
+    hi = p11 + (p01 >> _S32) + (p10 >> _S32) + (mid >> _S32)
+    return hi, lo
+
+
+@njit(**_JIT)
+def _pcg_step(s_hi, s_lo, i_hi, i_lo):
+    """``state * MULT + inc`` mod 2**128."""
+    hi, lo = _mul64(s_lo, _PCG_MULT_LO)
+    hi = hi + s_lo * _PCG_MULT_HI + s_hi * _PCG_MULT_LO
+    lo2 = lo + i_lo
+    carry = np.uint64(1) if lo2 < lo else np.uint64(0)
+    return hi + i_hi + carry, lo2
+
+
+@njit(**_JIT)
+def pcg64_draws(w0, w1, n_words, out):
+    """``out[:] = default_rng(seed).bit_generator.random_raw(len(out))`` for ``0 <= seed <
+    2**64`` given as its 32-bit words ``w0`` (low), ``w1`` and their count (1 or 2)."""
+    ent = np.zeros(4, np.uint64)
+    ent[0] = w0
+    ent[1] = w1
+    hc = np.empty(1, np.uint64)
+    hc[0] = _INIT_A
+    pool = np.empty(4, np.uint64)
+    for i in range(4):
+        pool[i] = _hashmix(ent[i] if i < n_words else np.uint64(0), hc)
+    for s in range(4):
+        for d in range(4):
+            if s != d:
+                pool[d] = _mix(pool[d], _hashmix(pool[s], hc))
+    hb = _INIT_B
+    st = np.empty(8, np.uint64)
+    for i in range(8):
+        v = pool[i % 4] ^ hb
+        hb = (hb * _MULT_B) & _U32
+        v = (v * hb) & _U32
+        st[i] = v ^ (v >> _S16)
+    v0 = st[0] | (st[1] << _S32)
+    v1 = st[2] | (st[3] << _S32)
+    v2 = st[4] | (st[5] << _S32)
+    v3 = st[6] | (st[7] << _S32)
+    # pcg64_set_seed: state (v0, v1), increment ((v2, v3) << 1) | 1; srandom: step, add, step.
+    i_hi = (v2 << np.uint64(1)) | (v3 >> np.uint64(63))
+    i_lo = (v3 << np.uint64(1)) | np.uint64(1)
+    s_hi, s_lo = _pcg_step(np.uint64(0), np.uint64(0), i_hi, i_lo)
+    lo = s_lo + v1
+    carry = np.uint64(1) if lo < s_lo else np.uint64(0)
+    s_hi = s_hi + v0 + carry
+    s_lo = lo
+    s_hi, s_lo = _pcg_step(s_hi, s_lo, i_hi, i_lo)
+    for k in range(out.shape[0]):
+        s_hi, s_lo = _pcg_step(s_hi, s_lo, i_hi, i_lo)
+        x = s_hi ^ s_lo
+        r = s_hi >> np.uint64(58)
+        out[k] = (x >> r) | (x << ((np.uint64(64) - r) & np.uint64(63)))

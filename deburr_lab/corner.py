@@ -15,6 +15,7 @@ solve and sequential sums instead of LAPACK and numpy's pairwise sums); models, 
 reasons are the same.
 """
 import math
+import threading
 
 import numpy as np
 
@@ -29,27 +30,52 @@ __all__ = ["fit_corner"]
 _K = None       # deburr_lab._ransac_kernels (imported on first use: numba)
 _CK = None      # deburr_lab._corner_kernels
 _CORNER = None  # models.Corner
+_WHY = None     # rejection reasons by status
 _CORNER_FIELDS = tuple(CornerResult.__dataclass_fields__)
 _PARALLEL_TOL = 1e-9  # models.PARALLEL_TOL
+# An int rng's draws are computed ahead (see fit_corner) for up to this many candidates.
+MAX_PRECOMPUTED = 64
+# Largest profile whose scratch arrays are kept between calls (per thread).
+WORKSPACE_MAX = 1 << 16
 
 
 def _kernels():
-    global _K, _CK, _CORNER
+    global _K, _CK, _CORNER, _WHY
     from deburr_lab import _corner_kernels, _ransac_kernels, models
 
     _K, _CK, _CORNER = _ransac_kernels, _corner_kernels, models.Corner
+    _WHY = _why()
     return _K
 
 
-def _fit_line(P, thr, log1mp, max_trials, refine, bg, need):
+_LOCAL = threading.local()
+
+
+def _workspace(n):
+    """Scratch arrays for ``n`` points, kept per thread between calls (fresh ones cost page
+    faults: ~200 kB a profile, as much time as the passes over them). Profiles of more than
+    WORKSPACE_MAX points get their own."""
+    ws = getattr(_LOCAL, "ws", None)
+    if ws is not None and ws[0] >= n:
+        return ws
+    cap = max(n, 4096)
+    ws = (cap, np.empty(cap), np.empty(cap), np.empty((cap, 2)), np.empty(cap, np.int64),
+          np.empty(cap), np.empty((cap, 2)), np.empty(_CK.O_SIZE))
+    if n <= WORKSPACE_MAX:
+        _LOCAL.ws = ws
+    return ws
+
+
+def _fit_line(P, thr, log1mp, max_trials, refine, draw, need):
     """``ransac(P, "line", threshold=thr, rng=gen, ...)`` for contiguous float64 points, with the
-    seed drawn from ``bg`` (the Generator's bit generator) as ``ransac._rng_seed`` draws it."""
+    seed from ``draw()`` (the Generator's ``bit_generator.random_raw``, or the same draws
+    precomputed) as ``ransac._rng_seed`` takes it."""
     n = P.shape[0]
     if n < 2:
         return _failure(None, n, 0, 0, thr, f"too few points ({n} < 2 needed for a line sample)",
                         "msac")
     K = _K
-    seed = int(bg.random_raw() & 0xFFFFFFFF)
+    seed = int(draw() & 0xFFFFFFFF)
     mask = np.empty(n, np.bool_)
     status, w, iters, t_max, cost, n_inl, n_degen, n_refits = K.run(
         0, P, 0, thr, log1mp, max_trials, True, refine, seed, False, _NO_INIT, False, LO_STEPS,
@@ -70,6 +96,28 @@ def _fit_line(P, thr, log1mp, max_trials, refine, bg, need):
                         n_degen, model=fitted, inliers=mask, n_inliers=n_inl, score=cost,
                         refits=n_refits)
     return _ok_result(fitted, mask, iters, t_max, cost, thr, n_inl, n_degen, n_refits, "msac")
+
+
+_CLUTTER = -1  # (a status of the clutter test, which runs here)
+
+
+def _why():
+    CK = _CK
+    return {_CLUTTER: "clutter: a surface lies above it across its x-span",
+            CK.GHOST: "ghost: lies under the first face (x-spans overlap)",
+            CK.NO_VERTEX: "parallel to the first face",
+            CK.NOT_A_RAY: "a face extends across the vertex (not a corner)"}
+
+
+def _fail(n, reason, thr, fits=(), in1=None, rejected=(), iters=0):
+    """A failed :class:`CornerResult` (as the reference's ``fail``)."""
+    empty = np.zeros(n, bool)
+    return CornerResult(model=None, lines=tuple(f.model for f in fits), fits=tuple(fits),
+                        inliers1=empty if in1 is None else in1, inliers2=empty,
+                        corner=np.full(2, np.nan), corner_cov=np.full((2, 2), np.nan),
+                        success=False, reason=reason,
+                        threshold=float(thr if thr is not None else np.nan),
+                        rejected=tuple(rejected), iterations=iters)
 
 
 def _result(*values):
@@ -119,27 +167,27 @@ def fit_corner(points, *, threshold=None, probability=0.99, max_trials=10_000, r
     K = _K or _kernels()
     CK = _CK
     pts = _check_points(points)  # (non-finite points: the first line fit raises)
-    gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+    n_cand = int(max_candidates)
+    draw = None
+    if (threshold is not None and (type(rng) is int or isinstance(rng, np.integer))
+            and 0 <= rng < 2**64 and n_cand <= MAX_PRECOMPUTED):
+        # The draws of default_rng(rng), at most one per line fit (first face, then a second
+        # face and a clutter fit per candidate), without building the Generator.
+        seed = int(rng)
+        raw = np.empty(1 + 2 * max(n_cand, 0), np.uint64)
+        CK.pcg64_draws(seed & 0xFFFFFFFF, seed >> 32, 1 if seed < 2**32 else 2, raw)
+        draw = iter(raw.tolist()).__next__
+    else:
+        gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
     n = pts.shape[0]
     min_face = max(10, n // 100) if min_face is None else int(min_face)
-    empty = np.zeros(n, bool)
-    nan2 = np.full(2, np.nan)
-
-    def fail(reason, thr, fits=(), in1=empty, rejected=(), iters=0):
-        return CornerResult(model=None, lines=tuple(f.model for f in fits), fits=tuple(fits),
-                            inliers1=in1, inliers2=empty, corner=nan2,
-                            corner_cov=np.full((2, 2), np.nan), success=False, reason=reason,
-                            threshold=float(thr if thr is not None else np.nan),
-                            rejected=tuple(rejected), iterations=iters)
-
     if threshold is None:
         fit1 = ransac(pts, "line", threshold=None, rng=gen, probability=probability,
                       max_trials=max_trials, refine=refine, min_inliers=min_face)
         if not fit1:
-            return fail(f"first face: {fit1.reason}", fit1.threshold, iters=fit1.iterations)
+            return _fail(n, f"first face: {fit1.reason}", fit1.threshold, iters=fit1.iterations)
         thr = fit1.threshold
         max_trials = int(max_trials)
-        P = np.ascontiguousarray(pts)
     else:
         # ransac()'s checks, in its order.
         if not (0.0 < probability < 1.0):
@@ -150,38 +198,32 @@ def fit_corner(points, *, threshold=None, probability=0.99, max_trials=10_000, r
         thr = float(threshold)
         if not thr > 0.0:
             raise DataError(None, f"threshold must be > 0 mm, got {thr!r}")
-        P = np.ascontiguousarray(pts)
+    P = np.ascontiguousarray(pts)
     log1mp = math.log1p(-probability)
     refine = bool(refine)
     need = _min_inliers(min_face, 2)
-    bg = gen.bit_generator
+    if draw is None:
+        draw = gen.bit_generator.random_raw
     if threshold is not None:
-        fit1 = _fit_line(P, thr, log1mp, max_trials, refine, bg, need)
+        fit1 = _fit_line(P, thr, log1mp, max_trials, refine, draw, need)
         if not fit1:
-            return fail(f"first face: {fit1.reason}", fit1.threshold, iters=fit1.iterations)
+            return _fail(n, f"first face: {fit1.reason}", fit1.threshold, iters=fit1.iterations)
     in1 = fit1.inliers
     l1 = fit1.model
     iters = fit1.iterations
     rejected = []
     n1 = fit1.n_inliers
-    X = np.empty(n)
-    Z = np.empty(n)
-    sub = np.empty((n, 2))
-    subX = np.empty(n)
-    subZ = np.empty(n)
-    idx = np.empty(n, np.int64)
-    m, lo1, hi1, xmin, xmax = CK.prepare(P, in1, n1, X, Z, sub, subX, subZ, idx)
-    if max_gap is None:
-        max_gap = max(2.0, 0.2 * float(xmax - xmin)) if n else 2.0
+    _, X, Z, sub, idx, scratch, above, out = _workspace(n)
+    m, lo1, hi1 = CK.prepare(P, in1, n1, X, Z, sub, idx)
     a1, b1 = math.cos(l1.phi), math.sin(l1.phi)
     r1 = l1.rho
-    d1x, d1z = b1, -a1  # Line.direction
-    above = None
-    out = np.empty(CK.G_SIZE)
-    for _ in range(int(max_candidates)):
+    auto_gap = max_gap is None
+    gap_arg = 0.0 if auto_gap else float(max_gap)
+    in1c = in2 = None
+    for _ in range(n_cand):
         if m < min_face:
             break
-        fit2 = _fit_line(sub[:m], thr, log1mp, max_trials, refine, bg, need)
+        fit2 = _fit_line(sub[:m], thr, log1mp, max_trials, refine, draw, need)
         iters += fit2.iterations
         if not fit2:
             rejected.append(f"second face: {fit2.reason}")
@@ -190,68 +232,53 @@ def fit_corner(points, *, threshold=None, probability=0.99, max_trials=10_000, r
         mask2 = fit2.inliers
         n2 = fit2.n_inliers
         a2, b2 = math.cos(l2.phi), math.sin(l2.phi)
-        why = None
         sin = abs(float(a1 * b2 - b1 * a2))
         if sin < CORNER_MIN_SIN:
-            why = f"parallel to the first face (|sin| = {sin:.3f})"
-        else:
-            if n2 == 0:
-                raise IndexError("index 0 is out of bounds for axis 0 with size 0")
-            if above is None:
-                above = np.empty((m, 2))
-                scratch = np.empty(n)
-            d2x, d2z = b2, -a2
-            CK.guard(X, Z, in1, n1, lo1, hi1, a1, b1, r1, d1x, d1z, sub, subX, subZ, m, mask2,
-                     n2, a2, b2, l2.rho, d2x, d2z, thr, above, out, scratch)
-            (ov, lo, hi, n_above, vok, vx, vz, g1, g2, s1, f1, s2, f2) = out.tolist()
-            if ov / max(n2, 1) > CORNER_MAX_X_OVERLAP:
-                why = "ghost: lies under the first face (x-spans overlap)"
-            elif n_above >= max(min_face, CORNER_TOP_FRACTION * n2):
-                top_pts = above[: int(n_above)]
-                top = _fit_line(top_pts, thr, log1mp, max_trials, refine, bg, need)
-                iters += top.iterations
-                if top and top.n_inliers >= CORNER_TOP_FRACTION * n2:
-                    xt = top_pts[:, 0][top.inliers]
-                    if (xt.max() - xt.min()) >= CORNER_TOP_COVER * (hi - lo):
-                        why = "clutter: a surface lies above it across its x-span"
-            if why is None:
-                if not vok:
-                    why = "parallel to the first face"
-                else:
-                    g1 = math.sqrt(g1)
-                    g2 = math.sqrt(g2)
-                    if max(g1, g2) > max_gap:
-                        why = f"faces meet {max(g1, g2):.2f} mm from the data (> {max_gap:.3g} mm)"
-                    elif min(f1, f2) < CORNER_RAY_FRACTION:
-                        why = "a face extends across the vertex (not a corner)"
-        if why is not None:
-            rejected.append(why)
-            m = CK.drop(sub, subX, subZ, idx, m, mask2)
+            rejected.append(f"parallel to the first face (|sin| = {sin:.3f})")
+            m = CK.drop(sub, idx, m, mask2)
             continue
-        # A face is a ray: points near a line's extension beyond the vertex are not on it.
-        phi1 = math.atan2(s1 * d1z, s1 * d1x)
-        phi2 = math.atan2(s2 * d2z, s2 * d2x)
-        in1c = np.empty(n, np.bool_)
-        in2 = np.empty(n, np.bool_)
-        _, _, v1, v2 = CK.finish(X, Z, in1, idx, m, mask2, vx, vz, math.cos(phi1), math.sin(phi1),
-                                 math.cos(phi2), math.sin(phi2), thr, a1, b1, d1x, d1z, a2, b2,
-                                 d2x, d2z, in1c, in2)
-        # Cov = var1 g1 g1^T + var2 g2 g2^T, g1, g2 the columns of N^-1 (ransac._vertex_cov).
-        det = a1 * b2 - b1 * a2
-        if det == 0.0:
-            raise np.linalg.LinAlgError("Singular matrix")
-        g1x, g1z = b2 / det, -a2 / det
-        g2x, g2z = -b1 / det, a1 / det
-        cxx = v1 * g1x * g1x + v2 * g2x * g2x
-        cxz = v1 * g1x * g1z + v2 * g2x * g2z
-        czz = v1 * g1z * g1z + v2 * g2z * g2z
-        cov = np.array([[cxx, cxz], [cxz, czz]])
-        if (math.isfinite(vx) and math.isfinite(vz) and math.isfinite(phi1)
-                and math.isfinite(phi2) and abs(math.sin(phi2 - phi1)) > _PARALLEL_TOL):
-            corner = _CORNER(vx, vz, phi1, phi2)
-        else:  # (raises the reference's DataError)
-            corner = _CORNER.from_params(xc=vx, zc=vz, phi1=phi1, phi2=phi2)
-        return _result(corner, (l1, l2), (fit1, fit2), in1c, in2, np.array([vx, vz]), cov, True,
-                       None, thr, tuple(rejected), iters)
+        if n2 == 0:  # (the reference's _span of no points)
+            raise IndexError("index 0 is out of bounds for axis 0 with size 0")
+        if in1c is None:
+            in1c = np.empty(n, np.bool_)
+            in2 = np.empty(n, np.bool_)
+        r2 = l2.rho
+        code = CK.guard(X, Z, in1, n1, lo1, hi1, a1, b1, r1, sub, m, mask2, n2, a2, b2, r2, thr,
+                        min_face, CORNER_MAX_X_OVERLAP, CORNER_TOP_FRACTION, auto_gap, gap_arg,
+                        CORNER_RAY_FRACTION, idx, above, scratch, out, in1c, in2)
+        if code == CK.CLUTTER_TEST:
+            top_pts = above[: int(out[CK.O_ABOVE])]
+            top = _fit_line(top_pts, thr, log1mp, max_trials, refine, draw, need)
+            iters += top.iterations
+            clutter = False
+            if top and top.n_inliers >= CORNER_TOP_FRACTION * n2:
+                xt = top_pts[:, 0][top.inliers]
+                clutter = (xt.max() - xt.min()) >= CORNER_TOP_COVER * (out[CK.O_HI2]
+                                                                       - out[CK.O_LO2])
+            if clutter:
+                code = _CLUTTER
+            else:
+                code = CK.decide(X, Z, in1, n1, a1, b1, r1, sub, m, mask2, n2, a2, b2, r2, thr,
+                                 auto_gap, gap_arg, CORNER_RAY_FRACTION, idx, scratch, out, in1c,
+                                 in2)
+        if code == CK.ACCEPT:
+            vx, vz, phi1, phi2 = (float(out[CK.O_VX]), float(out[CK.O_VZ]),
+                                  float(out[CK.O_PHI1]), float(out[CK.O_PHI2]))
+            cxx, cxz, czz = out[CK.O_CXX:].tolist()
+            if (math.isfinite(vx) and math.isfinite(vz) and math.isfinite(phi1)
+                    and math.isfinite(phi2) and abs(math.sin(phi2 - phi1)) > _PARALLEL_TOL):
+                corner = _CORNER(vx, vz, phi1, phi2)
+            else:  # (raises the reference's DataError)
+                corner = _CORNER.from_params(xc=vx, zc=vz, phi1=phi1, phi2=phi2)
+            return _result(corner, (l1, l2), (fit1, fit2), in1c, in2, np.array([vx, vz]),
+                           np.array([[cxx, cxz], [cxz, czz]]), True, None, thr, tuple(rejected),
+                           iters)
+        if code == CK.FAR:
+            gap = float(out[CK.O_GAP])
+            mg = float(out[CK.O_MAX_GAP]) if auto_gap else max_gap
+            rejected.append(f"faces meet {gap:.2f} mm from the data (> {mg:.3g} mm)")
+        else:
+            rejected.append(_WHY[code])
+        m = CK.drop(sub, idx, m, mask2)
     reason = "no second face" + (f" ({'; '.join(rejected)})" if rejected else "")
-    return fail(reason, thr, (fit1,), in1, rejected, iters)
+    return _fail(n, reason, thr, (fit1,), in1, rejected, iters)
