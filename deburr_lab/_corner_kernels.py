@@ -64,7 +64,10 @@ O_PHI2 = 9
 O_CXX = 10        # vertex covariance
 O_CXZ = 11
 O_CZZ = 12
-O_SIZE = 13
+O_NEAR2 = 13      # distance from the vertex to the second face's nearest inlier, mm
+O_SIDE2 = 14      # the second face's side of the vertex (+1 / -1) and the fraction on it
+O_FRAC2 = 15
+O_SIZE = 16
 
 
 @njit(**_JIT)
@@ -205,72 +208,145 @@ def _ray_result(D, k, nonneg, pos, neg, n_face):
 
 
 @njit(**_JIT)
-def guard(X, Z, in1, n1, lo1, hi1, a1, b1, r1, sub, m, mask2, n2, a2, b2, r2, thr, min_face,
-          max_overlap, top_fraction, auto_gap, max_gap, ray_fraction, idx, above, D, out, out1,
-          out2):
-    """The rejection tests of a second-face candidate, in the reference's order; returns a
-    status (``ACCEPT``, ``GHOST``, ... ) and fills ``out`` (``O_*``).
-
-    ``X``, ``Z`` / ``in1`` / ``n1``: all points (columns) and the first face's inliers, with
-    their x-span ``(lo1, hi1)``; ``sub[:m]`` the points the candidate was fitted on, ``mask2``
-    its inliers (``n2``), ``idx`` their rows. Lines ``a x + b z = r`` with the unit normal
-    ``(a, b) = (cos phi, sin phi)`` of the models (direction ``(b, -a)``). ``above`` receives
-    the points off the candidate, inside its x-span and above it by more than ``thr`` (the
-    clutter test's points, in order); ``D`` is scratch (as long as ``X``). On ``ACCEPT``,
-    ``out1`` / ``out2`` are the two faces' masks over all points, clipped to their rays.
-    ``auto_gap``: max_gap is the default, ``max(2, 0.2 x-range)``."""
-    # x-overlap: candidate inliers inside the first face's x-span.
-    ov = 0
-    for i in range(m):
-        x = sub[i, 0]
-        ov += mask2[i] & (x >= lo1) & (x <= hi1)
-    out[O_OVERLAP] = ov
-    if ov / max(n2, 1) > max_overlap:
-        return GHOST
-    lo2, hi2 = _span_of(sub, mask2, n2)
-    out[O_LO2] = lo2
-    out[O_HI2] = hi2
-    # Points above the candidate within its x-span, not on either face.
-    k = 0
-    for i in range(m):
-        x = sub[i, 0]
-        z = sub[i, 1]
-        above[k, 0] = x
-        above[k, 1] = z
-        res = x * a2 + z * b2 - r2
-        k += (not mask2[i]) & (x >= lo2) & (x <= hi2) & (res > thr)
-    out[O_ABOVE] = k
-    if k >= max(min_face, top_fraction * n2):
-        return CLUTTER_TEST
-    return decide(X, Z, in1, n1, a1, b1, r1, sub, m, mask2, n2, a2, b2, r2, thr, auto_gap,
-                  max_gap, ray_fraction, idx, D, out, out1, out2)
-
-
-@njit(**_JIT)
-def decide(X, Z, in1, n1, a1, b1, r1, sub, m, mask2, n2, a2, b2, r2, thr, auto_gap, max_gap,
-           ray_fraction, idx, D, out, out1, out2):
-    """The vertex tests of :func:`guard` (after the clutter test) and, for a corner, the
-    clipped masks and the vertex covariance."""
-    d1x = b1
-    d1z = -a1
-    d2x = b2
-    d2z = -a2
-    # Vertex: n1 . v = r1, n2 . v = r2 (LU with partial pivoting).
+def _vertex(a1, b1, r1, a2, b2, r2):
+    """``(ok, vx, vz)``: n1 . v = r1, n2 . v = r2 by LU with partial pivoting; ``ok`` False when
+    |det| <= PARALLEL_TOL (``models.Line.intersect``)."""
     det = a1 * b2 - b1 * a2
-    if not abs(det) > PARALLEL_TOL:
-        return NO_VERTEX
     p00, p01, q0, p10, p11, q1 = a1, b1, r1, a2, b2, r2
     if abs(a2) > abs(a1):
         p00, p01, q0, p10, p11, q1 = a2, b2, r2, a1, b1, r1
     f = p10 / p00
     vz = (q1 - f * q0) / (p11 - f * p01)
     vx = (q0 - p01 * vz) / p00
+    return abs(det) > PARALLEL_TOL, vx, vz
+
+
+@njit(**_JIT)
+def guard(X, Z, in1, n1, lo1, hi1, a1, b1, r1, sub, m, mask2, n2, a2, b2, r2, thr, min_face,
+          max_overlap, top_fraction, auto_gap, max_gap, ray_fraction, idx, above, D, B, out,
+          out1, out2):
+    """The rejection tests of a second-face candidate, in the reference's order; returns a
+    status (``ACCEPT``, ``GHOST``, ... ) and fills ``out`` (``O_*``).
+
+    ``X``, ``Z`` / ``in1`` / ``n1``: all points (columns) and the first face's inliers, with
+    their x-span ``(lo1, hi1)``; ``sub[:m]`` the points the candidate was fitted on, ``mask2``
+    its inliers (``n2``), ``idx`` their rows. Lines ``a x + b z = r`` with the unit normal
+    ``(a, b) = (cos phi, sin phi)`` of the models (direction ``(b, -a)``). On ``CLUTTER_TEST``,
+    ``above`` holds the points off the candidate, inside its x-span and above it by more than
+    ``thr`` (in order). ``D`` (float) and ``B`` (bool) are scratch as long as ``X``. On
+    ``ACCEPT``, ``out1`` / ``out2`` are the two faces' masks over all points, clipped to their
+    rays. ``auto_gap``: max_gap is the default, ``max(2, 0.2 x-range)``."""
+    vok, vx, vz = _vertex(a1, b1, r1, a2, b2, r2)
+    if not vok:
+        vx = 0.0
+        vz = 0.0
+    lo2, hi2 = _span_of(sub, mask2, n2)
+    out[O_LO2] = lo2
+    out[O_HI2] = hi2
+    # One pass over the candidate's points: the x-overlap (its inliers inside the first face's
+    # x-span), the points above it inside its own x-span, and its nearest inlier to the vertex
+    # and side counts along the line (the ray test).
+    d2x = b2
+    d2z = -a2
+    ov = 0
+    k = 0
+    nonneg = 0
+    pos = 0
+    neg = 0
+    for i in range(m):
+        x = sub[i, 0]
+        z = sub[i, 1]
+        f = mask2[i]
+        ov += f & (x >= lo1) & (x <= hi1)
+        res = x * a2 + z * b2 - r2
+        k += (not f) & (x >= lo2) & (x <= hi2) & (res > thr)
+        ex = x - vx
+        ez = z - vz
+        d = ex * ex + ez * ez
+        D[i] = d if f else BIG
+        t = ex * d2x + ez * d2z
+        nonneg += f & (t >= 0)
+        pos += f & (t > 0)
+        neg += f & (t < 0)
+    g2, s2, f2 = _ray_result(D, m, nonneg, pos, neg, n2)
+    out[O_OVERLAP] = ov
+    out[O_ABOVE] = k
+    out[O_NEAR2] = math.sqrt(g2)
+    out[O_SIDE2] = s2
+    out[O_FRAC2] = f2
+    if ov / max(n2, 1) > max_overlap:
+        return GHOST
+    if k >= max(min_face, top_fraction * n2):
+        # The clutter test's points.
+        j = 0
+        for i in range(m):
+            x = sub[i, 0]
+            z = sub[i, 1]
+            above[j, 0] = x
+            above[j, 1] = z
+            res = x * a2 + z * b2 - r2
+            j += (not mask2[i]) & (x >= lo2) & (x <= hi2) & (res > thr)
+        return CLUTTER_TEST
+    return decide(X, Z, in1, n1, a1, b1, r1, m, mask2, a2, b2, r2, thr, auto_gap, max_gap,
+                  ray_fraction, idx, D, B, out, out1, out2)
+
+
+@njit(**_JIT)
+def decide(X, Z, in1, n1, a1, b1, r1, m, mask2, a2, b2, r2, thr, auto_gap, max_gap,
+           ray_fraction, idx, D, B, out, out1, out2):
+    """The vertex tests of :func:`guard` (after the clutter test; the second face's numbers
+    are in ``out``) and, for a corner, the clipped masks and the vertex covariance."""
+    vok, vx, vz = _vertex(a1, b1, r1, a2, b2, r2)
+    if not vok:
+        return NO_VERTEX
     out[O_VX] = vx
     out[O_VZ] = vz
-    g1, s1, f1 = _ray_counts(X, Z, in1.shape[0], in1, n1, d1x, d1z, vx, vz, D)
-    g2, s2, f2 = _ray_counts_rows(sub, m, mask2, n2, d2x, d2z, vx, vz, D)
+    d1x = b1
+    d1z = -a1
+    d2x = b2
+    d2z = -a2
+    g2 = out[O_NEAR2]
+    s2 = out[O_SIDE2]
+    f2 = out[O_FRAC2]
+    # The second face's mask over all points, and the ray directions: the second face's, and
+    # both candidates of the first face's (its side comes out of the same pass).
+    n = in1.shape[0]
+    for i in range(n):
+        out2[i] = False
+    for j in range(m):
+        if mask2[j]:
+            out2[idx[j]] = True
+    phi2 = math.atan2(s2 * d2z, s2 * d2x)
+    phi1p = math.atan2(d1z, d1x)
+    phi1m = math.atan2(-d1z, -d1x)
+    u2x = math.cos(phi2)
+    u2z = math.sin(phi2)
+    upx = math.cos(phi1p)
+    upz = math.sin(phi1p)
+    umx = math.cos(phi1m)
+    umz = math.sin(phi1m)
+    lim = -thr
+    # One pass over all points: the first face's nearest inlier and side counts, and the ray
+    # clipping of both faces (a face is a ray: points near a line's extension beyond the
+    # vertex are not on it); exact comparisons only.
+    nonneg = 0
+    pos = 0
+    neg = 0
+    for i in range(n):
+        f = in1[i]
+        ex = X[i] - vx
+        ez = Z[i] - vz
+        d = ex * ex + ez * ez
+        D[i] = d if f else BIG
+        t = ex * d1x + ez * d1z
+        nonneg += f & (t >= 0)
+        pos += f & (t > 0)
+        neg += f & (t < 0)
+        out1[i] = f & (ex * upx + ez * upz > lim)
+        B[i] = f & (ex * umx + ez * umz > lim)
+        out2[i] = out2[i] & (ex * u2x + ez * u2z > lim)
+    g1, s1, f1 = _ray_result(D, n, nonneg, pos, neg, n1)
     g1 = math.sqrt(g1)
-    g2 = math.sqrt(g2)
     gap = max(g1, g2)
     out[O_GAP] = gap
     if auto_gap:
@@ -278,7 +354,7 @@ def decide(X, Z, in1, n1, a1, b1, r1, sub, m, mask2, n2, a2, b2, r2, thr, auto_g
         if gap > 2.0:  # (the default is at least 2 mm: the x range only when it matters)
             xmin = math.inf
             xmax = -math.inf
-            for i in range(in1.shape[0]):
+            for i in range(n):
                 xmin = min(xmin, X[i])
                 xmax = max(xmax, X[i])
             max_gap = max(2.0, 0.2 * (xmax - xmin))
@@ -287,15 +363,16 @@ def decide(X, Z, in1, n1, a1, b1, r1, sub, m, mask2, n2, a2, b2, r2, thr, auto_g
         return FAR
     if min(f1, f2) < ray_fraction:
         return NOT_A_RAY
-    # A face is a ray: points near a line's extension beyond the vertex are not on it.
-    phi1 = math.atan2(s1 * d1z, s1 * d1x)
-    phi2 = math.atan2(s2 * d2z, s2 * d2x)
+    phi1 = phi1p
+    if s1 < 0:
+        phi1 = phi1m
+        for i in range(n):
+            out1[i] = B[i]
     out[O_PHI1] = phi1
     out[O_PHI2] = phi2
-    _clip(X, Z, in1, idx, m, mask2, vx, vz, math.cos(phi1), math.sin(phi1), math.cos(phi2),
-          math.sin(phi2), thr, out1, out2)
     _, _, v1, v2 = _faces_var(X, Z, out1, out2, a1, b1, d1x, d1z, a2, b2, d2x, d2z, vx, vz)
     # Cov = var1 g1 g1^T + var2 g2 g2^T, g1, g2 the columns of N^-1 (ransac._vertex_cov).
+    det = a1 * b2 - b1 * a2
     g1x = b2 / det
     g1z = -a2 / det
     g2x = -b1 / det
@@ -317,24 +394,6 @@ def drop(sub, idx, m, mask2):
         idx[k] = idx[i]
         k += np.int64(1) - np.int64(mask2[i])
     return k
-
-
-@njit(**_JIT)
-def _clip(X, Z, in1, idx, m, mask2, vx, vz, u1x, u1z, u2x, u2z, thr, out1, out2):
-    """``out2``: the second face's inliers over all points; both faces clipped to their rays
-    (exact comparisons, no sums)."""
-    n = in1.shape[0]
-    for i in range(n):
-        out2[i] = False
-    for j in range(m):
-        if mask2[j]:
-            out2[idx[j]] = True
-    lim = -thr
-    for i in range(n):
-        rx = X[i] - vx
-        rz = Z[i] - vz
-        out1[i] = in1[i] & (rx * u1x + rz * u1z > lim)
-        out2[i] = out2[i] & (rx * u2x + rz * u2z > lim)
 
 
 @njit(**_JIT_SUM)

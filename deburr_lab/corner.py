@@ -22,7 +22,7 @@ import numpy as np
 from deburr_lab.errors import DataError
 from deburr_lab.ransac import (CORNER_MAX_X_OVERLAP, CORNER_MIN_SIN, CORNER_RAY_FRACTION,
                                CORNER_TOP_COVER, CORNER_TOP_FRACTION, LO_STEPS, CornerResult,
-                               _build_model, _check_points, _failure, _min_inliers, _NO_INIT,
+                               _check_points, _failure, _min_inliers, _NO_INIT,
                                _ok_result, ransac)
 
 __all__ = ["fit_corner"]
@@ -30,6 +30,7 @@ __all__ = ["fit_corner"]
 _K = None       # deburr_lab._ransac_kernels (imported on first use: numba)
 _CK = None      # deburr_lab._corner_kernels
 _CORNER = None  # models.Corner
+_LINE = None    # models.Line
 _WHY = None     # rejection reasons by status
 _CORNER_FIELDS = tuple(CornerResult.__dataclass_fields__)
 _PARALLEL_TOL = 1e-9  # models.PARALLEL_TOL
@@ -40,10 +41,11 @@ WORKSPACE_MAX = 1 << 16
 
 
 def _kernels():
-    global _K, _CK, _CORNER, _WHY
+    global _K, _CK, _CORNER, _LINE, _WHY
     from deburr_lab import _corner_kernels, _ransac_kernels, models
 
-    _K, _CK, _CORNER = _ransac_kernels, _corner_kernels, models.Corner
+    _K, _CK, _CORNER, _LINE = (_ransac_kernels, _corner_kernels, models.Corner,
+                               models.get_model("line"))
     _WHY = _why()
     return _K
 
@@ -60,7 +62,7 @@ def _workspace(n):
         return ws
     cap = max(n, 4096)
     ws = (cap, np.empty(cap), np.empty(cap), np.empty((cap, 2)), np.empty(cap, np.int64),
-          np.empty(cap), np.empty((cap, 2)), np.empty(_CK.O_SIZE))
+          np.empty(cap), np.empty(cap, np.bool_), np.empty((cap, 2)), np.empty(_CK.O_SIZE))
     if n <= WORKSPACE_MAX:
         _LOCAL.ws = ws
     return ws
@@ -84,9 +86,12 @@ def _fit_line(P, thr, log1mp, max_trials, refine, draw, need):
         raise DataError(None, "points contain NaN or inf (drop dropouts before fitting)")
     if not math.isfinite(cost) or (n_inl == 0 and n_degen >= iters):
         return _failure(None, n, iters, t_max, thr, "all samples degenerate", "msac", n_degen)
-    fitted = _build_model("line", 0, 0, w)
+    # ransac._build_model and the extent of ransac._ransac_kernel, for a line.
+    a, b, c = w[:3].tolist()
+    fitted = _LINE(math.atan2(b, a), c)
+    fitted._kernel_vector = w[:3]
     if n_inl:
-        xlo, xhi, zlo, zhi = (float(v) for v in w[-4:])
+        xlo, xhi, zlo, zhi = w[-4:].tolist()
         fitted.x_range = (xlo, xhi)
         sp, cp = math.sin(fitted.phi), math.cos(fitted.phi)
         t = (xlo * sp - zlo * cp, xhi * sp - zhi * cp)
@@ -213,7 +218,7 @@ def fit_corner(points, *, threshold=None, probability=0.99, max_trials=10_000, r
     iters = fit1.iterations
     rejected = []
     n1 = fit1.n_inliers
-    _, X, Z, sub, idx, scratch, above, out = _workspace(n)
+    _, X, Z, sub, idx, scratch, bscratch, above, out = _workspace(n)
     m, lo1, hi1 = CK.prepare(P, in1, n1, X, Z, sub, idx)
     a1, b1 = math.cos(l1.phi), math.sin(l1.phi)
     r1 = l1.rho
@@ -245,7 +250,7 @@ def fit_corner(points, *, threshold=None, probability=0.99, max_trials=10_000, r
         r2 = l2.rho
         code = CK.guard(X, Z, in1, n1, lo1, hi1, a1, b1, r1, sub, m, mask2, n2, a2, b2, r2, thr,
                         min_face, CORNER_MAX_X_OVERLAP, CORNER_TOP_FRACTION, auto_gap, gap_arg,
-                        CORNER_RAY_FRACTION, idx, above, scratch, out, in1c, in2)
+                        CORNER_RAY_FRACTION, idx, above, scratch, bscratch, out, in1c, in2)
         if code == CK.CLUTTER_TEST:
             top_pts = above[: int(out[CK.O_ABOVE])]
             top = _fit_line(top_pts, thr, log1mp, max_trials, refine, draw, need)
@@ -258,13 +263,13 @@ def fit_corner(points, *, threshold=None, probability=0.99, max_trials=10_000, r
             if clutter:
                 code = _CLUTTER
             else:
-                code = CK.decide(X, Z, in1, n1, a1, b1, r1, sub, m, mask2, n2, a2, b2, r2, thr,
-                                 auto_gap, gap_arg, CORNER_RAY_FRACTION, idx, scratch, out, in1c,
+                code = CK.decide(X, Z, in1, n1, a1, b1, r1, m, mask2, a2, b2, r2, thr, auto_gap,
+                                 gap_arg, CORNER_RAY_FRACTION, idx, scratch, bscratch, out, in1c,
                                  in2)
         if code == CK.ACCEPT:
             vx, vz, phi1, phi2 = (float(out[CK.O_VX]), float(out[CK.O_VZ]),
                                   float(out[CK.O_PHI1]), float(out[CK.O_PHI2]))
-            cxx, cxz, czz = out[CK.O_CXX:].tolist()
+            cxx, cxz, czz = out[CK.O_CXX:CK.O_CZZ + 1].tolist()
             if (math.isfinite(vx) and math.isfinite(vz) and math.isfinite(phi1)
                     and math.isfinite(phi2) and abs(math.sin(phi2 - phi1)) > _PARALLEL_TOL):
                 corner = _CORNER(vx, vz, phi1, phi2)
