@@ -520,3 +520,38 @@ def finish(family, deg, prm, P, nv, rows, mask, sx, sz, eps_auto, eps_user, k_ep
         dist_row[rr] = np.rint(d[j] * 1e6) / 1e6
     r2 = math.nan if ss_tot == 0.0 else 1.0 - ss_res / ss_tot
     return OK, eps, sigma, longest, n_burrs, r2
+
+
+# ------------------------------------------------------------------ whole-scan loops
+@njit(**_JIT)
+def gather_all(X, Z, V, counts, P3, rows, nv_out, sx_out, sz_out):
+    """:func:`gather` of every profile: profile ``i``'s valid points into ``P3[i, :nv_out[i]]``,
+    their rows into ``rows[i]``, its default sensor into ``(sx_out[i], sz_out[i])``."""
+    for i in range(X.shape[0]):
+        nv, sx, sz = gather(X, Z, V, i, counts[i], P3[i], rows[i])
+        nv_out[i] = nv
+        sx_out[i] = sx
+        sz_out[i] = sz
+
+
+@njit(**_JIT)
+def finish_all(family, deg, PRM, P3, NV, ROWS, MASK, SX, SZ, todo, lo, hi, eps_auto, eps_user,
+               k_eps, precision, mad_to_sigma, max_gap, min_points, iters, xtol, inlier, burr,
+               distance, st_out, eps_out, sigma_out, longest_out, nb_out, r2_out):
+    """:func:`finish` of the profiles ``i`` in ``[lo, hi)`` with ``todo[i]`` (model ``PRM[i]``,
+    points ``P3[i, :NV[i]]``, inliers ``MASK[i, :NV[i]]``, sensor ``(SX[i], SZ[i])``): rows of
+    ``inlier``, ``burr``, ``distance`` written, the scalars into the ``*_out`` arrays."""
+    for i in range(lo, hi):
+        if not todo[i]:
+            continue
+        nv = NV[i]
+        st, e, sg, lg, nb, rr = finish(family, deg, PRM[i], P3[i], nv, ROWS[i], MASK[i, :nv],
+                                       SX[i], SZ[i], eps_auto, eps_user, k_eps, precision,
+                                       mad_to_sigma, max_gap, min_points, iters, xtol, inlier[i],
+                                       burr[i], distance[i])
+        st_out[i] = st
+        eps_out[i] = e
+        sigma_out[i] = sg
+        longest_out[i] = lg
+        nb_out[i] = nb
+        r2_out[i] = rr

@@ -2,17 +2,25 @@
 
 :func:`scan_arrays` gives exactly what ``cli._scan_arrays(scan, list(pipeline.process_scan(...)))``
 gives for the compiled model families (``line``, ``poly1``..``poly6``, ``circle``), at a fraction
-of the cost: per profile, one compiled call gathers the valid points, the tracked RANSAC fit calls
-:func:`deburr_lab._ransac_kernels.run` directly (the logic of :meth:`deburr_lab.ransac.Tracker.fit`:
-warm start from the previous model, accepted when it keeps >= 0.8 x the previous inlier ratio,
-else a cold start and the better score wins; the first successful cold fit's automatic threshold
-is kept), and one compiled call (:func:`deburr_lab._fastscan_kernels.finish`) computes the
-oriented distances, epsilon, burr chains, p-value inputs and r2 straight into the output rows.
+of the cost, in three whole-scan steps:
+
+1. one compiled pass gathers every profile's valid points (:func:`_fastscan_kernels.gather_all`);
+2. the tracked fits, with the rules of :meth:`deburr_lab.ransac.Tracker.fit` (warm start from the
+   previous model, accepted when it keeps >= 0.8 x the previous inlier ratio, else a cold start
+   and the better score wins): one call of :func:`deburr_lab._ransac_kernels.run_track` (the
+   kernel of :func:`deburr_lab.ransac.track`) for the sweep. With the automatic threshold the
+   first profile that fits goes through :func:`deburr_lab.ransac.ransac` (its threshold is kept);
+   ``run_track`` starts without a model, so it takes over at a profile ``s`` only once a cold fit
+   of ``s`` has been checked to leave exactly the Tracker's state (kernel vector and inlier
+   count; at most :data:`MAX_PROBES` attempts) - until then, and where no attempt succeeds (lines,
+   whose cold and warm fits of the same inliers differ in the last digits), the profiles are
+   fitted here by one :func:`deburr_lab._ransac_kernels.run` call each;
+3. one compiled call (:func:`_fastscan_kernels.finish_all`; two threads on scans of
+   :data:`THREAD_MIN_PROFILES` or more, each profile writing only its own rows) computes the
+   oriented distances, epsilon, burr chains, p-value inputs and r2 straight into the output rows.
+
 No model objects, results or Generators are made per profile; the cutter path (not part of the
-NPZ) is not computed. The fits are sequential (each starts from the previous model); on scans of
-:data:`THREAD_MIN_PROFILES` or more, the burr step of each batch of :data:`BATCH` fitted profiles
-runs in a second thread while the next batch is fitted (compiled calls release the GIL; each
-profile writes only its own rows, so the result does not depend on the timing).
+NPZ) is not computed.
 
 The seeds are the pipeline's: profile ``i`` uses ``np.random.default_rng(rng).integers(0, 2**32,
 size=n)[i]`` (:func:`deburr_lab.pipeline.profile_seeds`), the same int for its warm and cold fits.
@@ -23,7 +31,6 @@ result is always the reference's.
 from __future__ import annotations
 
 import math
-import queue
 import threading
 
 import numpy as np
@@ -35,9 +42,10 @@ FAST_MODELS = ("line", "poly1", "poly2", "poly3", "poly4", "poly5", "poly6", "ci
 
 # The pipeline's Tracker: warm result accepted at >= ACCEPT x the previous inlier ratio.
 ACCEPT = 0.8
-# Profiles per batch handed to the burr thread, and the smallest scan that starts the thread.
-BATCH = 16
+# The smallest scan whose burr step is split between two threads.
 THREAD_MIN_PROFILES = 48
+# Attempts at handing the sweep to run_track after the automatic threshold's first fit.
+MAX_PROBES = 4
 _LINE, _POLY, _CIRCLE = 0, 1, 2
 
 
@@ -185,8 +193,6 @@ def _scan(scan, model, *, eps="auto", sensor=None, threshold=None, probability=0
     thr = None if threshold is None else float(threshold)
     eps_auto = eps_value is None
     eps_user = 0.0 if eps_auto else eps_value
-    has_sensor = sensor is not None
-    sx, sz = sensor if has_sensor else (0.0, 0.0)
     # detect_burrs' defaults (what the pipeline uses)
     bkw = burrs_mod.detect_burrs.__kwdefaults__
     k_eps, precision = float(bkw["k"]), float(bkw["sensor_precision"])
@@ -195,13 +201,13 @@ def _scan(scan, model, *, eps="auto", sensor=None, threshold=None, probability=0
     iters_foot, xtol = int(models_mod.FOOT_NEWTON_ITER), float(models_mod.FOOT_XTOL)
     pvalue_of = burrs_mod.longest_run_pvalue
     sqrt2 = math.sqrt(2.0)
-    run, finish, gather = RK.run, FK.finish, FK.gather
+    run = RK.run
     no_init = np.zeros(1)
 
     X = np.ascontiguousarray(scan.x, dtype=np.float64)
     Z = np.ascontiguousarray(scan.z, dtype=np.float64)
     V = np.ascontiguousarray(scan.valid, dtype=np.bool_)
-    counts = [int(c) for c in scan.counts]
+    counts = np.ascontiguousarray(scan.counts, dtype=np.int64)
     n, m = Z.shape
     inlier = np.zeros((n, m), dtype=bool)
     burr = np.zeros((n, m), dtype=bool)
@@ -211,166 +217,217 @@ def _scan(scan, model, *, eps="auto", sensor=None, threshold=None, probability=0
     iterations = np.zeros(n, dtype=np.int64)
     present = np.zeros(n, dtype=bool)
     n_burrs = np.zeros(n, dtype=np.int64)
-    masks = (np.empty(m, dtype=np.bool_), np.empty(m, dtype=np.bool_))
-    seeds = profile_seeds(rng, n).tolist()
+    seeds = profile_seeds(rng, n)
     messages = [None] * n
 
-    def finish_batch(buf, items):
-        """Burrs, distances and r2 of a batch of fitted profiles (one compiled call each)."""
-        Pb, rowsb, maskb = buf
-        for slot, (i, nv, prm, sx, sz, its) in enumerate(items):
-            status, e, sigma, longest, nb, rr = finish(
-                family, deg, prm, Pb[slot], nv, rowsb[slot], maskb[slot, :nv], sx, sz, eps_auto,
-                eps_user, k_eps, precision, mad, max_gap, min_points, iters_foot, xtol,
-                inlier[i], burr[i], distance[i])
-            if status != FK.OK:
-                messages[i] = (f"sensor {(float(sx), float(sz))} lies on the fitted boundary: "
-                               "its side is undefined")
-                continue
-            if longest:
-                if sigma > 0:
-                    p0 = 0.5 * math.erfc(e / (sigma * sqrt2))
+    # --- every profile's valid points (one compiled pass) ---
+    P3 = np.empty((n, m, 2))
+    ROWS = np.empty((n, m), dtype=np.int64)
+    NV = np.empty(n, dtype=np.int64)
+    SX, SZ = np.empty(n), np.empty(n)
+    FK.gather_all(X, Z, V, counts, P3, ROWS, NV, SX, SZ)
+    if sensor is not None:
+        SX[:] = sensor[0]
+        SZ[:] = sensor[1]
+    nv_list = NV.tolist()
+
+    # --- the fits: Tracker.fit's rules. ransac.track's kernel (run_track) fits the sweep in one
+    # compiled call; it starts without a model, so with the automatic threshold (a ransac() call
+    # on the first profile that fits) the profiles up to the point where the kernel's state
+    # provably equals the Tracker's are fitted here, one run() call each (see _sync).
+    width = (deg + 2 if family == _POLY else 3) + 4 + (3 if family == _CIRCLE else 0)
+    kw_ = deg + 2 if family == _POLY else 3         # entries of a kernel vector that run() reads
+    KP = np.full((n, width), np.nan)
+    COST = np.full(n, np.inf)
+    ST = np.zeros((n, 7), dtype=np.int64)
+    ST[:, 0] = RK.FAILED
+    MASK = np.zeros((n, m), dtype=bool)
+    prm_of = {}             # profiles fitted here: (prm for finish, iterations)
+    fitted = np.zeros(n, dtype=bool)
+    state = dict(init=no_init, ratio=None, n_inl=0, have=False)
+
+    def fit_here(i):
+        """Profile ``i`` by Tracker.fit's rules with the state in ``state``."""
+        nonlocal thr
+        nv = nv_list[i]
+        if nv < need:
+            return
+        pts = P3[i, :nv]
+        seed = int(seeds[i])
+        warm = None     # (w or result, mask, iterations, score, n_inliers)
+        accepted = False
+        mrow = MASK[i, :nv]
+        if state["have"]:
+            mk = np.empty(nv, dtype=np.bool_)
+            status, w, it, _t, cost, n_inl, n_deg, _r = run(
+                family, pts, deg, thr, log1mp, max_trials, True, True, seed, spread,
+                state["init"], True, lo_steps, mk)
+            if math.isfinite(cost) and not (n_inl == 0 and n_deg >= it) and n_inl >= need:
+                warm = (w, mk, it, float(cost), n_inl)
+                accepted = state["ratio"] is None or n_inl / nv >= ACCEPT * state["ratio"]
+        from_kernel = True
+        if accepted:
+            best = warm
+        else:
+            reason = None
+            cold = None
+            if thr is None:
+                res = ransac_mod.ransac(pts, name, threshold=None, probability=probability,
+                                        rng=seed)
+                if res:
+                    cold = (res, res.inliers, res.iterations, res.score, res.n_inliers)
                 else:
-                    p0 = 0.0 if e > 0 else 0.5
-                pv = pvalue_of(longest, nv, p0)
-                present[i] = pv < alpha
+                    reason = res.reason
             else:
-                pv = 1.0
-            model_arr[i] = name
-            r2[i] = rr
-            eps_out[i] = e
-            pvalue[i] = pv
-            iterations[i] = its
-            n_burrs[i] = nb
-
-    # The fits are sequential (each starts from the previous model); the burr step of a batch
-    # of fitted profiles runs in a second thread while the next batch is fitted (both are
-    # compiled calls that release the GIL). Results do not depend on the timing: every
-    # profile's outputs go to its own rows.
-    batch = BATCH
-    threaded = n >= THREAD_MIN_PROFILES
-    bufs = [(np.empty((batch, m, 2)), np.empty((batch, m), dtype=np.int64),
-             np.empty((batch, m), dtype=np.bool_)) for _ in range(2 if threaded else 1)]
-    if threaded:
-        free, work, failed = queue.SimpleQueue(), queue.SimpleQueue(), []
-        for b in bufs:
-            free.put(b)
-
-        def worker():
-            while True:
-                job = work.get()
-                if job is None:
-                    return
-                try:
-                    if not failed:
-                        finish_batch(*job)
-                except BaseException as exc:    # re-raised by the fitting thread
-                    failed.append(exc)
-                free.put(job[0])
-
-        thread = threading.Thread(target=worker, name="fastscan-burrs", daemon=True)
-        thread.start()
-
-        def flush(buf, items):
-            work.put((buf, items))
-            if failed:
-                raise failed[0]
-            return free.get()
-    else:
-        def flush(buf, items):
-            finish_batch(buf, items)
-            return buf
-
-    buf = bufs[0] if not threaded else free.get()
-    items = []
-    # Tracker state: the last good model (init vector for the kernel) and its inlier ratio.
-    have_model = False
-    init = no_init
-    ratio = None
-    try:
-        for i in range(n):
-            k = counts[i]
-            if k == 0:
-                messages[i] = "the profile has no points"
-                continue
-            slot = len(items)
-            P = buf[0][slot]
-            nv, dsx, dsz = gather(X, Z, V, i, k, P, buf[1][slot])
-            if nv == 0:
-                messages[i] = f"all {k} points are dropouts"
-                continue
-            if nv < need:
-                messages[i] = f"only {nv} valid points: model {name!r} needs at least {need}"
-                continue
-            pts = P[:nv]
-            seed = seeds[i]
-            # --- Tracker.fit ---
-            warm = None     # (w or result, mask, iterations, score, n_inliers)
-            accepted = False
-            if have_model:
-                mk = masks[0][:nv]
+                mk = np.empty(nv, dtype=np.bool_)
                 status, w, it, _t, cost, n_inl, n_deg, _r = run(
-                    family, pts, deg, thr, log1mp, max_trials, True, True, seed, spread, init,
-                    True, lo_steps, mk)
-                if math.isfinite(cost) and not (n_inl == 0 and n_deg >= it) and n_inl >= need:
-                    warm = (w, mk, it, float(cost), n_inl)
-                    accepted = ratio is None or n_inl / nv >= ACCEPT * ratio
-            from_kernel = True
-            if accepted:
+                    family, pts, deg, thr, log1mp, max_trials, True, True, seed, spread,
+                    no_init, False, lo_steps, mk)
+                if not math.isfinite(cost) or (n_inl == 0 and n_deg >= it):
+                    reason = "all samples degenerate"
+                elif n_inl < need:
+                    reason = f"too few inliers ({n_inl} < {need})"
+                else:
+                    cold = (w, mk, it, float(cost), n_inl)
+            if warm is not None and (cold is None or warm[3] <= cold[3]):
                 best = warm
-            else:
-                reason = None
-                cold = None
+            elif cold is not None:
+                best = cold
                 if thr is None:
-                    res = ransac_mod.ransac(pts, name, threshold=None, probability=probability,
-                                            rng=seed)
-                    if res:
-                        cold = (res, res.inliers, res.iterations, res.score, res.n_inliers)
-                    else:
-                        reason = res.reason
-                else:
-                    mk = masks[1][:nv]
-                    status, w, it, _t, cost, n_inl, n_deg, _r = run(
-                        family, pts, deg, thr, log1mp, max_trials, True, True, seed, spread,
-                        no_init, False, lo_steps, mk)
-                    if not math.isfinite(cost) or (n_inl == 0 and n_deg >= it):
-                        reason = "all samples degenerate"
-                    elif n_inl < need:
-                        reason = f"too few inliers ({n_inl} < {need})"
-                    else:
-                        cold = (w, mk, it, float(cost), n_inl)
-                if warm is not None and (cold is None or warm[3] <= cold[3]):
-                    best = warm
-                elif cold is not None:
-                    best = cold
-                    if thr is None:
-                        from_kernel = False
-                        thr = float(cold[0].threshold)
-                else:
-                    messages[i] = f"{name} fit failed: {reason or 'no model found'}"
-                    continue
-            if from_kernel:
-                best_prm, init = _from_kernel(family, deg, best[0])
+                    from_kernel = False
+                    thr = float(cold[0].threshold)
             else:
-                best_prm, init = _from_model(family, deg, best[0].model, ransac_mod)
-            ratio = best[4] / nv
-            have_model = True
-            buf[2][slot, :nv] = best[1]
-            if has_sensor:
-                items.append((i, nv, best_prm, sx, sz, best[2]))
+                messages[i] = f"{name} fit failed: {reason or 'no model found'}"
+                return
+        if from_kernel:
+            prm, init = _from_kernel(family, deg, best[0])
+        else:
+            prm, init = _from_model(family, deg, best[0].model, ransac_mod)
+        state.update(init=np.asarray(init, dtype=np.float64), ratio=best[4] / nv,
+                     n_inl=int(best[4]), have=True)
+        mrow[:] = best[1]
+        prm_of[i] = (prm, int(best[2]))
+        fitted[i] = True
+
+    seeds2 = np.ascontiguousarray(np.column_stack((seeds, seeds)) % 2**32, dtype=np.int64)
+
+    def track(lo, hi, kp, cost, st, mask):
+        RK.run_track(family, P3[lo:hi], NV[lo:hi], deg, thr, log1mp, max_trials, True, True,
+                     seeds2[lo:hi], spread, lo_steps, ACCEPT, need, kp, cost, st, mask)
+
+    def synced(s):
+        """Whether run_track started at profile ``s`` (a cold fit) leaves the Tracker's state
+        after ``s`` (the same kernel vector and inlier count): its fits of ``s + 1 ..`` are then
+        the Tracker's."""
+        kp = np.full((1, width), np.nan)
+        cost = np.full(1, np.inf)
+        st = np.zeros((1, 7), dtype=np.int64)
+        mask = np.zeros((1, m), dtype=bool)
+        track(s, s + 1, kp, cost, st, mask)
+        init = state["init"]
+        return (st[0, 0] == RK.OK and int(st[0, 3]) == state["n_inl"]
+                and init.shape[0] >= kw_ and np.array_equal(kp[0, :kw_], init[:kw_]))
+
+    start = 0           # first profile left to run_track
+    if thr is None:
+        i = 0
+        while i < n and thr is None:
+            fit_here(i)
+            i += 1
+        probes = 0
+        start = n
+        while i <= n:
+            s = i - 1
+            if fitted[s] and probes < MAX_PROBES:
+                probes += 1
+                if synced(s):
+                    start = i
+                    break
+            if i == n:
+                break
+            fit_here(i)
+            i += 1
+    if start < n:
+        # (a cold start at profile ``start - 1`` whose result was checked equal to the Tracker's;
+        # its own rows are the ones fitted here)
+        lo = start - 1 if start > 0 else 0
+        if lo < start:
+            keep = (KP[lo].copy(), COST[lo], ST[lo].copy(), MASK[lo].copy())
+        track(lo, n, KP[lo:], COST[lo:], ST[lo:], MASK[lo:])
+        if lo < start:
+            KP[lo], COST[lo], ST[lo], MASK[lo] = keep
+        ok_k = ST[start:, 0] == RK.OK
+        ok_k &= NV[start:] >= need
+        fitted[start:] = ok_k
+        iterations[start:][ok_k] = ST[start:, 1][ok_k]
+    # prm of every fitted profile
+    K = deg + 3 if family == _POLY else 3
+    PRM = np.zeros((n, K))
+    for i, (prm, its) in prm_of.items():
+        PRM[i] = prm
+        iterations[i] = its
+    for i in np.flatnonzero(fitted[start:]) + start:
+        PRM[i] = _from_kernel(family, deg, KP[i])[0]
+
+    # messages (in profile order, as the pipeline yields them)
+    for i in range(n):
+        if fitted[i] or messages[i] is not None:
+            continue
+        k = int(counts[i])
+        nv = nv_list[i]
+        if k == 0:
+            messages[i] = "the profile has no points"
+        elif nv == 0:
+            messages[i] = f"all {k} points are dropouts"
+        elif nv < need:
+            messages[i] = f"only {nv} valid points: model {name!r} needs at least {need}"
+        elif i >= start:
+            cost, n_inl, n_deg, it = float(COST[i]), int(ST[i, 3]), int(ST[i, 4]), int(ST[i, 1])
+            if not math.isfinite(cost) or (n_inl == 0 and n_deg >= it):
+                reason = "all samples degenerate"
             else:
-                items.append((i, nv, best_prm, dsx, dsz, best[2]))
-            if len(items) == batch:
-                buf = flush(buf, items)
-                items = []
-        if items:
-            buf = flush(buf, items)
-    finally:
-        if threaded:
-            work.put(None)
-            thread.join()
-    if threaded and failed:
-        raise failed[0]
+                reason = f"too few inliers ({n_inl} < {need})"
+            messages[i] = f"{name} fit failed: {reason}"
+
+    # --- burrs, distances, r2: one compiled call (two threads on long scans) ---
+    st_o = np.zeros(n, dtype=np.int64)
+    e_o, sg_o, r2_o = np.zeros(n), np.zeros(n), np.zeros(n)
+    lg_o, nb_o = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
+
+    def finish_range(lo, hi):
+        FK.finish_all(family, deg, PRM, P3, NV, ROWS, MASK, SX, SZ, fitted, lo, hi, eps_auto,
+                      eps_user, k_eps, precision, mad, max_gap, min_points, iters_foot, xtol,
+                      inlier, burr, distance, st_o, e_o, sg_o, lg_o, nb_o, r2_o)
+
+    if n >= THREAD_MIN_PROFILES:
+        half = n // 2
+        helper = threading.Thread(target=finish_range, args=(half, n), name="fastscan-burrs",
+                                  daemon=True)
+        helper.start()
+        finish_range(0, half)
+        helper.join()
+    else:
+        finish_range(0, n)
+    bad = fitted & (st_o != FK.OK)
+    for i in np.flatnonzero(bad):
+        messages[i] = (f"sensor {(float(SX[i]), float(SZ[i]))} lies on the fitted boundary: "
+                       "its side is undefined")
+    ok = fitted & ~bad
+    model_arr[ok] = name
+    r2[ok] = r2_o[ok]
+    eps_out[ok] = e_o[ok]
+    n_burrs[ok] = nb_o[ok]
+    iterations[~ok] = 0
+    pvalue[ok] = 1.0
+    for i in np.flatnonzero(ok & (lg_o > 0)).tolist():
+        e, sigma = float(e_o[i]), float(sg_o[i])
+        if sigma > 0:
+            p0 = 0.5 * math.erfc(e / (sigma * sqrt2))
+        else:
+            p0 = 0.0 if e > 0 else 0.5
+        pv = pvalue_of(int(lg_o[i]), nv_list[i], p0)
+        pvalue[i] = pv
+        present[i] = pv < alpha
     messages = [msg for msg in messages if msg is not None]
     arrays = {"profile": np.asarray(scan.ids, dtype=np.int64), "inlier": inlier, "burr": burr,
               "distance_mm": distance, "model": model_arr, "r2": r2, "eps_mm": eps_out,

@@ -174,15 +174,54 @@ def test_section_changes_follow_the_trackers_cold_fallback(family):
 
 @pytest.mark.parametrize("family", ["line", "poly4"])
 def test_threaded_burr_step_gives_the_same_arrays(family, monkeypatch):
-    """Large scans run the burr step of each batch in a second thread: same arrays (small
-    batches here so that both buffers and the hand-over are exercised)."""
+    """Large scans split the burr step between two threads: same arrays."""
     import deburr_lab.fastscan as fastscan
 
     scan = _scan(family, seed=15, n_profiles=7, n_points=300)
     serial = scan_arrays(scan, family, rng=6, sensor=(0.0, -150.0))
     monkeypatch.setattr(fastscan, "THREAD_MIN_PROFILES", 1)
-    monkeypatch.setattr(fastscan, "BATCH", 2)
     threaded = scan_arrays(scan, family, rng=6, sensor=(0.0, -150.0))
     for key, want in serial.items():
         np.testing.assert_array_equal(threaded[key], want, err_msg=key)
     _assert_same(threaded, _reference(scan, family, rng=6, sensor=(0.0, -150.0)))
+
+
+def _hard_scan(family, seed):
+    """A sweep with a profile too short to fit, an all-dropout one, an empty one (counts 0), a
+    pure-noise one (the fit fails) and a part change, before and after the first good fit."""
+    kw = dict(width=12.0) if family == "circle" else {}
+    parts = make_sweep(family, 4, n_points=300, rng=seed, burrs=1, **kw) + \
+        make_sweep(family, 4, n_points=300, rng=seed + 1, burrs=1, z_offset=2.0,
+                   outlier_fraction=0.4, **kw)
+    scan = to_scan(parts)
+    z = np.array(scan.z)
+    x = np.array(scan.x)
+    valid = np.array(scan.valid)
+    counts = np.array(scan.counts)
+    z[0] = np.nan                                       # all dropouts, before any model
+    z[1, 4:] = np.nan                                   # 4 valid points: too few
+    counts[3] = 0                                       # no points
+    noise = np.random.default_rng(seed).uniform(-30.0, 30.0, z.shape[1])
+    z[5] = noise                                        # nothing to fit after the first model
+    valid = np.isfinite(z) & (np.arange(z.shape[1]) < counts[:, None])
+    return Scan(x=x, z=np.where(valid, z, np.nan), valid=valid, y=scan.y, ids=scan.ids,
+                counts=counts)
+
+
+@pytest.mark.parametrize("family", ["line", "poly2", "circle"])
+@pytest.mark.parametrize("probes", [0, 1, 4])
+def test_failures_and_the_run_track_hand_over(family, probes, monkeypatch):
+    """The sweep goes to ransac.track's kernel after the automatic threshold's first fit once
+    its state is the Tracker's (MAX_PROBES attempts); whatever the hand-over point, failures
+    (too few points, dropouts, empty profiles, fits that fail) and their messages are the
+    pipeline's."""
+    import deburr_lab.fastscan as fastscan
+
+    monkeypatch.setattr(fastscan, "MAX_PROBES", probes)
+    scan = _hard_scan(family, seed=31)
+    for opts in (dict(), dict(threshold=0.02)):
+        ref_results = list(process_scan(scan, model=family, rng=3, **opts))
+        arrays, messages = fastscan._scan(scan, family, rng=3, **opts)
+        _assert_same(arrays, _scan_arrays(scan, ref_results))
+        assert messages == [r.message for r in ref_results if not hasattr(r, "burrs")]
+        assert len(messages) >= 3 and arrays["model"][2] == family
