@@ -73,10 +73,14 @@ O_SIZE = 16
 @njit(**_JIT)
 def _span(t, k):
     """``(lo, hi)`` of ``ransac._span`` from the thinned values ``t[:k]`` (``(nan, nan)``
-    without values)."""
+    without values): the order statistics of their sorted copy; a profile in x order thins to
+    sorted values, which need no sort."""
     if k <= 0:
         return math.nan, math.nan
-    s = np.sort(t[:k])
+    ordered = True
+    for i in range(1, k):
+        ordered &= t[i - 1] <= t[i]
+    s = t[:k] if ordered else np.sort(t[:k])
     m = k - 1
     return s[int(SPAN_LO * m)], s[int(math.ceil(SPAN_HI * m))]
 
@@ -123,19 +127,22 @@ def prepare(P, in1, n1, X, Z, sub, idx):
     t = np.empty(k + 1)
     j = 0
     nxt = 0
+    r = 0
     m = 0
     for i in range(n):
-        x = P[i, 0]
-        sub[m, 0] = x
-        sub[m, 1] = P[i, 1]
-        idx[m] = i
-        f = in1[i]
-        # Thinning: every step-th inlier (rank i - m among the inliers).
-        if f and i - m == nxt and j < k:
-            t[j] = x
-            j += 1
-            nxt += step
-        m += np.int64(1) - np.int64(f)
+        # (branches: a face's inliers come in long runs)
+        if in1[i]:
+            # Thinning: every step-th inlier.
+            if r == nxt and j < k:
+                t[j] = P[i, 0]
+                j += 1
+                nxt += step
+            r += 1
+        else:
+            sub[m, 0] = P[i, 0]
+            sub[m, 1] = P[i, 1]
+            idx[m] = i
+            m += 1
     if n - m != n1:  # (not the fit's count: thin again from the mask)
         lo1, hi1 = _span_of(P, in1, n - m)
     else:
