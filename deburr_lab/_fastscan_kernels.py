@@ -44,6 +44,7 @@ def gather(X, Z, V, i, k, P, rows):
     """Valid rows (``V`` and finite x, z) of the first ``k`` rows of profile ``i`` into
     ``P[:nv]`` (x, z) and ``rows[:nv]``.
 
+    ``rows`` is written only when a row is dropped (``nv < k``; else the rows are ``0..nv-1``).
     Returns ``(nv, sx, sz)`` with ``(sx, sz)`` :func:`deburr_lab.burrs.default_sensor` of the
     points: ``(mean x, max z + max(x span, z span, 10 mm))`` (NaN when ``nv == 0``)."""
     nv = 0
@@ -52,19 +53,25 @@ def gather(X, Z, V, i, k, P, rows):
     xhi = -math.inf
     zlo = math.inf
     zhi = -math.inf
+    dense = True       # rows[:nv] are 0..nv-1 (written only from the first gap on)
     for j in range(k):
         x = X[i, j]
         z = Z[i, j]
         if V[i, j] and math.isfinite(x) and math.isfinite(z):
             P[nv, 0] = x
             P[nv, 1] = z
-            rows[nv] = j
+            if not dense:
+                rows[nv] = j
             nv += 1
             sxs += x
             xlo = min(xlo, x)
             xhi = max(xhi, x)
             zlo = min(zlo, z)
             zhi = max(zhi, z)
+        elif dense:
+            dense = False
+            for q in range(nv):
+                rows[q] = q
     if nv == 0:
         return 0, math.nan, math.nan
     span = max(xhi - xlo, zhi - zlo, 10.0)
@@ -341,13 +348,31 @@ def _median(vals, n, centre, lo, hi, s1, s2):
         a = _kth(s1, n, ka, math.nan, s2, s3)
         b = a if kb == ka else _kth(s1, n, kb, math.nan, s2, s3)
         return a if kb == ka else (a + b) / 2
-    counts = np.zeros(_NB, np.int64)
+    # four interleaved histograms: noise puts runs of values into the same bucket, and one
+    # counter would make every increment wait for the previous one's store
+    c4 = np.zeros(4 * _NB, np.int64)
     ids = np.empty(n, np.uint8)
-    for j in range(n):
+    n4 = n & ~3
+    if absdev:
+        for j in range(0, n4, 4):
+            for q in range(4):
+                b = min(int((abs(vals[j + q] - centre) - lo) * inv), _NB - 1)
+                ids[j + q] = b
+                c4[q * _NB + b] += 1
+    else:
+        for j in range(0, n4, 4):
+            for q in range(4):
+                b = min(int((vals[j + q] - lo) * inv), _NB - 1)
+                ids[j + q] = b
+                c4[q * _NB + b] += 1
+    for j in range(n4, n):
         v = abs(vals[j] - centre) if absdev else vals[j]
         b = min(int((v - lo) * inv), _NB - 1)
         ids[j] = b
-        counts[b] += 1
+        c4[b] += 1
+    counts = np.empty(_NB, np.int64)
+    for b in range(_NB):
+        counts[b] = c4[b] + c4[_NB + b] + c4[2 * _NB + b] + c4[3 * _NB + b]
     ba = -1
     bb = -1
     below_a = 0
@@ -376,20 +401,23 @@ def _median(vals, n, centre, lo, hi, s1, s2):
 
 # ------------------------------------------------------------------ one profile's outputs
 @njit(**_JIT)
-def finish(family, deg, prm, P, nv, rows, mask, sx, sz, eps_auto, eps_user, k_eps, precision,
-           mad_to_sigma, max_gap, min_points, iters, xtol, inl_row, burr_row, dist_row):
+def finish(family, deg, prm, P, nv, rows, dense, mask, sx, sz, eps_auto, eps_user, k_eps,
+           precision, mad_to_sigma, max_gap, min_points, iters, xtol, inl_row, burr_row,
+           dist_row):
     """Distances, epsilon, burrs and r2 of one fitted profile (see the module docstring).
 
     Parameters
     ----------
     P : (>= nv, 2) float64
-        Valid points in ``P[:nv]``; ``rows[:nv]`` their input rows.
+        Valid points in ``P[:nv]``; ``rows[:nv]`` their input rows (``dense``: rows ``0..nv-1``,
+        ``rows`` is not read).
     mask : (nv,) bool
         The fit's inliers.
     sx, sz : float
         Sensor position.
     eps_auto, eps_user : automatic epsilon, or the user's value.
-    inl_row, burr_row, dist_row : (M,) outputs (rows not written stay as they are).
+    inl_row, burr_row, dist_row : (M,) outputs (rows not written stay as they are; ``burr_row``
+        must come in all False).
 
     Returns
     -------
@@ -407,11 +435,18 @@ def finish(family, deg, prm, P, nv, rows, mask, sx, sz, eps_auto, eps_user, k_ep
     if not math.isfinite(v) or abs(v) < 1e-12:
         return SENSOR_ON_BOUNDARY, 0.0, 0.0, 0, 0, math.nan
     sign = 1.0 if v > 0 else -1.0
-    res = np.empty(nv)
-    _residuals(family, deg, prm, px, pz, iters, xtol, res)
-    # oriented distances; the inliers' finite ones (compacted, branch-free) for the noise scale;
-    # for lines and circles also the r2 sums (residuals are per point: the inliers' own)
     d = np.empty(nv)
+    if family == FAMILY_POLY:
+        res = np.empty(nv)
+        _residuals(family, deg, prm, px, pz, iters, xtol, res)
+    else:
+        res = d     # not read: lines and circles compute their residuals in the pass below
+    p0 = prm[0]
+    p1 = prm[1]
+    p2 = prm[2]
+    # one pass: the residuals (lines, circles: Line/Circle.residuals' arithmetic), the oriented
+    # distances, the inliers' finite ones (compacted, branch-free) and their range for the noise
+    # scale, the r2 sums of lines and circles (their residuals are per point: the inliers' own)
     tmp = np.empty(nv + 1)
     nt = 0
     n_inl = 0
@@ -420,7 +455,12 @@ def finish(family, deg, prm, P, nv, rows, mask, sx, sz, eps_auto, eps_user, k_ep
     lo = math.inf
     hi = -math.inf
     for j in range(nv):
-        r = res[j]
+        if family == FAMILY_LINE:
+            r = (px[j] * p0 + pz[j] * p1) - p2
+        elif family == FAMILY_CIRCLE:
+            r = math.hypot(px[j] - p0, pz[j] - p1) - p2
+        else:
+            r = res[j]
         dj = sign * r
         d[j] = dj
         inl = mask[j]
@@ -455,7 +495,7 @@ def finish(family, deg, prm, P, nv, rows, mask, sx, sz, eps_auto, eps_user, k_ep
     else:
         eps = eps_user
     # exceedance chains (gaps of <= max_gap points below eps merged); >= min_points: a burr
-    burr = np.zeros(nv, np.bool_)
+    # (written straight into the output row)
     longest = 0
     n_burrs = 0
     j = 0
@@ -479,7 +519,7 @@ def finish(family, deg, prm, P, nv, rows, mask, sx, sz, eps_auto, eps_user, k_ep
             run = 0
             for q in range(first, last + 1):
                 if d[q] > eps:
-                    burr[q] = True
+                    burr_row[q if dense else rows[q]] = True
                     run += 1
                     if run > longest:
                         longest = run
@@ -491,7 +531,7 @@ def finish(family, deg, prm, P, nv, rows, mask, sx, sz, eps_auto, eps_user, k_ep
         ss_res = 0.0
         sum_z = 0.0
         for j in range(nv):
-            ss_res += res[j] * res[j]
+            ss_res += d[j] * d[j]       # (-r)**2 == r**2
             sum_z += pz[j]
     elif family == FAMILY_POLY:
         # Polynomial.residuals of the inliers alone (its Newton stopping rule is per call)
@@ -510,14 +550,20 @@ def finish(family, deg, prm, P, nv, rows, mask, sx, sz, eps_auto, eps_user, k_ep
     cnt = n_inl if n_inl > 0 else nv
     mean = sum_z / cnt
     ss_tot = 0.0
+    all_in = n_inl == 0
     for j in range(nv):
         y = pz[j] - mean
-        inl = mask[j] or n_inl == 0
-        ss_tot += y * y if inl else 0.0
-        rr = rows[j]
-        inl_row[rr] = mask[j]
-        burr_row[rr] = burr[j]
-        dist_row[rr] = np.rint(d[j] * 1e6) / 1e6
+        ss_tot += y * y if (mask[j] or all_in) else 0.0
+    # the rows (distances rounded to 1 nm as the NPZ writer does); contiguous without dropouts
+    if dense:
+        for j in range(nv):
+            inl_row[j] = mask[j]
+            dist_row[j] = np.rint(d[j] * 1e6) / 1e6
+    else:
+        for j in range(nv):
+            rr = rows[j]
+            inl_row[rr] = mask[j]
+            dist_row[rr] = np.rint(d[j] * 1e6) / 1e6
     r2 = math.nan if ss_tot == 0.0 else 1.0 - ss_res / ss_tot
     return OK, eps, sigma, longest, n_burrs, r2
 
@@ -535,18 +581,18 @@ def gather_all(X, Z, V, counts, P3, rows, nv_out, sx_out, sz_out):
 
 
 @njit(**_JIT)
-def finish_all(family, deg, PRM, P3, NV, ROWS, MASK, SX, SZ, todo, lo, hi, eps_auto, eps_user,
+def finish_all(family, deg, PRM, P3, NV, counts, ROWS, MASK, SX, SZ, todo, lo, hi, eps_auto, eps_user,
                k_eps, precision, mad_to_sigma, max_gap, min_points, iters, xtol, inlier, burr,
                distance, st_out, eps_out, sigma_out, longest_out, nb_out, r2_out):
     """:func:`finish` of the profiles ``i`` in ``[lo, hi)`` with ``todo[i]`` (model ``PRM[i]``,
-    points ``P3[i, :NV[i]]``, inliers ``MASK[i, :NV[i]]``, sensor ``(SX[i], SZ[i])``): rows of
+    points ``P3[i, :NV[i]]`` of ``counts[i]`` rows (rows ``ROWS[i]`` when some were dropped), inliers ``MASK[i, :NV[i]]``, sensor ``(SX[i], SZ[i])``): rows of
     ``inlier``, ``burr``, ``distance`` written, the scalars into the ``*_out`` arrays."""
     for i in range(lo, hi):
         if not todo[i]:
             continue
         nv = NV[i]
-        st, e, sg, lg, nb, rr = finish(family, deg, PRM[i], P3[i], nv, ROWS[i], MASK[i, :nv],
-                                       SX[i], SZ[i], eps_auto, eps_user, k_eps, precision,
+        st, e, sg, lg, nb, rr = finish(family, deg, PRM[i], P3[i], nv, ROWS[i], nv == counts[i],
+                                       MASK[i, :nv], SX[i], SZ[i], eps_auto, eps_user, k_eps, precision,
                                        mad_to_sigma, max_gap, min_points, iters, xtol, inlier[i],
                                        burr[i], distance[i])
         st_out[i] = st

@@ -395,7 +395,7 @@ def _scan(scan, model, *, eps="auto", sensor=None, threshold=None, probability=0
     lg_o, nb_o = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
 
     def finish_range(lo, hi):
-        FK.finish_all(family, deg, PRM, P3, NV, ROWS, MASK, SX, SZ, fitted, lo, hi, eps_auto,
+        FK.finish_all(family, deg, PRM, P3, NV, counts, ROWS, MASK, SX, SZ, fitted, lo, hi, eps_auto,
                       eps_user, k_eps, precision, mad, max_gap, min_points, iters_foot, xtol,
                       inlier, burr, distance, st_o, e_o, sg_o, lg_o, nb_o, r2_o)
 
