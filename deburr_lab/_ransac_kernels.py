@@ -46,7 +46,7 @@ NOT_FINITE = 1
 PRETEST_POINTS = 256
 PRETEST_SIGMAS = 2.5
 # Layout of the inliers' least-squares sums that _score_mask fills and _refit uses: line
-# (n, sx, sz, sxx, szz, sxz); circle the Kasa sums and count (0-9); polynomial the power sums
+# (n, sx, sz, sxx, szz, sxz); circle the Gauss-Newton normal equations (0-8), count (9) and the model they linearise (10-12); polynomial the power sums
 # S[0..2d], then sum z u**j from POLY_RHS, the count at POLY_COUNT.
 POLY_RHS = 13
 POLY_COUNT = 20
@@ -367,8 +367,9 @@ def _refit(family, U, Z, mask, deg, out, A, rhs, polish, S):
     """Least-squares model on the points of ``mask`` into ``out``; False if it cannot be fitted.
 
     line: total least squares; polynomial: vertical least squares (normal equations from power
-    sums, u in [-1, 1]); circle: algebraic (Kasa) fit, then ``polish`` Gauss-Newton steps on the
-    geometric distance. ``S`` holds the sums of ``mask`` (filled by :func:`_score_mask` with it).
+    sums, u in [-1, 1]); circle: a Gauss-Newton step on the geometric distances (the local
+    optimisation's rounds iterate it). ``S`` holds the sums of ``mask`` (filled by
+    :func:`_score_mask` with it); ``polish`` is unused (kept for the callers' signature).
     """
     n = U.shape[0]
     if family == FAMILY_LINE:
@@ -403,77 +404,29 @@ def _refit(family, U, Z, mask, deg, out, A, rhs, polish, S):
         for j in range(m):
             out[j] = rhs[j]
         return True
-    # Kasa (algebraic) fit from the inliers' sums (S, filled by _score_mask).
-    cnt = S[9]
-    sxx = S[0]
-    sxz = S[1]
-    sx = S[2]
-    szz = S[3]
-    sz = S[4]
-    s1 = S[5]
-    bx = S[6]
-    bz = S[7]
-    b1 = S[8]
-    if cnt < 3:
+    # One Gauss-Newton step on the geometric distances |p - c| - r of the inliers, from the
+    # normal equations _score_mask accumulated around the model it scored (S[10:13]).
+    if S[9] < 3:
         return False
-    A[0, 0] = sxx
-    A[0, 1] = sxz
-    A[0, 2] = sx
-    A[1, 0] = sxz
-    A[1, 1] = szz
-    A[1, 2] = sz
-    A[2, 0] = sx
-    A[2, 1] = sz
-    A[2, 2] = s1
-    rhs[0] = bx
-    rhs[1] = bz
-    rhs[2] = b1
+    A[0, 0] = S[0]
+    A[0, 1] = S[1]
+    A[0, 2] = S[2]
+    A[1, 0] = S[1]
+    A[1, 1] = S[3]
+    A[1, 2] = S[4]
+    A[2, 0] = S[2]
+    A[2, 1] = S[4]
+    A[2, 2] = S[5]
+    rhs[0] = S[6]
+    rhs[1] = S[7]
+    rhs[2] = S[8]
     if not _solve_inplace(A, rhs, 3):
         return False
-    xc = -0.5 * rhs[0]
-    zc = -0.5 * rhs[1]
-    r2 = xc * xc + zc * zc - rhs[2]
-    if r2 <= 0.0:
+    xc = S[10] + rhs[0]
+    zc = S[11] + rhs[1]
+    r = S[12] + rhs[2]
+    if not (r > 0.0 and math.isfinite(xc) and math.isfinite(zc) and math.isfinite(r)):
         return False
-    r = math.sqrt(r2)
-    for _ in range(polish):
-        # Gauss-Newton on the geometric distances |p - c| - r (same branch-free pass).
-        a00 = a01 = a02 = a11 = a12 = a22 = g0 = g1 = g2 = 0.0
-        for k in range(n):
-            ex = U[k] - xc
-            ez = Z[k] - zc
-            dd = math.sqrt(ex * ex + ez * ez)
-            wt = 1.0 if (mask[k] and dd > 0.0) else 0.0
-            inv = wt / (dd if dd > 0.0 else 1.0)
-            j0 = -ex * inv
-            j1 = -ez * inv
-            res = (dd - r) * wt
-            a00 += j0 * j0
-            a01 += j0 * j1
-            a02 -= j0
-            a11 += j1 * j1
-            a12 -= j1
-            a22 += wt
-            g0 -= j0 * res
-            g1 -= j1 * res
-            g2 += res
-        A[0, 0] = a00
-        A[0, 1] = a01
-        A[0, 2] = a02
-        A[1, 0] = a01
-        A[1, 1] = a11
-        A[1, 2] = a12
-        A[2, 0] = a02
-        A[2, 1] = a12
-        A[2, 2] = a22
-        rhs[0] = g0
-        rhs[1] = g1
-        rhs[2] = g2
-        if not _solve_inplace(A, rhs, 3):
-            break
-        xc += rhs[0]
-        zc += rhs[1]
-        r += rhs[2]
     out[0] = xc
     out[1] = zc
     out[2] = abs(r)
@@ -485,8 +438,8 @@ def _score_mask(family, prm, deg, inv_s, U, Z, t2, msac, mask, S):
     """Full cost of a hypothesis, its inlier count, and its inlier mask written into ``mask``.
 
     float64, branch-free loops (one per family). ``S`` (S_SIZE,) receives the inliers'
-    least-squares sums (line moments, circle Kasa sums, polynomial power sums): the refit of
-    the local optimisation then needs no pass of its own.
+    least-squares sums (line moments, a circle's Gauss-Newton normal equations around ``prm``):
+    the refit of the local optimisation then needs no pass of its own.
     """
     n = U.shape[0]
     cost = 0.0
@@ -528,41 +481,44 @@ def _score_mask(family, prm, deg, inv_s, U, Z, t2, msac, mask, S):
         xc = prm[0]
         zc = prm[1]
         r = prm[2]
-        sxx = sxz = sx = szz = sz = bx = bz = b1 = 0.0
+        a00 = a01 = a02 = a11 = a12 = g0 = g1 = g2 = 0.0
         for k in range(n):
-            x = U[k]
-            z = Z[k]
-            dx = x - xc
-            dz = z - zc
-            d = math.sqrt(dx * dx + dz * dz) - r
+            dx = U[k] - xc
+            dz = Z[k] - zc
+            rho = math.sqrt(dx * dx + dz * dz)
+            d = rho - r
             d2 = d * d
             inl = d2 < t2
             mask[k] = inl
             cnt += 1 if inl else 0
             cost += d2 * in_cost if inl else out_cost
-            # the Kasa sums of the inliers (weight 0 for an outlier)
-            wt = 1.0 if inl else 0.0
-            wx = wt * x
-            wz = wt * z
-            q = -(x * x + z * z)
-            sxx += wx * x
-            sxz += wx * z
-            sx += wx
-            szz += wz * z
-            sz += wz
-            bx += wx * q
-            bz += wz * q
-            b1 += wt * q
-        S[0] = sxx
-        S[1] = sxz
-        S[2] = sx
-        S[3] = szz
-        S[4] = sz
+            # Gauss-Newton normal equations of the inliers (weight 0 for an outlier), Jacobian
+            # of d = |p - c| - r: (-dx / rho, -dz / rho, -1).
+            wt = (1.0 if inl else 0.0) / (rho if rho > 0.0 else 1.0)
+            j0 = -dx * wt
+            j1 = -dz * wt
+            res = d if inl else 0.0
+            a00 += j0 * j0
+            a01 += j0 * j1
+            a02 -= j0
+            a11 += j1 * j1
+            a12 -= j1
+            g0 -= j0 * res
+            g1 -= j1 * res
+            g2 += res
+        S[0] = a00
+        S[1] = a01
+        S[2] = a02
+        S[3] = a11
+        S[4] = a12
         S[5] = cnt
-        S[6] = bx
-        S[7] = bz
-        S[8] = b1
+        S[6] = g0
+        S[7] = g1
+        S[8] = g2
         S[9] = cnt
+        S[10] = xc
+        S[11] = zc
+        S[12] = r
     else:
         c0, c1, c2, c3, c4, c5, c6 = _sextic(prm, deg)
         g1 = c1 * inv_s
