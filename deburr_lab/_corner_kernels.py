@@ -27,9 +27,10 @@ import numpy as np
 from numba import njit
 
 _JIT = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
-# Sums that only feed the covariance may be reassociated (vectorised); never contracted to fused
-# multiply-adds, and no pass whose result is compared exactly uses these flags.
-_JIT_SUM = dict(cache=True, nogil=True, fastmath={"reassoc", "nsz"}, error_model="numpy")
+# Sums that only feed the covariance may be reassociated (vectorised) and use fused
+# multiply-adds; no pass whose result is compared exactly uses these flags.
+_JIT_SUM = dict(cache=True, nogil=True, fastmath={"reassoc", "nsz", "contract"},
+                error_model="numpy")
 
 # Number of points a face's x-span is taken from (``ransac._thin``'s k).
 THIN = 256
@@ -94,7 +95,7 @@ def _thin_len(cnt):
 
 @njit(**_JIT)
 def _span_of(A, mask, cnt):
-    """``ransac._span`` of ``A[i, 0]`` over the ``cnt`` entries with ``mask`` (in order): the
+    """``ransac._span`` of ``A[i]`` over the ``cnt`` entries with ``mask`` (in order): the
     inliers of rank 0, step, 2 step, ... (branches: the masks come in long runs, and a pick is
     rare, so both are predicted)."""
     step, k = _thin_len(cnt)
@@ -105,7 +106,7 @@ def _span_of(A, mask, cnt):
     for i in range(mask.shape[0]):
         if mask[i]:
             if r == nxt and j < k:
-                t[j] = A[i, 0]
+                t[j] = A[i]
                 j += 1
                 nxt += step
             r += 1
@@ -113,9 +114,9 @@ def _span_of(A, mask, cnt):
 
 
 @njit(**_JIT)
-def prepare(P, in1, n1, X, Z, sub, idx):
+def prepare(P, in1, n1, X, Z, sub, subX, subZ, idx):
     """Columns of the points (``X``, ``Z``) and the points off the first face (``~in1``) into
-    ``sub[:m]`` with their rows in ``idx[:m]``.
+    ``sub[:m]`` (and its columns ``subX``, ``subZ``) with their rows in ``idx[:m]``.
 
     ``n1`` is the first face's inlier count (the fit's). Returns ``(m, lo1, hi1)``:
     ``(lo1, hi1)`` the first face's x-span (``ransac._span``)."""
@@ -139,12 +140,16 @@ def prepare(P, in1, n1, X, Z, sub, idx):
                 nxt += step
             r += 1
         else:
-            sub[m, 0] = P[i, 0]
-            sub[m, 1] = P[i, 1]
+            x = P[i, 0]
+            z = P[i, 1]
+            sub[m, 0] = x
+            sub[m, 1] = z
+            subX[m] = x
+            subZ[m] = z
             idx[m] = i
             m += 1
     if n - m != n1:  # (not the fit's count: thin again from the mask)
-        lo1, hi1 = _span_of(P, in1, n - m)
+        lo1, hi1 = _span_of(X, in1, n - m)
     else:
         lo1, hi1 = _span(t, j)
     return m, lo1, hi1
@@ -229,14 +234,15 @@ def _vertex(a1, b1, r1, a2, b2, r2):
 
 
 @njit(**_JIT)
-def guard(X, Z, in1, n1, lo1, hi1, a1, b1, r1, sub, m, mask2, n2, a2, b2, r2, thr, min_face,
-          max_overlap, top_fraction, auto_gap, max_gap, ray_fraction, idx, above, D, B, out,
-          out1, out2):
+def guard(X, Z, in1, n1, lo1, hi1, a1, b1, r1, subX, subZ, m, mask2, n2, a2, b2, r2, thr,
+          min_face, max_overlap, top_fraction, auto_gap, max_gap, ray_fraction, idx, above, D, B,
+          out, out1, out2):
     """The rejection tests of a second-face candidate, in the reference's order; returns a
     status (``ACCEPT``, ``GHOST``, ... ) and fills ``out`` (``O_*``).
 
     ``X``, ``Z`` / ``in1`` / ``n1``: all points (columns) and the first face's inliers, with
-    their x-span ``(lo1, hi1)``; ``sub[:m]`` the points the candidate was fitted on, ``mask2``
+    their x-span ``(lo1, hi1)``; ``subX[:m]``, ``subZ[:m]`` the points the candidate was
+    fitted on, ``mask2``
     its inliers (``n2``), ``idx`` their rows. Lines ``a x + b z = r`` with the unit normal
     ``(a, b) = (cos phi, sin phi)`` of the models (direction ``(b, -a)``). On ``CLUTTER_TEST``,
     ``above`` holds the points off the candidate, inside its x-span and above it by more than
@@ -247,7 +253,7 @@ def guard(X, Z, in1, n1, lo1, hi1, a1, b1, r1, sub, m, mask2, n2, a2, b2, r2, th
     if not vok:
         vx = 0.0
         vz = 0.0
-    lo2, hi2 = _span_of(sub, mask2, n2)
+    lo2, hi2 = _span_of(subX, mask2, n2)
     out[O_LO2] = lo2
     out[O_HI2] = hi2
     # One pass over the candidate's points: the x-overlap (its inliers inside the first face's
@@ -261,8 +267,8 @@ def guard(X, Z, in1, n1, lo1, hi1, a1, b1, r1, sub, m, mask2, n2, a2, b2, r2, th
     pos = 0
     neg = 0
     for i in range(m):
-        x = sub[i, 0]
-        z = sub[i, 1]
+        x = subX[i]
+        z = subZ[i]
         f = mask2[i]
         ov += f & (x >= lo1) & (x <= hi1)
         res = x * a2 + z * b2 - r2
@@ -287,8 +293,8 @@ def guard(X, Z, in1, n1, lo1, hi1, a1, b1, r1, sub, m, mask2, n2, a2, b2, r2, th
         # The clutter test's points.
         j = 0
         for i in range(m):
-            x = sub[i, 0]
-            z = sub[i, 1]
+            x = subX[i]
+            z = subZ[i]
             above[j, 0] = x
             above[j, 1] = z
             res = x * a2 + z * b2 - r2
@@ -391,13 +397,17 @@ def decide(X, Z, in1, n1, a1, b1, r1, m, mask2, a2, b2, r2, thr, auto_gap, max_g
 
 
 @njit(**_JIT)
-def drop(sub, idx, m, mask2):
-    """Remove a rejected candidate's inliers from the remaining points ``sub[:m]`` / ``idx[:m]``
-    (in place, order kept); returns the new count."""
+def drop(sub, subX, subZ, idx, m, mask2):
+    """Remove a rejected candidate's inliers from the remaining points ``sub[:m]`` (and its
+    columns, ``idx[:m]``), in place, order kept; returns the new count."""
     k = 0
     for i in range(m):
-        sub[k, 0] = sub[i, 0]
-        sub[k, 1] = sub[i, 1]
+        x = subX[i]
+        z = subZ[i]
+        sub[k, 0] = x
+        sub[k, 1] = z
+        subX[k] = x
+        subZ[k] = z
         idx[k] = idx[i]
         k += np.int64(1) - np.int64(mask2[i])
     return k
@@ -417,8 +427,8 @@ def _faces_var(X, Z, m1, m2, a1, b1, d1x, d1z, a2, b2, d2x, d2z, vx, vz):
     sx2 = 0.0
     sz2 = 0.0
     for i in range(n):
-        w1 = np.float64(m1[i])
-        w2 = np.float64(m2[i])
+        w1 = 1.0 if m1[i] else 0.0
+        w2 = 1.0 if m2[i] else 0.0
         c1 += m1[i]
         c2 += m2[i]
         sx1 += w1 * X[i]
@@ -434,8 +444,8 @@ def _faces_var(X, Z, m1, m2, a1, b1, d1x, d1z, a2, b2, d2x, d2z, vx, vz):
     rr2 = 0.0
     tt2 = 0.0
     for i in range(n):
-        w1 = np.float64(m1[i])
-        w2 = np.float64(m2[i])
+        w1 = 1.0 if m1[i] else 0.0
+        w2 = 1.0 if m2[i] else 0.0
         qx = X[i] - cx1
         qz = Z[i] - cz1
         r = qx * a1 + qz * b1

@@ -61,8 +61,9 @@ def _workspace(n):
     if ws is not None and ws[0] >= n:
         return ws
     cap = max(n, 4096)
-    ws = (cap, np.empty(cap), np.empty(cap), np.empty((cap, 2)), np.empty(cap, np.int64),
-          np.empty(cap), np.empty(cap, np.bool_), np.empty((cap, 2)), np.empty(_CK.O_SIZE))
+    ws = (cap, np.empty(cap), np.empty(cap), np.empty((cap, 2)), np.empty(cap), np.empty(cap),
+          np.empty(cap, np.int64), np.empty(cap), np.empty(cap, np.bool_), np.empty((cap, 2)),
+          np.empty(_CK.O_SIZE))
     if n <= WORKSPACE_MAX:
         _LOCAL.ws = ws
     return ws
@@ -218,8 +219,8 @@ def fit_corner(points, *, threshold=None, probability=0.99, max_trials=10_000, r
     iters = fit1.iterations
     rejected = []
     n1 = fit1.n_inliers
-    _, X, Z, sub, idx, scratch, bscratch, above, out = _workspace(n)
-    m, lo1, hi1 = CK.prepare(P, in1, n1, X, Z, sub, idx)
+    _, X, Z, sub, subX, subZ, idx, scratch, bscratch, above, out = _workspace(n)
+    m, lo1, hi1 = CK.prepare(P, in1, n1, X, Z, sub, subX, subZ, idx)
     a1, b1 = math.cos(l1.phi), math.sin(l1.phi)
     r1 = l1.rho
     auto_gap = max_gap is None
@@ -240,7 +241,7 @@ def fit_corner(points, *, threshold=None, probability=0.99, max_trials=10_000, r
         sin = abs(float(a1 * b2 - b1 * a2))
         if sin < CORNER_MIN_SIN:
             rejected.append(f"parallel to the first face (|sin| = {sin:.3f})")
-            m = CK.drop(sub, idx, m, mask2)
+            m = CK.drop(sub, subX, subZ, idx, m, mask2)
             continue
         if n2 == 0:  # (the reference's _span of no points)
             raise IndexError("index 0 is out of bounds for axis 0 with size 0")
@@ -248,9 +249,10 @@ def fit_corner(points, *, threshold=None, probability=0.99, max_trials=10_000, r
             in1c = np.empty(n, np.bool_)
             in2 = np.empty(n, np.bool_)
         r2 = l2.rho
-        code = CK.guard(X, Z, in1, n1, lo1, hi1, a1, b1, r1, sub, m, mask2, n2, a2, b2, r2, thr,
-                        min_face, CORNER_MAX_X_OVERLAP, CORNER_TOP_FRACTION, auto_gap, gap_arg,
-                        CORNER_RAY_FRACTION, idx, above, scratch, bscratch, out, in1c, in2)
+        code = CK.guard(X, Z, in1, n1, lo1, hi1, a1, b1, r1, subX, subZ, m, mask2, n2, a2, b2,
+                        r2, thr, min_face, CORNER_MAX_X_OVERLAP, CORNER_TOP_FRACTION, auto_gap,
+                        gap_arg, CORNER_RAY_FRACTION, idx, above, scratch, bscratch, out, in1c,
+                        in2)
         if code == CK.CLUTTER_TEST:
             top_pts = above[: int(out[CK.O_ABOVE])]
             top = _fit_line(top_pts, thr, log1mp, max_trials, refine, draw, need)
@@ -284,6 +286,6 @@ def fit_corner(points, *, threshold=None, probability=0.99, max_trials=10_000, r
             rejected.append(f"faces meet {gap:.2f} mm from the data (> {mg:.3g} mm)")
         else:
             rejected.append(_WHY[code])
-        m = CK.drop(sub, idx, m, mask2)
+        m = CK.drop(sub, subX, subZ, idx, m, mask2)
     reason = "no second face" + (f" ({'; '.join(rejected)})" if rejected else "")
     return _fail(n, reason, thr, (fit1,), in1, rejected, iters)

@@ -10,9 +10,11 @@ from deburr_lab.errors import DataError
 from deburr_lab.synthetic import make_profile
 
 # Vertex and covariance: closed-form solve and reassociated sums instead of LAPACK and numpy's
-# pairwise sums (a few ulps); everything else is compared exactly.
+# pairwise sums (a few ulps); everything else is compared exactly. A noise-free face has a
+# covariance of rounding errors alone (~1e-34 mm**2): COV_ATOL (a vertex sigma of 1e-12 mm).
 VERTEX_TOL = 1e-11
 COV_RTOL = 1e-9
+COV_ATOL = 1e-24
 
 
 def _same_fit(f, g):
@@ -45,7 +47,7 @@ def assert_same(new, ref):
     for a, b in zip(new.lines, ref.lines):
         assert a.params == b.params
     np.testing.assert_allclose(new.corner, ref.corner, rtol=0, atol=VERTEX_TOL)
-    np.testing.assert_allclose(new.corner_cov, ref.corner_cov, rtol=COV_RTOL, atol=0)
+    np.testing.assert_allclose(new.corner_cov, ref.corner_cov, rtol=COV_RTOL, atol=COV_ATOL)
     if ref.model is None:
         assert new.model is None
     else:
@@ -280,3 +282,19 @@ def test_v_groove_and_list_input():
     wide = np.column_stack((x, np.abs(x), x))[:, :2]
     assert_same(C.fit_corner(wide, threshold=0.01, rng=0), ref)
     assert_same(C.fit_corner(pts.tolist(), threshold=0.01, rng=0), ref)
+
+
+def test_int_seeds_draw_what_default_rng_draws():
+    from deburr_lab import _corner_kernels as CK
+
+    seeds = [0, 1, 2, 12345, 2**31, 2**32 - 1, 2**32, 2**32 + 1, 2**40 + 5, 2**62 + 77, 2**64 - 1]
+    seeds += [int(s) for s in np.random.default_rng(9).integers(0, 2**63, 200)]
+    for seed in seeds:
+        out = np.empty(9, np.uint64)
+        CK.pcg64_draws(seed & 0xFFFFFFFF, seed >> 32, 1 if seed < 2**32 else 2, out)
+        assert np.array_equal(out, np.random.default_rng(seed).bit_generator.random_raw(9)), seed
+    # Seeds beyond 64 bits, numpy integers and bools go through the Generator: same results.
+    prof = _profile(3)
+    for rng in (2**70 + 3, np.int64(17), np.uint32(5), True):
+        new, ref = both(prof.points, threshold=0.015, rng=rng)
+        assert_same(new, ref)
