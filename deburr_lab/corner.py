@@ -32,6 +32,7 @@ _CK = None      # deburr_lab._corner_kernels
 _CORNER = None  # models.Corner
 _LINE = None    # models.Line
 _WHY = None     # rejection reasons by status
+_O_VX = _O_VZ = _O_PHI1 = _O_PHI2 = _O_CXX = _O_CXZ = _O_CZZ = None
 _CORNER_FIELDS = tuple(CornerResult.__dataclass_fields__)
 _PARALLEL_TOL = 1e-9  # models.PARALLEL_TOL
 # An int rng's draws are computed ahead (see fit_corner) for up to this many candidates.
@@ -41,12 +42,15 @@ WORKSPACE_MAX = 1 << 16
 
 
 def _kernels():
-    global _K, _CK, _CORNER, _LINE, _WHY
+    global _K, _CK, _CORNER, _LINE, _WHY, _O_VX, _O_VZ, _O_PHI1, _O_PHI2, _O_CXX, _O_CXZ, _O_CZZ
     from deburr_lab import _corner_kernels, _ransac_kernels, models
 
-    _K, _CK, _CORNER, _LINE = (_ransac_kernels, _corner_kernels, models.Corner,
-                               models.get_model("line"))
+    _CK, _CORNER, _LINE = _corner_kernels, models.Corner, models.get_model("line")
     _WHY = _why()
+    # (slots of the kernels' output vector read on the accepted path)
+    _O_VX, _O_VZ, _O_PHI1, _O_PHI2 = _CK.O_VX, _CK.O_VZ, _CK.O_PHI1, _CK.O_PHI2
+    _O_CXX, _O_CXZ, _O_CZZ = _CK.O_CXX, _CK.O_CXZ, _CK.O_CZZ
+    _K = _ransac_kernels  # (last: the others are set once it is)
     return _K
 
 
@@ -54,9 +58,9 @@ _LOCAL = threading.local()
 
 
 def _workspace(n):
-    """Scratch arrays for ``n`` points, kept per thread between calls (fresh ones cost page
-    faults: ~200 kB a profile, as much time as the passes over them). Profiles of more than
-    WORKSPACE_MAX points get their own."""
+    """Scratch arrays for ``n`` points, kept per thread between calls (~200 kB for a 3,200-point
+    profile: allocating them afresh costs ~2 us a call). Profiles of more than WORKSPACE_MAX
+    points get their own."""
     ws = getattr(_LOCAL, "ws", None)
     if ws is not None and ws[0] >= n:
         return ws
@@ -88,15 +92,17 @@ def _fit_line(P, thr, log1mp, max_trials, refine, draw, need):
     if not math.isfinite(cost) or (n_inl == 0 and n_degen >= iters):
         return _failure(None, n, iters, t_max, thr, "all samples degenerate", "msac", n_degen)
     # ransac._build_model and the extent of ransac._ransac_kernel, for a line.
-    a, b, c = w[:3].tolist()
-    fitted = _LINE(math.atan2(b, a), c)
+    wl = w.tolist()
+    fitted = _LINE(math.atan2(wl[1], wl[0]), wl[2])
     fitted._kernel_vector = w[:3]
     if n_inl:
-        xlo, xhi, zlo, zhi = w[-4:].tolist()
+        xlo, xhi, zlo, zhi = wl[-4:]
         fitted.x_range = (xlo, xhi)
         sp, cp = math.sin(fitted.phi), math.cos(fitted.phi)
-        t = (xlo * sp - zlo * cp, xhi * sp - zhi * cp)
-        fitted.t_range = (min(t), max(t))
+        t0 = xlo * sp - zlo * cp
+        t1 = xhi * sp - zhi * cp
+        # (min, max) of (t0, t1), as the builtins pick them
+        fitted.t_range = (t1 if t1 < t0 else t0, t1 if t1 > t0 else t0)
     if n_inl < need:
         return _failure(None, n, iters, t_max, thr, f"too few inliers ({n_inl} < {need})", "msac",
                         n_degen, model=fitted, inliers=mask, n_inliers=n_inl, score=cost,
@@ -269,9 +275,9 @@ def fit_corner(points, *, threshold=None, probability=0.99, max_trials=10_000, r
                                  gap_arg, CORNER_RAY_FRACTION, idx, scratch, bscratch, out, in1c,
                                  in2)
         if code == CK.ACCEPT:
-            vx, vz, phi1, phi2 = (float(out[CK.O_VX]), float(out[CK.O_VZ]),
-                                  float(out[CK.O_PHI1]), float(out[CK.O_PHI2]))
-            cxx, cxz, czz = out[CK.O_CXX:CK.O_CZZ + 1].tolist()
+            o = out.tolist()
+            vx, vz, phi1, phi2 = o[_O_VX], o[_O_VZ], o[_O_PHI1], o[_O_PHI2]
+            cxx, cxz, czz = o[_O_CXX], o[_O_CXZ], o[_O_CZZ]
             if (math.isfinite(vx) and math.isfinite(vz) and math.isfinite(phi1)
                     and math.isfinite(phi2) and abs(math.sin(phi2 - phi1)) > _PARALLEL_TOL):
                 corner = _CORNER(vx, vz, phi1, phi2)
