@@ -31,6 +31,7 @@ result is always the reference's.
 from __future__ import annotations
 
 import math
+import queue
 import threading
 
 import numpy as np
@@ -42,7 +43,9 @@ FAST_MODELS = ("line", "poly1", "poly2", "poly3", "poly4", "poly5", "poly6", "ci
 
 # The pipeline's Tracker: warm result accepted at >= ACCEPT x the previous inlier ratio.
 ACCEPT = 0.8
-# The smallest scan whose burr step is split between two threads.
+# Profiles fitted here per chunk (points kept in the cache from gathering to the burr step), and
+# the smallest scan whose burr step runs in a second thread.
+CHUNK = 16
 THREAD_MIN_PROFILES = 48
 # Attempts at handing the sweep to run_track after the automatic threshold's first fit.
 MAX_PROBES = 4
@@ -220,45 +223,57 @@ def _scan(scan, model, *, eps="auto", sensor=None, threshold=None, probability=0
     seeds = profile_seeds(rng, n)
     messages = [None] * n
 
-    # --- every profile's valid points (one compiled pass) ---
-    P3 = np.empty((n, m, 2))
-    ROWS = np.empty((n, m), dtype=np.int64)
-    NV = np.empty(n, dtype=np.int64)
+    # Per-profile results gathered over the whole scan.
+    NV = np.zeros(n, dtype=np.int64)
     SX, SZ = np.empty(n), np.empty(n)
-    FK.gather_all(X, Z, V, counts, P3, ROWS, NV, SX, SZ)
-    if sensor is not None:
-        SX[:] = sensor[0]
-        SZ[:] = sensor[1]
-    nv_list = NV.tolist()
-
-    # --- the fits: Tracker.fit's rules. ransac.track's kernel (run_track) fits the sweep in one
-    # compiled call; it starts without a model, so with the automatic threshold (a ransac() call
-    # on the first profile that fits) the profiles up to the point where the kernel's state
-    # provably equals the Tracker's are fitted here, one run() call each (see _sync).
-    width = (deg + 2 if family == _POLY else 3) + 4 + (3 if family == _CIRCLE else 0)
-    kw_ = deg + 2 if family == _POLY else 3         # entries of a kernel vector that run() reads
-    KP = np.full((n, width), np.nan)
-    COST = np.full(n, np.inf)
-    ST = np.zeros((n, 7), dtype=np.int64)
-    ST[:, 0] = RK.FAILED
-    MASK = np.zeros((n, m), dtype=bool)
-    prm_of = {}             # profiles fitted here: (prm for finish, iterations)
     fitted = np.zeros(n, dtype=bool)
+    st_o = np.zeros(n, dtype=np.int64)
+    e_o, sg_o, r2_o = np.zeros(n), np.zeros(n), np.zeros(n)
+    lg_o, nb_o = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
+    K = deg + 3 if family == _POLY else 3               # entries of finish's prm
+    width = (deg + 2 if family == _POLY else 3) + 4 + (3 if family == _CIRCLE else 0)
+    kw_ = deg + 2 if family == _POLY else 3             # entries of a kernel vector run() reads
+    seeds2 = np.ascontiguousarray(np.column_stack((seeds, seeds)) % 2**32, dtype=np.int64)
+    fail_stats = {}     # profile -> (cost, n_inl, n_deg, iterations) of a failed tracked fit
+
+    def gather(lo, hi, P, rows):
+        nv, sx_, sz_ = NV[lo:hi], SX[lo:hi], SZ[lo:hi]
+        FK.gather_all(X[lo:hi], Z[lo:hi], V[lo:hi], counts[lo:hi], P, rows, nv, sx_, sz_)
+        if sensor is not None:
+            sx_[:] = sensor[0]
+            sz_[:] = sensor[1]
+
+    def finish_range(lo, hi, PRM, P, rows, mask, a=0, b=None):
+        """finish_all of profiles lo..hi-1, whose buffers (PRM, P, rows, mask) start at lo;
+        only their local rows a..b-1."""
+        FK.finish_all(family, deg, PRM, P, NV[lo:hi], counts[lo:hi], rows, mask, SX[lo:hi],
+                      SZ[lo:hi], fitted[lo:hi], a, hi - lo if b is None else b, eps_auto,
+                      eps_user, k_eps, precision, mad, max_gap, min_points, iters_foot, xtol,
+                      inlier[lo:hi], burr[lo:hi], distance[lo:hi], st_o[lo:hi], e_o[lo:hi],
+                      sg_o[lo:hi], lg_o[lo:hi], nb_o[lo:hi], r2_o[lo:hi])
+
+    def track(P, nv, seeds_, kp, cost, st, mask):
+        RK.run_track(family, P, nv, deg, thr, log1mp, max_trials, True, True, seeds_, spread,
+                     lo_steps, ACCEPT, need, kp, cost, st, mask)
+
+    # --- fits here (Tracker.fit's rules, one run() call each), in chunks of CHUNK profiles whose
+    # points stay in the cache from the gathering to the burr step; the burr step of a chunk runs
+    # in a second thread while the next one is fitted (scans of THREAD_MIN_PROFILES or more).
     state = dict(init=no_init, ratio=None, n_inl=0, have=False)
 
-    def fit_here(i):
-        """Profile ``i`` by Tracker.fit's rules with the state in ``state``."""
+    def fit_here(i, P, mrow):
+        """Profile ``i`` (points ``P[:nv]``, inliers into ``mrow[:nv]``); its prm or None."""
         nonlocal thr
-        nv = nv_list[i]
+        nv = int(NV[i])
         if nv < need:
-            return
-        pts = P3[i, :nv]
+            return None
+        pts = P[:nv]
+        mv = mrow[:nv]
         seed = int(seeds[i])
         warm = None     # (w or result, mask, iterations, score, n_inliers)
         accepted = False
-        mrow = MASK[i, :nv]
         if state["have"]:
-            mk = np.empty(nv, dtype=np.bool_)
+            mk = mv
             status, w, it, _t, cost, n_inl, n_deg, _r = run(
                 family, pts, deg, thr, log1mp, max_trials, True, True, seed, spread,
                 state["init"], True, lo_steps, mk)
@@ -298,76 +313,137 @@ def _scan(scan, model, *, eps="auto", sensor=None, threshold=None, probability=0
                     thr = float(cold[0].threshold)
             else:
                 messages[i] = f"{name} fit failed: {reason or 'no model found'}"
-                return
+                return None
         if from_kernel:
             prm, init = _from_kernel(family, deg, best[0])
         else:
             prm, init = _from_model(family, deg, best[0].model, ransac_mod)
         state.update(init=np.asarray(init, dtype=np.float64), ratio=best[4] / nv,
                      n_inl=int(best[4]), have=True)
-        mrow[:] = best[1]
-        prm_of[i] = (prm, int(best[2]))
+        if best[1] is not mv:
+            mv[:] = best[1]
+        iterations[i] = best[2]
         fitted[i] = True
+        return prm
 
-    seeds2 = np.ascontiguousarray(np.column_stack((seeds, seeds)) % 2**32, dtype=np.int64)
-
-    def track(lo, hi, kp, cost, st, mask):
-        RK.run_track(family, P3[lo:hi], NV[lo:hi], deg, thr, log1mp, max_trials, True, True,
-                     seeds2[lo:hi], spread, lo_steps, ACCEPT, need, kp, cost, st, mask)
-
-    def synced(s):
-        """Whether run_track started at profile ``s`` (a cold fit) leaves the Tracker's state
-        after ``s`` (the same kernel vector and inlier count): its fits of ``s + 1 ..`` are then
+    def synced(i, P):
+        """Whether run_track started at profile ``i`` (a cold fit) leaves the Tracker's state
+        after ``i`` (the same kernel vector and inlier count): its fits of ``i + 1 ..`` are then
         the Tracker's."""
         kp = np.full((1, width), np.nan)
-        cost = np.full(1, np.inf)
         st = np.zeros((1, 7), dtype=np.int64)
-        mask = np.zeros((1, m), dtype=bool)
-        track(s, s + 1, kp, cost, st, mask)
+        track(P[None], NV[i:i + 1], seeds2[i:i + 1], kp, np.full(1, np.inf), st,
+              np.zeros((1, m), dtype=bool))
         init = state["init"]
         return (st[0, 0] == RK.OK and int(st[0, 3]) == state["n_inl"]
                 and init.shape[0] >= kw_ and np.array_equal(kp[0, :kw_], init[:kw_]))
 
-    start = 0           # first profile left to run_track
-    if thr is None:
-        i = 0
-        while i < n and thr is None:
-            fit_here(i)
-            i += 1
+    chunk = CHUNK
+    threaded = n >= THREAD_MIN_PROFILES
+    start = n           # first profile left to run_track
+    if thr is not None:
+        start = 0
+    else:
+        bufs = [(np.empty((chunk, m, 2)), np.empty((chunk, m), dtype=np.int64),
+                 np.zeros((chunk, m), dtype=np.bool_), np.zeros((chunk, K)))
+                for _ in range(2 if threaded else 1)]
+        if threaded:
+            free, work, failed = queue.SimpleQueue(), queue.SimpleQueue(), []
+            for b in bufs:
+                free.put(b)
+
+            def worker():
+                while True:
+                    job = work.get()
+                    if job is None:
+                        return
+                    try:
+                        if not failed:
+                            buf_, lo_, hi_ = job
+                            finish_range(lo_, hi_, buf_[3], buf_[0], buf_[1], buf_[2])
+                    except BaseException as exc:    # re-raised by the fitting thread
+                        failed.append(exc)
+                    free.put(job[0])
+
+            helper = threading.Thread(target=worker, name="fastscan-burrs", daemon=True)
+            helper.start()
+
+            def flush(buf_, lo_, hi_):
+                work.put((buf_, lo_, hi_))
+                if failed:
+                    raise failed[0]
+                return free.get()
+        else:
+            def flush(buf_, lo_, hi_):
+                finish_range(lo_, hi_, buf_[3], buf_[0], buf_[1], buf_[2])
+                return buf_
+
+        buf = bufs[0] if not threaded else free.get()
         probes = 0
-        start = n
-        while i <= n:
-            s = i - 1
-            if fitted[s] and probes < MAX_PROBES:
-                probes += 1
-                if synced(s):
-                    start = i
+        try:
+            for c0 in range(0, n, chunk):
+                c1 = min(n, c0 + chunk)
+                P, rows, mask, prm_buf = buf
+                mask[:] = False
+                gather(c0, c1, P[: c1 - c0], rows[: c1 - c0])
+                for j in range(c1 - c0):
+                    i = c0 + j
+                    prm = fit_here(i, P[j], mask[j])
+                    if prm is None:
+                        continue
+                    prm_buf[j] = prm
+                    if probes < MAX_PROBES and thr is not None and i + 1 < n:
+                        probes += 1
+                        if synced(i, P[j]):
+                            start = i + 1
+                            break
+                buf = flush(buf, c0, min(c1, start))
+                if start < n:
                     break
-            if i == n:
-                break
-            fit_here(i)
-            i += 1
+        finally:
+            if threaded:
+                work.put(None)
+                helper.join()
+        if threaded and failed:
+            raise failed[0]
+
     if start < n:
-        # (a cold start at profile ``start - 1`` whose result was checked equal to the Tracker's;
-        # its own rows are the ones fitted here)
+        # --- the rest of the sweep: one run_track call from a cold start at profile lo (the
+        # checked profile, whose own results are the ones fitted above, or the first one) ---
         lo = start - 1 if start > 0 else 0
-        if lo < start:
-            keep = (KP[lo].copy(), COST[lo], ST[lo].copy(), MASK[lo].copy())
-        track(lo, n, KP[lo:], COST[lo:], ST[lo:], MASK[lo:])
-        if lo < start:
-            KP[lo], COST[lo], ST[lo], MASK[lo] = keep
-        ok_k = ST[start:, 0] == RK.OK
-        ok_k &= NV[start:] >= need
+        rest = n - lo
+        P = np.empty((rest, m, 2))
+        rows = np.empty((rest, m), dtype=np.int64)
+        gather(lo, n, P, rows)      # (profile lo, if fitted above, gets the same values again)
+        KP = np.full((rest, width), np.nan)
+        COST = np.full(rest, np.inf)
+        ST = np.zeros((rest, 7), dtype=np.int64)
+        MASK = np.zeros((rest, m), dtype=bool)
+        track(P, NV[lo:], seeds2[lo:], KP, COST, ST, MASK)
+        a = start - lo
+        ok_k = ST[a:, 0] == RK.OK
         fitted[start:] = ok_k
-        iterations[start:][ok_k] = ST[start:, 1][ok_k]
-    # prm of every fitted profile
-    K = deg + 3 if family == _POLY else 3
-    PRM = np.zeros((n, K))
-    for i, (prm, its) in prm_of.items():
-        PRM[i] = prm
-        iterations[i] = its
-    for i in np.flatnonzero(fitted[start:]) + start:
-        PRM[i] = _from_kernel(family, deg, KP[i])[0]
+        iterations[start:][ok_k] = ST[a:, 1][ok_k]
+        PRM = np.zeros((rest, K))
+        for j in (np.flatnonzero(ok_k) + a).tolist():
+            PRM[j] = _from_kernel(family, deg, KP[j])[0]
+        for j in np.flatnonzero(~ok_k).tolist():
+            fail_stats[start + j] = (float(COST[a + j]), int(ST[a + j, 3]), int(ST[a + j, 4]),
+                                     int(ST[a + j, 1]))
+        # --- burrs, distances, r2 (two threads on long scans) ---
+        if threaded and rest - a >= 2:
+            half = a + (rest - a) // 2
+            helper = threading.Thread(target=finish_range, args=(lo, n, PRM, P, rows, MASK,
+                                                                 half, rest),
+                                      name="fastscan-burrs", daemon=True)
+            helper.start()
+            try:
+                finish_range(lo, n, PRM, P, rows, MASK, a, half)
+            finally:
+                helper.join()
+        else:
+            finish_range(lo, n, PRM, P, rows, MASK, a, rest)
+    nv_list = NV.tolist()
 
     # messages (in profile order, as the pipeline yields them)
     for i in range(n):
@@ -381,33 +457,13 @@ def _scan(scan, model, *, eps="auto", sensor=None, threshold=None, probability=0
             messages[i] = f"all {k} points are dropouts"
         elif nv < need:
             messages[i] = f"only {nv} valid points: model {name!r} needs at least {need}"
-        elif i >= start:
-            cost, n_inl, n_deg, it = float(COST[i]), int(ST[i, 3]), int(ST[i, 4]), int(ST[i, 1])
+        elif i in fail_stats:
+            cost, n_inl, n_deg, it = fail_stats[i]
             if not math.isfinite(cost) or (n_inl == 0 and n_deg >= it):
                 reason = "all samples degenerate"
             else:
                 reason = f"too few inliers ({n_inl} < {need})"
             messages[i] = f"{name} fit failed: {reason}"
-
-    # --- burrs, distances, r2: one compiled call (two threads on long scans) ---
-    st_o = np.zeros(n, dtype=np.int64)
-    e_o, sg_o, r2_o = np.zeros(n), np.zeros(n), np.zeros(n)
-    lg_o, nb_o = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
-
-    def finish_range(lo, hi):
-        FK.finish_all(family, deg, PRM, P3, NV, counts, ROWS, MASK, SX, SZ, fitted, lo, hi, eps_auto,
-                      eps_user, k_eps, precision, mad, max_gap, min_points, iters_foot, xtol,
-                      inlier, burr, distance, st_o, e_o, sg_o, lg_o, nb_o, r2_o)
-
-    if n >= THREAD_MIN_PROFILES:
-        half = n // 2
-        helper = threading.Thread(target=finish_range, args=(half, n), name="fastscan-burrs",
-                                  daemon=True)
-        helper.start()
-        finish_range(0, half)
-        helper.join()
-    else:
-        finish_range(0, n)
     bad = fitted & (st_o != FK.OK)
     for i in np.flatnonzero(bad):
         messages[i] = (f"sensor {(float(SX[i]), float(SZ[i]))} lies on the fitted boundary: "

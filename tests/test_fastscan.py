@@ -174,16 +174,21 @@ def test_section_changes_follow_the_trackers_cold_fallback(family):
 
 @pytest.mark.parametrize("family", ["line", "poly4"])
 def test_threaded_burr_step_gives_the_same_arrays(family, monkeypatch):
-    """Large scans split the burr step between two threads: same arrays."""
+    """Large scans run the burr step in a second thread (chunks fitted here: while the next
+    chunk is fitted; the run_track part: split in two): same arrays (small chunks here so that
+    both buffers and the hand-over are exercised)."""
     import deburr_lab.fastscan as fastscan
 
     scan = _scan(family, seed=15, n_profiles=7, n_points=300)
-    serial = scan_arrays(scan, family, rng=6, sensor=(0.0, -150.0))
-    monkeypatch.setattr(fastscan, "THREAD_MIN_PROFILES", 1)
-    threaded = scan_arrays(scan, family, rng=6, sensor=(0.0, -150.0))
-    for key, want in serial.items():
-        np.testing.assert_array_equal(threaded[key], want, err_msg=key)
-    _assert_same(threaded, _reference(scan, family, rng=6, sensor=(0.0, -150.0)))
+    for opts in (dict(sensor=(0.0, -150.0)), dict(threshold=0.02)):
+        serial = scan_arrays(scan, family, rng=6, **opts)
+        monkeypatch.setattr(fastscan, "THREAD_MIN_PROFILES", 1)
+        monkeypatch.setattr(fastscan, "CHUNK", 2)
+        threaded = scan_arrays(scan, family, rng=6, **opts)
+        monkeypatch.undo()
+        for key, want in serial.items():
+            np.testing.assert_array_equal(threaded[key], want, err_msg=key)
+        _assert_same(threaded, _reference(scan, family, rng=6, **opts))
 
 
 def _hard_scan(family, seed):
