@@ -114,45 +114,40 @@ def _span_of(A, mask, cnt):
 
 
 @njit(**_JIT)
-def prepare(P, in1, n1, X, Z, sub, subX, subZ, idx):
+def prepare(P, in1, X, Z, sub, subX, subZ, idx, D):
     """Columns of the points (``X``, ``Z``) and the points off the first face (``~in1``) into
-    ``sub[:m]`` (and its columns ``subX``, ``subZ``) with their rows in ``idx[:m]``.
+    ``sub[:m]`` (and its columns ``subX``, ``subZ``) with their rows in ``idx[:m]``; ``D`` is
+    scratch (as long as ``X``).
 
-    ``n1`` is the first face's inlier count (the fit's). Returns ``(m, lo1, hi1)``:
-    ``(lo1, hi1)`` the first face's x-span (``ransac._span``)."""
+    Returns ``(m, n1, lo1, hi1)``: ``n1`` the first face's inliers and ``(lo1, hi1)`` their
+    x-span (``ransac._span``: every ``max(1, n1 // THIN)``-th of them in order, here from their
+    row numbers)."""
     n = P.shape[0]
-    for i in range(n):
-        X[i] = P[i, 0]
-        Z[i] = P[i, 1]
-    step, k = _thin_len(n1)
-    t = np.empty(k + 1)
-    j = 0
-    nxt = 0
+    rows = D.view(np.int64)
     r = 0
     m = 0
     for i in range(n):
         # (branches: a face's inliers come in long runs)
+        x = P[i, 0]
+        z = P[i, 1]
+        X[i] = x
+        Z[i] = z
         if in1[i]:
-            # Thinning: every step-th inlier.
-            if r == nxt and j < k:
-                t[j] = P[i, 0]
-                j += 1
-                nxt += step
+            rows[r] = i
             r += 1
         else:
-            x = P[i, 0]
-            z = P[i, 1]
             sub[m, 0] = x
             sub[m, 1] = z
             subX[m] = x
             subZ[m] = z
             idx[m] = i
             m += 1
-    if n - m != n1:  # (not the fit's count: thin again from the mask)
-        lo1, hi1 = _span_of(X, in1, n - m)
-    else:
-        lo1, hi1 = _span(t, j)
-    return m, lo1, hi1
+    step, k = _thin_len(r)
+    t = np.empty(max(k, 1))
+    for j in range(k):
+        t[j] = X[rows[j * step]]
+    lo1, hi1 = _span(t, k)
+    return m, r, lo1, hi1
 
 
 @njit(**_JIT)

@@ -224,9 +224,8 @@ def fit_corner(points, *, threshold=None, probability=0.99, max_trials=10_000, r
     l1 = fit1.model
     iters = fit1.iterations
     rejected = []
-    n1 = fit1.n_inliers
     _, X, Z, sub, subX, subZ, idx, scratch, bscratch, above, out = _workspace(n)
-    m, lo1, hi1 = CK.prepare(P, in1, n1, X, Z, sub, subX, subZ, idx)
+    m, n1, lo1, hi1 = CK.prepare(P, in1, X, Z, sub, subX, subZ, idx, scratch)
     a1, b1 = math.cos(l1.phi), math.sin(l1.phi)
     r1 = l1.rho
     auto_gap = max_gap is None
