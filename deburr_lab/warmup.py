@@ -31,13 +31,18 @@ def _corner():
 
     prof = synthetic.make_profile("corner", n_points=600, rng=0)
     assert corner.fit_corner(prof.points, threshold=0.015, rng=0)
-    # A rejected candidate (a ghost line under the first face) and the clutter fit.
+    # A rejected candidate (a ghost line under the first face).
     x = np.linspace(-16.0, 10.0, 520)
     x2 = np.linspace(10.0, 16.0, 121)[1:]
     xg = np.linspace(-10.0, 0.0, 160)
     pts = np.concatenate([np.column_stack((x, 0.0 * x)), np.column_stack((x2, 10.0 - x2)),
                           np.column_stack((xg, -1.0 + 0.1 * xg))])
     corner.fit_corner(pts, threshold=0.015, rng=0)
+    # Points above the second face that are not clutter (a burr): the vertex tests after the
+    # clutter fit.
+    xb = np.linspace(11.0, 12.0, 40)
+    pts = np.concatenate([pts[:640], np.column_stack((xb, 10.5 - xb))])
+    assert corner.fit_corner(pts, threshold=0.015, rng=0)
 
 
 def _fastscan():

@@ -174,6 +174,22 @@ def test_clutter_rejection(rng):
     assert_same(new, ref)
 
 
+def test_points_above_that_are_not_clutter():
+    # A burr-like cluster above the chamfer: the clutter fit runs and finds a short line, so
+    # the candidate goes on to the vertex tests and is the second face.
+    x = np.linspace(-16.0, 10.0, 520)
+    x2 = np.linspace(10.0, 16.0, 101)[1:]
+    xb = np.linspace(11.0, 12.0, 40)
+    pts = np.concatenate([np.column_stack((x, 0.0 * x)), np.column_stack((x2, 10.0 - x2)),
+                          np.column_stack((xb, 10.5 - xb))])
+    pts[:, 1] += np.random.default_rng(2).normal(0, 0.003, pts.shape[0])
+    new, ref = both(pts, threshold=0.015, rng=0)
+    assert new and not new.rejected
+    assert_same(new, ref)
+    # The iterations count the clutter fit: more than the two faces' own.
+    assert new.iterations > new.fits[0].iterations + new.fits[1].iterations
+
+
 def test_parallel_rejection(rng):
     # Two parallel steps: the second line found is parallel to the first.
     x1 = np.linspace(-10, 0, 1500)
