@@ -444,34 +444,74 @@ def finish(family, deg, prm, P, nv, rows, dense, mask, sx, sz, eps_auto, eps_use
     p0 = prm[0]
     p1 = prm[1]
     p2 = prm[2]
-    # one pass: the residuals (lines, circles: Line/Circle.residuals' arithmetic), the oriented
-    # distances, the inliers' finite ones (compacted, branch-free) and their range for the noise
-    # scale, the r2 sums of lines and circles (their residuals are per point: the inliers' own)
+    # the residuals (lines, circles: Line/Circle.residuals' arithmetic) -> oriented distances
+    if family == FAMILY_LINE:
+        for j in range(nv):
+            d[j] = sign * ((px[j] * p0 + pz[j] * p1) - p2)
+    elif family == FAMILY_CIRCLE:
+        for j in range(nv):
+            d[j] = sign * (math.hypot(px[j] - p0, pz[j] - p1) - p2)
+    else:
+        for j in range(nv):
+            d[j] = sign * res[j]
+    # the inliers' finite distances, compacted (branch-free) for the noise scale
     tmp = np.empty(nv + 1)
     nt = 0
     n_inl = 0
-    ss_res = 0.0
-    sum_z = 0.0
-    lo = math.inf
-    hi = -math.inf
     for j in range(nv):
-        if family == FAMILY_LINE:
-            r = (px[j] * p0 + pz[j] * p1) - p2
-        elif family == FAMILY_CIRCLE:
-            r = math.hypot(px[j] - p0, pz[j] - p1) - p2
-        else:
-            r = res[j]
-        dj = sign * r
-        d[j] = dj
+        dj = d[j]
         inl = mask[j]
         n_inl += 1 if inl else 0
         tmp[nt] = dj
-        keep = inl and math.isfinite(dj)
-        nt += 1 if keep else 0
-        lo = min(lo, dj if keep else math.inf)
-        hi = max(hi, dj if keep else -math.inf)
-        ss_res += r * r if inl else 0.0
-        sum_z += pz[j] if inl else 0.0
+        nt += 1 if (inl and math.isfinite(dj)) else 0
+    # their range, and the r2 sums of lines and circles (residuals per point: the inliers' own;
+    # r * r == d * d), in four interleaved lanes (one would wait for every operation)
+    lo0 = math.inf
+    lo1 = math.inf
+    lo2 = math.inf
+    lo3 = math.inf
+    hi0 = -math.inf
+    hi1 = -math.inf
+    hi2 = -math.inf
+    hi3 = -math.inf
+    n4 = nt & ~3
+    for j in range(0, n4, 4):
+        lo0 = min(lo0, tmp[j])
+        lo1 = min(lo1, tmp[j + 1])
+        lo2 = min(lo2, tmp[j + 2])
+        lo3 = min(lo3, tmp[j + 3])
+        hi0 = max(hi0, tmp[j])
+        hi1 = max(hi1, tmp[j + 1])
+        hi2 = max(hi2, tmp[j + 2])
+        hi3 = max(hi3, tmp[j + 3])
+    for j in range(n4, nt):
+        lo0 = min(lo0, tmp[j])
+        hi0 = max(hi0, tmp[j])
+    lo = min(min(lo0, lo1), min(lo2, lo3))
+    hi = max(max(hi0, hi1), max(hi2, hi3))
+    s0 = 0.0
+    s1_ = 0.0
+    s2_ = 0.0
+    s3 = 0.0
+    z0 = 0.0
+    z1 = 0.0
+    z2 = 0.0
+    z3 = 0.0
+    n4 = nv & ~3
+    for j in range(0, n4, 4):
+        s0 += d[j] * d[j] if mask[j] else 0.0
+        s1_ += d[j + 1] * d[j + 1] if mask[j + 1] else 0.0
+        s2_ += d[j + 2] * d[j + 2] if mask[j + 2] else 0.0
+        s3 += d[j + 3] * d[j + 3] if mask[j + 3] else 0.0
+        z0 += pz[j] if mask[j] else 0.0
+        z1 += pz[j + 1] if mask[j + 1] else 0.0
+        z2 += pz[j + 2] if mask[j + 2] else 0.0
+        z3 += pz[j + 3] if mask[j + 3] else 0.0
+    for j in range(n4, nv):
+        s0 += d[j] * d[j] if mask[j] else 0.0
+        z0 += pz[j] if mask[j] else 0.0
+    ss_res = (s0 + s1_) + (s2_ + s3)
+    sum_z = (z0 + z1) + (z2 + z3)
     if n_inl == 0:
         nt = 0
         for j in range(nv):
@@ -500,6 +540,13 @@ def finish(family, deg, prm, P, nv, rows, dense, mask, sx, sz, eps_auto, eps_use
     n_burrs = 0
     j = 0
     while j < nv:
+        # blocks of 8 points without an exceedance are skipped with one test
+        while j + 8 <= nv and not ((d[j] > eps) | (d[j + 1] > eps) | (d[j + 2] > eps)
+                                   | (d[j + 3] > eps) | (d[j + 4] > eps) | (d[j + 5] > eps)
+                                   | (d[j + 6] > eps) | (d[j + 7] > eps)):
+            j += 8
+        if j >= nv:
+            break
         if not d[j] > eps:
             j += 1
             continue
@@ -549,11 +596,27 @@ def finish(family, deg, prm, P, nv, rows, dense, mask, sx, sz, eps_auto, eps_use
             ss_res += e[j] * e[j]
     cnt = n_inl if n_inl > 0 else nv
     mean = sum_z / cnt
-    ss_tot = 0.0
+    # (four interleaved partial sums: one would wait for every addition; r2 is compared to the
+    # pipeline's pairwise numpy sums to ~1e-16 anyway)
+    t0 = 0.0
+    t1 = 0.0
+    t2 = 0.0
+    t3 = 0.0
     all_in = n_inl == 0
-    for j in range(nv):
-        y = pz[j] - mean
-        ss_tot += y * y if (mask[j] or all_in) else 0.0
+    n4 = nv & ~3
+    for j in range(0, n4, 4):
+        y0 = pz[j] - mean
+        y1 = pz[j + 1] - mean
+        y2 = pz[j + 2] - mean
+        y3 = pz[j + 3] - mean
+        t0 += y0 * y0 if (mask[j] or all_in) else 0.0
+        t1 += y1 * y1 if (mask[j + 1] or all_in) else 0.0
+        t2 += y2 * y2 if (mask[j + 2] or all_in) else 0.0
+        t3 += y3 * y3 if (mask[j + 3] or all_in) else 0.0
+    for j in range(n4, nv):
+        y0 = pz[j] - mean
+        t0 += y0 * y0 if (mask[j] or all_in) else 0.0
+    ss_tot = (t0 + t1) + (t2 + t3)
     # the rows (distances rounded to 1 nm as the NPZ writer does); contiguous without dropouts
     if dense:
         for j in range(nv):
