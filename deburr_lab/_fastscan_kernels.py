@@ -644,20 +644,66 @@ def gather_all(X, Z, V, counts, P3, rows, nv_out, sx_out, sz_out):
 
 
 @njit(**_JIT)
-def finish_all(family, deg, PRM, P3, NV, counts, ROWS, MASK, SX, SZ, todo, lo, hi, eps_auto, eps_user,
-               k_eps, precision, mad_to_sigma, max_gap, min_points, iters, xtol, inlier, burr,
-               distance, st_out, eps_out, sigma_out, longest_out, nb_out, r2_out):
-    """:func:`finish` of the profiles ``i`` in ``[lo, hi)`` with ``todo[i]`` (model ``PRM[i]``,
-    points ``P3[i, :NV[i]]`` of ``counts[i]`` rows (rows ``ROWS[i]`` when some were dropped), inliers ``MASK[i, :NV[i]]``, sensor ``(SX[i], SZ[i])``): rows of
-    ``inlier``, ``burr``, ``distance`` written, the scalars into the ``*_out`` arrays."""
+def prm_from_kernel(family, deg, w, prm):
+    """``prm`` (finish's parameters) of a kernel vector ``w`` (``run``'s ``params``): the model's
+    own parameters, as :func:`deburr_lab.ransac._build_model` makes them (a line in the
+    canonical form of :func:`deburr_lab.models._line_canonical`, operation by operation)."""
+    if family == FAMILY_LINE:
+        phi = math.atan2(w[1], w[0])
+        rho = w[2]
+        nx = math.cos(phi)
+        nz = math.sin(phi)
+        if abs(nz) <= 1e-15:
+            phi = 0.0
+            rho = rho if nx > 0 else -rho
+        else:
+            if nz < 0:
+                phi = phi + math.pi
+                rho = -rho
+            phi = math.atan2(math.sin(phi), math.cos(phi))
+        prm[0] = math.cos(phi)
+        prm[1] = math.sin(phi)
+        prm[2] = rho
+    elif family == FAMILY_CIRCLE:
+        prm[0] = w[0]
+        prm[1] = w[1]
+        prm[2] = w[2]
+    else:
+        for j in range(deg + 2):
+            prm[j] = w[j]
+        prm[deg + 2] = 1.0
+
+
+@njit(**_JIT)
+def finish_all(family, deg, W, convert, PRM, P3, NV, counts, ROWS, MASK, SX, SZ, todo, lo, hi,
+               eps_auto, eps_user, k_eps, precision, mad_to_sigma, max_gap, min_points, iters,
+               xtol, inlier, burr, distance, st_out, eps_out, sigma_out, longest_out, nb_out,
+               r2_out):
+    """:func:`finish` of the profiles ``i`` in ``[lo, hi)`` with ``todo[i]``: model ``PRM[i]``
+    (``convert[i]``: made from the kernel vector ``W[i]`` first, :func:`prm_from_kernel`),
+    points ``P3[i, :NV[i]]`` of ``counts[i]`` rows (rows ``ROWS[i]`` when some were dropped),
+    inliers ``MASK[i, :NV[i]]``, sensor ``(SX[i], SZ[i])``: rows of ``inlier``, ``burr`` and
+    ``distance`` written (``distance`` comes in uninitialised: every row of the range is
+    written, NaN where there is no distance), the scalars into the ``*_out`` arrays."""
     for i in range(lo, hi):
+        nv = NV[i]
+        dense = nv == counts[i]
+        drow = distance[i]
+        if not (todo[i] and dense):
+            drow[:] = np.nan
         if not todo[i]:
             continue
-        nv = NV[i]
-        st, e, sg, lg, nb, rr = finish(family, deg, PRM[i], P3[i], nv, ROWS[i], nv == counts[i],
-                                       MASK[i, :nv], SX[i], SZ[i], eps_auto, eps_user, k_eps, precision,
-                                       mad_to_sigma, max_gap, min_points, iters, xtol, inlier[i],
-                                       burr[i], distance[i])
+        if convert[i]:
+            prm_from_kernel(family, deg, W[i], PRM[i])
+        st, e, sg, lg, nb, rr = finish(family, deg, PRM[i], P3[i], nv, ROWS[i], dense,
+                                       MASK[i, :nv], SX[i], SZ[i], eps_auto, eps_user, k_eps,
+                                       precision, mad_to_sigma, max_gap, min_points, iters, xtol,
+                                       inlier[i], burr[i], drow)
+        if dense:
+            if st == OK:
+                drow[nv:] = np.nan
+            else:
+                drow[:] = np.nan
         st_out[i] = st
         eps_out[i] = e
         sigma_out[i] = sg

@@ -214,7 +214,7 @@ def _scan(scan, model, *, eps="auto", sensor=None, threshold=None, probability=0
     n, m = Z.shape
     inlier = np.zeros((n, m), dtype=bool)
     burr = np.zeros((n, m), dtype=bool)
-    distance = np.full((n, m), np.nan)
+    distance = np.empty((n, m))     # every row is written by finish_all (NaN where empty)
     model_arr = np.full(n, "", dtype="<U12")
     r2, eps_out, pvalue = (np.full(n, np.nan) for _ in range(3))
     iterations = np.zeros(n, dtype=np.int64)
@@ -243,10 +243,10 @@ def _scan(scan, model, *, eps="auto", sensor=None, threshold=None, probability=0
             sx_[:] = sensor[0]
             sz_[:] = sensor[1]
 
-    def finish_range(lo, hi, PRM, P, rows, mask, a=0, b=None):
-        """finish_all of profiles lo..hi-1, whose buffers (PRM, P, rows, mask) start at lo;
-        only their local rows a..b-1."""
-        FK.finish_all(family, deg, PRM, P, NV[lo:hi], counts[lo:hi], rows, mask, SX[lo:hi],
+    def finish_range(lo, hi, W, conv, PRM, P, rows, mask, a=0, b=None):
+        """finish_all of profiles lo..hi-1, whose buffers (W, conv, PRM, P, rows, mask) start at
+        lo; only their local rows a..b-1."""
+        FK.finish_all(family, deg, W, conv, PRM, P, NV[lo:hi], counts[lo:hi], rows, mask, SX[lo:hi],
                       SZ[lo:hi], fitted[lo:hi], a, hi - lo if b is None else b, eps_auto,
                       eps_user, k_eps, precision, mad, max_gap, min_points, iters_foot, xtol,
                       inlier[lo:hi], burr[lo:hi], distance[lo:hi], st_o[lo:hi], e_o[lo:hi],
@@ -261,12 +261,14 @@ def _scan(scan, model, *, eps="auto", sensor=None, threshold=None, probability=0
     # in a second thread while the next one is fitted (scans of THREAD_MIN_PROFILES or more).
     state = dict(init=no_init, ratio=None, n_inl=0, have=False)
 
-    def fit_here(i, P, mrow):
-        """Profile ``i`` (points ``P[:nv]``, inliers into ``mrow[:nv]``); its prm or None."""
+    def fit_here(i, P, mrow, j, wbuf, conv, prm_buf):
+        """Profile ``i`` (points ``P[:nv]``, inliers into ``mrow[:nv]``), its model into row ``j``
+        of the chunk's buffers (the kernel vector into ``wbuf`` with ``conv`` set, or finish's
+        prm into ``prm_buf``); whether it fitted."""
         nonlocal thr
         nv = int(NV[i])
         if nv < need:
-            return None
+            return False
         pts = P[:nv]
         mv = mrow[:nv]
         seed = int(seeds[i])
@@ -313,18 +315,25 @@ def _scan(scan, model, *, eps="auto", sensor=None, threshold=None, probability=0
                     thr = float(cold[0].threshold)
             else:
                 messages[i] = f"{name} fit failed: {reason or 'no model found'}"
-                return None
+                return False
         if from_kernel:
-            prm, init = _from_kernel(family, deg, best[0])
+            init = best[0][:kw_]
+            wbuf[j, :kw_] = init
+            conv[j] = True
         else:
             prm, init = _from_model(family, deg, best[0].model, ransac_mod)
-        state.update(init=np.asarray(init, dtype=np.float64), ratio=best[4] / nv,
-                     n_inl=int(best[4]), have=True)
+            init = np.asarray(init, dtype=np.float64)
+            prm_buf[j] = prm
+            conv[j] = False
+        state["init"] = init
+        state["ratio"] = best[4] / nv
+        state["n_inl"] = best[4]
+        state["have"] = True
         if best[1] is not mv:
             mv[:] = best[1]
         iterations[i] = best[2]
         fitted[i] = True
-        return prm
+        return True
 
     def synced(i, P):
         """Whether run_track started at profile ``i`` (a cold fit) leaves the Tracker's state
@@ -345,7 +354,8 @@ def _scan(scan, model, *, eps="auto", sensor=None, threshold=None, probability=0
         start = 0
     else:
         bufs = [(np.empty((chunk, m, 2)), np.empty((chunk, m), dtype=np.int64),
-                 np.zeros((chunk, m), dtype=np.bool_), np.zeros((chunk, K)))
+                 np.zeros((chunk, m), dtype=np.bool_), np.zeros((chunk, K)),
+                 np.zeros((chunk, kw_)), np.zeros(chunk, dtype=np.bool_))
                 for _ in range(2 if threaded else 1)]
         if threaded:
             free, work, failed = queue.SimpleQueue(), queue.SimpleQueue(), []
@@ -360,7 +370,8 @@ def _scan(scan, model, *, eps="auto", sensor=None, threshold=None, probability=0
                     try:
                         if not failed:
                             buf_, lo_, hi_ = job
-                            finish_range(lo_, hi_, buf_[3], buf_[0], buf_[1], buf_[2])
+                            finish_range(lo_, hi_, buf_[4], buf_[5], buf_[3], buf_[0],
+                                         buf_[1], buf_[2])
                     except BaseException as exc:    # re-raised by the fitting thread
                         failed.append(exc)
                     free.put(job[0])
@@ -375,7 +386,7 @@ def _scan(scan, model, *, eps="auto", sensor=None, threshold=None, probability=0
                 return free.get()
         else:
             def flush(buf_, lo_, hi_):
-                finish_range(lo_, hi_, buf_[3], buf_[0], buf_[1], buf_[2])
+                finish_range(lo_, hi_, buf_[4], buf_[5], buf_[3], buf_[0], buf_[1], buf_[2])
                 return buf_
 
         buf = bufs[0] if not threaded else free.get()
@@ -383,15 +394,13 @@ def _scan(scan, model, *, eps="auto", sensor=None, threshold=None, probability=0
         try:
             for c0 in range(0, n, chunk):
                 c1 = min(n, c0 + chunk)
-                P, rows, mask, prm_buf = buf
+                P, rows, mask, prm_buf, wbuf, conv = buf
                 mask[:] = False
                 gather(c0, c1, P[: c1 - c0], rows[: c1 - c0])
                 for j in range(c1 - c0):
                     i = c0 + j
-                    prm = fit_here(i, P[j], mask[j])
-                    if prm is None:
+                    if not fit_here(i, P[j], mask[j], j, wbuf, conv, prm_buf):
                         continue
-                    prm_buf[j] = prm
                     if probes < MAX_PROBES and thr is not None and i + 1 < n:
                         probes += 1
                         if synced(i, P[j]):
@@ -425,24 +434,23 @@ def _scan(scan, model, *, eps="auto", sensor=None, threshold=None, probability=0
         fitted[start:] = ok_k
         iterations[start:][ok_k] = ST[a:, 1][ok_k]
         PRM = np.zeros((rest, K))
-        for j in (np.flatnonzero(ok_k) + a).tolist():
-            PRM[j] = _from_kernel(family, deg, KP[j])[0]
+        conv = np.ones(rest, dtype=np.bool_)
         for j in np.flatnonzero(~ok_k).tolist():
             fail_stats[start + j] = (float(COST[a + j]), int(ST[a + j, 3]), int(ST[a + j, 4]),
                                      int(ST[a + j, 1]))
         # --- burrs, distances, r2 (two threads on long scans) ---
         if threaded and rest - a >= 2:
             half = a + (rest - a) // 2
-            helper = threading.Thread(target=finish_range, args=(lo, n, PRM, P, rows, MASK,
-                                                                 half, rest),
+            helper = threading.Thread(target=finish_range, args=(lo, n, KP, conv, PRM, P, rows,
+                                                                 MASK, half, rest),
                                       name="fastscan-burrs", daemon=True)
             helper.start()
             try:
-                finish_range(lo, n, PRM, P, rows, MASK, a, half)
+                finish_range(lo, n, KP, conv, PRM, P, rows, MASK, a, half)
             finally:
                 helper.join()
         else:
-            finish_range(lo, n, PRM, P, rows, MASK, a, rest)
+            finish_range(lo, n, KP, conv, PRM, P, rows, MASK, a, rest)
     nv_list = NV.tolist()
 
     # messages (in profile order, as the pipeline yields them)

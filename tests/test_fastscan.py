@@ -230,3 +230,24 @@ def test_failures_and_the_run_track_hand_over(family, probes, monkeypatch):
         _assert_same(arrays, _scan_arrays(scan, ref_results))
         assert messages == [r.message for r in ref_results if not hasattr(r, "burrs")]
         assert len(messages) >= 3 and arrays["model"][2] == family
+
+
+def test_compiled_kernel_vector_conversion_is_the_python_one():
+    """finish_all turns run()'s kernel vectors into the model parameters itself: bit for bit
+    what fastscan._from_kernel (ransac._build_model's arithmetic) gives, signs and the
+    vertical-normal edge cases included."""
+    from deburr_lab import _fastscan_kernels as FK
+    from deburr_lab.fastscan import _CIRCLE, _LINE, _POLY, _from_kernel
+
+    rng = np.random.default_rng(0)
+    vecs = [rng.normal(size=3) * s for s in (1e-3, 1.0, 50.0) for _ in range(300)]
+    vecs += [np.array(v, float) for v in ([0.0, 1.0, 2.0], [0.0, -1.0, 2.0], [1.0, 0.0, -3.0],
+                                          [-1.0, 0.0, 3.0], [1.0, 1e-16, 1.0],
+                                          [-1.0, -1e-16, 1.0], [-0.6, -0.8, 0.1])]
+    for family, deg in ((_LINE, 1), (_CIRCLE, 0), (_POLY, 1), (_POLY, 4)):
+        for v in vecs:
+            w = np.concatenate([v, rng.normal(size=deg + 4)])
+            want = _from_kernel(family, deg, w)[0]
+            got = np.zeros(want.shape[0])
+            FK.prm_from_kernel(family, deg, w, got)
+            assert got.tobytes() == want.tobytes(), (family, deg, v)
