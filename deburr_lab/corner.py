@@ -20,20 +20,19 @@ import threading
 import numpy as np
 
 from deburr_lab.errors import DataError
-from deburr_lab.ransac import (CORNER_MAX_X_OVERLAP, CORNER_MIN_SIN, CORNER_RAY_FRACTION,
-                               CORNER_TOP_COVER, CORNER_TOP_FRACTION, LO_STEPS, CornerResult,
-                               _check_points, _failure, _min_inliers, _NO_INIT,
-                               _ok_result, ransac)
 
 __all__ = ["fit_corner"]
 
-_K = None       # deburr_lab._ransac_kernels (imported on first use: numba)
+# Imported on first use: deburr_lab.ransac (which may import this module at its end, to
+# delegate its fit_corner here), and the kernels (numba).
+_R = None       # deburr_lab.ransac
+_K = None       # deburr_lab._ransac_kernels
 _CK = None      # deburr_lab._corner_kernels
 _CORNER = None  # models.Corner
 _LINE = None    # models.Line
 _WHY = None     # rejection reasons by status
 _O_VX = _O_VZ = _O_PHI1 = _O_PHI2 = _O_CXX = _O_CXZ = _O_CZZ = None
-_CORNER_FIELDS = tuple(CornerResult.__dataclass_fields__)
+_CORNER_FIELDS = None
 _PARALLEL_TOL = 1e-9  # models.PARALLEL_TOL
 # An int rng's draws are computed ahead (see fit_corner) for up to this many candidates.
 MAX_PRECOMPUTED = 64
@@ -42,10 +41,12 @@ WORKSPACE_MAX = 1 << 16
 
 
 def _kernels():
-    global _K, _CK, _CORNER, _LINE, _WHY, _O_VX, _O_VZ, _O_PHI1, _O_PHI2, _O_CXX, _O_CXZ, _O_CZZ
-    from deburr_lab import _corner_kernels, _ransac_kernels, models
+    global _R, _K, _CK, _CORNER, _LINE, _WHY, _CORNER_FIELDS
+    global _O_VX, _O_VZ, _O_PHI1, _O_PHI2, _O_CXX, _O_CXZ, _O_CZZ
+    from deburr_lab import _corner_kernels, _ransac_kernels, models, ransac
 
-    _CK, _CORNER, _LINE = _corner_kernels, models.Corner, models.get_model("line")
+    _R, _CK, _CORNER, _LINE = ransac, _corner_kernels, models.Corner, models.get_model("line")
+    _CORNER_FIELDS = tuple(ransac.CornerResult.__dataclass_fields__)
     _WHY = _why()
     # (slots of the kernels' output vector read on the accepted path)
     _O_VX, _O_VZ, _O_PHI1, _O_PHI2 = _CK.O_VX, _CK.O_VZ, _CK.O_PHI1, _CK.O_PHI2
@@ -78,19 +79,20 @@ def _fit_line(P, thr, log1mp, max_trials, refine, draw, need):
     seed from ``draw()`` (the Generator's ``bit_generator.random_raw``, or the same draws
     precomputed) as ``ransac._rng_seed`` takes it."""
     n = P.shape[0]
+    R = _R
     if n < 2:
-        return _failure(None, n, 0, 0, thr, f"too few points ({n} < 2 needed for a line sample)",
-                        "msac")
+        return R._failure(None, n, 0, 0, thr,
+                          f"too few points ({n} < 2 needed for a line sample)", "msac")
     K = _K
     seed = int(draw() & 0xFFFFFFFF)
     mask = np.empty(n, np.bool_)
     status, w, iters, t_max, cost, n_inl, n_degen, n_refits = K.run(
-        0, P, 0, thr, log1mp, max_trials, True, refine, seed, False, _NO_INIT, False, LO_STEPS,
-        mask)
+        0, P, 0, thr, log1mp, max_trials, True, refine, seed, False, R._NO_INIT, False,
+        R.LO_STEPS, mask)
     if status == K.NOT_FINITE:
         raise DataError(None, "points contain NaN or inf (drop dropouts before fitting)")
     if not math.isfinite(cost) or (n_inl == 0 and n_degen >= iters):
-        return _failure(None, n, iters, t_max, thr, "all samples degenerate", "msac", n_degen)
+        return R._failure(None, n, iters, t_max, thr, "all samples degenerate", "msac", n_degen)
     # ransac._build_model and the extent of ransac._ransac_kernel, for a line.
     wl = w.tolist()
     fitted = _LINE(math.atan2(wl[1], wl[0]), wl[2])
@@ -104,10 +106,10 @@ def _fit_line(P, thr, log1mp, max_trials, refine, draw, need):
         # (min, max) of (t0, t1), as the builtins pick them
         fitted.t_range = (t1 if t1 < t0 else t0, t1 if t1 > t0 else t0)
     if n_inl < need:
-        return _failure(None, n, iters, t_max, thr, f"too few inliers ({n_inl} < {need})", "msac",
-                        n_degen, model=fitted, inliers=mask, n_inliers=n_inl, score=cost,
-                        refits=n_refits)
-    return _ok_result(fitted, mask, iters, t_max, cost, thr, n_inl, n_degen, n_refits, "msac")
+        return R._failure(None, n, iters, t_max, thr, f"too few inliers ({n_inl} < {need})",
+                          "msac", n_degen, model=fitted, inliers=mask, n_inliers=n_inl,
+                          score=cost, refits=n_refits)
+    return R._ok_result(fitted, mask, iters, t_max, cost, thr, n_inl, n_degen, n_refits, "msac")
 
 
 _CLUTTER = -1  # (a status of the clutter test, which runs here)
@@ -124,17 +126,17 @@ def _why():
 def _fail(n, reason, thr, fits=(), in1=None, rejected=(), iters=0):
     """A failed :class:`CornerResult` (as the reference's ``fail``)."""
     empty = np.zeros(n, bool)
-    return CornerResult(model=None, lines=tuple(f.model for f in fits), fits=tuple(fits),
-                        inliers1=empty if in1 is None else in1, inliers2=empty,
-                        corner=np.full(2, np.nan), corner_cov=np.full((2, 2), np.nan),
-                        success=False, reason=reason,
-                        threshold=float(thr if thr is not None else np.nan),
-                        rejected=tuple(rejected), iterations=iters)
+    return _R.CornerResult(model=None, lines=tuple(f.model for f in fits), fits=tuple(fits),
+                           inliers1=empty if in1 is None else in1, inliers2=empty,
+                           corner=np.full(2, np.nan), corner_cov=np.full((2, 2), np.nan),
+                           success=False, reason=reason,
+                           threshold=float(thr if thr is not None else np.nan),
+                           rejected=tuple(rejected), iterations=iters)
 
 
 def _result(*values):
     """A :class:`CornerResult` without the frozen dataclass's per-field ``__setattr__``."""
-    res = object.__new__(CornerResult)
+    res = object.__new__(_R.CornerResult)
     res.__dict__.update(zip(_CORNER_FIELDS, values))
     return res
 
@@ -178,7 +180,8 @@ def fit_corner(points, *, threshold=None, probability=0.99, max_trials=10_000, r
     """
     K = _K or _kernels()
     CK = _CK
-    pts = _check_points(points)  # (non-finite points: the first line fit raises)
+    R = _R
+    pts = R._check_points(points)  # (non-finite points: the first line fit raises)
     n_cand = int(max_candidates)
     draw = None
     if (threshold is not None and (type(rng) is int or isinstance(rng, np.integer))
@@ -194,7 +197,7 @@ def fit_corner(points, *, threshold=None, probability=0.99, max_trials=10_000, r
     n = pts.shape[0]
     min_face = max(10, n // 100) if min_face is None else int(min_face)
     if threshold is None:
-        fit1 = ransac(pts, "line", threshold=None, rng=gen, probability=probability,
+        fit1 = R.ransac(pts, "line", threshold=None, rng=gen, probability=probability,
                       max_trials=max_trials, refine=refine, min_inliers=min_face)
         if not fit1:
             return _fail(n, f"first face: {fit1.reason}", fit1.threshold, iters=fit1.iterations)
@@ -213,7 +216,7 @@ def fit_corner(points, *, threshold=None, probability=0.99, max_trials=10_000, r
     P = np.ascontiguousarray(pts)
     log1mp = math.log1p(-probability)
     refine = bool(refine)
-    need = _min_inliers(min_face, 2)
+    need = R._min_inliers(min_face, 2)
     if draw is None:
         draw = gen.bit_generator.random_raw
     if threshold is not None:
@@ -244,7 +247,7 @@ def fit_corner(points, *, threshold=None, probability=0.99, max_trials=10_000, r
         n2 = fit2.n_inliers
         a2, b2 = math.cos(l2.phi), math.sin(l2.phi)
         sin = abs(float(a1 * b2 - b1 * a2))
-        if sin < CORNER_MIN_SIN:
+        if sin < R.CORNER_MIN_SIN:
             rejected.append(f"parallel to the first face (|sin| = {sin:.3f})")
             m = CK.drop(sub, subX, subZ, idx, m, mask2)
             continue
@@ -255,24 +258,24 @@ def fit_corner(points, *, threshold=None, probability=0.99, max_trials=10_000, r
             in2 = np.empty(n, np.bool_)
         r2 = l2.rho
         code = CK.guard(X, Z, in1, n1, lo1, hi1, a1, b1, r1, subX, subZ, m, mask2, n2, a2, b2,
-                        r2, thr, min_face, CORNER_MAX_X_OVERLAP, CORNER_TOP_FRACTION, auto_gap,
-                        gap_arg, CORNER_RAY_FRACTION, idx, above, scratch, bscratch, out, in1c,
-                        in2)
+                        r2, thr, min_face, R.CORNER_MAX_X_OVERLAP, R.CORNER_TOP_FRACTION,
+                        auto_gap, gap_arg, R.CORNER_RAY_FRACTION, idx, above, scratch, bscratch,
+                        out, in1c, in2)
         if code == CK.CLUTTER_TEST:
             top_pts = above[: int(out[CK.O_ABOVE])]
             top = _fit_line(top_pts, thr, log1mp, max_trials, refine, draw, need)
             iters += top.iterations
             clutter = False
-            if top and top.n_inliers >= CORNER_TOP_FRACTION * n2:
+            if top and top.n_inliers >= R.CORNER_TOP_FRACTION * n2:
                 xt = top_pts[:, 0][top.inliers]
-                clutter = (xt.max() - xt.min()) >= CORNER_TOP_COVER * (out[CK.O_HI2]
-                                                                       - out[CK.O_LO2])
+                span = out[CK.O_HI2] - out[CK.O_LO2]
+                clutter = (xt.max() - xt.min()) >= R.CORNER_TOP_COVER * span
             if clutter:
                 code = _CLUTTER
             else:
                 code = CK.decide(X, Z, in1, n1, a1, b1, r1, m, mask2, a2, b2, r2, thr, auto_gap,
-                                 gap_arg, CORNER_RAY_FRACTION, idx, scratch, bscratch, out, in1c,
-                                 in2)
+                                 gap_arg, R.CORNER_RAY_FRACTION, idx, scratch, bscratch, out,
+                                 in1c, in2)
         if code == CK.ACCEPT:
             o = out.tolist()
             vx, vz, phi1, phi2 = o[_O_VX], o[_O_VZ], o[_O_PHI1], o[_O_PHI2]

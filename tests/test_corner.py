@@ -9,6 +9,10 @@ from deburr_lab import ransac as R
 from deburr_lab.errors import DataError
 from deburr_lab.synthetic import make_profile
 
+# The reference: ransac's own implementation (kept as _fit_corner_reference once ransac.fit_corner
+# delegates to corner.fit_corner).
+REFERENCE = getattr(R, "_fit_corner_reference", R.fit_corner)
+
 # Vertex and covariance: closed-form solve and reassociated sums instead of LAPACK and numpy's
 # pairwise sums (a few ulps); everything else is compared exactly. A noise-free face has a
 # covariance of rounding errors alone (~1e-34 mm**2): COV_ATOL (a vertex sigma of 1e-12 mm).
@@ -68,11 +72,11 @@ def both(points, **kw):
         g_ref = np.random.Generator(type(rng.bit_generator)())
         g_ref.bit_generator.state = rng.bit_generator.state
         new = C.fit_corner(points, rng=g_new, **kw)
-        ref = R.fit_corner(points, rng=g_ref, **kw)
+        ref = REFERENCE(points, rng=g_ref, **kw)
         # The Generators advanced alike.
         assert g_new.bit_generator.state == g_ref.bit_generator.state
         return new, ref
-    return C.fit_corner(points, rng=rng, **kw), R.fit_corner(points, rng=rng, **kw)
+    return C.fit_corner(points, rng=rng, **kw), REFERENCE(points, rng=rng, **kw)
 
 
 # ------------------------------------------------------------------- seeded synthetic profiles
@@ -120,6 +124,11 @@ def test_same_result_on_the_benchmark_mix():
         new, ref = both(prof.points, threshold=thr, rng=1000 + k)
         assert new, new.reason
         assert_same(new, ref)
+
+
+def test_the_reference_is_not_the_fast_path():
+    assert REFERENCE is not C.fit_corner
+    assert R.fit_corner in (REFERENCE, C.fit_corner)
 
 
 def test_same_seed_same_result():
@@ -282,7 +291,7 @@ def test_bad_input_raises_like_the_reference():
              (pts, dict(threshold=0.01, max_trials=0)), (pts[:, :1], dict(threshold=0.01))]
     for p, kw in cases:
         with pytest.raises(DataError) as e_ref:
-            R.fit_corner(p, rng=0, **kw)
+            REFERENCE(p, rng=0, **kw)
         with pytest.raises(DataError) as e_new:
             C.fit_corner(p, rng=0, **kw)
         assert str(e_new.value) == str(e_ref.value)
