@@ -42,17 +42,13 @@ _JIT = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
 @njit(**_JIT)
 def gather(X, Z, V, i, k, P, rows):
     """Valid rows (``V`` and finite x, z) of the first ``k`` rows of profile ``i`` into
-    ``P[:nv]`` (x, z) and ``rows[:nv]``.
+    ``P[:nv]`` (x, z) and ``rows[:nv]``; ``rows`` is written only when a row is dropped
+    (``nv < k``; else the rows are ``0..nv-1``).
 
-    ``rows`` is written only when a row is dropped (``nv < k``; else the rows are ``0..nv-1``).
     Returns ``(nv, sx, sz)`` with ``(sx, sz)`` :func:`deburr_lab.burrs.default_sensor` of the
-    points: ``(mean x, max z + max(x span, z span, 10 mm))`` (NaN when ``nv == 0``)."""
+    points: ``(mean x, max z + max(x span, z span, 10 mm))`` (NaN when ``nv == 0``; the mean
+    summed in four lanes, not numpy's pairwise order: it only places the sensor)."""
     nv = 0
-    sxs = 0.0
-    xlo = math.inf
-    xhi = -math.inf
-    zlo = math.inf
-    zhi = -math.inf
     dense = True       # rows[:nv] are 0..nv-1 (written only from the first gap on)
     for j in range(k):
         x = X[i, j]
@@ -63,17 +59,64 @@ def gather(X, Z, V, i, k, P, rows):
             if not dense:
                 rows[nv] = j
             nv += 1
-            sxs += x
-            xlo = min(xlo, x)
-            xhi = max(xhi, x)
-            zlo = min(zlo, z)
-            zhi = max(zhi, z)
         elif dense:
             dense = False
             for q in range(nv):
                 rows[q] = q
     if nv == 0:
         return 0, math.nan, math.nan
+    # sums and ranges in four interleaved lanes (one would wait for every operation)
+    s0 = 0.0
+    s1 = 0.0
+    s2 = 0.0
+    s3 = 0.0
+    xl0 = xl1 = xl2 = xl3 = math.inf
+    xh0 = xh1 = xh2 = xh3 = -math.inf
+    zl0 = zl1 = zl2 = zl3 = math.inf
+    zh0 = zh1 = zh2 = zh3 = -math.inf
+    n4 = nv & ~3
+    for j in range(0, n4, 4):
+        x0 = P[j, 0]
+        x1 = P[j + 1, 0]
+        x2 = P[j + 2, 0]
+        x3 = P[j + 3, 0]
+        z0 = P[j, 1]
+        z1 = P[j + 1, 1]
+        z2 = P[j + 2, 1]
+        z3 = P[j + 3, 1]
+        s0 += x0
+        s1 += x1
+        s2 += x2
+        s3 += x3
+        xl0 = min(xl0, x0)
+        xl1 = min(xl1, x1)
+        xl2 = min(xl2, x2)
+        xl3 = min(xl3, x3)
+        xh0 = max(xh0, x0)
+        xh1 = max(xh1, x1)
+        xh2 = max(xh2, x2)
+        xh3 = max(xh3, x3)
+        zl0 = min(zl0, z0)
+        zl1 = min(zl1, z1)
+        zl2 = min(zl2, z2)
+        zl3 = min(zl3, z3)
+        zh0 = max(zh0, z0)
+        zh1 = max(zh1, z1)
+        zh2 = max(zh2, z2)
+        zh3 = max(zh3, z3)
+    for j in range(n4, nv):
+        x0 = P[j, 0]
+        z0 = P[j, 1]
+        s0 += x0
+        xl0 = min(xl0, x0)
+        xh0 = max(xh0, x0)
+        zl0 = min(zl0, z0)
+        zh0 = max(zh0, z0)
+    sxs = (s0 + s1) + (s2 + s3)
+    xlo = min(min(xl0, xl1), min(xl2, xl3))
+    xhi = max(max(xh0, xh1), max(xh2, xh3))
+    zlo = min(min(zl0, zl1), min(zl2, zl3))
+    zhi = max(max(zh0, zh1), max(zh2, zh3))
     span = max(xhi - xlo, zhi - zlo, 10.0)
     return nv, sxs / nv, zhi + span
 
