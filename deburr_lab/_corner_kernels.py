@@ -2,24 +2,27 @@
 
 Private to :mod:`deburr_lab.corner`. The line fits themselves run in
 :func:`deburr_lab._ransac_kernels.run`, called from Python (so that its own cache stays the only
-compiled copy of it); around them, three calls per candidate face:
+compiled copy of it); around them, one call after the first face and one per candidate:
 
-- :func:`prepare`: after the first face, the points off it (contiguous, with their row numbers)
-  for the second fit, the 2-98 % x-span of the first face's inliers and the x range of all points;
-- :func:`guard`: everything the rejection rules of one candidate look at, in one call: the
-  x-overlap with the first face, the candidate's own x-span, the points above it in that span
-  (written out for the clutter fit), the vertex, the nearest inlier of each face to it and the
-  side counts of each face's inliers along its line (the ray test);
-- :func:`drop` (a rejected candidate: its inliers leave the remaining points) or :func:`finish`
-  (the accepted one: the second face's mask, both masks clipped to their rays, and the sums of
-  the vertex covariance).
+- :func:`prepare`: the points' columns, the points off the first face (contiguous, with their
+  row numbers) for the second fit, and the first face's 2-98 % x-span;
+- :func:`guard`: the rejection tests of a candidate in the reference's order - the x-overlap
+  with the first face (ghost), the points above it inside its own x-span (the clutter test's
+  precondition: the caller then fits them and calls :func:`decide` unless they are clutter),
+  the vertex, the faces' nearest inliers to it (max_gap) and their side counts (a ray) - and for
+  the accepted candidate the second face's mask, both masks clipped to their rays and the
+  vertex covariance. It returns a status (``ACCEPT``, ``GHOST``, ``CLUTTER_TEST``,
+  ``NO_VERTEX``, ``FAR``, ``NOT_A_RAY``) and its numbers in an output vector (``O_*``);
+- :func:`drop`: a rejected candidate's inliers leave the remaining points.
 
 The arithmetic follows :func:`deburr_lab.ransac.fit_corner` and its helpers (``_span``,
-``_x_overlap``, ``_nearest``, ``_ray_angle``, ``_line_cov_terms``) operation by operation, on
-the same rows in the same order, without building the sub-arrays (mask passes instead of fancy
-indexing). Two places differ only by rounding: the vertex is solved in closed form (LU with
-partial pivoting, as LAPACK, but without its reciprocal scaling and fused multiply-adds) and the
-covariance sums run in sequential instead of numpy's pairwise / BLAS order (~1e-16 relative).
+``_x_overlap``, ``_nearest``, ``_ray_angle``, ``_line_cov_terms``, ``_vertex_cov``) operation by
+operation on the same rows, without building sub-arrays (mask passes instead of fancy indexing),
+so that every count, mask and comparison is the reference's. Two places differ only by rounding:
+the vertex is solved in closed form (LU with partial pivoting, as LAPACK, but without its
+reciprocal scaling and fused multiply-adds), and the covariance sums are reassociated (and use
+fused multiply-adds) instead of numpy's pairwise / BLAS order (~1e-15 relative). An int ``rng``'s
+draws come from :func:`pcg64_draws` (numpy's SeedSequence and PCG64), bit for bit.
 """
 import math
 
@@ -167,47 +170,10 @@ def _min_bits(D, k):
 
 
 @njit(**_JIT)
-def _ray_counts(X, Z, k, mask, n_face, dx, dz, vx, vz, D):
-    """``ransac._nearest`` (squared) and ``ransac._ray_angle``'s side and fraction for the
-    points ``(X[i], Z[i])``, ``i < k``, with ``mask`` (exact: comparisons, integer counts and a
-    minimum)."""
-    nonneg = 0
-    pos = 0
-    neg = 0
-    for i in range(k):
-        f = mask[i]
-        ex = X[i] - vx
-        ez = Z[i] - vz
-        d = ex * ex + ez * ez
-        D[i] = d if f else BIG
-        t = ex * dx + ez * dz
-        nonneg += f & (t >= 0)
-        pos += f & (t > 0)
-        neg += f & (t < 0)
-    return _ray_result(D, k, nonneg, pos, neg, n_face)
-
-
-@njit(**_JIT)
-def _ray_counts_rows(A, k, mask, n_face, dx, dz, vx, vz, D):
-    """:func:`_ray_counts` for the rows ``A[:k]`` of an (N, 2) array."""
-    nonneg = 0
-    pos = 0
-    neg = 0
-    for i in range(k):
-        f = mask[i]
-        ex = A[i, 0] - vx
-        ez = A[i, 1] - vz
-        d = ex * ex + ez * ez
-        D[i] = d if f else BIG
-        t = ex * dx + ez * dz
-        nonneg += f & (t >= 0)
-        pos += f & (t > 0)
-        neg += f & (t < 0)
-    return _ray_result(D, k, nonneg, pos, neg, n_face)
-
-
-@njit(**_JIT)
 def _ray_result(D, k, nonneg, pos, neg, n_face):
+    """``ransac._nearest`` (squared: the minimum of ``D[:k]``, the face's squared distances to
+    the vertex, BIG off the face) and ``ransac._ray_angle``'s side and fraction from the counts
+    of the face's inliers at ``t >= 0``, ``t > 0`` and ``t < 0`` along its line."""
     best = _min_bits(D, k)
     side = 1.0 if nonneg * 2 >= n_face else -1.0
     cnt = pos if side > 0 else neg

@@ -1,18 +1,23 @@
 """Two-line processed edge (paper 2.4, Fig. 13): the fast implementation of ``fit_corner``.
 
-Same function, same results as :func:`deburr_lab.ransac.fit_corner` (the reference, which
-delegates here): the same line fits with the same seeds, the same guards in the same order, the
-same :class:`~deburr_lab.ransac.CornerResult`. What changed is where the time goes: the line
-fits call the compiled loop (:func:`deburr_lab._ransac_kernels.run`) directly, and all the
-per-candidate arithmetic around them - the points left by the first face, the x-overlap and
-x-spans, the points above a candidate, the vertex, the nearest inliers, the ray tests, the ray
-clipping of the masks and the covariance sums - runs in three compiled passes
-(:mod:`deburr_lab._corner_kernels`) instead of ~100 numpy calls. A 3,200-point profile then costs
-the two line fits and ~10 us besides.
+Same function, same results as the reference :func:`deburr_lab.ransac.fit_corner`: the same
+line fits with the same seeds, the same guards in the same order, the same
+:class:`~deburr_lab.ransac.CornerResult` (models, masks, iterations, rejection reasons; the vertex
+and its covariance up to float rounding). What changed is where the time goes (3,200 points:
+~310 -> ~70 us here, of which ~37 us are the two line fits):
 
-The vertex and its covariance agree with the reference up to float rounding (closed-form 2 x 2
-solve and sequential sums instead of LAPACK and numpy's pairwise sums); models, masks, counts and
-reasons are the same.
+- the line fits call the compiled loop (:func:`deburr_lab._ransac_kernels.run`) directly,
+  building the models and :class:`~deburr_lab.ransac.RansacResult` as :func:`ransac` does;
+- everything around them - the points left by the first face, the x-spans and x-overlap, the
+  points above a candidate, the vertex, the nearest inliers, the ray tests, the ray clipping of
+  the masks and the covariance - runs in two compiled calls (:mod:`deburr_lab._corner_kernels`)
+  instead of ~100 numpy calls;
+- an int ``rng`` gives the draws of ``numpy.random.default_rng(rng)`` without building the
+  Generator (at the cost of the draws alone); a Generator is drawn from as before;
+- scratch arrays are kept per thread between calls.
+
+:mod:`deburr_lab.ransac` is imported on first use, so ransac.py may bind its ``fit_corner`` to
+this one at its end.
 """
 import math
 import threading
