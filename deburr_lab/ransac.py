@@ -1346,3 +1346,10 @@ def track(sections, model, *, threshold=None, counts=None, probability=0.99, max
                        refits=stats[:, 5].copy(), score=cost, success=success,
                        cold=stats[:, 6].astype(bool), reason=reason, threshold=threshold,
                        _kernel=kparams)
+
+
+# The compiled two-line corner fit (deburr_lab.corner: the same guards and results, ~4x faster)
+# takes over the public name; the numpy implementation above stays as the readable reference
+# that tests/test_corner.py checks it against. (corner imports this module on first use only.)
+_fit_corner_reference = fit_corner
+from deburr_lab.corner import fit_corner  # noqa: E402
