@@ -1,21 +1,23 @@
 """Compiled per-profile steps of :mod:`deburr_lab.fastscan` (numba, cached on disk).
 
-Private to :mod:`deburr_lab.fastscan`. Two calls per profile besides the RANSAC loop itself
-(:func:`deburr_lab._ransac_kernels.run`, called from Python so that its own cache stays the
-only compiled copy of it):
+Private to :mod:`deburr_lab.fastscan`. Whole-scan (or chunk) calls around the RANSAC kernels of
+:mod:`deburr_lab._ransac_kernels` (called from Python, so that their own cache stays the only
+compiled copy of them):
 
-- :func:`gather`: the valid rows of profile ``i`` of a scan -> contiguous points + row numbers;
-- :func:`finish`: from the fitted model (family parameters, see below) and the fit's inlier
-  mask, everything the scan's NPZ needs: the oriented distances (rounded to 1 nm as the NPZ
-  writer does), the automatic epsilon, the exceedance chains and burr mask, the longest run,
-  the burr count and the fit's r2, written straight into the rows of the (N, M) output arrays.
+- :func:`gather_all` (:func:`gather` per profile): the valid rows of each profile -> contiguous
+  points (+ row numbers when a row was dropped) and the default sensor position;
+- :func:`finish_all` (:func:`finish` per profile): from the fitted model (a kernel vector turned
+  into the family parameters by :func:`prm_from_kernel`, see below) and the fit's inlier mask,
+  everything the scan's NPZ needs: the oriented distances (rounded to 1 nm as the NPZ writer
+  does), the automatic epsilon, the exceedance chains and burr mask, the longest run, the burr
+  count and the fit's r2, written straight into the rows of the (N, M) output arrays.
 
 The arithmetic follows the reference implementation operation by operation
 (:meth:`deburr_lab.models.Line.residuals`, :meth:`Polynomial.residuals` with its Newton foot
 points - the same iteration cap and the same scan-wide stopping rule per call -,
 :meth:`Circle.residuals`, :func:`deburr_lab.burrs.detect_burrs`,
-:func:`deburr_lab.pipeline._r_squared`); only sums (mean, SS_tot) run in sequential instead of
-numpy's pairwise order (a difference of ~1e-16 relative).
+:func:`deburr_lab.pipeline._r_squared`); only sums (the r2 sums, the sensor's mean x) run in four
+interleaved lanes instead of numpy's pairwise order (a difference of ~1e-16 relative).
 
 Model parameter vectors ``prm``:
 
