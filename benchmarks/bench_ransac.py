@@ -361,6 +361,9 @@ def run_startup(log):
 
 
 # ------------------------------------------------------------------------------ CLI
+CLI_REPEATS = 3
+
+
 def run_cli(n_small, n_big, seed, log):
     """Seconds per extra profile through ``deburr-lab scan --npz`` (model line)."""
     from deburr_lab.io import write_scan_npz
@@ -376,9 +379,13 @@ def run_cli(n_small, n_big, seed, log):
             cmd = [sys.executable, "-m", "deburr_lab", "scan", str(src), "--model", "line",
                    "--npz", str(Path(tmp) / f"out{n}.npz")]
             subprocess.run(cmd, env=env, capture_output=True, check=True)  # warm the caches
-            t0 = time.perf_counter()
-            subprocess.run(cmd, env=env, capture_output=True, check=True)
-            times[n] = time.perf_counter() - t0
+            runs = []
+            for _ in range(CLI_REPEATS):
+                # best of a few: a process start (imports, numba cache) varies by tens of ms
+                t0 = time.perf_counter()
+                subprocess.run(cmd, env=env, capture_output=True, check=True)
+                runs.append(time.perf_counter() - t0)
+            times[n] = min(runs)
     per = (times[n_big] - times[n_small]) / (n_big - n_small)
     log(f"  CLI: {times[n_small]:.2f} s for {n_small} profiles, {times[n_big]:.2f} s for {n_big}: "
         f"{1e3 * per:.3f} ms per extra profile")
@@ -461,20 +468,23 @@ def write_report(path, args, fam_rows, tracking, startup, cli, wall):
     lines.append("")
     if startup:
         lines += ["## Start-up (numba cache)", "",
-                  f"- empty cache (first run after install): {startup[0][0]:.2f} s to the first line "
-                  f"fit, {startup[0][1]:.2f} s for line + poly4 + circle (one compiled kernel);",
-                  f"- cache written: {startup[1][0]:.2f} s to the first fit (import included), "
-                  f"{startup[1][1]:.2f} s for all three.", ""]
+                  f"- empty cache (what `make` pays once at install, in `python -m deburr_lab.warmup`): "
+                  f"{startup[0][0]:.2f} s to the first line fit, {startup[0][1]:.2f} s for line + "
+                  "poly4 + circle (one compiled kernel for the three);",
+                  f"- cache written (every later run, the first one after install included): "
+                  f"{startup[1][0]:.2f} s to the first fit (import included), {startup[1][1]:.2f} s "
+                  "for all three.", ""]
     if cli:
         lines += ["## Command line (`deburr-lab scan IN.npz --model line --npz OUT.npz`)", "",
                   f"- {cli['n_small']} profiles: {cli['t_small']:.2f} s; {cli['n_big']} profiles: "
-                  f"{cli['t_big']:.2f} s; **{cli['per_profile_ms']:.3f} ms per extra profile** "
-                  "(fit, burrs and tool path).", ""]
+                  f"{cli['t_big']:.2f} s (wall, best of {CLI_REPEATS} runs each); "
+                  f"**{cli['per_profile_ms']:.3f} ms per extra profile** (read, tracked fit, burr "
+                  "test, NPZ output).", ""]
         sk = fam_rows.get("line", {}).get("skimage")
         if sk:
-            lines += [f"- skimage's line fit alone takes {sk['median_ms']:.3f} ms/profile (CPU): the "
-                      f"CLI's whole per-profile time is {cli['per_profile_ms'] / sk['median_ms']:.1f}x "
-                      "that (the CLI runs the pipeline: fit, burr test, tool path, NPZ output).", ""]
+            lines += [f"- skimage's line fit alone takes {sk['median_ms']:.3f} ms/profile (CPU, "
+                      f"streaming): the CLI's whole per-profile time is "
+                      f"{sk['median_ms'] / cli['per_profile_ms']:.1f}x less.", ""]
     Path(path).write_text("\n".join(lines))
 
 
@@ -517,7 +527,7 @@ def main(argv=None):
     cli = None
     if not args.no_cli:
         try:
-            cli = run_cli(10, 40 if args.quick else 400, args.seed, log)
+            cli = run_cli(10, 40 if args.quick else 1600, args.seed, log)
         except (subprocess.CalledProcessError, ImportError) as exc:
             log(f"  CLI benchmark skipped: {exc}")
     wall = time.perf_counter() - start
