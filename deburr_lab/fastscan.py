@@ -12,9 +12,10 @@ of the cost, in three whole-scan steps:
    first profile that fits goes through :func:`deburr_lab.ransac.ransac` (its threshold is kept);
    ``run_track`` starts without a model, so it takes over at a profile ``s`` only once a cold fit
    of ``s`` has been checked to leave exactly the Tracker's state (kernel vector and inlier
-   count; at most :data:`MAX_PROBES` attempts) - until then, and where no attempt succeeds (lines,
-   whose cold and warm fits of the same inliers differ in the last digits), the profiles are
-   fitted here by one :func:`deburr_lab._ransac_kernels.run` call each;
+   count; at most :data:`MAX_PROBES` attempts; none for lines, whose cold and warm fits of the
+   same inliers differ in the last digits) - until then, and where no attempt succeeds, the
+   profiles are fitted here by one :func:`deburr_lab._ransac_kernels.run` call each (in chunks of
+   :data:`CHUNK`, the burr step of a chunk in a second thread while the next is fitted);
 3. one compiled call (:func:`_fastscan_kernels.finish_all`; two threads on scans of
    :data:`THREAD_MIN_PROFILES` or more, each profile writing only its own rows) computes the
    oriented distances, epsilon, burr chains, p-value inputs and r2 straight into the output rows.
@@ -391,6 +392,10 @@ def _scan(scan, model, *, eps="auto", sensor=None, threshold=None, probability=0
 
         buf = bufs[0] if not threaded else free.get()
         probes = 0
+        # (a line's cold and warm fits of the same inliers differ in the last digits - the local
+        # optimisation starts from different models -, so the check never passes for lines:
+        # not tried, it would cost a cold fit each and loading run_track)
+        max_probes = 0 if family == _LINE else MAX_PROBES
         try:
             for c0 in range(0, n, chunk):
                 c1 = min(n, c0 + chunk)
@@ -401,7 +406,7 @@ def _scan(scan, model, *, eps="auto", sensor=None, threshold=None, probability=0
                     i = c0 + j
                     if not fit_here(i, P[j], mask[j], j, wbuf, conv, prm_buf):
                         continue
-                    if probes < MAX_PROBES and thr is not None and i + 1 < n:
+                    if probes < max_probes and thr is not None and i + 1 < n:
                         probes += 1
                         if synced(i, P[j]):
                             start = i + 1
