@@ -446,14 +446,22 @@ def _scan(scan, model, *, eps="auto", sensor=None, threshold=None, probability=0
         # --- burrs, distances, r2 (two threads on long scans) ---
         if threaded and rest - a >= 2:
             half = a + (rest - a) // 2
-            helper = threading.Thread(target=finish_range, args=(lo, n, KP, conv, PRM, P, rows,
-                                                                 MASK, half, rest),
-                                      name="fastscan-burrs", daemon=True)
+            errors = []
+
+            def second_half():
+                try:
+                    finish_range(lo, n, KP, conv, PRM, P, rows, MASK, half, rest)
+                except BaseException as exc:    # re-raised here
+                    errors.append(exc)
+
+            helper = threading.Thread(target=second_half, name="fastscan-burrs", daemon=True)
             helper.start()
             try:
                 finish_range(lo, n, KP, conv, PRM, P, rows, MASK, a, half)
             finally:
                 helper.join()
+            if errors:
+                raise errors[0]
         else:
             finish_range(lo, n, KP, conv, PRM, P, rows, MASK, a, rest)
     nv_list = NV.tolist()
