@@ -1136,7 +1136,7 @@ def run_track(family, P3, counts, deg, threshold, log1mp, max_trials, msac, refi
                 stats_out[i, 0] = NOT_FINITE
                 continue
             warm_ok = ni >= min_inl and math.isfinite(c)
-            if warm_ok and ni >= accept * prev_ratio * n:
+            if warm_ok and ni / n >= accept * prev_ratio:  # (Tracker.fit's test, to the bit)
                 params_out[i, :] = w
                 cost_out[i] = c
                 stats_out[i, 0] = OK

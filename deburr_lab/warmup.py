@@ -71,6 +71,19 @@ def _csv_parser():
         io._parse_with_kernel("1.5,2.25\n3,4\n", 2)
 
 
+def _npz_reader():
+    import numpy as np
+
+    from deburr_lab import io
+
+    kernel = io._npz_kernel()
+    if kernel is not None:
+        x = np.linspace(0.0, 1.0, 4)
+        z = np.array([[0.0, np.nan, 1.0, 2.0]])
+        x2 = np.tile(x, (1, 1))
+        kernel(x2, z, np.full(1, 4, dtype=np.int64), 4, 1.0, np.empty(z.shape, dtype=bool))
+
+
 def _sensor():
     import numpy as np
     import trimesh
@@ -84,7 +97,8 @@ def _sensor():
 
 
 STEPS = (("ransac kernels", _ransac), ("fast scan kernels", _fastscan), ("superellipse distance", _superellipse),
-         ("CSV parser", _csv_parser), ("sensor shading", _sensor), ("corner kernels", _corner))
+         ("CSV parser", _csv_parser), ("NPZ reader", _npz_reader), ("sensor shading", _sensor),
+         ("corner kernels", _corner))
 
 
 def warm_up(verbose=True):
