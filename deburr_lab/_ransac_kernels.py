@@ -1096,14 +1096,17 @@ FAILED = 2
 
 @njit(**_JIT)
 def run_track(family, P3, counts, deg, threshold, log1mp, max_trials, msac, refine, seeds, spread,
-              lo_steps, accept, min_inl, params_out, cost_out, stats_out, mask_out):
+              lo_steps, accept, min_inl, params_out, cost_out, stats_out, mask_out, init0, have0,
+              ratio0):
     """Fit a sweep of sections, each starting from the previous section's model (tracking).
 
     The rules of :class:`deburr_lab.ransac.Tracker`, in one compiled loop: profile ``i`` is
     ``P3[i, :counts[i]]``; a warm fit (``run`` with the last good model as ``init``, seed
     ``seeds[i, 0]``) is kept when it succeeds with an inlier ratio >= ``accept`` x the last good
     one; otherwise a cold fit (seed ``seeds[i, 1]``) runs too and the better score of the
-    successful ones wins. A fit succeeds with at least ``min_inl`` inliers.
+    successful ones wins. A fit succeeds with at least ``min_inl`` inliers. ``have0``: the sweep
+    continues a tracker whose last good model is ``init0`` (a kernel vector) with inlier ratio
+    ``ratio0``.
 
     Outputs per profile: ``params_out[i]`` the ``params`` of ``run``; ``cost_out[i]``;
     ``stats_out[i] = (status, iterations, t_max, n_inliers, n_degenerate, n_refits, cold)``
@@ -1113,8 +1116,10 @@ def run_track(family, P3, counts, deg, threshold, log1mp, max_trials, msac, refi
     n_prof = P3.shape[0]
     width = params_out.shape[1]
     prev = np.zeros(width)
-    have_prev = False
-    prev_ratio = 0.0
+    have_prev = have0
+    prev_ratio = ratio0
+    if have0:
+        prev[: init0.shape[0]] = init0
     m_max = P3.shape[1]
     spare = np.empty(m_max, np.bool_)
     ns = 2 if family == FAMILY_LINE else (3 if family == FAMILY_CIRCLE else deg + 1)

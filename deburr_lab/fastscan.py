@@ -9,13 +9,11 @@ of the cost, in three whole-scan steps:
    previous model, accepted when it keeps >= 0.8 x the previous inlier ratio, else a cold start
    and the better score wins): one call of :func:`deburr_lab._ransac_kernels.run_track` (the
    kernel of :func:`deburr_lab.ransac.track`) for the sweep. With the automatic threshold the
-   first profile that fits goes through :func:`deburr_lab.ransac.ransac` (its threshold is kept);
-   ``run_track`` starts without a model, so it takes over at a profile ``s`` only once a cold fit
-   of ``s`` has been checked to leave exactly the Tracker's state (kernel vector and inlier
-   count; at most :data:`MAX_PROBES` attempts; none for lines, whose cold and warm fits of the
-   same inliers differ in the last digits) - until then, and where no attempt succeeds, the
-   profiles are fitted here by one :func:`deburr_lab._ransac_kernels.run` call each (in chunks of
-   :data:`CHUNK`, the burr step of a chunk in a second thread while the next is fitted);
+   first profile that fits goes through :func:`deburr_lab.ransac.ransac` (its threshold is kept;
+   profiles before it are fitted here by one :func:`deburr_lab._ransac_kernels.run` call each, in
+   chunks of :data:`CHUNK`, the burr step of a chunk in a second thread while the next is
+   fitted), and ``run_track`` continues from that profile's model and inlier ratio - the
+   Tracker's state;
 3. one compiled call (:func:`_fastscan_kernels.finish_all`; two threads on scans of
    :data:`THREAD_MIN_PROFILES` or more, each profile writing only its own rows) computes the
    oriented distances, epsilon, burr chains, p-value inputs and r2 straight into the output rows.
@@ -48,8 +46,6 @@ ACCEPT = 0.8
 # the smallest scan whose burr step runs in a second thread.
 CHUNK = 16
 THREAD_MIN_PROFILES = 48
-# Attempts at handing the sweep to run_track after the automatic threshold's first fit.
-MAX_PROBES = 4
 _LINE, _POLY, _CIRCLE = 0, 1, 2
 
 
@@ -254,8 +250,11 @@ def _scan(scan, model, *, eps="auto", sensor=None, threshold=None, probability=0
                       sg_o[lo:hi], lg_o[lo:hi], nb_o[lo:hi], r2_o[lo:hi])
 
     def track(P, nv, seeds_, kp, cost, st, mask):
+        init0 = np.ascontiguousarray(state["init"], dtype=np.float64)
+        ratio0 = 0.0 if state["ratio"] is None else float(state["ratio"])
         RK.run_track(family, P, nv, deg, thr, log1mp, max_trials, True, True, seeds_, spread,
-                     lo_steps, ACCEPT, need, kp, cost, st, mask)
+                     lo_steps, ACCEPT, need, kp, cost, st, mask, init0, bool(state["have"]),
+                     ratio0)
 
     # --- fits here (Tracker.fit's rules, one run() call each), in chunks of CHUNK profiles whose
     # points stay in the cache from the gathering to the burr step; the burr step of a chunk runs
@@ -336,18 +335,6 @@ def _scan(scan, model, *, eps="auto", sensor=None, threshold=None, probability=0
         fitted[i] = True
         return True
 
-    def synced(i, P):
-        """Whether run_track started at profile ``i`` (a cold fit) leaves the Tracker's state
-        after ``i`` (the same kernel vector and inlier count): its fits of ``i + 1 ..`` are then
-        the Tracker's."""
-        kp = np.full((1, width), np.nan)
-        st = np.zeros((1, 7), dtype=np.int64)
-        track(P[None], NV[i:i + 1], seeds2[i:i + 1], kp, np.full(1, np.inf), st,
-              np.zeros((1, m), dtype=bool))
-        init = state["init"]
-        return (st[0, 0] == RK.OK and int(st[0, 3]) == state["n_inl"]
-                and init.shape[0] >= kw_ and np.array_equal(kp[0, :kw_], init[:kw_]))
-
     chunk = CHUNK
     threaded = n >= THREAD_MIN_PROFILES
     start = n           # first profile left to run_track
@@ -391,11 +378,6 @@ def _scan(scan, model, *, eps="auto", sensor=None, threshold=None, probability=0
                 return buf_
 
         buf = bufs[0] if not threaded else free.get()
-        probes = 0
-        # (a line's cold and warm fits of the same inliers differ in the last digits - the local
-        # optimisation starts from different models -, so the check never passes for lines:
-        # not tried, it would cost a cold fit each and loading run_track)
-        max_probes = 0 if family == _LINE else MAX_PROBES
         try:
             for c0 in range(0, n, chunk):
                 c1 = min(n, c0 + chunk)
@@ -406,11 +388,11 @@ def _scan(scan, model, *, eps="auto", sensor=None, threshold=None, probability=0
                     i = c0 + j
                     if not fit_here(i, P[j], mask[j], j, wbuf, conv, prm_buf):
                         continue
-                    if probes < max_probes and thr is not None and i + 1 < n:
-                        probes += 1
-                        if synced(i, P[j]):
-                            start = i + 1
-                            break
+                    if thr is not None:
+                        # the automatic threshold is known: run_track continues from this
+                        # profile's model, with the Tracker's state
+                        start = i + 1
+                        break
                 buf = flush(buf, c0, min(c1, start))
                 if start < n:
                     break
@@ -422,9 +404,8 @@ def _scan(scan, model, *, eps="auto", sensor=None, threshold=None, probability=0
             raise failed[0]
 
     if start < n:
-        # --- the rest of the sweep: one run_track call from a cold start at profile lo (the
-        # checked profile, whose own results are the ones fitted above, or the first one) ---
-        lo = start - 1 if start > 0 else 0
+        # --- the rest of the sweep: one run_track call, continuing the Tracker's state ---
+        lo = start
         rest = n - lo
         P = np.empty((rest, m, 2))
         rows = np.empty((rest, m), dtype=np.int64)

@@ -1239,7 +1239,8 @@ def _stack_sections(points):
 
 
 def track(sections, model, *, threshold=None, counts=None, probability=0.99, max_trials=10_000,
-          scoring="msac", refine=True, rng=None, accept=0.8, min_inliers=None, seeds=None):
+          scoring="msac", refine=True, rng=None, accept=0.8, min_inliers=None, seeds=None,
+          initial=None, initial_ratio=None):
     """Fit a sweep of similar sections with tracking, in one compiled loop.
 
     The batch form of :class:`Tracker` for the compiled families (line, poly1-poly6, circle):
@@ -1268,6 +1269,10 @@ def track(sections, model, *, threshold=None, counts=None, probability=0.99, max
         The sampler's 32-bit seeds per section (warm, cold) instead of a draw from ``rng``; one
         column: the same seed for both, as :class:`Tracker` fits with an int ``rng`` (this is how
         :func:`deburr_lab.pipeline.process_scan` seeds its profiles).
+    initial, initial_ratio : CurveModel and float, optional
+        Continue a tracker: the first section starts from ``initial`` (a previous section's
+        model) whose inlier ratio was ``initial_ratio`` (None: any warm fit is accepted), as
+        :meth:`Tracker.fit` would after fitting that section.
 
     Returns
     -------
@@ -1318,9 +1323,17 @@ def track(sections, model, *, threshold=None, counts=None, probability=0.99, max
         if seeds.shape != (n_sec, 2):
             raise DataError(None, f"seeds must be ({n_sec},) or ({n_sec}, 2), got {seeds.shape}")
         seeds = np.ascontiguousarray(seeds)
+    if initial is not None:
+        if getattr(initial, "name", None) != name:
+            raise DataError(None, f"initial model is a {getattr(initial, 'name', initial)!r}, "
+                                  f"not a {name!r}")
+        init0 = np.ascontiguousarray(_kernel_vector(family, deg, initial), dtype=np.float64)
+        ratio0 = 0.0 if initial_ratio is None else float(initial_ratio)
+    else:
+        init0, ratio0 = _NO_INIT, 0.0
     K.run_track(family, P3, counts, deg, threshold, math.log1p(-probability), int(max_trials),
                 scoring == "msac", bool(refine), seeds, family == 1, LO_STEPS, float(accept),
-                need, kparams, cost, stats, mask)
+                need, kparams, cost, stats, mask, init0, initial is not None, ratio0)
     status = stats[:, 0]
     success = status == K.OK
     reason = tuple(None if s == K.OK else (

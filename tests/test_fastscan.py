@@ -214,15 +214,13 @@ def _hard_scan(family, seed):
 
 
 @pytest.mark.parametrize("family", ["line", "poly2", "circle"])
-@pytest.mark.parametrize("probes", [0, 1, 4])
-def test_failures_and_the_run_track_hand_over(family, probes, monkeypatch):
-    """The sweep goes to ransac.track's kernel after the automatic threshold's first fit once
-    its state is the Tracker's (MAX_PROBES attempts); whatever the hand-over point, failures
-    (too few points, dropouts, empty profiles, fits that fail) and their messages are the
-    pipeline's."""
+def test_failures_and_the_run_track_hand_over(family):
+    """The sweep goes to ransac.track's kernel right after the automatic threshold's first fit,
+    continuing the Tracker's state (model and inlier ratio); failures before and after the
+    hand-over (too few points, dropouts, empty profiles, fits that fail) and their messages are
+    the pipeline's."""
     import deburr_lab.fastscan as fastscan
 
-    monkeypatch.setattr(fastscan, "MAX_PROBES", probes)
     scan = _hard_scan(family, seed=31)
     for opts in (dict(), dict(threshold=0.02)):
         ref_results = list(process_scan(scan, model=family, rng=3, **opts))

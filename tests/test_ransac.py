@@ -283,6 +283,24 @@ def test_track_batch_matches_cold_starts_and_planted_truth(family):
     assert named == pytest.approx(res.model(5).params, rel=1e-12, abs=1e-12)
 
 
+def test_track_continues_a_tracker_bit_for_bit():
+    # track(initial=, initial_ratio=, seeds=) picks up where Tracker.fit(points, rng=int) left off
+    sweep = make_sweep("poly2", 8, drift=0.02, rng=24, outlier_fraction=0.25)
+    secs = [p.points for p in sweep]
+    tracker = R.Tracker("poly2", threshold=0.015)
+    first = tracker.fit(secs[0], rng=50)
+    rest = [tracker.fit(p, rng=51 + i) for i, p in enumerate(secs[1:])]
+    cont = R.track(secs[1:], "poly2", threshold=0.015, seeds=np.arange(51, 58),
+                   initial=first.model, initial_ratio=first.inlier_ratio)
+    for i, res in enumerate(rest):
+        assert cont.model(i).params == res.model.params
+        np.testing.assert_array_equal(cont.inliers[i, : len(res.inliers)], res.inliers)
+        assert cont.iterations[i] == res.iterations
+    assert not cont.cold.any()
+    with pytest.raises(DataError, match="initial model"):
+        R.track(secs, "line", threshold=0.015, initial=first.model)
+
+
 def test_track_same_seed_same_result_and_failures_reported():
     sweep = make_sweep("line", 6, drift=0.01, rng=23, outlier_fraction=0.2)
     secs = [p.points for p in sweep]
