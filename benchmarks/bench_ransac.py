@@ -361,36 +361,57 @@ def run_startup(log):
 
 
 # ------------------------------------------------------------------------------ CLI
-CLI_REPEATS = 3
+CLI_REPEATS = 5
+
+
+_CLI_TIMER = textwrap.dedent("""
+    import os, sys, time
+    from deburr_lab.cli import main
+    args = sys.argv[2:]
+    assert main(args) == 0          # loads the numba caches, the process's one-off cost
+    best = float("inf")
+    for _ in range(int(sys.argv[1])):
+        os.unlink(args[-1])         # (untimed: replacing an old output frees its pages)
+        t0 = time.perf_counter()
+        assert main(args) == 0
+        best = min(best, time.perf_counter() - t0)
+    print(best)
+""")
 
 
 def run_cli(n_small, n_big, seed, log):
-    """Seconds per extra profile through ``deburr-lab scan --npz`` (model line)."""
+    """Seconds per extra profile through ``deburr-lab scan --npz`` (model line).
+
+    The marginal cost: (T(n_big) - T(n_small)) / (n_big - n_small), each T the best of CLI_REPEATS
+    runs of the command line's ``main`` in a fresh process after one run that loads the numba
+    caches (the start of a process - imports, caches - varies by +-0.1 s, as much as the whole
+    signal), each writing a new output file. Both scans are large enough (>= 200,000 points) for the reader's compiled pass.
+    The whole process (``python -m deburr_lab scan ...``) is timed too, for the start-up cost.
+    """
     from deburr_lab.io import write_scan_npz
     from deburr_lab.synthetic import to_scan
 
     sweep = make_sweep("line", n_big, drift=0.01, rng=[seed, 9], outlier_fraction=0.2, noise=0.005)
-    times = {}
+    times, whole = {}, {}
     with tempfile.TemporaryDirectory() as tmp:
         env = dict(os.environ, PYTHONPATH=str(HERE.parent))
         for n in (n_small, n_big):
             src = Path(tmp) / f"scan{n}.npz"
             write_scan_npz(to_scan(sweep[:n]), src)
-            cmd = [sys.executable, "-m", "deburr_lab", "scan", str(src), "--model", "line",
-                   "--npz", str(Path(tmp) / f"out{n}.npz")]
-            subprocess.run(cmd, env=env, capture_output=True, check=True)  # warm the caches
-            runs = []
-            for _ in range(CLI_REPEATS):
-                # best of a few: a process start (imports, numba cache) varies by tens of ms
-                t0 = time.perf_counter()
-                subprocess.run(cmd, env=env, capture_output=True, check=True)
-                runs.append(time.perf_counter() - t0)
-            times[n] = min(runs)
+            args = ["scan", str(src), "--model", "line", "--npz", str(Path(tmp) / f"out{n}.npz")]
+            t0 = time.perf_counter()
+            subprocess.run([sys.executable, "-m", "deburr_lab", *args], env=env,
+                           capture_output=True, check=True)
+            whole[n] = time.perf_counter() - t0
+            out = subprocess.run([sys.executable, "-c", _CLI_TIMER, str(CLI_REPEATS), *args],
+                                 env=env, capture_output=True, text=True, check=True)
+            times[n] = float(out.stdout.split()[-1])
     per = (times[n_big] - times[n_small]) / (n_big - n_small)
-    log(f"  CLI: {times[n_small]:.2f} s for {n_small} profiles, {times[n_big]:.2f} s for {n_big}: "
-        f"{1e3 * per:.3f} ms per extra profile")
+    log(f"  CLI: {times[n_small]:.3f} s for {n_small} profiles, {times[n_big]:.3f} s for {n_big}: "
+        f"{1e3 * per:.3f} ms per extra profile (whole processes {whole[n_small]:.2f} s / "
+        f"{whole[n_big]:.2f} s)")
     return dict(n_small=n_small, n_big=n_big, t_small=times[n_small], t_big=times[n_big],
-                per_profile_ms=1e3 * per)
+                whole_small=whole[n_small], whole_big=whole[n_big], per_profile_ms=1e3 * per)
 
 
 # ------------------------------------------------------------------------------ report
@@ -476,10 +497,13 @@ def write_report(path, args, fam_rows, tracking, startup, cli, wall):
                   "for all three.", ""]
     if cli:
         lines += ["## Command line (`deburr-lab scan IN.npz --model line --npz OUT.npz`)", "",
-                  f"- {cli['n_small']} profiles: {cli['t_small']:.2f} s; {cli['n_big']} profiles: "
-                  f"{cli['t_big']:.2f} s (wall, best of {CLI_REPEATS} runs each); "
+                  f"- {cli['n_small']} profiles: {cli['t_small']:.3f} s; {cli['n_big']} profiles: "
+                  f"{cli['t_big']:.3f} s (wall, the command line's `main`, best of {CLI_REPEATS} "
+                  f"in a fresh process after one run that loads the numba caches); "
                   f"**{cli['per_profile_ms']:.3f} ms per extra profile** (read, tracked fit, burr "
-                  "test, NPZ output).", ""]
+                  "test, NPZ output).",
+                  f"- whole processes (`python -m deburr_lab scan ...`, start-up included): "
+                  f"{cli['whole_small']:.2f} s and {cli['whole_big']:.2f} s.", ""]
         sk = fam_rows.get("line", {}).get("skimage")
         if sk:
             lines += [f"- skimage's line fit alone takes {sk['median_ms']:.3f} ms/profile (CPU, "
@@ -527,7 +551,7 @@ def main(argv=None):
     cli = None
     if not args.no_cli:
         try:
-            cli = run_cli(10, 40 if args.quick else 1600, args.seed, log)
+            cli = run_cli(10 if args.quick else 100, 40 if args.quick else 1600, args.seed, log)
         except (subprocess.CalledProcessError, ImportError) as exc:
             log(f"  CLI benchmark skipped: {exc}")
     wall = time.perf_counter() - start
