@@ -791,42 +791,11 @@ def _x_overlap(a, b):
     return float(np.count_nonzero((b >= lo) & (b <= hi))) / max(b.shape[0], 1)
 
 
-def fit_corner(points, *, threshold=None, probability=0.99, max_trials=10_000, rng=None,
+def _fit_corner_reference(points, *, threshold=None, probability=0.99, max_trials=10_000, rng=None,
                max_gap=None, max_candidates=4, min_face=None, refine=True):
-    """Two-line processed edge (paper 2.4, Fig. 13): fit a line, remove its inliers, fit again.
-
-    Guards against the known failure where a ghost reflection or a clutter line below the surface
-    wins over a real face. A second-face candidate is rejected, its points removed and the next
-    one tried (up to ``max_candidates``) when
-
-    - it is nearly parallel to the first face (``|sin| < 0.05``);
-    - its inliers lie within the first face's x-span (> 20 %): seen from the sensor the surface
-      is a function of x, so a line under a face is a multipath ghost, not material;
-    - it is not the top of its own x-span: the points above it hold a line with >= 30 % of its
-      inliers spanning >= half of its x-span (it is clutter under the real face);
-    - the faces do not meet near the data: the vertex is more than ``max_gap`` mm from both
-      faces' nearest inliers, or a face's inliers do not lie on one side of the vertex (a ray).
-
-    Parameters
-    ----------
-    points : (N, 2) float array
-    threshold : float, optional
-        Inlier distance, mm; None: estimated by the first line fit (:func:`ransac`).
-    probability, max_trials, refine :
-        As for :func:`ransac`.
-    rng : numpy.random.Generator or int, optional
-    max_gap : float, optional
-        Largest distance, mm, from the vertex to the nearest inlier of each face; default
-        ``max(2 mm, 20 % of the x-span)`` (a burr on the edge or a dropout gap takes the points near
-        the vertex away, so this is a few mm, not a few um).
-    max_candidates : int
-        Second-face candidates tried before giving up.
-    min_face : int, optional
-        Fewest inliers of a face (default: ``max(10, 1 % of N)``).
-
-    Returns
-    -------
-    CornerResult
+    """The numpy implementation of :func:`deburr_lab.corner.fit_corner` (same parameters, guards
+    and results; see its docstring), kept as the readable reference that tests/test_corner.py
+    checks the compiled one against. ``ransac.fit_corner`` is the compiled one.
     """
     from deburr_lab import models
 
@@ -1361,8 +1330,6 @@ def track(sections, model, *, threshold=None, counts=None, probability=0.99, max
                        _kernel=kparams)
 
 
-# The compiled two-line corner fit (deburr_lab.corner: the same guards and results, ~4x faster)
-# takes over the public name; the numpy implementation above stays as the readable reference
-# that tests/test_corner.py checks it against. (corner imports this module on first use only.)
-_fit_corner_reference = fit_corner
+# The two-line corner fit is the compiled one (deburr_lab.corner: the guards and results of
+# _fit_corner_reference above, ~4x faster). (corner imports this module on first use only.)
 from deburr_lab.corner import fit_corner  # noqa: E402

@@ -9,9 +9,8 @@ from deburr_lab import ransac as R
 from deburr_lab.errors import DataError
 from deburr_lab.synthetic import make_profile
 
-# The reference: ransac's own implementation (kept as _fit_corner_reference once ransac.fit_corner
-# delegates to corner.fit_corner).
-REFERENCE = getattr(R, "_fit_corner_reference", R.fit_corner)
+# The reference: ransac's numpy implementation (ransac.fit_corner is corner.fit_corner).
+REFERENCE = R._fit_corner_reference
 
 # Vertex and covariance: closed-form solve and reassociated sums instead of LAPACK and numpy's
 # pairwise sums (a few ulps); everything else is compared exactly. A noise-free face has a
