@@ -1,11 +1,13 @@
 """Compiled MSAC/RANSAC loops for the hot model families (line, polynomial, circle).
 
-Private to :mod:`deburr_lab.ransac`; the only module that imports numba, so that importing the
-public module stays cheap for the families that run on the numpy path.
+Private to :mod:`deburr_lab.ransac` (and the compiled corner and scan paths that call ``run``),
+imported on first use, so that importing the public module stays cheap for the families that run
+on the numpy path.
 
 ``run`` takes and returns models in absolute parameters; inside, everything works in *working
-coordinates*: the centre ``(cx, cz)`` of the points' bounding box is subtracted and, for
-polynomials, x is scaled to ``u = (x - cx) / s`` with ``u`` in [-1, 1]. Working parameter vectors:
+coordinates*: a centre ``(cx, cz)`` is subtracted (the first point; for polynomials the middle of
+the end points' x) and, for polynomials, x is scaled to ``u = (x - cx) / s`` with ``u`` in
+about [-1, 1]. Working parameter vectors:
 
 - line (family 0): ``(a, b, c)`` with ``a X + b Z = c`` and ``a**2 + b**2 = 1``.
 - polynomial (family 1): ``(c0, ..., cd)`` with ``Z = sum c_k u**k``.
@@ -18,11 +20,12 @@ the noise at the thresholds used).
 Where the time goes (3,200 points): a hypothesis is scored by one branch-free pass over float32
 copies of the working coordinates (:func:`_cost32`: the truncated cost only, 8 points per AVX
 instruction; ~0.2 us for a line, ~0.6 us for a circle, ~1 us for a polynomial of any degree up to
-6, evaluated as a zero-padded sextic so the loop has no inner loop). Only a hypothesis that beats
-the best is scored again in float64 with its inlier mask (:func:`_score_mask`), and only then is
-the mask used for a least-squares refit (local optimisation). Divisions use numpy's error model
-(no ZeroDivisionError check per point, which blocks vectorisation). Working coordinates are
-centred, so float32 keeps ~2 nm at 20 mm from the centre, far below the 3 um threshold floor.
+6, evaluated as a zero-padded sextic so the loop has no inner loop), which also counts the
+inliers (t_max); a 256-point pre-test rejects most bad hypotheses before it. The float64 pass with
+the inlier mask and the least-squares sums (:func:`_score_mask`) runs for the winner, and for a
+new best only while a local optimisation could still shorten the loop a lot. Divisions use
+numpy's error model (no ZeroDivisionError check per point, which blocks vectorisation). float32
+keeps ~1e-7 of the coordinates: < 5 nm over a 40 mm profile, far below the 3 um threshold floor.
 
 Random numbers come from a splitmix64 generator in the kernel (seeding numba's Mersenne Twister
 cost 1 us a call), seeded from the caller's ``numpy.random.Generator``: same seed, same samples.
@@ -46,8 +49,9 @@ NOT_FINITE = 1
 PRETEST_POINTS = 256
 PRETEST_SIGMAS = 2.5
 # Layout of the inliers' least-squares sums that _score_mask fills and _refit uses: line
-# (n, sx, sz, sxx, szz, sxz); circle the Gauss-Newton normal equations (0-8), count (9) and the model they linearise (10-12); polynomial the power sums
-# S[0..2d], then sum z u**j from POLY_RHS, the count at POLY_COUNT.
+# (n, sx, sz, sxx, szz, sxz); circle the Gauss-Newton normal equations (0-8), count (9) and
+# the model they linearise (10-12); polynomial (_poly_sums) the power sums S[0..2d], then sum
+# z u**j from POLY_RHS, the count at POLY_COUNT.
 POLY_RHS = 13
 POLY_COUNT = 20
 S_SIZE = 21
@@ -363,13 +367,13 @@ def _poly_sums(U, Z, mask, deg, S):
 
 
 @njit(**_JIT_SUM)
-def _refit(family, U, Z, mask, deg, out, A, rhs, polish, S):
+def _refit(family, U, Z, mask, deg, out, A, rhs, S):
     """Least-squares model on the points of ``mask`` into ``out``; False if it cannot be fitted.
 
     line: total least squares; polynomial: vertical least squares (normal equations from power
     sums, u in [-1, 1]); circle: a Gauss-Newton step on the geometric distances (the local
     optimisation's rounds iterate it). ``S`` holds the sums of ``mask`` (filled by
-    :func:`_score_mask` with it); ``polish`` is unused (kept for the callers' signature).
+    :func:`_score_mask` with it).
     """
     n = U.shape[0]
     if family == FAMILY_LINE:
@@ -538,7 +542,6 @@ def _score_mask(family, prm, deg, inv_s, U, Z, t2, msac, mask, S):
             cnt += 1 if inl else 0
             cost += e * in_cost if inl else out_cost
         # (the power sums for a refit: _poly_sums, only when a refit runs)
-        S[POLY_COUNT] = -1.0
     return cost, cnt
 
 
@@ -683,7 +686,7 @@ def _draw_inliers(rs, mask, cnt, ns, idx, spread):
 
 @njit(**_JIT)
 def _local_opt(family, U, Z, deg, inv_s, t2, msac, best, best_mask, cost, cnt, lo, lo_mask, A, rhs,
-               steps, polish, wide, Sb, Sl):
+               steps, wide, Sb, Sl):
     """Refit on the inliers while that lowers the cost; best/best_mask (and the line moments Sb)
     updated in place.
 
@@ -695,7 +698,7 @@ def _local_opt(family, U, Z, deg, inv_s, t2, msac, best, best_mask, cost, cnt, l
     refits = 0
     if wide > 1.0 and steps > 0:
         _score_mask(family, best, deg, inv_s, U, Z, t2 * wide * wide, msac, lo_mask, Sl)
-        if _refit(family, U, Z, lo_mask, deg, lo, A, rhs, polish, Sl):
+        if _refit(family, U, Z, lo_mask, deg, lo, A, rhs, Sl):
             refits += 1
             c, m = _score_mask(family, lo, deg, inv_s, U, Z, t2, msac, lo_mask, Sl)
             if c < cost:
@@ -706,7 +709,7 @@ def _local_opt(family, U, Z, deg, inv_s, t2, msac, best, best_mask, cost, cnt, l
                 best_mask[:] = lo_mask
                 Sb[:] = Sl
     for _ in range(steps):
-        if not _refit(family, U, Z, best_mask, deg, lo, A, rhs, polish, Sb):
+        if not _refit(family, U, Z, best_mask, deg, lo, A, rhs, Sb):
             break
         refits += 1
         c, m = _score_mask(family, lo, deg, inv_s, U, Z, t2, msac, lo_mask, Sl)
@@ -882,7 +885,7 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
             # float32, so the previous model's own mask pass is needed only when it wins).
             init32, _ = _cost32(family, best, deg, inv_s, U32, Z32, t2, msac)
             _score_mask(family, best, deg, inv_s, U, Z, t2 * WIDE * WIDE, msac, lo_mask, Sl)
-            if _refit(family, U, Z, lo_mask, deg, lo, A, rhs, 1, Sl):
+            if _refit(family, U, Z, lo_mask, deg, lo, A, rhs, Sl):
                 n_refits += 1
                 lo32, _ = _cost32(family, lo, deg, inv_s, U32, Z32, t2, msac)
                 if lo32 <= init32:
@@ -890,7 +893,7 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
                         best[j] = lo[j]
             best_cost, best_cnt = _score_mask(family, best, deg, inv_s, U, Z, t2, msac, mask, Sb)
             best_cost, best_cnt, r = _local_opt(family, U, Z, deg, inv_s, t2, msac, best, mask,
-                                                best_cost, best_cnt, lo, lo_mask, A, rhs, steps, 1,
+                                                best_cost, best_cnt, lo, lo_mask, A, rhs, steps,
                                                 0.0, Sb, Sl)
             n_refits += r
             polished = True
@@ -942,7 +945,7 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
             # sums, the refit from them is scored in float32 like any hypothesis.
             best_cost, best_cnt = _score_mask(family, best, deg, inv_s, U, Z, t2, msac, mask, Sb)
             scored = True
-            if _refit(family, U, Z, mask, deg, lo, A, rhs, 0, Sb) and _finite_params(lo, k):
+            if _refit(family, U, Z, mask, deg, lo, A, rhs, Sb) and _finite_params(lo, k):
                 n_refits += 1
                 c_lo, m_lo = _cost32(family, lo, deg, inv_s, U32, Z32, t2, msac)
                 if c_lo < best32:
@@ -960,11 +963,11 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
             mask[i] = False
         return OK, out, iters, t_max, math.inf, 0, n_degen, n_refits
     if refine and not polished:
-        # Final polish: full local optimisation (Gauss-Newton for circles).
+        # Final polish: full local optimisation.
         # (Lines and circles skip the wide start here: their winner from a cold loop sits within
         # the noise; a polynomial from spread samples can be a few thresholds off at the ends.)
         best_cost, best_cnt, r = _local_opt(family, U, Z, deg, inv_s, t2, msac, best, mask,
-                                            best_cost, best_cnt, lo, lo_mask, A, rhs, steps, 1,
+                                            best_cost, best_cnt, lo, lo_mask, A, rhs, steps,
                                             WIDE if family == FAMILY_POLY else 0.0, Sb, Sl)
         n_refits += r
     # The inliers' x extent, back in mm, and z at those two points: on a profile in x order

@@ -34,7 +34,6 @@ _R = None       # deburr_lab.ransac
 _K = None       # deburr_lab._ransac_kernels
 _CK = None      # deburr_lab._corner_kernels
 _CORNER = None  # models.Corner
-_LINE = None    # models.Line
 _WHY = None     # rejection reasons by status
 _O_VX = _O_VZ = _O_PHI1 = _O_PHI2 = _O_CXX = _O_CXZ = _O_CZZ = None
 _CORNER_FIELDS = None
@@ -46,11 +45,11 @@ WORKSPACE_MAX = 1 << 16
 
 
 def _kernels():
-    global _R, _K, _CK, _CORNER, _LINE, _WHY, _CORNER_FIELDS
+    global _R, _K, _CK, _CORNER, _WHY, _CORNER_FIELDS
     global _O_VX, _O_VZ, _O_PHI1, _O_PHI2, _O_CXX, _O_CXZ, _O_CZZ
     from deburr_lab import _corner_kernels, _ransac_kernels, models, ransac
 
-    _R, _CK, _CORNER, _LINE = ransac, _corner_kernels, models.Corner, models.get_model("line")
+    _R, _CK, _CORNER = ransac, _corner_kernels, models.Corner
     _CORNER_FIELDS = tuple(ransac.CornerResult.__dataclass_fields__)
     _WHY = _why()
     # (slots of the kernels' output vector read on the accepted path)
@@ -79,42 +78,13 @@ def _workspace(n):
     return ws
 
 
-def _fit_line(P, thr, log1mp, max_trials, refine, draw, need):
+def _fit_line(P, thr, probability, max_trials, refine, draw, need):
     """``ransac(P, "line", threshold=thr, rng=gen, ...)`` for contiguous float64 points, with the
     seed from ``draw()`` (the Generator's ``bit_generator.random_raw``, or the same draws
     precomputed) as ``ransac._rng_seed`` takes it."""
-    n = P.shape[0]
-    R = _R
-    if n < 2:
-        return R._failure(None, n, 0, 0, thr,
-                          f"too few points ({n} < 2 needed for a line sample)", "msac")
-    K = _K
     seed = int(draw() & 0xFFFFFFFF)
-    mask = np.empty(n, np.bool_)
-    status, w, iters, t_max, cost, n_inl, n_degen, n_refits = K.run(
-        0, P, 0, thr, log1mp, max_trials, True, refine, seed, False, R._NO_INIT, False,
-        R.LO_STEPS, mask)
-    if status == K.NOT_FINITE:
-        raise DataError(None, "points contain NaN or inf (drop dropouts before fitting)")
-    if not math.isfinite(cost) or (n_inl == 0 and n_degen >= iters):
-        return R._failure(None, n, iters, t_max, thr, "all samples degenerate", "msac", n_degen)
-    # ransac._build_model and the extent of ransac._ransac_kernel, for a line.
-    wl = w.tolist()
-    fitted = _LINE(math.atan2(wl[1], wl[0]), wl[2])
-    fitted._kernel_vector = w[:3]
-    if n_inl:
-        xlo, xhi, zlo, zhi = wl[-4:]
-        fitted.x_range = (xlo, xhi)
-        sp, cp = math.sin(fitted.phi), math.cos(fitted.phi)
-        t0 = xlo * sp - zlo * cp
-        t1 = xhi * sp - zhi * cp
-        # (min, max) of (t0, t1), as the builtins pick them
-        fitted.t_range = (t1 if t1 < t0 else t0, t1 if t1 > t0 else t0)
-    if n_inl < need:
-        return R._failure(None, n, iters, t_max, thr, f"too few inliers ({n_inl} < {need})",
-                          "msac", n_degen, model=fitted, inliers=mask, n_inliers=n_inl,
-                          score=cost, refits=n_refits)
-    return R._ok_result(fitted, mask, iters, t_max, cost, thr, n_inl, n_degen, n_refits, "msac")
+    return _R._ransac_kernel(P, "line", 0, 1, thr, probability, max_trials, "msac", refine, seed,
+                             None, None, need)
 
 
 _CLUTTER = -1  # (a status of the clutter test, which runs here)
@@ -183,7 +153,8 @@ def fit_corner(points, *, threshold=None, probability=0.99, max_trials=10_000, r
     -------
     CornerResult
     """
-    K = _K or _kernels()
+    if _K is None:
+        _kernels()
     CK = _CK
     R = _R
     pts = R._check_points(points)  # (non-finite points: the first line fit raises)
@@ -219,13 +190,12 @@ def fit_corner(points, *, threshold=None, probability=0.99, max_trials=10_000, r
         if not thr > 0.0:
             raise DataError(None, f"threshold must be > 0 mm, got {thr!r}")
     P = np.ascontiguousarray(pts)
-    log1mp = math.log1p(-probability)
     refine = bool(refine)
     need = R._min_inliers(min_face, 2)
     if draw is None:
         draw = gen.bit_generator.random_raw
     if threshold is not None:
-        fit1 = _fit_line(P, thr, log1mp, max_trials, refine, draw, need)
+        fit1 = _fit_line(P, thr, probability, max_trials, refine, draw, need)
         if not fit1:
             return _fail(n, f"first face: {fit1.reason}", fit1.threshold, iters=fit1.iterations)
     in1 = fit1.inliers
@@ -242,7 +212,7 @@ def fit_corner(points, *, threshold=None, probability=0.99, max_trials=10_000, r
     for _ in range(n_cand):
         if m < min_face:
             break
-        fit2 = _fit_line(sub[:m], thr, log1mp, max_trials, refine, draw, need)
+        fit2 = _fit_line(sub[:m], thr, probability, max_trials, refine, draw, need)
         iters += fit2.iterations
         if not fit2:
             rejected.append(f"second face: {fit2.reason}")
@@ -268,7 +238,7 @@ def fit_corner(points, *, threshold=None, probability=0.99, max_trials=10_000, r
                         out, in1c, in2)
         if code == CK.CLUTTER_TEST:
             top_pts = above[: int(out[CK.O_ABOVE])]
-            top = _fit_line(top_pts, thr, log1mp, max_trials, refine, draw, need)
+            top = _fit_line(top_pts, thr, probability, max_trials, refine, draw, need)
             iters += top.iterations
             clutter = False
             if top and top.n_inliers >= R.CORNER_TOP_FRACTION * n2:

@@ -35,6 +35,8 @@ import threading
 
 import numpy as np
 
+from deburr_lab.models import _line_canonical  # (a Line's constructor: the same phi)
+
 __all__ = ["scan_arrays", "FAST_MODELS"]
 
 #: Model names with a fast path.
@@ -56,16 +58,6 @@ def _family(name):
         return _CIRCLE, 0, 3
     deg = int(name[4:])
     return _POLY, deg, deg + 1
-
-
-def _line_canonical(phi, rho):
-    # models._line_canonical (a Line's constructor), operation by operation
-    nx, nz = math.cos(phi), math.sin(phi)
-    if abs(nz) <= 1e-15:
-        return (0.0, rho) if nx > 0 else (0.0, -rho)
-    if nz < 0:
-        phi, rho = phi + math.pi, -rho
-    return math.atan2(math.sin(phi), math.cos(phi)), rho
 
 
 def _from_kernel(family, deg, w):

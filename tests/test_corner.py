@@ -149,30 +149,18 @@ def test_same_seed_same_result():
 
 
 # ------------------------------------------------------------------------- the guards' paths
-def _edge_with_ghost(rng, ghost_points=800, face2_points=600):
-    """A 45-degree chamfer edge at x = 10 and a multipath ghost line 1-2 mm under the top face
-    (as in test_ransac)."""
-    x1 = np.linspace(-16, 10, 2600)
-    x2 = np.linspace(10, 16, face2_points + 1)[1:]
-    xg = rng.uniform(-10, 0, ghost_points)
-    top = np.column_stack((x1, np.zeros_like(x1)))
-    chamfer = np.column_stack((x2, -(x2 - 10.0)))
-    ghost = np.column_stack((xg, -1.0 + 0.1 * xg))
-    pts = np.concatenate([top, chamfer, ghost])
-    pts[:, 1] += rng.normal(0, 0.004, pts.shape[0])
-    return pts
 
 
-def test_ghost_rejection(rng):
-    pts = _edge_with_ghost(rng)
+def test_ghost_rejection(rng, edge_with_ghost):
+    pts, _ = edge_with_ghost(rng)
     new, ref = both(pts, threshold=0.015, rng=0)
     assert new, new.reason
     assert any("ghost" in why for why in new.rejected)
     assert_same(new, ref)
 
 
-def test_clutter_rejection(rng):
-    pts = _edge_with_ghost(rng, ghost_points=0, face2_points=500)
+def test_clutter_rejection(rng, edge_with_ghost):
+    pts, _ = edge_with_ghost(rng, ghost_points=0, face2_points=500)
     xg = rng.uniform(10.5, 15.5, 900)
     ghost = np.column_stack((xg, -(xg - 10.0) - 1.0 + rng.normal(0, 0.004, xg.size)))
     allp = np.concatenate([pts, ghost])
@@ -235,8 +223,8 @@ def test_ray_rejection(rng):
     assert_same(new, ref)
 
 
-def test_max_candidates_and_automatic_threshold_on_rejections(rng):
-    pts = _edge_with_ghost(rng)
+def test_max_candidates_and_automatic_threshold_on_rejections(rng, edge_with_ghost):
+    pts, _ = edge_with_ghost(rng)
     for kw in (dict(max_candidates=1, threshold=0.015), dict(max_candidates=1), dict(),
                dict(min_face=50, threshold=0.015), dict(refine=False, threshold=0.015),
                dict(probability=0.9, max_trials=50, threshold=0.015)):

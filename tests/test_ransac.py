@@ -187,23 +187,8 @@ def test_fit_corner_recovers_the_vertex_within_its_uncertainty(seed):
     assert np.allclose(phis, sorted([prof.params["phi1"], prof.params["phi2"]]), atol=2e-3)
 
 
-def _edge_with_ghost(rng, ghost_points=800, face2_points=600):
-    """A 45-degree chamfer edge at x = 10 and a tilted multipath ghost line 1-2 mm under the top face
-    that holds more points than the chamfer face (plain sequential RANSAC picks the ghost)."""
-    x1 = np.linspace(-16, 10, 2600)
-    x2 = np.linspace(10, 16, face2_points + 1)[1:]
-    xg = rng.uniform(-10, 0, ghost_points)
-    top = np.column_stack((x1, np.zeros_like(x1)))
-    chamfer = np.column_stack((x2, -(x2 - 10.0)))
-    ghost = np.column_stack((xg, -1.0 + 0.1 * xg))
-    pts = np.concatenate([top, chamfer, ghost])
-    pts[:, 1] += rng.normal(0, 0.004, pts.shape[0])
-    is_ghost = np.r_[np.zeros(len(top) + len(chamfer), bool), np.ones(len(ghost), bool)]
-    return pts, is_ghost
-
-
-def test_fit_corner_rejects_a_ghost_line_under_the_surface(rng):
-    pts, is_ghost = _edge_with_ghost(rng)
+def test_fit_corner_rejects_a_ghost_line_under_the_surface(rng, edge_with_ghost):
+    pts, is_ghost = edge_with_ghost(rng)
     # Without the guard the second face is the ghost: it is the biggest line left.
     first = R.ransac(pts, "line", threshold=0.015, rng=0)
     second = R.ransac(pts[~first.inliers], "line", threshold=0.015, rng=0)
@@ -341,9 +326,9 @@ def test_tracker_falls_back_to_a_cold_start_when_the_section_changes():
     assert np.mean(res.inliers != cold.inliers) < 0.002
 
 
-def test_fit_corner_rejects_clutter_under_the_second_face(rng):
+def test_fit_corner_rejects_clutter_under_the_second_face(rng, edge_with_ghost):
     # Ghost parallel to the chamfer, 1 mm under it, with more points than the chamfer itself.
-    pts, _ = _edge_with_ghost(rng, ghost_points=0, face2_points=500)
+    pts, _ = edge_with_ghost(rng, ghost_points=0, face2_points=500)
     xg = rng.uniform(10.5, 15.5, 900)
     ghost = np.column_stack((xg, -(xg - 10.0) - 1.0 + rng.normal(0, 0.004, xg.size)))
     allp = np.concatenate([pts, ghost])
