@@ -22,10 +22,16 @@ copies of the working coordinates (:func:`_cost32`: the truncated cost only, 8 p
 instruction; ~0.2 us for a line, ~0.6 us for a circle, ~1 us for a polynomial of any degree up to
 6, evaluated as a zero-padded sextic so the loop has no inner loop), which also counts the
 inliers (t_max); a 256-point pre-test rejects most bad hypotheses before it. The float64 pass with
-the inlier mask and the least-squares sums (:func:`_score_mask`) runs for the winner, and for a
-new best only while a local optimisation could still shorten the loop a lot. Divisions use
-numpy's error model (no ZeroDivisionError check per point, which blocks vectorisation). float32
-keeps ~1e-7 of the coordinates: < 5 nm over a 40 mm profile, far below the 3 um threshold floor.
+the inlier mask and the least-squares sums (:func:`_score_mask`) runs for the refits of the
+final local optimisation. Its first step from a rough model (a minimal sample's winner, a
+previous section's model, a new best inside the loop) takes the float32 mask instead
+(:func:`_score_rough`, a quarter of the time): only that step's refit is scored in float64.
+Divisions use numpy's error model (no ZeroDivisionError check per point, which blocks
+vectorisation). float32 keeps ~1e-7 of the coordinates: < 5 nm over a 40 mm profile, far below
+the 3 um threshold floor.
+
+Tracking (:func:`run_track`) prefetches the next section while it fits this one (:func:`_pf`):
+the section's first pass then reads from L2 instead of memory.
 
 Random numbers come from a splitmix64 generator in the kernel (seeding numba's Mersenne Twister
 cost 1 us a call), seeded from the caller's ``numpy.random.Generator``: same seed, same samples.
@@ -33,7 +39,10 @@ cost 1 us a call), seeded from the caller's ``numpy.random.Generator``: same see
 import math
 
 import numpy as np
-from numba import njit
+from llvmlite import ir as llvm_ir
+from numba import njit, types as nb_types
+from numba.core import cgutils
+from numba.extending import intrinsic
 
 FAMILY_LINE = 0
 FAMILY_POLY = 1
@@ -74,6 +83,11 @@ MIN_POOL_RATIO = 0.3
 # in any case).
 LO_MIN_SAVING = 100
 
+# Tracking prefetches the next section (51 kB for 3,200 points) while it works on this one, in
+# bursts of this many 64-byte lines between passes (bursts of 200 lines were dropped by the memory
+# system, ~12 bursts of 64 arrive: the next section's first pass then reads from L2, 2 us less).
+PREFETCH_LINES = 72
+
 _JIT = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
 # Scoring passes: sums may be reassociated (so the compiler vectorises them, 4-8 points per
 # instruction); still deterministic for a given machine and cache, but not the sequential order.
@@ -81,6 +95,38 @@ _JIT_SUM = dict(cache=True, nogil=True, fastmath={"reassoc", "nsz", "contract"},
 # The float32 hot loop may also use reciprocal approximations of its divisions.
 _JIT_VEC = dict(cache=True, nogil=True, fastmath={"reassoc", "nsz", "contract", "arcp"},
                 error_model="numpy")
+
+@intrinsic
+def _prefetch(typingctx, arr, idx):
+    """Software prefetch (into L2: llvm.prefetch, read, locality 2) of the cache line holding
+    ``arr[idx]`` of a 1-D float64 array."""
+    sig = nb_types.void(arr, idx)
+
+    def codegen(context, builder, signature, args):
+        ary = context.make_array(signature.args[0])(context, builder, args[0])
+        i8p = llvm_ir.IntType(8).as_pointer()
+        offset = builder.mul(args[1], llvm_ir.Constant(llvm_ir.IntType(64), 8))
+        ptr = builder.gep(builder.bitcast(ary.data, i8p), [offset])
+        i32 = llvm_ir.IntType(32)
+        fn = cgutils.get_or_insert_function(
+            builder.module, llvm_ir.FunctionType(llvm_ir.VoidType(), [i8p, i32, i32, i32]),
+            "llvm.prefetch.p0")
+        builder.call(fn, [ptr, i32(0), i32(2), i32(1)])
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@njit(**_JIT)
+def _pf(nxt, pf):
+    """Prefetch the next PREFETCH_LINES cache lines of ``nxt`` (the next section of a sweep, as
+    a flat float64 array) from element ``pf[0]`` on; nothing once it is all requested or for an
+    empty ``nxt`` (a single fit)."""
+    end = min(nxt.shape[0], pf[0] + 8 * PREFETCH_LINES)
+    for i in range(pf[0], end, 8):
+        _prefetch(nxt, i)
+    pf[0] = end
+
 
 @njit(**_JIT)
 def _solve_inplace(A, b, n):
@@ -438,7 +484,7 @@ def _refit(family, U, Z, mask, deg, out, A, rhs, S):
 
 
 @njit(**_JIT_SUM)
-def _score_mask(family, prm, deg, inv_s, U, Z, t2, msac, mask, S):
+def _score_mask(family, prm, deg, inv_s, U, Z, t2, msac, mask, S, tc=-1.0):
     """Full cost of a hypothesis, its inlier count, and its inlier mask written into ``mask``.
 
     float64, branch-free loops (one per family). ``S`` (S_SIZE,) receives the inliers'
@@ -447,6 +493,9 @@ def _score_mask(family, prm, deg, inv_s, U, Z, t2, msac, mask, S):
     """
     n = U.shape[0]
     cost = 0.0
+    ccost = 0.0
+    tc2 = tc if tc > 0.0 else t2
+    out_c = tc2 if msac else 1.0
     cnt = 0
     out_cost = t2 if msac else 1.0
     in_cost = 1.0 if msac else 0.0
@@ -470,6 +519,7 @@ def _score_mask(family, prm, deg, inv_s, U, Z, t2, msac, mask, S):
             w = 1.0 if inl else 0.0
             cnt += 1 if inl else 0
             cost += e * in_cost if inl else out_cost
+            ccost += e * in_cost if e < tc2 else out_c
             sx += w * x
             sz += w * z
             sxx += w * (x * x)
@@ -496,6 +546,7 @@ def _score_mask(family, prm, deg, inv_s, U, Z, t2, msac, mask, S):
             mask[k] = inl
             cnt += 1 if inl else 0
             cost += d2 * in_cost if inl else out_cost
+            ccost += d2 * in_cost if d2 < tc2 else out_c
             # Gauss-Newton normal equations of the inliers (weight 0 for an outlier), Jacobian
             # of d = |p - c| - r: (-dx / rho, -dz / rho, -1).
             wt = (1.0 if inl else 0.0) / (rho if rho > 0.0 else 1.0)
@@ -541,8 +592,151 @@ def _score_mask(family, prm, deg, inv_s, U, Z, t2, msac, mask, S):
             mask[k] = inl
             cnt += 1 if inl else 0
             cost += e * in_cost if inl else out_cost
+            ccost += e * in_cost if e < tc2 else out_c
         # (the power sums for a refit: _poly_sums, only when a refit runs)
-    return cost, cnt
+    return cost, cnt, ccost
+
+
+@njit(**_JIT_VEC)
+def _score_rough(family, prm, deg, inv_s, U32, Z32, t2, msac, mask, S, tc):
+    """:func:`_score_mask` over the float32 working points, in float32 (circle, polynomial):
+    the first step of a local optimisation from a rough model (a minimal sample's, a previous
+    section's), whose refit is then scored in float64. A quarter of the float64 pass's time
+    (16 points per instruction, float32 square roots). Returns (cost, inliers, cost at the
+    threshold ``tc``); the circle's Gauss-Newton sums go into ``S`` as in _score_mask (float32
+    sums: ~1e-6 relative, a step of the local optimisation only).
+    """
+    n = U32.shape[0]
+    t2f = np.float32(t2)
+    tcf = np.float32(tc)
+    out = t2f if msac else np.float32(1.0)
+    outc = tcf if msac else np.float32(1.0)
+    inw = np.float32(1.0) if msac else np.float32(0.0)
+    zero = np.float32(0.0)
+    one = np.float32(1.0)
+    cost = zero
+    ccost = zero
+    cnt = 0
+    if family == FAMILY_CIRCLE:
+        xc = np.float32(prm[0])
+        zc = np.float32(prm[1])
+        r = np.float32(prm[2])
+        a00 = a01 = a02 = a11 = a12 = g0 = g1 = g2 = zero
+        for k in range(n):
+            dx = U32[k] - xc
+            dz = Z32[k] - zc
+            rho = np.sqrt(dx * dx + dz * dz)
+            d = rho - r
+            d2 = d * d
+            inl = d2 < t2f
+            mask[k] = inl
+            cnt += 1 if inl else 0
+            cost += d2 * inw if inl else out
+            ccost += d2 * inw if d2 < tcf else outc
+            wt = (one if inl else zero) / (rho if rho > zero else one)
+            j0 = -dx * wt
+            j1 = -dz * wt
+            res = d if inl else zero
+            a00 += j0 * j0
+            a01 += j0 * j1
+            a02 -= j0
+            a11 += j1 * j1
+            a12 -= j1
+            g0 -= j0 * res
+            g1 -= j1 * res
+            g2 += res
+        S[0] = a00
+        S[1] = a01
+        S[2] = a02
+        S[3] = a11
+        S[4] = a12
+        S[5] = cnt
+        S[6] = g0
+        S[7] = g1
+        S[8] = g2
+        S[9] = cnt
+        S[10] = prm[0]
+        S[11] = prm[1]
+        S[12] = prm[2]
+    else:
+        c0, c1, c2, c3, c4, c5, c6 = _sextic(prm, deg)
+        f0 = np.float32(c0)
+        f1 = np.float32(c1)
+        f2 = np.float32(c2)
+        f3 = np.float32(c3)
+        f4 = np.float32(c4)
+        f5 = np.float32(c5)
+        f6 = np.float32(c6)
+        g1 = np.float32(c1 * inv_s)
+        g2 = np.float32(2.0 * c2 * inv_s)
+        g3 = np.float32(3.0 * c3 * inv_s)
+        g4 = np.float32(4.0 * c4 * inv_s)
+        g5 = np.float32(5.0 * c5 * inv_s)
+        g6 = np.float32(6.0 * c6 * inv_s)
+        for k in range(n):
+            u = U32[k]
+            p = (((((f6 * u + f5) * u + f4) * u + f3) * u + f2) * u + f1) * u + f0
+            q = ((((g6 * u + g5) * u + g4) * u + g3) * u + g2) * u + g1
+            v = Z32[k] - p
+            e = v * v / (one + q * q)
+            inl = e < t2f
+            mask[k] = inl
+            cnt += 1 if inl else 0
+            cost += e * inw if inl else out
+            ccost += e * inw if e < tcf else outc
+    return float(cost), cnt, float(ccost)
+
+
+@njit(**_JIT)
+def _polish_start(family, U, Z, U32, Z32, deg, inv_s, t2, msac, best, mask, lo, lo_mask, A, rhs,
+                  wide, Sb, Sl, nxt, pf):
+    """First step of a local optimisation from a rough model ``best`` (circle, polynomial): a
+    float32 mask pass (on the points within ``wide`` thresholds when ``wide`` > 1), the refit on
+    it, and the float64 mask pass of whichever of the two models costs less (the refit's, nearly
+    always). ``best``, ``mask`` and the sums ``Sb`` are updated; returns (cost, inliers, refits)."""
+    k = best.shape[0]
+    band = t2 * wide * wide if wide > 1.0 else t2
+    c_r = _score_rough(family, best, deg, inv_s, U32, Z32, band, msac, lo_mask, Sl, t2)[2]
+    _pf(nxt, pf)
+    if _refit(family, U, Z, lo_mask, deg, lo, A, rhs, Sl) and _finite_params(lo, k):
+        _pf(nxt, pf)
+        c, m, _ = _score_mask(family, lo, deg, inv_s, U, Z, t2, msac, mask, Sb)
+        _pf(nxt, pf)
+        if c <= c_r:
+            for j in range(k):
+                best[j] = lo[j]
+            return c, m, 1
+        c, m, _ = _score_mask(family, best, deg, inv_s, U, Z, t2, msac, mask, Sb)
+        return c, m, 1
+    c, m, _ = _score_mask(family, best, deg, inv_s, U, Z, t2, msac, mask, Sb)
+    return c, m, 0
+
+
+@njit(cache=True, nogil=True, fastmath={"nnan", "nsz", "reassoc"}, error_model="numpy")
+def _masked_range(U, mask):
+    """(min, max) of the finite ``U`` where ``mask`` (``inf, -inf`` for an empty mask); a
+    min/max reduction the compiler vectorises (it needs the no-NaN promise to do so)."""
+    lo = math.inf
+    hi = -math.inf
+    for i in range(U.shape[0]):
+        inl = mask[i]
+        lo = min(lo, U[i] if inl else math.inf)
+        hi = max(hi, U[i] if inl else -math.inf)
+    return lo, hi
+
+
+@njit(**_JIT)
+def _copy(dst, src):
+    """``dst[:] = src`` for 1-D arrays of one length (numba's slice assignment goes through
+    generic indexing: 1.3 us for a 3,200-point mask, this loop 0.03 us)."""
+    for i in range(src.shape[0]):
+        dst[i] = src[i]
+
+
+@njit(**_JIT)
+def _fill(dst, value):
+    for i in range(dst.shape[0]):
+        dst[i] = value
 
 
 @njit(**_JIT)
@@ -593,17 +787,21 @@ def _frame(P, cx, cz, inv_s, U, Z, U32, Z32):
         U[i] = (P[i, 0] - cx) * inv_s
         Z[i] = P[i, 1] - cz
     bad = 0
-    for i in range(n):
+    unsorted = 0
+    u = U[0]
+    w = Z[0]
+    bad += 0 if ((u - u) + (w - w)) == 0.0 else 1
+    U32[0] = u
+    Z32[0] = w
+    for i in range(1, n):
         u = U[i]
         w = Z[i]
         bad += 0 if ((u - u) + (w - w)) == 0.0 else 1
+        unsorted += 1 if u < U[i - 1] else 0
         U32[i] = u
         Z32[i] = w
     if bad:
         return -1
-    unsorted = 0
-    for i in range(1, n):
-        unsorted += 1 if U[i] < U[i - 1] else 0
     return unsorted
 
 
@@ -686,33 +884,19 @@ def _draw_inliers(rs, mask, cnt, ns, idx, spread):
 
 @njit(**_JIT)
 def _local_opt(family, U, Z, deg, inv_s, t2, msac, best, best_mask, cost, cnt, lo, lo_mask, A, rhs,
-               steps, wide, Sb, Sl):
-    """Refit on the inliers while that lowers the cost; best/best_mask (and the line moments Sb)
-    updated in place.
-
-    ``wide`` > 1 first refits on the points within ``wide * threshold`` (a model a few thresholds
-    off, e.g. the previous section's, holds only a band of the true inliers at the threshold).
-    The loop stops when a refit does not lower the cost or the inlier count settles.
-    """
+               steps, Sb, Sl, nxt, pf):
+    """Refit on the inliers while that lowers the cost; best/best_mask (and the sums Sb)
+    updated in place. The loop stops when a refit does not lower the cost or the inlier count
+    settles."""
     k = best.shape[0]
     refits = 0
-    if wide > 1.0 and steps > 0:
-        _score_mask(family, best, deg, inv_s, U, Z, t2 * wide * wide, msac, lo_mask, Sl)
-        if _refit(family, U, Z, lo_mask, deg, lo, A, rhs, Sl):
-            refits += 1
-            c, m = _score_mask(family, lo, deg, inv_s, U, Z, t2, msac, lo_mask, Sl)
-            if c < cost:
-                cost = c
-                cnt = m
-                for j in range(k):
-                    best[j] = lo[j]
-                best_mask[:] = lo_mask
-                Sb[:] = Sl
     for _ in range(steps):
         if not _refit(family, U, Z, best_mask, deg, lo, A, rhs, Sb):
             break
         refits += 1
-        c, m = _score_mask(family, lo, deg, inv_s, U, Z, t2, msac, lo_mask, Sl)
+        _pf(nxt, pf)
+        c, m, _ = _score_mask(family, lo, deg, inv_s, U, Z, t2, msac, lo_mask, Sl)
+        _pf(nxt, pf)
         if c < cost:
             cost = c
             # Another round only if the inlier set still moved noticeably (> 0.2 %).
@@ -720,8 +904,8 @@ def _local_opt(family, U, Z, deg, inv_s, t2, msac, best, best_mask, cost, cnt, l
             cnt = m
             for j in range(k):
                 best[j] = lo[j]
-            best_mask[:] = lo_mask
-            Sb[:] = Sl
+            _copy(best_mask, lo_mask)
+            _copy(Sb, Sl)
             if settled:
                 break
         else:
@@ -732,6 +916,15 @@ def _local_opt(family, U, Z, deg, inv_s, t2, msac, best, best_mask, cost, cnt, l
 @njit(**_JIT)
 def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, spread, init, has_init,
         lo_steps, mask):
+    """The adaptive MSAC/RANSAC loop on profile points ``P``: :func:`_run` without a next
+    section to prefetch (the parameters and results of ``_run``)."""
+    return _run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, spread, init,
+                has_init, lo_steps, mask, np.empty(0), np.zeros(1, np.int64))
+
+
+@njit(**_JIT)
+def _run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, spread, init, has_init,
+         lo_steps, mask, nxt, pf):
     """The adaptive MSAC/RANSAC loop on profile points ``P``.
 
     Parameters
@@ -758,6 +951,9 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
         Local-optimisation rounds per new best model (the final polish runs them again).
     mask : (N,) bool
         Output: inliers of the returned model.
+    nxt, pf : (M,) float64, (1,) int64
+        The next section of a sweep (flat; empty for none), prefetched in bursts between the
+        passes over this one (:func:`_pf`) from element ``pf[0]`` on.
 
     Returns
     -------
@@ -815,16 +1011,9 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
         s = max(0.5 * (uhi - ulo), 1e-9)
         _frame(P, cx, cz, 1.0 / s, U, Z, U32, Z32)
     inv_s = 1.0 / s
-    # An evenly spaced subsample for the pre-test of each hypothesis (see PRETEST_POINTS).
+    _pf(nxt, pf)
     m_sub = min(n, PRETEST_POINTS)
-    Us = np.empty(m_sub, np.float32)
-    Zs = np.empty(m_sub, np.float32)
-    for i in range(m_sub):
-        j = (i * n) // m_sub
-        Us[i] = U32[j]
-        Zs[i] = Z32[j]
     margin = PRETEST_SIGMAS * math.sqrt(m_sub) * (threshold * threshold if msac else 1.0)
-    use_pretest = n >= 4 * m_sub
     order = np.empty(0, np.int64)
     if spread and unsorted > n // 100:
         # Spread samples keep their distance in index; on a profile in x order up to a few
@@ -881,25 +1070,40 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
         have = True
         if refine:
             # A previous section's model is often a few thresholds off: refit on a wide band
-            # first, and keep that when it is not worse than the previous model (compared in
-            # float32, so the previous model's own mask pass is needed only when it wins).
-            init32, _ = _cost32(family, best, deg, inv_s, U32, Z32, t2, msac)
-            _score_mask(family, best, deg, inv_s, U, Z, t2 * WIDE * WIDE, msac, lo_mask, Sl)
-            if _refit(family, U, Z, lo_mask, deg, lo, A, rhs, Sl):
-                n_refits += 1
-                lo32, _ = _cost32(family, lo, deg, inv_s, U32, Z32, t2, msac)
-                if lo32 <= init32:
-                    for j in range(k):
-                        best[j] = lo[j]
-            best_cost, best_cnt = _score_mask(family, best, deg, inv_s, U, Z, t2, msac, mask, Sb)
+            # first, and keep that when it is not worse than the previous model (whose cost at
+            # the threshold comes from the wide pass, so its own mask pass is needed only when
+            # it wins). Circle and polynomial take the wide band's mask in float32.
+            if family == FAMILY_LINE:
+                c_init = _score_mask(family, best, deg, inv_s, U, Z, t2 * WIDE * WIDE, msac,
+                                     lo_mask, Sl, t2)[2]
+                kept = False
+                if _refit(family, U, Z, lo_mask, deg, lo, A, rhs, Sl):
+                    n_refits += 1
+                    c_lo, m_lo, _ = _score_mask(family, lo, deg, inv_s, U, Z, t2, msac, mask, Sb)
+                    if c_lo <= c_init:
+                        kept = True
+                        best_cost = c_lo
+                        best_cnt = m_lo
+                        for j in range(k):
+                            best[j] = lo[j]
+                if not kept:
+                    best_cost, best_cnt, _ = _score_mask(family, best, deg, inv_s, U, Z, t2, msac,
+                                                         mask, Sb)
+            else:
+                best_cost, best_cnt, r = _polish_start(family, U, Z, U32, Z32, deg, inv_s, t2,
+                                                       msac, best, mask, lo, lo_mask, A, rhs,
+                                                       WIDE, Sb, Sl, nxt, pf)
+                n_refits += r
             best_cost, best_cnt, r = _local_opt(family, U, Z, deg, inv_s, t2, msac, best, mask,
                                                 best_cost, best_cnt, lo, lo_mask, A, rhs, steps,
-                                                0.0, Sb, Sl)
+                                                Sb, Sl, nxt, pf)
             n_refits += r
             polished = True
         else:
-            best_cost, best_cnt = _score_mask(family, best, deg, inv_s, U, Z, t2, msac, mask, Sb)
-        best32 = _cost32(family, best, deg, inv_s, U32, Z32, t2, msac)[0]
+            best_cost, best_cnt, _ = _score_mask(family, best, deg, inv_s, U, Z, t2, msac, mask, Sb)
+        # What the pool's hypotheses are compared with (in float32: equal to ~1e-7, and a
+        # hypothesis from a minimal sample of the inliers does not come that close).
+        best32 = best_cost
         if best_cnt >= ns and best_cnt >= MIN_POOL_RATIO * n:
             # Sample near the (refined) previous model: from its inliers. A sample from this
             # pool is all-inlier with probability 1, so t_max asks for one more hypothesis, a
@@ -910,6 +1114,16 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
             # The previous model does not describe this section: sample globally, keeping it
             # as the model to beat.
             t_max = min(max_trials, iters + _t_max(log1mp, best_cnt / n, ns, max_trials))
+    # An evenly spaced subsample for the pre-test of each hypothesis (see PRETEST_POINTS); not
+    # when sampling from a previous model's inliers (one hypothesis: nothing to save).
+    use_pretest = n >= 4 * m_sub and not pool_mask
+    Us = np.empty(m_sub if use_pretest else 0, np.float32)
+    Zs = np.empty(m_sub if use_pretest else 0, np.float32)
+    if use_pretest:
+        for i in range(m_sub):
+            j = (i * n) // m_sub
+            Us[i] = U32[j]
+            Zs[i] = Z32[j]
     while iters < t_max:
         iters += 1
         if pool_mask:
@@ -927,6 +1141,7 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
             if cs > best32 * (m_sub / n) + margin:
                 continue
         c, m = _cost32(family, cand, deg, inv_s, U32, Z32, t2, msac)
+        _pf(nxt, pf)
         if not c < best32:
             continue
         # A new best: its float32 inlier count updates t_max. Its float64 mask is written only
@@ -942,9 +1157,15 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
             t_max = min(max_trials, _t_max(log1mp, m / n, ns, max_trials))
         if refine and t_max - iters > LO_MIN_SAVING:
             # One cheap local optimisation: the mask pass of the new best gives its inliers'
-            # sums, the refit from them is scored in float32 like any hypothesis.
-            best_cost, best_cnt = _score_mask(family, best, deg, inv_s, U, Z, t2, msac, mask, Sb)
-            scored = True
+            # sums (float32 for circle and polynomial: this only steers t_max, the final
+            # polish redoes it in float64), the refit from them is scored in float32 like any
+            # hypothesis.
+            if family == FAMILY_LINE:
+                best_cost, best_cnt, _ = _score_mask(family, best, deg, inv_s, U, Z, t2, msac,
+                                                     mask, Sb)
+                scored = True
+            else:
+                _score_rough(family, best, deg, inv_s, U32, Z32, t2, msac, mask, Sb, t2)
             if _refit(family, U, Z, mask, deg, lo, A, rhs, Sb) and _finite_params(lo, k):
                 n_refits += 1
                 c_lo, m_lo = _cost32(family, lo, deg, inv_s, U32, Z32, t2, msac)
@@ -956,20 +1177,29 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
                     scored = False
             if not pool_mask:
                 t_max = min(max_trials, _t_max(log1mp, m / n, ns, max_trials))
-    if have and not scored:
-        best_cost, best_cnt = _score_mask(family, best, deg, inv_s, U, Z, t2, msac, mask, Sb)
     if not have:
         for i in range(n):
             mask[i] = False
         return OK, out, iters, t_max, math.inf, 0, n_degen, n_refits
+    if refine and not polished and not scored and family != FAMILY_LINE:
+        # Final polish, first step (circle, polynomial): from the winner's float32 mask. A
+        # polynomial starts on a wide band: from spread samples it can be a few thresholds off
+        # at the ends (a line or circle winner sits within the noise).
+        best_cost, best_cnt, r = _polish_start(family, U, Z, U32, Z32, deg, inv_s, t2, msac, best,
+                                               mask, lo, lo_mask, A, rhs,
+                                               WIDE if family == FAMILY_POLY else 0.0, Sb, Sl,
+                                               nxt, pf)
+        n_refits += r
+        scored = True
+    if not scored:
+        best_cost, best_cnt, _ = _score_mask(family, best, deg, inv_s, U, Z, t2, msac, mask, Sb)
     if refine and not polished:
-        # Final polish: full local optimisation.
-        # (Lines and circles skip the wide start here: their winner from a cold loop sits within
-        # the noise; a polynomial from spread samples can be a few thresholds off at the ends.)
+        # Final polish: the local optimisation's rounds.
         best_cost, best_cnt, r = _local_opt(family, U, Z, deg, inv_s, t2, msac, best, mask,
                                             best_cost, best_cnt, lo, lo_mask, A, rhs, steps,
-                                            WIDE if family == FAMILY_POLY else 0.0, Sb, Sl)
+                                            Sb, Sl, nxt, pf)
         n_refits += r
+    _pf(nxt, pf)
     # The inliers' x extent, back in mm, and z at those two points: on a profile in x order
     # the first and last inliers (found from both ends), otherwise a pass for the extremes.
     ilo = 0.0
@@ -985,21 +1215,18 @@ def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, sprea
             while not mask[last]:
                 last -= 1
         else:
-            # branch-free (inliers and outliers mix at random): an outlier enters as +-inf
-            ulo = math.inf
-            uhi = -math.inf
-            for i in range(n):
-                inl = mask[i]
-                lo_i = U[i] if inl else math.inf
-                hi_i = U[i] if inl else -math.inf
-                first = i if lo_i < ulo else first
-                ulo = lo_i if lo_i < ulo else ulo
-                last = i if hi_i > uhi else last
-                uhi = hi_i if hi_i > uhi else uhi
+            # the extreme x (one vectorised pass), then where they are: the first inlier at
+            # the smallest x, the last at the largest
+            ulo, uhi = _masked_range(U, mask)
+            while not (mask[first] and U[first] == ulo):
+                first += 1
+            while not (mask[last] and U[last] == uhi):
+                last -= 1
         ilo = U[first] * s + cx
         ihi = U[last] * s + cx
         jlo = Z[first] + cz
         jhi = Z[last] + cz
+    _pf(nxt, pf)
     out[nout] = ilo
     out[nout + 1] = ihi
     out[nout + 2] = jlo
@@ -1093,6 +1320,13 @@ def _arc(U, Z, mask, xc, zc):
     return True, start, start + (math.atan(thi) - a0)
 
 
+@njit(**_JIT)
+def _next_section(P3, counts, i):
+    """Section ``i + 1`` of a sweep as a flat array (empty after the last)."""
+    j = min(i + 1, P3.shape[0] - 1)
+    return P3[j].reshape(-1)[: 2 * counts[j] if i + 1 < P3.shape[0] else 0]
+
+
 # Status codes of ``run_track`` per profile (besides OK and NOT_FINITE).
 FAILED = 2
 
@@ -1126,26 +1360,28 @@ def run_track(family, P3, counts, deg, threshold, log1mp, max_trials, msac, refi
     m_max = P3.shape[1]
     spare = np.empty(m_max, np.bool_)
     ns = 2 if family == FAMILY_LINE else (3 if family == FAMILY_CIRCLE else deg + 1)
+    pf = np.zeros(1, np.int64)
     for i in range(n_prof):
         n = counts[i]
         P = P3[i, :n]
         mask = mask_out[i, :n]
-        mask[:] = False
+        _fill(mask, False)
         if n < max(ns, min_inl):
             stats_out[i, 0] = FAILED
             continue
         warm_ok = False
         warm_cost = math.inf
         if have_prev:
-            st, w, it, tm, c, ni, nd, nr = run(family, P, deg, threshold, log1mp, max_trials, msac,
-                                               refine, seeds[i, 0], spread, prev, True, lo_steps,
-                                               mask)
+            pf[0] = 0
+            st, w, it, tm, c, ni, nd, nr = _run(family, P, deg, threshold, log1mp, max_trials,
+                                                msac, refine, seeds[i, 0], spread, prev, True,
+                                                lo_steps, mask, _next_section(P3, counts, i), pf)
             if st == NOT_FINITE:
                 stats_out[i, 0] = NOT_FINITE
                 continue
             warm_ok = ni >= min_inl and math.isfinite(c)
             if warm_ok and ni / n >= accept * prev_ratio:  # (Tracker.fit's test, to the bit)
-                params_out[i, :] = w
+                _copy(params_out[i], w)
                 cost_out[i] = c
                 stats_out[i, 0] = OK
                 stats_out[i, 1] = it
@@ -1154,12 +1390,12 @@ def run_track(family, P3, counts, deg, threshold, log1mp, max_trials, msac, refi
                 stats_out[i, 4] = nd
                 stats_out[i, 5] = nr
                 stats_out[i, 6] = 0
-                prev[:] = w
+                _copy(prev, w)
                 prev_ratio = ni / n
                 continue
             if warm_ok:
                 warm_cost = c
-                params_out[i, :] = w
+                _copy(params_out[i], w)
                 cost_out[i] = c
                 stats_out[i, 0] = OK
                 stats_out[i, 1] = it
@@ -1179,8 +1415,8 @@ def run_track(family, P3, counts, deg, threshold, log1mp, max_trials, msac, refi
         if warm_ok and (not cold_ok or warm_cost <= c):
             pass  # the warm result (already written) stays
         else:
-            mask[:] = cmask
-            params_out[i, :] = w
+            _copy(mask, cmask)
+            _copy(params_out[i], w)
             cost_out[i] = c
             stats_out[i, 0] = OK if cold_ok else FAILED
             stats_out[i, 1] = it
@@ -1190,6 +1426,6 @@ def run_track(family, P3, counts, deg, threshold, log1mp, max_trials, msac, refi
             stats_out[i, 5] = nr
             stats_out[i, 6] = 1
         if stats_out[i, 0] == OK:
-            prev[:] = params_out[i, :]
+            _copy(prev, params_out[i])
             prev_ratio = stats_out[i, 3] / n
             have_prev = True
