@@ -24,7 +24,7 @@ instruction; ~0.2 us for a line, ~0.6 us for a circle, ~1 us for a polynomial of
 inliers (t_max); a 256-point pre-test rejects most bad hypotheses before it. The float64 pass with
 the inlier mask and the least-squares sums (:func:`_score_mask`) runs for the refits of the
 final local optimisation. Its first step from a rough model (a minimal sample's winner, a
-previous section's model, a new best inside the loop) takes the float32 mask instead
+previous section's model) takes the float32 mask instead
 (:func:`_score_rough`, a quarter of the time): only that step's refit is scored in float64.
 Divisions use numpy's error model (no ZeroDivisionError check per point, which blocks
 vectorisation). float32 keeps ~1e-7 of the coordinates: < 5 nm over a 40 mm profile, far below
@@ -78,10 +78,10 @@ WIDE = 3.0
 # A previous model whose refined inliers are fewer than this fraction of the points does not
 # describe the section: the loop then samples globally (a cold start with an incumbent).
 MIN_POOL_RATIO = 0.3
-# In-loop local optimisation runs only when t_max still exceeds the iterations by this much (a
-# local optimisation costs about as much as 15-30 hypotheses; the final polish refits the winner
-# in any case).
-LO_MIN_SAVING = 100
+# No local optimisation inside the loop (LO-RANSAC): with the pre-test a hypothesis costs
+# ~0.1-0.7 us, and an in-loop refit of each new best (~2 us, run while t_max - iterations > 100)
+# made the benchmark's fits 4-15 % slower at the same accuracy, also with 40-50 % outliers and
+# clutter; the final polish refits the winner.
 
 # Tracking prefetches the next section (51 kB for 3,200 points) while it works on this one, in
 # bursts of this many 64-byte lines between passes (bursts of 200 lines were dropped by the memory
@@ -1144,9 +1144,8 @@ def _run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, spre
         _pf(nxt, pf)
         if not c < best32:
             continue
-        # A new best: its float32 inlier count updates t_max. Its float64 mask is written only
-        # when a local optimisation runs now (worth ~15 hypotheses of time: only while t_max is
-        # still far away) or at the end for the winner.
+        # A new best: its float32 inlier count updates t_max. Its mask is written at the end,
+        # for the winner only.
         best32 = c
         have = True
         for j in range(k):
@@ -1155,28 +1154,6 @@ def _run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, spre
         scored = False
         if not pool_mask:
             t_max = min(max_trials, _t_max(log1mp, m / n, ns, max_trials))
-        if refine and t_max - iters > LO_MIN_SAVING:
-            # One cheap local optimisation: the mask pass of the new best gives its inliers'
-            # sums (float32 for circle and polynomial: this only steers t_max, the final
-            # polish redoes it in float64), the refit from them is scored in float32 like any
-            # hypothesis.
-            if family == FAMILY_LINE:
-                best_cost, best_cnt, _ = _score_mask(family, best, deg, inv_s, U, Z, t2, msac,
-                                                     mask, Sb)
-                scored = True
-            else:
-                _score_rough(family, best, deg, inv_s, U32, Z32, t2, msac, mask, Sb, t2)
-            if _refit(family, U, Z, mask, deg, lo, A, rhs, Sb) and _finite_params(lo, k):
-                n_refits += 1
-                c_lo, m_lo = _cost32(family, lo, deg, inv_s, U32, Z32, t2, msac)
-                if c_lo < best32:
-                    best32 = c_lo
-                    m = m_lo
-                    for j in range(k):
-                        best[j] = lo[j]
-                    scored = False
-            if not pool_mask:
-                t_max = min(max_trials, _t_max(log1mp, m / n, ns, max_trials))
     if not have:
         for i in range(n):
             mask[i] = False
