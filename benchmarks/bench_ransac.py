@@ -204,6 +204,7 @@ def _timed(fn, *args):
 
 
 STREAM_BLOCK = 10
+TRACK_REPEATS = 3
 
 
 def run_streaming(family, profiles, methods):
@@ -295,18 +296,22 @@ def run_tracking(families, n_profiles, seed, log):
         P3, counts = R._stack_sections(pts)
         thr = 0.015
         R.track(P3[:2], family, threshold=thr, counts=counts[:2], rng=seed)   # compile/load
-        t0 = time.process_time()
-        batch = R.track(P3, family, threshold=thr, counts=counts, rng=seed)
-        t_batch = time.process_time() - t0
-        tracker = R.Tracker(family, threshold=thr, rng=seed)
-        tracker.fit(pts[0])  # the first section is a cold start; time the tracked ones
-        t0 = time.process_time()
-        warm = [tracker.fit(p) for p in pts[1:]]
-        t_warm = time.process_time() - t0
-        gen = np.random.default_rng(seed)
-        t0 = time.process_time()
-        cold = [R.ransac(p, family, threshold=thr, rng=gen) for p in pts[1:]]
-        t_cold = time.process_time() - t0
+        # Each timing is the best of TRACK_REPEATS runs of the whole sweep (same seed, same
+        # result): a throughput on the shared machine, not its neighbours' load.
+        t_batch = t_warm = t_cold = math.inf
+        for _ in range(TRACK_REPEATS):
+            t0 = time.process_time()
+            batch = R.track(P3, family, threshold=thr, counts=counts, rng=seed)
+            t_batch = min(t_batch, time.process_time() - t0)
+            tracker = R.Tracker(family, threshold=thr, rng=seed)
+            tracker.fit(pts[0])  # the first section is a cold start; time the tracked ones
+            t0 = time.process_time()
+            warm = [tracker.fit(p) for p in pts[1:]]
+            t_warm = min(t_warm, time.process_time() - t0)
+            gen = np.random.default_rng(seed)
+            t0 = time.process_time()
+            cold = [R.ransac(p, family, threshold=thr, rng=gen) for p in pts[1:]]
+            t_cold = min(t_cold, time.process_time() - t0)
         curves = [s.true_curve(200) for s in sweep[1:]]
         diff = max(float(np.max(np.abs(batch.model(i + 1).residuals(c)
                                        - cm.model.residuals(c))))
@@ -477,6 +482,9 @@ def write_report(path, args, fam_rows, tracking, startup, cli, wall):
               "`ransac.track` fits the whole sweep in one compiled call (the sections as one (S, M, 2)",
               "array, as a scan reader delivers them); `Tracker.fit` is one Python call per section",
               "(returning a RansacResult each); cold = `ransac()` per section without tracking.",
+              f"Each time is the best of {TRACK_REPEATS} runs of the whole sweep (same seeds, same results).",
+              "max abs(tracked - cold): the largest difference of the two models on the true curve",
+              "over the sweep (a cold fit that ends a few um off at a curve end counts fully).",
               "",
               "| family | sections | us/section track() | sections/s track() | hypotheses/section "
               "| cold fallbacks | us/section Tracker.fit | sections/s Tracker.fit | us/section cold "
