@@ -30,8 +30,8 @@ Divisions use numpy's error model (no ZeroDivisionError check per point, which b
 vectorisation). float32 keeps ~1e-7 of the coordinates: < 5 nm over a 40 mm profile, far below
 the 3 um threshold floor.
 
-Tracking (:func:`run_track`) prefetches the next section while it fits this one (:func:`_pf`):
-the section's first pass then reads from L2 instead of memory.
+Tracking (:func:`run_track`) prefetches the next section while it fits this one (:func:`_pf`),
+so that its first pass reads mostly from L2 instead of memory.
 
 Random numbers come from a splitmix64 generator in the kernel (seeding numba's Mersenne Twister
 cost 1 us a call), seeded from the caller's ``numpy.random.Generator``: same seed, same samples.
@@ -85,7 +85,7 @@ MIN_POOL_RATIO = 0.3
 
 # Tracking prefetches the next section (51 kB for 3,200 points) while it works on this one, in
 # bursts of this many 64-byte lines between passes (bursts of 200 lines were dropped by the memory
-# system, ~12 bursts of 64 arrive: the next section's first pass then reads from L2, 2 us less).
+# system; with ~11 bursts most of the section is in L2 before its first pass: -0.8 us a section).
 PREFETCH_LINES = 72
 
 _JIT = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
@@ -484,7 +484,7 @@ def _refit(family, U, Z, mask, deg, out, A, rhs, S):
 
 
 @njit(**_JIT_SUM)
-def _score_mask(family, prm, deg, inv_s, U, Z, t2, msac, mask, S, tc=-1.0):
+def _score_mask(family, prm, deg, inv_s, U, Z, t2, msac, mask, S):
     """Full cost of a hypothesis, its inlier count, and its inlier mask written into ``mask``.
 
     float64, branch-free loops (one per family). ``S`` (S_SIZE,) receives the inliers'
@@ -493,9 +493,6 @@ def _score_mask(family, prm, deg, inv_s, U, Z, t2, msac, mask, S, tc=-1.0):
     """
     n = U.shape[0]
     cost = 0.0
-    ccost = 0.0
-    tc2 = tc if tc > 0.0 else t2
-    out_c = tc2 if msac else 1.0
     cnt = 0
     out_cost = t2 if msac else 1.0
     in_cost = 1.0 if msac else 0.0
@@ -519,7 +516,6 @@ def _score_mask(family, prm, deg, inv_s, U, Z, t2, msac, mask, S, tc=-1.0):
             w = 1.0 if inl else 0.0
             cnt += 1 if inl else 0
             cost += e * in_cost if inl else out_cost
-            ccost += e * in_cost if e < tc2 else out_c
             sx += w * x
             sz += w * z
             sxx += w * (x * x)
@@ -546,7 +542,6 @@ def _score_mask(family, prm, deg, inv_s, U, Z, t2, msac, mask, S, tc=-1.0):
             mask[k] = inl
             cnt += 1 if inl else 0
             cost += d2 * in_cost if inl else out_cost
-            ccost += d2 * in_cost if d2 < tc2 else out_c
             # Gauss-Newton normal equations of the inliers (weight 0 for an outlier), Jacobian
             # of d = |p - c| - r: (-dx / rho, -dz / rho, -1).
             wt = (1.0 if inl else 0.0) / (rho if rho > 0.0 else 1.0)
@@ -592,9 +587,8 @@ def _score_mask(family, prm, deg, inv_s, U, Z, t2, msac, mask, S, tc=-1.0):
             mask[k] = inl
             cnt += 1 if inl else 0
             cost += e * in_cost if inl else out_cost
-            ccost += e * in_cost if e < tc2 else out_c
         # (the power sums for a refit: _poly_sums, only when a refit runs)
-    return cost, cnt, ccost
+    return cost, cnt
 
 
 @njit(**_JIT_VEC)
@@ -690,25 +684,30 @@ def _score_rough(family, prm, deg, inv_s, U32, Z32, t2, msac, mask, S, tc):
 @njit(**_JIT)
 def _polish_start(family, U, Z, U32, Z32, deg, inv_s, t2, msac, best, mask, lo, lo_mask, A, rhs,
                   wide, Sb, Sl, nxt, pf):
-    """First step of a local optimisation from a rough model ``best`` (circle, polynomial): a
-    float32 mask pass (on the points within ``wide`` thresholds when ``wide`` > 1), the refit on
-    it, and the float64 mask pass of whichever of the two models costs less (the refit's, nearly
-    always). ``best``, ``mask`` and the sums ``Sb`` are updated; returns (cost, inliers, refits)."""
+    """First step of a local optimisation from a rough model ``best``: a mask pass on the points
+    within ``wide`` thresholds (when ``wide`` > 1; float32 for circle and polynomial, float64 for a
+    line, whose moments would cancel in float32), the refit on it, and the float64 mask pass of
+    whichever of the two models costs less at the threshold (the refit's, nearly always).
+    ``best``, ``mask`` and the sums ``Sb`` are updated; returns (cost, inliers, refits)."""
     k = best.shape[0]
     band = t2 * wide * wide if wide > 1.0 else t2
-    c_r = _score_rough(family, best, deg, inv_s, U32, Z32, band, msac, lo_mask, Sl, t2)[2]
+    if family == FAMILY_LINE:
+        _score_mask(family, best, deg, inv_s, U, Z, band, msac, lo_mask, Sl)
+        c_r = _cost32(family, best, deg, inv_s, U32, Z32, t2, msac)[0]
+    else:
+        c_r = _score_rough(family, best, deg, inv_s, U32, Z32, band, msac, lo_mask, Sl, t2)[2]
     _pf(nxt, pf)
     if _refit(family, U, Z, lo_mask, deg, lo, A, rhs, Sl) and _finite_params(lo, k):
         _pf(nxt, pf)
-        c, m, _ = _score_mask(family, lo, deg, inv_s, U, Z, t2, msac, mask, Sb)
+        c, m = _score_mask(family, lo, deg, inv_s, U, Z, t2, msac, mask, Sb)
         _pf(nxt, pf)
         if c <= c_r:
             for j in range(k):
                 best[j] = lo[j]
             return c, m, 1
-        c, m, _ = _score_mask(family, best, deg, inv_s, U, Z, t2, msac, mask, Sb)
+        c, m = _score_mask(family, best, deg, inv_s, U, Z, t2, msac, mask, Sb)
         return c, m, 1
-    c, m, _ = _score_mask(family, best, deg, inv_s, U, Z, t2, msac, mask, Sb)
+    c, m = _score_mask(family, best, deg, inv_s, U, Z, t2, msac, mask, Sb)
     return c, m, 0
 
 
@@ -895,7 +894,7 @@ def _local_opt(family, U, Z, deg, inv_s, t2, msac, best, best_mask, cost, cnt, l
             break
         refits += 1
         _pf(nxt, pf)
-        c, m, _ = _score_mask(family, lo, deg, inv_s, U, Z, t2, msac, lo_mask, Sl)
+        c, m = _score_mask(family, lo, deg, inv_s, U, Z, t2, msac, lo_mask, Sl)
         _pf(nxt, pf)
         if c < cost:
             cost = c
@@ -948,7 +947,7 @@ def _run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, spre
     init : (K,) float64
         Previous model in absolute parameters (the layout of the returned ``params``).
     lo_steps : int
-        Local-optimisation rounds per new best model (the final polish runs them again).
+        Local-optimisation rounds of the final polish (and of the start from ``init``).
     mask : (N,) bool
         Output: inliers of the returned model.
     nxt, pf : (M,) float64, (1,) int64
@@ -1070,37 +1069,19 @@ def _run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, spre
         have = True
         if refine:
             # A previous section's model is often a few thresholds off: refit on a wide band
-            # first, and keep that when it is not worse than the previous model (whose cost at
-            # the threshold comes from the wide pass, so its own mask pass is needed only when
-            # it wins). Circle and polynomial take the wide band's mask in float32.
-            if family == FAMILY_LINE:
-                c_init = _score_mask(family, best, deg, inv_s, U, Z, t2 * WIDE * WIDE, msac,
-                                     lo_mask, Sl, t2)[2]
-                kept = False
-                if _refit(family, U, Z, lo_mask, deg, lo, A, rhs, Sl):
-                    n_refits += 1
-                    c_lo, m_lo, _ = _score_mask(family, lo, deg, inv_s, U, Z, t2, msac, mask, Sb)
-                    if c_lo <= c_init:
-                        kept = True
-                        best_cost = c_lo
-                        best_cnt = m_lo
-                        for j in range(k):
-                            best[j] = lo[j]
-                if not kept:
-                    best_cost, best_cnt, _ = _score_mask(family, best, deg, inv_s, U, Z, t2, msac,
-                                                         mask, Sb)
-            else:
-                best_cost, best_cnt, r = _polish_start(family, U, Z, U32, Z32, deg, inv_s, t2,
-                                                       msac, best, mask, lo, lo_mask, A, rhs,
-                                                       WIDE, Sb, Sl, nxt, pf)
-                n_refits += r
+            # first, and keep that when it is not worse than the previous model (so the previous
+            # model's own mask pass is needed only when it wins).
+            best_cost, best_cnt, r = _polish_start(family, U, Z, U32, Z32, deg, inv_s, t2, msac,
+                                                   best, mask, lo, lo_mask, A, rhs, WIDE, Sb, Sl,
+                                                   nxt, pf)
+            n_refits += r
             best_cost, best_cnt, r = _local_opt(family, U, Z, deg, inv_s, t2, msac, best, mask,
                                                 best_cost, best_cnt, lo, lo_mask, A, rhs, steps,
                                                 Sb, Sl, nxt, pf)
             n_refits += r
             polished = True
         else:
-            best_cost, best_cnt, _ = _score_mask(family, best, deg, inv_s, U, Z, t2, msac, mask, Sb)
+            best_cost, best_cnt = _score_mask(family, best, deg, inv_s, U, Z, t2, msac, mask, Sb)
         # What the pool's hypotheses are compared with (in float32: equal to ~1e-7, and a
         # hypothesis from a minimal sample of the inliers does not come that close).
         best32 = best_cost
@@ -1169,7 +1150,7 @@ def _run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, spre
         n_refits += r
         scored = True
     if not scored:
-        best_cost, best_cnt, _ = _score_mask(family, best, deg, inv_s, U, Z, t2, msac, mask, Sb)
+        best_cost, best_cnt = _score_mask(family, best, deg, inv_s, U, Z, t2, msac, mask, Sb)
     if refine and not polished:
         # Final polish: the local optimisation's rounds.
         best_cost, best_cnt, r = _local_opt(family, U, Z, deg, inv_s, t2, msac, best, mask,
