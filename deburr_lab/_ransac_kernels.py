@@ -778,25 +778,25 @@ def _frame(P, cx, cz, inv_s, U, Z, U32, Z32):
     """One pass over the (N, 2) input into the working arrays (float64 and float32 copies);
     returns the number of descents in x (0: the profile is in x order), or -1 when a coordinate
     is not finite (x - x is 0 for a finite x and NaN otherwise; an integer count, so that the
-    loop vectorises without reassociating float sums, under which the test could be folded away)."""
+    loop vectorises without reassociating float sums, under which the test could be folded away).
+
+    The input is read as a flat array: the compiler vectorises the de-interleave of ``F[2 i]``,
+    ``F[2 i + 1]`` but not of ``P[i, 0]``, ``P[i, 1]`` (half the time for 3,200 points), and the
+    four output streams then fit in one loop.
+    """
     n = P.shape[0]
-    # Two loops: the de-interleave alone, then the float32 copies with the check, each of which
-    # the compiler vectorises (one loop with four output streams took twice as long).
-    for i in range(n):
-        U[i] = (P[i, 0] - cx) * inv_s
-        Z[i] = P[i, 1] - cz
+    F = np.ascontiguousarray(P).reshape(-1)
     bad = 0
     unsorted = 0
-    u = U[0]
-    w = Z[0]
-    bad += 0 if ((u - u) + (w - w)) == 0.0 else 1
-    U32[0] = u
-    Z32[0] = w
-    for i in range(1, n):
-        u = U[i]
-        w = Z[i]
+    prev = -math.inf
+    for i in range(n):
+        u = (F[2 * i] - cx) * inv_s
+        w = F[2 * i + 1] - cz
+        U[i] = u
+        Z[i] = w
         bad += 0 if ((u - u) + (w - w)) == 0.0 else 1
-        unsorted += 1 if u < U[i - 1] else 0
+        unsorted += 1 if u < prev else 0
+        prev = u
         U32[i] = u
         Z32[i] = w
     if bad:
