@@ -711,17 +711,28 @@ def _polish_start(family, U, Z, U32, Z32, deg, inv_s, t2, msac, best, mask, lo, 
     return c, m, 0
 
 
-@njit(cache=True, nogil=True, fastmath={"nnan", "nsz", "reassoc"}, error_model="numpy")
-def _masked_range(U, mask):
-    """(min, max) of the finite ``U`` where ``mask`` (``inf, -inf`` for an empty mask); a
-    min/max reduction the compiler vectorises (it needs the no-NaN promise to do so)."""
-    lo = math.inf
-    hi = -math.inf
-    for i in range(U.shape[0]):
+@njit(**_JIT)
+def _masked_key_range(B, mask):
+    """(min, max) over ``mask`` of the order-preserving integer keys of the float64 values whose
+    bits are ``B`` (``U.view(int64)``; key = bits with all but the sign bit flipped for a negative
+    value, its own inverse): an integer min/max reduction, which the compiler vectorises (a float
+    one it does not: 1.7 -> 0.5 us for 3,200 points). (MAX, -MAX) for an empty mask."""
+    big = np.int64(0x7FFFFFFFFFFFFFFF)
+    lo = big
+    hi = -big
+    for i in range(B.shape[0]):
+        b = B[i]
+        key = b ^ ((b >> 63) & big)
         inl = mask[i]
-        lo = min(lo, U[i] if inl else math.inf)
-        hi = max(hi, U[i] if inl else -math.inf)
+        lo = min(lo, key if inl else big)
+        hi = max(hi, key if inl else -big)
     return lo, hi
+
+
+@njit(**_JIT)
+def _key(b):
+    """The order-preserving key of float64 bits ``b`` (see :func:`_masked_key_range`)."""
+    return b ^ ((b >> 63) & np.int64(0x7FFFFFFFFFFFFFFF))
 
 
 @njit(**_JIT)
@@ -913,17 +924,31 @@ def _local_opt(family, U, Z, deg, inv_s, t2, msac, best, best_mask, cost, cnt, l
 
 
 @njit(**_JIT)
+def _workspace(n):
+    """The working arrays of :func:`_run` for profiles of up to ``n`` points: a sweep allocates
+    them once instead of 16 allocations per section (~0.3 us of a ~18 us tracked section);
+    ``_run`` takes the leading part it needs and writes everything before it reads it."""
+    m = MAX_DEGREE + 1
+    return (np.empty(n), np.empty(n), np.empty(n, np.float32), np.empty(n, np.float32),
+            np.empty(n, np.bool_), np.empty(PRETEST_POINTS, np.float32),
+            np.empty(PRETEST_POINTS, np.float32), np.zeros(m), np.zeros(m), np.zeros(m),
+            np.zeros(S_SIZE), np.zeros(S_SIZE), np.zeros((m, m)), np.zeros(m),
+            np.zeros(m, np.int64), np.empty(1, np.uint64))
+
+
+@njit(**_JIT)
 def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, spread, init, has_init,
         lo_steps, mask):
     """The adaptive MSAC/RANSAC loop on profile points ``P``: :func:`_run` without a next
     section to prefetch (the parameters and results of ``_run``)."""
     return _run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, spread, init,
-                has_init, lo_steps, mask, np.empty(0), np.zeros(1, np.int64))
+                has_init, lo_steps, mask, np.empty(0), np.zeros(1, np.int64),
+                _workspace(P.shape[0]))
 
 
 @njit(**_JIT)
 def _run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, spread, init, has_init,
-         lo_steps, mask, nxt, pf):
+         lo_steps, mask, nxt, pf, ws):
     """The adaptive MSAC/RANSAC loop on profile points ``P``.
 
     Parameters
@@ -953,6 +978,8 @@ def _run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, spre
     nxt, pf : (M,) float64, (1,) int64
         The next section of a sweep (flat; empty for none), prefetched in bursts between the
         passes over this one (:func:`_pf`) from element ``pf[0]`` on.
+    ws : tuple
+        Working arrays (:func:`_workspace`, for at least N points).
 
     Returns
     -------
@@ -980,6 +1007,7 @@ def _run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, spre
     nout = k + 1 if family == FAMILY_POLY else k
     # (circle: then the arc the inliers cover, ``(ok, start, end)``, see _arc)
     out = np.zeros(nout + 4 + (3 if family == FAMILY_CIRCLE else 0))
+    wU, wZ, wU32, wZ32, wmask, wUs, wZs, wbest, wcand, wlo, Sb, Sl, A, rhs, widx, rs = ws
     # Working frame: line and circle relative to the first point; a polynomial centred at the
     # middle of its x range and scaled to [-1, 1] (the end points' x for a profile in x order,
     # checked below). float32 keeps ~1e-7 of the distances: < 5 nm over a 40 mm profile.
@@ -991,10 +1019,10 @@ def _run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, spre
         xb = P[n - 1, 0]
         cx = 0.5 * (xa + xb)
         s = 0.5 * (xb - xa)
-    U = np.empty(n)
-    Z = np.empty(n)
-    U32 = np.empty(n, np.float32)
-    Z32 = np.empty(n, np.float32)
+    U = wU[:n]
+    Z = wZ[:n]
+    U32 = wU32[:n]
+    Z32 = wZ32[:n]
     unsorted = _frame(P, cx, cz, 1.0 / s if s > 1e-9 else 1.0, U, Z, U32, Z32)
     if unsorted < 0:
         return NOT_FINITE, out, 0, 0, math.inf, 0, 0, 0
@@ -1019,16 +1047,13 @@ def _run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, spre
         # clutter points (< 1 %) that is their distance in x, otherwise sample in x order.
         order = np.argsort(U)
 
-    best = np.zeros(k)
-    cand = np.zeros(k)
-    lo = np.zeros(k)
-    lo_mask = np.empty(n, np.bool_)
-    Sb = np.zeros(S_SIZE)  # least-squares sums of the best model's inliers
-    Sl = np.zeros(S_SIZE)
-    A = np.zeros((MAX_DEGREE + 1, MAX_DEGREE + 1))
-    rhs = np.zeros(MAX_DEGREE + 1)
-    idx = np.zeros(ns, np.int64)
-    rs = np.empty(1, np.uint64)
+    best = wbest[:k]
+    cand = wcand[:k]
+    lo = wlo[:k]
+    lo_mask = wmask[:n]
+    idx = widx[:ns]
+    # (Sb: least-squares sums of the best model's inliers; Sl, A, rhs: scratch)
+    _fill(best, 0.0)
     _seed(rs, seed)
     t2 = threshold * threshold
     best_cost = math.inf   # float64 cost of the best model (its mask is in ``mask``)
@@ -1098,8 +1123,8 @@ def _run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, spre
     # An evenly spaced subsample for the pre-test of each hypothesis (see PRETEST_POINTS); not
     # when sampling from a previous model's inliers (one hypothesis: nothing to save).
     use_pretest = n >= 4 * m_sub and not pool_mask
-    Us = np.empty(m_sub if use_pretest else 0, np.float32)
-    Zs = np.empty(m_sub if use_pretest else 0, np.float32)
+    Us = wUs[: m_sub if use_pretest else 0]
+    Zs = wZs[: m_sub if use_pretest else 0]
     if use_pretest:
         for i in range(m_sub):
             j = (i * n) // m_sub
@@ -1173,12 +1198,13 @@ def _run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, spre
             while not mask[last]:
                 last -= 1
         else:
-            # the extreme x (one vectorised pass), then where they are: the first inlier at
-            # the smallest x, the last at the largest
-            ulo, uhi = _masked_range(U, mask)
-            while not (mask[first] and U[first] == ulo):
+            # the extreme x (one vectorised pass over the keys of U), then where they are: the
+            # first inlier at the smallest x, the last at the largest
+            B = U.view(np.int64)
+            klo, khi = _masked_key_range(B, mask)
+            while not (mask[first] and _key(B[first]) == klo):
                 first += 1
-            while not (mask[last] and U[last] == uhi):
+            while not (mask[last] and _key(B[last]) == khi):
                 last -= 1
         ilo = U[first] * s + cx
         ihi = U[last] * s + cx
@@ -1319,6 +1345,7 @@ def run_track(family, P3, counts, deg, threshold, log1mp, max_trials, msac, refi
     spare = np.empty(m_max, np.bool_)
     ns = 2 if family == FAMILY_LINE else (3 if family == FAMILY_CIRCLE else deg + 1)
     pf = np.zeros(1, np.int64)
+    ws = _workspace(m_max)
     for i in range(n_prof):
         n = counts[i]
         P = P3[i, :n]
@@ -1333,7 +1360,8 @@ def run_track(family, P3, counts, deg, threshold, log1mp, max_trials, msac, refi
             pf[0] = 0
             st, w, it, tm, c, ni, nd, nr = _run(family, P, deg, threshold, log1mp, max_trials,
                                                 msac, refine, seeds[i, 0], spread, prev, True,
-                                                lo_steps, mask, _next_section(P3, counts, i), pf)
+                                                lo_steps, mask, _next_section(P3, counts, i), pf,
+                                                ws)
             if st == NOT_FINITE:
                 stats_out[i, 0] = NOT_FINITE
                 continue
