@@ -412,6 +412,121 @@ def _poly_sums(U, Z, mask, deg, S):
     S[POLY_COUNT] = s0
 
 
+@njit(**_JIT)
+def _poly_solve(S, deg, out, A, rhs):
+    """The polynomial's normal equations from its power sums ``S`` (:func:`_poly_sums`) solved
+    into ``out``; False with fewer points than coefficients or a singular system."""
+    m = deg + 1
+    if S[POLY_COUNT] < m:
+        return False
+    for i in range(m):
+        rhs[i] = S[POLY_RHS + i]
+        for j in range(m):
+            A[i, j] = S[i + j]
+    if not _solve_inplace(A, rhs, m):
+        return False
+    for j in range(m):
+        out[j] = rhs[j]
+    return True
+
+
+@njit(**_JIT)
+def _poly_sums_update(U, Z, old, new, deg, S):
+    """Turn the power sums ``S`` of mask ``old`` into those of mask ``new``.
+
+    Successive masks of a local optimisation differ in a few points (a median 27 of 3,200
+    between a tracked section's wide band and its first refit's inliers): the masks are
+    compared eight bytes at a time and only the points that left (subtracted) or joined (added)
+    are summed, ~0.5 us instead of the sums' 2 us pass. The same products are added and
+    subtracted, so the sums agree with a fresh pass to ~1e-16 of their size. Past n / 8 moved
+    points the fresh pass is cheaper and runs instead.
+    """
+    n = U.shape[0]
+    nw = n // 8
+    wo = old[: 8 * nw].view(np.uint64)
+    wn = new[: 8 * nw].view(np.uint64)
+    limit = n // 8
+    moved = 0
+    s0, s1, s2, s3, s4, s5, s6 = S[0], S[1], S[2], S[3], S[4], S[5], S[6]
+    s7, s8, s9, s10, s11, s12 = S[7], S[8], S[9], S[10], S[11], S[12]
+    r0, r1, r2, r3 = S[POLY_RHS], S[POLY_RHS + 1], S[POLY_RHS + 2], S[POLY_RHS + 3]
+    r4, r5, r6 = S[POLY_RHS + 4], S[POLY_RHS + 5], S[POLY_RHS + 6]
+    for i in range(nw + 1):
+        if i < nw:
+            if wo[i] == wn[i]:
+                continue
+            lo = 8 * i
+            hi = lo + 8
+        else:
+            lo = 8 * nw
+            hi = n
+        for k in range(lo, hi):
+            if old[k] == new[k]:
+                continue
+            moved += 1
+            w0 = 1.0 if new[k] else -1.0
+            u = U[k]
+            zk = Z[k]
+            w1 = w0 * u
+            w2 = w1 * u
+            w3 = w2 * u
+            w4 = w3 * u
+            s0 += w0
+            s1 += w1
+            s2 += w2
+            s3 += w3
+            s4 += w4
+            r0 += w0 * zk
+            r1 += w1 * zk
+            r2 += w2 * zk
+            if deg > 2:
+                w5 = w4 * u
+                w6 = w5 * u
+                w7 = w6 * u
+                w8 = w7 * u
+                s5 += w5
+                s6 += w6
+                s7 += w7
+                s8 += w8
+                r3 += w3 * zk
+                r4 += w4 * zk
+                if deg > 4:
+                    w9 = w8 * u
+                    w10 = w9 * u
+                    w11 = w10 * u
+                    w12 = w11 * u
+                    s9 += w9
+                    s10 += w10
+                    s11 += w11
+                    s12 += w12
+                    r5 += w5 * zk
+                    r6 += w6 * zk
+        if moved > limit:
+            _poly_sums(U, Z, new, deg, S)
+            return
+    S[0] = s0
+    S[1] = s1
+    S[2] = s2
+    S[3] = s3
+    S[4] = s4
+    S[5] = s5
+    S[6] = s6
+    S[7] = s7
+    S[8] = s8
+    S[9] = s9
+    S[10] = s10
+    S[11] = s11
+    S[12] = s12
+    S[POLY_RHS] = r0
+    S[POLY_RHS + 1] = r1
+    S[POLY_RHS + 2] = r2
+    S[POLY_RHS + 3] = r3
+    S[POLY_RHS + 4] = r4
+    S[POLY_RHS + 5] = r5
+    S[POLY_RHS + 6] = r6
+    S[POLY_COUNT] = s0
+
+
 @njit(**_JIT_SUM)
 def _refit(family, U, Z, mask, deg, out, A, rhs, S):
     """Least-squares model on the points of ``mask`` into ``out``; False if it cannot be fitted.
@@ -441,19 +556,8 @@ def _refit(family, U, Z, mask, deg, out, A, rhs, S):
         return True
     if family == FAMILY_POLY:
         # Normal equations from the inliers' power sums.
-        m = deg + 1
         _poly_sums(U, Z, mask, deg, S)
-        if S[POLY_COUNT] < m:
-            return False
-        for i in range(m):
-            rhs[i] = S[POLY_RHS + i]
-            for j in range(m):
-                A[i, j] = S[i + j]
-        if not _solve_inplace(A, rhs, m):
-            return False
-        for j in range(m):
-            out[j] = rhs[j]
-        return True
+        return _poly_solve(S, deg, out, A, rhs)
     # One Gauss-Newton step on the geometric distances |p - c| - r of the inliers, from the
     # normal equations _score_mask accumulated around the model it scored (S[10:13]).
     if S[9] < 3:
@@ -683,12 +787,13 @@ def _score_rough(family, prm, deg, inv_s, U32, Z32, t2, msac, mask, S, tc):
 
 @njit(**_JIT)
 def _polish_start(family, U, Z, U32, Z32, deg, inv_s, t2, msac, best, mask, lo, lo_mask, A, rhs,
-                  wide, Sb, Sl, nxt, pf):
+                  wide, Sb, Sl, nxt, pf, keep):
     """First step of a local optimisation from a rough model ``best``: a mask pass on the points
     within ``wide`` thresholds (when ``wide`` > 1; float32 for circle and polynomial, float64 for a
     line, whose moments would cancel in float32), the refit on it, and the float64 mask pass of
     whichever of the two models costs less at the threshold (the refit's, nearly always).
-    ``best``, ``mask`` and the sums ``Sb`` are updated; returns (cost, inliers, refits)."""
+    ``best``, ``mask`` and the sums ``Sb`` are updated (with ``keep``, a polynomial's power sums of
+    ``mask`` for :func:`_local_opt`); returns (cost, inliers, refits)."""
     k = best.shape[0]
     band = t2 * wide * wide if wide > 1.0 else t2
     if family == FAMILY_LINE:
@@ -701,14 +806,21 @@ def _polish_start(family, U, Z, U32, Z32, deg, inv_s, t2, msac, best, mask, lo, 
         _pf(nxt, pf)
         c, m = _score_mask(family, lo, deg, inv_s, U, Z, t2, msac, mask, Sb)
         _pf(nxt, pf)
+        r = 1
         if c <= c_r:
             for j in range(k):
                 best[j] = lo[j]
-            return c, m, 1
+        else:
+            c, m = _score_mask(family, best, deg, inv_s, U, Z, t2, msac, mask, Sb)
+    else:
         c, m = _score_mask(family, best, deg, inv_s, U, Z, t2, msac, mask, Sb)
-        return c, m, 1
-    c, m = _score_mask(family, best, deg, inv_s, U, Z, t2, msac, mask, Sb)
-    return c, m, 0
+        r = 0
+    if keep and family == FAMILY_POLY:
+        # The power sums of ``mask`` from those of the band (the refit's pass computed them,
+        # also when the solve failed after it)
+        _copy(Sb, Sl)
+        _poly_sums_update(U, Z, lo_mask, mask, deg, Sb)
+    return c, m, r
 
 
 @njit(**_JIT)
@@ -897,11 +1009,14 @@ def _local_opt(family, U, Z, deg, inv_s, t2, msac, best, best_mask, cost, cnt, l
                steps, Sb, Sl, nxt, pf):
     """Refit on the inliers while that lowers the cost; best/best_mask (and the sums Sb)
     updated in place. The loop stops when a refit does not lower the cost or the inlier count
-    settles."""
+    settles. A polynomial's refit solves from ``Sb``, which must hold the power sums of
+    ``best_mask`` (:func:`_polish_start` with ``keep``); they are carried to the next mask by
+    :func:`_poly_sums_update`."""
     k = best.shape[0]
     refits = 0
     for _ in range(steps):
-        if not _refit(family, U, Z, best_mask, deg, lo, A, rhs, Sb):
+        if not (_poly_solve(Sb, deg, lo, A, rhs) if family == FAMILY_POLY
+                else _refit(family, U, Z, best_mask, deg, lo, A, rhs, Sb)):
             break
         refits += 1
         _pf(nxt, pf)
@@ -914,8 +1029,14 @@ def _local_opt(family, U, Z, deg, inv_s, t2, msac, best, best_mask, cost, cnt, l
             cnt = m
             for j in range(k):
                 best[j] = lo[j]
+            if family == FAMILY_POLY:
+                if settled:
+                    _copy(best_mask, lo_mask)
+                    break
+                _poly_sums_update(U, Z, best_mask, lo_mask, deg, Sb)
+            else:
+                _copy(Sb, Sl)
             _copy(best_mask, lo_mask)
-            _copy(Sb, Sl)
             if settled:
                 break
         else:
@@ -1098,7 +1219,7 @@ def _run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, spre
             # model's own mask pass is needed only when it wins).
             best_cost, best_cnt, r = _polish_start(family, U, Z, U32, Z32, deg, inv_s, t2, msac,
                                                    best, mask, lo, lo_mask, A, rhs, WIDE, Sb, Sl,
-                                                   nxt, pf)
+                                                   nxt, pf, steps > 0)
             n_refits += r
             best_cost, best_cnt, r = _local_opt(family, U, Z, deg, inv_s, t2, msac, best, mask,
                                                 best_cost, best_cnt, lo, lo_mask, A, rhs, steps,
@@ -1171,7 +1292,7 @@ def _run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, spre
         best_cost, best_cnt, r = _polish_start(family, U, Z, U32, Z32, deg, inv_s, t2, msac, best,
                                                mask, lo, lo_mask, A, rhs,
                                                WIDE if family == FAMILY_POLY else 0.0, Sb, Sl,
-                                               nxt, pf)
+                                               nxt, pf, steps > 0)
         n_refits += r
         scored = True
     if not scored:
