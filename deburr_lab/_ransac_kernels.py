@@ -793,7 +793,8 @@ def _polish_start(family, U, Z, U32, Z32, deg, inv_s, t2, msac, best, mask, lo, 
     line, whose moments would cancel in float32), the refit on it, and the float64 mask pass of
     whichever of the two models costs less at the threshold (the refit's, nearly always).
     ``best``, ``mask`` and the sums ``Sb`` are updated (with ``keep``, a polynomial's power sums of
-    ``mask`` for :func:`_local_opt`); returns (cost, inliers, refits)."""
+    ``mask`` for :func:`_local_opt`, and that mask pass in float32: ``_local_opt`` then needs
+    ``rough``); returns (cost, inliers, refits)."""
     k = best.shape[0]
     band = t2 * wide * wide if wide > 1.0 else t2
     if family == FAMILY_LINE:
@@ -802,16 +803,27 @@ def _polish_start(family, U, Z, U32, Z32, deg, inv_s, t2, msac, best, mask, lo, 
     else:
         c_r = _score_rough(family, best, deg, inv_s, U32, Z32, band, msac, lo_mask, Sl, t2)[2]
     _pf(nxt, pf)
+    # A polynomial followed by a local optimisation scores this step in float32 too: only its
+    # mask (and its sums) go on, into the next refit, whose float64 pass decides (_local_opt).
+    rough = keep and family == FAMILY_POLY
     if _refit(family, U, Z, lo_mask, deg, lo, A, rhs, Sl) and _finite_params(lo, k):
         _pf(nxt, pf)
-        c, m = _score_mask(family, lo, deg, inv_s, U, Z, t2, msac, mask, Sb)
+        if rough:
+            c, m, _ = _score_rough(family, lo, deg, inv_s, U32, Z32, t2, msac, mask, Sb, t2)
+        else:
+            c, m = _score_mask(family, lo, deg, inv_s, U, Z, t2, msac, mask, Sb)
         _pf(nxt, pf)
         r = 1
         if c <= c_r:
             for j in range(k):
                 best[j] = lo[j]
+        elif rough:
+            c, m, _ = _score_rough(family, best, deg, inv_s, U32, Z32, t2, msac, mask, Sb, t2)
         else:
             c, m = _score_mask(family, best, deg, inv_s, U, Z, t2, msac, mask, Sb)
+    elif rough:
+        c, m, _ = _score_rough(family, best, deg, inv_s, U32, Z32, t2, msac, mask, Sb, t2)
+        r = 0
     else:
         c, m = _score_mask(family, best, deg, inv_s, U, Z, t2, msac, mask, Sb)
         r = 0
@@ -1006,14 +1018,16 @@ def _draw_inliers(rs, mask, cnt, ns, idx, spread):
 
 @njit(**_JIT)
 def _local_opt(family, U, Z, deg, inv_s, t2, msac, best, best_mask, cost, cnt, lo, lo_mask, A, rhs,
-               steps, Sb, Sl, nxt, pf):
+               steps, Sb, Sl, nxt, pf, rough):
     """Refit on the inliers while that lowers the cost; best/best_mask (and the sums Sb)
     updated in place. The loop stops when a refit does not lower the cost or the inlier count
     settles. A polynomial's refit solves from ``Sb``, which must hold the power sums of
     ``best_mask`` (:func:`_polish_start` with ``keep``); they are carried to the next mask by
-    :func:`_poly_sums_update`."""
+    :func:`_poly_sums_update`. ``rough``: ``cost``, ``cnt`` and ``best_mask`` come from a float32
+    pass (a polynomial's first step), redone in float64 if no refit improves on them."""
     k = best.shape[0]
     refits = 0
+    exact = not rough
     for _ in range(steps):
         if not (_poly_solve(Sb, deg, lo, A, rhs) if family == FAMILY_POLY
                 else _refit(family, U, Z, best_mask, deg, lo, A, rhs, Sb)):
@@ -1024,6 +1038,7 @@ def _local_opt(family, U, Z, deg, inv_s, t2, msac, best, best_mask, cost, cnt, l
         _pf(nxt, pf)
         if c < cost:
             cost = c
+            exact = True
             # Another round only if the inlier set still moved noticeably (> 0.2 %).
             settled = abs(m - cnt) <= max(2, cnt // 500)
             cnt = m
@@ -1041,6 +1056,8 @@ def _local_opt(family, U, Z, deg, inv_s, t2, msac, best, best_mask, cost, cnt, l
                 break
         else:
             break
+    if not exact:
+        cost, cnt = _score_mask(family, best, deg, inv_s, U, Z, t2, msac, best_mask, Sb)
     return cost, cnt, refits
 
 
@@ -1223,7 +1240,7 @@ def _run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, spre
             n_refits += r
             best_cost, best_cnt, r = _local_opt(family, U, Z, deg, inv_s, t2, msac, best, mask,
                                                 best_cost, best_cnt, lo, lo_mask, A, rhs, steps,
-                                                Sb, Sl, nxt, pf)
+                                                Sb, Sl, nxt, pf, family == FAMILY_POLY)
             n_refits += r
             polished = True
         else:
@@ -1301,7 +1318,7 @@ def _run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, spre
         # Final polish: the local optimisation's rounds.
         best_cost, best_cnt, r = _local_opt(family, U, Z, deg, inv_s, t2, msac, best, mask,
                                             best_cost, best_cnt, lo, lo_mask, A, rhs, steps,
-                                            Sb, Sl, nxt, pf)
+                                            Sb, Sl, nxt, pf, family == FAMILY_POLY)
         n_refits += r
     _pf(nxt, pf)
     # The inliers' x extent, back in mm, and z at those two points: on a profile in x order
