@@ -793,8 +793,8 @@ def _polish_start(family, U, Z, U32, Z32, deg, inv_s, t2, msac, best, mask, lo, 
     line, whose moments would cancel in float32), the refit on it, and the float64 mask pass of
     whichever of the two models costs less at the threshold (the refit's, nearly always).
     ``best``, ``mask`` and the sums ``Sb`` are updated (with ``keep``, a polynomial's power sums of
-    ``mask`` for :func:`_local_opt`, and that mask pass in float32: ``_local_opt`` then needs
-    ``rough``); returns (cost, inliers, refits)."""
+    ``mask`` for :func:`_local_opt`, and, but for a line, that mask pass in float32:
+    ``_local_opt`` then needs ``rough``); returns (cost, inliers, refits)."""
     k = best.shape[0]
     band = t2 * wide * wide if wide > 1.0 else t2
     if family == FAMILY_LINE:
@@ -803,9 +803,11 @@ def _polish_start(family, U, Z, U32, Z32, deg, inv_s, t2, msac, best, mask, lo, 
     else:
         c_r = _score_rough(family, best, deg, inv_s, U32, Z32, band, msac, lo_mask, Sl, t2)[2]
     _pf(nxt, pf)
-    # A polynomial followed by a local optimisation scores this step in float32 too: only its
-    # mask (and its sums) go on, into the next refit, whose float64 pass decides (_local_opt).
-    rough = keep and family == FAMILY_POLY
+    # Followed by a local optimisation, a polynomial or circle scores this step in float32 too:
+    # only its mask (and its sums) go on, into the next refit, whose float64 pass decides
+    # (_local_opt). (A circle's Gauss-Newton sums in float32: ~1e-6 relative, ~2 nm in x and z
+    # for the rounded centre, against microns of noise.)
+    rough = keep and family != FAMILY_LINE
     if _refit(family, U, Z, lo_mask, deg, lo, A, rhs, Sl) and _finite_params(lo, k):
         _pf(nxt, pf)
         if rough:
@@ -1024,7 +1026,8 @@ def _local_opt(family, U, Z, deg, inv_s, t2, msac, best, best_mask, cost, cnt, l
     settles. A polynomial's refit solves from ``Sb``, which must hold the power sums of
     ``best_mask`` (:func:`_polish_start` with ``keep``); they are carried to the next mask by
     :func:`_poly_sums_update`. ``rough``: ``cost``, ``cnt`` and ``best_mask`` come from a float32
-    pass (a polynomial's first step), redone in float64 if no refit improves on them."""
+    pass (a polynomial's or circle's first step), redone in float64 if no refit improves on
+    them."""
     k = best.shape[0]
     refits = 0
     exact = not rough
@@ -1240,7 +1243,7 @@ def _run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, spre
             n_refits += r
             best_cost, best_cnt, r = _local_opt(family, U, Z, deg, inv_s, t2, msac, best, mask,
                                                 best_cost, best_cnt, lo, lo_mask, A, rhs, steps,
-                                                Sb, Sl, nxt, pf, family == FAMILY_POLY)
+                                                Sb, Sl, nxt, pf, family != FAMILY_LINE)
             n_refits += r
             polished = True
         else:
@@ -1318,7 +1321,7 @@ def _run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, spre
         # Final polish: the local optimisation's rounds.
         best_cost, best_cnt, r = _local_opt(family, U, Z, deg, inv_s, t2, msac, best, mask,
                                             best_cost, best_cnt, lo, lo_mask, A, rhs, steps,
-                                            Sb, Sl, nxt, pf, family == FAMILY_POLY)
+                                            Sb, Sl, nxt, pf, family != FAMILY_LINE)
         n_refits += r
     _pf(nxt, pf)
     # The inliers' x extent, back in mm, and z at those two points: on a profile in x order
