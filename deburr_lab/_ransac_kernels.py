@@ -434,18 +434,18 @@ def _poly_solve(S, deg, out, A, rhs):
 def _poly_sums_update(U, Z, old, new, deg, S):
     """Turn the power sums ``S`` of mask ``old`` into those of mask ``new``.
 
-    Successive masks of a local optimisation differ in a few points (a median 27 of 3,200
-    between a tracked section's wide band and its first refit's inliers): the masks are
-    compared eight bytes at a time and only the points that left (subtracted) or joined (added)
-    are summed, ~0.5 us instead of the sums' 2 us pass. The same products are added and
-    subtracted, so the sums agree with a fresh pass to ~1e-16 of their size. Past n / 8 moved
-    points the fresh pass is cheaper and runs instead.
+    Successive masks of a local optimisation differ in a few points (40 of 3,200 on average
+    between a tracked section's wide band and its first refit's inliers in the benchmark sweep):
+    the masks are compared eight bytes at a time and only the points that left (subtracted) or
+    joined (added) are summed, ~0.3 us + 8 ns per moved point instead of the sums' ~2 us pass.
+    The same products are added and subtracted, so the sums agree with a fresh pass to ~1e-16
+    of their size. Past n / 16 moved points the fresh pass is cheaper and runs instead.
     """
     n = U.shape[0]
     nw = n // 8
     wo = old[: 8 * nw].view(np.uint64)
     wn = new[: 8 * nw].view(np.uint64)
-    limit = n // 8
+    limit = n // 16
     moved = 0
     s0, s1, s2, s3, s4, s5, s6 = S[0], S[1], S[2], S[3], S[4], S[5], S[6]
     s7, s8, s9, s10, s11, s12 = S[7], S[8], S[9], S[10], S[11], S[12]

@@ -399,3 +399,28 @@ def test_automatic_threshold_widens_on_real_quantised_rows(monkeypatch):
     monkeypatch.setattr(R, "MIN_INLIER_FRACTION", 0.0)      # the rule without the widening
     narrow = R.ransac(seg, "line", rng=0)
     assert narrow.n_inliers < 0.35 * seg.shape[0]
+
+
+@pytest.mark.parametrize("deg", [2, 4, 6])
+@pytest.mark.parametrize("n, moved", [(3200, 0), (3200, 37), (3203, 150), (3203, 190), (801, 700)])
+def test_power_sums_carried_between_masks_match_a_fresh_pass(deg, n, moved):
+    # The local optimisation carries a polynomial's power sums from one inlier mask to the next
+    # (only the points that moved); they must equal a fresh pass over the new mask, including an
+    # odd length (tail after the last 8-byte word) and the fallback when most points moved.
+    from deburr_lab import _ransac_kernels as K
+    rng = np.random.default_rng(deg * 1000 + moved)
+    U = np.sort(rng.uniform(-1, 1, n))
+    Z = rng.normal(0, 2.0, n)
+    old = rng.random(n) < 0.8
+    new = old.copy()
+    flip = rng.choice(n - 1, moved, replace=False)
+    flip[:1] = n - 1  # (always one in the tail after the last 8-byte word, if any)
+    new[flip] = ~new[flip]
+    S = np.zeros(K.S_SIZE)
+    K._poly_sums(U, Z, old, deg, S)
+    K._poly_sums_update(U, Z, old, new, deg, S)
+    fresh = np.zeros(K.S_SIZE)
+    K._poly_sums(U, Z, new, deg, fresh)
+    used = list(range(2 * deg + 1)) + [K.POLY_RHS + j for j in range(deg + 1)] + [K.POLY_COUNT]
+    np.testing.assert_allclose(S[used], fresh[used], rtol=1e-12, atol=1e-9)
+    assert S[K.POLY_COUNT] == new.sum()
