@@ -297,6 +297,37 @@ def _from_sample(family, U, Z, idx, ns, deg, out, A, rhs):
     return True
 
 
+@njit(**_JIT)
+def _store_power_sums(S, s, r):
+    """Power sums ``s[j] = sum u**j`` (13) and ``r[j] = sum z u**j`` (7) into their places in
+    ``S`` (the layout :func:`_poly_sums` documents), the count ``s[0]`` included."""
+    for j in range(13):
+        S[j] = s[j]
+    for j in range(7):
+        S[POLY_RHS + j] = r[j]
+    S[POLY_COUNT] = s[0]
+
+
+@njit(**_JIT)
+def _store_gauss_newton(S, prm, a00, a01, a02, a11, a12, g0, g1, g2, cnt):
+    """A circle's Gauss-Newton normal equations (upper triangle ``a``, right-hand side ``g``),
+    its inlier count and the model ``prm`` they were taken around into ``S`` (what
+    :func:`_refit` reads)."""
+    S[0] = a00
+    S[1] = a01
+    S[2] = a02
+    S[3] = a11
+    S[4] = a12
+    S[5] = cnt
+    S[6] = g0
+    S[7] = g1
+    S[8] = g2
+    S[9] = cnt
+    S[10] = prm[0]
+    S[11] = prm[1]
+    S[12] = prm[2]
+
+
 @njit(**_JIT_SUM)
 def _poly_sums(U, Z, mask, deg, S):
     """Power sums ``S[j] = sum u**j`` (j <= 2 deg), ``S[POLY_RHS + j] = sum z u**j`` (j <= deg)
@@ -389,27 +420,8 @@ def _poly_sums(U, Z, mask, deg, S):
             r4 += w4 * zk
             r5 += w5 * zk
             r6 += w6 * zk
-    S[0] = s0
-    S[1] = s1
-    S[2] = s2
-    S[3] = s3
-    S[4] = s4
-    S[5] = s5
-    S[6] = s6
-    S[7] = s7
-    S[8] = s8
-    S[9] = s9
-    S[10] = s10
-    S[11] = s11
-    S[12] = s12
-    S[POLY_RHS] = r0
-    S[POLY_RHS + 1] = r1
-    S[POLY_RHS + 2] = r2
-    S[POLY_RHS + 3] = r3
-    S[POLY_RHS + 4] = r4
-    S[POLY_RHS + 5] = r5
-    S[POLY_RHS + 6] = r6
-    S[POLY_COUNT] = s0
+    _store_power_sums(S, (s0, s1, s2, s3, s4, s5, s6, s7, s8, s9, s10, s11, s12),
+                      (r0, r1, r2, r3, r4, r5, r6))
 
 
 @njit(**_JIT)
@@ -504,27 +516,8 @@ def _poly_sums_update(U, Z, old, new, deg, S):
         if moved > limit:
             _poly_sums(U, Z, new, deg, S)
             return
-    S[0] = s0
-    S[1] = s1
-    S[2] = s2
-    S[3] = s3
-    S[4] = s4
-    S[5] = s5
-    S[6] = s6
-    S[7] = s7
-    S[8] = s8
-    S[9] = s9
-    S[10] = s10
-    S[11] = s11
-    S[12] = s12
-    S[POLY_RHS] = r0
-    S[POLY_RHS + 1] = r1
-    S[POLY_RHS + 2] = r2
-    S[POLY_RHS + 3] = r3
-    S[POLY_RHS + 4] = r4
-    S[POLY_RHS + 5] = r5
-    S[POLY_RHS + 6] = r6
-    S[POLY_COUNT] = s0
+    _store_power_sums(S, (s0, s1, s2, s3, s4, s5, s6, s7, s8, s9, s10, s11, s12),
+                      (r0, r1, r2, r3, r4, r5, r6))
 
 
 @njit(**_JIT_SUM)
@@ -660,19 +653,7 @@ def _score_mask(family, prm, deg, inv_s, U, Z, t2, msac, mask, S):
             g0 -= j0 * res
             g1 -= j1 * res
             g2 += res
-        S[0] = a00
-        S[1] = a01
-        S[2] = a02
-        S[3] = a11
-        S[4] = a12
-        S[5] = cnt
-        S[6] = g0
-        S[7] = g1
-        S[8] = g2
-        S[9] = cnt
-        S[10] = xc
-        S[11] = zc
-        S[12] = r
+        _store_gauss_newton(S, prm, a00, a01, a02, a11, a12, g0, g1, g2, cnt)
     else:
         c0, c1, c2, c3, c4, c5, c6 = _sextic(prm, deg)
         g1 = c1 * inv_s
@@ -743,19 +724,7 @@ def _score_rough(family, prm, deg, inv_s, U32, Z32, t2, msac, mask, S, tc):
             g0 -= j0 * res
             g1 -= j1 * res
             g2 += res
-        S[0] = a00
-        S[1] = a01
-        S[2] = a02
-        S[3] = a11
-        S[4] = a12
-        S[5] = cnt
-        S[6] = g0
-        S[7] = g1
-        S[8] = g2
-        S[9] = cnt
-        S[10] = prm[0]
-        S[11] = prm[1]
-        S[12] = prm[2]
+        _store_gauss_newton(S, prm, a00, a01, a02, a11, a12, g0, g1, g2, cnt)
     else:
         c0, c1, c2, c3, c4, c5, c6 = _sextic(prm, deg)
         f0 = np.float32(c0)
@@ -786,6 +755,16 @@ def _score_rough(family, prm, deg, inv_s, U32, Z32, t2, msac, mask, S, tc):
 
 
 @njit(**_JIT)
+def _score_step(rough, family, prm, deg, inv_s, U, Z, U32, Z32, t2, msac, mask, S):
+    """(cost, inliers) and the mask of ``prm`` at the threshold: :func:`_score_rough` over the
+    float32 points when ``rough``, else :func:`_score_mask`."""
+    if rough:
+        c, m, _ = _score_rough(family, prm, deg, inv_s, U32, Z32, t2, msac, mask, S, t2)
+        return c, m
+    return _score_mask(family, prm, deg, inv_s, U, Z, t2, msac, mask, S)
+
+
+@njit(**_JIT)
 def _polish_start(family, U, Z, U32, Z32, deg, inv_s, t2, msac, best, mask, lo, lo_mask, A, rhs,
                   wide, Sb, Sl, nxt, pf, keep):
     """First step of a local optimisation from a rough model ``best``: a mask pass on the points
@@ -810,24 +789,17 @@ def _polish_start(family, U, Z, U32, Z32, deg, inv_s, t2, msac, best, mask, lo, 
     rough = keep and family != FAMILY_LINE
     if _refit(family, U, Z, lo_mask, deg, lo, A, rhs, Sl) and _finite_params(lo, k):
         _pf(nxt, pf)
-        if rough:
-            c, m, _ = _score_rough(family, lo, deg, inv_s, U32, Z32, t2, msac, mask, Sb, t2)
-        else:
-            c, m = _score_mask(family, lo, deg, inv_s, U, Z, t2, msac, mask, Sb)
+        c, m = _score_step(rough, family, lo, deg, inv_s, U, Z, U32, Z32, t2, msac, mask, Sb)
         _pf(nxt, pf)
         r = 1
         if c <= c_r:
             for j in range(k):
                 best[j] = lo[j]
-        elif rough:
-            c, m, _ = _score_rough(family, best, deg, inv_s, U32, Z32, t2, msac, mask, Sb, t2)
         else:
-            c, m = _score_mask(family, best, deg, inv_s, U, Z, t2, msac, mask, Sb)
-    elif rough:
-        c, m, _ = _score_rough(family, best, deg, inv_s, U32, Z32, t2, msac, mask, Sb, t2)
-        r = 0
+            c, m = _score_step(rough, family, best, deg, inv_s, U, Z, U32, Z32, t2, msac, mask,
+                               Sb)
     else:
-        c, m = _score_mask(family, best, deg, inv_s, U, Z, t2, msac, mask, Sb)
+        c, m = _score_step(rough, family, best, deg, inv_s, U, Z, U32, Z32, t2, msac, mask, Sb)
         r = 0
     if keep and family == FAMILY_POLY:
         # The power sums of ``mask`` from those of the band (the refit's pass computed them,
@@ -835,6 +807,12 @@ def _polish_start(family, U, Z, U32, Z32, deg, inv_s, t2, msac, best, mask, lo, 
         _copy(Sb, Sl)
         _poly_sums_update(U, Z, lo_mask, mask, deg, Sb)
     return c, m, r
+
+
+@njit(**_JIT)
+def _key(b):
+    """The order-preserving key of float64 bits ``b`` (see :func:`_masked_key_range`)."""
+    return b ^ ((b >> 63) & np.int64(0x7FFFFFFFFFFFFFFF))
 
 
 @njit(**_JIT)
@@ -847,18 +825,11 @@ def _masked_key_range(B, mask):
     lo = big
     hi = -big
     for i in range(B.shape[0]):
-        b = B[i]
-        key = b ^ ((b >> 63) & big)
+        key = _key(B[i])
         inl = mask[i]
         lo = min(lo, key if inl else big)
         hi = max(hi, key if inl else -big)
     return lo, hi
-
-
-@njit(**_JIT)
-def _key(b):
-    """The order-preserving key of float64 bits ``b`` (see :func:`_masked_key_range`)."""
-    return b ^ ((b >> 63) & np.int64(0x7FFFFFFFFFFFFFFF))
 
 
 @njit(**_JIT)
@@ -1047,13 +1018,10 @@ def _local_opt(family, U, Z, deg, inv_s, t2, msac, best, best_mask, cost, cnt, l
             cnt = m
             for j in range(k):
                 best[j] = lo[j]
-            if family == FAMILY_POLY:
-                if settled:
-                    _copy(best_mask, lo_mask)
-                    break
-                _poly_sums_update(U, Z, best_mask, lo_mask, deg, Sb)
-            else:
+            if family != FAMILY_POLY:
                 _copy(Sb, Sl)
+            elif not settled:  # (the next round's power sums; none after the last round)
+                _poly_sums_update(U, Z, best_mask, lo_mask, deg, Sb)
             _copy(best_mask, lo_mask)
             if settled:
                 break
