@@ -6,7 +6,7 @@ Targets on this machine (2 shared cores):
   first-hit casts, shading, camera-shadow casts, noise and spikes).
 
 Meshes: the real SICK hinge (17k triangles, not watertight), featuretype.STL (3.5k), the cast-like
-bar built in code and, with ``--fork``, E2's bicycle-fork casting (``deburr_lab.fork``). Paths: the
+bar built in code and, with ``--fork``, E2's bicycle-fork casting (``deburr_lab.sim.fork``). Paths: the
 mesh's section by a plane through its centre (parting-line style), resampled to 1,000 frames.
 Times are the best of ``--repeat`` runs (other jobs share the cores; the best run is the
 machine's capability), after one warm-up (numba kernels load from the cache).
@@ -41,19 +41,21 @@ def _best(func, repeat):
 
 
 def _meshes(fork):
-    from deburr_lab import sections
+    from deburr_lab import cad as sections
+    from deburr_lab.io.mesh import load_mesh
     from deburr_lab.paths import data_file
+    from deburr_lab.sim.castings import simple_casting
 
     meshes = {
-        "SICK_Mesh_Hinge.ply": sections.load_mesh(data_file("cad", "SICK_Mesh_Hinge.ply")),
-        "featuretype.STL": sections.load_mesh(data_file("cad", "featuretype.STL")),
-        "simple_casting": sections.simple_casting(length=80.0, width=36.0, height=24.0,
+        "SICK_Mesh_Hinge.ply": load_mesh(data_file("cad", "SICK_Mesh_Hinge.ply")),
+        "featuretype.STL": load_mesh(data_file("cad", "featuretype.STL")),
+        "simple_casting": simple_casting(length=80.0, width=36.0, height=24.0,
                                                   gate_radius=6.0, gate_height=8.0),
     }
     if fork:
-        from deburr_lab.fork import fork_case
+        from deburr_lab.studies.fork import fork_case
 
-        meshes["fork (deburr_lab.fork)"] = fork_case().mesh
+        meshes["fork (deburr_lab.sim.fork)"] = fork_case().mesh
     return meshes
 
 
@@ -66,7 +68,8 @@ def main(argv=None):
 
     import numpy as np
 
-    from deburr_lab import sections, sensor
+    from deburr_lab import cad as sections
+    from deburr_lab.cad import sensor
 
     rows = []
     for name, mesh in _meshes(args.fork).items():

@@ -32,10 +32,11 @@ import numpy as np  # noqa: E402
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
+from deburr_lab import fit as R
 from deburr_lab import models  # noqa: E402
-from deburr_lab import ransac as R  # noqa: E402
 from deburr_lab.burrs import detect_burrs  # noqa: E402
-from deburr_lab.synthetic import make_profile, make_sweep  # noqa: E402
+from deburr_lab.fit.tracking import _stack_sections
+from deburr_lab.sim.synthetic import make_profile, make_sweep
 
 FAMILIES = ("line", "corner", "poly4", "circle", "superellipse")
 PROBABILITY = 0.99
@@ -293,7 +294,7 @@ def run_tracking(families, n_profiles, seed, log):
                            noise=0.005)
         pts = [np.ascontiguousarray(p.points) for p in sweep]
         # The sensor's fixed-width profiles as one (S, M, 2) array (what a scan reader gives).
-        P3, counts = R._stack_sections(pts)
+        P3, counts = _stack_sections(pts)
         thr = 0.015
         R.track(P3[:2], family, threshold=thr, counts=counts[:2], rng=seed)   # compile/load
         # Each timing is the best of TRACK_REPEATS runs of the whole sweep (same seed, same
@@ -340,7 +341,7 @@ _STARTUP = textwrap.dedent("""
     import time
     t0 = time.perf_counter()
     import numpy as np
-    from deburr_lab.ransac import ransac
+    from deburr_lab.fit import ransac
     x = np.linspace(0, 30, 3200)
     pts = np.column_stack((x, 0.1 * x))
     ransac(pts, "line", threshold=0.01, rng=0)
@@ -393,8 +394,8 @@ def run_cli(n_small, n_big, seed, log):
     signal), each writing a new output file. Both scans are large enough (>= 200,000 points) for the reader's compiled pass.
     The whole process (``python -m deburr_lab scan ...``) is timed too, for the start-up cost.
     """
-    from deburr_lab.io import write_scan_npz
-    from deburr_lab.synthetic import to_scan
+    from deburr_lab.io.npz import write_scan_npz
+    from deburr_lab.sim.synthetic import to_scan
 
     sweep = make_sweep("line", n_big, drift=0.01, rng=[seed, 9], outlier_fraction=0.2, noise=0.005)
     times, whole = {}, {}

@@ -39,7 +39,8 @@ def main(argv=None):
 
     import numpy as np
 
-    from deburr_lab import fork, sweep
+    from deburr_lab import sweep
+    from deburr_lab.studies import fork
 
     t0, c0 = time.perf_counter(), time.process_time()
     case = fork.fork_case(step=args.step)
@@ -65,7 +66,7 @@ def main(argv=None):
     n = len(result)
     dist = case.blade.nominal_distance(result.position[result.ok], case.t[result.ok])
     h = case.true_height()
-    edge = fork._near_change(case.s, case.truth[0], 1.0)
+    edge = fork.near_change(case.s, case.truth[0], 1.0)
     planted = (h > 0.1) & ~edge & result.ok
     rel = np.abs(result.height[planted] - h[planted]) / h[planted]
     out = {

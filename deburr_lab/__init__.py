@@ -3,8 +3,10 @@
 Reproduces and extends Applied Sciences 2022, 12(10), 4852 ("The 3D Deburring Processing
 Trajectory Recognition Method ... Based on Random Sample Consensus"): per cross-section,
 choose a curve model (:mod:`deburr_lab.models`, :mod:`deburr_lab.selection`), fit it robustly
-(:mod:`deburr_lab.ransac`), find burrs on the sensor side (:mod:`deburr_lab.burrs`) and place
-the cutter (:mod:`deburr_lab.toolpath`).
+(:mod:`deburr_lab.fit`), find burrs on the sensor side (:mod:`deburr_lab.burrs`) and place
+the cutter (:mod:`deburr_lab.toolpath`); :mod:`deburr_lab.engine` runs those stages on a profile
+or a scan, :mod:`deburr_lab.cad` cuts sections and simulates the sensor, :mod:`deburr_lab.sim`
+makes data with known truth.
 
 Submodules are imported lazily so that the command line starts fast.
 """
@@ -13,9 +15,8 @@ import importlib
 __version__ = "0.1.0"
 
 _SUBMODULES = (
-    "io", "models", "selection", "ransac", "burrs", "toolpath", "sections", "sensor",
-    "synthetic", "plotting", "render3d", "figures", "cli", "plan", "explorer", "report",
-    "sweep", "fork", "errors", "paths",
+    "io", "models", "selection", "fit", "burrs", "toolpath", "engine", "plan", "cad", "sim",
+    "studies", "sweep", "viz", "report", "figures", "cli", "errors", "paths",
 )
 
 __all__ = list(_SUBMODULES) + ["__version__"]

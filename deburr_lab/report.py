@@ -28,6 +28,12 @@ from pathlib import Path
 import numpy as np
 
 from deburr_lab.errors import DataError
+from deburr_lab.io.formats import read_scan
+from deburr_lab.models import get_model
+from deburr_lab.plan.fit import fit_scan_with_plan
+from deburr_lab.plan.regions import RegionPlan, load_plan
+from deburr_lab.viz.explorer import draw_plan_fit, draw_plan_residuals, region_colors, render_scan3d
+from deburr_lab.viz.images import png_bytes, save_png
 
 __all__ = ["Report", "make_report", "burr_rows", "region_rows", "BURR_COLUMNS", "REGION_COLUMNS"]
 
@@ -147,8 +153,6 @@ def _safe_name(name):
 def _fig_overview(scan, scan_result, i, path, title):
     import matplotlib.pyplot as plt
 
-    from deburr_lab.explorer import draw_plan_fit, draw_plan_residuals
-    from deburr_lab.figures import save_png
 
     prof = scan.profile(i)
     result = scan_result.profiles[i]
@@ -164,9 +168,6 @@ def _fig_overview(scan, scan_result, i, path, title):
 def _fig_region(scan, scan_result, k, fit_path, res_path):
     import matplotlib.pyplot as plt
 
-    from deburr_lab.explorer import region_colors
-    from deburr_lab.figures import save_png
-    from deburr_lab.models import get_model
 
     plan = scan_result.plan
     region = plan.regions[k]
@@ -253,10 +254,9 @@ def _fig_region(scan, scan_result, k, fit_path, res_path):
     return int(prof.id), bool(result.burr[rows].any())
 
 
-def _fig_burr_map(scan, scan_result, path, title):
+def fig_burr_map(scan, scan_result, path, title):
     import matplotlib.pyplot as plt
 
-    from deburr_lab.figures import save_png
 
     height = scan_result.burr_height_map()
     n, m = scan.x.shape
@@ -292,10 +292,9 @@ def _fig_burr_map(scan, scan_result, path, title):
 
 
 def _fig_scan3d(scan, scan_result, path, max_profiles=400):
-    from deburr_lab.explorer import _png_bytes, _subsample, render_scan3d
 
     stride = max(1, math.ceil(len(scan) / max_profiles))
-    sub = _subsample(scan, stride)
+    sub = scan.every(stride)
     sel = np.arange(0, len(scan), stride)
     sub_result = type(scan_result)(plan=scan_result.plan,
                                    profiles=tuple(scan_result.profiles[i] for i in sel),
@@ -306,7 +305,7 @@ def _fig_scan3d(scan, scan_result, path, max_profiles=400):
         image = plotter.screenshot(return_img=True)
     finally:
         plotter.close()
-    Path(path).write_bytes(_png_bytes(image))
+    Path(path).write_bytes(png_bytes(image))
     return Path(path)
 
 
@@ -399,12 +398,10 @@ def make_report(scan, plan, out, rng=0, title=None, render3d=True, write_json=Tr
     -------
     Report
     """
-    from deburr_lab.plan import RegionPlan, fit_scan_with_plan, load_plan
 
     if not isinstance(plan, RegionPlan):
         plan = load_plan(plan)
     if isinstance(scan, (str, Path)):
-        from deburr_lab.io import read_scan
 
         scan = read_scan(scan)
     if len(scan) == 0:
@@ -423,7 +420,7 @@ def make_report(scan, plan, out, rng=0, title=None, render3d=True, write_json=Tr
     files.append(_fig_overview(scan, result, i, out / "overview.png", title))
     figures.append(("overview.png", f"Profile {int(scan.ids[i])} (most burr points) fitted region "
                                     "by region; below, residuals with the +-eps bands."))
-    files.append(_fig_burr_map(scan, result, out / "burr_map.png", title))
+    files.append(fig_burr_map(scan, result, out / "burr_map.png", title))
     figures.append(("burr_map.png", "Burr height over the scan; dashed lines: region limits."))
     for k, region in enumerate(plan.regions):
         stem = _safe_name(region.name)

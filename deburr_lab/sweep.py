@@ -4,14 +4,14 @@ For every section (one laser profile, taken at a known sensor pose) :func:`sweep
 pipeline's stages - the model chosen from the CAD section (paper step 1, :func:`cad_models`),
 RANSAC on the scanned profile seeded with the previous section's model (tracking), the oriented
 burr test, the cutter placement - either called directly (``engine="fast"``, default) or through
-:func:`deburr_lab.pipeline.process_profile` (``engine="pipeline"``). It keeps one cutter pose per
+:func:`deburr_lab.engine.process_profile` (``engine="pipeline"``). It keeps one cutter pose per
 section: at the middle of the tallest burr, or at the region's path point (local
 ``x = x_path``) where the section has no burr, so the path is continuous along the region. The
 in-plane pose is then mapped to the part frame:
 
 - a profile point ``(x, z)`` is the part point ``pose @ hand_eye @ [x, 0, z, 1]``, where ``pose``
   is the robot flange pose at the scan and ``hand_eye`` the sensor -> flange transform (identity:
-  ``pose`` is the sensor pose itself, as :func:`deburr_lab.sensor.sensor_poses` gives);
+  ``pose`` is the sensor pose itself, as :func:`deburr_lab.cad.sensor.sensor_poses` gives);
 - ``mode="flank"``: position = cutter centre ``foot + r n``, tool axis = the path tangent (the
   profile frame's y, Fig. 7b); ``mode="end"``: position = the contact point, axis = ``n`` (Fig. 7a).
 
@@ -33,17 +33,22 @@ from pathlib import Path
 
 import numpy as np
 
+from deburr_lab import burrs as burrs_mod
+from deburr_lab import fit as ransac_mod
+from deburr_lab.engine.profile import process_profile
 from deburr_lab.errors import DataError
+from deburr_lab.models import get_model
+from deburr_lab.selection.select import select_model
+from deburr_lab.toolpath.cutter import cutter_path
 
-__all__ = ["SweepResult", "SectionResult", "sweep", "cad_models", "to_part", "removal_residual",
-           "CSV_COLUMNS", "EdgeRun", "pick_edge", "run_edge_case"]
+__all__ = ['SweepResult', 'SectionResult', 'sweep', 'cad_models', 'to_part', 'removal_residual', 'CSV_COLUMNS']
+
 
 # Half width (mm of local x) of the profile stretch used to place the one cutter pose per section.
 _POSE_HALF_WIDTH = 0.5
 
 CSV_COLUMNS = ("x", "y", "z", "i", "j", "k", "nx", "ny", "nz", "section", "s_mm", "cut_step",
                "burr", "engaged", "height_mm")
-
 
 def to_part(poses, points, hand_eye=None):
     """Map profile points ``(x, z)`` (one per pose) to the part frame.
@@ -65,7 +70,6 @@ def to_part(poses, points, hand_eye=None):
     p = np.asarray(points, dtype=float)
     return T[:, :3, 0] * p[:, :1] + T[:, :3, 2] * p[:, 1:2] + T[:, :3, 3]
 
-
 def _sensor_poses(poses, hand_eye):
     poses = np.asarray(poses, dtype=float)
     if poses.ndim != 3 or poses.shape[1:] != (4, 4):
@@ -76,7 +80,6 @@ def _sensor_poses(poses, hand_eye):
     if H.shape != (4, 4) or not np.isfinite(H).all():
         raise DataError(None, f"hand_eye must be a finite (4, 4) transform, got shape {H.shape}")
     return poses @ H
-
 
 @dataclass(frozen=True, repr=False)
 class SweepResult:
@@ -199,7 +202,6 @@ class SweepResult:
                 "timings": dict(self.timings), "tracking": dict(self.tracking),
                 "errors": list(self.errors)}
 
-
 def _section_models(models, n):
     if models is None:
         return ["line"] * n
@@ -209,7 +211,6 @@ def _section_models(models, n):
     if len(models) != n:
         raise DataError(None, f"need one model per section ({n}), got {len(models)}")
     return models
-
 
 def sweep(x, z, valid, poses, *, models="line", s=None, eps="auto", sensor=None, tool_radius=3.0,
           mode="flank", hand_eye=None, lead=0.0, step=None, x_path=0.0, window=None,
@@ -385,7 +386,6 @@ def sweep(x, z, valid, poses, *, models="line", s=None, eps="auto", sensor=None,
                                  for name, tr in (trackers or {}).items()},
                        errors=tuple(errors), results=tuple(results) if keep else ())
 
-
 @dataclass(frozen=True, repr=False)
 class SectionResult:
     """What the sweep keeps of one section (``keep=True``).
@@ -425,7 +425,6 @@ class SectionResult:
         return (f"SectionResult(model={self.model_name!r}, burr={self.burr}, "
                 f"height={self.height:.4f} mm, x_cut={self.x_cut:.3f})")
 
-
 def _tallest(burr_result, x):
     """``(burr, height, area, x_mid)`` of the tallest burr segment (x_mid NaN without burr).
 
@@ -439,7 +438,6 @@ def _tallest(burr_result, x):
     top = max(segs, key=lambda g: g.height_mm)
     return True, float(top.height_mm), float(top.area_mm2), 0.5 * (top.x_start + top.x_end)
 
-
 def _place(model, sign, sensor, points, x_target, radius, mode, step):
     """Cutter ``(foot, normal, centre)`` touching the model at local ``x_target``, or None.
 
@@ -451,7 +449,6 @@ def _place(model, sign, sensor, points, x_target, radius, mode, step):
     about the vertex).
     """
     if getattr(model, "name", "") == "corner":
-        from deburr_lab.toolpath import cutter_path
 
         near = points[np.abs(points[:, 0] - x_target) <= _POSE_HALF_WIDTH]
         if len(near) < 2:
@@ -477,12 +474,8 @@ def _place(model, sign, sensor, points, x_target, radius, mode, step):
     centre = foot + radius * n
     return foot, n, centre
 
-
 def _section_fast(x, z, row, name, rng, trackers, *, eps, sensor, tool_radius, threshold, mode,
                   pose_step, x_path, decimate):
-    from deburr_lab import burrs as burrs_mod
-    from deburr_lab import ransac as ransac_mod
-    from deburr_lab.models import get_model
 
     if decimate > 1:
         keep = np.zeros_like(row)
@@ -520,10 +513,8 @@ def _section_fast(x, z, row, name, rng, trackers, *, eps, sensor, tool_radius, t
     pose = _place(model, b.sign, b.sensor, points, target, tool_radius, mode, pose_step)
     return SectionResult(name, model, fit, inlier, b, burr, height, area, target, pose)
 
-
 def _section_pipeline(x, z, row, name, rng, trackers, *, eps, sensor, tool_radius, threshold,
                       mode, pose_step, x_path, decimate):
-    from deburr_lab.pipeline import process_profile
 
     if decimate > 1:
         keep = np.zeros_like(row)
@@ -539,7 +530,6 @@ def _section_pipeline(x, z, row, name, rng, trackers, *, eps, sensor, tool_radiu
                   pose_step)
     return SectionResult(res.model_name, res.model, res.fit, res.inlier, res.burrs, burr, height,
                          area, target, pose, toolpath=res.toolpath)
-
 
 def cad_models(sections, window=None, depth=None, n_select=5, candidates=None, noise=0.002,
                rng=0):
@@ -573,7 +563,6 @@ def cad_models(sections, window=None, depth=None, n_select=5, candidates=None, n
     votes : dict
         ``{family: count}`` over the sampled sections.
     """
-    from deburr_lab.selection import select_model
 
     if not sections:
         raise DataError(None, "no CAD sections to choose a model from")
@@ -605,7 +594,6 @@ def cad_models(sections, window=None, depth=None, n_select=5, candidates=None, n
     name = max(sorted(votes), key=lambda k: votes[k])
     return name, votes
 
-
 def _densify(points, n=400):
     """Resample a CAD polyline to ``n`` points uniform in x (selection wants a scan-like sample)."""
     order = np.argsort(points[:, 0], kind="stable")
@@ -614,7 +602,6 @@ def _densify(points, n=400):
     pz = pz[first]
     xs = np.linspace(px[0], px[-1], n)
     return np.column_stack([xs, np.interp(xs, px, pz)])
-
 
 def removal_residual(truth_height, truth_width, s_truth, result, surface_distance=None):
     """Burr height left after the cutter passed (simulated removal, Fig. 12b).
@@ -656,161 +643,3 @@ def removal_residual(truth_height, truth_width, s_truth, result, surface_distanc
     delta = np.abs(np.nan_to_num(result.x_cut[nearest])) + w / 2.0
     left_over = np.maximum(0.0, (d[nearest] - r) + delta**2 / (2.0 * r))
     return np.where(cut, np.minimum(h, left_over), h)
-
-
-@dataclass(frozen=True, repr=False)
-class EdgeRun:
-    """A real CAD mesh sectioned along a sharp edge with a planted bead: scan, sweep, truth.
-
-    Attributes
-    ----------
-    name : str
-        Mesh file in ``data/cad``.
-    mesh, burred : trimesh.Trimesh
-        Nominal part (mm) and the part with the planted bead.
-    region : sections.Region
-    angle_deg : float
-        Interior angle of the edge (from the section).
-    truth : mesh_burrs.BurrTruth
-    s : (F,) float
-        Arc length of the sections along the edge.
-    frames, poses : (F, 4, 4) float
-    x, z, valid : (F, M) arrays
-    result : SweepResult
-    true_height : (F,) float
-    """
-
-    name: str
-    mesh: object
-    burred: object
-    region: object
-    angle_deg: float
-    truth: object
-    s: np.ndarray
-    frames: np.ndarray
-    poses: np.ndarray
-    x: np.ndarray
-    z: np.ndarray
-    valid: np.ndarray
-    result: SweepResult
-    true_height: np.ndarray
-
-    def surface_distance(self):
-        """(F,) distance of each cutter centre to the nominal mesh (NaN where no pose), mm.
-
-        Closest point on the nominal triangles (exact for the planar faces of a machined edge).
-        """
-        import trimesh
-
-        d = np.full(len(self.s), np.nan)
-        ok = self.result.ok
-        if ok.any():
-            _, dist, _ = trimesh.proximity.closest_point(self.mesh, self.result.position[ok])
-            d[ok] = dist
-        return d
-
-    def summary(self, min_height=0.1):
-        """Detection, height and cutter-to-surface numbers against the planted bead."""
-        r, h = self.result, self.true_height
-        planted = (h >= min_height) & r.ok
-        found = r.burr & planted
-        rel = np.abs(r.height[found] - h[found]) / h[found]
-        # the corner cutter rolls about the vertex: its centre is r from the nearest nominal face
-        err = np.abs(self.surface_distance()[r.ok] - r.radius)
-        return {"mesh": self.name, "edge": self.region.name, "edge_length_mm": self.region.length,
-                "angle_deg": self.angle_deg, "sections": int(len(h)), "ok": int(r.ok.sum()),
-                "planted_sections": int(planted.sum()), "found": int(found.sum()),
-                "height_rel_err_median": float(np.median(rel)) if len(rel) else None,
-                "height_rel_err_max": float(rel.max()) if len(rel) else None,
-                "centre_to_surface_err_max_um": float(1e3 * err.max()) if len(err) else None,
-                "timings": dict(r.timings)}
-
-    def __repr__(self):
-        return (f"EdgeRun({self.name!r}, {self.region!r}, angle={self.angle_deg:.1f} deg, "
-                f"{self.result!r})")
-
-
-def pick_edge(mesh, angle_deg=60.0, min_length=20.0, straightness=0.999, right_angle_tol=5.0):
-    """The longest straight, convex, right-angled sharp edge of a mesh (a machined edge).
-
-    Returns
-    -------
-    region : sections.Region
-    angle : float
-        Its interior angle (deg).
-
-    Raises
-    ------
-    DataError
-        No edge qualifies.
-    """
-    from deburr_lab.mesh_burrs import edge_geometry
-    from deburr_lab.sections import sharp_edges
-
-    for region in sharp_edges(mesh, angle_deg):
-        if region.length < min_length:
-            continue
-        chord = np.linalg.norm(region.path[-1] - region.path[0])
-        if chord < straightness * region.length:
-            continue
-        try:
-            convex, angle = edge_geometry(mesh, region)
-        except DataError:
-            continue
-        if convex and abs(angle - 90.0) <= right_angle_tol:
-            return region, angle
-    raise DataError(None, f"no straight convex right-angle edge longer than {min_length} mm")
-
-
-def run_edge_case(name, step=1.0, height=None, width=0.5, margin=4.0, window=(-3.0, 3.0),
-                  lead=20.0, radius=3.0, rng=0, progress=None):
-    """A bundled CAD mesh: plant a bead along its longest machined edge, scan and sweep it.
-
-    Parameters
-    ----------
-    name : str
-        File in ``data/cad`` (units from :data:`deburr_lab.sections.KNOWN_UNITS`).
-    step : float
-        Section spacing along the edge (mm).
-    height : callable(s) -> (K,) float, optional
-        Bead height along the edge (default ``0.3 + 0.1 sin(2 pi s / 40)`` mm).
-    width : float
-        Bead width (mm).
-    margin : float
-        Sections and bead stop this far (mm) from the edge's ends, where the section plane
-        meets the neighbouring faces.
-    window, lead, radius, rng, progress : see :func:`sweep`.
-
-    Returns
-    -------
-    EdgeRun
-    """
-    from deburr_lab import mesh_burrs
-    from deburr_lab import sensor as sensor_mod
-    from deburr_lab.paths import data_file
-    from deburr_lab.sections import Region, load_mesh, section_frames
-
-    gen = np.random.default_rng(rng)
-    scan_rng, sweep_rng = gen.spawn(2)
-    mesh = load_mesh(data_file("cad", name))
-    region, angle = pick_edge(mesh)
-    if height is None:
-        def height(s):
-            return 0.3 + 0.1 * np.sin(2.0 * np.pi * np.asarray(s) / 40.0)
-    burred, truth = mesh_burrs.plant_edge_burrs(mesh, region, height, width, margin=margin)
-    frames = section_frames(region, step)
-    s = np.arange(len(frames)) * step
-    inside = (s >= margin + step) & (s <= region.length - margin - step)
-    frames, s = frames[inside], s[inside]
-    if len(s) == 0:
-        raise DataError(None, f"{name}: edge {region.name} is too short for margin {margin} mm")
-    poses = sensor_mod.sensor_poses(frames)
-    scanned = sensor_mod.scan_mesh(burred, poses, sensor_mod.LJX8080, rng=scan_rng)
-    scan = scanned.scan
-    x, z, valid = np.asarray(scan.x), np.asarray(scan.z), np.asarray(scan.valid)
-    result = sweep(x, z, valid, scanned.poses, models="corner", s=s, window=window, lead=lead,
-                   tool_radius=radius, rng=sweep_rng, progress=progress)
-    return EdgeRun(name=name, mesh=mesh, burred=burred, region=Region("edge", region.path,
-                   region.up, region.name), angle_deg=angle, truth=truth, s=s, frames=frames,
-                   poses=scanned.poses, x=x, z=z, valid=valid, result=result,
-                   true_height=truth.height_at(s))

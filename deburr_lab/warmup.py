@@ -8,12 +8,22 @@ compiling for ~15 s. Each step goes through the public API on a tiny seeded inpu
 import sys
 import time
 
+import numpy as np
+import trimesh
+
+from deburr_lab import fit as ransac
+from deburr_lab import models
+from deburr_lab.cad import sensor
+from deburr_lab.engine import fast as fastscan
+from deburr_lab.fit import corner
+from deburr_lab.io import csv as io_csv
+from deburr_lab.io import npz as io_npz
+from deburr_lab.sim import synthetic
+
 __all__ = ["warm_up"]
 
 
 def _ransac():
-    from deburr_lab import ransac, synthetic
-
     for family in ("line", "poly4", "circle"):
         prof = synthetic.make_profile(family, n_points=400, burrs=1, rng=0)
         assert ransac.ransac(prof.points, family, rng=0), family
@@ -25,10 +35,6 @@ def _ransac():
 
 
 def _corner():
-    import numpy as np
-
-    from deburr_lab import corner, synthetic
-
     prof = synthetic.make_profile("corner", n_points=600, rng=0)
     assert corner.fit_corner(prof.points, threshold=0.015, rng=0)
     # A rejected candidate (a ghost line under the first face).
@@ -46,8 +52,6 @@ def _corner():
 
 
 def _fastscan():
-    from deburr_lab import fastscan, synthetic
-
     for family in ("line", "poly4", "circle"):
         kw = dict(width=12.0) if family == "circle" else {}
         scan = synthetic.to_scan(synthetic.make_sweep(family, 3, n_points=300, burrs=1, rng=0,
@@ -57,39 +61,11 @@ def _fastscan():
 
 
 def _superellipse():
-    from deburr_lab import models, synthetic
-
     prof = synthetic.make_profile("superellipse", n_points=200, rng=0)
     models.Superellipse.from_params(**prof.params).residuals(prof.points)
 
 
-def _csv_parser():
-    from deburr_lab import io
-
-    kernel = io._compiled_kernel()
-    if kernel is not None:
-        io._parse_with_kernel("1.5,2.25\n3,4\n", 2)
-
-
-def _npz_reader():
-    import numpy as np
-
-    from deburr_lab import io
-
-    kernel = io._npz_kernel()
-    if kernel is not None:
-        x = np.linspace(0.0, 1.0, 4)
-        z = np.array([[0.0, np.nan, 1.0, 2.0]])
-        x2 = np.tile(x, (1, 1))
-        kernel(x2, z, np.full(1, 4, dtype=np.int64), 4, 1.0, np.empty(z.shape, dtype=bool))
-
-
 def _sensor():
-    import numpy as np
-    import trimesh
-
-    from deburr_lab import sensor
-
     box = trimesh.creation.box(extents=(40.0, 40.0, 10.0))
     pose = np.eye(4)
     pose[2, 3] = 5.0
@@ -97,7 +73,7 @@ def _sensor():
 
 
 STEPS = (("ransac kernels", _ransac), ("fast scan kernels", _fastscan), ("superellipse distance", _superellipse),
-         ("CSV parser", _csv_parser), ("NPZ reader", _npz_reader), ("sensor shading", _sensor),
+         ("CSV parser", io_csv.warm_up), ("NPZ reader", io_npz.warm_up), ("sensor shading", _sensor),
          ("corner kernels", _corner))
 
 

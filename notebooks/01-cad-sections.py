@@ -29,8 +29,10 @@ from dataclasses import replace
 import numpy as np
 from IPython.display import Image, display
 
-from deburr_lab import sections, sensor
+from deburr_lab import cad as sections
+from deburr_lab.cad import sensor
 from deburr_lab.figures import fig_cad
+from deburr_lab.io.mesh import load_mesh
 from deburr_lab.paths import data_file
 
 STEP = 0.5          # mm between section planes
@@ -40,7 +42,7 @@ HALF_WIDTH = 20.0   # mm: keep the section within |x|, |z| <= HALF_WIDTH of the 
 # ## Deburring regions (Fig. 2)
 
 # %%
-mesh = sections.load_mesh(data_file("cad", "featuretype.STL"))
+mesh = load_mesh(data_file("cad", "featuretype.STL"))
 print(mesh.metadata["source_units"], "->", mesh.metadata["units"], "extents (mm):", mesh.extents.round(2))
 edges = sections.sharp_edges(mesh, angle_deg=60)
 print(len(edges), "sharp-edge chains; longest:", edges[0])

@@ -26,9 +26,9 @@
 import numpy as np
 from IPython.display import Image, display
 
-from deburr_lab import models, selection
+from deburr_lab import selection
 from deburr_lab.figures import fig_selection
-from deburr_lab.synthetic import make_profile
+from deburr_lab.sim.synthetic import make_profile
 
 SEED = 7
 X0, Z0 = 700.0, 50.0          # robot coordinates, mm
@@ -92,7 +92,7 @@ for a, b in selection.split_segments(corner.points):
 # x 7-12.5 mm, is a line: see the tests).
 
 # %%
-from deburr_lab.io import load_sick
+from deburr_lab.io.sick import load_sick
 
 row = load_sick("StripGroove").profile(275).points
 for a, b in selection.split_segments(row):

@@ -22,10 +22,9 @@
 # inliers, fit again, intersect (Fig. 13), with guards against ghost lines under the surface.
 
 # %%
-import numpy as np
 from IPython.display import Image, display
 
-from deburr_lab import ransac
+from deburr_lab import fit as ransac
 from deburr_lab.figures import fig_ransac
 
 P = 0.99          # wanted probability of one all-inlier sample
@@ -74,7 +73,7 @@ display(Image(filename=str(fig_ransac.fig13_real()[0])))
 # similar sections costs a couple of hypotheses each, with the cold-start result.
 
 # %%
-from deburr_lab.synthetic import make_sweep
+from deburr_lab.sim.synthetic import make_sweep
 
 sweep = make_sweep("poly4", 50, drift=0.01, rng=3, outlier_fraction=OUTLIERS)
 tracker = ransac.Tracker("poly4", threshold=0.015, rng=0)

@@ -30,9 +30,14 @@ import numpy as np
 from IPython.display import Image, display
 
 from deburr_lab import burrs
-from deburr_lab.figures.fig_burrs import (REAL_THRESHOLD, fig05_regions, fig06_burrs,
-                                          planted_real_profile, synthetic_cases)
-from deburr_lab.pipeline import process_profile
+from deburr_lab.engine.profile import process_profile
+from deburr_lab.figures.fig_burrs import (
+    REAL_THRESHOLD,
+    fig05_regions,
+    fig06_burrs,
+    planted_real_profile,
+    synthetic_cases,
+)
 
 SEED = 20221
 

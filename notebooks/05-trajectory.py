@@ -27,10 +27,11 @@
 import numpy as np
 from IPython.display import Image, display
 
+from deburr_lab.engine.profile import process_profile
 from deburr_lab.figures.fig_burrs import fig07_toolpath, synthetic_cases
 from deburr_lab.paths import figures_dir
-from deburr_lab.pipeline import process_profile
-from deburr_lab.toolpath import cutter_path, gouge_check
+from deburr_lab.toolpath.cutter import cutter_path
+from deburr_lab.toolpath.gouge import gouge_check
 
 SEED = 20221
 RADIUS = 3.0     # mm: the paper's 6 mm four-edge end mill

@@ -26,11 +26,11 @@
 # %%
 import json
 
-import numpy as np
 from IPython.display import Image, display
 
 from deburr_lab import sweep
 from deburr_lab.figures import fig_fork
+from deburr_lab.studies.edge import run_edge_case
 
 PARAMS = dict(step=1.0, window=(-4.0, 4.0), model="cad", lead=20.0, radius=3.0, rng=2022)
 
@@ -50,7 +50,7 @@ print(json.dumps(run.summary(), indent=1))
 # The model from the CAD sections (paper step 1), on five sections of the nominal casting:
 
 # %%
-from deburr_lab.sections import cut_sections
+from deburr_lab.cad.sections import cut_sections
 
 cad = cut_sections(run.case.nominal, run.case.frames[::60], half_width=5.0, split=False)
 print(sweep.cad_models(cad, window=PARAMS["window"]))
@@ -102,7 +102,7 @@ print(f"lead {run.result.lead:g} mm = {run.result.lead_steps} sections")
 
 # %%
 for name in ("featuretype.STL", "angle_block.STL"):
-    edge = sweep.run_edge_case(name, step=2.0, rng=5, progress=False)
+    edge = run_edge_case(name, step=2.0, rng=5, progress=False)
     s = edge.summary()
     print(f"{name}: edge {s['edge']} ({s['edge_length_mm']:.1f} mm, {s['angle_deg']:.1f} deg): "
           f"{s['found']}/{s['planted_sections']} sections with the bead found, height error "
@@ -115,7 +115,7 @@ for name in ("featuretype.STL", "angle_block.STL"):
 # region (`sections.gate_region`), the flat face modelled by a line.
 
 # %%
-from deburr_lab import fork
+from deburr_lab.studies import fork
 
 gate = fork.run_gate_case(rng=3, progress=False)
 print(gate)

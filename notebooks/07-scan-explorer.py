@@ -26,10 +26,10 @@
 # %%
 from IPython.display import Image, display
 
-from deburr_lab.explorer import ScanExplorer
-from deburr_lab.io import read_scan
+from deburr_lab.io.formats import read_scan
 from deburr_lab.paths import data_file, figures_dir
-from deburr_lab.plan import load_plan
+from deburr_lab.plan.regions import load_plan
+from deburr_lab.viz.explorer import ScanExplorer
 
 PROFILE = 275          # a profile in the middle of the scan
 SEED = 0

@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 
 from deburr_lab import burrs
+from deburr_lab.engine.profile import process_profile
 from deburr_lab.errors import DataError
 from deburr_lab.models import get_model
-from deburr_lab.pipeline import process_profile
-from deburr_lab.synthetic import FAMILIES, make_profile
+from deburr_lab.sim.synthetic import FAMILIES, make_profile
 
 NOISE = 0.005   # the synthetic LJ-X8080 preset's z noise, mm
 

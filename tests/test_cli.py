@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from deburr_lab.cli import main
-from deburr_lab.pipeline import JSON_KEYS
-from deburr_lab.synthetic import make_profile
+from deburr_lab.engine.results import JSON_KEYS
+from deburr_lab.sim.synthetic import make_profile
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -237,10 +237,11 @@ def test_scan_of_a_real_sick_height_map(tmp_path, capsys):
 
 
 def test_process_scan_tracks_the_model_and_is_reproducible():
-    from deburr_lab.io import Scan
-    from deburr_lab.pipeline import ProfileFailure, process_profile, process_scan
-    from deburr_lab.ransac import Tracker
-    from deburr_lab.synthetic import make_sweep, to_scan
+    from deburr_lab.engine.profile import process_profile, process_scan
+    from deburr_lab.engine.results import ProfileFailure
+    from deburr_lab.fit.tracking import Tracker
+    from deburr_lab.io.scan import Scan
+    from deburr_lab.sim.synthetic import make_sweep, to_scan
 
     scan = to_scan(make_sweep("circle", 12, n_points=600, width=12.0, rng=3))
     first = list(process_scan(scan, model="circle", rng=9))

@@ -4,13 +4,14 @@ import math
 import numpy as np
 import pytest
 
-from deburr_lab import corner as C
-from deburr_lab import ransac as R
+from deburr_lab import fit as R
 from deburr_lab.errors import DataError
-from deburr_lab.synthetic import make_profile
+from deburr_lab.fit import corner as C
+from deburr_lab.sim.synthetic import make_profile
+from tests.oracles.corner_reference import fit_corner_reference
 
 # The reference: ransac's numpy implementation (ransac.fit_corner is corner.fit_corner).
-REFERENCE = R._fit_corner_reference
+REFERENCE = fit_corner_reference
 
 # Vertex and covariance: closed-form solve and reassociated sums instead of LAPACK and numpy's
 # pairwise sums (a few ulps); everything else is compared exactly. A noise-free face has a
@@ -297,7 +298,7 @@ def test_v_groove_and_list_input():
 
 
 def test_int_seeds_draw_what_default_rng_draws():
-    from deburr_lab import _corner_kernels as CK
+    from deburr_lab.fit import _corner_kernels as CK
 
     seeds = [0, 1, 2, 12345, 2**31, 2**32 - 1, 2**32, 2**32 + 1, 2**40 + 5, 2**62 + 77, 2**64 - 1]
     seeds += [int(s) for s in np.random.default_rng(9).integers(0, 2**63, 200)]

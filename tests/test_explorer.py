@@ -9,7 +9,7 @@ from deburr_lab.errors import PlanError
 def _scan(rng, n=5):
     """Profiles of a flat face z = 2 (x < 0) and a circular bump (x >= 0, centre (5, -6),
     r = 10, its top at z = 4); profile 3 carries a planted 0.4 mm burr on the flat face."""
-    from deburr_lab.io import Scan
+    from deburr_lab.io.scan import Scan
 
     x = np.tile(np.arange(-10.0, 10.0, 0.05), (n, 1))
     arc = -6.0 + np.sqrt(np.clip(100.0 - (x - 5.0) ** 2, 0, None))
@@ -27,7 +27,7 @@ def _plan():
 
 @pytest.fixture
 def explorer(rng):
-    from deburr_lab.explorer import ScanExplorer
+    from deburr_lab.viz.explorer import ScanExplorer
 
     return ScanExplorer(_scan(rng), _plan(), rng=0, figsize=(6, 4), dpi=50)
 
@@ -115,7 +115,7 @@ def test_save_plan_round_trips(explorer, tmp_path):
 
 
 def test_default_plan_covers_the_scan(rng):
-    from deburr_lab.explorer import ScanExplorer
+    from deburr_lab.viz.explorer import ScanExplorer
 
     ex = ScanExplorer(_scan(rng, n=4), figsize=(4, 3), dpi=40)
     assert ex.plan.names == ("region1",)
@@ -129,7 +129,7 @@ def test_3d_view_renders_off_screen(explorer):
 
 
 def test_scan_cloud_carries_burr_height(rng):
-    from deburr_lab.explorer import scan_cloud
+    from deburr_lab.viz.explorer import scan_cloud
 
     scan = _scan(rng)
     result = P.fit_scan_with_plan(scan, _plan(), rng=0, progress=False)
@@ -145,7 +145,7 @@ def test_scan_cloud_carries_burr_height(rng):
 def test_residual_criteria_flag_the_wrong_model(rng):
     """A line through the circular arc leaves a bowed residual plot (paper, Fig. 3c: unsuitable
     model); the circle's residuals are random."""
-    from deburr_lab.explorer import ScanExplorer
+    from deburr_lab.viz.explorer import ScanExplorer
 
     ex = ScanExplorer(_scan(rng), _plan(), rng=0, figsize=(4, 3), dpi=40)
     ex.widgets["region"].value = "arc"
@@ -159,7 +159,7 @@ def test_residual_criteria_flag_the_wrong_model(rng):
 
 
 def test_changing_the_model_keeps_a_range_wider_than_the_scan(rng):
-    from deburr_lab.explorer import ScanExplorer
+    from deburr_lab.viz.explorer import ScanExplorer
 
     wide = P.RegionPlan(regions=(P.Region("all", -50.0, 50.0, model="line"),))
     ex = ScanExplorer(_scan(rng), wide, rng=0, figsize=(4, 3), dpi=40)
@@ -169,8 +169,8 @@ def test_changing_the_model_keeps_a_range_wider_than_the_scan(rng):
 
 
 def test_explorer_opens_scan_and_plan_files(rng, tmp_path):
-    from deburr_lab.explorer import ScanExplorer
-    from deburr_lab.io import write_scan_npz
+    from deburr_lab.io.npz import write_scan_npz
+    from deburr_lab.viz.explorer import ScanExplorer
 
     write_scan_npz(_scan(rng), tmp_path / "s.npz")
     P.save_plan(_plan(), tmp_path / "p.json")

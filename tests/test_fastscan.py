@@ -2,11 +2,14 @@
 import numpy as np
 import pytest
 
-from deburr_lab.cli import _scan_arrays, main
-from deburr_lab.fastscan import FAST_MODELS, scan_arrays
-from deburr_lab.io import Scan, read_scan, write_scan_npz
-from deburr_lab.pipeline import process_scan
-from deburr_lab.synthetic import make_sweep, to_scan
+from deburr_lab.cli import main
+from deburr_lab.engine.arrays import results_to_arrays
+from deburr_lab.engine.fast import FAST_MODELS, scan_arrays
+from deburr_lab.engine.profile import process_scan
+from deburr_lab.io.formats import read_scan
+from deburr_lab.io.npz import write_scan_npz
+from deburr_lab.io.scan import Scan
+from deburr_lab.sim.synthetic import make_sweep, to_scan
 
 FLOAT_KEYS = ("distance_mm", "r2", "eps_mm", "pvalue")
 
@@ -23,7 +26,7 @@ def _scan(family, seed, n_profiles=4, n_points=500, shift=0.0):
 
 
 def _reference(scan, model, **kw):
-    return _scan_arrays(scan, list(process_scan(scan, model=model, **kw)))
+    return results_to_arrays(scan, list(process_scan(scan, model=model, **kw)))
 
 
 def _assert_same(fast, ref):
@@ -130,7 +133,7 @@ def test_npz_writer_gives_zipfiles_bytes():
     byte; arrays it cannot stream (Fortran order, strided) go through zipfile itself."""
     import io
 
-    from deburr_lab.cli import _write_npz_zipfile, write_npz
+    from deburr_lab.io.atomic import _write_npz_zipfile, write_npz
 
     def reference(arrays):
         buf = io.BytesIO()
@@ -154,7 +157,7 @@ def test_npz_writer_gives_zipfiles_bytes():
 def test_section_changes_follow_the_trackers_cold_fallback(family):
     """Two different parts in one scan: at the change the warm start keeps few inliers, a cold
     start runs and the better score wins - as Tracker.fit decides."""
-    from deburr_lab.ransac import Tracker
+    from deburr_lab.fit.tracking import Tracker
 
     kw = dict(width=12.0) if family == "circle" else {}
     first = make_sweep(family, 3, n_points=400, rng=21, burrs=1, **kw)
@@ -177,7 +180,7 @@ def test_threaded_burr_step_gives_the_same_arrays(family, monkeypatch):
     """Large scans run the burr step in a second thread (chunks fitted here: while the next
     chunk is fitted; the run_track part: split in two): same arrays (small chunks here so that
     both buffers and the hand-over are exercised)."""
-    import deburr_lab.fastscan as fastscan
+    import deburr_lab.engine.fast as fastscan
 
     scan = _scan(family, seed=15, n_profiles=7, n_points=300)
     for opts in (dict(sensor=(0.0, -150.0)), dict(threshold=0.02)):
@@ -219,23 +222,23 @@ def test_failures_and_the_run_track_hand_over(family):
     continuing the Tracker's state (model and inlier ratio); failures before and after the
     hand-over (too few points, dropouts, empty profiles, fits that fail) and their messages are
     the pipeline's."""
-    import deburr_lab.fastscan as fastscan
+    import deburr_lab.engine.fast as fastscan
 
     scan = _hard_scan(family, seed=31)
     for opts in (dict(), dict(threshold=0.02)):
         ref_results = list(process_scan(scan, model=family, rng=3, **opts))
-        arrays, messages = fastscan._scan(scan, family, rng=3, **opts)
-        _assert_same(arrays, _scan_arrays(scan, ref_results))
+        arrays, messages = fastscan.scan_arrays_and_failures(scan, family, rng=3, **opts)
+        _assert_same(arrays, results_to_arrays(scan, ref_results))
         assert messages == [r.message for r in ref_results if not hasattr(r, "burrs")]
         assert len(messages) >= 3 and arrays["model"][2] == family
 
 
 def test_compiled_kernel_vector_conversion_is_the_python_one():
     """finish_all turns run()'s kernel vectors into the model parameters itself: bit for bit
-    what fastscan._from_kernel (ransac._build_model's arithmetic) gives, signs and the
+    what fastscan._from_kernel (ransac.build_model's arithmetic) gives, signs and the
     vertical-normal edge cases included."""
-    from deburr_lab import _fastscan_kernels as FK
-    from deburr_lab.fastscan import _CIRCLE, _LINE, _POLY, _from_kernel
+    from deburr_lab.engine import _kernels as FK
+    from deburr_lab.engine.fast import _CIRCLE, _LINE, _POLY, _from_kernel
 
     rng = np.random.default_rng(0)
     vecs = [rng.normal(size=3) * s for s in (1e-3, 1.0, 50.0) for _ in range(300)]

@@ -4,8 +4,9 @@ import pytest
 import trimesh
 from scipy.special import gamma
 
-from deburr_lab import fork, mesh_burrs
 from deburr_lab.errors import DataError
+from deburr_lab.sim import fork, mesh_burrs
+from deburr_lab.studies import fork as fork_study
 
 
 @pytest.fixture(scope="module")
@@ -15,7 +16,7 @@ def blade():
 
 @pytest.fixture(scope="module")
 def case():
-    return fork.fork_case(step=2.0)
+    return fork_study.fork_case(step=2.0)
 
 
 def _superellipse_area(a, b, p):
@@ -189,7 +190,7 @@ def test_bad_burr_path():
 
 def test_gate_stub_on_crown_found_with_height():
     """A 3 mm gate stub on the crown face, swept along a bow: found in every crossing section."""
-    run = fork.run_gate_case(radius=4.0, height=3.0, size=(12.0, 10.0), pass_step=5.0, step=1.0,
+    run = fork_study.run_gate_case(radius=4.0, height=3.0, size=(12.0, 10.0), pass_step=5.0, step=1.0,
                              rng=3, progress=False)
     s = run.summary()
     assert s["ok"] == s["sections"] and s["crossing"] >= 10 and s["clear"] >= 5

@@ -9,9 +9,11 @@ import pytest
 
 from deburr_lab import io
 from deburr_lab.errors import DataError
-from deburr_lab.io import Profile, Scan
+from deburr_lab.io import csv as io_csv
+from deburr_lab.io import npz as io_npz
+from deburr_lab.io.scan import Profile, Scan
 from deburr_lab.paths import data_file
-from deburr_lab.synthetic import make_profile, to_scan
+from deburr_lab.sim.synthetic import make_profile, to_scan
 
 # shape and pitch of each bundled SICK file: data/README.md (from the shared data README)
 SICK = {
@@ -27,9 +29,9 @@ def parser(request, monkeypatch):
     """Run a CSV test through numpy's parser and through the compiled (numba) one."""
     if request.param == "compiled":
         pytest.importorskip("numba")
-        monkeypatch.setattr(io, "_KERNEL_MIN_CHARS", 0)
+        monkeypatch.setattr(io_csv, "_KERNEL_MIN_CHARS", 0)
     else:
-        monkeypatch.setattr(io, "_KERNEL_MIN_CHARS", 10**15)
+        monkeypatch.setattr(io_csv, "_KERNEL_MIN_CHARS", 10**15)
     return request.param
 
 
@@ -201,7 +203,7 @@ def test_compiled_parser_equals_python_float(monkeypatch):
         rows[:5] = ["1,2.5,", "1,.5,nan", "1,5.,NaN", "2,007,-nan", "3, -0 ,1E5"]
         expected = np.array([[float(c) if c.strip() else np.nan for c in r.split(",")]
                              for r in rows])
-        parsed = io._parse_with_kernel("\n".join(rows), 3)
+        parsed = io_csv._parse_with_kernel("\n".join(rows), 3)
         assert parsed is not None, fmt
         got, lines = parsed
         np.testing.assert_array_equal(got, expected)  # bit for bit (NaN == NaN here)
@@ -210,7 +212,7 @@ def test_compiled_parser_equals_python_float(monkeypatch):
         np.testing.assert_array_equal(lines, np.arange(len(rows)))
     for bad in ["1,2,3\n1,2", "1,2,3,4", "1,e5,3", "1,2,1e", "1,--2,3", "1,2,3x", ",1,2",
                 "1,inf,2"]:
-        assert io._parse_with_kernel(bad, 3) is None, bad
+        assert io_csv._parse_with_kernel(bad, 3) is None, bad
 
 
 def test_all_dropout_profile_inside_a_scan_is_kept(tmp_path, parser):
@@ -547,7 +549,7 @@ def test_npz_compiled_pass_equals_numpy(tmp_path, monkeypatch, units):
         raw = path.read_bytes()
         out = {}
         for label, limit in (("numpy", 10**12), ("kernel", 0)):
-            monkeypatch.setattr(io, "_NPZ_KERNEL_MIN_POINTS", limit)
+            monkeypatch.setattr(io_npz, "_NPZ_KERNEL_MIN_POINTS", limit)
             try:
                 out[label] = io.read_scan_npz(path, units=units)
             except DataError as exc:
@@ -568,14 +570,14 @@ def test_npz_compiled_pass_equals_numpy(tmp_path, monkeypatch, units):
 
 def test_npz_direct_read_equals_numpy_load(tmp_path, monkeypatch):
     for name, path in _npz_cases(tmp_path).items():
-        got = io._load_npz(path)
+        got = io_npz._load_npz(path)
         with np.load(path) as data:
             ref = {k: data[k] for k in data.files}
         if name == "compressed":
             assert got is None                              # numpy.load reads it
             continue
         arrays, checks = got
-        assert io._crc_failure(checks) is None
+        assert io_npz._crc_failure(checks) is None
         assert sorted(arrays) == sorted(ref)
         for key in ref:
             assert arrays[key].dtype == ref[key].dtype

@@ -39,7 +39,7 @@ def _assert_least_squares(fit, truth, points):
 
 
 def _synthetic(family, seed, **kw):
-    from deburr_lab.synthetic import make_profile
+    from deburr_lab.sim.synthetic import make_profile
 
     return make_profile(family, rng=seed, x_offset=X0, z_offset=Z0, **kw)
 
@@ -183,7 +183,7 @@ def test_superellipse_distance_is_exact_along_normals(p):
 def test_superellipse_truth_points_have_zero_residual():
     """Noise-free synthetic profiles lie on their truth: residuals ~1e-11 mm (the 4,096-vertex
     polyline the model used before was up to 0.035 um off on these parts of 20-30 mm)."""
-    from deburr_lab.synthetic import make_profile
+    from deburr_lab.sim.synthetic import make_profile
 
     worst = max(np.max(np.abs(M.Superellipse.from_params(**prof.params).residuals(prof.points)))
                 for prof in (make_profile("superellipse", noise=0, rng=k) for k in range(20)))

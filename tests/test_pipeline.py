@@ -3,7 +3,8 @@ fail every candidate (seeded synthetic profiles with planted family and burrs)."
 import numpy as np
 import pytest
 
-from deburr_lab import pipeline, synthetic
+from deburr_lab import engine as pipeline
+from deburr_lab.sim import synthetic
 
 
 @pytest.mark.parametrize("family", ["line", "poly2", "poly4", "circle", "corner"])

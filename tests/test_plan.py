@@ -153,7 +153,7 @@ def test_missing_plan_file(tmp_path):
 # ------------------------------------------------------------------ fitting
 
 def test_plan_result_equals_fitting_each_region_by_hand(rng):
-    from deburr_lab.pipeline import process_profile
+    from deburr_lab.engine.profile import process_profile
 
     x, z, _ = groove_profile(rng)
     valid = np.isfinite(z)
@@ -235,7 +235,7 @@ def test_min_points_skips_sparse_regions(rng):
 
 
 def _groove_scan(rng, n):
-    from deburr_lab.io import Scan
+    from deburr_lab.io.scan import Scan
 
     profiles = [groove_profile(rng, burr=(-7.0, -6.4, 0.3 if i % 2 else 0.0)) for i in range(n)]
     x = np.array([p[0] for p in profiles])
@@ -286,7 +286,8 @@ def test_thousand_profiles_three_regions(rng):
 # ------------------------------------------------------------------ command line
 
 def _write_inputs(tmp_path, rng, n=4):
-    from deburr_lab.io import write_profile_csv, write_scan_npz
+    from deburr_lab.io.csv import write_profile_csv
+    from deburr_lab.io.npz import write_scan_npz
 
     scan = _groove_scan(rng, n)
     write_scan_npz(scan, tmp_path / "scan.npz")
@@ -297,7 +298,7 @@ def _write_inputs(tmp_path, rng, n=4):
 
 def test_cli_profile_with_plan(tmp_path, rng):
     from deburr_lab.cli import main
-    from deburr_lab.io import read_profile_csv
+    from deburr_lab.io.csv import read_profile_csv
 
     _write_inputs(tmp_path, rng)
     out = tmp_path / "out.json"

@@ -4,7 +4,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from deburr_lab import plotting, selection, synthetic
+from deburr_lab import selection
+from deburr_lab.selection.select import format_cell
+from deburr_lab.sim import synthetic
+from deburr_lab.viz import plotting
 
 
 def test_selection_table_shows_every_candidate_and_the_choice():
@@ -21,7 +24,7 @@ def test_selection_table_shows_every_candidate_and_the_choice():
 
 
 def test_format_cell():
-    assert selection.format_cell(True) == "yes"
-    assert selection.format_cell(float("nan")) == "-"
-    assert selection.format_cell(0.123456, digits=3) == "0.123"
-    assert selection.format_cell(np.bool_(False)) == "no"
+    assert format_cell(True) == "yes"
+    assert format_cell(float("nan")) == "-"
+    assert format_cell(0.123456, digits=3) == "0.123"
+    assert format_cell(np.bool_(False)) == "no"

@@ -3,9 +3,9 @@ import math
 import numpy as np
 import pytest
 
-from deburr_lab import ransac as R
+from deburr_lab import fit as R
 from deburr_lab.errors import DataError
-from deburr_lab.synthetic import make_profile, make_sweep, true_z
+from deburr_lab.sim.synthetic import make_profile, make_sweep
 
 # Hartley & Zisserman, "Multiple View Geometry", 2nd ed., Table 4.3: trials N for P = 0.99,
 # rows = sample size s, columns = proportion of outliers e.
@@ -387,8 +387,9 @@ def test_automatic_threshold_widens_on_real_quantised_rows(monkeypatch):
     noise estimate of ~0, and a 3 um first threshold keeps < 10 % of the plane under the lying
     cylinder (AnalyzeHeightMap row 450, x in (-35, -3) mm: a flat face, see fig03_residuals_real).
     The automatic rule must widen it to the data's scatter."""
+    from deburr_lab import fit as R
     from deburr_lab import io
-    from deburr_lab import ransac as R
+    from deburr_lab.fit import consensus
 
     pts = io.load_sick("AnalyzeHeightMap").profile(450).points
     seg = pts[(pts[:, 0] > -35) & (pts[:, 0] < -3)]
@@ -396,7 +397,7 @@ def test_automatic_threshold_widens_on_real_quantised_rows(monkeypatch):
     assert fit
     assert fit.n_inliers >= 0.8 * seg.shape[0]
     assert fit.threshold > 0.02
-    monkeypatch.setattr(R, "MIN_INLIER_FRACTION", 0.0)      # the rule without the widening
+    monkeypatch.setattr(consensus, "MIN_INLIER_FRACTION", 0.0)      # the rule without the widening
     narrow = R.ransac(seg, "line", rng=0)
     assert narrow.n_inliers < 0.35 * seg.shape[0]
 
@@ -407,7 +408,7 @@ def test_power_sums_carried_between_masks_match_a_fresh_pass(deg, n, moved):
     # The local optimisation carries a polynomial's power sums from one inlier mask to the next
     # (only the points that moved); they must equal a fresh pass over the new mask, including an
     # odd length (tail after the last 8-byte word) and the fallback when most points moved.
-    from deburr_lab import _ransac_kernels as K
+    from deburr_lab.fit import _ransac_kernels as K
     rng = np.random.default_rng(deg * 1000 + moved)
     U = np.sort(rng.uniform(-1, 1, n))
     Z = rng.normal(0, 2.0, n)

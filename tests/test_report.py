@@ -3,7 +3,6 @@ all resolve inside the report folder."""
 import csv
 import json
 import re
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,7 +14,7 @@ def _scan(rng, n=6):
     """A step profile: face z = 0 for x < 0, face z = -3 for x > 1 (the step in between has no
     points). Profiles 1 and 4 carry a planted 0.5 mm burr on the upper face, profile 4 a second
     one (0.3 mm) on the lower face."""
-    from deburr_lab.io import Scan
+    from deburr_lab.io.scan import Scan
 
     x = np.tile(np.arange(-6.0, 6.0, 0.05), (n, 1))
     z = np.where(x < 0.5, 0.0, -3.0) + rng.normal(0, 0.005, x.shape)
@@ -131,7 +130,7 @@ def test_report_is_deterministic_apart_from_the_timing(report, tmp_path):
 
 def test_report_from_files(tmp_path):
     """Scan and plan given as files; the plan's file name is kept with the plan."""
-    from deburr_lab.io import write_scan_npz
+    from deburr_lab.io.npz import write_scan_npz
     from deburr_lab.report import make_report
 
     scan_path = tmp_path / "step.npz"
@@ -146,7 +145,7 @@ def test_report_from_files(tmp_path):
 
 def test_cli_report_agrees_with_cli_scan_json(tmp_path, capsys):
     from deburr_lab.cli import main
-    from deburr_lab.io import write_scan_npz
+    from deburr_lab.io.npz import write_scan_npz
 
     scan_path = tmp_path / "step.npz"
     write_scan_npz(_scan(np.random.default_rng(5)), scan_path)
@@ -166,7 +165,7 @@ def test_cli_report_agrees_with_cli_scan_json(tmp_path, capsys):
 
 def test_cli_report_bad_plan_writes_nothing(tmp_path, capsys):
     from deburr_lab.cli import main
-    from deburr_lab.io import write_scan_npz
+    from deburr_lab.io.npz import write_scan_npz
 
     scan_path = tmp_path / "step.npz"
     write_scan_npz(_scan(np.random.default_rng(5)), scan_path)

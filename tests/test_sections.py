@@ -3,9 +3,11 @@ import numpy as np
 import pytest
 import trimesh
 
-from deburr_lab import sections as S
+from deburr_lab import cad as S
 from deburr_lab.errors import DataError
+from deburr_lab.io.mesh import load_mesh
 from deburr_lab.paths import data_file
+from deburr_lab.sim.castings import simple_casting
 
 
 def _shoelace(poly):
@@ -21,7 +23,7 @@ def _line_region(start, stop, up=(0, 0, 1), n=2):
 # ---------------------------------------------------------------- loading
 
 def test_load_featuretype_inch_to_mm():
-    mesh = S.load_mesh(data_file("cad", "featuretype.STL"))
+    mesh = load_mesh(data_file("cad", "featuretype.STL"))
     # data/README.md: featuretype is 5 x 2.5 x 1.375 inch.
     np.testing.assert_allclose(mesh.extents, np.array([5.0, 2.5, 1.375]) * 25.4, atol=1e-6)
     assert mesh.metadata["units"] == "mm" and mesh.metadata["source_units"] == "inch"
@@ -29,9 +31,9 @@ def test_load_featuretype_inch_to_mm():
 
 
 def test_load_units_stated_by_caller_override_table():
-    mesh = S.load_mesh(data_file("cad", "featuretype.STL"), units="mm")
+    mesh = load_mesh(data_file("cad", "featuretype.STL"), units="mm")
     np.testing.assert_allclose(mesh.extents, [5.0, 2.5, 1.375], atol=1e-9)
-    metres = S.load_mesh(data_file("cad", "featuretype.STL"), units="m")
+    metres = load_mesh(data_file("cad", "featuretype.STL"), units="m")
     np.testing.assert_allclose(metres.extents, np.array([5.0, 2.5, 1.375]) * 1000, atol=1e-6)
 
 
@@ -39,10 +41,10 @@ def test_unknown_file_needs_units(tmp_path):
     path = tmp_path / "part.stl"
     trimesh.creation.box(extents=(1, 2, 3)).export(path)
     with pytest.raises(DataError, match="units unknown"):
-        S.load_mesh(path)
+        load_mesh(path)
     with pytest.raises(DataError, match="unknown units"):
-        S.load_mesh(path, units="furlong")
-    np.testing.assert_allclose(S.load_mesh(path, units="inch").extents, [25.4, 50.8, 76.2])
+        load_mesh(path, units="furlong")
+    np.testing.assert_allclose(load_mesh(path, units="inch").extents, [25.4, 50.8, 76.2])
 
 
 @pytest.mark.parametrize("content", [b"", b"solid x\nendsolid x\n", b"this is not a mesh at all\n",
@@ -51,19 +53,19 @@ def test_malformed_mesh_is_a_clear_error(tmp_path, content):
     path = tmp_path / "broken.stl"
     path.write_bytes(content)
     with pytest.raises(DataError, match="broken.stl"):
-        S.load_mesh(path, units="mm")
+        load_mesh(path, units="mm")
 
 
 def test_point_cloud_is_not_a_mesh(tmp_path):
     path = tmp_path / "cloud.ply"
     trimesh.PointCloud(np.random.default_rng(0).random((20, 3))).export(path)
     with pytest.raises(DataError, match="no triangles"):
-        S.load_mesh(path, units="mm")
+        load_mesh(path, units="mm")
 
 
 def test_missing_mesh_file(tmp_path):
     with pytest.raises(DataError, match="not found"):
-        S.load_mesh(tmp_path / "nothing.stl", units="mm")
+        load_mesh(tmp_path / "nothing.stl", units="mm")
 
 
 def test_non_watertight_mesh_is_stated_and_sections_are_open(tmp_path):
@@ -73,7 +75,7 @@ def test_non_watertight_mesh_is_stated_and_sections_are_open(tmp_path):
     open_box = trimesh.Trimesh(box.vertices, np.delete(box.faces, top, axis=0), process=False)
     path = tmp_path / "open.stl"
     open_box.export(path)
-    mesh = S.load_mesh(path, units="mm")
+    mesh = load_mesh(path, units="mm")
     assert mesh.metadata["watertight"] is False
     frames = S.section_frames(_line_region((-8, 0, 0), (8, 0, 0)), 2.0)
     sections = S.cut_sections(mesh, frames)
@@ -86,7 +88,7 @@ def test_non_watertight_mesh_is_stated_and_sections_are_open(tmp_path):
 # ---------------------------------------------------------------- frames and sections
 
 def test_frames_are_orthonormal_right_handed_and_follow_the_path():
-    mesh = S.load_mesh(data_file("cad", "fandisk.obj"))
+    mesh = load_mesh(data_file("cad", "fandisk.obj"))
     region = S.parting_line(mesh, mesh.bounds.mean(0), (0.3, 0.2, 1.0))
     frames = S.section_frames(region, 0.7)
     rot = frames[:, :3, :3]
@@ -123,7 +125,7 @@ def test_frames_on_a_circle_match_the_analytic_tangent_and_normal():
 
 
 def test_section_points_lie_in_their_planes_and_on_the_mesh():
-    mesh = S.load_mesh(data_file("cad", "fandisk.obj"))
+    mesh = load_mesh(data_file("cad", "fandisk.obj"))
     region = S.parting_line(mesh, mesh.bounds.mean(0), (0.3, 0.2, 1.0))
     frames = S.section_frames(region, 2.0)
     sections = S.cut_sections(mesh, frames, half_width=15.0)
@@ -198,7 +200,7 @@ def test_sharp_edges_skip_smooth_cylinder_side():
 
 
 def test_parting_line_of_the_casting_is_its_outline():
-    part = S.simple_casting(length=60.0, width=30.0, height=24.0)
+    part = simple_casting(length=60.0, width=30.0, height=24.0)
     assert part.is_watertight
     region = S.parting_line(part, (0, 0, 0), (0, 0, 1))
     assert region.kind == "parting_line" and region.closed
@@ -247,7 +249,7 @@ def test_gate_region_is_a_bow_over_the_area():
 # ---------------------------------------------------------------- segments
 
 def test_split_stadium_section_into_lines_and_arcs():
-    part = S.simple_casting(length=60.0, width=30.0, height=24.0, fillet_sections=24)
+    part = simple_casting(length=60.0, width=30.0, height=24.0, fillet_sections=24)
     # A plane across the bar away from the gate cuts the stadium: 2 lines + 2 half circles.
     frames = S.section_frames(_line_region((-20, 0, 0), (-10, 0, 0)), 10.0)
     section = S.cut_sections(part, frames, half_width=20.0)[0]
@@ -273,7 +275,7 @@ def test_split_stadium_section_into_lines_and_arcs():
 
 
 def test_region_render_is_byte_stable(tmp_path):
-    from deburr_lab import render3d
+    from deburr_lab.viz import render3d
 
     box = trimesh.creation.box(extents=(30.0, 20.0, 10.0))
     regions = S.sharp_edges(box)
@@ -297,7 +299,7 @@ def test_section_areas_integrate_to_the_mesh_volume(name):
     # Cavalieri: the volume is the integral of the cross-section areas along the cut direction.
     import shapely
 
-    mesh = S.load_mesh(data_file("cad", name))
+    mesh = load_mesh(data_file("cad", name))
     lo, hi = mesh.bounds
     centre = mesh.bounds.mean(0)
     n = int(round((hi[0] - lo[0]) / 0.2))

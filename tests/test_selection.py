@@ -9,12 +9,13 @@ import pytest
 from deburr_lab import models as M
 from deburr_lab import selection as S
 from deburr_lab.errors import DataError
+from deburr_lab.selection.select import TABLE_COLUMNS
 
 X0, Z0 = 700.0, 50.0
 
 
 def _profile(family, seed, **kw):
-    from deburr_lab.synthetic import make_profile
+    from deburr_lab.sim.synthetic import make_profile
 
     return make_profile(family, rng=seed, x_offset=X0, z_offset=Z0, **kw)
 
@@ -167,7 +168,7 @@ def test_too_low_an_order_fails_and_table_is_complete():
     rows = {r["name"]: r for r in sel.table}
     assert [r["name"] for r in sel.table] == list(M.ORDER)
     for r in sel.table:
-        assert set(S.TABLE_COLUMNS) <= set(r)
+        assert set(TABLE_COLUMNS) <= set(r)
     for low in ("line", "poly2", "circle", "poly3"):
         assert not rows[low]["accepted"] and "predictable structure" in rows[low]["reason"]
     assert rows["poly4"]["accepted"] and rows["poly4"]["reason"] == ""
@@ -305,7 +306,7 @@ def test_split_segments_bad_input():
 
 # --- real SICK profiles -------------------------------------------------------------------------
 def _real_window(name, row, lo_hi):
-    from deburr_lab.io import load_sick
+    from deburr_lab.io.sick import load_sick
 
     pts = load_sick(name).profile(row).points
     return pts[(pts[:, 0] > lo_hi[0]) & (pts[:, 0] < lo_hi[1])]
@@ -352,7 +353,7 @@ def test_plotting_helpers_return_what_they_drew():
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from deburr_lab import plotting
+    from deburr_lab.viz import plotting
 
     prof = _profile("circle", 5)
     sel = S.select_model(prof.points, candidates=("line", "circle"), exhaustive=True)

@@ -5,9 +5,10 @@ import numpy as np
 import pytest
 import trimesh
 
-from deburr_lab import sections as S
-from deburr_lab import sensor as SE
+from deburr_lab import cad as S
+from deburr_lab.cad import sensor as SE
 from deburr_lab.errors import DataError
+from deburr_lab.sim.castings import simple_casting
 
 QUIET = replace(SE.LJX8080, noise=0.0)
 
@@ -168,13 +169,13 @@ def test_same_seed_same_scan_and_other_seed_differs():
 
 
 def test_scan_along_a_region_returns_a_scan_on_the_part():
-    part = S.simple_casting()
+    part = simple_casting()
     region = S.parting_line(part, (0, 0, 0), (0, 0, 1))
     frames = S.section_frames(region, 2.0)
     poses = SE.sensor_poses(frames)
     result = SE.scan_mesh(part, poses, sensor=QUIET, source="casting")
     scan = result.scan
-    from deburr_lab.io import Scan
+    from deburr_lab.io.scan import Scan
     assert isinstance(scan, Scan)
     assert scan.z.shape == (len(frames), 3200) and len(scan) == len(frames)
     np.testing.assert_allclose(scan.y, np.r_[0, np.cumsum(np.linalg.norm(np.diff(frames[:, :3, 3], axis=0), axis=1))])

@@ -4,8 +4,8 @@ Speed is measured in benchmarks/bench_ransac.py, not asserted here (timings depe
 """
 import numpy as np
 
-from deburr_lab.ransac import ransac
-from deburr_lab.synthetic import make_profile
+from deburr_lab.fit.consensus import ransac
+from deburr_lab.sim.synthetic import make_profile
 
 
 def _profile(k=0):

@@ -4,6 +4,8 @@ import pytest
 
 from deburr_lab import sweep
 from deburr_lab.errors import DataError
+from deburr_lab.studies import edge as edge_study
+from deburr_lab.studies import fork as fork_study
 
 
 def _straight_frames(F, step=0.5):
@@ -149,17 +151,16 @@ def test_removal_residual_model():
 
 @pytest.fixture(scope="module")
 def fork_run():
-    from deburr_lab import fork
 
-    return fork.run_case(step=3.0, rng=11, progress=False, keep=True)
+    return fork_study.run_case(step=3.0, rng=11, progress=False, keep=True)
 
 
 def test_fork_flash_heights_within_10_percent(fork_run):
     """Planted flash along the parting line is found with its height within 10 %."""
-    from deburr_lab.fork import _near_change
+    from deburr_lab.studies.fork import near_change
 
     r, h = fork_run.result, fork_run.true_height
-    edge = _near_change(fork_run.case.s, fork_run.case.truth[0], 1.0)
+    edge = near_change(fork_run.case.s, fork_run.case.truth[0], 1.0)
     planted = (h > 0.1) & ~edge
     assert planted.sum() > 60 and r.ok.all()
     assert r.burr[planted].all()
@@ -188,10 +189,9 @@ def test_fork_removal_leaves_only_cusps(fork_run):
 
 def test_fork_model_from_cad_section():
     """Paper step 1: the model family comes from the CAD section over the sensor window."""
-    from deburr_lab import fork
-    from deburr_lab.sections import cut_sections
+    from deburr_lab.cad.sections import cut_sections
 
-    case = fork.fork_case(step=40.0)
+    case = fork_study.fork_case(step=40.0)
     cad = cut_sections(case.nominal, case.frames, half_width=5.0, split=False)
     name, votes = sweep.cad_models(cad, window=(-4.0, 4.0), n_select=2)
     assert sum(votes.values()) == 2
@@ -205,7 +205,7 @@ def test_fork_model_from_cad_section():
 @pytest.mark.parametrize("name, step", [("angle_block.STL", 2.0), ("featuretype.STL", 4.0)])
 def test_cad_edge_bead_found_with_height(name, step):
     """A bead planted on the longest machined edge of a bundled CAD mesh is found, height within 10 %."""
-    run = sweep.run_edge_case(name, step=step, rng=5, progress=False)
+    run = edge_study.run_edge_case(name, step=step, rng=5, progress=False)
     r, h = run.result, run.true_height
     assert run.angle_deg == pytest.approx(90.0, abs=0.1)        # machined right-angle edges
     assert (h > 0.1).all() and len(h) >= 8
@@ -223,8 +223,8 @@ def test_concave_edge_refused():
     """Beads go on convex edges only: a concave edge is a clear error."""
     import trimesh
 
-    from deburr_lab import mesh_burrs
-    from deburr_lab.sections import sharp_edges
+    from deburr_lab.cad.regions import sharp_edges
+    from deburr_lab.sim import mesh_burrs
 
     # an L-shaped block: the inner edge of the L is concave
     a = trimesh.creation.box(extents=(20, 40, 10))
@@ -265,12 +265,11 @@ def test_fork_with_5um_sensor_noise(fork_run):
     The burr height is the largest oriented distance in the segment, so it is biased up by about
     +3 noise sigmas: ~5 % on the 0.3 mm fin at 5 um (measured), ~10 % at 10 um.
     """
-    from deburr_lab import fork
-    from deburr_lab.fork import _near_change
+    from deburr_lab.studies.fork import near_change
 
-    run = fork.run_case(step=3.0, rng=12, noise=0.005, progress=False, case=fork_run.case)
+    run = fork_study.run_case(step=3.0, rng=12, noise=0.005, progress=False, case=fork_run.case)
     r, h = run.result, run.true_height
-    planted = (h > 0.1) & ~_near_change(run.case.s, run.case.truth[0], 1.0)
+    planted = (h > 0.1) & ~near_change(run.case.s, run.case.truth[0], 1.0)
     assert r.burr[planted].all() and not r.burr[h == 0].any()
     np.testing.assert_allclose(r.height[planted], h[planted], rtol=0.10)
     np.testing.assert_allclose(run.surface_distance[r.ok], r.radius, atol=0.010)

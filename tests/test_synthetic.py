@@ -7,8 +7,16 @@ def run_lengths(mask):
     return edges[1::2] - edges[::2]
 
 from deburr_lab.errors import DataError
-from deburr_lab.synthetic import (FAMILIES, LJX8080, make_profile, make_sweep, random_params,
-                                  to_scan, true_normal, true_z)
+from deburr_lab.sim.synthetic import (
+    FAMILIES,
+    LJX8080,
+    make_profile,
+    make_sweep,
+    random_params,
+    to_scan,
+    true_normal,
+    true_z,
+)
 
 PARAM_NAMES = {
     "line": {"phi", "rho"},
@@ -253,7 +261,7 @@ def test_truth_model_rebuilds_the_truth_in_deburr_lab_models():
 
 @pytest.mark.parametrize("family", ["circle", "ellipse", "superellipse"])
 def test_coverage_sets_the_fraction_of_the_x_extent(family):
-    from deburr_lab.synthetic import _x_extent
+    from deburr_lab.sim.synthetic import _x_extent
 
     default = make_profile(family, rng=9)
     for coverage in (0.5, 0.9):

@@ -7,7 +7,7 @@ from scipy.spatial import cKDTree
 
 from deburr_lab import toolpath
 from deburr_lab.models import get_model
-from deburr_lab.synthetic import FAMILIES, make_profile
+from deburr_lab.sim.synthetic import FAMILIES, make_profile
 
 UM = 1e-3   # 1 micrometre in mm: the acceptance tolerance of the placement
 

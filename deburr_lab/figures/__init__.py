@@ -3,12 +3,15 @@
 Figure functions live in the submodules ``deburr_lab.figures.fig_*`` (one per pipeline stage) and
 register themselves with :func:`figure`. Each takes ``out`` (a folder, default
 :func:`deburr_lab.paths.figures_dir`) and returns the list of files it wrote. PNGs are written by
-:func:`save_png`, which strips the metadata matplotlib would otherwise stamp into them, so reruns
+:func:`deburr_lab.viz.images.save_png`, which strips the metadata matplotlib would otherwise stamp into them, so reruns
 give byte-identical files.
 """
 import importlib
 import pkgutil
 from pathlib import Path
+
+from deburr_lab.paths import figures_dir
+from deburr_lab.viz.images import save_png
 
 __all__ = ["figure", "save_png", "registry", "run"]
 
@@ -50,20 +53,8 @@ def registry():
     return dict(sorted(_REGISTRY.items()))
 
 
-def save_png(fig, path, dpi=120):
-    """Save a matplotlib figure as a PNG with no timestamp or version metadata; returns the path."""
-    import matplotlib.pyplot as plt
-
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=dpi, metadata={"Software": None}, bbox_inches=None)
-    plt.close(fig)
-    return path
-
-
 def run(names=None, out=None, verbose=True):
     """Run the named figure functions (all when ``names`` is None); returns ``{name: [paths]}``."""
-    from deburr_lab.paths import figures_dir
 
     out = Path(out) if out is not None else figures_dir()
     out.mkdir(parents=True, exist_ok=True)

@@ -3,12 +3,13 @@ import argparse
 import os
 import sys
 
+from deburr_lab import figures
+
 os.environ.setdefault("MPLBACKEND", "Agg")
 os.environ.setdefault("PYVISTA_OFF_SCREEN", "true")
 
 
 def main(argv=None):
-    from deburr_lab import figures
 
     parser = argparse.ArgumentParser(prog="python -m deburr_lab.figures", description=__doc__)
     parser.add_argument("names", nargs="*", help="figures to make (default: all)")

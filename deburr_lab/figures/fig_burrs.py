@@ -17,7 +17,15 @@ from pathlib import Path
 
 import numpy as np
 
+from deburr_lab import fit as ransac
+from deburr_lab.burrs import default_sensor, orientation, plant_bumps, workpiece_region
+from deburr_lab.engine.profile import process_profile
 from deburr_lab.figures import figure, save_png
+from deburr_lab.io.formats import read_scan
+from deburr_lab.paths import data_file, figures_dir
+from deburr_lab.sim.synthetic import make_profile
+from deburr_lab.toolpath.cutter import cutter_path
+from deburr_lab.toolpath.gouge import gouge_check
 
 __all__ = ["fig05_regions", "fig06_burrs", "fig07_toolpath", "planted_real_profile",
            "real_prism_profile", "synthetic_cases"]
@@ -40,7 +48,6 @@ REAL_BUMPS = ((-15.0, 1.2, 0.15), (-8.0, 0.8, 0.12), (0.0, 2.0, 0.25))
 
 
 def _out(out):
-    from deburr_lab.paths import figures_dir
 
     return Path(out) if out is not None else figures_dir()
 
@@ -60,7 +67,6 @@ def synthetic_cases():
     ``edge`` is a processed edge (corner model, convex, a burr on the vertex and one on a face);
     ``parting`` a parting line (poly4) with two burrs, two spikes and a dropout.
     """
-    from deburr_lab.synthetic import make_profile
 
     corner = {"xc": 0.0, "zc": 0.0, "phi1": np.radians(-160.0), "phi2": np.radians(-30.0)}
     edge = make_profile("corner", n_points=1600, width=16.0, params=corner, rng=SEED,
@@ -73,9 +79,6 @@ def synthetic_cases():
 
 def planted_real_profile():
     """Real SICK StripGroove top face with :data:`REAL_BUMPS` planted; ``(x, z, valid, truth)``."""
-    from deburr_lab.burrs import plant_bumps
-    from deburr_lab.io import read_scan
-    from deburr_lab.paths import data_file
 
     prof = read_scan(data_file(*STRIPGROOVE)).profile(STRIPGROOVE_ROW)
     keep = (prof.x > STRIPGROOVE_X[0]) & (prof.x < STRIPGROOVE_X[1])
@@ -86,8 +89,6 @@ def planted_real_profile():
 
 def real_prism_profile():
     """Real SICK AnalyzeHeightMap row crossing the prism: ``(x, z, valid)``, mm."""
-    from deburr_lab.io import read_scan
-    from deburr_lab.paths import data_file
 
     prof = read_scan(data_file(*PRISM)).profile(PRISM_ROW)
     return prof.x, prof.z, prof.valid
@@ -100,7 +101,6 @@ def _window(x, z, valid, lo_hi):
 
 def _region_map(ax, models, sensor, xlim, zlim, n=240):
     """Shade the workpiece (every oriented f_i <= 0) and draw each f_i = 0."""
-    from deburr_lab.burrs import workpiece_region
 
     gx, gz = np.meshgrid(np.linspace(*xlim, n), np.linspace(*zlim, n))
     grid = np.column_stack([gx.ravel(), gz.ravel()])
@@ -116,8 +116,6 @@ def _sensor_marker(ax, sensor, label="sensor"):
 
 
 def fig05_panel_a(ax):
-    from deburr_lab.burrs import default_sensor, orientation
-    from deburr_lab.pipeline import process_profile
 
     p = synthetic_cases()["parting"]
     res = process_profile(p.x, p.z, p.valid, model="poly4", rng=SEED)
@@ -138,7 +136,6 @@ def fig05_panel_a(ax):
 
 
 def fig05_panel_b(ax):
-    from deburr_lab import ransac
 
     x, z, valid = real_prism_profile()
     faces = []
@@ -228,7 +225,6 @@ def plot_burr_detection(ax_profile, ax_residual, x, z, valid, result, title, tru
 @figure("fig06_burrs", paper="Fig. 6", notebook="04-burr-detection.py")
 def fig06_burrs(out=None):
     """Automatic burr detection: processed edge, parting line, and a real profile with planted burrs."""
-    from deburr_lab.pipeline import process_profile
 
     plt = _plt()
     cases = synthetic_cases()
@@ -270,8 +266,6 @@ def plot_cutter(ax, path, every=10, colour="tab:green", label=None):
 @figure("fig07_toolpath", paper="Fig. 7", notebook="05-trajectory.py")
 def fig07_toolpath(out=None):
     """Cutter placement: convex edge, parting line (flank and end), real concave corner."""
-    from deburr_lab.pipeline import process_profile
-    from deburr_lab.toolpath import cutter_path, gouge_check
 
     plt = _plt()
     cases = synthetic_cases()

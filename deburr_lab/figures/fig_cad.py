@@ -11,7 +11,14 @@ from pathlib import Path
 
 import numpy as np
 
+from deburr_lab.cad.regions import gate_region, parting_line, sharp_edges
+from deburr_lab.cad.sections import cut_sections, section_frames
+from deburr_lab.cad.sensor import LJX8080, scan_mesh, sensor_poses
 from deburr_lab.figures import figure, save_png
+from deburr_lab.io.mesh import load_mesh
+from deburr_lab.paths import data_file, figures_dir
+from deburr_lab.sim.castings import simple_casting
+from deburr_lab.viz import render3d
 
 __all__ = ["fig02_regions", "fig04_sensor", "fig10_spindle", "fig21_cad_sections", "machined_part",
            "casting_regions"]
@@ -21,7 +28,6 @@ _PANEL = (900, 700)
 
 
 def _out(out):
-    from deburr_lab.paths import figures_dir
 
     return figures_dir() if out is None else Path(out)
 
@@ -42,8 +48,6 @@ def machined_part(name="featuretype.STL", angle_deg=60.0, min_length=8.0):
         Sharp-edge chains at least ``min_length`` mm long whose sensor side points upwards
         (``up_z > 0``): the edges a sensor above the part can scan.
     """
-    from deburr_lab.paths import data_file
-    from deburr_lab.sections import load_mesh, sharp_edges
 
     mesh = load_mesh(data_file("cad", name))
     edges = [r for r in sharp_edges(mesh, angle_deg=angle_deg, min_length=min_length)
@@ -53,7 +57,6 @@ def machined_part(name="featuretype.STL", angle_deg=60.0, min_length=8.0):
 
 def casting_regions(step=2.5):
     """The cast-like bar, its parting line (plane z = 0) and a bow over its gate stub."""
-    from deburr_lab.sections import gate_region, parting_line, simple_casting
 
     part = simple_casting(length=80.0, width=36.0, height=24.0, gate_radius=6.0, gate_height=8.0)
     line = parting_line(part, *part.metadata["parting_plane"])
@@ -71,7 +74,6 @@ def fig02_regions(out=None, **params):
     bow-shaped loop over a gate."""
     import matplotlib.pyplot as plt
 
-    from deburr_lab import render3d
 
     mesh, edges = machined_part(**{k: params[k] for k in ("angle_deg", "min_length") if k in params})
     part, line, gate = casting_regions()
@@ -95,8 +97,6 @@ def fig02_regions(out=None, **params):
 
 
 def _scene_profile(mesh, region, fraction, sensor, rng, step=0.5):
-    from deburr_lab.sections import cut_sections, section_frames
-    from deburr_lab.sensor import scan_mesh, sensor_poses
 
     frames = section_frames(region, step)
     k = int(round(fraction * (len(frames) - 1)))
@@ -113,8 +113,6 @@ def fig04_sensor(out=None, **params):
     sensor's frame against the CAD section (dropouts: camera shadow, steep faces)."""
     import matplotlib.pyplot as plt
 
-    from deburr_lab import render3d
-    from deburr_lab.sensor import LJX8080
 
     sensor = replace(LJX8080, noise=params.get("noise", 0.005), spike_rate=params.get("spike_rate", 0.001))
     mesh, edges = machined_part()
@@ -163,9 +161,6 @@ def fig10_spindle(out=None, lead=20.0, **params):
     reaches it."""
     import matplotlib.pyplot as plt
 
-    from deburr_lab import render3d
-    from deburr_lab.sections import section_frames
-    from deburr_lab.sensor import LJX8080, scan_mesh, sensor_poses
 
     sensor = replace(LJX8080, noise=0.005)
     part, line, _ = casting_regions()
@@ -200,7 +195,6 @@ def fig21_cad_sections(out=None, step=0.5, **params):
     featuretype.STL, (b) across the casting's parting line, (c) across a gate pass."""
     import matplotlib.pyplot as plt
 
-    from deburr_lab.sections import cut_sections, section_frames
 
     mesh, edges = machined_part()
     part, line, gate = casting_regions()

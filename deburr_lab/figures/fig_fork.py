@@ -11,6 +11,10 @@ from pathlib import Path
 import numpy as np
 
 from deburr_lab.figures import figure, save_png
+from deburr_lab.paths import figures_dir
+from deburr_lab.sim import mesh_burrs
+from deburr_lab.sim.fork import superellipse_ring
+from deburr_lab.studies.fork import run_case
 
 __all__ = ["fork_section_figure", "fork_before_after_figure", "fork_burr_map_figure", "fork_run"]
 
@@ -20,7 +24,6 @@ _DEFAULTS = dict(step=1.0, window=(-4.0, 4.0), model="cad", lead=20.0, radius=3.
 
 @functools.lru_cache(maxsize=4)
 def _cached_run(step, window, model, lead, radius, rng):
-    from deburr_lab.fork import run_case
 
     return run_case(step=step, window=window, model=model, lead=lead, radius=radius, rng=rng,
                     keep=True, progress=False)
@@ -34,7 +37,6 @@ def fork_run(**params):
 
 
 def _out(out):
-    from deburr_lab.paths import figures_dir
 
     return figures_dir() if out is None else Path(out)
 
@@ -53,7 +55,6 @@ def fork_section_figure(run, section=None):
     (c) the cutter placed on the fitted contour at the burr."""
     import matplotlib.pyplot as plt
 
-    from deburr_lab.fork import superellipse_ring
 
     k = _pick_section(run, section)
     case, r = run.case, run.result
@@ -167,7 +168,6 @@ def _close_up(blade, s):
 
 def _fins(run, heights):
     """Fin bodies of the scanned side rebuilt with ``heights`` at the truth stations."""
-    from deburr_lab import mesh_burrs
 
     truth = run.case.truth[0]
     F = run.case.blade.frames(run.case.blade.t_at_arclength(truth.s), 1)

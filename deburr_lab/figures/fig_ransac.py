@@ -19,7 +19,15 @@ from pathlib import Path
 
 import numpy as np
 
+from deburr_lab.burrs import detect_burrs
 from deburr_lab.figures import figure, save_png
+from deburr_lab.fit.consensus import ransac
+from deburr_lab.fit.corner import fit_corner
+from deburr_lab.fit.headtail import fit_head_tail
+from deburr_lab.io.sick import load_sick
+from deburr_lab.models import Line
+from deburr_lab.paths import figures_dir
+from deburr_lab.sim.synthetic import make_profile
 
 __all__ = ["fig04_scans", "fig06_ransac", "fig13_edge", "fig13_real", "edge_profile",
            "parting_profile", "real_profiles", "cutter_circle"]
@@ -41,7 +49,6 @@ C_FACE1, C_FACE2, C_OUT, C_BURR, C_PTS = "C0", "C2", "0.7", "C3", "0.35"
 
 
 def _out(out):
-    from deburr_lab.paths import figures_dir
 
     return Path(out) if out is not None else figures_dir()
 
@@ -57,7 +64,6 @@ def _plt():
 
 def edge_profile(outlier_fraction=0.3, rng=SEED):
     """Processed edge (convex corner, 45/30 deg faces) with a burr on the vertex, seeded."""
-    from deburr_lab.synthetic import make_profile
 
     params = {"xc": 0.0, "zc": 0.0, "phi1": math.radians(-160.0), "phi2": math.radians(-35.0)}
     return make_profile("corner", params=params, width=32.0, noise=0.005,
@@ -67,7 +73,6 @@ def edge_profile(outlier_fraction=0.3, rng=SEED):
 
 def parting_profile(outlier_fraction=0.3, rng=SEED + 1):
     """Parting line / riser on a curved (poly4) surface: a flash burr at the centre, seeded."""
-    from deburr_lab.synthetic import make_profile
 
     params = {"x0": 0.0, "a0": 0.0, "a1": 0.02, "a2": -0.012, "a3": 0.0, "a4": 1.5e-5}
     return make_profile("poly4", params=params, width=32.0, noise=0.005,
@@ -100,7 +105,6 @@ def cutter_circle(corner_result, radius=TOOL_RADIUS, sensor=None):
 def _burr_mask(model, prof, eps):
     """Burr and spike masks over ``prof.points`` (:func:`deburr_lab.burrs.detect_burrs`: chains of
     >= 4 points more than eps outside the fitted boundary on the sensor side are burrs)."""
-    from deburr_lab.burrs import detect_burrs
 
     res = detect_burrs(prof.x, prof.z, prof.valid, model, eps=eps, sensor=prof.sensor)
     return res.mask[prof.valid], res.spikes[prof.valid]
@@ -175,7 +179,6 @@ def _panel_fit(ax, pts, inl_sets, models, colors, labels, burr, title, note):
 @figure("fig06_ransac", paper="Fig. 6", notebook="03-ransac-fitting.py")
 def fig06_ransac(out=None, outlier_fraction=0.3):
     """RANSAC fits of a processed edge (two lines) and a parting line (poly4), burrs marked."""
-    from deburr_lab.ransac import fit_corner, ransac
 
     plt = _plt()
     fig, axes = plt.subplots(1, 2, figsize=(11.0, 4.2))
@@ -218,7 +221,6 @@ def _draw_cutter(ax, res, sensor=None, radius=TOOL_RADIUS):
 @figure("fig13_edge", paper="Fig. 13", notebook="03-ransac-fitting.py")
 def fig13_edge(out=None, outlier_fraction=0.3):
     """Two-line processed edge: (a) contour, (b) first line, (c) second line, (d) cutter."""
-    from deburr_lab.ransac import fit_corner
 
     plt = _plt()
     prof = edge_profile(outlier_fraction, rng=SEED + 13)
@@ -267,7 +269,6 @@ def fig13_edge(out=None, outlier_fraction=0.3):
 
 def real_profiles():
     """The real SICK rows of :func:`fig13_real`: ``{"groove", "prism", "cylinder"}`` -> (N, 2)."""
-    from deburr_lab.io import load_sick
 
     out = {}
     for key, (name, row, xr) in (("groove", GROOVE), ("prism", PRISM), ("cylinder", CYLINDER)):
@@ -282,7 +283,6 @@ def fit_groove(points, threshold=REAL_THRESHOLD["groove"], n_lines=3, rng=SEED):
     Each line keeps only its largest x-contiguous run of inliers (a line also passes through the
     other top face at the same height: one face per line, split at gaps > 1 mm).
     """
-    from deburr_lab.ransac import ransac
 
     gen = np.random.default_rng(rng)
     left = np.ones(points.shape[0], bool)
@@ -300,7 +300,6 @@ def fit_groove(points, threshold=REAL_THRESHOLD["groove"], n_lines=3, rng=SEED):
         keep = inl[max(runs, key=len)]
         mask = np.zeros(points.shape[0], bool)
         mask[keep] = True
-        from deburr_lab.models import Line
 
         model = Line.from_estimate(points[mask])
         fits.append((model, mask))
@@ -312,7 +311,6 @@ def fit_groove(points, threshold=REAL_THRESHOLD["groove"], n_lines=3, rng=SEED):
 def fig13_real(out=None):
     """Real SICK profiles: groove walls (sequential lines), prism apex (corner + cutter),
     lying cylinder (head/tail split: line + circle)."""
-    from deburr_lab.ransac import fit_corner, fit_head_tail
 
     plt = _plt()
     prof = real_profiles()

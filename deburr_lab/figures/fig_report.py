@@ -9,6 +9,12 @@ processing time line of the HTML page and the VTK screenshot (``scan3d.png``), w
 from pathlib import Path
 
 from deburr_lab.figures import figure
+from deburr_lab.io.formats import read_scan
+from deburr_lab.io.scan import Scan
+from deburr_lab.paths import data_file, figures_dir
+from deburr_lab.plan.regions import load_plan
+from deburr_lab.report import fig_burr_map, make_report
+from deburr_lab.studies.fork import fork_case, scan_case
 
 __all__ = ["fig90_report_stripgroove", "fig91_report_fork", "fork_scan"]
 
@@ -16,18 +22,16 @@ SEED = 20221
 
 
 def _out(out):
-    from deburr_lab.paths import figures_dir
 
     return Path(out) if out is not None else figures_dir()
 
 
 def _report(scan, plan, out, name, title):
-    from deburr_lab.report import _fig_burr_map, make_report
 
     out = _out(out)
     rep = make_report(scan, plan, out / name, rng=SEED, title=title, render3d=False,
                       write_json=False)
-    summary = _fig_burr_map(scan, rep.result, out / f"{name}.png", title)
+    summary = fig_burr_map(scan, rep.result, out / f"{name}.png", title)
     return [summary, *rep.files]
 
 
@@ -35,9 +39,6 @@ def _report(scan, plan, out, name, title):
 def fig90_report_stripgroove(out=None):
     """Burr report of the real SICK StripGroove scan with the three-region plan
     ``data/plans/stripgroove.yaml`` (left face, groove floor, right face)."""
-    from deburr_lab.io import read_scan
-    from deburr_lab.paths import data_file
-    from deburr_lab.plan import load_plan
 
     scan = read_scan(data_file("sick", "StripGroove_image_9.json"))
     plan = load_plan(data_file("plans", "stripgroove.yaml"))
@@ -53,8 +54,6 @@ def fork_scan(step=1.0, rng=SEED):
     """
     import numpy as np
 
-    from deburr_lab.fork import fork_case, scan_case
-    from deburr_lab.io import Scan
 
     case = fork_case(step=step)
     x, z, valid, _ = scan_case(case, rng=rng)
@@ -69,8 +68,6 @@ def fork_scan(step=1.0, rng=SEED):
 def fig91_report_fork(out=None):
     """Burr report of the simulated bicycle-fork scan (the paper's case study, Sec. 3) with the
     plan ``data/plans/fork.yaml`` (flanks poly3, parting-line crest poly4)."""
-    from deburr_lab.paths import data_file
-    from deburr_lab.plan import load_plan
 
     scan, _ = fork_scan()
     plan = load_plan(data_file("plans", "fork.yaml"))

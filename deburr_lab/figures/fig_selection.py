@@ -12,7 +12,11 @@ from pathlib import Path
 
 import numpy as np
 
+from deburr_lab import selection
 from deburr_lab.figures import figure, save_png
+from deburr_lab.io.sick import load_sick
+from deburr_lab.paths import figures_dir
+from deburr_lab.viz import plotting
 
 __all__ = ["synthetic_cases", "real_cases", "residual_figure", "fig03_residuals",
            "fig03_residuals_real", "ARC_CANDIDATES", "REAL"]
@@ -22,7 +26,6 @@ NOISE = 0.005             # the LJ-X8080 preset of deburr_lab.synthetic, mm
 
 
 def _out(out):
-    from deburr_lab.paths import figures_dir
 
     return figures_dir() if out is None else Path(out)
 
@@ -69,8 +72,6 @@ ARC_CANDIDATES = ("line", "poly2", "circle", "poly3", "poly4", "ellipse", "poly5
 def real_cases(**params):
     """The four real cases of Fig. 3 (SICK height maps) -> list of dicts like
     :func:`synthetic_cases`; the last one is the model the selector accepts on the arc."""
-    from deburr_lab import selection
-    from deburr_lab.io import load_sick
 
     p = {**REAL, **params}
     groove = load_sick("StripGroove").profile(p["groove_row"]).points
@@ -98,7 +99,6 @@ def real_cases(**params):
 
 def _verdict(points, model_name, noise):
     """select_model restricted to one candidate: its fitted model and its table row."""
-    from deburr_lab import selection
 
     sel = selection.select_model(points, candidates=(model_name,), noise=noise)
     return sel.model, sel.table[0], sel
@@ -108,7 +108,6 @@ def residual_figure(cases, title):
     """Profile-and-fit over residual-plot columns, one per case -> the matplotlib Figure."""
     import matplotlib.pyplot as plt
 
-    from deburr_lab import plotting
 
     fig, axes = plt.subplots(2, len(cases), figsize=(4.0 * len(cases), 6.2),
                              gridspec_kw={"height_ratios": [1.0, 1.1]})

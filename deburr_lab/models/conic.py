@@ -1,0 +1,464 @@
+"""Circle and ellipse (closed curves, positive outside): algebraic fits refined geometrically, exact
+orthogonal distances (Eberly's ellipse distance).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from deburr_lab.errors import DataError
+from deburr_lab.models.base import (
+    COINCIDENT_TOL,
+    COLLINEAR_TOL,
+    MAX_COND,
+    MAX_RADIUS_FACTOR,
+    CurveModel,
+    EstimateFailure,
+    as_points,
+    gauss_newton,
+    normalise,
+    point_weights,
+)
+
+__all__ = ['Circle', 'Ellipse']
+
+
+ELLIPSE_MAX_ITER = 20      # the ellipse's refinement converges in 3-5 steps on elliptic data;
+
+ELLIPSE_ROOT_ITER = 60     # safeguarded Newton steps of Eberly's ellipse distance (normalised
+
+                           # data): converges in 5-16; bisection alone would reach 2**-60.
+ELLIPSE_ROOT_RTOL = 1e-13  # relative step that ends it: 1e-13 of a unit ellipse, 2 pm at 20 mm.
+
+# ----------------------------------------------------------------------------------------------
+class ClosedCurve(CurveModel):
+    """Helpers of closed curves (circle, ellipse, superellipse): evaluation over an x range."""
+
+    arc = None   # (theta_start, theta_end) of the fitted points, for evaluate()
+
+    def _param_points(self, t):
+        raise NotImplementedError
+
+    def _angle_of(self, pts):
+        raise NotImplementedError
+
+    def _fit_arc(self, pts):
+        ang = self._angle_of(pts)
+        # smallest arc covering every point's angle: cut the circle at the largest gap
+        a = np.sort(np.mod(ang, 2 * math.pi))
+        gaps = np.diff(np.concatenate([a, [a[0] + 2 * math.pi]]))
+        k = int(np.argmax(gaps))
+        start = a[(k + 1) % a.size]
+        end = start + 2 * math.pi - gaps[k]
+        self.arc = (float(start), float(end))
+        return self._with_range(pts)
+
+    def evaluate(self, x_range=None, n=400):
+        """``(n, 2)`` points along the curve.
+
+        With ``x_range`` None: the arc covered by the fitted points (the full curve for a model
+        built from parameters). With ``x_range``: the upper (sensor side, larger z) arc of the
+        curve over that x range, as seen by a sensor looking down.
+        """
+        if x_range is None:
+            t0, t1 = self.arc if self.arc is not None else (0.0, 2 * math.pi)
+            return self._param_points(np.linspace(t0, t1, n))
+        lo, hi = float(min(x_range)), float(max(x_range))
+        t = np.linspace(0.0, 2 * math.pi, 16 * n, endpoint=False)
+        pts = self._param_points(t)
+        inside = (pts[:, 0] >= lo) & (pts[:, 0] <= hi)
+        if not inside.any():
+            return np.empty((0, 2))
+        if inside.all():
+            return self._param_points(np.linspace(0.0, 2 * math.pi, n))
+        # runs of consecutive inside samples on the closed curve; keep the highest one
+        start = int(np.argmin(inside))          # an outside sample: runs don't wrap from here
+        roll = np.roll(inside, -start)
+        idx = np.roll(np.arange(t.size), -start)
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], roll.astype(int), [0]])))
+        runs = [(edges[i], edges[i + 1]) for i in range(0, edges.size, 2)]
+        best = max(runs, key=lambda r: pts[idx[r[0]:r[1]], 1].mean())
+        ta, tb = t[idx[best[0]]], t[idx[best[1] - 1]]
+        if tb < ta:
+            tb += 2 * math.pi
+        return self._param_points(np.linspace(ta, tb, n))
+
+class Circle(ClosedCurve):
+    """Circle with centre ``(xc, zc)`` and radius ``r``; residuals positive outside.
+
+    ``from_estimate``: algebraic (Kasa) fit on centred, scaled data, then geometric
+    Gauss-Newton refinement of the orthogonal distances (the algebraic fit is biased on arcs).
+    """
+
+    name = "circle"
+    min_samples = 3
+    n_params = 3
+    param_names = ("xc", "zc", "r")
+
+    def __init__(self, xc, zc, r):
+        self.xc, self.zc, self.r = float(xc), float(zc), float(r)
+
+    @property
+    def params(self):
+        return {"xc": self.xc, "zc": self.zc, "r": self.r}
+
+    @classmethod
+    def from_params(cls, **params):
+        p = cls._check_params(params)
+        if not p["r"] > 0:
+            raise DataError(None, f"circle: radius must be > 0, got {p['r']}")
+        return cls(**p)
+
+    @classmethod
+    def from_sample(cls, points):
+        """Circle through three points; collinear or coincident points are a failure."""
+        pts = as_points(points)
+        if pts.shape[0] < 3:
+            return EstimateFailure(f"circle needs 3 points, got {pts.shape[0]}")
+        if pts.shape[0] > 3:
+            return cls.from_estimate(pts)
+        centre, scale = normalise(pts)
+        if not scale > 0:
+            return EstimateFailure("coincident sample points")
+        q = (pts - centre) / scale
+        a, b, c = q
+        ab, ac = b - a, c - a
+        cross = ab[0] * ac[1] - ab[1] * ac[0]
+        lens = np.linalg.norm([ab, ac, c - b], axis=1)
+        if lens.min() <= COINCIDENT_TOL:
+            return EstimateFailure("coincident sample points")
+        if abs(cross) <= COLLINEAR_TOL * lens.max() ** 2:
+            return EstimateFailure("collinear sample")
+        rhs = 0.5 * np.array([ab @ (a + b), ac @ (a + c)])
+        m = np.array([ab, ac])
+        cq = np.linalg.solve(m, rhs)
+        r = float(np.linalg.norm(a - cq))
+        if r > MAX_RADIUS_FACTOR:
+            return EstimateFailure("collinear sample (radius too large)")
+        cc = centre + scale * cq
+        return cls(cc[0], cc[1], r * scale)._fit_arc(pts)
+
+    @classmethod
+    def from_estimate(cls, points, weights=None):
+        """Least squares circle: Kasa on normalised data, then geometric Gauss-Newton."""
+        pts = as_points(points)
+        w = point_weights(weights, pts.shape[0])
+        if pts.shape[0] < 3:
+            return EstimateFailure(f"circle needs at least 3 points, got {pts.shape[0]}")
+        centre, scale = normalise(pts, w)
+        if not scale > 0:
+            return EstimateFailure("all points coincide")
+        q = (pts - centre) / scale
+        sw = np.ones(q.shape[0]) if w is None else np.sqrt(w)
+        # Kasa: x^2 + z^2 + D x + E z + F = 0, linear in (D, E, F)
+        a = np.column_stack([q, np.ones(q.shape[0])]) * sw[:, None]
+        rhs = -np.sum(q * q, axis=1) * sw
+        sol, _, rank, sv = np.linalg.lstsq(a, rhs, rcond=None)
+        if rank < 3 or sv[-1] <= sv[0] / MAX_COND:
+            return EstimateFailure("collinear points")
+        c = -0.5 * sol[:2]
+        r2 = float(c @ c - sol[2])
+        if not r2 > 0 or math.sqrt(r2) > MAX_RADIUS_FACTOR:
+            return EstimateFailure("collinear points (radius too large)")
+        p = np.array([c[0], c[1], math.sqrt(r2)])
+        p = gauss_newton(lambda pp: _circle_res_jac(q, pp), p, sw)
+        if p is None or not p[2] > 0 or p[2] > MAX_RADIUS_FACTOR:
+            return EstimateFailure("geometric refinement failed (points nearly collinear)")
+        cc = centre + scale * p[:2]
+        return cls(cc[0], cc[1], p[2] * scale)._fit_arc(pts)
+
+    def _angle_of(self, pts):
+        return np.arctan2(pts[:, 1] - self.zc, pts[:, 0] - self.xc)
+
+    def _param_points(self, t):
+        return np.column_stack([self.xc + self.r * np.cos(t), self.zc + self.r * np.sin(t)])
+
+    def _radial(self, pts):
+        d = pts - np.array([self.xc, self.zc])
+        rho = np.hypot(d[:, 0], d[:, 1])
+        # the centre itself: any direction is a foot direction; take +z (the sensor side)
+        safe = rho > 0
+        u = np.where(safe[:, None], d / np.where(safe, rho, 1.0)[:, None], np.array([0.0, 1.0]))
+        return rho, u
+
+    def residuals(self, points):
+        """``(N,)`` signed distance ``|p - c| - r`` (positive outside)."""
+        pts = as_points(points)
+        return self._radial(pts)[0] - self.r
+
+    def project(self, points):
+        pts = as_points(points)
+        return np.array([self.xc, self.zc]) + self.r * self._radial(pts)[1]
+
+    def normal(self, points):
+        """``(N, 2)`` outward unit normal at the foot point."""
+        pts = as_points(points)
+        return self._radial(pts)[1]
+
+def _circle_res_jac(q, p):
+    d = q - p[:2]
+    rho = np.hypot(d[:, 0], d[:, 1])
+    rho = np.where(rho > 0, rho, 1e-300)
+    res = rho - p[2]
+    jac = np.column_stack([-d[:, 0] / rho, -d[:, 1] / rho, -np.ones_like(rho)])
+    return res, jac
+
+# ----------------------------------------------------------------------------------------------
+def _ellipse_foot(u, v, a, b):
+    """Foot points on the axis-aligned ellipse ``(u/a)^2 + (v/b)^2 = 1`` (Eberly's robust method).
+
+    ``u, v`` are ``(N,)`` coordinates in the ellipse frame. Returns ``(fu, fv)``.
+    References: D. Eberly, "Distance from a Point to an Ellipse, an Ellipsoid, or a
+    Hyperellipsoid" (Geometric Tools, 2013): bisection on the root of
+    ``(a u / (t + a^2))^2 + (b v / (t + b^2))^2 = 1`` in the first quadrant (here by Newton
+    steps safeguarded by his bisection bracket).
+    """
+    swap = b > a
+    if swap:
+        u, v, a, b = v, u, b, a
+    su, sv = np.where(u < 0, -1.0, 1.0), np.where(v < 0, -1.0, 1.0)
+    y0, y1 = np.abs(u), np.abs(v)
+    fu = np.empty_like(y0)
+    fv = np.empty_like(y1)
+    pos = y1 > 0
+    if pos.any():
+        e0, e1 = y0[pos], y1[pos]
+        z0, z1 = e0 / a, e1 / b
+        g = z0 * z0 + z1 * z1 - 1.0
+        r0 = (a / b) ** 2
+        # root of G(s) = (r0 z0/(s+r0))^2 + (z1/(s+1))^2 - 1 in Eberly's bracket [s0, s1];
+        # Newton steps, bisection whenever a step would leave the shrinking bracket (rtsafe)
+        lo = z1 - 1.0
+        hi = np.where(g < 0, 0.0, np.hypot(r0 * z0, z1) - 1.0)
+        s = np.clip(0.0, lo, hi)          # s = 0 is the root for a point on the ellipse
+        act = np.arange(s.size)           # points still iterating
+        for _ in range(ELLIPSE_ROOT_ITER):
+            sa, la, ha, a0, a1 = s[act], lo[act], hi[act], z0[act], z1[act]
+            n0, n1 = r0 * a0 / (sa + r0), a1 / (sa + 1.0)
+            gs = n0 * n0 + n1 * n1 - 1.0
+            dg = -2.0 * (n0 * n0 / (sa + r0) + n1 * n1 / (sa + 1.0))
+            above = gs > 0
+            la = np.where(above, sa, la)
+            ha = np.where(above, ha, sa)
+            newton = sa - gs / np.where(dg < 0, dg, -1.0)
+            inside = (newton >= la) & (newton <= ha)
+            tol = ELLIPSE_ROOT_RTOL * (1.0 + np.abs(sa))
+            done = (np.abs(newton - sa) <= tol) | (ha - la <= tol)
+            s[act] = np.where(inside, newton, 0.5 * (la + ha))
+            lo[act], hi[act] = la, ha
+            act = act[~done]
+            if act.size == 0:
+                break
+        fu[pos] = r0 * e0 / (s + r0)
+        fv[pos] = e1 / (s + 1.0)
+        on = g == 0
+        fu[pos] = np.where(on, e0, fu[pos])
+        fv[pos] = np.where(on, e1, fv[pos])
+    zero = ~pos
+    if zero.any():
+        e0 = y0[zero]
+        numer, denom = a * e0, a * a - b * b
+        inner = numer < denom
+        x0 = np.where(inner, a * a * e0 / np.where(denom > 0, denom, 1.0), a)
+        x0 = np.minimum(x0, a)
+        fu[zero] = x0
+        fv[zero] = np.where(inner, b * np.sqrt(np.maximum(0.0, 1.0 - (x0 / a) ** 2)), 0.0)
+    fu, fv = su * fu, sv * fv
+    if swap:
+        fu, fv = fv, fu
+    return fu, fv
+
+class Ellipse(ClosedCurve):
+    """Ellipse: centre ``(xc, zc)``, semi-axes ``a``, ``b``, ``theta`` = a-axis angle from +x.
+
+    ``from_estimate``: Halir-Flusser direct least-squares fit (Fitzgibbon's ellipse-specific
+    constraint) on normalised data, then geometric Levenberg-Marquardt on the orthogonal
+    distances (foot points by Eberly's method). Residuals are positive outside.
+    """
+
+    name = "ellipse"
+    min_samples = 5
+    n_params = 5
+    param_names = ("xc", "zc", "a", "b", "theta")
+
+    def __init__(self, xc, zc, a, b, theta):
+        self.xc, self.zc, self.a, self.b = float(xc), float(zc), float(a), float(b)
+        self.theta = _wrap_half(float(theta))
+
+    @property
+    def params(self):
+        return {"xc": self.xc, "zc": self.zc, "a": self.a, "b": self.b, "theta": self.theta}
+
+    @classmethod
+    def from_params(cls, **params):
+        p = cls._check_params(params)
+        if not (p["a"] > 0 and p["b"] > 0):
+            raise DataError(None, f"ellipse: semi-axes must be > 0, got a={p['a']}, b={p['b']}")
+        return cls(**p)
+
+    @classmethod
+    def from_sample(cls, points):
+        """Conic through five points; a failure unless it is a (real) ellipse."""
+        pts = as_points(points)
+        if pts.shape[0] < 5:
+            return EstimateFailure(f"ellipse needs 5 points, got {pts.shape[0]}")
+        if pts.shape[0] > 5:
+            return cls.from_estimate(pts)
+        centre, scale = normalise(pts)
+        if not scale > 0:
+            return EstimateFailure("coincident sample points")
+        q = (pts - centre) / scale
+        x, z = q[:, 0], q[:, 1]
+        d = np.column_stack([x * x, x * z, z * z, x, z, np.ones(5)])
+        _, s, vt = np.linalg.svd(d)
+        if s[-1] <= s[0] / MAX_COND:       # 5 x 6: rank 5 means one conic through the points
+            return EstimateFailure("degenerate sample (no unique conic)")
+        model = conic_to_ellipse(vt[-1], centre, scale)
+        if isinstance(model, EstimateFailure):
+            return model
+        return model._fit_arc(pts)
+
+    @classmethod
+    def from_estimate(cls, points, weights=None):
+        """Halir-Flusser direct fit, then geometric refinement."""
+        pts = as_points(points)
+        w = point_weights(weights, pts.shape[0])
+        if pts.shape[0] < 5:
+            return EstimateFailure(f"ellipse needs at least 5 points, got {pts.shape[0]}")
+        centre, scale = normalise(pts, w)
+        if not scale > 0:
+            return EstimateFailure("all points coincide")
+        q = (pts - centre) / scale
+        sw = np.ones(q.shape[0]) if w is None else np.sqrt(w)
+        x, z = q[:, 0], q[:, 1]
+        d1 = np.column_stack([x * x, x * z, z * z]) * sw[:, None]
+        d2 = np.column_stack([x, z, np.ones_like(x)]) * sw[:, None]
+        # Halir & Flusser (1998): eliminate the linear part by least squares (QR via lstsq)
+        if np.linalg.matrix_rank(d2) < 3:
+            return EstimateFailure("collinear points")
+        tmat = -np.linalg.lstsq(d2, d1, rcond=None)[0]          # (3, 3): a2 = T a1
+        m = d1 + d2 @ tmat
+        s = d1.T @ m                                            # reduced scatter (3x3, small)
+        c1inv = np.array([[0.0, 0.0, 0.5], [0.0, -1.0, 0.0], [0.5, 0.0, 0.0]])
+        mm = c1inv @ s
+        evals, evecs = np.linalg.eig(mm)
+        evecs = np.real(evecs)
+        cond = 4 * evecs[0] * evecs[2] - evecs[1] ** 2
+        ok = np.flatnonzero(cond > 0)
+        if ok.size == 0:
+            return EstimateFailure("no ellipse fits the points (direct fit gave no ellipse)")
+        a1 = evecs[:, ok[np.argmin(np.abs(np.real(evals[ok])))]]
+        conic = np.concatenate([a1, tmat @ a1])
+        model = conic_to_ellipse(conic, np.zeros(2), 1.0)
+        if isinstance(model, EstimateFailure):
+            return model
+        p = np.array([model.xc, model.zc, model.a, model.b, model.theta])
+        p = gauss_newton(lambda pp: _ellipse_res_jac(q, pp), p, sw, max_iter=ELLIPSE_MAX_ITER,
+                          project=lambda pp: np.r_[pp[:2], np.abs(pp[2:4]), pp[4]])
+        if p is None or min(p[2], p[3]) <= 0 or max(p[2], p[3]) > MAX_RADIUS_FACTOR:
+            return EstimateFailure("geometric refinement failed (degenerate ellipse)")
+        cc = centre + scale * p[:2]
+        return cls._canonical(cc[0], cc[1], p[2] * scale, p[3] * scale, p[4])._fit_arc(pts)
+
+    def canonical(self):
+        """The same ellipse with ``a >= b`` and ``theta`` in [-pi/2, pi/2) (how fits report it)."""
+        return self._canonical(self.xc, self.zc, self.a, self.b, self.theta)
+
+    @classmethod
+    def _canonical(cls, xc, zc, a, b, theta):
+        """a >= b, theta in [-pi/2, pi/2)."""
+        if b > a:
+            a, b, theta = b, a, theta + math.pi / 2
+        return cls(xc, zc, a, b, theta)
+
+    def _frame(self, pts):
+        c, s = math.cos(self.theta), math.sin(self.theta)
+        d = pts - np.array([self.xc, self.zc])
+        return d[:, 0] * c + d[:, 1] * s, -d[:, 0] * s + d[:, 1] * c
+
+    def _foot(self, pts):
+        u, v = self._frame(pts)
+        fu, fv = _ellipse_foot(u, v, self.a, self.b)
+        return u, v, fu, fv
+
+    def _to_world(self, fu, fv):
+        c, s = math.cos(self.theta), math.sin(self.theta)
+        return np.column_stack([self.xc + fu * c - fv * s, self.zc + fu * s + fv * c])
+
+    def _normal_frame(self, fu, fv):
+        gu, gv = fu / self.a ** 2, fv / self.b ** 2
+        g = np.hypot(gu, gv)
+        return gu / g, gv / g
+
+    def residuals(self, points):
+        """``(N,)`` signed orthogonal distance, positive outside."""
+        pts = as_points(points)
+        u, v, fu, fv = self._foot(pts)
+        nu, nv = self._normal_frame(fu, fv)
+        return (u - fu) * nu + (v - fv) * nv
+
+    def project(self, points):
+        pts = as_points(points)
+        _, _, fu, fv = self._foot(pts)
+        return self._to_world(fu, fv)
+
+    def normal(self, points):
+        """``(N, 2)`` outward unit normal at the foot point."""
+        pts = as_points(points)
+        _, _, fu, fv = self._foot(pts)
+        nu, nv = self._normal_frame(fu, fv)
+        c, s = math.cos(self.theta), math.sin(self.theta)
+        return np.column_stack([nu * c - nv * s, nu * s + nv * c])
+
+    def _angle_of(self, pts):
+        u, v = self._frame(pts)
+        return np.arctan2(v / self.b, u / self.a)
+
+    def _param_points(self, t):
+        return self._to_world(self.a * np.cos(t), self.b * np.sin(t))
+
+def _wrap_half(theta):
+    """Axis angle modulo pi, in [-pi/2, pi/2)."""
+    return (theta + math.pi / 2) % math.pi - math.pi / 2
+
+def conic_to_ellipse(conic, centre, scale):
+    """Ellipse from conic ``A x^2 + B xz + C z^2 + D x + E z + F = 0`` in normalised coordinates."""
+    a, b, c, d, e, f = conic
+    disc = b * b - 4 * a * c
+    if not disc < 0:
+        return EstimateFailure("the conic through the points is not an ellipse")
+    m0 = np.array([[a, b / 2], [b / 2, c]])
+    ctr = np.linalg.solve(m0, [-d / 2, -e / 2])
+    fc = f + 0.5 * (d * ctr[0] + e * ctr[1])
+    evals, evecs = np.linalg.eigh(m0)
+    axes2 = -fc / evals
+    if not np.all(axes2 > 0):
+        return EstimateFailure("the conic through the points is an imaginary ellipse")
+    ax = np.sqrt(axes2)
+    if ax.max() > MAX_RADIUS_FACTOR:
+        return EstimateFailure("degenerate ellipse (axis too long)")
+    # evals ascending -> the larger axis belongs to the smaller eigenvalue (first column)
+    theta = math.atan2(evecs[1, 0], evecs[0, 0])
+    cc = centre + scale * ctr
+    return Ellipse._canonical(cc[0], cc[1], ax[0] * scale, ax[1] * scale, theta)
+
+def _ellipse_res_jac(q, p):
+    xc, zc, a, b, th = p
+    e = Ellipse(xc, zc, abs(a), abs(b), th)
+    e.theta = th                          # keep the unwrapped angle for a smooth Jacobian
+    u, v, fu, fv = e._foot(q)
+    nu, nv = e._normal_frame(fu, fv)
+    res = (u - fu) * nu + (v - fv) * nv
+    c, s = math.cos(th), math.sin(th)
+    nx, nz = nu * c - nv * s, nu * s + nv * c
+    # envelope theorem: d(res)/dp = -n . dC/dp at the foot's curve parameter (cos t = fu/a, ...)
+    ct, st = fu / abs(a), fv / abs(b)
+    dth_x, dth_z = -fu * s - fv * c, fu * c - fv * s
+    jac = np.column_stack([
+        -nx, -nz,
+        -(nx * ct * c + nz * ct * s),
+        -(-nx * st * s + nz * st * c),
+        -(nx * dth_x + nz * dth_z),
+    ])
+    return res, jac

@@ -1,0 +1,43 @@
+"""The model registry: :data:`MODELS` by name, :data:`ORDER` (candidates from the lowest order up)
+and :func:`get_model`.
+"""
+from __future__ import annotations
+
+from deburr_lab.errors import DataError
+from deburr_lab.models.base import CurveModel
+from deburr_lab.models.conic import Circle, Ellipse
+from deburr_lab.models.corner import Corner
+from deburr_lab.models.line import Line
+from deburr_lab.models.polynomial import POLY_CLASSES
+from deburr_lab.models.superellipse import Superellipse
+
+__all__ = ['MODELS', 'ORDER', 'get_model']
+
+
+# ----------------------------------------------------------------------------------------------
+MODELS = {cls.name: cls for cls in (Line, *(POLY_CLASSES[d] for d in range(1, 7)), Circle,
+                                     Ellipse, Superellipse, Corner)}
+
+#: Candidates from lowest to highest order, the order the selector tries them in. Sorted by the
+#: number of free parameters (``n_params``); at equal count the linear fit comes first (poly2
+#: before circle, poly4 before ellipse: cheaper, and the paper's default family), and the
+#: superellipse (6) comes last although poly6 has 7, because it generalises the ellipse and is a
+#: slow nonlinear fit. ``poly1`` is left out: the line is the same curve with orthogonal
+#: (rotation-invariant) residuals. The corner is not a smooth-curve candidate; the selector
+#: considers it only when asked (``candidates=[..., "corner"]``).
+ORDER = ("line", "poly2", "circle", "poly3", "poly4", "ellipse", "poly5", "poly6", "superellipse")
+
+def get_model(name):
+    """The model class registered as ``name`` (a class is passed through).
+
+    Raises
+    ------
+    ValueError
+        For an unknown name, listing the known ones.
+    """
+    if isinstance(name, type) and issubclass(name, CurveModel):
+        return name
+    try:
+        return MODELS[str(name).lower()]
+    except KeyError:
+        raise DataError(None, f"unknown curve model {name!r}; known: {sorted(MODELS)}") from None

@@ -1,0 +1,144 @@
+"""Geometry shared by the cutter placement and its gouge check: dense nominal contours, distances
+to polylines and rays, corner geometry.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from deburr_lab.errors import DataError
+
+
+def unit(v):
+    v = np.asarray(v, dtype=float)
+    return v / np.linalg.norm(v)
+
+def perp(d):
+    return np.array([-d[1], d[0]])
+
+def is_corner(model):
+    return getattr(model, "name", None) == "corner"
+
+def corner_geometry(model):
+    p = model.params
+    vertex = np.array([p["xc"], p["zc"]], dtype=float)
+    d1 = np.array([math.cos(p["phi1"]), math.sin(p["phi1"])])
+    d2 = np.array([math.cos(p["phi2"]), math.sin(p["phi2"])])
+    return vertex, d1, d2
+
+def ray_distance(points, vertex, direction):
+    rel = np.asarray(points, dtype=float) - vertex
+    t = np.clip(rel @ direction, 0.0, None)
+    return np.hypot(*(rel - t[:, None] * direction).T)
+
+# Vertex spacing of the dense nominal polyline used for distances, mm: a chord of length h sits at
+# most h**2 / (8 R) from an arc of radius R: 5e-7 mm for R = 1 mm, below the 1 um tolerance.
+DENSE_SPACING = 0.002
+
+def finite_rows(a):
+    """Rows of ``a`` (N, 2) without NaN/inf: ``a`` itself when all are finite (the usual case),
+    else the selected rows (np.take: numpy's 2-D boolean indexing costs ~5x more)."""
+    ok = np.isfinite(a).all(axis=1)
+    return a if ok.all() else np.take(a, np.flatnonzero(ok), axis=0)
+
+def point_segment_distance(p, a, b):
+    ab = b - a
+    denom = np.maximum(np.sum(ab * ab, axis=1), 1e-300)
+    t = np.clip(np.sum((p - a) * ab, axis=1) / denom, 0.0, 1.0)
+    return np.hypot(*(p - a - t[:, None] * ab).T)
+
+def polyline_distance(points, poly, chunk=64):
+    """Distance of ``points`` (N, 2) to a polyline (P, 2): nearest vertex, then its two segments.
+
+    Brute force over the vertices in chunks of points (no scipy.spatial import: the command line
+    starts faster, and N is a few hundred poses).
+    """
+    points = np.asarray(points, dtype=float)
+    poly = np.asarray(poly, dtype=float)
+    if len(poly) == 1 or len(points) == 0:
+        return np.hypot(*(points - poly[0]).T) if len(poly) else np.full(len(points), np.inf)
+    idx = np.empty(len(points), dtype=np.intp)
+    for start in range(0, len(points), chunk):
+        block = points[start:start + chunk]
+        d2 = (block[:, None, 0] - poly[None, :, 0]) ** 2 + (block[:, None, 1] - poly[None, :, 1]) ** 2
+        idx[start:start + chunk] = np.argmin(d2, axis=1)
+    lo = np.clip(idx - 1, 0, len(poly) - 2)
+    hi = np.clip(idx, 0, len(poly) - 2)
+    return np.minimum(point_segment_distance(points, poly[lo], poly[lo + 1]),
+                      point_segment_distance(points, poly[hi], poly[hi + 1]))
+
+def dense_nominal(model, x_range, near=None):
+    """The nominal curve over ``x_range`` as a polyline with vertices every ~DENSE_SPACING mm.
+
+    ``model.evaluate(x_range)`` is used (closed curves: the upper arc); when ``near`` (points on
+    the visible contour) are given and that arc misses them, the visible part is rebuilt from the
+    projections of ``near`` instead.
+    """
+    lo, hi = sorted(float(v) for v in x_range)
+    probe = np.asarray(model.evaluate(x_range=(lo, hi), n=400), dtype=float)
+    if len(probe) > 1:
+        length = float(np.sum(np.hypot(*np.diff(probe, axis=0).T)))
+        n = int(min(max(math.ceil(length / DENSE_SPACING) + 1, 400), 200_000))
+        poly = np.asarray(model.evaluate(x_range=(lo, hi), n=n), dtype=float)
+        if near is None or len(near) == 0:
+            return poly
+        probe_near = near[np.linspace(0, len(near) - 1, min(len(near), 64)).astype(int)]
+        if getattr(model, "name", None) == "line":
+            # A line's polyline is one straight segment: the distance to its end points' segment
+            # is the distance to the polyline (to ~1e-16 mm), without a 64 x n vertex search.
+            d = point_segment_distance(probe_near, poly[:1], poly[-1:])
+        else:
+            d = polyline_distance(probe_near, poly)
+        if np.median(d) < 1e-6 * max(1.0, length):
+            return poly
+    if near is None or len(near) == 0:
+        raise DataError(None, f"{getattr(model, 'name', 'model')}: no curve over x in [{lo:g}, {hi:g}]")
+    return projected_polyline(model, near, DENSE_SPACING)
+
+def distance_to(model, points, x_range=None):
+    """Unsigned distance of ``points`` to one nominal segment over ``x_range`` (None: unbounded)."""
+    if is_corner(model):
+        vertex, d1, d2 = corner_geometry(model)
+        return np.minimum(ray_distance(points, vertex, d1), ray_distance(points, vertex, d2))
+    if getattr(model, "name", None) == "line" and x_range is None:
+        return np.abs(np.asarray(model.residuals(points), dtype=float))
+    if x_range is None:
+        x_range = getattr(model, "x_range", None)
+    if x_range is None:
+        # Unbounded and no fitted extent: trust the model's own projection.
+        return np.abs(np.asarray(model.residuals(points), dtype=float))
+    return polyline_distance(points, dense_nominal(model, x_range))
+
+def resample(polyline, step):
+    """Points every ``step`` of arc length along a polyline (both ends kept)."""
+    seg = np.hypot(*np.diff(polyline, axis=0).T)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    if s[-1] <= 0:
+        return polyline[:1]
+    n = max(int(math.floor(s[-1] / step + 1e-9)), 1)
+    targets = np.append(np.arange(n + 1) * step, s[-1]) if s[-1] - n * step > 1e-9 else np.arange(n + 1) * step
+    return np.column_stack([np.interp(targets, s, polyline[:, 0]), np.interp(targets, s, polyline[:, 1])])
+
+def projected_polyline(model, points, step):
+    """The visible contour from the projections of the profile points, every ``step`` mm."""
+    feet = np.asarray(model.project(points), dtype=float)
+    feet = finite_rows(feet)
+    if len(feet) == 0:
+        raise DataError(None, "the model does not project the profile points onto a contour")
+    if len(feet) == 1:
+        return feet
+    # Order the feet along the contour: the main direction of the feet, so noise never folds back.
+    centred = feet - feet.mean(axis=0)
+    direction = np.linalg.svd(centred, full_matrices=False)[2][0]
+    if direction[0] < 0 or (abs(direction[0]) < 1e-12 and direction[1] < 0):
+        direction = -direction
+    feet = feet[np.argsort(centred @ direction, kind="stable")]
+    dense = np.asarray(model.project(resample(feet, step / 4.0)), dtype=float)
+    return np.asarray(model.project(resample(dense, step)), dtype=float)
+
+def snap(model, pts):
+    """Points a chord's sagitta off the curve, put back on it (a polynomial exactly at z = f(x))."""
+    if callable(model) and getattr(model, "name", "").startswith("poly"):
+        return np.column_stack([pts[:, 0], model(pts[:, 0])])
+    return np.asarray(model.project(pts), dtype=float)

@@ -1,0 +1,2 @@
+"""Figures and views: matplotlib building blocks, pyvista scenes (off screen), the JupyterLab
+scan explorer."""

@@ -1,0 +1,93 @@
+"""2D matplotlib plots shared by the figures and notebooks.
+
+Every function takes ``ax=None`` (a new figure and axes when None) and returns what it drew, so
+callers can restyle or test it. Other stages append their functions below the model-selection
+ones.
+"""
+import numpy as np
+
+from deburr_lab.selection.select import format_cell
+
+__all__ = ["new_axes", "plot_profile", "plot_fit", "plot_residuals", "plot_selection_table"]
+
+
+def new_axes(ax=None, figsize=(6.0, 3.5)):
+    """``ax`` itself, or the axes of a new figure."""
+    if ax is not None:
+        return ax
+    import matplotlib.pyplot as plt
+
+    return plt.subplots(figsize=figsize)[1]
+
+
+def plot_profile(points, ax=None, color="0.35", size=2.0, label="profile", **kw):
+    """Scatter of profile points ``(N, 2)`` (x, z in mm) -> the ``PathCollection``."""
+    ax = new_axes(ax)
+    pts = np.asarray(points, dtype=float)
+    out = ax.scatter(pts[:, 0], pts[:, 1], s=size, color=color, label=label, linewidths=0, **kw)
+    ax.set_xlabel("x (mm)")
+    ax.set_ylabel("z (mm)")
+    return out
+
+
+def plot_fit(model, ax=None, x_range=None, n=400, color="C3", label=None, **kw):
+    """A curve model along ``x_range`` (default: the fitted extent) -> the ``Line2D``."""
+    ax = new_axes(ax)
+    curve = model.evaluate(x_range=x_range, n=n)
+    (line,) = ax.plot(curve[:, 0], curve[:, 1], color=color, lw=1.4,
+                      label=model.name if label is None else label, **kw)
+    return line
+
+
+def plot_residuals(points, model, ax=None, noise=None, scale=1e3, color="C0", band=True, **kw):
+    """Residual plot (the paper's Fig. 3): signed orthogonal residuals against x.
+
+    Parameters
+    ----------
+    points : (N, 2) array
+    model : CurveModel
+    noise : float, optional
+        Noise sigma, mm: draws the +/- 2 sigma band and the zero line.
+    scale : float
+        Residual unit factor (1e3: micrometres).
+
+    Returns
+    -------
+    dict
+        ``{"points": PathCollection, "zero": Line2D, "band": PolyCollection or None,
+        "residuals": (N,) array in mm}``.
+    """
+    ax = new_axes(ax)
+    pts = np.asarray(points, dtype=float)
+    res = model.residuals(pts)
+    dots = ax.scatter(pts[:, 0], res * scale, s=2.0, color=color, linewidths=0, **kw)
+    zero = ax.axhline(0.0, color="0.2", lw=0.8)
+    fill = None
+    if band and noise is not None:
+        fill = ax.fill_between([pts[:, 0].min(), pts[:, 0].max()], -2 * noise * scale,
+                               2 * noise * scale, color="0.85", zorder=0, lw=0,
+                               label="+/- 2 noise")
+    ax.set_xlabel("x (mm)")
+    ax.set_ylabel("residual (um)" if scale == 1e3 else "residual")
+    return {"points": dots, "zero": zero, "band": fill, "residuals": res}
+
+
+def plot_selection_table(selection, ax=None, columns=("name", "n_params", "r2", "noise_ratio",
+                                                      "durbin_watson", "structure_ratio",
+                                                      "accepted"), fontsize=7):
+    """The candidate table of a :class:`~deburr_lab.selection.Selection` as a matplotlib table.
+
+    Returns the ``matplotlib.table.Table``; the accepted row is highlighted.
+    """
+
+    ax = new_axes(ax)
+    ax.axis("off")
+    rows = [[format_cell(r.get(c, ""), digits=3) for c in columns] for r in selection.table]
+    table = ax.table(cellText=rows, colLabels=list(columns), loc="center", cellLoc="center")
+    table.auto_set_font_size(False)
+    table.set_fontsize(fontsize)
+    for i, r in enumerate(selection.table, start=1):
+        if r.get("accepted"):
+            for j in range(len(columns)):
+                table[i, j].set_facecolor("#d8f0d8")
+    return table

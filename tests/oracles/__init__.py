@@ -1,0 +1,1 @@
+"""Pure-numpy forms of compiled algorithms, kept as test oracles (not a second engine)."""
