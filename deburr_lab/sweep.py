@@ -38,6 +38,7 @@ from deburr_lab import fit as ransac_mod
 from deburr_lab.engine.profile import process_profile
 from deburr_lab.errors import DataError
 from deburr_lab.models import get_model
+from deburr_lab.progress import progress_iter
 from deburr_lab.selection.select import select_model
 from deburr_lab.toolpath.cutter import cutter_path
 
@@ -253,8 +254,9 @@ def sweep(x, z, valid, poses, *, models="line", s=None, eps="auto", sensor=None,
         Keep the per-section ``ProfileResult`` objects in ``results``.
     rng : {numpy.random.Generator, int}, optional
         Section ``k`` uses child ``k`` of ``default_rng(rng).spawn(F)``.
-    progress : bool or None
-        tqdm bar (None: only on a terminal).
+    progress : bool, None or deburr_lab.progress.Reporter
+        Progress (:func:`deburr_lab.progress.progress_bar`; None: a tqdm bar only on a terminal,
+        for more than 20 sections).
     pose_step : float
         Contour sampling (mm) of the pipeline engine's cutter placement.
     engine : {"fast", "pipeline"}
@@ -272,8 +274,6 @@ def sweep(x, z, valid, poses, *, models="line", s=None, eps="auto", sensor=None,
     -------
     SweepResult
     """
-    from tqdm import tqdm
-
     t_start = time.perf_counter()
     x = np.atleast_2d(np.asarray(x, dtype=float))
     z = np.atleast_2d(np.asarray(z, dtype=float))
@@ -333,12 +333,11 @@ def sweep(x, z, valid, poses, *, models="line", s=None, eps="auto", sensor=None,
     model_names = [""] * F
     errors = [""] * F
     results = [None] * F
-    disable = (not progress) if progress is not None else (None if F > 20 else True)
     run_section = _section_pipeline if engine == "pipeline" else _section_fast
     opts = dict(eps=eps, sensor=sensor, tool_radius=tool_radius, threshold=threshold, mode=mode,
                 pose_step=pose_step, x_path=float(x_path), decimate=int(decimate))
     t_loop = time.perf_counter()
-    for k in tqdm(range(F), disable=disable, unit="section", desc="sweep", leave=False):
+    for k in progress_iter(progress, range(F), F, unit="section", desc="sweep", min_total=20):
         row = valid[k]
         try:
             out = run_section(x[k], z[k], row, names[k], rngs[k], trackers, **opts)

@@ -28,6 +28,7 @@ from deburr_lab.engine.auto import AUTO_MIN_POINTS, select_family
 from deburr_lab.engine.results import ProfileFailure, ProfileResult
 from deburr_lab.errors import DataError
 from deburr_lab.models import get_model
+from deburr_lab.progress import progress_bar
 from deburr_lab.selection.residuals import r_squared
 
 __all__ = ['process_profile', 'process_scan', 'profile_seeds', 'MODEL_NAMES', 'check_model_name']
@@ -235,8 +236,9 @@ def process_scan(scan, *, model="line", rng=None, track=True, progress=None, sou
         the compiled sampler directly, so its warm and cold fits use the same seed).
     track : bool, optional
         Track the model from profile to profile (one :class:`ransac.Tracker` per family).
-    progress : bool or None, optional
-        tqdm progress bar on stderr (None: only on a terminal and for more than 20 profiles).
+    progress : bool, None or deburr_lab.progress.Reporter, optional
+        Progress on stderr (:func:`deburr_lab.progress.progress_bar`; None: a tqdm bar only on a
+        terminal and for more than 20 profiles).
     source : str, optional
         File name for messages (default ``scan.source``).
     **kwargs
@@ -247,15 +249,12 @@ def process_scan(scan, *, model="line", rng=None, track=True, progress=None, sou
     ProfileResult or ProfileFailure
         A profile that cannot be processed yields a :class:`ProfileFailure` with the reason.
     """
-    from tqdm import tqdm
-
     source = scan.source if source is None else source
     requested = check_model_name(model, source)
     n = len(scan)
     seeds = profile_seeds(rng, n).tolist()
     trackers = {} if track else None
-    disable = (not progress) if progress is not None else (None if n > 20 else True)
-    with tqdm(total=n, disable=disable, unit="profile", leave=False) as bar:
+    with progress_bar(progress, n, unit="profile", min_total=20) as bar:
         for i in range(n):
             prof = scan.profile(i)
             try:

@@ -12,6 +12,7 @@ import numpy as np
 from deburr_lab.engine.profile import process_profile
 from deburr_lab.errors import DataError, PlanError
 from deburr_lab.plan.regions import RegionPlan, region_masks
+from deburr_lab.progress import progress_bar
 
 __all__ = ['RegionResult', 'PlanResult', 'ScanPlanResult', 'fit_with_plan', 'fit_scan_with_plan']
 
@@ -345,8 +346,9 @@ def fit_scan_with_plan(scan, plan, rng=None, track=True, progress=None):
     track : bool
         Carry one tracker per region from profile to profile (the region's fit on the previous
         profile seeds the next, :class:`deburr_lab.ransac.Tracker`; this makes long scans fast).
-    progress : bool or None
-        tqdm progress bar; None shows it only on a terminal.
+    progress : bool, None or deburr_lab.progress.Reporter
+        Progress on stderr (:func:`deburr_lab.progress.progress_bar`; None: a tqdm bar only on
+        a terminal).
 
     Returns
     -------
@@ -354,19 +356,17 @@ def fit_scan_with_plan(scan, plan, rng=None, track=True, progress=None):
     """
     import time
 
-    from tqdm.auto import tqdm
-
     n = len(scan)
     rngs = np.random.default_rng(rng).spawn(n)
     trackers = _make_trackers(len(plan.regions)) if track else None
     start = time.perf_counter()
     results = []
-    disable = None if progress is None else not progress
-    for i in tqdm(range(n), desc=f"plan {plan.name}", unit="profile", disable=disable,
-                  leave=False):
-        prof = scan.profile(i)
-        results.append(fit_with_plan(prof.x, prof.z, prof.valid, plan, rng=rngs[i],
-                                     trackers=trackers))
+    with progress_bar(progress, n, unit="profile", desc=f"plan {plan.name}") as bar:
+        for i in range(n):
+            prof = scan.profile(i)
+            results.append(fit_with_plan(prof.x, prof.z, prof.valid, plan, rng=rngs[i],
+                                         trackers=trackers))
+            bar.update(1)
     elapsed = time.perf_counter() - start
     return ScanPlanResult(plan=plan, profiles=tuple(results), ids=np.asarray(scan.ids),
                           y=np.asarray(scan.y, dtype=float), width=int(scan.x.shape[1]),
