@@ -1,5 +1,6 @@
 """The deburr-lab command line: output contract, determinism, and one-line errors on bad input."""
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -47,7 +48,9 @@ def _run(argv, capsys):
 def test_profile_json_contract(profile_csv, burry, tmp_path, capsys):
     out = tmp_path / "out.json"
     code, _, err = _run(["profile", profile_csv, "--model", "poly4", "--json", out], capsys)
-    assert code == 0 and err == ""
+    # stderr: the one-line summary (issue 16 req 3), here with the 2 planted burrs
+    assert code == 0 and re.fullmatch(r"1 profile, 1 fitted, 2 burrs, max 0\.\d\d mm, "
+                                      r"\d+\.\d s\n", err), err
     d = json.loads(out.read_text())
     assert tuple(d) == JSON_KEYS
     m = burry.x.size
@@ -273,8 +276,8 @@ def test_threshold_option_sets_the_ransac_inlier_distance(profile_csv, burry, tm
     for name, extra in (("default", []), ("auto", ["--threshold", "auto"]),
                         ("narrow", ["--threshold", "0.002"])):
         out = tmp_path / f"{name}.json"
-        code, _, err = _run(["profile", profile_csv, "--model", "poly4", *extra, "--json", out],
-                            capsys)
+        code, _, err = _run(["profile", profile_csv, "--model", "poly4", *extra, "--json", out,
+                             "--quiet"], capsys)
         assert code == 0 and err == ""
         outs[name] = json.loads(out.read_text())
     assert outs["auto"] == outs["default"]

@@ -10,15 +10,16 @@ import os
 import sys
 
 from deburr_lab import __version__
-from deburr_lab.cli import profile, report, scan
-from deburr_lab.cli.options import EXIT_BAD_INPUT, EXIT_INTERNAL, PROG, Parser, UsageError
+from deburr_lab.cli import batch, profile, report, scan
+from deburr_lab.cli.options import (EXIT_BAD_INPUT, EXIT_INTERNAL, PROG, Parser, UsageError,
+                                    check_outputs)
 from deburr_lab.errors import DeburrLabError
 
 __all__ = ['main', 'build_parser', 'COMMANDS']
 
 
 #: Subcommands: name -> module with ``add_parser(subparsers)`` and ``run(args) -> exit code``.
-COMMANDS = {"profile": profile, "scan": scan, "report": report}
+COMMANDS = {"profile": profile, "scan": scan, "report": report, "batch": batch}
 
 
 def build_parser():
@@ -33,6 +34,19 @@ def build_parser():
 
 def _input_of(args):
     return getattr(args, "input", None)
+
+def _os_error(err, where):
+    """One line for an OSError: the file it is about (the output, if that is where it happened)
+    and the reason in words, never a raw errno."""
+    name = err.filename or where
+    reason = err.strerror or str(err)
+    if isinstance(err, FileNotFoundError):
+        reason = "no such file or folder" if err.filename else str(err)
+    elif isinstance(err, IsADirectoryError):
+        reason = "is a folder, not a file"
+    elif isinstance(err, PermissionError):
+        reason = "permission denied"
+    return f"{name}: {reason}" if name else reason
 
 def _one_line(text):
     return " ".join(str(text).split())
@@ -50,17 +64,15 @@ def main(argv=None):
         return _fail(err)
     where = _input_of(args)
     try:
+        check_outputs(args)
         return COMMANDS[args.command].run(args)
     except DeburrLabError as err:
         path = getattr(err, "path", None) or where
         message = getattr(err, "message", None) or str(err)
         return _fail(f"{path}: {message}" if path else message)
-    except FileNotFoundError as err:
-        name = err.filename or where
-        return _fail(f"{name}: no such file" if err.filename else f"{where}: {err}")
-    except IsADirectoryError as err:
-        return _fail(f"{err.filename or where}: is a directory, not a file")
-    except (OSError, ValueError, UnicodeError) as err:
+    except OSError as err:
+        return _fail(_os_error(err, where))
+    except (ValueError, UnicodeError) as err:
         return _fail(f"{where}: {err}")
     except Exception as err:       # a bug, not bad input: still one line, but say so
         if os.environ.get("DEBURR_LAB_DEBUG"):

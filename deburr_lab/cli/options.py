@@ -1,19 +1,28 @@
-"""Options shared by the commands (model, epsilon, threshold, sensor, cutter, seed, plan), the
-parser whose usage errors become one line, and the exit codes.
+"""Options shared by the commands (model, epsilon, threshold, sensor, cutter, seed, plan; how to
+read the input: units, CSV layout, x pitch; --quiet), the checks on output paths, the parser
+whose usage errors become one line, and the exit codes.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import os
+from pathlib import Path
 
 from deburr_lab.errors import DataError
+from deburr_lab.io.formats import CSV_LAYOUTS
+from deburr_lab.io.units import UNITS
 from deburr_lab.plan.regions import load_plan
+from deburr_lab.progress import Reporter
 
 PROG = "deburr-lab"
 
 EXIT_BAD_INPUT = 2
 
 EXIT_INTERNAL = 1
+
+#: Exit code of a run that finished but not for every input (a batch with failed scans).
+EXIT_SOME_FAILED = 1
 
 class UsageError(Exception):
     """A command-line mistake (argparse's or ours): printed as one line, exit 2."""
@@ -118,3 +127,119 @@ def fit_kwargs(args):
 
 def json_bytes(obj):
     return (json.dumps(obj, allow_nan=False, separators=(",", ":")) + "\n").encode("ascii")
+
+def add_read_options(p, layouts=True):
+    """How to read the input scan: ``--units`` (every command), ``--layout``, ``--x-pitch``,
+    ``--x-offset`` (CSV scans; ``layouts=False`` for one-profile commands)."""
+    p.add_argument("--units", choices=tuple(UNITS), default=None,
+                   help="units of the input file (default: mm; files that look like metres or "
+                        "micrometres are refused until this is given)")
+    if not layouts:
+        return
+    p.add_argument("--layout", choices=CSV_LAYOUTS, default=None,
+                   help="CSV layout when the first line cannot tell: xz (header x,z: one "
+                        "profile), long (header profile,x,z), rows (one row per profile, "
+                        "Keyence LJ-X / Gocator exports; default: from the file)")
+    p.add_argument("--x-pitch", type=mm_option("--x-pitch"), default=None, metavar="MM",
+                   help="rows layout without a header of x positions: spacing of the points "
+                        "along the laser line (file units)")
+    p.add_argument("--x-offset", type=_float_option("--x-offset"), default=None, metavar="MM",
+                   help="with --x-pitch: x of the first point (default 0)")
+
+
+def _float_option(option):
+    def parse(text):
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{option} must be a number, got {text!r}") from None
+        if not _finite(value):
+            raise argparse.ArgumentTypeError(f"{option} must be finite, got {text!r}")
+        return value
+
+    return parse
+
+
+def read_kwargs(args):
+    """Keyword arguments of :func:`deburr_lab.io.read_scan` from the read options."""
+    kw = {"units": getattr(args, "units", None), "layout": getattr(args, "layout", None)}
+    if getattr(args, "x_pitch", None) is not None:
+        kw["x_pitch"] = args.x_pitch
+        kw["x_offset"] = args.x_offset if args.x_offset is not None else 0.0
+    elif getattr(args, "x_offset", None) is not None:
+        raise DataError(None, "--x-offset needs --x-pitch")
+    return kw
+
+
+def add_quiet_option(p):
+    p.add_argument("--quiet", "-q", action="store_true",
+                   help="no progress and no summary line on stderr (errors are still printed)")
+
+
+def reporter(args):
+    """The :class:`deburr_lab.progress.Reporter` of a command (``--quiet``)."""
+    return Reporter.from_args(args)
+
+
+#: Output options: argparse dest -> (option, "file" or "folder").
+OUTPUT_OPTIONS = {"json_out": ("--json", "file"), "npz_out": ("--npz", "file"),
+                  "out": ("--out", "folder")}
+
+
+def check_outputs(args):
+    """DataError naming the OUTPUT when an output path cannot be what its option needs.
+
+    A file output must not be a folder, nor the input, and its folder must exist and be
+    writable; a folder output must not be an existing file. Checked before any work is done."""
+    inputs = [Path(p).resolve() for p in _inputs(args)]
+    for dest, (option, kind) in OUTPUT_OPTIONS.items():
+        value = getattr(args, dest, None)
+        if value is None:
+            continue
+        path = Path(value)
+        if path.resolve() in inputs:
+            raise DataError(value, f"{option} would overwrite the input; raw data is never "
+                                   "modified, choose another name")
+        if kind == "file":
+            _check_output_file(value, path, option)
+        elif path.exists() and not path.is_dir():
+            raise DataError(value, f"{option} must be a folder, and this exists as a file")
+        else:
+            _check_writable(value, _existing_parent(path), option)
+
+
+def _inputs(args):
+    found = []
+    for name in ("input", "inputs"):
+        value = getattr(args, name, None)
+        if isinstance(value, (list, tuple)):
+            found += [v for v in value if isinstance(v, (str, os.PathLike))]
+        elif isinstance(value, (str, os.PathLike)):
+            found.append(value)
+    return found
+
+
+def _check_output_file(value, path, option):
+    if path.is_dir():
+        raise DataError(value, f"is a folder; {option} needs a file name")
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.exists():
+        raise DataError(value, f"output folder {str(folder)!r} does not exist")
+    if not folder.is_dir():
+        raise DataError(value, f"{str(folder)!r} is a file, not a folder")
+    _check_writable(value, folder, option)
+
+
+def _existing_parent(path):
+    path = path.absolute()
+    while not path.exists() and path != path.parent:
+        path = path.parent
+    return path
+
+
+def _check_writable(value, folder, option):
+    if folder.is_dir() and not os.access(folder, os.W_OK | os.X_OK):
+        raise DataError(value, f"cannot write {option} here: no permission to write in folder "
+                               f"{str(folder)!r}")
+    if folder.exists() and not folder.is_dir():
+        raise DataError(value, f"{str(folder)!r} is a file, not a folder")

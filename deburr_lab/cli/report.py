@@ -1,7 +1,10 @@
 """``deburr-lab report IN --plan PLAN --out DIR``: the burr report folder (figures, CSV, HTML)."""
 from __future__ import annotations
 
-from deburr_lab.cli.options import seed_option
+from deburr_lab.cli import summaries
+from deburr_lab.cli.options import (add_quiet_option, add_read_options, read_kwargs, reporter,
+                                    seed_option)
+from deburr_lab.io.formats import read_scan
 from deburr_lab.plan.regions import load_plan
 from deburr_lab.report import make_report
 
@@ -16,12 +19,17 @@ def add_parser(sub):
     p.add_argument("--no-3d", action="store_true", help="skip the pyvista render scan3d.png")
     p.add_argument("--no-json", action="store_true", help="skip result.json (the scan --json "
                                                           "document)")
+    add_read_options(p)
+    add_quiet_option(p)
     return p
 
 def run(args):
 
+    rep = reporter(args)
     plan = load_plan(args.plan)
-    report = make_report(args.input, plan, args.out, rng=args.seed, render3d=not args.no_3d,
-                         write_json=not args.no_json)
+    scan = read_scan(args.input, **read_kwargs(args))
+    report = make_report(scan, plan, args.out, rng=args.seed, render3d=not args.no_3d,
+                         write_json=not args.no_json, progress=rep)
     print(report.html)
+    rep.finish(summaries.of_plan(report.result, rep.elapsed()))
     return 0

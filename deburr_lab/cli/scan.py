@@ -1,7 +1,9 @@
 """``deburr-lab scan IN (--model M | --plan PLAN) (--json OUT.json | --npz OUT.npz)``: a whole scan."""
 from __future__ import annotations
 
-from deburr_lab.cli.options import add_fit_options, fit_kwargs, json_bytes, plan_of
+from deburr_lab.cli import summaries
+from deburr_lab.cli.options import (add_fit_options, add_quiet_option, add_read_options,
+                                    fit_kwargs, json_bytes, plan_of, read_kwargs, reporter)
 from deburr_lab.engine.arrays import results_to_arrays
 from deburr_lab.engine.fast import FAST_MODELS, scan_arrays_and_failures
 from deburr_lab.engine.profile import check_model_name, process_scan
@@ -18,28 +20,32 @@ def add_parser(sub):
     out = p.add_mutually_exclusive_group(required=True)
     out.add_argument("--json", metavar="OUT.json", dest="json_out")
     out.add_argument("--npz", metavar="OUT.npz", dest="npz_out")
+    add_read_options(p)
+    add_quiet_option(p)
     return p
 
-def _scan_results(args):
+def _scan_results(args, rep):
 
     check_model_name(args.model, args.input)
-    scan = read_scan(args.input)
+    scan = read_scan(args.input, **read_kwargs(args))
     if len(scan) == 0:
         raise DataError(args.input, "the scan has no profiles")
-    results = list(process_scan(scan, rng=args.seed, source=args.input, **fit_kwargs(args)))
+    results = list(process_scan(scan, rng=args.seed, source=args.input, progress=rep,
+                                **fit_kwargs(args)))
     if not any(hasattr(r, "burrs") for r in results):
         reasons = sorted({r.message for r in results})
         raise DataError(args.input, f"no profile could be processed ({'; '.join(reasons[:3])})")
     return scan, results
 
 def run(args):
+    rep = reporter(args)
     plan = plan_of(args)
     if plan is not None:
 
-        scan = read_scan(args.input)
+        scan = read_scan(args.input, **read_kwargs(args))
         if len(scan) == 0:
             raise DataError(args.input, "the scan has no profiles")
-        result = fit_scan_with_plan(scan, plan, rng=args.seed)
+        result = fit_scan_with_plan(scan, plan, rng=args.seed, progress=rep)
         if not any(r.ok for p in result.profiles for r in p.regions):
             raise DataError(args.input, "no region of any profile could be fitted")
         if args.json_out:
@@ -47,18 +53,22 @@ def run(args):
         else:
             arrays = result.arrays()
             write_atomic(args.npz_out, lambda fh: write_npz_to(fh, arrays))
+        rep.finish(summaries.of_plan(result, rep.elapsed()))
         return 0
     if args.npz_out and _fast_model(args.model):
         arrays = _fast_scan_arrays(args)
         write_atomic(args.npz_out, lambda fh: write_npz_to(fh, arrays))
+        rep.finish(summaries.of_arrays(arrays, rep.elapsed()))
         return 0
-    scan, results = _scan_results(args)
+    scan, results = _scan_results(args, rep)
     if args.json_out:
         profiles = [{"profile": int(pid), **r.to_json_dict()} for pid, r in zip(scan.ids, results)]
         write_atomic(args.json_out, json_bytes({"profiles": profiles}))
+        rep.finish(summaries.of_profile_dicts(profiles, rep.elapsed()))
     else:
         arrays = results_to_arrays(scan, results)
         write_atomic(args.npz_out, lambda fh: write_npz_to(fh, arrays))
+        rep.finish(summaries.of_arrays(arrays, rep.elapsed()))
     return 0
 
 def _fast_model(model):
@@ -71,7 +81,7 @@ def _fast_scan_arrays(args):
     objects and the cutter path, which the NPZ does not carry)."""
 
     name = check_model_name(args.model, args.input)
-    scan = read_scan(args.input)
+    scan = read_scan(args.input, **read_kwargs(args))
     if len(scan) == 0:
         raise DataError(args.input, "the scan has no profiles")
     arrays, messages = scan_arrays_and_failures(scan, name, eps=args.eps, sensor=args.sensor,
