@@ -46,8 +46,8 @@ __all__ = ['read_profiler_csv', 'INVALID_MARKERS', 'ROWS_LAYOUT']
 INVALID_MARKERS = (-99999.0, -99999.9999, -99.999, -99.9999)
 
 #: What the reader expects, for error messages.
-ROWS_LAYOUT = ("row-per-profile CSV (LJ-X / Gocator export: a header row of x positions, then one "
-               "row of z values per profile; or rows of z only with x_pitch)")
+ROWS_LAYOUT = ("row-per-profile CSV: a header row of x positions, then one row of z per "
+               "profile, as LJ-X / Gocator export them")
 
 # Label columns whose values are the profile's y (Gocator "Y\X" and "Y", or a plain "y").
 _Y_LABEL = re.compile(r"^\s*y\s*(?:[\\/]\s*x)?\s*(?:\(mm\))?\s*$", re.IGNORECASE)
@@ -129,10 +129,9 @@ def _find_header(path, lines, delim, x_pitch):
             if np.all(np.diff(x) > 0) or np.all(np.diff(x) < 0):
                 return i, 0, x
         seen = True
-    raise DataError(path, f"no header row of x positions found (expected a {ROWS_LAYOUT}; "
-                          "the other CSV layouts start with a header 'x,z' for one profile or "
-                          "'profile,x,z' for a long scan); for rows of z values only, give the "
-                          "x pitch (--x-pitch MM, and --x-offset MM)")
+    raise DataError(path, f"no header row of x positions (expected a {ROWS_LAYOUT}; a one-"
+                          "profile CSV starts with 'x,z', a long scan with 'profile,x,z'); for "
+                          "rows of z only, give --x-pitch MM [--x-offset MM]")
 
 
 def _parse_values(path, rows, line_no, ncols, delim):
