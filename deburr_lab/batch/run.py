@@ -110,8 +110,10 @@ class _client:
 
         if self.scheduler is None:
             n = int(self.workers or default_workers())
+            # ':0': the status page on a free port (a fixed one warns when another cluster
+            # holds it; bokeh is not installed, so there is no dashboard behind it anyway)
             self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                        dashboard_address=None, silence_logs=logging.ERROR)
+                                        dashboard_address=":0", silence_logs=logging.ERROR)
             self.client = Client(self.cluster)
             return self.client, "local", n
         if self.workers is not None:
