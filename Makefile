@@ -15,11 +15,15 @@ $(STAMP): environment.txt pyproject.toml scripts/bootstrap.sh
 figures: $(STAMP)
 	$(PY) -m deburr_lab.figures --out figures
 
-# The whole suite: unit tests, then every notebook executed off screen (nbmake).
-# Notebooks write their figures to a scratch folder so a test run never touches figures/.
+# The whole suite: unit tests, then every notebook executed off screen (nbmake), as a user runs
+# them (their figures go to a scratch folder, paths.figures_dir()); then check that the notebooks
+# left every tracked file as it was.
 test: $(STAMP) notebooks
 	$(PY) -m pytest tests
-	DEBURR_LAB_FIGURES=$$(mktemp -d) $(PY) -m pytest -p no:cacheprovider -p no:dash --nbmake --nbmake-timeout=600 notebooks/*.ipynb -o "filterwarnings=" -o "addopts="
+	env -u DEBURR_LAB_FIGURES $(PY) -m pytest -p no:cacheprovider -p no:dash --nbmake --nbmake-timeout=600 notebooks/*.ipynb -o "filterwarnings=" -o "addopts="
+	@if git rev-parse --is-inside-work-tree >/dev/null 2>&1; then \
+		git diff --quiet -- figures data notebooks || { echo "make test: the notebooks changed tracked files:"; git diff --stat -- figures data notebooks; exit 1; }; \
+	fi
 
 # Unit tests without the long statistical runs (marker `slow`), for quick iteration.
 test-fast: $(STAMP)

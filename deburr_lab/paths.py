@@ -1,8 +1,9 @@
 """Where the repository's data and figures live (the package is installed editable)."""
 import os
+import tempfile
 from pathlib import Path
 
-__all__ = ["REPO_ROOT", "data_dir", "figures_dir", "data_file"]
+__all__ = ["REPO_ROOT", "REPO_FIGURES", "data_dir", "figures_dir", "data_file"]
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
@@ -20,8 +21,19 @@ def data_file(*parts):
     return path
 
 
+#: The repository's figure folder: written by ``make figures`` (``python -m deburr_lab.figures``).
+REPO_FIGURES = REPO_ROOT / "figures"
+
+
 def figures_dir():
-    """Folder figures are written to: ``$DEBURR_LAB_FIGURES`` (tests use a scratch folder) or ``<repo>/figures``."""
-    path = Path(os.environ.get("DEBURR_LAB_FIGURES", REPO_ROOT / "figures"))
+    """Folder figures are written to when no ``out`` is given: ``$DEBURR_LAB_FIGURES``, else a
+    scratch folder (``<tmp>/deburr_lab-figures``).
+
+    Notebooks and interactive calls write there, so exploring never touches the tracked files in
+    ``figures/``; ``make figures`` writes to :data:`REPO_FIGURES` explicitly, and
+    ``DEBURR_LAB_FIGURES=figures`` asks for the repository's folder from a notebook.
+    """
+    default = Path(tempfile.gettempdir()) / "deburr_lab-figures"
+    path = Path(os.environ.get("DEBURR_LAB_FIGURES") or default)
     path.mkdir(parents=True, exist_ok=True)
     return path

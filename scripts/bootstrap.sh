@@ -29,6 +29,9 @@ if [ ! -x .venv/bin/python ]; then
 fi
 .venv/bin/python -m pip install --quiet --disable-pip-version-check -r environment.txt
 .venv/bin/python -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
+# dash (a dependency of open3d) ships a JupyterLab 2 source extension that makes JupyterLab ask
+# for a rebuild ("Build Recommended") on every start; nothing here uses dash inside JupyterLab.
+rm -f .venv/share/jupyter/lab/extensions/dash-jupyterlab.tgz
 # Compile the numba kernels now (~20 s once) so that no later run pays for the JIT: numba caches
 # them next to the sources, where the CLI, notebooks and tests all load them in < 1 s.
 .venv/bin/python -m deburr_lab.warmup

@@ -4,16 +4,17 @@ import os
 import sys
 
 from deburr_lab import figures
+from deburr_lab.paths import REPO_FIGURES
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 os.environ.setdefault("PYVISTA_OFF_SCREEN", "true")
 
 
 def main(argv=None):
-
     parser = argparse.ArgumentParser(prog="python -m deburr_lab.figures", description=__doc__)
     parser.add_argument("names", nargs="*", help="figures to make (default: all)")
-    parser.add_argument("--out", default=None, help="output folder (default: figures/)")
+    parser.add_argument("--out", default=str(REPO_FIGURES),
+                        help="output folder (default: the repository's figures/)")
     parser.add_argument("--list", action="store_true", help="list the figures and exit")
     args = parser.parse_args(argv)
     if args.list:
