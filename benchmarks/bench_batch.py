@@ -52,14 +52,24 @@ def tasks_for(paths):
                            "--quiet"), runner=run_command, page=write_scan_page) for p in paths]
 
 
-def timed_batch(address, tasks, out):
+def _worker_cpu():
+    import psutil
+
+    t = psutil.Process().cpu_times()
+    return t.user + t.system
+
+
+def timed_batch(client, tasks, out):
+    """(wall s, CPU s the workers used) of one batch on the client's cluster."""
     from deburr_lab.batch import run_batch
 
+    before = client.run(_worker_cpu)
     start = time.perf_counter()
-    result = run_batch(tasks, out, scheduler=address, resume=False)
+    result = run_batch(tasks, out, scheduler=client.scheduler.address, resume=False)
     wall = time.perf_counter() - start
+    after = client.run(_worker_cpu)
     assert not result.failed, result.failed
-    return wall, sum(r["seconds"] for r in result.rows)
+    return wall, sum(after[w] - before[w] for w in after)
 
 
 def main(argv=None):
@@ -78,28 +88,30 @@ def main(argv=None):
     (work / "warm").mkdir()
     tasks = tasks_for(make_scans(work / "in", args.scans, args.profiles, args.points))
     warm = tasks_for(make_scans(work / "warm", 2, 5, 200))
-    clusters, startup = {}, {}
-    for n in (1, 2):
-        t0 = time.perf_counter()
-        clusters[n] = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                   dashboard_address=":0", silence_logs=logging.ERROR)
-        with Client(clusters[n]) as client:
-            client.wait_for_workers(n)
-        timed_batch(clusters[n].scheduler_address, warm[:n], work / f"warm{n}")
-        startup[n] = time.perf_counter() - t0
+    clusters, clients, startup = {}, {}, {}
     walls = {1: [], 2: []}
-    busy = {1: [], 2: []}
+    cores = {1: [], 2: []}
     try:
+        for n in (1, 2):
+            t0 = time.perf_counter()
+            clusters[n] = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                       dashboard_address=":0", silence_logs=logging.ERROR)
+            clients[n] = Client(clusters[n])
+            clients[n].wait_for_workers(n)
+            timed_batch(clients[n], warm[:n], work / f"warm{n}")
+            startup[n] = time.perf_counter() - t0
         for r in range(args.repeat):
             for n in ((1, 2) if r % 2 == 0 else (2, 1)):
-                wall, task_s = timed_batch(clusters[n].scheduler_address, tasks, work / f"o{n}")
+                wall, cpu = timed_batch(clients[n], tasks, work / f"o{n}")
                 walls[n].append(wall)
-                busy[n].append(task_s)
+                cores[n].append(cpu / wall)
                 print(f"run {r + 1}: {n} worker(s): {wall:.2f} s wall, "
-                      f"{args.scans / wall:.2f} scans/s", flush=True)
+                      f"{args.scans / wall:.3f} scans/s, workers used {cpu / wall:.2f} cores, "
+                      f"load {os.getloadavg()[0]:.1f}", flush=True)
     finally:
-        for cluster in clusters.values():
-            cluster.close()
+        for n in clusters:
+            clients[n].close()
+            clusters[n].close()
     best = {n: min(w) for n, w in walls.items()}
     ratio = best[1] / best[2]
     median_ratio = statistics.median(walls[1]) / statistics.median(walls[2])
@@ -107,18 +119,20 @@ def main(argv=None):
     print()
     print(f"{args.scans} scans x {args.profiles} profiles x {args.points} points, poly4, "
           f"scan --json per task; load average at the end {load[0]:.1f} (2 cores)")
-    print("| workers | best wall (s) | median wall (s) | scans/s (best) | cluster start + warm-up (s) |")
-    print("|---|---|---|---|---|")
+    print("| workers | best wall (s) | median wall (s) | scans/s (best) | cores the workers got "
+          "(CPU s / wall s, median) | cluster start + warm-up (s) |")
+    print("|---|---|---|---|---|---|")
     for n in (1, 2):
         print(f"| {n} | {best[n]:.2f} | {statistics.median(walls[n]):.2f} | "
-              f"{args.scans / best[n]:.2f} | {startup[n]:.1f} |")
+              f"{args.scans / best[n]:.3f} | {statistics.median(cores[n]):.2f} | "
+              f"{startup[n]:.1f} |")
     verdict = "meets" if ratio >= TARGET_RATIO else "MISSES"
     print(f"throughput ratio 2/1 workers: {ratio:.2f}x on the best runs, {median_ratio:.2f}x on "
           f"the medians ({verdict} the {TARGET_RATIO}x target)")
     if args.json:
         Path(args.json).write_text(json.dumps({
             "scans": args.scans, "profiles": args.profiles, "points": args.points,
-            "walls": walls, "task_seconds": busy, "startup": startup, "ratio_best": ratio,
+            "walls": walls, "cores": cores, "startup": startup, "ratio_best": ratio,
             "ratio_median": median_ratio, "loadavg": load}, indent=1) + "\n")
     return 0 if ratio >= TARGET_RATIO else 1
 

@@ -150,8 +150,11 @@ def run_task(task, root):
         argv = [str(tmp) if a == OUT else a.replace(OUT, str(tmp)) for a in task.argv]
         with collect_summaries() as found:
             code = task.runner(task.command, argv)
-        if code != 0 or not found:
+        if code != 0:
             raise RuntimeError(f"{task.command} exited with code {code}")
+        if not found:
+            raise RuntimeError(f"{task.command} reported no summary (a batch command must end "
+                               "with deburr_lab.progress.Reporter.finish(Summary(...)))")
         summary = found[-1]
         row = _row(task, sha, "ok", "", summary, time.perf_counter() - start)
         if task.page is not None:
