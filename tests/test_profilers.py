@@ -103,6 +103,14 @@ def test_gocator_without_a_profile_section(tmp_path):
         io.read_scan(path)
 
 
+def test_metadata_lines_before_the_header_are_skipped(tmp_path):
+    path = _write(tmp_path, "meta.csv", "Model,LJ-X8080\nRange,-10,10\nProfiles,2\n"
+                                        "Y,-1.0,0.0,1.0\n0.0,3.0,3.1,3.2\n0.5,3.3,,3.5\n")
+    scan = io.read_scan(path)
+    np.testing.assert_array_equal(scan.x[0], [-1.0, 0.0, 1.0])
+    assert scan.y.tolist() == [0.0, 0.5] and scan.meta["lines"].tolist() == [5, 6]
+
+
 def test_rows_of_z_only_need_the_pitch(tmp_path):
     path = _write(tmp_path, "z.csv", "1.0,1.2,0.9,1.1\n1.0,1.3,,1.0\n")
     with pytest.raises(DataError, match="no header row of x positions.*--x-pitch") as info:
@@ -115,6 +123,7 @@ def test_rows_of_z_only_need_the_pitch(tmp_path):
 
 @pytest.mark.parametrize("text, message", [
     ("y,0,1,2\n0,1,2\n", "line 2: 2 values where the header has 3 x positions"),
+    ("y,0,2,1\n0,1,2,3\n", "no header row of x positions"),
     ("y,0,1,2\n0,1,zz,3\n", "line 2, value 2: 'zz' is not a number"),
     ("y,0,1,2\n", "header only"),
     ("y,0,1,2\n0,,,\n", "every z is a dropout"),

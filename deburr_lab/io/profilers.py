@@ -78,14 +78,21 @@ def _split(line, delim):
 def _header_split(cells):
     """(number of leading label cells, x positions) of a header row, or None if it is not one.
 
-    A header has at least 2 trailing numeric cells and every cell before them is a non-empty
-    non-numeric label."""
+    A header has at least one non-empty, non-numeric label cell, then at least 3 numeric cells
+    that are strictly monotonic (x positions along the laser line; a metadata line such as
+    ``Range,-10,10`` is not a header)."""
     k = len(cells)
     while k > 0 and _is_number(cells[k - 1]):
         k -= 1
-    if k == 0 or len(cells) - k < 2 or any(not c or _is_number(c) for c in cells[:k]):
+    if k == 0 or len(cells) - k < 3 or any(not c or _is_number(c) for c in cells[:k]):
         return None
-    return k, np.array([float(c) for c in cells[k:]])
+    x = np.array([float(c) for c in cells[k:]])
+    return (k, x) if _monotonic(x) else None
+
+
+def _monotonic(x):
+    step = np.diff(x)
+    return bool(np.all(step > 0) or np.all(step < 0))
 
 
 def _sections(lines):
@@ -126,7 +133,7 @@ def _find_header(path, lines, delim, x_pitch):
             return i, head[0], head[1]
         if not seen and len(cells) >= 3 and all(_is_number(c) for c in cells):
             x = np.array([float(c) for c in cells])
-            if np.all(np.diff(x) > 0) or np.all(np.diff(x) < 0):
+            if _monotonic(x):
                 return i, 0, x
         seen = True
     raise DataError(path, f"no header row of x positions (expected a {ROWS_LAYOUT}; a one-"
