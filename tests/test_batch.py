@@ -193,6 +193,7 @@ def test_plan_batch_writes_a_report_per_scan(scans, tmp_path, capsys):
     assert _rows(out)[0]["status"] == "ok"
 
 
+@pytest.mark.slow      # ~10-25 s: two worker processes start and import the package
 def test_local_cluster_gives_the_in_process_bytes(scans, tmp_path, capsys):
     """A real distributed.LocalCluster with two worker processes writes byte-identical scan
     folders (manifests aside: they hold timings) and the same summary rows but the seconds."""
