@@ -128,7 +128,15 @@ class _client:
         return self.client, self.scheduler, n
 
     def __exit__(self, *exc):
-        if self.client is not None:
-            self.client.close()
-        if self.cluster is not None:
-            self.cluster.close()
+        # closing restores the log level LocalCluster silenced, and a slow worker's shutdown
+        # then logs at INFO/WARNING on stderr, after the batch's own summary: keep it quiet
+        log = logging.getLogger("distributed")
+        level = log.level
+        log.setLevel(logging.ERROR)
+        try:
+            if self.client is not None:
+                self.client.close()
+            if self.cluster is not None:
+                self.cluster.close()
+        finally:
+            log.setLevel(level)
