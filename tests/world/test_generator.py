@@ -14,7 +14,7 @@ HERE = Path(__file__).resolve().parent
 def test_imports_nothing_from_deburr_lab():
     """Independence (issue 13 req. 7): no module of the world imports the package under test."""
     for path in HERE.glob("*.py"):
-        if path.name.startswith("test_") or path.name == "scoring.py":
+        if path.name.startswith("test_") or path.name == "measure.py":   # (the bridge)
             continue
         tree = ast.parse(path.read_text())
         names = [a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names]
