@@ -1,7 +1,7 @@
 """Property-based invariants of burr detection (issue 13 req. 7), on the independent world.
 
-Through the public API (:func:`deburr_lab.pipeline.process_profile`), on profiles that
-:mod:`tests.world` makes (not deburr_lab.synthetic):
+Through the public API (:func:`deburr_lab.engine.process_profile`), on profiles that
+:mod:`tests.world` makes (not deburr_lab.sim.synthetic):
 
 - a rigidly moved profile (translated, turned by a few degrees) gives the same burrs;
 - a mirrored profile (x -> -x, rows reversed so that x still increases) gives the mirrored burrs;
@@ -22,7 +22,7 @@ from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
 
 from deburr_lab.errors import DataError
-from deburr_lab.pipeline import process_profile
+from deburr_lab.engine import process_profile
 from tests.world import default_model, make_profile
 
 SAME_MASK = 0.9

@@ -1,6 +1,6 @@
 """A second, independent world of laser-line profiles with their truth (issue 13, req. 7).
 
-"Your own generator is not the world": :mod:`deburr_lab.synthetic` samples x uniformly, adds
+"Your own generator is not the world": :mod:`deburr_lab.sim.synthetic` samples x uniformly, adds
 white Gaussian z noise of one sigma per profile and displaces points along the normal to plant
 triangle/round/flash burrs. This world does none of that. A section outline (with its burrs as
 real material, overhangs included) is ray cast by a Keyence LJ-X8080-like head

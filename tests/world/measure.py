@@ -1,7 +1,7 @@
 """Issue 13's measurements on both generators: the bridge from the worlds to deburr_lab.
 
 Unlike the generator modules, this one calls the package under test (the pipeline, the command
-line, the corner fit) and, for the comparisons, :mod:`deburr_lab.synthetic` and scikit-image. It
+line, the corner fit) and, for the comparisons, :mod:`deburr_lab.sim.synthetic` and scikit-image. It
 is shared by ``tests/test_world_stats.py`` (small seeded runs, slow 200+ profile runs) and
 ``benchmarks/bench_robustness.py`` (the numbers of the issue's closing note).
 """
@@ -12,11 +12,11 @@ from pathlib import Path
 
 import numpy as np
 
-from deburr_lab import synthetic
 from deburr_lab.cli import main as cli_main
+from deburr_lab.engine import process_profile
 from deburr_lab.errors import DataError
-from deburr_lab.pipeline import process_profile
-from deburr_lab.ransac import THRESHOLD_FLOOR, fit_corner
+from deburr_lab.fit import THRESHOLD_FLOOR, fit_corner
+from deburr_lab.sim import synthetic
 from tests.world import generator as world
 from tests.world.scoring import score_burrs, truth_of, vertex_error
 

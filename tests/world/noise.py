@@ -4,7 +4,7 @@ z quantisation, speckle, spikes above and multipath ghosts below the surface, dr
 The noise acts along the laser ray (a triangulation sensor measures range). Its range size is
 ``sigma_r = sigma0 * reflectance(x) * (1 + SLOPE_GAIN * sin(incidence)**2)`` and its component
 along the surface normal - what a fitted boundary sees, the truth's per-point ``sigma`` - is
-``sigma_r * cos(incidence)``. Why these forms (not those of deburr_lab.synthetic, which adds
+``sigma_r * cos(incidence)``. Why these forms (not those of deburr_lab.sim.synthetic, which adds
 white Gaussian z noise of one sigma per profile):
 
 - the range uncertainty of laser triangulation grows as the spot stretches on an inclined face

@@ -7,7 +7,7 @@ surface at one foot and comes back at the other, labelled with the burr's number
 ray casting sees overhangs and hides what lies under them.
 
 None of this imports deburr_lab: the shapes, their parameters and the burr forms are chosen to
-differ from :mod:`deburr_lab.synthetic` (which displaces sampled points along the normal by a
+differ from :mod:`deburr_lab.sim.synthetic` (which displaces sampled points along the normal by a
 triangle, a half cosine or a flat-topped fin).
 """
 import numpy as np

@@ -6,6 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from deburr_lab.io import read_scan
 from tests.world import SHAPES, generator, make_profile, make_scan, noise, optics, scoring, shapes
 
 HERE = Path(__file__).resolve().parent
@@ -154,8 +155,6 @@ def test_scan_noise_varies_per_profile():
 
 
 def test_scan_writes_an_npz_the_reader_takes(tmp_path):
-    from deburr_lab.io import read_scan
-
     sc = make_scan("arc", 3, rng=1)
     scan = read_scan(sc.write_npz(tmp_path / "s.npz"))
     assert len(scan) == 3
