@@ -1,0 +1,159 @@
+"""The cutter: one home for the tool geometry and the two placements of the paper's Fig. 7.
+
+The tool is a flat end mill (a cylinder of radius ``radius`` with its flat end face, the flutes
+``flute_length`` long), a plain shank of radius ``shank_radius`` above the flutes up to
+``stick_out`` mm from the tip, then the holder (collet nut) of radius ``holder_radius`` and
+length ``holder_length``. Every direction is the **tool axis**: a unit vector from the tool tip
+into the spindle. The tool centre point (TCP) is the centre of the end face.
+
+Placements (``placement``), for a contact point ``p`` on the nominal surface with unit normal
+``n`` (towards the outside / the sensor) and unit direction of travel ``t`` (tangent to the
+surface):
+
+- ``"flank"`` (Fig. 7b, the paper's step 3(2)): "the cutter axis is placed parallel to the
+  direction of the contour, the centre of the cutter is shifted in the direction of n1 according
+  to the cutter radius". The contour is the scanned cross-section, so its direction at ``p`` is
+  ``c = n x t``: the axis lies in the tangent plane across the travel and the flank touches the
+  surface along a line through ``p``. The axis is ``side * c``; the TCP is
+  ``p + radius * n - flank_shift * axis``, so the burr meets the flutes ``flank_shift`` mm up
+  from the tip rather than at the tip's corner (the paper: "the direction of the contour is
+  shifted by a specified amount"). Moving along ``t`` the flank shaves the burr flush with the
+  nominal, as a side-milling cutter does.
+- ``"end"`` (Fig. 7a, step 3(1)): "the bottom of the cutter is aligned with the contour curve,
+  with the cutter's axis and the curve normal facing the same direction": axis ``n``, TCP ``p``;
+  the end face sweeps a band ``2 * radius`` wide (face milling; the bow-shaped loops over gates).
+
+:func:`deburr_lab.sweep.sweep` keeps one pose per section with the axis along the path (the
+2D circle of :mod:`deburr_lab.toolpath` seen in the section plane); a robot program needs the
+holder clear of the part, which the flank placement above gives on parting lines (the spindle
+stands off across the section, where a casting's surface falls away).
+
+Examples
+--------
+>>> import numpy as np
+>>> tool = Cutter()
+>>> tcp, axis = tool.place([[0.0, 0.0, 0.0]], [[0.0, 0.0, 1.0]], [[1.0, 0.0, 0.0]])
+>>> tcp.round(3).tolist(), axis.round(3).tolist()
+([[0.0, -3.0, 3.0]], [[0.0, 1.0, 0.0]])
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from deburr_lab.errors import DataError
+
+__all__ = ["Cutter", "PLACEMENTS", "unit_rows", "tangent_travel"]
+
+PLACEMENTS = ("flank", "end")
+
+# Norms below this are "no direction" (a travel direction along the normal, a zero step).
+_EPS_DIRECTION = 1e-9
+
+
+@dataclass(frozen=True)
+class Cutter:
+    """Geometry of the end mill, its shank and holder, and how it is placed on a contact.
+
+    Parameters
+    ----------
+    radius : float
+        Cutter radius, mm. 3 mm: the paper's 6 mm four-flute end mill (Sec. 3).
+    flute_length : float
+        Cutting length from the tip, mm. 13 mm: the flute length of a 6 mm DIN 6527 K (short)
+        end mill.
+    shank_radius : float
+        Radius of the plain shank above the flutes, mm (the 6 mm shank of the same mill).
+    stick_out : float
+        Tip to holder face, mm (the length the shank sticks out of the collet).
+    holder_radius, holder_length : float
+        The holder (collet nut) as a cylinder, mm: 11 x 30 mm is an ER16 mini nut (22 mm across).
+    placement : {"flank", "end"}
+        See the module docstring.
+    flank_shift : float
+        Flank placement: the contact sits this far up the flutes from the tip, mm.
+    side : {+1, -1}
+        Flank placement: which way across the section the spindle stands (axis ``side * n x t``).
+    """
+
+    radius: float = 3.0
+    flute_length: float = 13.0
+    shank_radius: float = 3.0
+    stick_out: float = 30.0
+    holder_radius: float = 11.0
+    holder_length: float = 30.0
+    placement: str = "flank"
+    flank_shift: float = 3.0
+    side: int = 1
+
+    def __post_init__(self):
+        if self.placement not in PLACEMENTS:
+            raise DataError(None, f"placement must be one of {', '.join(PLACEMENTS)}, "
+                                  f"got {self.placement!r}")
+        sizes = {"radius": self.radius, "flute_length": self.flute_length,
+                 "shank_radius": self.shank_radius, "holder_radius": self.holder_radius,
+                 "holder_length": self.holder_length}
+        for name, value in sizes.items():
+            if not (np.isfinite(value) and value > 0):
+                raise DataError(None, f"cutter {name} must be a finite number > 0 mm, got {value!r}")
+        if not (np.isfinite(self.stick_out) and self.stick_out >= self.flute_length):
+            raise DataError(None, f"cutter stick_out ({self.stick_out!r}) must be >= the flute "
+                                  f"length ({self.flute_length!r})")
+        if not (np.isfinite(self.flank_shift) and 0 <= self.flank_shift <= self.flute_length):
+            raise DataError(None, f"flank_shift must be in [0, flute_length], got {self.flank_shift!r}")
+        if self.side not in (1, -1):
+            raise DataError(None, f"side must be +1 or -1, got {self.side!r}")
+
+    def to_dict(self):
+        return asdict(self)
+
+    def axes(self, normal, travel):
+        """Tool axes ``(K, 3)`` of the placement for contact normals and travel directions.
+
+        Parameters
+        ----------
+        normal : (K, 3) float
+            Unit surface normals at the contacts (outwards).
+        travel : (K, 3) float
+            Directions of travel (need not be unit or tangent; projected onto the tangent plane).
+        """
+        n = unit_rows(normal, "normal")
+        if self.placement == "end":
+            return n
+        t = tangent_travel(n, travel)
+        return unit_rows(self.side * np.cross(n, t), "flank axis")
+
+    def tcp(self, contact, normal, axis):
+        """TCPs ``(K, 3)`` that put the cutter on the contacts with the given axes.
+
+        ``normal`` is the normal the placement touches (the measured one, or the one the
+        axis smoothing left, see :func:`deburr_lab.robot.build.build_toolpath`); flank: the
+        axis must lie in its tangent plane.
+        """
+        p = np.asarray(contact, dtype=float)
+        if self.placement == "end":
+            return p.copy()
+        return p + self.radius * np.asarray(normal, float) - self.flank_shift * np.asarray(axis, float)
+
+    def place(self, contact, normal, travel):
+        """``(tcp, axis)`` of the placement at contacts ``(K, 3)``."""
+        axis = self.axes(normal, travel)
+        return self.tcp(contact, unit_rows(normal, "normal"), axis), axis
+
+
+def unit_rows(v, what="vector"):
+    """Rows of ``v`` (K, 3) scaled to unit length; a zero or non-finite row is a DataError."""
+    v = np.atleast_2d(np.asarray(v, dtype=float))
+    norm = np.linalg.norm(v, axis=1, keepdims=True)
+    if not (np.isfinite(v).all() and np.all(norm > _EPS_DIRECTION)):
+        raise DataError(None, f"{what}: zero, NaN or inf direction")
+    return v / norm
+
+
+def tangent_travel(normal, travel):
+    """Unit travel directions projected onto the tangent planes of ``normal`` (both (K, 3))."""
+    n = np.asarray(normal, dtype=float)
+    d = np.atleast_2d(np.asarray(travel, dtype=float))
+    t = d - np.sum(d * n, axis=1, keepdims=True) * n
+    return unit_rows(t, "travel direction (along the normal?)")
