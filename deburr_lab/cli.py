@@ -30,6 +30,8 @@ import zipfile
 import zlib
 from pathlib import Path
 
+from deburr_lab.robot import cli as _robot_cli
+
 __all__ = ["main", "build_parser", "COMMANDS", "write_atomic", "write_npz", "write_npz_to"]
 
 PROG = "deburr-lab"
@@ -453,6 +455,7 @@ COMMANDS = {
     "profile": (_add_profile, _run_profile),
     "scan": (_add_scan, _run_scan),
     "report": (_add_report, _run_report),
+    "export": (_robot_cli.add_parser, _robot_cli.run),
 }
 
 
