@@ -8,19 +8,20 @@ every pose each cylinder is probed with rays cast in open3d's ``RaycastingScene`
 reference mesh (the nominal part):
 
 - **radial rays** from the axis, every ``resolution`` mm around the circumference and
-  ``resolution_along`` mm along the axis (both end rings included), as long as the radius: a
-  hit at distance ``t`` means the surface is inside the cylinder and the cylinder wall there is
-  ``radius - t`` deep in the material;
+  ``resolution_along`` mm along the axis (both end rings included), as long as the radius;
 - **axial rays** from inside the cylinder down onto its end face (a polar grid every
-  ``resolution`` mm): a hit ``t`` before the face means the face is ``h0 - t`` deep.
+  ``resolution`` mm).
 
-Each ray depth is an upper bound of the local penetration (the distance to the surface along
-the ray, not the shortest one) and equals it where the surface normal runs along the ray - the
-bottom line of a flank cutter, the end face on a face: the two placements' contacts. Between
-samples a smooth contact can hide at most about ``resolution**2 / (8 radius)`` (0.4 um for
-0.1 mm on a 3 mm cutter). A ray that starts inside the material (a deep gouge: it leaves the
-part at its hit) counts its origin's distance to the surface, a lower bound of the depth; the
-rows where that happens are reported as ``deep_rows``.
+A ray that enters the part at ``t`` before its end has its end - a point of the tool's surface -
+inside the material, ``(reach - t) |cos a|`` below the face it hit (``a`` between the ray and the
+face normal). That is the point's depth wherever the material near it is bounded by that face
+(a flat face; a curved one at the scale of the penetration), whatever the ray's slant: a tilted
+end face's rim is measured as deep as it is. At the two placements' contacts the deepest point
+is on a ray (the bottom line of a flank cutter, the end face on a face). Between samples a
+smooth contact can hide at most about ``resolution**2 / (8 radius)`` (0.4 um for 0.1 mm on a
+3 mm cutter). A ray that starts inside the material (it leaves the part at its hit: a deep
+gouge) counts its origin's distance to the surface, a lower bound of the depth; the rows where
+that happens are reported as ``deep_rows``.
 
 Per row of the path the report gives the largest penetration over the moves into it; the path
 passes when the cutter's largest penetration is at most ``gouge_tol`` (0.01 mm, issue 15). The
@@ -202,18 +203,26 @@ def _probe_depths(scene, probe, tip, frames):
     per_batch = max(_BATCH_RAYS // n_rays, 1)
     depth = np.zeros(len(tip))
     deep = np.zeros(len(tip), dtype=bool)
+    local_o = probe.origin.T.astype(np.float32)     # (3, R)
+    local_d = probe.direction.T.astype(np.float32)
     for lo in range(0, len(tip), per_batch):
         hi = min(lo + per_batch, len(tip))
-        R = frames[lo:hi]
-        o = tip[lo:hi, None, :] + np.einsum("mij,rj->mri", R, probe.origin)
-        d = np.einsum("mij,rj->mri", R, probe.direction)
-        rays = np.concatenate([o, d], axis=2).reshape(-1, 6).astype(np.float32)
+        R = frames[lo:hi].astype(np.float32)
+        rays = np.empty((hi - lo, n_rays, 6), dtype=np.float32)
+        rays[:, :, :3] = np.matmul(R, local_o).transpose(0, 2, 1) + tip[lo:hi, None, :]
+        rays[:, :, 3:] = np.matmul(R, local_d).transpose(0, 2, 1)
+        rays = rays.reshape(-1, 6)
         hit = scene.cast_rays(o3d.core.Tensor(rays))
         t = hit["t_hit"].numpy().reshape(hi - lo, n_rays)
-        cos = np.einsum("rk,rk->r", hit["primitive_normals"].numpy(), rays[:, 3:]).reshape(t.shape)
+        normals = hit["primitive_normals"].numpy()
+        cos = (normals[:, 0] * rays[:, 3] + normals[:, 1] * rays[:, 4]
+               + normals[:, 2] * rays[:, 5]).reshape(t.shape)
         found = (t < probe.reach[None, :]) & (np.abs(cos) > _GRAZE_COS)
         entering = found & (cos < 0)
-        pen = np.where(entering, probe.reach[None, :] - t, 0.0)
+        # the ray's end, a point of the tool's surface, lies this far below the face it hit
+        pen = np.zeros(t.shape)
+        reach = np.broadcast_to(probe.reach[None, :], t.shape)
+        pen[entering] = (reach[entering] - t[entering]) * -cos[entering]
         inside = np.isfinite(t) & (cos > _GRAZE_COS)
         if inside.any():
             origins = rays[inside.ravel(), :3]

@@ -8,7 +8,8 @@
 - :func:`depth_offsets` - passes when a burr is higher than ``max_depth``.
 - :func:`feed_from_area` - feed at a constant material removal rate (``feed``, ``feed_min``).
 - :func:`order_spans` - nearest-neighbour chaining of the burrs along the part's edges.
-- :func:`bow_span` - a bow-shaped (boustrophedon) loop over a gate or riser, as the paper does.
+- :func:`bow_span`, :func:`bow_over` - a bow-shaped (boustrophedon) loop over a gate or riser, as
+  the paper does.
 
 :func:`deburr_lab.robot.build.build_toolpath` chains them. Every function is deterministic.
 
@@ -32,7 +33,7 @@ from deburr_lab.robot.path import BurrSpan, arclength
 from deburr_lab.robot.tool import unit_rows
 
 __all__ = ["resample_span", "limit_rate", "rotate_toward", "lead_arc", "link_points",
-           "depth_offsets", "pass_areas", "feed_from_area", "order_spans", "bow_span",
+           "depth_offsets", "pass_areas", "feed_from_area", "order_spans", "bow_span", "bow_over",
            "angles_deg"]
 
 
@@ -443,3 +444,62 @@ def bow_span(centre, normal, size, step_over, height, width=None, direction=None
     up = np.broadcast_to(region.up[0], contact.shape)
     return BurrSpan(contact, up, tangent[seg], np.full(len(contact), float(height)),
                     np.full(len(contact), float(height) * width), burr_id, "area", edge)
+
+
+def bow_over(points, normal, height, radius, step_over=None, step=0.5, margin=0.5, burr_id=0,
+             edge=-1):
+    """A bow loop (:func:`bow_span`) that covers a gate's or riser's footprint with the end face.
+
+    The loop's passes run along the footprint's main direction, at most ``step_over`` apart
+    (default the cutter radius: the end face's bands overlap by half), over the footprint's
+    extent plus ``margin`` at both ends; across, the outer passes lie 0.9 radius inside its
+    sides. Every footprint point is then within 0.9 radius of the TCP path, under the end face.
+
+    Parameters
+    ----------
+    points : (K, 3) float
+        Footprint of the burr on the nominal face (e.g. its base outline or burr points).
+    normal : (3,) float
+        Outward face normal.
+    height : float
+        Burr height above the face, mm.
+    radius : float
+        Cutter radius, mm.
+
+    Returns
+    -------
+    BurrSpan
+        ``kind="area"``.
+    """
+    pts = np.asarray(points, dtype=float)
+    if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) < 1 or not np.isfinite(pts).all():
+        raise DataError(None, f"footprint must be (K >= 1, 3) finite points, got {pts.shape}")
+    n = unit_rows(normal, "gate normal")[0]
+    radius = _positive(radius, "radius")
+    step_over = radius if step_over is None else _positive(step_over, "step_over")
+    flat = pts - np.outer((pts - pts.mean(axis=0)) @ n, n)
+    centred = flat - flat.mean(axis=0)
+    if len(pts) >= 2 and np.linalg.norm(centred) > 1e-9:
+        direction = np.linalg.svd(centred, full_matrices=False)[2][0]
+    else:
+        seed = np.eye(3)[int(np.argmin(np.abs(n)))]
+        direction = np.cross(n, seed)
+    direction = direction - (direction @ n) * n
+    direction /= np.linalg.norm(direction)
+    across = np.cross(n, direction)
+    u, v = centred @ direction, centred @ across
+    centre = flat.mean(axis=0) + 0.5 * (u.max() + u.min()) * direction \
+        + 0.5 * (v.max() + v.min()) * across
+    length = max(float(u.max() - u.min()) + 2.0 * margin, 1e-3)
+    width = float(v.max() - v.min())
+    # the outer passes 0.9 radius inside the sides, so that their bands reach over them
+    half = max(0.5 * width - 0.9 * radius, 0.0)
+    if half <= 0:
+        n_pass, spacing = 1, step_over
+    else:
+        n_pass = int(math.ceil(2.0 * half / step_over - 1e-9)) + 1
+        spacing = 2.0 * half / (n_pass - 1)
+    engaged = min(2.0 * radius, max(width, spacing))
+    return bow_span(centre, n, (length, 2.0 * half * (1 + 1e-9) if half > 0 else 1e-9), spacing,
+                    height, width=engaged, direction=direction, step=step, burr_id=burr_id,
+                    edge=edge)

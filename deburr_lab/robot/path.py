@@ -335,8 +335,9 @@ class BurrSpan:
     normal : (N, 3) float
         Unit outward normals of the nominal surface there (towards the sensor side).
     direction : (N, 3) float
-        Local direction of the edge or section path (the direction of travel; it is projected
-        onto the tangent planes).
+        Local direction of the edge or section path, projected onto the tangent planes. Its
+        sense fixes the flank placement's side (``Cutter.side``); the cut runs in the order of
+        the contacts, whichever way that is.
     height : (N,) float
         Burr height above the nominal at each contact, mm (0 where there is none).
     area : (N,) float
@@ -403,8 +404,12 @@ class BurrSpan:
         return np.stack([self.contact[0], self.contact[-1]])
 
     def reversed(self):
-        """The same burr traversed the other way (directions turned round)."""
-        return BurrSpan(self.contact[::-1], self.normal[::-1], -self.direction[::-1],
+        """The same burr traversed the other way.
+
+        ``direction`` keeps its sense: it is the edge's orientation in space, which fixes the
+        side a flank cutter's spindle stands on; the travel follows the contacts' order.
+        """
+        return BurrSpan(self.contact[::-1], self.normal[::-1], self.direction[::-1],
                         self.height[::-1], self.area[::-1], self.burr_id, self.kind, self.edge)
 
     def __repr__(self):

@@ -51,10 +51,15 @@ from deburr_lab.robot.tool import Cutter
 
 __all__ = ["RemovalReport", "BurrRegion", "simulate_removal", "plot_removal", "save_removal_png"]
 
-# Pairs (ray, cutter pose) evaluated at once.
+# Pairs (ray, cutter pose) evaluated at once, and consecutive poses per chunk (a chunk's
+# bounding box picks its rays: 32 poses at 0.1 mm keep it a few mm longer than the cutter).
 _PAIR_BATCH = 400_000
+_POSE_CHUNK = 32
 # Rays start this far above the highest burr point along their direction, mm.
 _RAY_MARGIN = 1.0
+# The figure leaves out dexels with less burr than this, mm: 1 um, the float32 resolution of the
+# ray hits on a part a few hundred mm across is ~0.03 um, the cusps between cutter poses < 1 um.
+_VISIBLE_MM = 1e-3
 
 
 @dataclass(frozen=True, repr=False)
@@ -219,28 +224,40 @@ def _first_hits(scene, origins, direction):
 
 
 def _line_cylinder(o, w, tip, axis, radius, length):
-    """Intervals (lo, hi) of the lines ``o + t w`` (K, 3) inside cylinders (tip, axis) (M, 3).
+    """Intervals (lo, hi) of the parallel lines ``o + t w`` inside the cylinders (tip, axis).
 
-    Returns (K, M) arrays; empty intervals have lo > hi.
+    Parameters
+    ----------
+    o : (K, 3) float
+        Points on the lines; ``w`` (3,) their common unit direction.
+    tip, axis : (M, 3) float
+        Cylinders of ``radius`` from ``tip`` along unit ``axis`` for ``length``.
+
+    Returns
+    -------
+    lo, hi : (K, M) float
+        Empty intervals have ``lo > hi``. With ``m = o - tip``, the line is inside the radius
+        where ``|m_perp + t w_perp|^2 <= r^2`` (perp: normal to the axis) and inside the slab
+        where ``0 <= m.a + t w.a <= L``; every product is a (K, 3) @ (3, M) matrix product.
     """
-    m = o[:, None, :] - tip[None, :, :]
-    md = np.einsum("kmi,mi->km", m, axis)
-    wd = w @ axis.T                                    # (K, M); w (K, 3)
-    mp = m - md[..., None] * axis[None]
-    wp = w[:, None, :] - wd[..., None] * axis[None]
-    a = np.einsum("kmi,kmi->km", wp, wp)
-    b = np.einsum("kmi,kmi->km", mp, wp)
-    c = np.einsum("kmi,kmi->km", mp, mp) - radius ** 2
-    parallel = a < 1e-12
-    disc = b * b - a * c
+    wd = axis @ w                                   # (M,)
+    wp = w[None, :] - wd[:, None] * axis            # (M, 3), normal to each axis
+    a = np.einsum("mi,mi->m", wp, wp)               # (M,)
+    md = o @ axis.T - np.einsum("mi,mi->m", tip, axis)[None, :]
+    b = o @ wp.T - np.einsum("mi,mi->m", tip, wp)[None, :]
+    m2 = (np.einsum("ki,ki->k", o, o)[:, None] - 2.0 * (o @ tip.T)
+          + np.einsum("mi,mi->m", tip, tip)[None, :])
+    c = m2 - md * md - radius ** 2
+    parallel = (a < 1e-12)[None, :]
+    safe = np.where(parallel, 1.0, a[None, :])
+    disc = b * b - safe * c
     root = np.sqrt(np.maximum(disc, 0.0))
-    safe = np.where(parallel, 1.0, a)
     lo = np.where(parallel, np.where(c <= 0, -np.inf, np.inf), (-b - root) / safe)
     hi = np.where(parallel, np.where(c <= 0, np.inf, -np.inf), (-b + root) / safe)
     miss = ~parallel & (disc < 0)
     lo, hi = np.where(miss, np.inf, lo), np.where(miss, -np.inf, hi)
-    along = np.abs(wd) < 1e-12
-    sw = np.where(along, 1.0, wd)
+    along = (np.abs(wd) < 1e-12)[None, :]
+    sw = np.where(along, 1.0, wd[None, :])
     t1, t2 = -md / sw, (length - md) / sw
     inside = (md >= 0) & (md <= length)
     s_lo = np.where(along, np.where(inside, -np.inf, np.inf), np.minimum(t1, t2))
@@ -250,8 +267,7 @@ def _line_cylinder(o, w, tip, axis, radius, length):
 
 def _removed_length(start, direction, tip, axis, cutter, seg_lo, seg_hi):
     """Length of each ray's burr stretch [seg_lo, seg_hi] inside the union of the cutters."""
-    w = np.broadcast_to(np.asarray(direction, dtype=float), start.shape)
-    k_total = len(start)
+    w = np.asarray(direction, dtype=float)
     half = 0.5 * cutter.flute_length
     centre = tip + half * axis
     bound = math.hypot(cutter.radius, half)
@@ -259,25 +275,22 @@ def _removed_length(start, direction, tip, axis, cutter, seg_lo, seg_hi):
     bottom = start + seg_hi[:, None] * w
     ray_min, ray_max = np.minimum(top, bottom), np.maximum(top, bottom)
     pieces = []
-    per_chunk = max(min(len(tip), 256), 1)
-    for lo in range(0, len(tip), per_chunk):
-        c = centre[lo:lo + per_chunk]
+    for lo in range(0, len(tip), _POSE_CHUNK):
+        c = centre[lo:lo + _POSE_CHUNK]
         box_min, box_max = c.min(axis=0) - bound, c.max(axis=0) + bound
         near = np.flatnonzero(np.all((ray_max >= box_min) & (ray_min <= box_max), axis=1))
-        if len(near) == 0:
-            continue
-        step = max(_PAIR_BATCH // per_chunk, 1)
+        step = max(_PAIR_BATCH // _POSE_CHUNK, 1)
         for k0 in range(0, len(near), step):
             sel = near[k0:k0 + step]
-            a, b = _line_cylinder(start[sel], w[sel], tip[lo:lo + per_chunk],
-                                  axis[lo:lo + per_chunk], cutter.radius, cutter.flute_length)
+            a, b = _line_cylinder(start[sel], w, tip[lo:lo + _POSE_CHUNK],
+                                  axis[lo:lo + _POSE_CHUNK], cutter.radius, cutter.flute_length)
             a = np.maximum(a, seg_lo[sel, None])
             b = np.minimum(b, seg_hi[sel, None])
             keep = b > a
             if keep.any():
                 kk, _ = np.nonzero(keep)
                 pieces.append(np.column_stack([sel[kk], a[keep], b[keep]]))
-    covered = np.zeros(k_total)
+    covered = np.zeros(len(start))
     if not pieces:
         return covered
     iv = np.vstack(pieces)
@@ -409,7 +422,8 @@ def plot_removal(report, title=None, max_burrs=3):
     """Before/after figure: each burr's thickness map before the cut and what is left.
 
     Elongated burrs are shown unrolled along their centre line (x: mm along the burr, y: mm
-    across it); compact ones in the plane across their rays.
+    across it); compact ones in the plane across their rays. Dexels with less than 1 um of burr
+    are left blank.
 
     Returns
     -------
@@ -425,7 +439,7 @@ def plot_removal(report, title=None, max_burrs=3):
         x, y, size, unrolled = _unrolled(reg.uv, reg.pitch)
         vmax = float(reg.thickness.max())
         for ax, value, what in ((row[0], reg.thickness, "before"), (row[1], reg.left, "after")):
-            img, extent = _raster(x, y, np.where(value > 1e-6, value, np.nan), size)
+            img, extent = _raster(x, y, np.where(value > _VISIBLE_MM, value, np.nan), size)
             im = ax.imshow(img, origin="lower", extent=extent, vmin=0.0, vmax=vmax,
                            cmap="viridis", interpolation="nearest",
                            aspect="auto" if unrolled else "equal")
