@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from deburr_lab import mesh_burrs
+from deburr_lab.sim import mesh_burrs
 from deburr_lab.robot.build import build_toolpath
 from deburr_lab.robot.cases import plate_case
 from deburr_lab.robot.modifiers import bow_over

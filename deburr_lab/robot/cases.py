@@ -6,14 +6,14 @@ the nominal part and the simulated removal of the burr volume:
 - :func:`plate_case` - a plate with parting-line flash along a curved line (0.3-1.4 mm high:
   two passes) and a gate stub (bow loop, three passes), burrs given by their planted truth, end
   placement. No scan: fast, for the tests.
-- :func:`fork_flash_case` - the fork blade of :mod:`deburr_lab.fork` with flash on a stretch of
+- :func:`fork_flash_case` - the fork blade of :mod:`deburr_lab.sim.fork` with flash on a stretch of
   its parting line: simulated LJ-X8080 scan, per-section RANSAC and burr test
   (:func:`deburr_lab.sweep.sweep`), :func:`~deburr_lab.robot.build.spans_from_sweep`, flank
   placement.
-- :func:`fork_gate_case` - the 3 mm gate stub on the fork crown (:func:`fork.run_gate_case`),
+- :func:`fork_gate_case` - the 3 mm gate stub on the fork crown (:func:`deburr_lab.studies.fork.run_gate_case`),
   scanned along a bow, the footprint from the burr sections, a bow loop over it, end placement.
 
-(Case runners; on main they belong with the other studies, ``deburr_lab.studies``.)
+(Case runners: they could move to :mod:`deburr_lab.studies` with the other case studies.)
 """
 from __future__ import annotations
 
@@ -28,6 +28,9 @@ from deburr_lab.robot.modifiers import bow_over
 from deburr_lab.robot.path import BurrSpan
 from deburr_lab.robot.removal import simulate_removal
 from deburr_lab.robot.tool import Cutter
+from deburr_lab.sim import mesh_burrs
+from deburr_lab.sim.fork import ForkBlade
+from deburr_lab.studies import fork as fork_study
 
 __all__ = ["RobotCase", "plate_case", "fork_flash_case", "fork_gate_case", "check_case"]
 
@@ -103,8 +106,6 @@ def plate_case(length=55.0, stub_radius=3.0, rng=0, pitch=0.05):
     """
     import trimesh
 
-    from deburr_lab import mesh_burrs
-
     gen = np.random.default_rng(rng)
     plate = trimesh.creation.box(extents=(80.0, 50.0, 10.0))
     top = 5.0
@@ -136,12 +137,10 @@ def plate_case(length=55.0, stub_radius=3.0, rng=0, pitch=0.05):
 def fork_flash_case(start=100.0, stop=130.0, step=1.0, rng=0, pitch=0.05, options=None):
     """Flash on a stretch of the fork's parting line: scan, sweep, spans, flank path, checks.
 
-    The flash (0.5-0.9 mm high, :func:`deburr_lab.fork.default_flash_height`'s profile) is
+    The flash (0.5-0.9 mm high, :func:`deburr_lab.studies.fork.default_flash_height`'s profile) is
     planted on one parting line only, between ``start + 3`` and ``stop - 3`` mm of arc length,
     so the whole burr lies inside the scanned stretch.
     """
-    from deburr_lab import fork
-
     seconds = {}
     t = time.process_time()
 
@@ -150,8 +149,8 @@ def fork_flash_case(start=100.0, stop=130.0, step=1.0, rng=0, pitch=0.05, option
         inside = (s > start + 3.0) & (s < stop - 3.0)
         return np.where(inside, 0.6 + 0.3 * np.sin(2.0 * np.pi * s / 90.0), 0.0)
 
-    case = fork.fork_case(step=step, start=start, stop=stop, flash_height=flash, both_sides=False)
-    run = fork.run_case(case=case, rng=rng)
+    case = fork_study.fork_case(step=step, start=start, stop=stop, flash_height=flash, both_sides=False)
+    run = fork_study.run_case(case=case, rng=rng)
     seconds["scan_and_sweep"] = time.process_time() - t
     spans = spans_from_sweep(run.result)
     s = run.summary()
@@ -169,11 +168,9 @@ def fork_gate_case(rng=0, pitch=0.05, options=None):
     the burr's cross-section area over its height (a flat-topped stub), centred on the section's
     contact and along the section's local x.
     """
-    from deburr_lab import fork
-
     seconds = {}
     t = time.process_time()
-    gate = fork.run_gate_case(rng=rng)
+    gate = fork_study.run_gate_case(rng=rng)
     seconds["scan_and_sweep"] = time.process_time() - t
     r = gate.result
     hit = r.burr & r.ok
@@ -186,7 +183,7 @@ def fork_gate_case(rng=0, pitch=0.05, options=None):
     height = float(np.median(r.height[hit]))
     cutter = Cutter(placement="end")
     span = bow_over(footprint, normal, height, cutter.radius, burr_id=0, edge=0)
-    nominal = fork.ForkBlade().mesh()
+    nominal = ForkBlade().mesh()
     s = gate.summary()
     detail = {"sections": s["sections"], "crossing_found": s["found"], "crossing": s["crossing"],
               "false_alarms": s["false_alarms"], "height_rel_err_max": s["height_rel_err_max"],

@@ -13,13 +13,17 @@ default: the CSV's ``feed_mm_s``). The files written are printed, the main progr
 
 Bad input - a missing or malformed CSV, NaN, an axis that is not a unit vector, no cut rows, an
 unknown format - is one line ``deburr-lab: error: TOOLPATH.csv: ...`` and exit code 2, and no file
-is written. This module is imported when the command line starts: the work is imported in
-:func:`run`.
+is written. (Its place on main: ``deburr_lab/cli/export.py``.)
 """
 from __future__ import annotations
 
 import argparse
 import math
+
+from deburr_lab.errors import DataError
+from deburr_lab.robot.export import FORMATS, MIN_LINES, export_program
+from deburr_lab.robot.export.frames import parse_pose
+from deburr_lab.robot.path import read_toolpath_csv
 
 __all__ = ["add_parser", "run", "NAME"]
 
@@ -28,9 +32,6 @@ NAME = "export"
 
 def _pose_type(option, allow):
     def parse(text):
-        from deburr_lab.errors import DataError
-        from deburr_lab.robot.export.frames import parse_pose
-
         try:
             return parse_pose(text, option, allow)
         except DataError as err:
@@ -40,8 +41,6 @@ def _pose_type(option, allow):
 
 
 def _max_lines(text):
-    from deburr_lab.robot.export import MIN_LINES
-
     try:
         value = int(text)
     except ValueError:
@@ -87,10 +86,6 @@ def add_parser(subparsers):
 
 def run(args):
     """Read, validate and export; returns the exit code (errors raise DataError)."""
-    from deburr_lab.errors import DataError
-    from deburr_lab.robot.export import FORMATS, export_program
-    from deburr_lab.robot.path import read_toolpath_csv
-
     fmt = str(args.format).strip().lower()
     if fmt not in FORMATS:
         raise DataError(args.input, f"unknown --format {args.format!r}; use one of "

@@ -53,6 +53,7 @@ import numpy as np
 
 from deburr_lab.errors import DataError
 from deburr_lab.robot.tool import Cutter
+from deburr_lab.sim.mesh_burrs import validate_mesh
 
 __all__ = ["CollisionReport", "check_path", "dense_poses", "distance_function", "make_scene",
            "GOUGE_TOL"]
@@ -73,8 +74,6 @@ _RING_LIFT = 0.02
 def make_scene(mesh):
     """An open3d ``RaycastingScene`` holding ``mesh`` (a trimesh.Trimesh), and its watertightness."""
     import open3d as o3d
-
-    from deburr_lab.mesh_burrs import validate_mesh
 
     info = validate_mesh(mesh)
     scene = o3d.t.geometry.RaycastingScene()

@@ -28,6 +28,7 @@ import math
 
 import numpy as np
 
+from deburr_lab.cad.regions import gate_region
 from deburr_lab.errors import DataError
 from deburr_lab.robot.path import BurrSpan, arclength
 from deburr_lab.robot.tool import unit_rows
@@ -397,7 +398,7 @@ def bow_span(centre, normal, size, step_over, height, width=None, direction=None
              burr_id=0, edge=-1):
     """A gate or riser as a bow-shaped loop of contacts over its area (paper Sec. 2.1 step 2).
 
-    The loop is :func:`deburr_lab.sections.gate_region` (passes ``step_over`` mm apart,
+    The loop is :func:`deburr_lab.cad.regions.gate_region` (passes ``step_over`` mm apart,
     alternating in sense, joined at their ends) resampled every ``step`` mm, on the plane through
     ``centre`` normal to ``normal`` (a gate face). Cut it with the ``end`` placement.
 
@@ -427,8 +428,6 @@ def bow_span(centre, normal, size, step_over, height, width=None, direction=None
     BurrSpan
         ``kind="area"``; directions are the loop's tangents.
     """
-    from deburr_lab.sections import gate_region
-
     region = gate_region(centre=centre, size=size, step=_positive(step_over, "step_over"),
                          normal=normal, direction=direction)
     width = step_over if width is None else _positive(width, "width")

@@ -40,8 +40,8 @@ from pathlib import Path
 
 import numpy as np
 
-from deburr_lab.cli import write_atomic
 from deburr_lab.errors import DataError
+from deburr_lab.io.atomic import write_atomic
 
 __all__ = ["COLUMNS", "KINDS", "UNIT_TOL", "RobotPath", "BurrSpan", "read_toolpath_csv",
            "arclength"]

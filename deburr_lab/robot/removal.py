@@ -6,7 +6,7 @@ nominal surface's inward normal there (open3d ``RaycastingScene``, both meshes).
 burr is the stretch between the first hit on the burred part (the burr's top) and the first hit
 on the nominal part (the surface under it), and stands for a prism of ``pitch**2`` cross-section:
 ``volume = sum(length) * pitch**2``. The burred part may be one solid or the part with burr
-bodies concatenated (:func:`deburr_lab.mesh_burrs.plant`); rays only see outer surfaces.
+bodies concatenated (:func:`deburr_lab.sim.mesh_burrs.plant`); rays only see outer surfaces.
 
 The cutter (radius ``r``, flute length ``L`` from the tip, flat end face) removes what lies
 inside it at any of the path's poses, densely interpolated (every ``sweep_step`` mm: between two
@@ -23,7 +23,7 @@ points, on the grid cells (``cell`` mm) its points fall in and their neighbours.
 Examples
 --------
 >>> import numpy as np, trimesh
->>> from deburr_lab import mesh_burrs
+>>> from deburr_lab.sim import mesh_burrs
 >>> from deburr_lab.robot.build import build_toolpath
 >>> from deburr_lab.robot.modifiers import bow_span
 >>> from deburr_lab.robot.tool import Cutter
@@ -48,6 +48,7 @@ import numpy as np
 from deburr_lab.errors import DataError
 from deburr_lab.robot.collision import dense_poses, make_scene
 from deburr_lab.robot.tool import Cutter
+from deburr_lab.viz.images import save_png
 
 __all__ = ["RemovalReport", "BurrRegion", "simulate_removal", "plot_removal", "save_removal_png"]
 
@@ -461,7 +462,5 @@ def plot_removal(report, title=None, max_burrs=3):
 
 
 def save_removal_png(report, path, title=None):
-    """Write the before/after figure as a byte-stable PNG (:func:`deburr_lab.figures.save_png`)."""
-    from deburr_lab.figures import save_png
-
+    """Write the before/after figure as a byte-stable PNG (:func:`deburr_lab.viz.images.save_png`)."""
     return save_png(plot_removal(report, title=title), path)

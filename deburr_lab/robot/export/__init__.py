@@ -26,8 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-from deburr_lab.cli import write_atomic
 from deburr_lab.errors import DataError
+from deburr_lab.io.atomic import write_atomic
 from deburr_lab.robot.export.frames import targets
 
 __all__ = ["FORMATS", "export_program", "read_program", "Move", "get_format", "AIR_KINDS",

@@ -22,8 +22,8 @@ Examples
 --------
 >>> import numpy as np
 >>> from deburr_lab.robot.export import Move
->>> move(Move(np.array([100.0, 0, 50]), np.eye(3), 20.0), None)[0][:60]
-'    MoveL [[100.0000,0.0000,50.0000],[1.00000000,0.00000000,0.'
+>>> print(move(Move(np.array([100.0, 0, 50]), np.eye(3), 20.0), None)[0].strip())  # doctest: +NORMALIZE_WHITESPACE
+MoveL [[100.0000,0.0000,50.0000],[1.00000000,0.00000000,0.00000000,0.00000000],[0,0,0,0],[9E9,9E9,9E9,9E9,9E9,9E9]],[20.000,500,5000,1000],z0,tDeburr\\WObj:=wobj0;
 """
 from __future__ import annotations
 
