@@ -220,3 +220,39 @@ def test_path_options_defaults_are_documented_values():
     o = PathOptions()
     assert (o.step, o.max_tilt_rate, o.lead_radius, o.clearance, o.max_depth, o.feed,
             o.feed_min) == (0.25, 5.0, 2.0, 5.0, 1.0, 30.0, 5.0)
+
+
+def test_roll_normals_span_the_two_faces():
+    n = np.tile([0.0, 0.0, 1.0], (4, 1))
+    t = np.tile([1.0, 0.0, 0.0], (4, 1))
+    rolled = mods.roll_normals(n, t, 45.0, passes=5)
+    assert rolled.shape == (5, 4, 3)
+    np.testing.assert_allclose(np.linalg.norm(rolled, axis=2), 1.0)
+    np.testing.assert_allclose(rolled @ [1.0, 0, 0], 0.0, atol=1e-12)          # about the edge
+    tilt = mods.angles_deg(rolled[:, 0], n[:1].repeat(5, 0))
+    np.testing.assert_allclose(tilt, [45.0, 22.5, 0.0, 22.5, 45.0], atol=1e-9)
+    with pytest.raises(DataError, match="odd"):
+        mods.roll_normals(n, t, 45.0, passes=4)
+
+
+def test_an_edge_burr_is_rolled_over_in_passes_face_to_face():
+    n = 11
+    contact = np.column_stack([np.linspace(0, 10, n), np.zeros(n), np.zeros(n)])
+    bisector = np.tile([0.0, -1.0, 1.0], (n, 1)) / math.sqrt(2)
+    span = BurrSpan(contact, bisector, np.tile([1.0, 0, 0], (n, 1)), 0.3, 0.1, roll_deg=45.0)
+    path = build_toolpath([span], Cutter(placement="end"))
+    assert sorted(set(path.pass_no[path.is_cut].tolist())) == [1, 2, 3]
+    axes = [path.axis[path.is_cut & (path.pass_no == k)][0] for k in (1, 2, 3)]
+    np.testing.assert_allclose(sorted(np.round(np.array(axes) @ [0, 0, 1.0], 9)),
+                               [0.0, math.sqrt(0.5), 1.0], atol=1e-9)   # face, bisector, face
+
+
+def test_a_short_link_round_an_edge_is_lifted():
+    def box(points):                 # distance to the quadrant y <= 0, z <= 0 (a square edge)
+        p = np.asarray(points)
+        return np.hypot(np.maximum(p[:, 1], 0.0), np.maximum(p[:, 2], 0.0))
+
+    a, b = np.array([0.0, 6.0, -1.0]), np.array([0.0, -1.0, 6.0])   # 6 mm off each face
+    pts = mods.link_points(a, b, [0, 1.0, 1.0], 20.0, clearance=5.0, distance=box)
+    assert len(pts) == 1 and box(pts)[0] >= 5.0 - 1e-9
+    assert len(mods.link_points(a, b, [0, 1.0, 1.0], 20.0)) == 0

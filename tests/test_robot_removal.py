@@ -9,6 +9,7 @@ from deburr_lab.sim import mesh_burrs
 from deburr_lab.robot.build import build_toolpath
 from deburr_lab.robot.cases import plate_case
 from deburr_lab.robot.modifiers import bow_over
+from deburr_lab.robot.path import BurrSpan
 from deburr_lab.robot.removal import _line_cylinder, save_removal_png, simulate_removal
 from deburr_lab.robot.tool import Cutter
 
@@ -93,3 +94,20 @@ def test_plate_case_meets_the_issue_targets():
     assert s["removed_pct"] >= 95.0 and s["gouge_ok"] and s["holder_rows"] == 0
     stub = max(case.removal.regions, key=lambda r: r.before_mm3)
     assert stub.before_mm3 == pytest.approx(s["stub_mm3_truth"], rel=0.01)
+
+
+def test_a_burr_over_a_hole_is_only_as_thick_as_itself():
+    """A 0.5 mm flash bridging a through hole: the rays past the flash meet air, not burr."""
+    plate = trimesh.creation.box(extents=(40.0, 40.0, 10.0))
+    hole = trimesh.creation.box(extents=(10.0, 10.0, 20.0))
+    holed = trimesh.boolean.difference([plate, hole], engine="manifold")
+    flash = trimesh.creation.box(extents=(20.0, 5.0, 0.5))
+    flash.apply_translation([0.0, 0.0, 5.25])
+    burred = mesh_burrs.plant(holed, [flash])
+    x = np.linspace(-10.0, 10.0, 41)
+    path = build_toolpath([BurrSpan(np.column_stack([x, 0 * x, 0 * x + 5.0]), [[0, 0, 1.0]] * 41,
+                                    [[1.0, 0, 0]] * 41, 0.5, 2.5)], Cutter(placement="end"))
+    rep = simulate_removal(burred, holed, path, pitch=0.1)
+    assert rep.before_mm3 == pytest.approx(20.0 * 5.0 * 0.5, rel=0.01)
+    assert rep.regions[0].thickness.max() == pytest.approx(0.5, abs=1e-4)
+    assert rep.removed_pct > 99.9

@@ -10,6 +10,8 @@
    closest normal ``n - (n.a) a`` (the measured normal where no smoothing was needed); end: the
    end face normal to the axis through the contact;
 3. one pass per ``max_depth`` of burr height, alternating direction, the last on the nominal;
+   on a convex edge (``BurrSpan.roll_deg``) that for each of ``roll_passes`` normals rolling the
+   cutter from one face to the other;
 4. feed per row at a constant material removal rate (``feed``, ``feed_min``, ``mrr``);
 5. per pass: approach point ``clearance`` above the lead-in, a tangent lead-in arc
    (``lead_radius``), the cut, a lead-out arc, a retract point; link waypoints between passes
@@ -76,6 +78,9 @@ class PathOptions:
         Speed of approach, retract and link moves, mm/s.
     order : bool
         Reorder the burrs (:func:`modifiers.order_spans`); False keeps the given order.
+    roll_passes : int
+        Passes over an edge burr (``BurrSpan.roll_deg > 0``), from one face's normal to the
+        other's (:func:`modifiers.roll_normals`); each splits into depth passes as any burr.
     start : (3,) float, optional
         Tool position the ordering starts from.
     """
@@ -93,6 +98,7 @@ class PathOptions:
     travel_feed: float = 100.0
     order: bool = True
     start: tuple | None = None
+    roll_passes: int = 3
 
     def to_dict(self):
         d = asdict(self)
@@ -166,6 +172,23 @@ def _pass_rows(span, cutter, axis, placed, offset, feed, forward, opts, pass_no)
     return out
 
 
+def _orientations(span, opts):
+    """``[(span, offsets (P, N), areas (P, N))]``: the burr, or its roll over an edge (one span
+    per roll normal, each removing an equal share of the area), with its depth passes."""
+    if span.roll_deg > 0:
+        normals = mods.roll_normals(span.normal, span.direction, span.roll_deg, opts.roll_passes)
+        spans = [BurrSpan(span.contact, n, span.direction, span.height,
+                          span.area / len(normals), span.burr_id, span.kind, span.edge)
+                 for n in normals]
+    else:
+        spans = [span]
+    out = []
+    for sp in spans:
+        off = mods.depth_offsets(sp.height, opts.max_depth)
+        out.append((sp, off, mods.pass_areas(sp.height, sp.area, off)))
+    return out
+
+
 def _up(normal, travel):
     n = np.asarray(normal, float) - (np.asarray(normal, float) @ travel) * travel
     return n / np.linalg.norm(n)
@@ -226,17 +249,19 @@ def build_toolpath(spans, cutter=None, options=None, avoid=None, **overrides):
     spans = [mods.resample_span(sp, opts.step) for sp in spans]
     if opts.order:
         spans = mods.order_spans(spans, start=opts.start)
-    offsets = [mods.depth_offsets(sp.height, opts.max_depth) for sp in spans]
-    areas = [mods.pass_areas(sp.height, sp.area, off) for sp, off in zip(spans, offsets)]
-    a_max = max(float(a.max(initial=0.0)) for a in areas)
+    plans = [_orientations(sp, opts) for sp in spans]
+    a_max = max(float(a.max(initial=0.0)) for plan in plans for _, _, a in plan)
     _, mrr = mods.feed_from_area(np.array([a_max]), opts.feed, opts.feed_min, opts.mrr)
     groups = []
-    for sp, off, area in zip(spans, offsets, areas):
-        axis, placed = place_span(sp, cutter, opts.max_tilt_rate)
-        for k in range(len(off)):
-            feed, _ = mods.feed_from_area(area[k], opts.feed, opts.feed_min, mrr)
-            groups.append(_pass_rows(sp, cutter, axis, placed, off[k], feed, k % 2 == 0, opts,
-                                     k + 1))
+    for plan in plans:
+        k = 0
+        for sp, off, area in plan:
+            axis, placed = place_span(sp, cutter, opts.max_tilt_rate)
+            for j in range(len(off)):
+                feed, _ = mods.feed_from_area(area[j], opts.feed, opts.feed_min, mrr)
+                groups.append(_pass_rows(sp, cutter, axis, placed, off[j], feed, k % 2 == 0,
+                                         opts, k + 1))
+                k += 1
     rows = [groups[0]]
     clearance = opts.clearance + cutter.radius
     for prev, nxt in zip(groups[:-1], groups[1:]):
@@ -246,7 +271,7 @@ def build_toolpath(spans, cutter=None, options=None, avoid=None, **overrides):
         rows.append(nxt)
     cat = {k: np.concatenate([r[k] for r in rows]) for k in rows[0]}
     meta = {"cutter": cutter.to_dict(), "options": opts.to_dict(), "mrr_mm3_s": float(mrr),
-            "n_burrs": len(spans), "n_passes": int(sum(len(o) for o in offsets))}
+            "n_burrs": len(spans), "n_passes": len(groups)}
     return RobotPath(position=cat["position"], axis=cat["axis"], normal=cat["normal"],
                      feed=cat["feed"], burr_id=cat["burr_id"], pass_no=cat["pass_no"],
                      kind=cat["kind"], meta=meta).validate()

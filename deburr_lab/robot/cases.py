@@ -1,6 +1,6 @@
 """Simulated burred parts taken from burrs to a checked robot path (issue 15 requirement 3).
 
-Three cases, each returning a :class:`RobotCase` with the path, its gouge/holder check against
+Four cases, each returning a :class:`RobotCase` with the path, its gouge/holder check against
 the nominal part and the simulated removal of the burr volume:
 
 - :func:`plate_case` - a plate with parting-line flash along a curved line (0.3-1.4 mm high:
@@ -10,6 +10,8 @@ the nominal part and the simulated removal of the burr volume:
   its parting line: simulated LJ-X8080 scan, per-section RANSAC and burr test
   (:func:`deburr_lab.sweep.sweep`), :func:`~deburr_lab.robot.build.spans_from_sweep`, flank
   placement.
+- :func:`edge_case` - a bead on a machined edge of a bundled CAD mesh (planted truth), the end
+  face rolling over the edge in three passes, face to face.
 - :func:`fork_gate_case` - the 3 mm gate stub on the fork crown (:func:`deburr_lab.studies.fork.run_gate_case`),
   scanned along a bow, the footprint from the burr sections, a bow loop over it, end placement.
 
@@ -27,12 +29,16 @@ from deburr_lab.robot.collision import check_path
 from deburr_lab.robot.modifiers import bow_over
 from deburr_lab.robot.path import BurrSpan
 from deburr_lab.robot.removal import simulate_removal
+from deburr_lab.io.mesh import load_mesh
+from deburr_lab.paths import data_file
 from deburr_lab.robot.tool import Cutter
 from deburr_lab.sim import mesh_burrs
 from deburr_lab.sim.fork import ForkBlade
 from deburr_lab.studies import fork as fork_study
+from deburr_lab.studies.edge import pick_edge
 
-__all__ = ["RobotCase", "plate_case", "fork_flash_case", "fork_gate_case", "check_case"]
+__all__ = ["RobotCase", "plate_case", "fork_flash_case", "fork_gate_case", "edge_case",
+           "check_case"]
 
 
 @dataclass(frozen=True, repr=False)
@@ -117,9 +123,9 @@ def plate_case(length=55.0, stub_radius=3.0, rng=0, pitch=0.05):
     across = np.cross(up, tangent)
     height = np.linspace(0.3, 1.4, len(x)) * (1 + 0.05 * gen.uniform(-1, 1, len(x)))
     width = np.full(len(x), 0.5)
-    fins, fin_truth = mesh_burrs.fin_along(path, up, across, height, width)
+    fins, _ = mesh_burrs.fin_along(path, up, across, height, width)
     stub_centre = np.array([20.0, -12.0, top])
-    stub, stub_truth = mesh_burrs.stub(stub_centre, [0.0, 0.0, 1.0], radius=stub_radius, height=2.5)
+    stub, _ = mesh_burrs.stub(stub_centre, [0.0, 0.0, 1.0], radius=stub_radius, height=2.5)
     burred = mesh_burrs.plant(plate, fins + [stub])
     # the fin's cross-section above the face: a trapezoid 0.5 mm wide at its root, 0.3 at its top
     area = 0.5 * (0.5 + 0.3) * height
@@ -190,3 +196,24 @@ def fork_gate_case(rng=0, pitch=0.05, options=None):
               "footprint_mm": float(np.max(np.linalg.norm(footprint - footprint.mean(0), axis=1)))}
     return check_case("fork-gate", nominal, gate.mesh, [span], cutter, options, detail, seconds,
                       pitch)
+
+
+def edge_case(name="featuretype.STL", height=0.3, width=0.5, margin=4.0, roll=True, pitch=0.05):
+    """A bead on the longest straight, square, convex machined edge of a bundled CAD mesh.
+
+    The bead (:func:`deburr_lab.sim.mesh_burrs.plant_edge_burrs`) is given by its planted truth:
+    contacts on the edge, the bisector as normal; with ``roll`` the cutter (end placement) rolls
+    over the edge from one face to the other (``BurrSpan.roll_deg`` = 90 - half the interior
+    angle), without it one pass on the bisector leaves the bead's flanks.
+    """
+    nominal = load_mesh(data_file("cad", name))
+    region, angle = pick_edge(nominal)
+    burred, truth = mesh_burrs.plant_edge_burrs(nominal, region, height, width, margin=margin)
+    on = truth.height > 0
+    contact = truth.path[on]
+    area = 0.5 * width * truth.height[on]      # the bead's cross-section above the faces, roughly
+    span = BurrSpan(contact, truth.up[on], np.gradient(contact, axis=0), truth.height[on], area,
+                    burr_id=0, edge=0, roll_deg=90.0 - angle / 2.0 if roll else 0.0)
+    return check_case(f"edge-{name}", nominal, burred, [span], Cutter(placement="end"),
+                      detail={"edge_mm": float(region.length), "angle_deg": float(angle),
+                              "roll": bool(roll)}, pitch=pitch)

@@ -8,6 +8,7 @@
 - :func:`depth_offsets` - passes when a burr is higher than ``max_depth``.
 - :func:`feed_from_area` - feed at a constant material removal rate (``feed``, ``feed_min``).
 - :func:`order_spans` - nearest-neighbour chaining of the burrs along the part's edges.
+- :func:`roll_normals` - passes that roll the cutter over a convex edge, face to face.
 - :func:`bow_span`, :func:`bow_over` - a bow-shaped (boustrophedon) loop over a gate or riser, as
   the paper does.
 
@@ -35,6 +36,7 @@ from deburr_lab.robot.tool import unit_rows
 
 __all__ = ["resample_span", "limit_rate", "rotate_toward", "lead_arc", "link_points",
            "depth_offsets", "pass_areas", "feed_from_area", "order_spans", "bow_span", "bow_over",
+           "roll_normals",
            "angles_deg"]
 
 
@@ -106,7 +108,8 @@ def resample_span(span, step):
 
     return BurrSpan(lerp(span.contact), _slerp_rows(span.normal[seg], span.normal[seg + 1], f),
                     _slerp_rows(span.direction[seg], span.direction[seg + 1], f),
-                    lerp(span.height), lerp(span.area), span.burr_id, span.kind, span.edge)
+                    lerp(span.height), lerp(span.area), span.burr_id, span.kind, span.edge,
+                    span.roll_deg)
 
 
 def rotate_toward(u, w, max_angle):
@@ -255,6 +258,10 @@ def link_points(start, end, up, link_step, clearance=0.0, distance=None, min_poi
     a, b = np.asarray(start, float), np.asarray(end, float)
     link_step = _positive(link_step, "link_step")
     k = max(int(math.ceil(np.linalg.norm(b - a) / link_step - 1e-9)) - 1, int(min_points), 0)
+    if k == 0 and distance is not None:
+        # a short link can still pass the part too closely (round an edge): then lift its middle
+        probe = a + np.linspace(0.0, 1.0, 9)[:, None] * (b - a)
+        k = int(np.any(np.asarray(distance(probe), dtype=float) < clearance - 1e-6))
     if k == 0:
         return np.empty((0, 3))
     f = np.arange(1, k + 1) / (k + 1)
@@ -502,3 +509,42 @@ def bow_over(points, normal, height, radius, step_over=None, step=0.5, margin=0.
     return bow_span(centre, n, (length, 2.0 * half * (1 + 1e-9) if half > 0 else 1e-9), spacing,
                     height, width=engaged, direction=direction, step=step, burr_id=burr_id,
                     edge=edge)
+
+
+def roll_normals(normal, direction, roll_deg, passes=3):
+    """Normals of the passes that roll the cutter over a convex edge, one face to the other.
+
+    The edge's bisector ``normal`` turned about ``direction`` by ``passes`` angles evenly from
+    ``-roll_deg`` to ``+roll_deg`` (the two faces' normals at the ends). Each pass's cutter lies
+    on the plane through the edge normal to its normal: every such plane passes the edge outside
+    the part (between the faces' own planes), so no pass gouges, and the outer two shave what
+    stands above each face - the bead's flanks, which one pass on the bisector leaves.
+
+    Parameters
+    ----------
+    normal, direction : (N, 3) float
+        Unit bisectors and edge directions.
+    roll_deg : float
+    passes : int
+        Odd, >= 3 (3: both faces and the bisector).
+
+    Returns
+    -------
+    (P, N, 3) float
+
+    Examples
+    --------
+    >>> roll_normals([[0, 0, 1.0]], [[1.0, 0, 0]], 45.0).round(6).tolist()
+    [[[0.0, 0.707107, 0.707107]], [[0.0, 0.0, 1.0]], [[0.0, -0.707107, 0.707107]]]
+    """
+    n = unit_rows(normal, "edge bisector")
+    t = unit_rows(direction, "edge direction")
+    t = t - np.sum(t * n, axis=1, keepdims=True) * n
+    t = unit_rows(t, "edge direction (along the bisector?)")
+    if int(passes) < 3 or int(passes) % 2 == 0:
+        raise DataError(None, f"roll passes must be odd and >= 3, got {passes!r}")
+    angles = np.radians(np.linspace(-roll_deg, roll_deg, int(passes)))
+    # Rodrigues about t (t is normal to n): n cos a + (t x n) sin a
+    txn = np.cross(t, n)
+    return np.cos(angles)[:, None, None] * n[None] + np.sin(angles)[:, None, None] * txn[None]
+

@@ -350,6 +350,11 @@ class BurrSpan:
         it is cut in the given order and never reversed by the ordering.
     edge : int
         Label of the edge/region the burr lies on (-1 unknown), used by the ordering.
+    roll_deg : float
+        A burr on a convex edge whose ``normal`` is the edge's bisector: the two faces' normals
+        lie ``roll_deg`` either side of it, turned about ``direction`` (90 - half the interior
+        angle: 45 for a square edge). The cutter then rolls over the edge in passes whose
+        normals span the two faces (:func:`deburr_lab.robot.modifiers.roll_normals`); 0: none.
     """
 
     contact: np.ndarray
@@ -360,6 +365,7 @@ class BurrSpan:
     burr_id: int = 0
     kind: str = "line"
     edge: int = -1
+    roll_deg: float = 0.0
 
     def __post_init__(self):
         c = _array(self.contact, (3,), float, "contact")
@@ -389,6 +395,10 @@ class BurrSpan:
             object.__setattr__(self, name, a)
         object.__setattr__(self, "burr_id", int(self.burr_id))
         object.__setattr__(self, "edge", int(self.edge))
+        if not (np.isfinite(self.roll_deg) and 0.0 <= self.roll_deg < 90.0):
+            raise DataError(None, f"burr {self.burr_id}: roll_deg must be in [0, 90), got "
+                                  f"{self.roll_deg!r}")
+        object.__setattr__(self, "roll_deg", float(self.roll_deg))
 
     def __len__(self):
         return int(len(self.contact))
@@ -410,7 +420,8 @@ class BurrSpan:
         side a flank cutter's spindle stands on; the travel follows the contacts' order.
         """
         return BurrSpan(self.contact[::-1], self.normal[::-1], self.direction[::-1],
-                        self.height[::-1], self.area[::-1], self.burr_id, self.kind, self.edge)
+                        self.height[::-1], self.area[::-1], self.burr_id, self.kind, self.edge,
+                        self.roll_deg)
 
     def __repr__(self):
         return (f"BurrSpan(burr_id={self.burr_id}, kind={self.kind!r}, points={len(self)}, "

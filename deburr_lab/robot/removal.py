@@ -4,8 +4,9 @@ The burr is what the burred part has and the nominal part has not. It is measure
 **dexels**: parallel rays, one every ``pitch`` mm on a grid across each burr, cast along the
 nominal surface's inward normal there (open3d ``RaycastingScene``, both meshes). On each ray the
 burr is the stretch between the first hit on the burred part (the burr's top) and the first hit
-on the nominal part (the surface under it), and stands for a prism of ``pitch**2`` cross-section:
-``volume = sum(length) * pitch**2``. The burred part may be one solid or the part with burr
+on the nominal part (the surface under it) - or, if the ray leaves the burred part before that (a burr
+over a pocket, a bead past an edge), that exit - and stands for a prism of ``pitch**2``
+cross-section: ``volume = sum(length) * pitch**2``. The burred part may be one solid or the part with burr
 bodies concatenated (:func:`deburr_lab.sim.mesh_burrs.plant`); rays only see outer surfaces.
 
 The cutter (radius ``r``, flute length ``L`` from the tip, flat end face) removes what lies
@@ -39,7 +40,6 @@ Examples
 """
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
 
@@ -58,6 +58,9 @@ _PAIR_BATCH = 400_000
 _POSE_CHUNK = 32
 # Rays start this far above the highest burr point along their direction, mm.
 _RAY_MARGIN = 1.0
+# A second ray starts this far inside the burr to find where it leaves the burred part, mm:
+# ~30x the float32 resolution of open3d's ray hits on a part a few hundred mm across.
+_STEP_IN = 1e-3
 # The figure leaves out dexels with less burr than this, mm: 1 um, the float32 resolution of the
 # ray hits on a part a few hundred mm across is ~0.03 um, the cusps between cutter poses < 1 um.
 _VISIBLE_MM = 1e-3
@@ -269,16 +272,16 @@ def _line_cylinder(o, w, tip, axis, radius, length):
 def _removed_length(start, direction, tip, axis, cutter, seg_lo, seg_hi):
     """Length of each ray's burr stretch [seg_lo, seg_hi] inside the union of the cutters."""
     w = np.asarray(direction, dtype=float)
-    half = 0.5 * cutter.flute_length
-    centre = tip + half * axis
-    bound = math.hypot(cutter.radius, half)
+    # each cylinder lies in the box of its two end discs' centres grown by the radius
+    far = tip + cutter.flute_length * axis
+    low, high = np.minimum(tip, far) - cutter.radius, np.maximum(tip, far) + cutter.radius
     top = start + seg_lo[:, None] * w
     bottom = start + seg_hi[:, None] * w
     ray_min, ray_max = np.minimum(top, bottom), np.maximum(top, bottom)
     pieces = []
     for lo in range(0, len(tip), _POSE_CHUNK):
-        c = centre[lo:lo + _POSE_CHUNK]
-        box_min, box_max = c.min(axis=0) - bound, c.max(axis=0) + bound
+        box_min = low[lo:lo + _POSE_CHUNK].min(axis=0)
+        box_max = high[lo:lo + _POSE_CHUNK].max(axis=0)
         near = np.flatnonzero(np.all((ray_max >= box_min) & (ray_min <= box_max), axis=1))
         step = max(_PAIR_BATCH // _POSE_CHUNK, 1)
         for k0 in range(0, len(near), step):
@@ -376,9 +379,17 @@ def _region(points, direction, scene_b, scene_n, tip, axis, cutter, pitch, cell)
     uv, origins = _dexel_rays(points, direction, pitch, cell)
     t_b = _first_hits(scene_b, origins, direction)
     t_n = _first_hits(scene_n, origins, direction)
-    hit = np.isfinite(t_b)
-    t_n = np.where(np.isfinite(t_n), t_n, t_b)
-    thick = np.where(hit, np.maximum(t_n - t_b, 0.0), 0.0)
+    # a ray that misses the nominal (through a hole) has burr down to where it leaves the burr
+    keep = np.isfinite(t_b)
+    uv, origins, t_b, t_n = uv[keep], origins[keep], t_b[keep], t_n[keep]
+    keep = ~(t_n - t_b <= 1e-6)
+    uv, origins, t_b, t_n = uv[keep], origins[keep], t_b[keep], t_n[keep]
+    # the burr ends where the ray leaves the burred part, if that comes before the nominal (a
+    # burr over a pocket or past an edge has air under it, not burr)
+    inside = origins + (t_b + _STEP_IN)[:, None] * direction
+    t_out = t_b + _STEP_IN + _first_hits(scene_b, inside, direction)
+    t_n = np.minimum(t_n, t_out)
+    thick = np.where(np.isfinite(t_n), t_n - t_b, 0.0)
     burr = thick > 1e-6
     uv, origins, t_b, t_n, thick = uv[burr], origins[burr], t_b[burr], t_n[burr], thick[burr]
     removed = _removed_length(origins, direction, tip, axis, cutter, t_b, t_n)
