@@ -36,6 +36,7 @@ bench: $(STAMP)
 	$(PY) benchmarks/bench_ransac.py
 	$(PY) benchmarks/bench_cad.py
 	$(PY) benchmarks/bench_sweep.py
+	$(PY) benchmarks/bench_robot.py
 
 lab: $(STAMP) notebooks
 	$(VENV)/bin/jupyter lab notebooks/
