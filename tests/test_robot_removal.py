@@ -10,7 +10,8 @@ from deburr_lab.robot.build import build_toolpath
 from deburr_lab.robot.cases import plate_case
 from deburr_lab.robot.modifiers import bow_over
 from deburr_lab.robot.path import BurrSpan
-from deburr_lab.robot.removal import _line_cylinder, save_removal_png, simulate_removal
+from deburr_lab.robot.removal import (_line_cylinder, removal_from_points, save_removal_png,
+                                      simulate_removal)
 from deburr_lab.robot.tool import Cutter
 
 RADIUS, HEIGHT = 2.0, 1.0
@@ -111,3 +112,20 @@ def test_a_burr_over_a_hole_is_only_as_thick_as_itself():
     assert rep.before_mm3 == pytest.approx(20.0 * 5.0 * 0.5, rel=0.01)
     assert rep.regions[0].thickness.max() == pytest.approx(0.5, abs=1e-4)
     assert rep.removed_pct > 99.9
+
+
+def test_removal_from_scan_points_matches_the_mesh_dexels(stub_part):
+    """The stub as a scan would see it: points on its top, thickness = deviation from the face."""
+    plate, burred, path = stub_part
+    g = np.arange(-RADIUS, RADIUS, 0.05) + 0.025
+    xx, yy = np.meshgrid(g, g)
+    inside = np.hypot(xx, yy) < RADIUS
+    top = np.column_stack([xx[inside], yy[inside], np.full(inside.sum(), 5.0 + HEIGHT)])
+    thick = np.full(len(top), HEIGHT)
+    full = removal_from_points(top, thick, [0.0, 0.0, -1.0], path, cell_area=0.05 ** 2)
+    assert full.before_mm3 == pytest.approx(math.pi * RADIUS ** 2 * HEIGHT, rel=0.01)
+    assert full.removed_pct > 99.99
+    lifted = removal_from_points(top, thick, [0.0, 0.0, -1.0],
+                                 path.replace(position=path.position + [0.0, 0.0, 0.3]))
+    mesh = simulate_removal(burred, plate, path.replace(position=path.position + [0.0, 0.0, 0.3]))
+    assert lifted.removed_pct == pytest.approx(mesh.removed_pct, abs=0.2)   # both 70 %

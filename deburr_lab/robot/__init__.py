@@ -20,7 +20,7 @@ _EXPORTS = {
     "KINDS": "path",
     "PathOptions": "build", "build_toolpath": "build", "spans_from_sweep": "build",
     "check_path": "collision", "CollisionReport": "collision",
-    "simulate_removal": "removal", "RemovalReport": "removal",
+    "simulate_removal": "removal", "removal_from_points": "removal", "RemovalReport": "removal",
     "export_program": "export", "FORMATS": "export",
 }
 

@@ -50,7 +50,8 @@ from deburr_lab.robot.collision import dense_poses, make_scene
 from deburr_lab.robot.tool import Cutter
 from deburr_lab.viz.images import save_png
 
-__all__ = ["RemovalReport", "BurrRegion", "simulate_removal", "plot_removal", "save_removal_png"]
+__all__ = ["RemovalReport", "BurrRegion", "simulate_removal", "removal_from_points", "plot_removal",
+           "save_removal_png"]
 
 # Pairs (ray, cutter pose) evaluated at once, and consecutive poses per chunk (a chunk's
 # bounding box picks its rays: 32 poses at 0.1 mm keep it a few mm longer than the cutter).
@@ -373,6 +374,73 @@ def simulate_removal(burred, nominal, path, cutter=None, pitch=0.05, sweep_step=
     return RemovalReport(regions=regions, pitch=float(pitch), sweep_step=float(sweep_step),
                          n_poses=int(len(tip)), seconds=time.process_time() - t0,
                          settings=settings)
+
+
+def removal_from_points(top, thickness, direction, path, cutter=None, cell_area=None,
+                        burr_id=None, sweep_step=0.1, sweep_angle_deg=1.0):
+    """Simulated removal for burrs measured as points (a scan), not as a burred mesh.
+
+    Each point is a dexel: the burr's top ``top[k]``, its thickness ``thickness[k]`` along
+    ``direction`` (into the part, down to the nominal: the scan's deviation from it), standing
+    for ``cell_area[k]`` mm^2 (a scan's pixel, or the dexel pitch squared). What ``inspect``
+    has for a real part: ``points.npz``'s deviation at the burr points, the reference's normals.
+
+    Parameters
+    ----------
+    top : (K, 3) float
+    thickness : (K,) float
+        mm, > 0.
+    direction : (3,) or (K, 3) float
+        Unit directions into the part; points are grouped by ``burr_id`` and each group's rays
+        run along its mean direction.
+    path : RobotPath
+    cell_area : float or (K,) float, optional
+        Default: the mean spacing of the points squared.
+    burr_id : (K,) int, optional
+        Groups (default: one).
+
+    Returns
+    -------
+    RemovalReport
+        One region per burr id, ``pitch`` the square root of the mean cell area.
+    """
+    t0 = time.process_time()
+    top = np.atleast_2d(np.asarray(top, dtype=float))
+    thick = np.asarray(thickness, dtype=float).reshape(-1)
+    if top.shape[1:] != (3,) or len(thick) != len(top) or not np.isfinite(top).all() \
+            or not np.all(np.isfinite(thick) & (thick > 0)):
+        raise DataError(None, "burr points need finite (K, 3) tops and (K,) thicknesses > 0")
+    if cutter is None:
+        cutter = Cutter(**path.meta["cutter"]) if "cutter" in path.meta else Cutter()
+    dirs = np.broadcast_to(np.asarray(direction, dtype=float), top.shape)
+    ids = np.zeros(len(top), np.int64) if burr_id is None else np.asarray(burr_id, np.int64)
+    if cell_area is None:
+        from scipy.spatial import cKDTree
+
+        d, _ = cKDTree(top).query(top, k=2)
+        cell_area = float(np.mean(d[:, 1])) ** 2 if len(top) > 1 else 1.0
+    area = np.broadcast_to(np.asarray(cell_area, dtype=float), thick.shape)
+    tip, axis, _ = dense_poses(path.position, path.axis, sweep_step, sweep_angle_deg)
+    pitch = float(np.sqrt(area.mean()))
+    regions = []
+    for b in np.unique(ids):
+        mine = ids == b
+        w = dirs[mine].mean(axis=0)
+        w /= np.linalg.norm(w)
+        start = top[mine] - _RAY_MARGIN * w
+        lo = np.full(int(mine.sum()), _RAY_MARGIN)
+        removed = _removed_length(start, w, tip, axis, cutter, lo, lo + thick[mine])
+        # weight each dexel by its own area: thickness and left scaled to the common pitch
+        scale = area[mine] / pitch ** 2
+        e1, e2 = _basis(w)
+        regions.append(BurrRegion(direction=w, uv=np.column_stack([top[mine] @ e1, top[mine] @ e2]),
+                                  thickness=thick[mine] * scale,
+                                  left=np.maximum(thick[mine] - removed, 0.0) * scale,
+                                  top=top[mine], pitch=pitch))
+    regions = tuple(sorted(regions, key=lambda r: -r.before_mm3))
+    return RemovalReport(regions=regions, pitch=pitch, sweep_step=float(sweep_step),
+                         n_poses=int(len(tip)), seconds=time.process_time() - t0,
+                         settings={"source": "points", "cutter": cutter.to_dict()})
 
 
 def _region(points, direction, scene_b, scene_n, tip, axis, cutter, pitch, cell):
