@@ -40,7 +40,7 @@ import numpy as np
 from deburr_lab.errors import DataError
 from deburr_lab.robot import modifiers as mods
 from deburr_lab.robot.path import BurrSpan, RobotPath, arclength
-from deburr_lab.robot.tool import Cutter, tangent_travel, unit_rows
+from deburr_lab.robot.tool import Cutter, positive, slerp_rows, tangent_travel, unit_rows
 
 __all__ = ["PathOptions", "build_toolpath", "spans_from_sweep", "place_span"]
 
@@ -204,9 +204,9 @@ def _link_rows(prev, nxt, burr_id, opts, distance, clearance):
                            min_points=1 if burr_id < 0 else 0)
     m = len(pts)
     f = np.arange(1, m + 1) / (m + 1)
-    axis = mods._slerp_rows(np.repeat(prev["axis"][-1][None], m, 0),
+    axis = slerp_rows(np.repeat(prev["axis"][-1][None], m, 0),
                             np.repeat(nxt["axis"][0][None], m, 0), f)
-    normal = mods._slerp_rows(np.repeat(prev["normal"][-1][None], m, 0),
+    normal = slerp_rows(np.repeat(prev["normal"][-1][None], m, 0),
                               np.repeat(nxt["normal"][0][None], m, 0), f)
     return {"position": pts, "axis": axis, "normal": normal,
             "feed": np.full(m, opts.travel_feed), "kind": np.full(m, "link", dtype="<U8"),
@@ -245,7 +245,7 @@ def build_toolpath(spans, cutter=None, options=None, avoid=None, **overrides):
     if not spans:
         raise DataError(None, "no burrs to cut")
     for name in ("lead_radius", "clearance", "link_step", "travel_feed", "step"):
-        mods._positive(getattr(opts, name), name)
+        positive(getattr(opts, name), name)
     spans = [mods.resample_span(sp, opts.step) for sp in spans]
     if opts.order:
         spans = mods.order_spans(spans, start=opts.start)

@@ -32,7 +32,7 @@ Examples
 --------
 >>> import trimesh
 >>> from deburr_lab.robot.path import RobotPath
->>> from deburr_lab.robot.tool import Cutter
+>>> from deburr_lab.robot.tool import Cutter, slerp_rows
 >>> box = trimesh.creation.box(extents=(40, 40, 10))          # top face at z = 5
 >>> rows = dict(axis=[[0, 0, 1.0]] * 2, normal=[[0, 0, 1.0]] * 2, feed=[10.0] * 2,
 ...             burr_id=[0, 0], pass_no=[1, 1], kind=["cut", "cut"])
@@ -52,7 +52,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from deburr_lab.errors import DataError
-from deburr_lab.robot.tool import Cutter
+from deburr_lab.robot.tool import Cutter, slerp_rows
 from deburr_lab.sim.mesh_burrs import validate_mesh
 
 __all__ = ["CollisionReport", "check_path", "dense_poses", "distance_function", "make_scene",
@@ -95,19 +95,6 @@ def distance_function(mesh):
     return distance
 
 
-def _slerp(a, b, f):
-    """Unit vectors between unit rows a and b at fractions f (all (K, 3) / (K,))."""
-    c = np.clip(np.sum(a * b, axis=1), -1.0, 1.0)
-    omega = np.arccos(c)[:, None]
-    s = np.sin(omega)
-    f = f[:, None]
-    small = s[:, 0] < 1e-9
-    wa = np.where(small[:, None], 1 - f, np.sin((1 - f) * omega) / np.where(small[:, None], 1, s))
-    wb = np.where(small[:, None], f, np.sin(f * omega) / np.where(small[:, None], 1, s))
-    v = wa * a + wb * b
-    return v / np.linalg.norm(v, axis=1, keepdims=True)
-
-
 def dense_poses(position, axis, dense_step=0.25, dense_angle_deg=1.0):
     """Poses along every move of a path, at most ``dense_step`` mm and ``dense_angle_deg`` apart.
 
@@ -135,7 +122,7 @@ def dense_poses(position, axis, dense_step=0.25, dense_angle_deg=1.0):
     first = np.repeat(np.cumsum(m) - m, m)
     f = (np.arange(len(move)) - first + 1) / m[move]
     pos = p[move] + f[:, None] * (p[move + 1] - p[move])
-    ax = _slerp(a[move], a[move + 1], f)
+    ax = slerp_rows(a[move], a[move + 1], f)
     return (np.vstack([p[:1], pos]), np.vstack([a[:1], ax]),
             np.concatenate([[0], move + 1]).astype(np.int64))
 

@@ -32,7 +32,7 @@ import numpy as np
 from deburr_lab.cad.regions import gate_region
 from deburr_lab.errors import DataError
 from deburr_lab.robot.path import BurrSpan, arclength
-from deburr_lab.robot.tool import unit_rows
+from deburr_lab.robot.tool import positive, slerp_rows, unit_rows
 
 __all__ = ["resample_span", "limit_rate", "rotate_toward", "lead_arc", "link_points",
            "depth_offsets", "pass_areas", "feed_from_area", "order_spans", "bow_span", "bow_over",
@@ -44,34 +44,6 @@ def angles_deg(a, b):
     """Angles (deg) between rows of ``a`` and ``b`` (both (N, 3) unit vectors)."""
     c = np.clip(np.sum(np.asarray(a) * np.asarray(b), axis=1), -1.0, 1.0)
     return np.degrees(np.arccos(c))
-
-
-def _positive(value, name, allow_none=False):
-    if value is None and allow_none:
-        return None
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise DataError(None, f"{name} must be a number, got {value!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise DataError(None, f"{name} must be a finite number > 0, got {value!r}")
-    return v
-
-
-def _slerp_rows(a, b, t):
-    """Unit vectors between rows ``a`` and ``b`` at fractions ``t`` (normalised lerp of the
-    great-circle points; exact slerp where the rows are not antiparallel)."""
-    a, b = np.asarray(a, float), np.asarray(b, float)
-    t = np.asarray(t, float)[:, None]
-    c = np.clip(np.sum(a * b, axis=-1, keepdims=True), -1.0, 1.0)
-    omega = np.arccos(c)
-    s = np.sin(omega)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        wa = np.where(s > 1e-9, np.sin((1 - t) * omega) / s, 1 - t)
-        wb = np.where(s > 1e-9, np.sin(t * omega) / s, t)
-    v = wa * a + wb * b
-    norm = np.linalg.norm(v, axis=-1, keepdims=True)
-    return np.where(norm > 1e-12, v / np.maximum(norm, 1e-300), a)
 
 
 def resample_span(span, step):
@@ -92,7 +64,7 @@ def resample_span(span, step):
     -------
     BurrSpan
     """
-    step = _positive(step, "step")
+    step = positive(step, "step")
     s = arclength(span.contact)
     if len(span) < 2 or s[-1] <= 0:
         return span
@@ -106,8 +78,8 @@ def resample_span(span, step):
     def lerp(a):
         return a[seg] + f.reshape((-1,) + (1,) * (a.ndim - 1)) * (a[seg + 1] - a[seg])
 
-    return BurrSpan(lerp(span.contact), _slerp_rows(span.normal[seg], span.normal[seg + 1], f),
-                    _slerp_rows(span.direction[seg], span.direction[seg + 1], f),
+    return BurrSpan(lerp(span.contact), slerp_rows(span.normal[seg], span.normal[seg + 1], f),
+                    slerp_rows(span.direction[seg], span.direction[seg + 1], f),
                     lerp(span.height), lerp(span.area), span.burr_id, span.kind, span.edge,
                     span.roll_deg)
 
@@ -179,7 +151,7 @@ def limit_rate(vectors, s, max_rate_deg):
         raise DataError(None, f"s must have one value per vector ({len(v)}), got {s.shape}")
     if max_rate_deg is None or not math.isfinite(float(max_rate_deg)) or len(v) < 2:
         return v
-    rate = _positive(max_rate_deg, "max_tilt_rate")
+    rate = positive(max_rate_deg, "max_tilt_rate")
     ds = np.diff(s)
     if np.any(ds < -1e-9):
         raise DataError(None, "arc length s must be non-decreasing")
@@ -230,8 +202,8 @@ def lead_arc(point, travel, normal, radius, max_step_deg=15.0, entry=True):
     n = np.asarray(normal, dtype=float)
     n = n - (n @ t) * t
     n = unit_rows(n, "lead arc normal (along the travel?)")[0]
-    radius = _positive(radius, "lead_radius")
-    m = max(int(math.ceil(90.0 / _positive(max_step_deg, "max_step_deg") - 1e-9)), 1)
+    radius = positive(radius, "lead_radius")
+    m = max(int(math.ceil(90.0 / positive(max_step_deg, "max_step_deg") - 1e-9)), 1)
     centre = p + radius * n
     if entry:
         phi = 0.5 * np.pi * (1.0 - np.arange(m) / m)
@@ -256,7 +228,7 @@ def link_points(start, end, up, link_step, clearance=0.0, distance=None, min_poi
     (K, 3) float
     """
     a, b = np.asarray(start, float), np.asarray(end, float)
-    link_step = _positive(link_step, "link_step")
+    link_step = positive(link_step, "link_step")
     k = max(int(math.ceil(np.linalg.norm(b - a) / link_step - 1e-9)) - 1, int(min_points), 0)
     if k == 0 and distance is not None:
         # a short link can still pass the part too closely (round an edge): then lift its middle
@@ -308,7 +280,7 @@ def depth_offsets(height, max_depth):
     h = np.asarray(height, dtype=float)
     if max_depth is None:
         return np.zeros((1, len(h)))
-    d = _positive(max_depth, "max_depth")
+    d = positive(max_depth, "max_depth")
     top = float(h.max(initial=0.0))
     n = max(int(math.ceil(top / d - 1e-9)), 1)
     k = np.arange(1, n + 1)[:, None]
@@ -354,11 +326,11 @@ def feed_from_area(area, feed, feed_min, mrr=None):
         The ``Q`` used.
     """
     a = np.asarray(area, dtype=float)
-    hi = _positive(feed, "feed")
-    lo = _positive(feed_min, "feed_min")
+    hi = positive(feed, "feed")
+    lo = positive(feed_min, "feed_min")
     if lo > hi:
         raise DataError(None, f"feed_min ({lo:g}) must not exceed feed ({hi:g})")
-    q = lo * float(a.max(initial=0.0)) if mrr is None else _positive(mrr, "mrr")
+    q = lo * float(a.max(initial=0.0)) if mrr is None else positive(mrr, "mrr")
     with np.errstate(divide="ignore"):
         v = np.where(a > 0, q / np.where(a > 0, a, 1.0), hi)
     return np.clip(v, lo, hi), q
@@ -435,14 +407,14 @@ def bow_span(centre, normal, size, step_over, height, width=None, direction=None
     BurrSpan
         ``kind="area"``; directions are the loop's tangents.
     """
-    region = gate_region(centre=centre, size=size, step=_positive(step_over, "step_over"),
+    region = gate_region(centre=centre, size=size, step=positive(step_over, "step_over"),
                          normal=normal, direction=direction)
-    width = step_over if width is None else _positive(width, "width")
+    width = step_over if width is None else positive(width, "width")
     pts = region.path
     tangent = np.diff(pts, axis=0)
     tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
     s = arclength(pts)
-    n = max(int(math.ceil(s[-1] / _positive(step, "step") - 1e-9)), 1)
+    n = max(int(math.ceil(s[-1] / positive(step, "step") - 1e-9)), 1)
     target = np.linspace(0.0, s[-1], n + 1)
     seg = np.clip(np.searchsorted(s, target, side="right") - 1, 0, len(s) - 2)
     f = (target - s[seg]) / (s[seg + 1] - s[seg])
@@ -481,8 +453,8 @@ def bow_over(points, normal, height, radius, step_over=None, step=0.5, margin=0.
     if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) < 1 or not np.isfinite(pts).all():
         raise DataError(None, f"footprint must be (K >= 1, 3) finite points, got {pts.shape}")
     n = unit_rows(normal, "gate normal")[0]
-    radius = _positive(radius, "radius")
-    step_over = radius if step_over is None else _positive(step_over, "step_over")
+    radius = positive(radius, "radius")
+    step_over = radius if step_over is None else positive(step_over, "step_over")
     flat = pts - np.outer((pts - pts.mean(axis=0)) @ n, n)
     centred = flat - flat.mean(axis=0)
     if len(pts) >= 2 and np.linalg.norm(centred) > 1e-9:

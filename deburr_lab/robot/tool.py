@@ -38,13 +38,14 @@ Examples
 """
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
 
 from deburr_lab.errors import DataError
 
-__all__ = ["Cutter", "PLACEMENTS", "unit_rows", "tangent_travel"]
+__all__ = ["Cutter", "PLACEMENTS", "unit_rows", "tangent_travel", "positive", "slerp_rows"]
 
 PLACEMENTS = ("flank", "end")
 
@@ -157,3 +158,33 @@ def tangent_travel(normal, travel):
     d = np.atleast_2d(np.asarray(travel, dtype=float))
     t = d - np.sum(d * n, axis=1, keepdims=True) * n
     return unit_rows(t, "travel direction (along the normal?)")
+
+
+def positive(value, name, allow_none=False):
+    """``value`` as a float if it is finite and > 0 (None passes when ``allow_none``), else a
+    DataError naming ``name``."""
+    if value is None and allow_none:
+        return None
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise DataError(None, f"{name} must be a number, got {value!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise DataError(None, f"{name} must be a finite number > 0, got {value!r}")
+    return v
+
+
+def slerp_rows(a, b, t):
+    """Unit vectors between rows ``a`` and ``b`` at fractions ``t`` (normalised lerp of the
+    great-circle points; exact slerp where the rows are not antiparallel)."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    t = np.asarray(t, float)[:, None]
+    c = np.clip(np.sum(a * b, axis=-1, keepdims=True), -1.0, 1.0)
+    omega = np.arccos(c)
+    s = np.sin(omega)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        wa = np.where(s > 1e-9, np.sin((1 - t) * omega) / s, 1 - t)
+        wb = np.where(s > 1e-9, np.sin(t * omega) / s, t)
+    v = wa * a + wb * b
+    norm = np.linalg.norm(v, axis=-1, keepdims=True)
+    return np.where(norm > 1e-12, v / np.maximum(norm, 1e-300), a)
