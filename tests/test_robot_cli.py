@@ -120,3 +120,21 @@ def test_module_entry_point_without_traceback(csv, tmp_path):
                         "rapid", "--out", str(tmp_path / "x.mod")], capture_output=True, text=True)
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert r.stderr.strip() == f"deburr-lab: error: {bad}: header only, no rows"
+
+
+def test_path_options_for_inspect_parse_to_the_defaults_and_back():
+    import argparse
+
+    from deburr_lab.robot.build import PathOptions
+    from deburr_lab.robot.cli import add_path_options, path_config
+    from deburr_lab.robot.tool import Cutter
+
+    parser = argparse.ArgumentParser()
+    add_path_options(parser)
+    cutter, opts, tol = path_config(parser.parse_args([]))
+    assert cutter == Cutter() and opts == PathOptions() and tol == 0.01
+    cutter, opts, tol = path_config(parser.parse_args(
+        ["--placement", "end", "--tool-radius", "2", "--max-depth", "none", "--feed", "40",
+         "--feed-min", "8", "--max-tilt-rate", "none", "--gouge-tol", "0.02"]))
+    assert cutter.placement == "end" and cutter.radius == 2.0 and opts.max_depth is None
+    assert (opts.feed, opts.feed_min, opts.max_tilt_rate, tol) == (40.0, 8.0, None, 0.02)
