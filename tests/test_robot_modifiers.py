@@ -104,6 +104,14 @@ def test_depth_offsets_remove_at_most_max_depth_and_end_on_the_nominal():
     np.testing.assert_array_equal(off[-1], 0.0)
     np.testing.assert_allclose(removed.sum(axis=0), h)
     assert mods.depth_offsets(h, None).shape == (1, 5)
+    # a sliver above a whole number of depths is shared, not a pass of its own
+    sliver = mods.depth_offsets(np.array([3.0014, 1.0]), 1.0)
+    assert sliver.shape == (3, 2)
+    cut = np.vstack([[3.0014, 1.0], sliver[:-1]]) - sliver
+    assert cut.max() <= 1.0 * (1 + mods.DEPTH_SLACK) and np.all(sliver[-1] == 0)
+    assert mods.depth_offsets(np.array([3.02]), 1.0).shape == (4, 1)
+    strict = mods.depth_offsets(np.array([3.0014]), 1.0, slack=0.0)
+    assert strict.shape == (4, 1) and np.all(np.diff(np.r_[[3.0014], strict[:, 0]]) >= -1.0)
 
 
 def test_feed_keeps_a_constant_removal_rate():

@@ -68,6 +68,9 @@ class PathOptions:
         Spacing of link waypoints, mm.
     max_depth : float or None
         Depth of cut per pass, mm (None: one pass).
+    depth_slack : float
+        A pass may remove up to this fraction more than ``max_depth`` rather than leave a
+        sliver for one more pass (:func:`modifiers.depth_offsets`; 0: strictly within).
     feed, feed_min : float
         Feed range, mm/s (see :func:`modifiers.feed_from_area`). 30 mm/s is a 6 mm four-flute
         end mill at 24,000 rpm and 0.02 mm per tooth (1,920 mm/min); 5 mm/s the slowest feed
@@ -92,6 +95,7 @@ class PathOptions:
     clearance: float = 5.0
     link_step: float = 20.0
     max_depth: float | None = 1.0
+    depth_slack: float = 0.01
     feed: float = 30.0
     feed_min: float = 5.0
     mrr: float | None = None
@@ -184,7 +188,7 @@ def _orientations(span, opts):
         spans = [span]
     out = []
     for sp in spans:
-        off = mods.depth_offsets(sp.height, opts.max_depth)
+        off = mods.depth_offsets(sp.height, opts.max_depth, opts.depth_slack)
         out.append((sp, off, mods.pass_areas(sp.height, sp.area, off)))
     return out
 

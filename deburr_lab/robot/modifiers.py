@@ -34,7 +34,11 @@ from deburr_lab.errors import DataError
 from deburr_lab.robot.path import BurrSpan, arclength
 from deburr_lab.robot.tool import positive, slerp_rows, unit_rows
 
-__all__ = ["resample_span", "limit_rate", "rotate_toward", "lead_arc", "link_points",
+# A burr this fraction of max_depth higher than a whole number of depths is cut in that number
+# of passes, each removing up to 1 % more than max_depth (the scan measures heights to ~0.1 %).
+DEPTH_SLACK = 0.01
+
+__all__ = ["DEPTH_SLACK", "resample_span", "limit_rate", "rotate_toward", "lead_arc", "link_points",
            "depth_offsets", "pass_areas", "feed_from_area", "order_spans", "bow_span", "bow_over",
            "roll_normals",
            "angles_deg"]
@@ -259,12 +263,16 @@ def link_points(start, end, up, link_step, clearance=0.0, distance=None, min_poi
     return pts
 
 
-def depth_offsets(height, max_depth):
+def depth_offsets(height, max_depth, slack=DEPTH_SLACK):
     """Height above the nominal of each pass, for burrs higher than the depth of cut.
 
-    Pass ``k`` (1-based) runs ``max(h - k * max_depth, 0)`` above the nominal, so each pass
-    removes at most ``max_depth`` and the last runs on the nominal. The number of passes is set
-    by the highest contact.
+    Pass ``k`` (1-based) of ``n`` runs ``max(h - k * step, 0)`` above the nominal, so each pass
+    removes at most ``step`` and the last runs on the nominal. ``n = ceil(h_max / max_depth)``
+    for the highest contact, and ``step = max_depth`` - except that a burr at most ``slack``
+    (default :data:`DEPTH_SLACK`, 1 %) of a depth higher than a whole number of depths gets no
+    extra pass for that sliver: its passes share it (``step = h_max / n``, at most 1 % over
+    ``max_depth``). A 3 mm gate measured 3.0014 mm high is cut in three passes, not four with a
+    1.4 um last one; ``slack=0`` keeps every pass within ``max_depth``.
 
     Parameters
     ----------
@@ -272,6 +280,8 @@ def depth_offsets(height, max_depth):
         Burr heights, mm.
     max_depth : float or None
         Depth of cut, mm; None: one pass on the nominal.
+    slack : float
+        Fraction of ``max_depth`` a pass may exceed it by instead of adding a pass.
 
     Returns
     -------
@@ -282,9 +292,12 @@ def depth_offsets(height, max_depth):
         return np.zeros((1, len(h)))
     d = positive(max_depth, "max_depth")
     top = float(h.max(initial=0.0))
-    n = max(int(math.ceil(top / d - 1e-9)), 1)
+    if not (0.0 <= slack < 1.0):
+        raise DataError(None, f"depth slack must be in [0, 1), got {slack!r}")
+    n = max(int(math.ceil(top / d - slack - 1e-9)), 1)
+    step = max(d, top / n)
     k = np.arange(1, n + 1)[:, None]
-    return np.maximum(h[None, :] - k * d, 0.0)
+    return np.maximum(h[None, :] - k * step, 0.0)
 
 
 def pass_areas(height, area, offsets):
