@@ -41,7 +41,6 @@ def _best(func, repeat):
 
 
 def _meshes(fork):
-    from deburr_lab import cad as sections
     from deburr_lab.io.mesh import load_mesh
     from deburr_lab.paths import data_file
     from deburr_lab.sim.castings import simple_casting

@@ -1,8 +1,8 @@
 """Benchmark: burrs -> robot path -> gouge/holder check, removal simulation and export (issue 15).
 
-Runs the fork case of :func:`deburr_lab.robot.cases.fork_flash_case` over the whole parting
+Runs the fork case of :func:`deburr_lab.studies.robot.fork_flash_case` over the whole parting
 line (flash over ~270 mm, 281 scanned sections) and the gate stub of
-:func:`~deburr_lab.robot.cases.fork_gate_case`, then times each stage of the robot side on that
+:func:`~deburr_lab.studies.robot.fork_gate_case`, then times each stage of the robot side on that
 path, best of ``--repeat`` runs, in CPU seconds (``time.process_time``: the machine is shared,
 wall time says more about the neighbours than about the code).
 
@@ -38,10 +38,10 @@ def main(argv=None):
     args = parser.parse_args(argv)
 
     from deburr_lab.robot.build import build_toolpath
-    from deburr_lab.robot.cases import fork_flash_case, fork_gate_case
     from deburr_lab.robot.collision import check_path
     from deburr_lab.robot.export import export_program
     from deburr_lab.robot.removal import simulate_removal
+    from deburr_lab.studies.robot import fork_flash_case, fork_gate_case
 
     results = {}
     for name, make in (("fork flash, whole parting line", lambda: fork_flash_case(20.0, 300.0)),

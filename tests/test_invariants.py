@@ -21,8 +21,8 @@ import pytest
 from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
 
-from deburr_lab.errors import DataError
 from deburr_lab.engine import process_profile
+from deburr_lab.errors import DataError
 from tests.world import default_model, make_profile
 
 SAME_MASK = 0.9

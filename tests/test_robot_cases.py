@@ -1,4 +1,4 @@
-"""deburr_lab.robot.cases: simulated burred parts from scan to a checked path (issue 15 req. 3).
+"""deburr_lab.studies.robot: simulated burred parts from scan to a checked path (issue 15 req. 3).
 
 The targets: >= 95 % of the burr volume removed, no gouge beyond 0.01 mm, holder clear. Each
 case scans a CAD-built part with the simulated LJ-X8080, fits every section and builds the path
@@ -6,7 +6,7 @@ from the burrs the sweep found (the plate case of test_robot_removal uses the pl
 """
 import pytest
 
-from deburr_lab.robot.cases import edge_case, fork_flash_case, fork_gate_case
+from deburr_lab.studies.robot import edge_case, fork_flash_case, fork_gate_case
 
 
 @pytest.mark.slow

@@ -125,8 +125,8 @@ def test_module_entry_point_without_traceback(csv, tmp_path):
 def test_path_options_for_inspect_parse_to_the_defaults_and_back():
     import argparse
 
+    from deburr_lab.cli.options import add_path_options, path_config
     from deburr_lab.robot.build import PathOptions
-    from deburr_lab.robot.cli import add_path_options, path_config
     from deburr_lab.robot.tool import Cutter
 
     parser = argparse.ArgumentParser()

@@ -7,8 +7,15 @@ import pytest
 
 from deburr_lab.errors import DataError
 from deburr_lab.robot.build import build_toolpath
-from deburr_lab.robot.export import FORMATS, export_program, read_program
-from deburr_lab.robot.export import gcode, krl, rapid, urscript
+from deburr_lab.robot.export import (
+    FORMATS,
+    export_program,
+    gcode,
+    krl,
+    rapid,
+    read_program,
+    urscript,
+)
 from deburr_lab.robot.export.frames import matrix_from_abc, parse_pose, pose_matrix, tool_frames
 from deburr_lab.robot.path import BurrSpan
 from deburr_lab.robot.tool import Cutter

@@ -19,7 +19,7 @@ ISSUE_KINDS = ("approach", "lead_in", "cut", "lead_out", "retract", "link")
 
 ROBOT_MODULES = ["tool", "path", "modifiers", "build", "collision", "removal", "export",
                  "export.frames", "export.krl", "export.rapid", "export.urscript",
-                 "export.gcode", "cli", "cases"]
+                 "export.gcode"]
 
 
 @pytest.mark.parametrize("name", ROBOT_MODULES)

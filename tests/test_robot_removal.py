@@ -5,14 +5,18 @@ import numpy as np
 import pytest
 import trimesh
 
-from deburr_lab.sim import mesh_burrs
 from deburr_lab.robot.build import build_toolpath
-from deburr_lab.robot.cases import plate_case
 from deburr_lab.robot.modifiers import bow_over
 from deburr_lab.robot.path import BurrSpan
-from deburr_lab.robot.removal import (_line_cylinder, removal_from_points, save_removal_png,
-                                      simulate_removal)
+from deburr_lab.robot.removal import (
+    _line_cylinder,
+    removal_from_points,
+    save_removal_png,
+    simulate_removal,
+)
 from deburr_lab.robot.tool import Cutter
+from deburr_lab.sim import mesh_burrs
+from deburr_lab.studies.robot import plate_case
 
 RADIUS, HEIGHT = 2.0, 1.0
 # trimesh.creation.cylinder(sections=32) is a 32-gon prism: its cross-section area

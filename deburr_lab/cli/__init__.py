@@ -10,10 +10,9 @@ import os
 import sys
 
 from deburr_lab import __version__
-from deburr_lab.cli import profile, report, scan
+from deburr_lab.cli import export, profile, report, scan
 from deburr_lab.cli.options import EXIT_BAD_INPUT, EXIT_INTERNAL, PROG, Parser, UsageError
 from deburr_lab.errors import DeburrLabError
-from deburr_lab.robot import cli as export
 
 __all__ = ['main', 'build_parser', 'COMMANDS']
 

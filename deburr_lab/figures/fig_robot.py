@@ -1,6 +1,6 @@
 """From burrs to a robot program (issue 15): the simulated removal along the robot path.
 
-One seeded run of :func:`deburr_lab.robot.cases.fork_flash_case`: flash on 24 mm of the fork's
+One seeded run of :func:`deburr_lab.studies.robot.fork_flash_case`: flash on 24 mm of the fork's
 parting line, scanned, fitted section by section, cut by the flank placement; the figure is the
 dexel map of the burr before and after the path (:func:`deburr_lab.robot.removal.plot_removal`).
 """
@@ -8,8 +8,8 @@ from pathlib import Path
 
 from deburr_lab.figures import figure, save_png
 from deburr_lab.paths import figures_dir
-from deburr_lab.robot.cases import fork_flash_case
 from deburr_lab.robot.removal import plot_removal
+from deburr_lab.studies.robot import fork_flash_case
 
 __all__ = ["fig15_robot_removal"]
 

@@ -7,7 +7,7 @@ and export to KUKA KRL, ABB RAPID, URScript and 5-axis G-code.
   lead arcs, passes, feed, ordering, bow loops, links; :func:`build_toolpath`;
 - :mod:`~deburr_lab.robot.collision` - gouge and holder checks against a mesh;
 - :mod:`~deburr_lab.robot.removal` - simulated removal of the burr volume (dexels);
-- :mod:`~deburr_lab.robot.export` - robot and CNC programs; :mod:`~deburr_lab.robot.cli` the
+- :mod:`~deburr_lab.robot.export` - robot and CNC programs; :mod:`deburr_lab.cli.export` the
   ``deburr-lab export`` command.
 
 Names are imported lazily so that the command line starts fast.

@@ -2,8 +2,14 @@
 
 ``from tests.world import make_profile, make_scan`` (see :mod:`tests.world.generator`).
 """
-from tests.world.generator import (SIGMA_RANGE, WorldProfile, WorldScan, default_model,
-                                   make_profile, make_scan)
+from tests.world.generator import (
+                                   SIGMA_RANGE,
+                                   WorldProfile,
+                                   WorldScan,
+                                   default_model,
+                                   make_profile,
+                                   make_scan,
+)
 from tests.world.shapes import FAMILY_HINT, MULTI_LEVEL, SHAPES
 
 __all__ = ["SIGMA_RANGE", "WorldProfile", "WorldScan", "default_model", "make_profile",

@@ -24,13 +24,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from deburr_lab.io.mesh import load_mesh
+from deburr_lab.paths import data_file
 from deburr_lab.robot.build import build_toolpath, spans_from_sweep
 from deburr_lab.robot.collision import check_path
 from deburr_lab.robot.modifiers import bow_over
 from deburr_lab.robot.path import BurrSpan
 from deburr_lab.robot.removal import simulate_removal
-from deburr_lab.io.mesh import load_mesh
-from deburr_lab.paths import data_file
 from deburr_lab.robot.tool import Cutter
 from deburr_lab.sim import mesh_burrs
 from deburr_lab.sim.fork import ForkBlade

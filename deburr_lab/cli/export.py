@@ -13,7 +13,7 @@ default: the CSV's ``feed_mm_s``). The files written are printed, the main progr
 
 Bad input - a missing or malformed CSV, NaN, an axis that is not a unit vector, no cut rows, an
 unknown format - is one line ``deburr-lab: error: TOOLPATH.csv: ...`` and exit code 2, and no file
-is written. (Its place on main: ``deburr_lab/cli/export.py``.)
+is written.
 """
 from __future__ import annotations
 
@@ -23,12 +23,9 @@ import math
 from deburr_lab.errors import DataError
 from deburr_lab.robot.export import FORMATS, MIN_LINES, export_program
 from deburr_lab.robot.export.frames import parse_pose
-from deburr_lab.robot.build import PathOptions
-from deburr_lab.robot.collision import GOUGE_TOL
 from deburr_lab.robot.path import read_toolpath_csv
-from deburr_lab.robot.tool import PLACEMENTS, Cutter
 
-__all__ = ["add_parser", "run", "NAME", "add_path_options", "path_config"]
+__all__ = ["add_parser", "run", "NAME"]
 
 NAME = "export"
 
@@ -102,61 +99,3 @@ def run(args):
     for f in files:
         print(f)
     return 0
-
-
-def _positive_option(option, allow_none=False):
-    def parse(text):
-        if allow_none and text.strip().lower() == "none":
-            return None
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{option} must be a number, got {text!r}") from None
-        if not (math.isfinite(value) and value > 0):
-            raise argparse.ArgumentTypeError(f"{option} must be a finite number > 0, got {text!r}")
-        return value
-
-    return parse
-
-
-def add_path_options(parser):
-    """The path options of issue 15 requirement 2, for a command that writes ``toolpath.csv``
-    (``inspect``): ``--placement``, ``--tool-radius``, ``--step``, ``--max-tilt-rate``,
-    ``--lead-radius``, ``--clearance``, ``--max-depth``, ``--feed``, ``--feed-min``,
-    ``--gouge-tol``; defaults from :class:`~deburr_lab.robot.tool.Cutter`,
-    :class:`~deburr_lab.robot.build.PathOptions` and :data:`~deburr_lab.robot.collision.GOUGE_TOL`.
-    """
-    opts, tool = PathOptions(), Cutter()
-    g = parser.add_argument_group("tool path (issue 15)")
-    g.add_argument("--placement", choices=PLACEMENTS, default=tool.placement,
-                   help="Fig. 7: flank (axis along the section contour) or end (axis along the "
-                        f"normal); default {tool.placement}")
-    g.add_argument("--tool-radius", type=_positive_option("--tool-radius"), default=tool.radius,
-                   metavar="MM", help=f"cutter radius (default {tool.radius:g})")
-    for name, unit, what in (("step", "MM", "contact spacing along a burr"),
-                             ("max-tilt-rate", "DEG_MM", "largest turn of the tool axis per mm "
-                                                         "('none': no smoothing)"),
-                             ("lead-radius", "MM", "lead-in/out arc radius"),
-                             ("clearance", "MM", "approach/retract height above the lead arcs"),
-                             ("max-depth", "MM", "depth of cut per pass ('none': one pass)"),
-                             ("feed", "MM_S", "fastest feed (small removal areas)"),
-                             ("feed-min", "MM_S", "feed at the largest removal area")):
-        field = name.replace("-", "_")
-        default = getattr(opts, field)
-        g.add_argument(f"--{name}", type=_positive_option(f"--{name}", allow_none=field in
-                                                          ("max_tilt_rate", "max_depth")),
-                       default=default, metavar=unit, help=f"{what} (default {default})")
-    g.add_argument("--gouge-tol", type=_positive_option("--gouge-tol"), default=GOUGE_TOL,
-                   metavar="MM", help=f"largest penetration into the reference (default {GOUGE_TOL})")
-    return g
-
-
-def path_config(args):
-    """``(Cutter, PathOptions, gouge_tol)`` from the options of :func:`add_path_options`."""
-    cutter = Cutter(radius=args.tool_radius, shank_radius=args.tool_radius,
-                    placement=args.placement)
-    opts = PathOptions(step=args.step, max_tilt_rate=args.max_tilt_rate,
-                       lead_radius=args.lead_radius, clearance=args.clearance,
-                       max_depth=args.max_depth, feed=args.feed, feed_min=args.feed_min)
-    return cutter, opts, args.gouge_tol
-
