@@ -10,16 +10,17 @@ import os
 import sys
 
 from deburr_lab import __version__
-from deburr_lab.cli import batch, profile, report, scan
+from deburr_lab.cli import batch, export, profile, report, scan
 from deburr_lab.cli.options import (EXIT_BAD_INPUT, EXIT_INTERNAL, PROG, Parser, UsageError,
-                                    check_outputs)
+                                    check_outputs, output_kinds)
 from deburr_lab.errors import DeburrLabError
 
 __all__ = ['main', 'build_parser', 'COMMANDS']
 
 
 #: Subcommands: name -> module with ``add_parser(subparsers)`` and ``run(args) -> exit code``.
-COMMANDS = {"profile": profile, "scan": scan, "report": report, "batch": batch}
+COMMANDS = {"profile": profile, "scan": scan, "report": report, "export": export,
+            "batch": batch}
 
 
 def build_parser():
@@ -28,9 +29,12 @@ def build_parser():
     parser.add_argument("--version", action="version", version=f"{PROG} {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
     sub.required = True
-    for command in COMMANDS.values():
-        command.add_parser(sub)
+    for name, command in COMMANDS.items():
+        _OUTPUT_KINDS[name] = output_kinds(command.add_parser(sub))
     return parser
+
+# name -> output_kinds() of its parser, filled by build_parser
+_OUTPUT_KINDS = {}
 
 def _input_of(args):
     return getattr(args, "input", None)
@@ -64,7 +68,7 @@ def main(argv=None):
         return _fail(err)
     where = _input_of(args)
     try:
-        check_outputs(args)
+        check_outputs(args, _OUTPUT_KINDS.get(args.command, {}))
         return COMMANDS[args.command].run(args)
     except DeburrLabError as err:
         path = getattr(err, "path", None) or where

@@ -1,11 +1,12 @@
 """Options shared by the commands (model, epsilon, threshold, sensor, cutter, seed, plan; how to
-read the input: units, CSV layout, x pitch; --quiet), the checks on output paths, the parser
-whose usage errors become one line, and the exit codes.
+read the input: units, CSV layout, x pitch; --quiet; the tool-path options of deburr_lab.robot),
+the checks on output paths, the parser whose usage errors become one line, and the exit codes.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 from pathlib import Path
 
@@ -14,6 +15,9 @@ from deburr_lab.io.formats import CSV_LAYOUTS
 from deburr_lab.io.units import UNITS
 from deburr_lab.plan.regions import load_plan
 from deburr_lab.progress import Reporter
+from deburr_lab.robot.build import PathOptions
+from deburr_lab.robot.collision import GOUGE_TOL
+from deburr_lab.robot.tool import PLACEMENTS, Cutter
 
 PROG = "deburr-lab"
 
@@ -128,6 +132,66 @@ def fit_kwargs(args):
 def json_bytes(obj):
     return (json.dumps(obj, allow_nan=False, separators=(",", ":")) + "\n").encode("ascii")
 
+
+# --- tool-path options (deburr_lab.robot), shared by the commands that write a tool path ---
+
+def _positive_option(option, allow_none=False):
+    def parse(text):
+        if allow_none and text.strip().lower() == "none":
+            return None
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{option} must be a number, got {text!r}") from None
+        if not (math.isfinite(value) and value > 0):
+            raise argparse.ArgumentTypeError(f"{option} must be a finite number > 0, got {text!r}")
+        return value
+
+    return parse
+
+
+def add_path_options(parser):
+    """The path options of issue 15 requirement 2, for a command that writes ``toolpath.csv``
+    (``inspect``): ``--placement``, ``--tool-radius``, ``--step``, ``--max-tilt-rate``,
+    ``--lead-radius``, ``--clearance``, ``--max-depth``, ``--feed``, ``--feed-min``,
+    ``--gouge-tol``; defaults from :class:`~deburr_lab.robot.tool.Cutter`,
+    :class:`~deburr_lab.robot.build.PathOptions` and :data:`~deburr_lab.robot.collision.GOUGE_TOL`.
+    """
+    opts, tool = PathOptions(), Cutter()
+    g = parser.add_argument_group("tool path (issue 15)")
+    g.add_argument("--placement", choices=PLACEMENTS, default=tool.placement,
+                   help="Fig. 7: flank (axis along the section contour) or end (axis along the "
+                        f"normal); default {tool.placement}")
+    g.add_argument("--tool-radius", type=_positive_option("--tool-radius"), default=tool.radius,
+                   metavar="MM", help=f"cutter radius (default {tool.radius:g})")
+    for name, unit, what in (("step", "MM", "contact spacing along a burr"),
+                             ("max-tilt-rate", "DEG_MM", "largest turn of the tool axis per mm "
+                                                         "('none': no smoothing)"),
+                             ("lead-radius", "MM", "lead-in/out arc radius"),
+                             ("clearance", "MM", "approach/retract height above the lead arcs"),
+                             ("max-depth", "MM", "depth of cut per pass ('none': one pass)"),
+                             ("feed", "MM_S", "fastest feed (small removal areas)"),
+                             ("feed-min", "MM_S", "feed at the largest removal area")):
+        field = name.replace("-", "_")
+        default = getattr(opts, field)
+        g.add_argument(f"--{name}", type=_positive_option(f"--{name}", allow_none=field in
+                                                          ("max_tilt_rate", "max_depth")),
+                       default=default, metavar=unit, help=f"{what} (default {default})")
+    g.add_argument("--gouge-tol", type=_positive_option("--gouge-tol"), default=GOUGE_TOL,
+                   metavar="MM", help=f"largest penetration into the reference (default {GOUGE_TOL})")
+    return g
+
+
+def path_config(args):
+    """``(Cutter, PathOptions, gouge_tol)`` from the options of :func:`add_path_options`."""
+    cutter = Cutter(radius=args.tool_radius, shank_radius=args.tool_radius,
+                    placement=args.placement)
+    opts = PathOptions(step=args.step, max_tilt_rate=args.max_tilt_rate,
+                       lead_radius=args.lead_radius, clearance=args.clearance,
+                       max_depth=args.max_depth, feed=args.feed, feed_min=args.feed_min)
+    return cutter, opts, args.gouge_tol
+
+
 def add_read_options(p, layouts=True):
     """How to read the input scan: ``--units`` (every command), ``--layout``, ``--x-pitch``,
     ``--x-offset`` (CSV scans; ``layouts=False`` for one-profile commands)."""
@@ -181,18 +245,25 @@ def reporter(args):
     return Reporter.from_args(args)
 
 
-#: Output options: argparse dest -> (option, "file" or "folder").
-OUTPUT_OPTIONS = {"json_out": ("--json", "file"), "npz_out": ("--npz", "file"),
-                  "out": ("--out", "folder")}
+#: Output options by argparse dest; :func:`output_kinds` tells files from folders.
+OUTPUT_DESTS = ("json_out", "npz_out", "out")
 
 
-def check_outputs(args):
+def output_kinds(p):
+    """``{dest: (option, "file" or "folder")}`` of a command parser's output options (an
+    option whose metavar is ``DIR`` is a folder: ``report --out DIR``, ``export --out FILE``)."""
+    return {a.dest: (a.option_strings[0], "folder" if a.metavar == "DIR" else "file")
+            for a in p._actions if a.dest in OUTPUT_DESTS and a.option_strings}
+
+
+def check_outputs(args, kinds):
     """DataError naming the OUTPUT when an output path cannot be what its option needs.
 
-    A file output must not be a folder, nor the input, and its folder must exist and be
-    writable; a folder output must not be an existing file. Checked before any work is done."""
+    ``kinds`` is :func:`output_kinds` of the command's parser. A file output must not be a
+    folder, nor the input, and its folder must exist and be writable; a folder output must not
+    be an existing file. Checked before any work is done."""
     inputs = [Path(p).resolve() for p in _inputs(args)]
-    for dest, (option, kind) in OUTPUT_OPTIONS.items():
+    for dest, (option, kind) in kinds.items():
         value = getattr(args, dest, None)
         if value is None:
             continue
