@@ -28,6 +28,7 @@ from deburr_lab.io.sick import load_sick
 from deburr_lab.models import Line
 from deburr_lab.paths import figures_dir
 from deburr_lab.sim.synthetic import make_profile
+from deburr_lab.viz.style import COLORS, figsize, format_length, format_measurement, scale_bar
 
 __all__ = ["fig04_scans", "fig06_ransac", "fig13_edge", "fig13_real", "edge_profile",
            "parting_profile", "real_profiles", "cutter_circle"]
@@ -45,8 +46,8 @@ CYLINDER = ("AnalyzeHeightMap", 400, (-40.0, 22.5))
 # groove's top faces and floor scatter ~15 um, the prism's faces (0.2 mm pitch, 75 points) ~0.15 mm,
 # the cylinder ~30 um.
 REAL_THRESHOLD = {"groove": 0.05, "prism": 0.3, "cylinder": 0.1}
-C_FACE1, C_FACE2, C_OUT, C_BURR, C_PTS = "C0", "C2", "0.7", "C3", "0.35"
-
+C_FACE1, C_FACE2, C_FACE3 = COLORS["fit"], COLORS["fit2"], COLORS["fit3"]
+C_OUT, C_BURR, C_PTS = COLORS["outlier"], COLORS["burr"], COLORS["points"]
 
 def _out(out):
 
@@ -114,38 +115,82 @@ def _sensor_of(prof):
     return np.asarray(prof.sensor, float)
 
 
-def _mark_burr(ax, prof):
+def _mark_burr(ax, prof, **kw):
     truth = prof.burr[prof.valid]
     pts = prof.points
-    ax.plot(pts[truth, 0], pts[truth, 1], ".", ms=2.5, color=C_BURR, label="planted burr")
+    return ax.plot(pts[truth, 0], pts[truth, 1], ".", ms=2.0, color=C_BURR, label="planted burr",
+                   **kw)[0]
 
 
-@figure("fig04_scans", paper="Fig. 4", notebook="03-ransac-fitting.py")
+def _burr_inset(ax, prof, bounds, half_width=1.6):
+    """A close-up of the planted burr in an inset (equal aspect, scale bar), linked to the panel."""
+    pts = prof.points
+    truth = prof.burr[prof.valid]
+    xb = pts[truth, 0]
+    xc = 0.5 * (xb.min() + xb.max())
+    near = np.abs(pts[:, 0] - xc) < half_width
+    z = pts[near, 1]
+    pad = 0.25 * np.ptp(z) + 0.05
+    ins = ax.inset_axes(bounds)
+    ins.plot(pts[near & ~truth, 0], pts[near & ~truth, 1], ".", ms=1.2, color=C_PTS)
+    ins.plot(pts[near & truth, 0], pts[near & truth, 1], ".", ms=1.6, color=C_BURR)
+    ins.set_xlim(xc - half_width, xc + half_width)
+    ins.set_ylim(z.min() - pad, z.max() + pad)
+    ins.set_aspect("equal", adjustable="datalim")
+    ins.set_xticks([])
+    ins.set_yticks([])
+    for side in ("top", "right"):
+        ins.spines[side].set_visible(True)
+    height = prof.burr_segments[0]["height_mm"] if prof.burr_segments else np.ptp(z)
+    ins.set_title(f"burr, {format_length(height)} high", fontsize=6.5, pad=2)
+    scale_bar(ins, 1.0, loc="lower right")
+    ax.indicate_inset_zoom(ins, edgecolor="0.4", lw=0.6)
+    return ins
+
+
+@figure("fig04_scans", paper="Fig. 4", notebook="03-ransac-fitting.py",
+        caption="Contour scans with the burr at the centre of the scan, as the paper's Fig. 4 "
+                "asks: (a) a processed edge (convex corner, a 0.35 mm triangular burr on the "
+                "vertex), (b) a parting line on a curved (poly4) surface with a 0.4 mm flash. "
+                "Seeded synthetic LJ-X8080 profiles (3,200 points over 32 mm, 5 µm noise), drawn "
+                "to scale. The laser fan (blue) opens from the sensor 73 mm above the part, "
+                "beyond the top of the panel; insets: the burr close up (scale bar 1 mm).")
 def fig04_scans(out=None):
     """Contour scans with the burr at the centre of the scan (processed edge, parting line)."""
     plt = _plt()
-    fig, axes = plt.subplots(1, 2, figsize=(11.0, 4.2))
+    fig, axes = plt.subplots(1, 2, figsize=figsize("double", 68.0))
+    handles = []
     for ax, prof, title in ((axes[0], edge_profile(0.0), "(a) processed edge"),
                             (axes[1], parting_profile(0.0), "(b) parting line / riser")):
         pts = prof.points
         sensor = _sensor_of(prof)
-        top = float(np.nanmax(pts[:, 1]))
         lo, hi = prof.x_range
-        # The laser fan (shortened: the sensor stands ~73 mm above the part).
-        apex = np.array([0.5 * (lo + hi), top + 12.0])
+        zmin = float(np.nanmin(pts[:, 1]))
+        top = zmin + 19.0          # both panels show 19 mm of height: the same scale
+        # The laser fan is drawn to scale: from the sensor (far above the panel) to the ends of
+        # the profile; it leaves the panel through the top edge.
         for xe in (lo, hi):
             z_end = pts[np.argmin(np.abs(pts[:, 0] - xe)), 1]
-            ax.plot([apex[0], xe], [apex[1], z_end], color="C1", lw=0.8, alpha=0.6)
-        ax.plot(*apex, marker="v", color="C1", ms=9, label=f"sensor (at z = {sensor[1]:.0f} mm)")
-        ax.plot(pts[:, 0], pts[:, 1], ".", ms=1.2, color=C_PTS, label="profile (3,200 points)")
-        _mark_burr(ax, prof)
-        ax.axvline(0.5 * (lo + hi), color="0.6", lw=0.6, ls=":")
-        ax.set_title(f"{title}: burr at the scan centre")
+            fan = ax.plot([sensor[0], xe], [sensor[1], z_end], color=COLORS["laser"], lw=0.8,
+                          label=f"laser fan, from the sensor at z = {sensor[1]:.0f} mm")[0]
+        ax.annotate(f"to the sensor\n(z = {sensor[1]:.0f} mm)", xy=(sensor[0], top),
+                    xytext=(0, -14), textcoords="offset points", ha="center", va="top",
+                    fontsize=6.5, color=COLORS["laser"],
+                    arrowprops=dict(arrowstyle="->", color=COLORS["laser"], lw=0.7))
+        prof_line = ax.plot(pts[:, 0], pts[:, 1], ".", ms=0.8, color=C_PTS,
+                            label=f"profile ({len(pts):,} points)")[0]
+        burr = _mark_burr(ax, prof)
+        centre = ax.axvline(0.5 * (lo + hi), color="0.5", lw=0.5, ls=":",
+                            label="scan centre")
+        _burr_inset(ax, prof, [0.62, 0.52, 0.35, 0.3] if ax is axes[0] else [0.62, 0.3, 0.35, 0.3])
+        ax.set_title(title)
         ax.set_xlabel("x (mm)")
         ax.set_ylabel("z (mm)")
-        ax.set_aspect("equal", adjustable="datalim")
-        ax.legend(loc="lower center", fontsize=7, frameon=False)
-    fig.tight_layout()
+        ax.set_xlim(lo - 1.0, hi + 1.0)
+        ax.set_ylim(zmin - 1.0, top)
+        ax.set_aspect("equal", adjustable="box")
+        handles = [prof_line, burr, fan, centre]
+    fig.legend(handles=handles, loc="outside lower center", ncol=4, frameon=False)
     return [save_png(fig, _out(out) / "fig04_scans.png")]
 
 
@@ -156,32 +201,37 @@ def _curve(model):
     return model.evaluate()
 
 
-def _panel_fit(ax, pts, inl_sets, models, colors, labels, burr, title, note):
+def _panel_fit(ax, pts, inl_sets, models, colors, labels, burr, title):
     used = np.zeros(pts.shape[0], bool)
     for inl in inl_sets:
         used |= inl
-    ax.plot(pts[~used, 0], pts[~used, 1], ".", ms=1.5, color=C_OUT, label="outliers")
+    ax.plot(pts[~used, 0], pts[~used, 1], ".", ms=1.2, color=C_OUT, label="outliers")
     for inl, model, col, lab in zip(inl_sets, models, colors, labels):
-        ax.plot(pts[inl, 0], pts[inl, 1], ".", ms=1.2, color=col, alpha=0.5)
+        ax.plot(pts[inl, 0], pts[inl, 1], ".", ms=1.0, color=col, alpha=0.5)
         curve = _curve(model)
-        ax.plot(curve[:, 0], curve[:, 1], "-", color=col, lw=1.4, label=lab)
+        ax.plot(curve[:, 0], curve[:, 1], "-", color=col, lw=1.0, label=lab)
     if burr is not None:
         burr, spikes = burr
-        ax.plot(pts[burr, 0], pts[burr, 1], ".", ms=2.5, color=C_BURR, label="burr (f > eps)")
-        ax.plot(pts[spikes, 0], pts[spikes, 1], "x", ms=3, color="C1", label="spikes")
-    ax.set_title(title, fontsize=10)
-    ax.text(0.02, 0.03, note, transform=ax.transAxes, fontsize=7, va="bottom")
+        ax.plot(pts[burr, 0], pts[burr, 1], ".", ms=2.0, color=C_BURR, label="burr (f > ε)")
+        ax.plot(pts[spikes, 0], pts[spikes, 1], "x", ms=2.5, mew=0.6, color=COLORS["spike"],
+                label="spikes (1-3 points)")
+    ax.set_title(title)
     ax.set_xlabel("x (mm)")
     ax.set_ylabel("z (mm)")
-    ax.legend(loc="upper right", fontsize=7, frameon=False)
 
 
-@figure("fig06_ransac", paper="Fig. 6", notebook="03-ransac-fitting.py")
+@figure("fig06_ransac", paper="Fig. 6", notebook="03-ransac-fitting.py",
+        caption="RANSAC fits with 30 % planted outliers (multipath clutter below the surface, "
+                "spikes above it): (a) a processed edge fitted by fit_corner (a RANSAC line, then "
+                "a second line on the points left), (b) a parting line fitted by ransac(poly4) "
+                "(MSAC scoring with local optimisation). Burr points are the chains of at least 4 "
+                "points more than ε outside the fit on the sensor side; the titles give the "
+                "automatic inlier threshold and the iterations against the adaptive bound t_max.")
 def fig06_ransac(out=None, outlier_fraction=0.3):
     """RANSAC fits of a processed edge (two lines) and a parting line (poly4), burrs marked."""
 
     plt = _plt()
-    fig, axes = plt.subplots(1, 2, figsize=(11.0, 4.2))
+    fig, axes = plt.subplots(1, 2, figsize=figsize("double", 70.0))
     edge = edge_profile(outlier_fraction)
     pts = edge.points
     res = fit_corner(pts, rng=SEED)
@@ -190,35 +240,41 @@ def fig06_ransac(out=None, outlier_fraction=0.3):
     f1, f2 = res.fits
     _panel_fit(axes[0], pts, [res.inliers1, res.inliers2], res.lines, [C_FACE1, C_FACE2],
                ["face 1 (RANSAC line)", "face 2 (line on the rest)"], burr,
-               "(a) processed edge: fit_corner",
-               f"threshold {res.threshold * 1e3:.1f} um; iterations {f1.iterations} + "
-               f"{f2.iterations} (t_max {f1.t_max}, {f2.t_max}); corner sigma "
-               f"{res.corner_sigma.max() * 1e3:.2f} um")
+               f"(a) processed edge, fit_corner: threshold {format_length(res.threshold)},\n"
+               f"{f1.iterations} + {f2.iterations} iterations (t_max {f1.t_max} + {f2.t_max})")
     part = parting_profile(outlier_fraction)
     pts = part.points
     fit = ransac(pts, "poly4", rng=SEED)
     eps = fit.threshold + 3.0 * part.noise
     burr = _burr_mask(fit.model, part, eps)
     _panel_fit(axes[1], pts, [fit.inliers], [fit.model], [C_FACE1], ["poly4 (MSAC + LO)"], burr,
-               "(b) parting line / riser: ransac(poly4)",
-               f"threshold {fit.threshold * 1e3:.1f} um; iterations {fit.iterations} "
-               f"(t_max {fit.t_max}); inliers {fit.n_inliers}/{len(pts)}")
-    for ax in axes:
-        ax.set_ylim(None, ax.get_ylim()[1] + 0.2 * np.ptp(ax.get_ylim()))
-    fig.tight_layout()
+               f"(b) parting line, ransac(poly4): threshold {format_length(fit.threshold)},\n"
+               f"{fit.iterations} iterations (t_max {fit.t_max}), "
+               f"{fit.n_inliers:,} of {len(pts):,} points inliers")
+    handles, labels = axes[0].get_legend_handles_labels()
+    h1, l1 = axes[1].get_legend_handles_labels()
+    handles.insert(3, h1[1])
+    labels.insert(3, l1[1])
+    fig.legend(handles, labels, loc="outside lower center", ncol=6, frameon=False,
+               markerscale=2)
     return [save_png(fig, _out(out) / "fig06_ransac.png")]
 
 
 def _draw_cutter(ax, res, sensor=None, radius=TOOL_RADIUS):
     centre, concave = cutter_circle(res, radius, sensor)
     t = np.linspace(0, 2 * np.pi, 200)
-    ax.plot(centre[0] + radius * np.cos(t), centre[1] + radius * np.sin(t), color=C_BURR, lw=1.2,
-            label=f"cutter, r = {radius:g} mm")
-    ax.plot(*centre, "+", color=C_BURR, ms=8)
+    ax.plot(centre[0] + radius * np.cos(t), centre[1] + radius * np.sin(t), color=COLORS["cutter"],
+            lw=1.0, label=f"cutter, r = {radius:g} mm")
+    ax.plot(*centre, "+", color=COLORS["cutter"], ms=5)
     return centre, concave
 
 
-@figure("fig13_edge", paper="Fig. 13", notebook="03-ransac-fitting.py")
+@figure("fig13_edge", paper="Fig. 13", notebook="03-ransac-fitting.py",
+        caption="The two-line processed edge of the paper's Fig. 13, step by step, on a seeded "
+                "synthetic profile with 30 % outliers: (a) the contour information, (b) the first "
+                "RANSAC line and its inliers, (c) the second line fitted on the points the first "
+                "left, (d) the corner (intersection of the two lines, with its standard deviation "
+                "from the line covariances) and the 6 mm cutter rolling round the convex vertex.")
 def fig13_edge(out=None, outlier_fraction=0.3):
     """Two-line processed edge: (a) contour, (b) first line, (c) second line, (d) cutter."""
 
@@ -227,43 +283,50 @@ def fig13_edge(out=None, outlier_fraction=0.3):
     pts = prof.points
     res = fit_corner(pts, rng=SEED)
     l1, l2 = res.lines
-    fig, axes = plt.subplots(2, 2, figsize=(10.0, 7.0), sharex=True, sharey=True)
+    fig, axes = plt.subplots(2, 2, figsize=figsize("double", 112.0), sharex=True, sharey=True)
     ax = axes[0, 0]
-    ax.plot(pts[:, 0], pts[:, 1], ".", ms=1.2, color=C_PTS)
-    ax.set_title("(a) contour information", fontsize=10)
+    ax.plot(pts[:, 0], pts[:, 1], ".", ms=1.0, color=C_PTS, label="profile points")
+    ax.set_title("(a) contour information")
     ax = axes[0, 1]
-    ax.plot(pts[~res.inliers1, 0], pts[~res.inliers1, 1], ".", ms=1.2, color=C_OUT)
-    ax.plot(pts[res.inliers1, 0], pts[res.inliers1, 1], ".", ms=1.2, color=C_FACE1)
+    ax.plot(pts[~res.inliers1, 0], pts[~res.inliers1, 1], ".", ms=1.0, color=C_OUT,
+            label="not on the line")
+    ax.plot(pts[res.inliers1, 0], pts[res.inliers1, 1], ".", ms=1.0, color=C_FACE1)
     c = l1.evaluate()
-    ax.plot(c[:, 0], c[:, 1], color=C_FACE1, lw=1.4)
-    ax.set_title(f"(b) first line: {res.inliers1.sum()} inliers", fontsize=10)
+    ax.plot(c[:, 0], c[:, 1], color=C_FACE1, lw=1.0, label="first line")
+    ax.set_title(f"(b) first line: {res.inliers1.sum():,} inliers")
     ax = axes[1, 0]
     rest = ~res.inliers1
-    ax.plot(pts[rest & ~res.inliers2, 0], pts[rest & ~res.inliers2, 1], ".", ms=1.2, color=C_OUT)
-    ax.plot(pts[res.inliers2, 0], pts[res.inliers2, 1], ".", ms=1.2, color=C_FACE2)
+    ax.plot(pts[rest & ~res.inliers2, 0], pts[rest & ~res.inliers2, 1], ".", ms=1.0, color=C_OUT)
+    ax.plot(pts[res.inliers2, 0], pts[res.inliers2, 1], ".", ms=1.0, color=C_FACE2)
     c = l2.evaluate()
-    ax.plot(c[:, 0], c[:, 1], color=C_FACE2, lw=1.4)
-    ax.set_title(f"(c) second line on the {rest.sum()} points left: {res.inliers2.sum()} inliers",
-                 fontsize=10)
+    ax.plot(c[:, 0], c[:, 1], color=C_FACE2, lw=1.0, label="second line")
+    ax.set_title(f"(c) second line on the {rest.sum():,} points left: "
+                 f"{res.inliers2.sum():,} inliers")
     ax = axes[1, 1]
-    ax.plot(pts[:, 0], pts[:, 1], ".", ms=1.0, color=C_PTS)
+    ax.plot(pts[:, 0], pts[:, 1], ".", ms=0.8, color=C_PTS)
     v = res.corner
     for line, col in ((l1, C_FACE1), (l2, C_FACE2)):
         c = line.evaluate()
-        ax.plot(c[:, 0], c[:, 1], color=col, lw=1.4)
+        ax.plot(c[:, 0], c[:, 1], color=col, lw=1.0)
     _draw_cutter(ax, res, _sensor_of(prof))
-    sx, sz = res.corner_sigma * 1e3
-    ax.plot(*v, "o", mfc="none", color="k", ms=7,
-            label=f"corner ({v[0]:.4f}, {v[1]:.4f}) mm\nsigma ({sx:.2f}, {sz:.2f}) um")
-    ax.set_title("(d) corner and cutter (6 mm)", fontsize=10)
-    ax.legend(loc="lower center", fontsize=7, frameon=False)
+    sx, sz = res.corner_sigma
+    ax.plot(*v, "o", mfc="none", color="k", ms=4, mew=0.7, label="corner")
+    ax.annotate(f"corner x = {format_measurement(v[0], sx, 'µm')}\n"
+                f"z = {format_measurement(v[1], sz, 'µm')}", v, xytext=(-40, 32),
+                textcoords="offset points", fontsize=6.5, ha="right",
+                arrowprops=dict(arrowstyle="->", lw=0.6, color="k"))
+    ax.set_title("(d) corner and cutter (6 mm end mill)")
     for a in axes.ravel():
         a.set_aspect("equal", adjustable="box")
     for a in axes[1]:
         a.set_xlabel("x (mm)")
     for a in axes[:, 0]:
         a.set_ylabel("z (mm)")
-    fig.tight_layout()
+    handles = []
+    for a in axes.ravel():
+        handles += a.get_legend_handles_labels()[0]
+    fig.legend(handles=handles, loc="outside lower center", ncol=len(handles), frameon=False,
+               markerscale=3)
     return [save_png(fig, _out(out) / "fig13_edge.png")]
 
 
@@ -307,62 +370,73 @@ def fit_groove(points, threshold=REAL_THRESHOLD["groove"], n_lines=3, rng=SEED):
     return fits
 
 
-@figure("fig13_real", paper="Figs. 6 and 13 (real SICK profiles)", notebook="03-ransac-fitting.py")
+@figure("fig13_real", paper="Figs. 6 and 13 (real SICK profiles)", notebook="03-ransac-fitting.py",
+        caption="The same fits on real SICK height-map rows (data/README.md): (a) StripGroove row "
+                "275 across the groove, three sequential RANSAC lines (left top face, floor, right "
+                "top face); the groove walls lie in the laser's shadow, so the floor's ends mark "
+                "them; the rounded edges are what no line explains. (b) AnalyzeHeightMap row 40 "
+                "across the triangular prism: fit_corner gives the apex and the 6 mm cutter "
+                "touches it. (c) Row 400 across the lying cylinder: a head/tail split into the "
+                "base-plate line and a circle arc.")
 def fig13_real(out=None):
     """Real SICK profiles: groove walls (sequential lines), prism apex (corner + cutter),
     lying cylinder (head/tail split: line + circle)."""
 
     plt = _plt()
     prof = real_profiles()
-    fig, axes = plt.subplots(1, 3, figsize=(14.0, 4.4))
+    fig, axes = plt.subplots(1, 3, figsize=figsize("double", 66.0))
     ax = axes[0]
     pts = prof["groove"]
     fits = fit_groove(pts)
     used = np.zeros(pts.shape[0], bool)
-    for (model, mask), col in zip(fits, (C_FACE1, C_FACE2, "C4")):
-        used |= mask
-        ax.plot(pts[mask, 0], pts[mask, 1], ".", ms=1.5, color=col)
-        c = model.evaluate()
-        ax.plot(c[:, 0], c[:, 1], color=col, lw=1.2)
-    ax.plot(pts[~used, 0], pts[~used, 1], ".", ms=2.0, color=C_BURR, label="rounded edges")
-    # Groove walls: where the floor ends and where the top faces end.
     floor = min(fits, key=lambda f: f[0].evaluate()[:, 1].mean())
+    floor_x = float(pts[floor[1], 0].mean())
+    for (model, mask), col in zip(fits, (C_FACE1, C_FACE2, C_FACE3)):
+        used |= mask
+        xs = pts[mask, 0]
+        side = "left" if xs.mean() < floor_x else "right"
+        name = "floor" if model is floor[0] else f"{side} top face"
+        ax.plot(pts[mask, 0], pts[mask, 1], ".", ms=1.0, color=col)
+        c = model.evaluate(x_range=(xs.min(), xs.max()), n=2)
+        ax.plot(c[:, 0], c[:, 1], color=col, lw=1.0, label=f"line: {name}")
+    ax.plot(pts[~used, 0], pts[~used, 1], ".", ms=1.5, color=C_BURR, label="rounded edges")
     fx = pts[floor[1], 0]
-    for xw in (fx.min(), fx.max()):
-        ax.axvline(xw, color="0.5", lw=0.8, ls="--")
-    ax.set_title(f"(a) StripGroove row {GROOVE[1]}: 3 sequential lines; groove walls (floor ends,\n"
-                 f"the walls are in the laser shadow) at x = {fx.min():.2f}, {fx.max():.2f} mm",
-                 fontsize=9)
-    ax.legend(loc="center left", fontsize=7, frameon=False)
+    for xw, ha, dx in ((fx.min(), "right", -2), (fx.max(), "left", 2)):
+        ax.axvline(xw, color="0.5", lw=0.6, ls="--")
+        ax.annotate(f"wall\nx = {xw:.2f} mm", (xw, 68.0), xytext=(dx, 0),
+                    textcoords="offset points", ha=ha, va="center", fontsize=6.5, color="0.3")
+    ax.set_title(f"(a) StripGroove row {GROOVE[1]}: three sequential lines")
+    ax.legend(loc="center left", bbox_to_anchor=(0.0, 0.62), frameon=False)
     ax = axes[1]
     pts = prof["prism"]
     res = fit_corner(pts, threshold=REAL_THRESHOLD["prism"], rng=SEED, min_face=8)
     _panel_fit(ax, pts, [res.inliers1, res.inliers2], res.lines, [C_FACE1, C_FACE2],
-               ["face 1", "face 2"], None,
-               f"(b) prism row {PRISM[1]}: fit_corner, apex ({res.corner[0]:.2f}, "
-               f"{res.corner[1]:.2f}) mm", f"apex sigma {res.corner_sigma.max() * 1e3:.1f} um")
+               ["face 1", "face 2"], None, f"(b) prism row {PRISM[1]}: fit_corner")
     _draw_cutter(ax, res)
+    apex = res.corner
+    sigma = float(res.corner_sigma.max())
+    ax.annotate(f"apex ({apex[0]:.2f}, {apex[1]:.2f}) mm\n± {format_length(sigma)}", apex,
+                xytext=(0, -50), textcoords="offset points", ha="center", fontsize=6.5,
+                arrowprops=dict(arrowstyle="->", lw=0.6))
     ax.set_aspect("equal", adjustable="datalim")
-    ax.legend(loc="lower center", fontsize=7, frameon=False)
+    ax.legend(loc="lower center", frameon=False, ncol=2)
     ax = axes[2]
     pts = prof["cylinder"]
     ht = fit_head_tail(pts, "line", "circle", threshold=REAL_THRESHOLD["cylinder"], rng=SEED)
     head = pts[:, 0] < ht.split_x
-    ax.plot(pts[~ht.inliers, 0], pts[~ht.inliers, 1], ".", ms=2.0, color=C_OUT, label="outliers")
-    ax.plot(pts[ht.inliers & head, 0], pts[ht.inliers & head, 1], ".", ms=1.5, color=C_FACE1)
-    ax.plot(pts[ht.inliers & ~head, 0], pts[ht.inliers & ~head, 1], ".", ms=1.5, color=C_FACE2)
+    ax.plot(pts[~ht.inliers, 0], pts[~ht.inliers, 1], ".", ms=1.5, color=C_OUT, label="outliers")
+    ax.plot(pts[ht.inliers & head, 0], pts[ht.inliers & head, 1], ".", ms=1.0, color=C_FACE1)
+    ax.plot(pts[ht.inliers & ~head, 0], pts[ht.inliers & ~head, 1], ".", ms=1.0, color=C_FACE2)
     c = _curve(ht.head.model)
-    ax.plot(c[:, 0], c[:, 1], color=C_FACE1, lw=1.2, label="head: line (base plate)")
+    ax.plot(c[:, 0], c[:, 1], color=C_FACE1, lw=1.0, label="head: line (base plate)")
     c = _curve(ht.tail.model)
     r = ht.tail.model.params["r"]
-    ax.plot(c[:, 0], c[:, 1], color=C_FACE2, lw=1.2, label=f"tail: circle, r = {r:.2f} mm")
-    ax.axvline(ht.split_x, color="0.5", lw=0.8, ls="--")
-    ax.set_title(f"(c) cylinder row {CYLINDER[1]}: head/tail split at x = {ht.split_x:.2f} mm",
-                 fontsize=9)
+    ax.plot(c[:, 0], c[:, 1], color=C_FACE2, lw=1.0, label=f"tail: circle, r = {r:.2f} mm")
+    ax.axvline(ht.split_x, color="0.5", lw=0.6, ls="--", label=f"split, x = {ht.split_x:.2f} mm")
+    ax.set_title(f"(c) cylinder row {CYLINDER[1]}: line + circle")
     ax.set_aspect("equal", adjustable="datalim")
-    ax.legend(loc="upper left", fontsize=7, frameon=False)
+    ax.legend(loc="upper left", frameon=False)
     for a in axes:
         a.set_xlabel("x (mm)")
         a.set_ylabel("z (mm)")
-    fig.tight_layout()
     return [save_png(fig, _out(out) / "fig13_real.png")]
