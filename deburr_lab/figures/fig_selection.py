@@ -4,7 +4,7 @@ is known) and on real SICK profiles (StripGroove's groove block, AnalyzeHeightMa
 cylinder).
 
 Each column is one case: the profile with the fitted model on top, its residual plot below
-(um, grey band +/- 2 noise), titled with the verdict of :func:`deburr_lab.selection.select_model`
+(µm, grey band ± 2σ noise), and the statistics against their limits below, titled with the verdict of :func:`deburr_lab.selection.select_model`
 for that model (R^2, robust residual scale in noise units, Durbin-Watson, structure).
 """
 import math
@@ -16,13 +16,17 @@ from deburr_lab import selection
 from deburr_lab.figures import figure, save_png
 from deburr_lab.io.sick import load_sick
 from deburr_lab.paths import figures_dir
+from deburr_lab.selection.residuals import DW_BAND, RUNS_LIMIT, SPREAD_LIMIT, STRUCTURE_LIMIT
+from deburr_lab.selection.select import NOISE_FACTOR
 from deburr_lab.viz import plotting
+from deburr_lab.viz.style import COLORS, figsize
 
 __all__ = ["synthetic_cases", "real_cases", "residual_figure", "fig03_residuals",
            "fig03_residuals_real", "ARC_CANDIDATES", "REAL"]
 
 X0, Z0 = 700.0, 50.0      # robot coordinates of the synthetic profiles, mm
 NOISE = 0.005             # the LJ-X8080 preset of deburr_lab.synthetic, mm
+ALPHA = 0.01              # significance level of select_model's residual tests (its default)
 
 
 def _out(out):
@@ -50,10 +54,10 @@ def synthetic_cases(seed=2022, n_points=1600):
     arc = Z0 - r + np.sqrt(r * r - (xa - X0) ** 2)
     c = np.column_stack([xa, arc + rng.normal(0, NOISE, xa.size)])
     return [
-        dict(label="(a) line on a slightly curved face", points=a, model="line", noise=None),
-        dict(label="(b) line, noise growing along x", points=b, model="line", noise=None),
+        dict(label="(a) line, slightly curved face", points=a, model="line", noise=None),
+        dict(label="(b) line, noise growing in x", points=b, model="line", noise=None),
         dict(label="(c) line on an arc: unsuitable", points=c, model="line", noise=None),
-        dict(label="accepted: circle on the arc", points=c, model="circle", noise=None),
+        dict(label="(d) accepted: circle on the arc", points=c, model="circle", noise=None),
     ]
 
 
@@ -85,13 +89,13 @@ def real_cases(**params):
     plane, arc = window(cyl, p["plane"]), window(cyl, p["arc"])
     chosen = selection.select_model(arc, candidates=ARC_CANDIDATES)
     return [
-        dict(label=f"(a) line on StripGroove's block top (row {p['groove_row']})", points=top,
+        dict(label=f"(a) line, StripGroove top (row {p['groove_row']})", points=top,
              model="line", noise=None),
-        dict(label=f"(b) line on the plane under the cylinder (row {p['cylinder_row']})",
+        dict(label=f"(b) line, plane (row {p['cylinder_row']})",
              points=plane, model="line", noise=None),
-        dict(label="(c) circle on the cylinder arc: unsuitable", points=arc, model="circle",
+        dict(label="(c) circle on the arc: unsuitable", points=arc, model="circle",
              noise=None),
-        dict(label=f"accepted on the arc: {chosen.name}", points=arc, model=chosen.name,
+        dict(label=f"(d) accepted: {chosen.name}", points=arc, model=chosen.name,
              noise=None),
     ]
 
@@ -104,45 +108,97 @@ def _verdict(points, model_name, noise):
     return sel.model, sel.table[0], sel
 
 
-def residual_figure(cases, title):
-    """Profile-and-fit over residual-plot columns, one per case -> the matplotlib Figure."""
+def criteria_rows(row, alpha=ALPHA):
+    """The residual-plot statistics of one candidate next to the limits they are judged by.
+
+    Returns a list of ``(name, value, limit, ok)``; the limits and rules are the selector's own
+    (:mod:`deburr_lab.selection.residuals`; ``NOISE_FACTOR`` and ``r2_threshold = 0.99`` of
+    :func:`deburr_lab.selection.select_model`): a statistic beyond its limit fails only when its
+    test is also significant (p < ``alpha``); R² and the scale are alternatives (either passes).
+    """
+    r2 = row["r2"]
+    lo, hi = DW_BAND
+    runs_ok = not (row["runs_pvalue"] < alpha and row["runs_ratio"] < RUNS_LIMIT)
+    spread_ok = not (row["levene_pvalue"] < alpha and row["spread_ratio"] > SPREAD_LIMIT)
+    struct_ok = not (row["structure_pvalue"] < alpha and row["structure_ratio"] > STRUCTURE_LIMIT)
+    return [
+        ("R²", "–" if math.isnan(r2) else f"{r2:.4f}", "> 0.99", not math.isnan(r2) and r2 > 0.99),
+        ("scale/σ", f"{row['noise_ratio']:.2f}", f"≤ {NOISE_FACTOR:g}",
+         row["noise_ratio"] <= NOISE_FACTOR),
+        ("DW", f"{row['durbin_watson']:.2f}", f"{lo:g}-{hi:g}", lo <= row["durbin_watson"] <= hi),
+        ("runs ratio", f"{row['runs_ratio']:.2f}", f"≥ {RUNS_LIMIT:g}", runs_ok),
+        ("spread", f"{row['spread_ratio']:.2f}", f"≤ {SPREAD_LIMIT:g}", spread_ok),
+        ("structure/σ", f"{row['structure_ratio']:.2f}", f"≤ {STRUCTURE_LIMIT:g}", struct_ok),
+    ]
+
+
+def _criteria_table(ax, row):
+    """Draw :func:`criteria_rows` as a small table in ``ax`` (axis off); the verdict on top."""
+    ax.axis("off")
+    verdict = "accepted" if row["accepted"] else "rejected"
+    colour = COLORS["pass"] if row["accepted"] else COLORS["fail"]
+    ax.text(0.0, 1.0, f"{row['name']} {verdict}", color=colour, fontweight="bold",
+            transform=ax.transAxes, va="top", fontsize=7)
+    ax.text(0.68, 1.0, "limit", transform=ax.transAxes, va="top", fontsize=6, color="0.4")
+    for k, (name, value, limit, ok) in enumerate(criteria_rows(row)):
+        y = 0.84 - 0.145 * k
+        c = "0.1" if ok else COLORS["fail"]
+        ax.text(0.0, y, name, transform=ax.transAxes, va="top", fontsize=6)
+        ax.text(0.62, y, value, transform=ax.transAxes, va="top", ha="right", fontsize=6,
+                color=c)
+        ax.text(0.68, y, limit, transform=ax.transAxes, va="top", fontsize=6, color="0.4")
+        ax.text(1.0, y, "✓" if ok else "✗", transform=ax.transAxes, va="top", ha="right",
+                fontsize=6.5, color=COLORS["pass"] if ok else COLORS["fail"])
+
+
+def residual_figure(cases, title=None):
+    """Profile-and-fit over residual-plot columns, one per case, and the statistics against
+    their limits below -> the matplotlib Figure."""
     import matplotlib.pyplot as plt
 
 
-    fig, axes = plt.subplots(2, len(cases), figsize=(4.0 * len(cases), 6.2),
-                             gridspec_kw={"height_ratios": [1.0, 1.1]})
+    fig, axes = plt.subplots(3, len(cases), figsize=figsize("double", 118.0),
+                             gridspec_kw={"height_ratios": [1.0, 1.0, 0.62]})
     for k, case in enumerate(cases):
         pts = case["points"]
         model, row, sel = _verdict(pts, case["model"], case["noise"])
         top, bottom = axes[0, k], axes[1, k]
-        plotting.plot_profile(pts, ax=top, size=1.5)
+        plotting.plot_profile(pts, ax=top, size=0.8, label="profile")
         plotting.plot_fit(model, ax=top)
-        top.set_title(case["label"], fontsize=9)
-        top.legend(fontsize=7, loc="best", markerscale=4)
-        plotting.plot_residuals(pts, model, ax=bottom, noise=sel.noise)
-        verdict = "accepted" if row["accepted"] else "rejected"
-        r2 = "nan" if math.isnan(row["r2"]) else f"{row['r2']:.4f}"
-        bottom.set_title(
-            f"{model.name} {verdict}: R$^2$={r2}, scale={row['noise_ratio']:.2f} noise\n"
-            f"DW={row['durbin_watson']:.2f}, runs={row['runs_ratio']:.2f}, "
-            f"spread={row['spread_ratio']:.2f}, structure={row['structure_ratio']:.2f}",
-            fontsize=8, color="#1a7f1a" if row["accepted"] else "#b01c1c")
-    fig.suptitle(title, fontsize=11)
-    fig.tight_layout()
+        top.set_title(case["label"], fontsize=7)
+        top.legend(loc="best", markerscale=3)
+        out = plotting.plot_residuals(pts, model, ax=bottom, noise=sel.noise,
+                                      color=COLORS["points"])
+        if k == 0:
+            bottom.legend(handles=[out["band"]], loc="lower center", frameon=False)
+        _criteria_table(axes[2, k], row)
+    if title:
+        fig.suptitle(title)
     return fig
 
 
-@figure("fig03_residuals", paper="Fig. 3", notebook="02-model-selection.py")
+@figure("fig03_residuals", paper="Fig. 3", notebook="02-model-selection.py",
+        caption="Residual plots of candidate models (paper Fig. 3) on seeded synthetic profiles "
+                "(5 µm noise, robot coordinates x ~ 700 mm): (a) a line on a slightly curved face "
+                "(a trend), (b) a line on a face whose noise grows 4x along x (a fan: uneven "
+                "spread), (c) a line on a circular arc (an unsuitable model), and the circle on "
+                "the same arc, which the selector accepts. Grey band: ± 2σ of the sensor noise "
+                "estimated from the residuals. Below each plot, the statistics that turn the "
+                "paper's four residual-plot criteria into tests, each next to the limit it is "
+                "judged by (deburr_lab.selection): R², the robust residual scale in noise units, Durbin-Watson, the runs test's share of the expected sign changes, the spread ratio across the profile's thirds and the structure a degree-8 Legendre fit explains, in noise units. Either R² or the scale must pass; a statistic beyond its limit fails (red) only when its test is significant, p < 0.01.")
 def fig03_residuals(out=None, seed=2022, n_points=1600):
     """Fig. 3 on seeded synthetic profiles (5 um noise, robot coordinates)."""
-    fig = residual_figure(synthetic_cases(seed=seed, n_points=n_points),
-                          "Fig. 3 (synthetic, 5 um noise): residual plots of candidate models")
+    fig = residual_figure(synthetic_cases(seed=seed, n_points=n_points))
     return [save_png(fig, _out(out) / "fig03_residuals.png")]
 
 
-@figure("fig03_residuals_real", paper="Fig. 3", notebook="02-model-selection.py")
+@figure("fig03_residuals_real", paper="Fig. 3", notebook="02-model-selection.py",
+        caption="Residual plots on real SICK profiles: (a) a line on StripGroove's block top "
+                "(bowed by ~0.3 mm: a trend), (b) a line on the tilted plane under the lying "
+                "cylinder of AnalyzeHeightMap, (c) a circle on the cylinder's arc, unsuitable "
+                "(the arc is not quite circular), and the model the selector accepts on the arc. "
+                "Grey band: ± 2σ noise; below, the statistics against their limits.")
 def fig03_residuals_real(out=None, **params):
     """Fig. 3 on real SICK profiles (StripGroove, AnalyzeHeightMap)."""
-    fig = residual_figure(real_cases(**params),
-                          "Fig. 3 (real SICK profiles): residual plots of candidate models")
+    fig = residual_figure(real_cases(**params))
     return [save_png(fig, _out(out) / "fig03_residuals_real.png")]

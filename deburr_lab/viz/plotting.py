@@ -7,6 +7,7 @@ ones.
 import numpy as np
 
 from deburr_lab.selection.select import format_cell
+from deburr_lab.viz.style import COLORS, length_unit
 
 __all__ = ["new_axes", "plot_profile", "plot_fit", "plot_residuals", "plot_selection_table"]
 
@@ -20,7 +21,7 @@ def new_axes(ax=None, figsize=(6.0, 3.5)):
     return plt.subplots(figsize=figsize)[1]
 
 
-def plot_profile(points, ax=None, color="0.35", size=2.0, label="profile", **kw):
+def plot_profile(points, ax=None, color=COLORS["points"], size=2.0, label="profile", **kw):
     """Scatter of profile points ``(N, 2)`` (x, z in mm) -> the ``PathCollection``."""
     ax = new_axes(ax)
     pts = np.asarray(points, dtype=float)
@@ -30,16 +31,17 @@ def plot_profile(points, ax=None, color="0.35", size=2.0, label="profile", **kw)
     return out
 
 
-def plot_fit(model, ax=None, x_range=None, n=400, color="C3", label=None, **kw):
+def plot_fit(model, ax=None, x_range=None, n=400, color=COLORS["fit"], label=None, **kw):
     """A curve model along ``x_range`` (default: the fitted extent) -> the ``Line2D``."""
     ax = new_axes(ax)
     curve = model.evaluate(x_range=x_range, n=n)
-    (line,) = ax.plot(curve[:, 0], curve[:, 1], color=color, lw=1.4,
+    (line,) = ax.plot(curve[:, 0], curve[:, 1], color=color, lw=1.0,
                       label=model.name if label is None else label, **kw)
     return line
 
 
-def plot_residuals(points, model, ax=None, noise=None, scale=1e3, color="C0", band=True, **kw):
+def plot_residuals(points, model, ax=None, noise=None, scale=None, color=COLORS["fit"], band=True,
+                   **kw):
     """Residual plot (the paper's Fig. 3): signed orthogonal residuals against x.
 
     Parameters
@@ -48,28 +50,34 @@ def plot_residuals(points, model, ax=None, noise=None, scale=1e3, color="C0", ba
     model : CurveModel
     noise : float, optional
         Noise sigma, mm: draws the +/- 2 sigma band and the zero line.
-    scale : float
-        Residual unit factor (1e3: micrometres).
+    scale : float, optional
+        Residual unit factor (1e3: micrometres, 1: mm); default µm unless the residuals reach
+        1 mm (:func:`deburr_lab.viz.style.length_unit`).
 
     Returns
     -------
     dict
         ``{"points": PathCollection, "zero": Line2D, "band": PolyCollection or None,
-        "residuals": (N,) array in mm}``.
+        "residuals": (N,) array in mm, "unit": "µm" or "mm"}``.
     """
     ax = new_axes(ax)
     pts = np.asarray(points, dtype=float)
     res = model.residuals(pts)
-    dots = ax.scatter(pts[:, 0], res * scale, s=2.0, color=color, linewidths=0, **kw)
-    zero = ax.axhline(0.0, color="0.2", lw=0.8)
+    if scale is None:
+        top = float(np.max(np.abs(res))) if res.size else 0.0
+        unit, scale = length_unit(top)
+    else:
+        unit = {1e3: "µm", 1.0: "mm"}.get(scale, "")
+    dots = ax.scatter(pts[:, 0], res * scale, s=1.0, color=color, linewidths=0, **kw)
+    zero = ax.axhline(0.0, color="0.2", lw=0.6)
     fill = None
     if band and noise is not None:
         fill = ax.fill_between([pts[:, 0].min(), pts[:, 0].max()], -2 * noise * scale,
-                               2 * noise * scale, color="0.85", zorder=0, lw=0,
-                               label="+/- 2 noise")
+                               2 * noise * scale, color=COLORS["band"], zorder=0, lw=0,
+                               label="± 2σ sensor noise")
     ax.set_xlabel("x (mm)")
-    ax.set_ylabel("residual (um)" if scale == 1e3 else "residual")
-    return {"points": dots, "zero": zero, "band": fill, "residuals": res}
+    ax.set_ylabel(f"residual ({unit})" if unit else "residual")
+    return {"points": dots, "zero": zero, "band": fill, "residuals": res, "unit": unit}
 
 
 def plot_selection_table(selection, ax=None, columns=("name", "n_params", "r2", "noise_ratio",
