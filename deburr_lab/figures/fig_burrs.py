@@ -26,6 +26,7 @@ from deburr_lab.paths import data_file, figures_dir
 from deburr_lab.sim.synthetic import make_profile
 from deburr_lab.toolpath.cutter import cutter_path
 from deburr_lab.toolpath.gouge import gouge_check
+from deburr_lab.viz.style import COLORS, figsize, format_length, format_pvalue
 
 __all__ = ["fig05_regions", "fig06_burrs", "fig07_toolpath", "planted_real_profile",
            "real_prism_profile", "synthetic_cases"]
@@ -106,13 +107,13 @@ def _region_map(ax, models, sensor, xlim, zlim, n=240):
     grid = np.column_stack([gx.ravel(), gz.ravel()])
     inside = workpiece_region(models, grid, sensor).reshape(gx.shape)
     ax.contourf(gx, gz, inside.astype(float), levels=[-0.5, 0.5, 1.5],
-                colors=["#dcebf7", "#f4d9c6"])
-    ax.contour(gx, gz, inside.astype(float), levels=[0.5], colors="k", linewidths=0.8)
+                colors=[COLORS["environment"], COLORS["workpiece"]])
+    ax.contour(gx, gz, inside.astype(float), levels=[0.5], colors="k", linewidths=0.6)
     return inside
 
 
 def _sensor_marker(ax, sensor, label="sensor"):
-    ax.plot(*sensor, marker="v", color="k", ms=9, ls="none", label=label)
+    return ax.plot(*sensor, marker="v", color=COLORS["sensor"], ms=5, ls="none", label=label)[0]
 
 
 def fig05_panel_a(ax):
@@ -124,15 +125,17 @@ def fig05_panel_a(ax):
     zlim = (pts[:, 1].min() - 3.0, sensor[1] + 1.0)
     xlim = (pts[:, 0].min(), pts[:, 0].max())
     _region_map(ax, [res.model], sensor, xlim, zlim)
-    ax.plot(pts[::4, 0], pts[::4, 1], ".", ms=1.5, color="0.25", label="profile points")
+    ax.plot(pts[::4, 0], pts[::4, 1], ".", ms=1.0, color=COLORS["points"], label="profile points")
     _sensor_marker(ax, sensor)
     sign = orientation(res.model, sensor)
-    ax.text(0.03, 0.92, f"B: environment, f > 0 (sensor side)\nflip applied: {sign:+d}",
-            transform=ax.transAxes, fontsize=8, va="top")
-    ax.text(0.03, 0.08, "A: workpiece, f <= 0", transform=ax.transAxes, fontsize=8)
-    ax.set(title="(a) one boundary (poly4 fit): sign set by the sensor", xlabel="x (mm)",
+    ax.text(0.03, 0.92, f"B: environment, f > 0 (sensor side)\nsign flip applied: {sign:+d}",
+            transform=ax.transAxes, va="top")
+    ax.text(0.03, 0.06, "A: workpiece, f ≤ 0", transform=ax.transAxes)
+    ax.annotate("f = 0 (poly4 fit)", (3.0, float(res.model.evaluate((3.0, 3.0), n=1)[0, 1])),
+                xytext=(6, 14), textcoords="offset points",
+                arrowprops=dict(arrowstyle="->", lw=0.6))
+    ax.set(title="(a) one boundary: its sign set by the sensor", xlabel="x (mm)",
            ylabel="z (mm)", xlim=xlim, ylim=zlim)
-    ax.legend(loc="upper right", fontsize=7)
 
 
 def fig05_panel_b(ax):
@@ -143,29 +146,54 @@ def fig05_panel_b(ax):
         fit = ransac.ransac(_window(x, z, valid, lo_hi), "line", threshold=REAL_THRESHOLD, rng=SEED)
         faces.append(fit.model)
     sensor = (float(np.nanmean(x[valid])), float(np.nanmax(z) + 40.0))
-    xlim, zlim = (-10.0, 26.0), (5.0, 35.0)
+    xlim, zlim = (-10.0, 26.0), (8.0, 34.0)
     _region_map(ax, faces, sensor, xlim, zlim)
-    for face, lo_hi, colour in zip(faces, (PRISM_LEFT_X, PRISM_RIGHT_X), ("tab:blue", "tab:green")):
+    # The prism stands on a base plate: a third segment that this two-face test leaves out (the
+    # section is not convex there), drawn apart so it is not read as environment.
+    plate = valid & (x > PRISM_BASE_X[0]) & (x < -1.5)
+    top = float(np.median(z[plate]))
+    ax.fill_between(xlim, zlim[0], top, facecolor="0.88", hatch="////", edgecolor="0.6", lw=0,
+                    label="base plate (a third segment, not in this test)", zorder=1.5)
+    for face, lo_hi, colour, k in zip(faces, (PRISM_LEFT_X, PRISM_RIGHT_X),
+                                      (COLORS["fit"], COLORS["fit2"]), (1, 2)):
         line = face.evaluate(x_range=xlim, n=2)
-        ax.plot(line[:, 0], line[:, 1], "--", color=colour, lw=1, label=f"f = 0, face fitted on x in {lo_hi}")
+        ax.plot(line[:, 0], line[:, 1], "--", color=colour, lw=0.8,
+                label=f"f{k} = 0, face fitted on x in [{lo_hi[0]:g}, {lo_hi[1]:g}] mm")
     keep = valid & (x > xlim[0]) & (x < xlim[1])
-    ax.plot(x[keep], z[keep], ".", ms=3, color="0.2", label="real SICK profile (row 40)")
-    ax.annotate("sensor above (z + 40 mm)", xy=(0.5, 0.97), xycoords="axes fraction", ha="center",
-                va="top", fontsize=8)
-    ax.text(5.0, 12.0, "workpiece:\nf1 <= 0 and f2 <= 0", fontsize=8, ha="center")
-    ax.set(title="(b) two segments: the workpiece is where every f_i <= 0", xlabel="x (mm)",
+    ax.plot(x[keep], z[keep], ".", ms=1.5, color=COLORS["points"],
+            label="real SICK profile (row 40)")
+    ax.annotate("sensor 40 mm above", xy=(sensor[0], zlim[1]), xytext=(sensor[0], zlim[1] - 3.0),
+                ha="left", va="top", arrowprops=dict(arrowstyle="->", lw=0.6))
+    ax.text(11.2, 19.0, "A: workpiece,\nf1 ≤ 0 and f2 ≤ 0", ha="center")
+    ax.text(-8.0, 24.0, "B: environment", ha="left")
+    ax.set(title="(b) two segments: the workpiece is where every f_i ≤ 0", xlabel="x (mm)",
            ylabel="z (mm)", xlim=xlim, ylim=zlim)
-    ax.legend(loc="upper right", fontsize=7)
 
 
-@figure("fig05_regions", paper="Fig. 5", notebook="04-burr-detection.py")
+@figure("fig05_regions", paper="Fig. 5", notebook="04-burr-detection.py",
+        caption="Workpiece region A (f ≤ 0) and environment region B (f > 0). (a) One fitted "
+                "boundary (poly4 on a seeded synthetic parting line): the sensor's side is made "
+                "positive by flipping the sign of f if needed. (b) A section of several segments: "
+                "the two faces of the real SICK prism (AnalyzeHeightMap row 40), each fitted by "
+                "RANSAC and oriented by the same sensor; the prism is where every f_i ≤ 0. The "
+                "base plate the prism stands on is a third segment, hatched: a two-face "
+                "intersection cannot describe it (the section is not convex there).")
 def fig05_regions(out=None):
     """Workpiece and environment regions of a fitted boundary (Fig. 5a) and of two faces (Fig. 5b)."""
+    from matplotlib.patches import Patch
+
     plt = _plt()
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.8))
+    fig, axes = plt.subplots(1, 2, figsize=figsize("double", 72.0))
     fig05_panel_a(axes[0])
     fig05_panel_b(axes[1])
-    fig.tight_layout()
+    handles = [Patch(color=COLORS["workpiece"], label="A: workpiece"),
+               Patch(color=COLORS["environment"], label="B: environment")]
+    for ax in axes:
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            if lab not in [x.get_label() for x in handles]:
+                handles.append(h)
+    fig.legend(handles=handles, loc="outside lower center", ncol=4, frameon=False,
+               markerscale=1.5)
     return [save_png(fig, _out(out) / "fig05_regions.png")]
 
 
@@ -185,64 +213,90 @@ def plot_burr_detection(ax_profile, ax_residual, x, z, valid, result, title, tru
     ok = valid & np.isfinite(z)
     normal = ok & ~b.mask & ~b.spikes
     if truth is not None and truth.any():
-        ax_profile.plot(x[truth], z[truth], "o", ms=5, mfc="none", mec="tab:orange", mew=0.4,
-                        label="planted burr")
-    ax_profile.plot(x[normal], z[normal], ".", ms=1.5, color="0.55", label="profile")
-    ax_profile.plot(x[b.mask], z[b.mask], ".", ms=2.5, color="tab:red", label="burr (f > eps)")
+        ax_profile.plot(x[truth], z[truth], "o", ms=3.0, mfc="none", mec=COLORS["truth"], mew=0.5,
+                        label="planted burr (truth)")
+    ax_profile.plot(x[normal], z[normal], ".", ms=1.0, color=COLORS["points"], label="profile")
+    ax_profile.plot(x[b.mask], z[b.mask], ".", ms=1.8, color=COLORS["burr"],
+                    label="burr points (f > ε)")
     if b.spikes.any():
-        ax_profile.plot(x[b.spikes], z[b.spikes], "x", ms=5, color="tab:purple", label="spike (1-3 pts)")
+        ax_profile.plot(x[b.spikes], z[b.spikes], "x", ms=3, mew=0.6, color=COLORS["spike"],
+                        label="spike (1-3 points)")
     lo, hi = float(np.min(x[ok])), float(np.max(x[ok]))
     curve = result.model.evaluate(x_range=(lo, hi), n=800)
-    ax_profile.plot(curve[:, 0], curve[:, 1], "-", color="tab:blue", lw=1,
-                    label=f"nominal ({result.model_name})")
+    ax_profile.plot(curve[:, 0], curve[:, 1], "-", color=COLORS["fit"], lw=0.8,
+                    label="nominal (fitted boundary)")
     gaps = ~valid
     if gaps.any():
         zmin = float(np.min(z[ok]))
-        ax_profile.plot(x[gaps], np.full(gaps.sum(), zmin), "|", color="k", ms=4, label="dropout")
+        ax_profile.plot(x[gaps], np.full(gaps.sum(), zmin), "|", color="k", ms=3, label="dropout")
     for s in b.segments:
-        ax_profile.axvspan(s.x_start, s.x_end, color="tab:red", alpha=0.12, lw=0)
-    ax_profile.set(title=title, ylabel="z (mm)")
-    ax_profile.legend(fontsize=6, loc="best")
+        ax_profile.axvspan(s.x_start, s.x_end, color=COLORS["burr"], alpha=0.12, lw=0)
+    ax_profile.set(title=f"{title} ({result.model_name})", ylabel="z (mm)")
     d = b.distance
-    ax_residual.plot(x[ok], d[ok], ".", ms=1.5, color="0.4")
-    ax_residual.plot(x[b.mask], d[b.mask], ".", ms=3, color="tab:red")
-    ax_residual.axhline(b.eps, color="tab:red", lw=0.8, ls="--", label=f"eps = {b.eps * 1000:.0f} um")
-    ax_residual.axhline(0.0, color="tab:blue", lw=0.8)
+    unit, k = "µm", 1e3
+    ax_residual.plot(x[ok], k * d[ok], ".", ms=1.0, color=COLORS["points"])
+    ax_residual.plot(x[b.mask], k * d[b.mask], ".", ms=1.8, color=COLORS["burr"])
+    ax_residual.axhline(k * b.eps, color=COLORS["eps"], lw=0.7, ls="--")
+    ax_residual.annotate(f"ε = {format_length(b.eps)}", (0.0, k * b.eps), xycoords=("axes fraction",
+                         "data"), xytext=(3, 2), textcoords="offset points", ha="left",
+                         va="bottom", fontsize=6.5, color=COLORS["eps"]).set_in_layout(False)
+    ax_residual.axhline(0.0, color=COLORS["fit"], lw=0.6)
     # Scale to the burrs: spikes (often mm high) would flatten the residual plot.
     top = max(float(np.max(d[b.mask])) if b.mask.any() else 0.0, 3 * b.eps)
     if np.any(d[ok] > 1.1 * top):
-        ax_residual.text(0.98, 0.02, "spikes above the axis are clipped", ha="right",
-                         transform=ax_residual.transAxes, fontsize=6, color="tab:purple")
-    ax_residual.set(xlabel="x (mm)", ylabel="f (mm, + sensor side)",
-                    ylim=(-4 * b.eps, 1.1 * top))
+        ax_residual.text(0.98, 0.03, "spikes beyond the top are cut off", ha="right",
+                         transform=ax_residual.transAxes, fontsize=6,
+                         color=COLORS["spike"]).set_in_layout(False)
+    ax_residual.set(xlabel="x (mm)", ylabel=f"f ({unit}, + sensor side)",
+                    ylim=(-4 * k * b.eps, 1.75 * k * top))
     t = b.test
-    ax_residual.text(0.02, 0.95, f"{len(b.segments)} burr(s), {int(b.spikes.sum())} spike pt(s)\n"
-                     f"longest run {t.statistic}, p = {t.pvalue:.2g}", transform=ax_residual.transAxes,
-                     fontsize=7, va="top")
-    ax_residual.legend(fontsize=6, loc="upper right")
+    ax_residual.text(0.02, 0.96, f"{len(b.segments)} burrs, {int(b.spikes.sum())} spike point(s)\n"
+                     f"longest run {t.statistic}, p {_p_text(t.pvalue)}",
+                     transform=ax_residual.transAxes, fontsize=6.5, va="top").set_in_layout(False)
 
 
-@figure("fig06_burrs", paper="Fig. 6", notebook="04-burr-detection.py")
+def _p_text(p):
+    text = format_pvalue(p)
+    return text if text.startswith("<") else f"= {text}"
+
+
+@figure("fig06_burrs", paper="Fig. 6", notebook="04-burr-detection.py",
+        caption="Automatic burr detection (paper Fig. 6). Top: the profile, its fitted nominal "
+                "boundary and the points more than ε outside it on the sensor side, chained into "
+                "burrs (shaded) when at least 4 points long, else reported as spikes. Bottom: the "
+                "oriented distance f with the threshold ε = 3 robust σ of the inlier residuals; "
+                "the p-value is that of the longest run beyond ε under noise alone. (a) A "
+                "processed edge (corner model) with a 0.30 mm and a 0.12 mm burr, (b) a parting "
+                "line (poly4) with two burrs, two spikes and a dropout (both seeded synthetic), "
+                "(c) a real SICK StripGroove top face with three burrs planted where the part has "
+                "none (5-10 noise σ high); orange circles mark the planted truth.")
 def fig06_burrs(out=None):
     """Automatic burr detection: processed edge, parting line, and a real profile with planted burrs."""
 
     plt = _plt()
     cases = synthetic_cases()
-    fig, axes = plt.subplots(2, 3, figsize=(15, 7), sharex="col",
-                             gridspec_kw={"height_ratios": [2, 1]})
+    fig, axes = plt.subplots(2, 3, figsize=figsize("double", 105.0), sharex="col",
+                             gridspec_kw={"height_ratios": [1.6, 1]})
     edge = cases["edge"]
     res = process_profile(edge.x, edge.z, edge.valid, model="corner", sensor=edge.sensor, rng=SEED)
     plot_burr_detection(axes[0, 0], axes[1, 0], edge.x, edge.z, edge.valid, res,
-                        "(a) processed edge: corner fit", truth=edge.burr)
+                        "(a) processed edge", truth=edge.burr)
     part = cases["parting"]
     res = process_profile(part.x, part.z, part.valid, model="poly4", sensor=part.sensor, rng=SEED)
     plot_burr_detection(axes[0, 1], axes[1, 1], part.x, part.z, part.valid, res,
-                        "(b) parting line / riser: poly4 fit", truth=part.burr)
+                        "(b) parting line / riser", truth=part.burr)
     x, z, valid, truth = planted_real_profile()
     res = process_profile(x, z, valid, model="poly4", threshold=REAL_THRESHOLD, rng=SEED)
     plot_burr_detection(axes[0, 2], axes[1, 2], x, z, valid, res,
-                        "(c) real SICK top face + planted burrs: poly4", truth=truth)
-    fig.tight_layout()
+                        "(c) real face + planted burrs", truth=truth)
+    handles, labels = [], []
+    for ax in axes[0]:
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            if lab not in labels:
+                handles.append(h)
+                labels.append(lab)
+    fig.legend(handles, labels, loc="outside lower center", ncol=6, frameon=False,
+               markerscale=1.5)
     return [save_png(fig, _out(out) / "fig06_burrs.png")]
 
 
