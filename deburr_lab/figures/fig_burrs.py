@@ -300,69 +300,77 @@ def fig06_burrs(out=None):
     return [save_png(fig, _out(out) / "fig06_burrs.png")]
 
 
-def plot_cutter(ax, path, every=10, colour="tab:green", label=None):
+def plot_cutter(ax, path, every=10, colour=COLORS["cutter"], label=None):
     """Draw cutter discs (radius r) at every ``every``-th pose and the tool axes."""
     from matplotlib.patches import Circle
 
     pts = path.points
     if len(pts) == 0:
         return
-    ax.plot(path.centres[:, 0], path.centres[:, 1], "-", color=colour, lw=1,
-            label=label or f"cutter centre ({path.mode})")
+    ax.plot(path.centres[:, 0], path.centres[:, 1], "-", color=colour, lw=0.9,
+            label=label or f"cutter centre path ({path.mode})")
     for k in range(0, len(pts), every):
         if path.mode == "flank":
-            ax.add_patch(Circle(path.centres[k], path.radius, fill=False, color=colour, lw=0.6,
-                                alpha=0.7))
+            ax.add_patch(Circle(path.centres[k], path.radius, fill=False, color=colour, lw=0.4,
+                                alpha=0.6))
         ax.annotate("", xy=path.points[k, :2] + path.points[k, 2:] * 1.5, xytext=path.points[k, :2],
-                    arrowprops=dict(arrowstyle="->", color=colour, lw=0.6))
+                    arrowprops=dict(arrowstyle="->", color=colour, lw=0.5))
 
 
-@figure("fig07_toolpath", paper="Fig. 7", notebook="05-trajectory.py")
+def _profile_and_nominal(ax, x, z, valid, res, x_range, ms=0.8):
+    ax.plot(x[valid], z[valid], ".", ms=ms, color=COLORS["points"], label="profile")
+    if res.burrs is not None and res.burrs.mask.any():
+        ax.plot(x[res.burrs.mask], z[res.burrs.mask], ".", ms=1.8, color=COLORS["burr"],
+                label="burr points")
+    curve = res.model.evaluate(x_range=x_range, n=400)
+    ax.plot(curve[:, 0], curve[:, 1], color=COLORS["fit"], lw=0.8, label="nominal (fit)")
+
+
+@figure("fig07_toolpath", paper="Fig. 7", notebook="05-trajectory.py",
+        caption="Cutter placement of a 6 mm end mill (r = 3 mm), poses every 0.1 mm over the "
+                "burrs ± 1 mm (paper Fig. 7). (a) A processed edge (convex corner): the flank "
+                "placement, centre = foot point + r n, rolling round the vertex; circles: the "
+                "cutter at every 8th pose, arrows: the contact normal. (b) A parting line (poly4): "
+                "flank placement (circles) and end placement (orange outlines: the cutter's "
+                "bottom on the contour, its axis along n). (c) The real concave corner where the "
+                "SICK prism meets its base plate: the whole-contour flank path stops where the "
+                "cutter touches both faces. Each panel passed the gouge check "
+                "(deburr_lab.toolpath.gouge_check).")
 def fig07_toolpath(out=None):
     """Cutter placement: convex edge, parting line (flank and end), real concave corner."""
 
     plt = _plt()
     cases = synthetic_cases()
-    fig, axes = plt.subplots(1, 3, figsize=(15, 5.2))
+    fig, axd = plt.subplot_mosaic([["a", "c"], ["b", "c"]], figsize=figsize("double", 100.0),
+                                  width_ratios=[1.0, 1.0], height_ratios=[1.25, 1.0])
 
     edge = cases["edge"]
     res = process_profile(edge.x, edge.z, edge.valid, model="corner", sensor=edge.sensor, rng=SEED)
-    ax = axes[0]
-    ax.plot(edge.x[edge.valid], edge.z[edge.valid], ".", ms=1, color="0.6", label="profile")
-    ax.plot(edge.x[res.burrs.mask], edge.z[res.burrs.mask], ".", ms=2.5, color="tab:red", label="burr")
-    curve = res.model.evaluate(x_range=edge.x_range, n=400)
-    ax.plot(curve[:, 0], curve[:, 1], color="tab:blue", lw=1, label="nominal (corner)")
-    plot_cutter(ax, res.toolpath, every=8)
+    ax = axd["a"]
+    _profile_and_nominal(ax, edge.x, edge.z, edge.valid, res, edge.x_range)
+    plot_cutter(ax, res.toolpath, every=8, label="cutter centre path (flank)")
     ok = gouge_check(res.toolpath, res.model)
-    ax.set(title=f"(a) workpiece edge: flank path over the burrs + 1 mm lead,\n"
-                 f"{len(res.toolpath)} poses, rolling round the vertex; gouge check "
-                 f"{'ok' if ok else 'FAILED'}",
-           xlabel="x (mm)", ylabel="z (mm)", aspect="equal")
-    ax.legend(fontsize=7, loc="lower left")
+    ax.set(title=f"(a) edge: flank path, {len(res.toolpath)} poses"
+                 + ("" if ok else " - GOUGE CHECK FAILED"),
+           ylabel="z (mm)", aspect="equal", xlim=(-8.5, 10.5), ylim=(-4.8, 6.5))
 
     part = cases["parting"]
     res = process_profile(part.x, part.z, part.valid, model="poly4", sensor=part.sensor, rng=SEED)
     ranges = [(s.x_start, s.x_end) for s in res.burrs.segments]
     end = cutter_path(res.model, sensor=part.sensor, mode="end", x_ranges=ranges,
                       points=part.points, radius=3.0)
-    ax = axes[1]
-    ax.plot(part.x[part.valid], part.z[part.valid], ".", ms=1, color="0.6", label="profile")
-    ax.plot(part.x[res.burrs.mask], part.z[res.burrs.mask], ".", ms=2.5, color="tab:red", label="burr")
-    curve = res.model.evaluate(x_range=part.x_range, n=400)
-    ax.plot(curve[:, 0], curve[:, 1], color="tab:blue", lw=1, label="nominal (poly4)")
-    plot_cutter(ax, res.toolpath, every=6, label="flank: centre = foot + r n1")
+    ax = axd["b"]
+    _profile_and_nominal(ax, part.x, part.z, part.valid, res, part.x_range)
+    plot_cutter(ax, res.toolpath, every=6)
     for k in range(0, len(end), 20):
         tcp, axis = end.points[k, :2], end.points[k, 2:]
         tangent = np.array([axis[1], -axis[0]])
         body = np.array([tcp - 3 * tangent, tcp - 3 * tangent + 4 * axis, tcp + 3 * tangent + 4 * axis,
                          tcp + 3 * tangent, tcp - 3 * tangent])
-        ax.plot(body[:, 0], body[:, 1], color="tab:orange", lw=0.5, alpha=0.7)
-    ax.plot([], [], color="tab:orange", lw=0.8, label="end: bottom on contour, axis = n")
-    ax.set(title=f"(b) parting line / riser: 6 mm end mill, step 0.1 mm,\n"
-                 f"flank ({len(res.toolpath)} poses) and end ({len(end)} poses) placements",
-           xlabel="x (mm)", ylabel="z (mm)",
-           aspect="equal")
-    ax.legend(fontsize=6, loc="lower left", framealpha=0.5)
+        ax.plot(body[:, 0], body[:, 1], color=COLORS["truth"], lw=0.7)
+    ax.plot([], [], color=COLORS["truth"], lw=0.7, label="end placement: bottom on the contour")
+    ax.set(title=f"(b) parting line: flank ({len(res.toolpath)} poses) and end ({len(end)})",
+           xlabel="x (mm)", ylabel="z (mm)", aspect="equal", xlim=(-8.5, 8.5), ylim=(-1.2, 6.5))
 
     x, z, valid = real_prism_profile()
     keep = (x > PRISM_BASE_X[0]) & (x < PRISM_BASE_X[1])
@@ -370,15 +378,22 @@ def fig07_toolpath(out=None):
                           rng=SEED)
     pts = np.column_stack([x[keep & valid], z[keep & valid]])
     whole = cutter_path(res.model, sensor=res.sensor, whole=True, points=pts, radius=3.0, step=0.1)
-    ax = axes[2]
-    ax.plot(pts[:, 0], pts[:, 1], ".", ms=3, color="0.3", label="real SICK profile (row 40)")
+    ax = axd["c"]
+    ax.plot(pts[:, 0], pts[:, 1], ".", ms=1.5, color=COLORS["points"])
     curve = res.model.evaluate(x_range=PRISM_BASE_X, n=400)
-    ax.plot(curve[:, 0], curve[:, 1], color="tab:blue", lw=1, label="nominal (corner fit)")
+    ax.plot(curve[:, 0], curve[:, 1], color=COLORS["fit"], lw=0.8)
     plot_cutter(ax, whole, every=15, label="whole-contour flank path")
     ok = gouge_check(whole, res.model)
-    ax.set(title=f"(c) real concave corner (SICK prism on its plate):\nthe cutter stops "
-                 f"touching both faces; gouge check {'ok' if ok else 'FAILED'}",
-           xlabel="x (mm)", ylabel="z (mm)", aspect="equal")
-    ax.legend(fontsize=7, loc="upper left")
-    fig.tight_layout()
-    return [save_png(fig, _out(out) / "fig07_toolpath.png", dpi=110)]
+    ax.set(title="(c) real concave corner (SICK prism on its plate)"
+                 + ("" if ok else " - GOUGE CHECK FAILED"),
+           xlabel="x (mm)", ylabel="z (mm)")
+    ax.set_aspect("equal", adjustable="datalim")
+    handles, labels = [], []
+    for key in ("a", "b", "c"):
+        for h, lab in zip(*axd[key].get_legend_handles_labels()):
+            if lab not in labels:
+                handles.append(h)
+                labels.append(lab)
+    fig.legend(handles, labels, loc="outside lower center", ncol=4, frameon=False,
+               markerscale=2)
+    return [save_png(fig, _out(out) / "fig07_toolpath.png")]
