@@ -11,14 +11,18 @@ from pathlib import Path
 import numpy as np
 
 from deburr_lab.cad.sensor import LJX8080, sensor_poses
+from deburr_lab.viz.style import COLORS, OKABE_ITO
 
 __all__ = ["REGION_COLOURS", "to_pyvista", "new_plotter", "add_part", "add_regions",
            "add_sensor", "add_frames", "add_spindle", "regions_plotter", "sensor_plotter",
-           "spindle_plotter", "laser_fan", "save_screenshot"]
+           "spindle_plotter", "laser_fan", "save_screenshot", "parallel_camera",
+           "pixels_per_mm", "world_to_pixel"]
 
-REGION_COLOURS = {"edge": "#d62728", "parting_line": "#1f77b4", "gate": "#2ca02c"}
-_PART_COLOUR = "#c8c8c8"
-_LASER_COLOUR = "#ff2020"
+# Region kinds in the house's colour-blind-safe colours (viz.style).
+REGION_COLOURS = {"edge": OKABE_ITO["vermillion"], "parting_line": OKABE_ITO["blue"],
+                  "gate": OKABE_ITO["bluish_green"]}
+_PART_COLOUR = COLORS["part"]
+_LASER_COLOUR = COLORS["laser"]
 
 
 def _pv():
@@ -120,10 +124,12 @@ def add_sensor(plotter, pose, sensor, points=None, head_size=(44.0, 22.0, 14.0),
                      label="sensor head")
     if show_camera:
         cam = o + sensor.camera[0] * ex + sensor.camera[1] * ey + sensor.camera[2] * ez
-        plotter.add_mesh(pv.Sphere(radius=2.0, center=cam), color="#ff9900", label="camera")
-        plotter.add_mesh(pv.Line(cam, o), color="#ff9900", line_width=1)
+        plotter.add_mesh(pv.Sphere(radius=2.0, center=cam), color=OKABE_ITO["orange"],
+                         label="camera")
+        plotter.add_mesh(pv.Line(cam, o), color=OKABE_ITO["orange"], line_width=1)
     if points is not None and len(points):
-        plotter.add_mesh(pv.PolyData(np.asarray(points, float)), color="#b00000", point_size=4,
+        plotter.add_mesh(pv.PolyData(np.asarray(points, float)), color=OKABE_ITO["blue"],
+                         point_size=4,
                          render_points_as_spheres=True, label="measured profile")
     return plotter
 
@@ -132,7 +138,8 @@ def add_frames(plotter, frames, scale=4.0, every=1):
     """Draw section frames as short x (red), y (green), z (blue) axes."""
     pv = _pv()
     frames = np.asarray(frames, float)[::every]
-    for k, colour in ((0, "#e41a1c"), (1, "#4daf4a"), (2, "#377eb8")):
+    for k, colour in ((0, OKABE_ITO["vermillion"]), (1, OKABE_ITO["bluish_green"]),
+                      (2, OKABE_ITO["blue"])):
         lines = np.concatenate([frames[:, :3, 3], frames[:, :3, 3] + scale * frames[:, :3, k]])
         n = len(frames)
         cells = np.c_[np.full(n, 2), np.arange(n), np.arange(n) + n].ravel()
@@ -152,7 +159,7 @@ def add_spindle(plotter, tip, axis, cutter_radius=3.0, cutter_length=12.0, body_
                          height=8, resolution=32)
     body = pv.Cylinder(center=tip + axis * (cutter_length + 8 + body_length / 2), direction=axis,
                        radius=body_radius, height=body_length, resolution=48)
-    plotter.add_mesh(cutter, color="#d4af37", label="cutter (6 mm)")
+    plotter.add_mesh(cutter, color=COLORS["cutter"], label="cutter (6 mm)")
     plotter.add_mesh(collet, color="#777777")
     plotter.add_mesh(body, color="#4a6fa5", opacity=0.85, label="spindle")
     return plotter
@@ -225,6 +232,43 @@ def spindle_plotter(mesh, frames, index, lead, sensor=None, points=None, region=
     if title:
         p.add_text(title, font_size=11, color="black", position="upper_left")
     return p, ahead
+
+
+def parallel_camera(plotter, focus, direction, up, height_mm):
+    """Look at ``focus`` from ``direction`` with a parallel projection ``height_mm`` tall.
+
+    A parallel projection has one scale over the whole image, so a scale bar drawn on the
+    screenshot is true everywhere (:func:`pixels_per_mm`). Returns the plotter.
+    """
+    direction = np.asarray(direction, float) / np.linalg.norm(direction)
+    focus = np.asarray(focus, float)
+    plotter.camera_position = [tuple(focus + 500.0 * direction), tuple(focus), tuple(up)]
+    plotter.enable_parallel_projection()
+    plotter.camera.parallel_scale = 0.5 * float(height_mm)
+    # the clipping range must hold the scene, which the 500 mm stand-off alone does not ensure
+    plotter.renderer.ResetCameraClippingRange()
+    return plotter
+
+
+def pixels_per_mm(plotter):
+    """Screenshot pixels per mm of a plotter with a parallel projection (see
+    :func:`parallel_camera`; ``reset_camera`` with parallel projection on also works)."""
+    if not plotter.camera.parallel_projection:
+        raise ValueError("pixels_per_mm needs a parallel projection (no single scale otherwise)")
+    return plotter.window_size[1] / (2.0 * plotter.camera.parallel_scale)
+
+
+def world_to_pixel(plotter, points):
+    """``(K, 3)`` world points -> ``(K, 2)`` screenshot pixel coordinates (x right, y down)."""
+    ren = plotter.renderer
+    out = []
+    h = plotter.window_size[1]
+    for p in np.atleast_2d(np.asarray(points, float)):
+        ren.SetWorldPoint(*p, 1.0)
+        ren.WorldToDisplay()
+        x, y, _ = ren.GetDisplayPoint()
+        out.append((x, h - y))
+    return np.asarray(out)
 
 
 def save_screenshot(plotter, path, close=True):
