@@ -19,6 +19,7 @@ from deburr_lab.io.mesh import load_mesh
 from deburr_lab.paths import data_file, figures_dir
 from deburr_lab.sim.castings import simple_casting
 from deburr_lab.viz import render3d
+from deburr_lab.viz.style import COLORS, category_colors, figsize, scale_bar
 
 __all__ = ["fig02_regions", "fig04_sensor", "fig10_spindle", "fig21_cad_sections", "machined_part",
            "casting_regions"]
@@ -33,9 +34,11 @@ def _out(out):
 
 
 def _image(plotter):
+    """Screenshot and scale (pixels per mm; the renders use a parallel projection)."""
     image = plotter.screenshot(return_img=True)
+    ppm = render3d.pixels_per_mm(plotter)
     plotter.close()
-    return np.asarray(image)
+    return np.asarray(image), ppm
 
 
 def machined_part(name="featuretype.STL", angle_deg=60.0, min_length=8.0):
@@ -67,7 +70,13 @@ def casting_regions(step=2.5):
     return part, line, gate
 
 
-@figure("fig02_regions", paper="Fig. 2", notebook="01-cad-sections.py")
+@figure("fig02_regions", paper="Fig. 2", notebook="01-cad-sections.py",
+        caption="Deburring regions on CAD models (paper Fig. 2): (a) processed edges of a machined "
+                "part, the sharp-edge chains (dihedral angle above 60°) of the bundled "
+                "featuretype.STL; (b) the parting line of a cast-like bar built in code, the mesh "
+                "cut by its parting plane; (c) a bow-shaped loop of passes over its gate stub. "
+                "Colours: processed edges vermillion, parting line blue, gate passes green. "
+                "Parallel projections, so the scale bars hold over each panel.")
 def fig02_regions(out=None, **params):
     """Deburring regions on CAD models: (a) processed edges of a machined part (sharp-edge chains
     from dihedral angles), (b) the parting line of a casting (mesh x parting plane), (c) a
@@ -82,17 +91,15 @@ def fig02_regions(out=None, **params):
         _image(render3d.regions_plotter(part, [line], window_size=_PANEL, view=((0.8, -1.2, 0.9), (0, 0, 1)))),
         _image(render3d.regions_plotter(part, [gate], window_size=_PANEL, view=((0.6, -1.0, 1.4), (0, 0, 1)))),
     ]
-    titles = [f"(a) processed edges: {len(edges)} sharp-edge chains\n(featuretype.STL, dihedral > 60°)",
-              f"(b) parting line: {line.length:.0f} mm loop\n(casting x plane z = 0)",
-              f"(c) gate / riser: bow-shaped loop\n({len(gate.path) // 2} passes, {gate.length:.0f} mm)"]
-    fig, axes = plt.subplots(1, 3, figsize=(13.5, 4.3))
-    for ax, image, title in zip(axes, images, titles):
+    titles = [f"(a) processed edges: {len(edges)} sharp-edge chains",
+              f"(b) parting line: a {line.length:.0f} mm loop",
+              f"(c) gate / riser: {len(gate.path) // 2} passes, {gate.length:.0f} mm"]
+    fig, axes = plt.subplots(1, 3, figsize=figsize("double", 52.0))
+    for ax, (image, ppm), title in zip(axes, images, titles):
         ax.imshow(image)
-        ax.set_title(title, fontsize=10)
+        ax.set_title(title)
         ax.set_axis_off()
-    fig.suptitle("Fig. 2  Deburring regions (red: processed edges, blue: parting line, green: gate)",
-                 fontsize=11)
-    fig.tight_layout()
+        scale_bar(ax, pixels_per_mm=ppm, loc="lower left")
     return [save_png(fig, _out(out) / "fig02_regions.png")]
 
 
@@ -106,7 +113,14 @@ def _scene_profile(mesh, region, fraction, sensor, rng, step=0.5):
     return pose, result, section
 
 
-@figure("fig04_sensor", paper="Fig. 4", notebook="01-cad-sections.py")
+@figure("fig04_sensor", paper="Fig. 4", notebook="01-cad-sections.py",
+        caption="The burr detection system (paper Fig. 4), simulated: the laser line sensor "
+                "(LJ-X8080 preset: 3,200 points, 41 ± 20.5 mm measuring range, 30-39 mm field), "
+                "its laser plane inside the measuring range, the camera (orange) and the lit "
+                "profile (blue) on (a) a pocket rim of featuretype.STL, a processed edge, and (b) "
+                "the parting line of the cast bar. Below, each simulated profile in the sensor's "
+                "frame against the CAD section; dropouts by cause (camera shadow, steep faces, "
+                "out of range, missed). Top row: parallel projections with scale bars.")
 def fig04_sensor(out=None, **params):
     """Burr detection system: the laser line sensor (LJ-X8080 preset), its laser plane and the part,
     scanning (a) a processed edge and (b) a parting line; below, the simulated profiles in the
@@ -120,41 +134,47 @@ def fig04_sensor(out=None, **params):
     # (a) a pocket rim of featuretype: the camera, offset along +x, cannot see the faces beyond
     # the rim on the -x side (shadow dropouts); (b) a long side of the casting's parting line.
     cases = [("(a) processed edge", mesh, edges[6], 0.8), ("(b) parting line", part, line, 0.3)]
-    fig, axes = plt.subplots(2, 2, figsize=(11.5, 9.0), gridspec_kw={"height_ratios": [1.35, 1.0]})
+    fig, axes = plt.subplots(2, 2, figsize=figsize("double", 150.0),
+                             gridspec_kw={"height_ratios": [1.0, 1.0]})
     for col, (title, m, region, fraction) in enumerate(cases):
         pose, result, section = _scene_profile(m, region, fraction, sensor, SEED + col)
         p = render3d.sensor_plotter(m, pose, sensor, points=result.points_3d(0), regions=[region],
-                                    window_size=_PANEL)
-        axes[0, col].imshow(_image(p))
+                                    window_size=(900, 800))
+        image, ppm = _image(p)
+        axes[0, col].imshow(image)
         axes[0, col].set_axis_off()
-        axes[0, col].set_title(f"{title}: sensor, laser plane and part", fontsize=10)
+        axes[0, col].set_title(f"{title}: sensor, laser plane and part")
+        scale_bar(axes[0, col], 10.0, pixels_per_mm=ppm, loc="lower left")
         ax = axes[1, col]
         for k, poly in enumerate(section.polylines):
-            ax.plot(poly[:, 0], poly[:, 1], color="0.5", lw=1.2, label="CAD section" if k == 0 else None)
+            ax.plot(poly[:, 0], poly[:, 1], color="0.45", lw=0.8,
+                    label="CAD section" if k == 0 else None)
         scan = result.scan
         v = scan.valid[0]
-        ax.plot(scan.x[0, v], scan.z[0, v], ".", ms=1.5, color="#b00000",
-                label=f"profile ({v.sum()} of {v.size} points)")
+        ax.plot(scan.x[0, v], scan.z[0, v], ".", ms=0.8, color=COLORS["fit"],
+                label="simulated profile")
         counts = result.dropout_counts()
         lost = ", ".join(f"{k} {n}" for k, n in counts.items() if k != "valid" and n)
         h = sensor.range_half
         ax.plot([-sensor.width_near / 2, sensor.width_near / 2, sensor.width_far / 2, -sensor.width_far / 2,
-                 -sensor.width_near / 2], [h, h, -h, -h, h], ":", color="#ff2020", lw=0.8,
+                 -sensor.width_near / 2], [h, h, -h, -h, h], ":", color=COLORS["laser"], lw=0.8,
                 label="measuring range")
         ax.set_aspect("equal")
         ax.set_xlabel("x across the laser line (mm)")
         ax.set_ylabel("z towards the sensor (mm)")
-        ax.set_title(f"simulated profile; dropouts: {lost or 'none'}", fontsize=9)
-        ax.legend(fontsize=8, loc="lower left")
-        ax.grid(alpha=0.3)
-    fig.suptitle(f"Fig. 4  Laser line sensor ({sensor.name}: {sensor.n_points} points, "
-                 f"{sensor.standoff:g} ± {sensor.range_half:g} mm, field {sensor.width_near:g}-{sensor.width_far:g} mm)",
-                 fontsize=11)
-    fig.tight_layout()
+        ax.set_title(f"({'cd'[col]}) simulated profile: {v.sum():,} of {v.size:,} points\n"
+                     f"dropouts: {lost or 'none'}")
+        ax.grid(True)
+    fig.legend(*axes[1, 0].get_legend_handles_labels(), loc="outside lower center", ncol=3,
+               frameon=False, markerscale=3)
     return [save_png(fig, _out(out) / "fig04_sensor.png")]
 
 
-@figure("fig10_spindle", paper="Fig. 10", notebook="01-cad-sections.py")
+@figure("fig10_spindle", paper="Fig. 10", notebook="01-cad-sections.py",
+        caption="Relative position of the scan line and the spindle (paper Fig. 10), simulated on "
+                "the cast bar: the laser plane (blue) runs 20 mm ahead of the 6 mm cutter "
+                "(purple) along the parting line, so each section is measured before the cutter "
+                "reaches it. Parallel projection with a scale bar.")
 def fig10_spindle(out=None, lead=20.0, **params):
     """Relative position of the scan line and the spindle: the laser plane runs ``lead`` mm ahead
     of the 6 mm cutter along the parting line, so each section is measured before the cutter
@@ -177,18 +197,23 @@ def fig10_spindle(out=None, lead=20.0, **params):
     plotter, _ = render3d.spindle_plotter(part, frames, index, lead, sensor, region=line,
                                           points=result.points_3d(0), window_size=(1100, 750),
                                           view=view)
-    image = _image(plotter)
-    fig, ax = plt.subplots(figsize=(9.0, 6.4))
+    image, ppm = _image(plotter)
+    fig, ax = plt.subplots(figsize=figsize("single", 62.0))
     ax.imshow(image)
     ax.set_axis_off()
+    scale_bar(ax, 20.0, pixels_per_mm=ppm, loc="lower left")
     gap = np.linalg.norm(frames[ahead, :3, 3] - frames[index, :3, 3])
-    ax.set_title(f"Fig. 10  Scan line and spindle: laser plane {lead:g} mm ahead of the cutter "
-                 f"along the path (chord {gap:.1f} mm)", fontsize=10)
-    fig.tight_layout()
+    ax.set_title(f"laser plane {lead:g} mm ahead of the cutter along the path\n"
+                 f"(chord {gap:.1f} mm)", fontsize=7)
     return [save_png(fig, _out(out) / "fig10_spindle.png")]
 
 
-@figure("fig21_cad_sections", paper=None, notebook="01-cad-sections.py")
+@figure("fig21_cad_sections", paper=None, notebook="01-cad-sections.py",
+        caption="CAD sections along deburring regions, every 0.5 mm, each in its plane's local "
+                "(x, z) frame with z towards the sensor, split into segments (colours) at corners "
+                "and line/arc changes for model selection (paper Sec. 2.1, step 2): (a) across a "
+                "processed edge of featuretype.STL, (b) across the cast bar's parting line, (c) "
+                "across a gate pass. Ticks mark segment ends; the cross is the path point.")
 def fig21_cad_sections(out=None, step=0.5, **params):
     """CAD sections along deburring regions, in each plane's local (x, z) frame, split into
     segments for model selection (paper Sec. 2.1 step 2): (a) across a processed edge of
@@ -200,30 +225,28 @@ def fig21_cad_sections(out=None, step=0.5, **params):
     part, line, gate = casting_regions()
     cases = [("(a) processed edge", mesh, edges[0], 0.2, 12.0), ("(b) parting line", part, line, 0.3, 20.0),
              ("(c) gate pass", part, gate, 0.1, 12.0)]
-    fig, axes = plt.subplots(1, 3, figsize=(13.5, 5.0))
-    colours = plt.get_cmap("tab10").colors
+    fig, axes = plt.subplots(1, 3, figsize=figsize("double", 66.0))
+    colours = category_colors(8)
     for ax, (title, m, region, fraction, half) in zip(axes, cases):
         frames = section_frames(region, step)
         k = int(round(fraction * (len(frames) - 1)))
         section = cut_sections(m, frames[k][None], half_width=half)[0]
         for j in range(len(section.segments)):
             pts = section.segment_points(j)
-            ax.plot(pts[:, 0], pts[:, 1], "-", lw=2.0, color=colours[j % 10])
-            ax.plot(pts[[0, -1], 0], pts[[0, -1], 1], "k|", ms=8)
-        ax.plot([0], [0], "k+", ms=12, mew=1.5)
-        ax.annotate("path point", (0, 0), (4, 4), textcoords="offset points", fontsize=8)
-        ax.arrow(0, 0, 0, 0.3 * half, width=0.02 * half, color="0.3", length_includes_head=True)
-        ax.text(0.02 * half, 0.32 * half, "sensor side (+z)", fontsize=8, color="0.3")
+            ax.plot(pts[:, 0], pts[:, 1], "-", lw=1.2, color=colours[j % len(colours)])
+            ax.plot(pts[[0, -1], 0], pts[[0, -1], 1], "k|", ms=5, mew=0.6)
+        ax.plot([0], [0], "k+", ms=7, mew=0.8)
+        ax.annotate("path point", (0, 0), (4, 4), textcoords="offset points", fontsize=6.5)
+        ax.annotate("", (0, 0.3 * half), (0, 0), arrowprops=dict(arrowstyle="->", lw=0.8,
+                    color="0.3"))
+        ax.text(0.02 * half, 0.32 * half, "sensor side (+z)", fontsize=6.5, color="0.3")
         ax.set_xlim(-half, half)
         ax.set_ylim(-half, half)
         ax.set_aspect("equal")
-        ax.grid(alpha=0.3)
+        ax.grid(True)
         ax.set_xlabel("local x (mm)")
         ax.set_ylabel("local z (mm)")
         state = "closed" if section.closed else "open (window)"
         ax.set_title(f"{title}: section {k} of {len(frames)}\n{len(section.segments)} segments, "
-                     f"{len(section.points)} points, {state}", fontsize=9)
-    fig.suptitle(f"CAD sections every {step:g} mm along the regions, split at corners and line/arc changes",
-                 fontsize=11)
-    fig.tight_layout()
+                     f"{len(section.points)} points, {state}")
     return [save_png(fig, _out(out) / "fig21_cad_sections.png")]

@@ -166,8 +166,10 @@ def add_spindle(plotter, tip, axis, cutter_radius=3.0, cutter_length=12.0, body_
 
 
 def _view(plotter, focus, direction, up, distance):
-    direction = np.asarray(direction, float) / np.linalg.norm(direction)
-    plotter.camera_position = [tuple(np.asarray(focus) + distance * direction), tuple(focus), tuple(up)]
+    """Look at ``focus`` from ``direction``; parallel projection framing a ``distance / 2.2`` mm
+    tall view (what the former 30-degree perspective at ``distance`` showed at the focus), so a
+    scale bar holds over the whole image (:func:`pixels_per_mm`)."""
+    parallel_camera(plotter, focus, direction, up, distance / 2.2)
 
 
 def regions_plotter(mesh, regions, title=None, window_size=(1000, 700), view=None, plotter=None):
@@ -198,9 +200,13 @@ def sensor_plotter(mesh, pose, sensor=None, points=None, regions=(), title=None,
     add_regions(p, regions, label=False)
     add_sensor(p, pose, sensor, points=points)
     T = np.asarray(pose, float)
-    focus = T[:3, 3] + 0.4 * sensor.standoff * T[:3, 2]
+    # Frame the sensor head, its laser plane and the lit part: their extent, plus a margin.
+    head_top = T[:3, 3] + (sensor.standoff + 16.0) * T[:3, 2]
+    fan = laser_fan(T, sensor)
+    box = np.vstack([fan, head_top[None], head_top + 26.0 * T[:3, 0], head_top - 26.0 * T[:3, 0]])
+    focus = 0.5 * (box.min(0) + box.max(0))
     direction, up = view if view is not None else (1.2 * T[:3, 1] - 0.8 * T[:3, 0] + 0.7 * T[:3, 2], T[:3, 2])
-    _view(p, focus, direction, up, 3.8 * sensor.standoff)
+    parallel_camera(p, focus, direction, up, 1.25 * float(np.ptp(box, axis=0).max()))
     if title:
         p.add_text(title, font_size=11, color="black", position="upper_left")
     return p
@@ -228,7 +234,7 @@ def spindle_plotter(mesh, frames, index, lead, sensor=None, points=None, region=
     add_spindle(p, T[:3, 3], T[:3, 2])
     focus = 0.5 * (T[:3, 3] + frames[ahead, :3, 3]) + 20.0 * T[:3, 2]
     direction, up = view if view is not None else (T[:3, 0] * 1.4 + 0.3 * T[:3, 1] + 0.9 * T[:3, 2], T[:3, 2])
-    _view(p, focus, direction, up, 190.0)
+    _view(p, focus, direction, up, 270.0)
     if title:
         p.add_text(title, font_size=11, color="black", position="upper_left")
     return p, ahead
