@@ -34,6 +34,8 @@ from deburr_lab.plan.fit import fit_scan_with_plan
 from deburr_lab.plan.regions import RegionPlan, load_plan
 from deburr_lab.viz.explorer import draw_plan_fit, draw_plan_residuals, region_colors, render_scan3d
 from deburr_lab.viz.images import png_bytes, save_png
+from deburr_lab.viz.style import (COLORS, SCREEN_DPI, burr_cmap, burr_norm, figsize,
+                                  format_length, house_style)
 
 __all__ = ["Report", "make_report", "burr_rows", "region_rows", "BURR_COLUMNS", "REGION_COLUMNS"]
 
@@ -156,13 +158,12 @@ def _fig_overview(scan, scan_result, i, path, title):
 
     prof = scan.profile(i)
     result = scan_result.profiles[i]
-    fig, (ax_fit, ax_res) = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True,
+    fig, (ax_fit, ax_res) = plt.subplots(2, 1, figsize=figsize("double", 120.0), sharex=True,
                                          height_ratios=(2, 1))
     draw_plan_fit(ax_fit, prof.x, prof.z, result,
                   title=f"{title}: profile {prof.id} (y = {prof.y:.2f} mm), all regions")
     draw_plan_residuals(ax_res, prof.x, result)
-    fig.tight_layout()
-    return save_png(fig, path)
+    return save_png(fig, path, dpi=SCREEN_DPI)
 
 
 def _fig_region(scan, scan_result, k, fit_path, res_path):
@@ -181,24 +182,24 @@ def _fig_region(scan, scan_result, k, fit_path, res_path):
     x, z = prof.x[rows], prof.z[rows]
     ok = np.isfinite(z)
 
-    fig, ax = plt.subplots(figsize=(7, 4))
-    ax.plot(x[ok], z[ok], ".", color="0.55", ms=3, label="profile points")
+    fig, ax = plt.subplots(figsize=figsize("double", 85.0))
+    ax.plot(x[ok], z[ok], ".", color=COLORS["outlier"], ms=2, label="profile points")
     if rr.ok:
         inl = result.inlier[rows]
-        ax.plot(x[inl], z[inl], ".", color=color, ms=3, label="RANSAC inliers")
+        ax.plot(x[inl], z[inl], ".", color=color, ms=2, label="RANSAC inliers")
         curve = get_model(rr.model).from_params(**rr.summary["params"]).evaluate(
             x_range=(float(x[ok].min()), float(x[ok].max())), n=300)
-        ax.plot(curve[:, 0], curve[:, 1], "-", color="k", lw=1.2,
+        ax.plot(curve[:, 0], curve[:, 1], "-", color="k", lw=0.9,
                 label=f"{rr.model} fit, R$^2$ = {rr.r2:.5f}")
         path = np.asarray(rr.summary["toolpath"], dtype=float).reshape(-1, 4)
         if len(path):
             # The path holds cutter centres [x, z, nx, nz]; at this zoom draw where the cutter's
             # edge touches (centre - r n), the centres are r mm off the plot.
             contact = path[:, :2] - region.tool_radius * path[:, 2:]
-            ax.plot(contact[:, 0], contact[:, 1], "-", color="tab:green", lw=2.5, alpha=0.6,
+            ax.plot(contact[:, 0], contact[:, 1], "-", color=COLORS["cutter"], lw=2.0, alpha=0.7,
                     label=f"cutter contact (centre r = {region.tool_radius:g} mm along n)")
         b = result.burr[rows]
-        ax.plot(x[b], z[b], "o", color="crimson", ms=4, label=f"burr points ({int(b.sum())})")
+        ax.plot(x[b], z[b], "o", color=COLORS["burr"], ms=2.5, label=f"burr points ({int(b.sum())})")
         msg = ""
     else:
         msg = f" - not fitted: {rr.summary['error']}"
@@ -216,47 +217,63 @@ def _fig_region(scan, scan_result, k, fit_path, res_path):
         ax.set_ylim(float(zs.min()) - pad, float(zs.max()) + pad)
     ax.set_xlabel("x (mm)")
     ax.set_ylabel("z (mm)")
-    ax.set_title(f"region {region.name}: profile {prof.id} (y = {prof.y:.2f} mm){msg}", fontsize=9)
-    ax.legend(loc="best", fontsize=7)
-    fig.tight_layout()
-    save_png(fig, fit_path)
+    ax.set_title(f"region {region.name}: profile {prof.id} (y = {prof.y:.2f} mm){msg}")
+    fig.legend(loc="outside right upper", frameon=False)
+    save_png(fig, fit_path, dpi=SCREEN_DPI)
 
-    fig, (ax_r, ax_h) = plt.subplots(1, 2, figsize=(9, 3.6), width_ratios=(2, 1))
+    fig, (ax_r, ax_h) = plt.subplots(1, 2, figsize=figsize("double", 70.0), width_ratios=(2, 1),
+                                     sharey=True)
     all_d = np.concatenate([p.distance[p.regions[k].rows][p.inlier[p.regions[k].rows]]
                             for p in scan_result.profiles if p.regions[k].ok] or [np.zeros(0)])
     all_d = all_d[np.isfinite(all_d)]
     eps = rr.summary["eps_mm"] if rr.ok else None
+    # Residuals in µm, the view held to the inliers' spread and the burrs (a reflection tens of
+    # mm off would flatten everything else).
+    lim = float(np.quantile(np.abs(all_d), 0.999)) if all_d.size else 1e-3
+    lim = max(lim, 1e-3)
     if rr.ok:
         d = result.distance[rows]
         good = np.isfinite(d)
         inl = result.inlier[rows] & good
-        ax_r.plot(x[inl], d[inl], ".", color=color, ms=3, label="inliers")
-        ax_r.plot(x[good & ~inl], d[good & ~inl], "x", color="0.4", ms=3, label="outliers")
+        ax_r.plot(x[inl], 1e3 * d[inl], ".", color=color, ms=2, label="inliers")
+        ax_r.plot(x[good & ~inl], 1e3 * d[good & ~inl], "x", color="0.4", ms=2.5, mew=0.5,
+                  label="outliers")
         bb = result.burr[rows] & good
-        ax_r.plot(x[bb], d[bb], "o", mfc="none", color="crimson", ms=5, label="burr points")
+        ax_r.plot(x[bb], 1e3 * d[bb], "o", mfc="none", color=COLORS["burr"], ms=3, mew=0.6,
+                  label="burr points")
         if eps is not None:
-            ax_r.axhline(eps, color="crimson", ls=":", lw=1, label=f"+eps = {eps:.3g} mm")
-            ax_r.axhline(-eps, color="crimson", ls=":", lw=1)
-        ax_r.legend(loc="best", fontsize=7)
-    ax_r.axhline(0, color="0.3", lw=0.6)
+            ax_r.axhline(1e3 * eps, color=COLORS["eps"], ls="--", lw=0.7,
+                         label=f"+ε = {format_length(eps)}")
+            ax_r.axhline(-1e3 * eps, color=COLORS["eps"], ls="--", lw=0.7)
+        top = max(lim, float(np.max(d[bb])) if bb.any() else 0.0)
+        ax_r.set_ylim(-1e3 * 1.6 * lim, 1e3 * 1.25 * top)
+        n_off = int(np.sum(good & ((d < -1.6 * lim) | (d > 1.25 * top))))
+        if n_off:
+            ax_r.text(0.99, 0.02, f"{n_off} points beyond the view", ha="right",
+                      transform=ax_r.transAxes, fontsize=6.5, color="0.4")
+        ax_r.legend(loc="lower left", ncol=4, frameon=False)
+    ax_r.axhline(0, color="0.3", lw=0.5)
     ax_r.set_xlabel("x (mm)")
-    ax_r.set_ylabel("residual (mm, + sensor side)")
-    ax_r.set_title(f"{region.name}: residuals, profile {prof.id}", fontsize=9)
+    ax_r.set_ylabel("residual (µm, + sensor side)")
+    ax_r.set_title(f"{region.name}: residuals, profile {prof.id}")
     if all_d.size:
-        lim = float(np.quantile(np.abs(all_d), 0.999)) or 1e-3
-        ax_h.hist(np.clip(all_d, -lim, lim), bins=60, color=color, orientation="horizontal")
-        ax_h.set_ylim(-1.1 * lim, 1.1 * lim)
-    ax_h.set_xlabel("inlier points (all profiles)")
-    ax_h.set_title(f"sd = {np.std(all_d):.3g} mm" if all_d.size else "no fitted points",
-                   fontsize=9)
-    fig.tight_layout()
-    save_png(fig, res_path)
+        ax_h.hist(1e3 * np.clip(all_d, -lim, lim), bins=60, color=color, orientation="horizontal")
+    ax_h.set_xlabel("inlier points, all profiles")
+    ax_h.set_title(f"all profiles: sd = {format_length(float(np.std(all_d)))}" if all_d.size
+                   else "no fitted points")
+    save_png(fig, res_path, dpi=SCREEN_DPI)
     return int(prof.id), bool(result.burr[rows].any())
 
 
-def fig_burr_map(scan, scan_result, path, title):
-    import matplotlib.pyplot as plt
+def fig_burr_map(scan, scan_result, path, title, dpi=None):
+    """Burr height over the scan (x across, y along), region limits marked -> the PNG's path.
 
+    The scan's points are one light grey (the part); burr points are drawn on top, larger, in
+    the house burr-height colour map (:func:`deburr_lab.viz.style.burr_cmap`, light = low, dark
+    = high), so a burr at the scan's edge still shows.
+    """
+    import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
 
     height = scan_result.burr_height_map()
     n, m = scan.x.shape
@@ -264,31 +281,38 @@ def fig_burr_map(scan, scan_result, path, title):
     y = np.broadcast_to(np.asarray(scan.y, dtype=float)[:, None], (n, m))
     if not np.all(np.isfinite(y)):
         y = np.broadcast_to(np.arange(n, dtype=float)[:, None], (n, m))
-    fig, ax = plt.subplots(figsize=(8, 5.5))
-    ok = scan.valid & np.isfinite(scan.z)
-    zs = scan.z[ok]
-    if zs.size:
-        # Background: the scan's height in light greys (the burrs carry the colour).
-        lo, hi = float(zs.min()), float(zs.max())
-        span = max(hi - lo, 1e-6)
-        ax.scatter(x[ok], y[ok], c=zs, s=0.5, cmap="Greys", vmin=lo - 0.3 * span,
-                   vmax=hi + 1.5 * span, marker="s", lw=0, rasterized=True)
-    burr = np.isfinite(height) & (height > 0)
-    top = float(np.max(height[burr])) if burr.any() else 0.1
-    sc = ax.scatter(x[burr], y[burr], c=height[burr], s=2.0, cmap="inferno_r", vmin=0.0, vmax=top,
-                    marker="s", lw=0)
-    fig.colorbar(sc, ax=ax, label="burr height (mm)")
-    for region in scan_result.plan.regions:
-        lo, hi = scan_result.plan.x_range(region)
-        ax.axvline(lo, color="tab:blue", lw=0.6, ls="--")
-        ax.axvline(hi, color="tab:blue", lw=0.6, ls="--")
-        ax.text(0.5 * (lo + hi), 1.0, region.name, transform=ax.get_xaxis_transform(),
-                ha="center", va="bottom", fontsize=7, color="tab:blue")
-    ax.set_xlabel("x across the laser line (mm)")
-    ax.set_ylabel("y along the scan (mm)")
-    ax.set_title(f"{title}: burr map ({int(burr.sum())} burr points)", fontsize=9, pad=14)
-    fig.tight_layout()
-    return save_png(fig, path)
+    with house_style():
+        fig, ax = plt.subplots(figsize=figsize("double", 110.0))
+        ok = scan.valid & np.isfinite(scan.z)
+        ax.scatter(x[ok], y[ok], s=0.3, color="0.82", marker="s", lw=0, rasterized=True)
+        burr = np.isfinite(height) & (height > 0)
+        top = float(np.max(height[burr])) if burr.any() else 0.1
+        order = np.argsort(height[burr], kind="stable")     # the tallest drawn last, on top
+        sc = ax.scatter(x[burr][order], y[burr][order], c=height[burr][order], s=5.0,
+                        cmap=burr_cmap(), norm=burr_norm(top), marker="s", lw=0)
+        fig.colorbar(sc, ax=ax, label="burr height (mm)", fraction=0.04, pad=0.02)
+        plan = scan_result.plan
+        span = float(np.nanmax(x[ok]) - np.nanmin(x[ok])) if ok.any() else 1.0
+        for k, region in enumerate(plan.regions):
+            lo, hi = plan.x_range(region)
+            for edge in (lo, hi):
+                ax.axvline(edge, color=COLORS["fit"], lw=0.5, ls="--")
+            narrow = (hi - lo) < 0.18 * span
+            ax.text(0.5 * (lo + hi), 1.0, region.name, transform=ax.get_xaxis_transform(),
+                    ha="center", va="top" if narrow else "bottom", fontsize=6.5,
+                    color=COLORS["fit"], rotation=90 if narrow else 0,
+                    bbox=dict(fc="white", ec="none", pad=0.5, alpha=0.85) if narrow else None)
+        fig.legend(handles=[Line2D([], [], marker="s", ls="none", color="0.82", ms=4,
+                                  label="scan points (no burr)"),
+                           Line2D([], [], ls="--", color=COLORS["fit"], lw=0.5,
+                                  label="region limits")],
+                   loc="outside lower left", ncol=2, frameon=False)
+        ax.set_xlabel("x across the laser line (mm)")
+        ax.set_ylabel("y along the scan (mm)")
+        n_seg = sum(len(r.summary["burrs"]) for p in scan_result.profiles for r in p.regions)
+        ax.set_title(f"{title}: burr map, {int(burr.sum()):,} burr points in {n_seg:,} segments",
+                     pad=12)
+        return save_png(fig, path, dpi=SCREEN_DPI if dpi is None else dpi)
 
 
 def _fig_scan3d(scan, scan_result, path, max_profiles=400):
@@ -300,7 +324,7 @@ def _fig_scan3d(scan, scan_result, path, max_profiles=400):
                                    profiles=tuple(scan_result.profiles[i] for i in sel),
                                    ids=scan_result.ids[sel], y=scan_result.y[sel],
                                    width=scan_result.width, elapsed_s=0.0)
-    plotter = render_scan3d(sub, sub_result, window_size=(900, 600))
+    plotter = render_scan3d(sub, sub_result, window_size=(1200, 800))
     try:
         image = plotter.screenshot(return_img=True)
     finally:
@@ -371,6 +395,31 @@ def _page(title, source, plan, regions, burrs, n_profiles, figures, tables, timi
     return "\n".join(parts)
 
 
+def _report_figures(scan, result, plan, out, title, render3d, files, figures):
+    """Write the report's figures into ``out``; appends to ``files`` and ``(name, caption)``s."""
+    i = _example_profile(result)
+    files.append(_fig_overview(scan, result, i, out / "overview.png", title))
+    figures.append(("overview.png", f"Profile {int(scan.ids[i])} (most burr points) fitted region "
+                                    "by region; below, residuals with the ± ε bands."))
+    files.append(fig_burr_map(scan, result, out / "burr_map.png", title))
+    figures.append(("burr_map.png", "Burr height over the scan; dashed lines: region limits."))
+    for k, region in enumerate(plan.regions):
+        stem = _safe_name(region.name)
+        fit_png, res_png = out / f"fit_{stem}.png", out / f"residuals_{stem}.png"
+        pid, has_burrs = _fig_region(scan, result, k, fit_png, res_png)
+        files += [fit_png, res_png]
+        why = "most burr points in the region" if has_burrs else "no burrs in the region; the " \
+              "profile with the most fitted points"
+        figures.append((fit_png.name, f"Region {region.name}: fit overlay of profile {pid} "
+                                      f"({why})."))
+        figures.append((res_png.name, f"Region {region.name}: residuals of profile {pid}, and "
+                                      "the inlier residual distribution over the whole scan."))
+    if render3d:
+        files.append(_fig_scan3d(scan, result, out / "scan3d.png"))
+        figures.append(("scan3d.png", "The scan as a point cloud coloured by burr height "
+                                      "(pyvista, off screen)."))
+
+
 def make_report(scan, plan, out, rng=0, title=None, render3d=True, write_json=True,
                 progress=None):
     """Fit a scan with a plan and write the burr report folder (see the module docstring).
@@ -416,27 +465,8 @@ def make_report(scan, plan, out, rng=0, title=None, render3d=True, write_json=Tr
     out.mkdir(parents=True, exist_ok=True)
     files = []
     figures = []
-    i = _example_profile(result)
-    files.append(_fig_overview(scan, result, i, out / "overview.png", title))
-    figures.append(("overview.png", f"Profile {int(scan.ids[i])} (most burr points) fitted region "
-                                    "by region; below, residuals with the +-eps bands."))
-    files.append(fig_burr_map(scan, result, out / "burr_map.png", title))
-    figures.append(("burr_map.png", "Burr height over the scan; dashed lines: region limits."))
-    for k, region in enumerate(plan.regions):
-        stem = _safe_name(region.name)
-        fit_png, res_png = out / f"fit_{stem}.png", out / f"residuals_{stem}.png"
-        pid, has_burrs = _fig_region(scan, result, k, fit_png, res_png)
-        files += [fit_png, res_png]
-        why = "most burr points in the region" if has_burrs else "no burrs in the region; the " \
-              "profile with the most fitted points"
-        figures.append((fit_png.name, f"Region {region.name}: fit overlay of profile {pid} "
-                                      f"({why})."))
-        figures.append((res_png.name, f"Region {region.name}: residuals of profile {pid}, and "
-                                      "the inlier residual distribution over the whole scan."))
-    if render3d:
-        files.append(_fig_scan3d(scan, result, out / "scan3d.png"))
-        figures.append(("scan3d.png", "The scan as a point cloud coloured by burr height "
-                                      "(pyvista, off screen)."))
+    with house_style():
+        _report_figures(scan, result, plan, out, title, render3d, files, figures)
 
     burrs = burr_rows(result)
     regions = region_rows(result)

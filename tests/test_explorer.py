@@ -38,7 +38,7 @@ def test_widgets_and_initial_fit(explorer):
         assert key in explorer.widgets
     assert explorer.result.to_json_dict()["regions"][0]["model"] == "line"
     assert explorer.widgets["figure"].value[:8] == b"\x89PNG\r\n\x1a\n"
-    assert "R&sup2;" in explorer.widgets["stats"].value
+    assert "<th title='R² of the fit'>R²</th>" in explorer.widgets["stats"].value
     assert [s["name"] for s in explorer.stats] == ["flat", "arc"]
 
 

@@ -15,6 +15,7 @@ from deburr_lab.paths import data_file, figures_dir
 from deburr_lab.plan.regions import load_plan
 from deburr_lab.report import fig_burr_map, make_report
 from deburr_lab.studies.fork import fork_case, scan_case
+from deburr_lab.viz.style import PRINT_DPI
 
 __all__ = ["fig90_report_stripgroove", "fig91_report_fork", "fork_scan"]
 
@@ -31,11 +32,17 @@ def _report(scan, plan, out, name, title):
     out = _out(out)
     rep = make_report(scan, plan, out / name, rng=SEED, title=title, render3d=False,
                       write_json=False)
-    summary = fig_burr_map(scan, rep.result, out / f"{name}.png", title)
+    summary = fig_burr_map(scan, rep.result, out / f"{name}.png", title, dpi=PRINT_DPI)
     return [summary, *rep.files]
 
 
-@figure("fig90_report_stripgroove", paper=None, notebook="07-scan-explorer.py")
+@figure("fig90_report_stripgroove", paper=None, notebook="07-scan-explorer.py",
+        caption="Burr report of the real SICK StripGroove scan (550 profiles) with the "
+                "three-region plan data/plans/stripgroove.yaml (left face poly2, groove floor and "
+                "right face lines): the burr map, burr height over the scan in the house colour "
+                "map (light = low, dark = high), region limits dashed. The burrs found sit at the "
+                "scan's ends, where the part's edges round off; the full report (fit overlays, "
+                "residual plots, CSV tables) is in the folder of the same name.")
 def fig90_report_stripgroove(out=None):
     """Burr report of the real SICK StripGroove scan with the three-region plan
     ``data/plans/stripgroove.yaml`` (left face, groove floor, right face)."""
@@ -64,7 +71,11 @@ def fork_scan(step=1.0, rng=SEED):
     return scan, case
 
 
-@figure("fig91_report_fork", paper=None, notebook="07-scan-explorer.py")
+@figure("fig91_report_fork", paper=None, notebook="07-scan-explorer.py",
+        caption="Burr report of the simulated bicycle-fork scan with the plan data/plans/fork.yaml "
+                "(flanks poly3, parting-line crest poly4): the flash along the parting line, its "
+                "height in the house colour map, and the 30 mm stretch without flash. The full "
+                "report is in the folder of the same name.")
 def fig91_report_fork(out=None):
     """Burr report of the simulated bicycle-fork scan (the paper's case study, Sec. 3) with the
     plan ``data/plans/fork.yaml`` (flanks poly3, parting-line crest poly4)."""

@@ -26,9 +26,12 @@ from deburr_lab.plan.fit import fit_scan_with_plan, fit_with_plan
 from deburr_lab.plan.regions import Region, RegionPlan, load_plan, save_plan, validate
 from deburr_lab.selection.residuals import residual_tests
 from deburr_lab.viz.images import png_bytes
+from deburr_lab.viz.style import (COLORS, burr_cmap, category_colors, format_length,
+                                  format_number, format_pvalue, house_style)
 
 __all__ = [
     "ScanExplorer", "default_plan", "draw_plan_fit", "draw_plan_residuals", "region_colors",
+    "verdict",
     "region_statistics", "scan_cloud", "render_scan3d", "burr_height_rows",
 ]
 
@@ -37,11 +40,11 @@ AUTO_VALUE = 0.0
 
 
 def region_colors(n):
-    """``n`` distinct colours (matplotlib tab10, cycled) for regions, as RGB tuples."""
-    import matplotlib
+    """``n`` distinct colour-blind-safe colours for regions (the house's Okabe-Ito, cycled), as
+    RGB tuples."""
+    from matplotlib.colors import to_rgb
 
-    cmap = matplotlib.colormaps["tab10"]
-    return [cmap(k % 10)[:3] for k in range(n)]
+    return [to_rgb(c) for c in category_colors(n)]
 
 
 def default_plan(scan, model="auto"):
@@ -138,7 +141,8 @@ def draw_plan_fit(ax, x, z, result, highlight=None, title=None):
     colors = region_colors(len(plan.regions))
     drawn = {"fits": [], "toolpath": []}
     ok = np.isfinite(z)
-    drawn["points"] = ax.plot(x[ok], z[ok], ".", color="0.6", ms=2, label="profile")[0]
+    drawn["points"] = ax.plot(x[ok], z[ok], ".", color=COLORS["outlier"], ms=1.5,
+                              label="profile")[0]
     for k, (region, rr) in enumerate(zip(plan.regions, result.regions)):
         lo, hi = plan.x_range(region)
         ax.axvspan(lo, hi, color=colors[k], alpha=0.18 if region.name == highlight else 0.07,
@@ -148,19 +152,21 @@ def draw_plan_fit(ax, x, z, result, highlight=None, title=None):
         xs = x[rr.rows][np.isfinite(z[rr.rows])]
         span = (float(xs.min()), float(xs.max())) if xs.size else (lo, hi)
         curve = _model_of(rr.summary).evaluate(x_range=span, n=200)
-        drawn["fits"].append(ax.plot(curve[:, 0], curve[:, 1], "-", color=colors[k], lw=1.5,
+        drawn["fits"].append(ax.plot(curve[:, 0], curve[:, 1], "-", color=colors[k], lw=1.0,
                                      label=f"{region.name}: {rr.model}")[0])
         path = np.asarray(rr.summary["toolpath"], dtype=float).reshape(-1, 4)
         if len(path):
             drawn["toolpath"].append(ax.plot(path[:, 0], path[:, 1], "--", color=colors[k],
                                              lw=0.8)[0])
     b = result.burr
-    drawn["burrs"] = ax.plot(x[b], z[b], "o", color="crimson", ms=3, label="burr points")[0]
+    drawn["burrs"] = ax.plot(x[b], z[b], "o", color=COLORS["burr"], ms=2.5,
+                             label="burr points")[0]
     ax.set_xlabel("x (mm)")
     ax.set_ylabel("z (mm)")
-    ax.legend(loc="best", fontsize=7)
+    # Beside the axes: a legend inside would cover profile points somewhere on a wide scan.
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     if title:
-        ax.set_title(title, fontsize=9)
+        ax.set_title(title)
     return drawn
 
 
@@ -182,20 +188,20 @@ def draw_plan_residuals(ax, x, result, title=None):
         d = result.distance[rows]
         ok = np.isfinite(d)
         inl = result.inlier[rows] & ok
-        drawn.append(ax.plot(x[rows][inl], d[inl], ".", color=colors[k], ms=2,
+        drawn.append(ax.plot(x[rows][inl], d[inl], ".", color=colors[k], ms=1.5,
                              label=region.name)[0])
-        ax.plot(x[rows][ok & ~inl], d[ok & ~inl], "x", color=colors[k], ms=3)
+        ax.plot(x[rows][ok & ~inl], d[ok & ~inl], "x", color=colors[k], ms=2.5, mew=0.5)
         eps = rr.summary["eps_mm"]
         if eps is not None:
             lo, hi = plan.x_range(region)
-            ax.hlines([eps, -eps], lo, hi, colors=[colors[k]], linestyles=":", lw=1)
-    ax.axhline(0.0, color="0.3", lw=0.6)
+            ax.hlines([eps, -eps], lo, hi, colors=[colors[k]], linestyles="--", lw=0.7)
+    ax.axhline(0.0, color="0.3", lw=0.5)
     ax.set_xlabel("x (mm)")
-    ax.set_ylabel("residual (mm)")
+    ax.set_ylabel("residual (mm, ± ε dashed)")
     if drawn:
-        ax.legend(loc="best", fontsize=7)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     if title:
-        ax.set_title(title, fontsize=9)
+        ax.set_title(title)
     return drawn
 
 
@@ -203,35 +209,80 @@ def _fmt(value, spec=".4g"):
     return "-" if value is None else format(value, spec)
 
 
-def _verdict(row):
+def _length(value):
+    return "–" if value is None else format_length(value)
+
+
+def verdict(row, alpha=0.01):
+    """A region's verdict for the live table: ``(word, reason)``, word pass / warn / fail.
+
+    - fail: the region was not fitted, or its residual plot fails the paper's criteria
+      (:func:`deburr_lab.selection.residual_tests`: the model does not describe the section);
+    - warn: the residual tests could not run (fewer than 12 inliers), or a test is significant
+      (p < ``alpha``) with an effect below its limit (structure the model leaves, small enough
+      not to fail), or fewer than half of the valid points are inliers;
+    - pass: otherwise.
+    """
+    if row["error"]:
+        return "fail", f"not fitted: {row['error']}"
     if row["residuals_ok"] is None:
-        return "-"
-    if row["residuals_ok"]:
-        return "random"
-    return html.escape("; ".join(row["residual_reasons"]))
+        return "warn", "fewer than 12 inliers: residual plot not tested"
+    if not row["residuals_ok"]:
+        return "fail", "residual plot: " + "; ".join(row["residual_reasons"])
+    notes = []
+    if row["runs_pvalue"] is not None and row["runs_pvalue"] < alpha:
+        notes.append(f"runs test p {format_pvalue(row['runs_pvalue'])} (effect within limit)")
+    if row["structure_pvalue"] is not None and row["structure_pvalue"] < alpha:
+        notes.append(f"structure p {format_pvalue(row['structure_pvalue'])} "
+                     "(effect within limit)")
+    if row["n_valid"] and row["n_inliers"] < 0.5 * row["n_valid"]:
+        notes.append(f"only {row['n_inliers']} of {row['n_valid']} points are inliers")
+    if notes:
+        return "warn", "; ".join(notes)
+    return "pass", "residuals random: every residual-plot criterion met"
+
+
+_VERDICT_STYLE = {"pass": COLORS["pass"], "warn": COLORS["warn"], "fail": COLORS["fail"]}
+# One-line headers; the unit is in the header, so the cells carry numbers only where a reader
+# compares columns (R², counts), and lengths written with their unit (µm below 1 mm).
+_HEADERS = (("region", "region"), ("model", "model"), ("R²", "R² of the fit"),
+            ("ε", "burr threshold epsilon"), ("iter", "RANSAC iterations"),
+            ("inliers", "inliers / valid points"), ("sd", "inlier residual standard deviation"),
+            ("max |r|", "largest inlier residual"), ("burrs", "burr segments"),
+            ("max h", "tallest burr"), ("burr p", "p-value of the longest run beyond epsilon"),
+            ("runs p", "runs test p-value of the residual plot"),
+            ("DW", "Durbin-Watson statistic (2 = no autocorrelation)"),
+            ("verdict", "residual plot verdict (hover for the reason)"))
 
 
 def _stats_html(rows, current=None):
-    head = ("<tr><th>region</th><th>model</th><th>R&sup2;</th><th>&epsilon; mm</th><th>iter</th>"
-            "<th>inliers/valid</th><th>mean mm</th><th>sd mm</th><th>max|r| mm</th>"
-            "<th>burrs</th><th>max h mm</th><th>burr p</th><th>runs p</th><th>DW</th>"
-            "<th>residual plot</th></tr>")
+    head = "".join(f"<th title='{html.escape(tip)}'>{html.escape(h)}</th>"
+                   for h, tip in _HEADERS)
     body = []
     for r in rows:
         style = " style='font-weight:bold'" if r["name"] == current else ""
+        word, reason = verdict(r)
+        cell = (f"<td title='{html.escape(reason, quote=True)}' "
+                f"style='color:{_VERDICT_STYLE[word]};font-weight:bold'>{word}</td>")
         if r["error"]:
             body.append(f"<tr{style}><td>{html.escape(r['name'])}</td>"
-                        f"<td colspan=15>not fitted: {html.escape(r['error'])}</td></tr>")
+                        f"<td colspan={len(_HEADERS) - 2}>not fitted</td>{cell}</tr>")
             continue
+        r2 = "–" if r["r2"] is None else f"{r['r2']:.4f}"
         body.append(
             f"<tr{style}><td>{html.escape(r['name'])}</td><td>{html.escape(r['model'])}</td>"
-            f"<td>{_fmt(r['r2'], '.5f')}</td><td>{_fmt(r['eps_mm'])}</td><td>{r['iterations']}</td>"
-            f"<td>{r['n_inliers']}/{r['n_valid']}</td><td>{_fmt(r['mean_mm'], '.3g')}</td>"
-            f"<td>{_fmt(r['std_mm'], '.3g')}</td><td>{_fmt(r['max_abs_mm'], '.3g')}</td>"
-            f"<td>{r['n_burrs']}</td><td>{_fmt(r['max_height_mm'], '.3g')}</td>"
-            f"<td>{_fmt(r['pvalue'], '.2g')}</td><td>{_fmt(r['runs_pvalue'], '.2g')}</td>"
-            f"<td>{_fmt(r['durbin_watson'], '.3g')}</td><td>{_verdict(r)}</td></tr>")
-    return f"<table>{head}{''.join(body)}</table>"
+            f"<td>{r2}</td><td>{_length(r['eps_mm'])}</td><td>{r['iterations']}</td>"
+            f"<td>{r['n_inliers']}/{r['n_valid']}</td><td>{_length(r['std_mm'])}</td>"
+            f"<td>{_length(r['max_abs_mm'])}</td><td>{r['n_burrs']}</td>"
+            f"<td>{_length(r['max_height_mm'])}</td><td>{format_pvalue(r['pvalue'])}</td>"
+            f"<td>{format_pvalue(r['runs_pvalue'])}</td>"
+            f"<td>{'–' if r['durbin_watson'] is None else format_number(r['durbin_watson'], 2)}"
+            f"</td>{cell}</tr>")
+    reasons = [f"<li><b>{html.escape(r['name'])}</b>: {html.escape(verdict(r)[1])}</li>"
+               for r in rows if verdict(r)[0] != "pass"]
+    below = f"<ul style='margin:0.2em 0;font-size:0.85em'>{''.join(reasons)}</ul>" if reasons else ""
+    return (f"<table style='border-collapse:collapse;white-space:nowrap'>"
+            f"<tr>{head}</tr>{''.join(body)}</table>{below}")
 
 
 class ScanExplorer:
@@ -435,12 +486,13 @@ class ScanExplorer:
         prof = self.scan.profile(self.state["profile"])
         fig = self._figure
         fig.clear()
-        ax_fit, ax_res = fig.subplots(2, 1, sharex=True, height_ratios=(2, 1))
-        y = f", y = {prof.y:.2f} mm" if np.isfinite(prof.y) else ""
-        draw_plan_fit(ax_fit, prof.x, prof.z, self.result, highlight=self.state["region"],
-                      title=f"profile {prof.id}{y}  (plan {self.plan.name})")
-        draw_plan_residuals(ax_res, prof.x, self.result)
-        fig.tight_layout()
+        with house_style():
+            fig.set_layout_engine("constrained")
+            ax_fit, ax_res = fig.subplots(2, 1, sharex=True, height_ratios=(2, 1))
+            y = f", y = {prof.y:.2f} mm" if np.isfinite(prof.y) else ""
+            draw_plan_fit(ax_fit, prof.x, prof.z, self.result, highlight=self.state["region"],
+                          title=f"profile {prof.id}{y}  (plan {self.plan.name})")
+            draw_plan_residuals(ax_res, prof.x, self.result)
         buf = io.BytesIO()
         fig.savefig(buf, format="png", dpi=self.dpi, metadata={"Software": None})
         return buf.getvalue()
@@ -555,7 +607,7 @@ def scan_cloud(scan, scan_result=None):
 
 
 def render_scan3d(scan, scan_result=None, window_size=(900, 600), point_size=2.0, clim=None,
-                  cmap="plasma"):
+                  cmap=None):
     """An unshown off-screen pyvista plotter of the scan coloured by burr height.
 
     Points away from burrs are light grey; burr points are drawn larger, coloured by height.
@@ -569,6 +621,9 @@ def render_scan3d(scan, scan_result=None, window_size=(900, 600), point_size=2.0
     scan_result : deburr_lab.plan.ScanPlanResult, optional
     clim : (2,) tuple of float, optional
         Colour range of burr height, mm (default 0 .. the largest height, at least 0.1 mm).
+    cmap : matplotlib colormap, optional
+        Default: the house burr-height map (:func:`deburr_lab.viz.style.burr_cmap`), the same as
+        the report's burr map.
 
     Returns
     -------
@@ -581,6 +636,7 @@ def render_scan3d(scan, scan_result=None, window_size=(900, 600), point_size=2.0
     if clim is None:
         top = float(np.max(height)) if height.size else 0.0
         clim = (0.0, max(top, 0.1))
+    cmap = burr_cmap() if cmap is None else cmap
     plotter = pv.Plotter(off_screen=True, window_size=list(window_size))
     plotter.set_background("white")
     burr = height > 0
@@ -591,7 +647,11 @@ def render_scan3d(scan, scan_result=None, window_size=(900, 600), point_size=2.0
         plotter.add_points(cloud.extract_points(burr, adjacent_cells=False),
                            scalars="burr_height", cmap=cmap, clim=clim,
                            point_size=2.5 * point_size, render_points_as_spheres=False,
-                           scalar_bar_args={"title": "burr height (mm)", "color": "black"})
+                           scalar_bar_args={"title": "burr height (mm)", "color": "black",
+                                            "vertical": True, "position_x": 0.88,
+                                            "position_y": 0.15, "height": 0.7, "width": 0.06,
+                                            "title_font_size": 14, "label_font_size": 12,
+                                            "n_labels": 5, "fmt": "%.2f"})
     plotter.view_isometric()
     plotter.enable_parallel_projection()
     return plotter

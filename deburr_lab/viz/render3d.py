@@ -234,7 +234,7 @@ def spindle_plotter(mesh, frames, index, lead, sensor=None, points=None, region=
     add_spindle(p, T[:3, 3], T[:3, 2])
     focus = 0.5 * (T[:3, 3] + frames[ahead, :3, 3]) + 20.0 * T[:3, 2]
     direction, up = view if view is not None else (T[:3, 0] * 1.4 + 0.3 * T[:3, 1] + 0.9 * T[:3, 2], T[:3, 2])
-    _view(p, focus, direction, up, 270.0)
+    _view(p, focus, direction, up, 235.0)
     if title:
         p.add_text(title, font_size=11, color="black", position="upper_left")
     return p, ahead

@@ -35,7 +35,7 @@ import math
 import numpy as np
 from cycler import cycler
 
-__all__ = ["SINGLE_COLUMN_MM", "DOUBLE_COLUMN_MM", "PRINT_DPI", "MM_PER_INCH", "RC", "OKABE_ITO",
+__all__ = ["SINGLE_COLUMN_MM", "DOUBLE_COLUMN_MM", "PRINT_DPI", "SCREEN_DPI", "MM_PER_INCH", "RC", "OKABE_ITO",
            "COLORS", "BURR_CMAP", "DEVIATION_CMAP", "figsize", "house_style", "use", "burr_cmap",
            "deviation_cmap", "length_unit", "format_length", "round_to_uncertainty",
            "format_measurement", "format_pvalue", "format_number", "scale_bar",
@@ -49,6 +49,9 @@ DOUBLE_COLUMN_MM = 175.0
 #: Resolution of the saved PNGs: 300 dpi, the minimum journals accept for halftones (combination
 #: art asks 500+, but PNGs that size would bloat the repository for no screen benefit).
 PRINT_DPI = 300
+#: Resolution of figures meant for a screen (the burr report's HTML pages): 200 dpi keeps a
+#: 175 mm figure 1,378 px wide, sharp on a laptop, a third of the bytes of print.
+SCREEN_DPI = 200
 
 # Okabe, M. & Ito, K. (2008), "Color Universal Design": eight colours that stay distinct under
 # protanopia, deuteranopia and tritanopia.
