@@ -245,13 +245,21 @@ def _fig_region(scan, scan_result, k, fit_path, res_path):
             ax_r.axhline(1e3 * eps, color=COLORS["eps"], ls="--", lw=0.7,
                          label=f"+ε = {format_length(eps)}")
             ax_r.axhline(-1e3 * eps, color=COLORS["eps"], ls="--", lw=0.7)
-        top = max(lim, float(np.max(d[bb])) if bb.any() else 0.0)
-        ax_r.set_ylim(-1e3 * 1.6 * lim, 1e3 * 1.25 * top)
-        n_off = int(np.sum(good & ((d < -1.6 * lim) | (d > 1.25 * top))))
-        if n_off:
-            ax_r.text(0.99, 0.02, f"{n_off} points beyond the view", ha="right",
+        # The view is the noise's scale (where the fit is judged); taller burr points are
+        # counted, not drawn to scale (the fit overlay shows them).
+        view = max(1.6 * lim, 2.5 * eps if eps is not None else 0.0)
+        ax_r.set_ylim(-1e3 * view, 1e3 * view)
+        above = good & (d > view)
+        if above.any():
+            ax_r.text(0.5, 0.98, f"{int(above.sum())} points above the view (up to "
+                      f"{format_length(float(d[above].max()))}), burr points among them",
+                      ha="center", va="top", transform=ax_r.transAxes, fontsize=6.5,
+                      color=COLORS["burr"])
+        n_below = int(np.sum(good & (d < -view)))
+        if n_below:
+            ax_r.text(0.5, 0.02, f"{n_below} points below the view", ha="center",
                       transform=ax_r.transAxes, fontsize=6.5, color="0.4")
-        ax_r.legend(loc="lower left", ncol=4, frameon=False)
+        fig.legend(loc="outside lower center", ncol=4, frameon=False)
     ax_r.axhline(0, color="0.3", lw=0.5)
     ax_r.set_xlabel("x (mm)")
     ax_r.set_ylabel("residual (µm, + sensor side)")
@@ -292,16 +300,14 @@ def fig_burr_map(scan, scan_result, path, title, dpi=None):
                         cmap=burr_cmap(), norm=burr_norm(top), marker="s", lw=0)
         fig.colorbar(sc, ax=ax, label="burr height (mm)", fraction=0.04, pad=0.02)
         plan = scan_result.plan
-        span = float(np.nanmax(x[ok]) - np.nanmin(x[ok])) if ok.any() else 1.0
         for k, region in enumerate(plan.regions):
             lo, hi = plan.x_range(region)
             for edge in (lo, hi):
                 ax.axvline(edge, color=COLORS["fit"], lw=0.5, ls="--")
-            narrow = (hi - lo) < 0.18 * span
-            ax.text(0.5 * (lo + hi), 1.0, region.name, transform=ax.get_xaxis_transform(),
-                    ha="center", va="top" if narrow else "bottom", fontsize=6.5,
-                    color=COLORS["fit"], rotation=90 if narrow else 0,
-                    bbox=dict(fc="white", ec="none", pad=0.5, alpha=0.85) if narrow else None)
+            # above the axes, every other label a line higher so narrow regions do not collide
+            ax.text(0.5 * (lo + hi), 1.005 + 0.035 * (k % 2), region.name,
+                    transform=ax.get_xaxis_transform(), ha="center", va="bottom", fontsize=6.5,
+                    color=COLORS["fit"])
         fig.legend(handles=[Line2D([], [], marker="s", ls="none", color="0.82", ms=4,
                                   label="scan points (no burr)"),
                            Line2D([], [], ls="--", color=COLORS["fit"], lw=0.5,
@@ -311,7 +317,7 @@ def fig_burr_map(scan, scan_result, path, title, dpi=None):
         ax.set_ylabel("y along the scan (mm)")
         n_seg = sum(len(r.summary["burrs"]) for p in scan_result.profiles for r in p.regions)
         ax.set_title(f"{title}: burr map, {int(burr.sum()):,} burr points in {n_seg:,} segments",
-                     pad=12)
+                     pad=16)
         return save_png(fig, path, dpi=SCREEN_DPI if dpi is None else dpi)
 
 

@@ -16,7 +16,6 @@ into them, so reruns give byte-identical files.
 import functools
 import html
 import importlib
-import os
 import pkgutil
 from pathlib import Path
 
@@ -25,7 +24,7 @@ from deburr_lab.viz.images import output_dpi, save_png
 from deburr_lab.viz.style import house_style
 
 __all__ = ["figure", "save_png", "registry", "run", "write_gallery", "write_baselines",
-           "BASELINE_DIR", "BASELINE_DPI", "GALLERY"]
+           "render_small", "BASELINE_DIR", "BASELINE_DPI", "GALLERY", "TOLERANCE"]
 
 _REGISTRY = {}
 #: Where the image tests keep their baselines, and the resolution they are drawn at (a 175 mm
@@ -33,9 +32,13 @@ _REGISTRY = {}
 BASELINE_DIR = REPO_ROOT / "tests" / "baseline"
 BASELINE_DPI = 50
 GALLERY = "index.html"
+#: RMS difference (grey levels of 255) an image test lets through: anti-aliasing and VTK's
+#: software rasteriser move single pixels between library builds; a moved line, label or panel
+#: is well above it.
+TOLERANCE = 2.0
 
 
-def figure(name, *, paper=None, notebook=None, caption=None):
+def figure(name, *, paper=None, notebook=None, caption=None, test_params=None, tolerance=None):
     """Register a figure function under ``name`` (e.g. ``"fig03_residuals"``).
 
     Parameters
@@ -48,6 +51,11 @@ def figure(name, *, paper=None, notebook=None, caption=None):
         The notebook that walks through it ("02-model-selection.py").
     caption : str, optional
         The figure's caption (gallery page); what each panel shows and where its data come from.
+    test_params : dict, optional
+        Keyword arguments of a smaller variant of the same figure for the image tests and their
+        baselines (fewer sections or profiles), when the full figure takes long.
+    tolerance : float, optional
+        RMS tolerance (0-255 grey levels) of the image test; default :data:`TOLERANCE`.
     """
     def decorate(func):
         if name in _REGISTRY and _REGISTRY[name]["func"].__wrapped__ is not func:
@@ -61,7 +69,8 @@ def figure(name, *, paper=None, notebook=None, caption=None):
         styled.figure_name = name
         _REGISTRY[name] = {"func": styled, "paper": paper, "notebook": notebook,
                            "caption": caption or (func.__doc__ or "").strip().split("\n\n")[0],
-                           "module": func.__module__}
+                           "module": func.__module__, "test_params": dict(test_params or {}),
+                           "tolerance": TOLERANCE if tolerance is None else float(tolerance)}
         return styled
     return decorate
 
@@ -154,27 +163,42 @@ def write_gallery(out=None):
     return path
 
 
+def render_small(name, out, dpi=BASELINE_DPI):
+    """Make figure ``name`` as the image tests see it: its ``test_params`` variant at ``dpi``,
+    into the folder ``out``; returns its PNGs as paths relative to ``out``, sorted."""
+    entry = registry()[name]
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    with output_dpi(dpi):
+        entry["func"](out=out, **entry["test_params"])
+    return sorted(p.relative_to(out) for p in out.rglob("*.png"))
+
+
 def write_baselines(names=None, out=None, dpi=BASELINE_DPI, verbose=True):
-    """Render figures at ``dpi`` into the image-test baselines (default :data:`BASELINE_DIR`).
+    """Render figures small (:func:`render_small`) into the image-test baselines (default
+    :data:`BASELINE_DIR`, one folder per figure, PNGs only).
 
     This is how a change that moves pixels is approved: rerun, look at the new baselines
-    (``git diff --stat tests/baseline``, an image viewer), commit them. Each figure's files land
-    in ``out/<name>/`` (a report's pages too). Returns ``{name: [paths]}``.
+    (``git status tests/baseline``, an image viewer), commit them. Returns ``{name: [paths]}``.
     """
     out = Path(out) if out is not None else BASELINE_DIR
     figs = registry()
+    unknown = sorted(set(names or ()) - set(figs))
+    if unknown:
+        raise KeyError(f"unknown figure(s) {unknown}; known: {sorted(figs)}")
     written = {}
     for name in (names or figs):
         folder = out / name
-        folder.mkdir(parents=True, exist_ok=True)
-        for old in folder.rglob("*.png"):
-            os.remove(old)
-        with output_dpi(dpi):
-            written[name] = [p for p in run([name], out=folder, verbose=False, gallery=False)[name]
-                             if Path(p).suffix == ".png"]
-        for p in folder.rglob("*"):
+        if folder.exists():
+            for old in sorted(folder.rglob("*"), reverse=True):
+                old.unlink() if old.is_file() else old.rmdir()
+        pngs = render_small(name, folder, dpi=dpi)
+        for p in sorted(folder.rglob("*"), reverse=True):
             if p.is_file() and p.suffix != ".png":
-                os.remove(p)
+                p.unlink()
+            elif p.is_dir() and not any(p.iterdir()):
+                p.rmdir()
+        written[name] = [folder / p for p in pngs]
         if verbose:
-            print(f"[baselines] {name}: {len(written[name])} PNG(s) in {folder}", flush=True)
+            print(f"[baselines] {name}: {len(pngs)} PNG(s) in {folder}", flush=True)
     return written

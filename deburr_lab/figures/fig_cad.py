@@ -70,7 +70,7 @@ def casting_regions(step=2.5):
     return part, line, gate
 
 
-@figure("fig02_regions", paper="Fig. 2", notebook="01-cad-sections.py",
+@figure("fig02_regions", tolerance=4.0, paper="Fig. 2", notebook="01-cad-sections.py",
         caption="Deburring regions on CAD models (paper Fig. 2): (a) processed edges of a machined "
                 "part, the sharp-edge chains (dihedral angle above 60°) of the bundled "
                 "featuretype.STL; (b) the parting line of a cast-like bar built in code, the mesh "
@@ -113,7 +113,7 @@ def _scene_profile(mesh, region, fraction, sensor, rng, step=0.5):
     return pose, result, section
 
 
-@figure("fig04_sensor", paper="Fig. 4", notebook="01-cad-sections.py",
+@figure("fig04_sensor", tolerance=4.0, paper="Fig. 4", notebook="01-cad-sections.py",
         caption="The burr detection system (paper Fig. 4), simulated: the laser line sensor "
                 "(LJ-X8080 preset: 3,200 points, 41 ± 20.5 mm measuring range, 30-39 mm field), "
                 "its laser plane inside the measuring range, the camera (orange) and the lit "
@@ -170,7 +170,7 @@ def fig04_sensor(out=None, **params):
     return [save_png(fig, _out(out) / "fig04_sensor.png")]
 
 
-@figure("fig10_spindle", paper="Fig. 10", notebook="01-cad-sections.py",
+@figure("fig10_spindle", tolerance=4.0, paper="Fig. 10", notebook="01-cad-sections.py",
         caption="Relative position of the scan line and the spindle (paper Fig. 10), simulated on "
                 "the cast bar: the laser plane (blue) runs 20 mm ahead of the 6 mm cutter "
                 "(purple) along the parting line, so each section is measured before the cutter "

@@ -327,6 +327,7 @@ def fork_burr_map_figure(run):
 
 
 @figure("fig11_fork_section", paper="Fig. 11", notebook="06-fork-case-study.py",
+        test_params={"step": 4.0}, tolerance=4.0,
         caption="A fork cross-section (paper Fig. 11), from the seeded simulated LJ-X8080 sweep of "
                 "the parametric die-cast fork blade (289 sections, 1 mm apart). (a) The CAD "
                 "section (a superellipse, p = 3.5) and the laser profile; the processed window "
@@ -342,6 +343,7 @@ def fig11_fork_section(out=None, section=None, **params):
 
 
 @figure("fig12_fork_before_after", paper="Fig. 12", notebook="06-fork-case-study.py",
+        test_params={"step": 4.0}, tolerance=4.0,
         caption="The fork blade before and after deburring (paper Fig. 12), simulated: (a) the "
                 "casting with its planted parting-line flash (0.3-0.9 mm, red), (b) after a flank "
                 "cut of the 6 mm cutter along the 3D path built from the scanned sections; the "
@@ -356,6 +358,7 @@ def fig12_fork_before_after(out=None, **params):
 
 
 @figure("fig14_fork_burr_map", paper=None, notebook="06-fork-case-study.py",
+        test_params={"step": 4.0}, tolerance=4.0,
         caption="The 3D burr map of the fork case: (a) the detected burr height drawn along the "
                 "parting line on the part (parallel projection, scale bar; colour: burr height, "
                 "the house map, light = low, dark = high), (b) detected against planted heights "

@@ -130,13 +130,10 @@ def _burr_inset(ax, prof, bounds, half_width=1.6):
     xc = 0.5 * (xb.min() + xb.max())
     near = np.abs(pts[:, 0] - xc) < half_width
     z = pts[near, 1]
-    pad = 0.25 * np.ptp(z) + 0.05
     ins = ax.inset_axes(bounds)
     ins.plot(pts[near & ~truth, 0], pts[near & ~truth, 1], ".", ms=1.2, color=C_PTS)
     ins.plot(pts[near & truth, 0], pts[near & truth, 1], ".", ms=1.6, color=C_BURR)
-    ins.set_xlim(xc - half_width, xc + half_width)
-    ins.set_ylim(z.min() - pad, z.max() + pad)
-    ins.set_aspect("equal", adjustable="datalim")
+    ins.set_aspect("equal", adjustable="datalim")   # x and y limits follow from the data
     ins.set_xticks([])
     ins.set_yticks([])
     for side in ("top", "right"):

@@ -27,30 +27,32 @@ def _out(out):
     return Path(out) if out is not None else figures_dir()
 
 
-def _report(scan, plan, out, name, title):
+def _report(scan, plan, out, name, title, stride=1):
 
     out = _out(out)
+    if stride > 1:       # the image tests' smaller variant: every stride-th profile
+        scan = scan.every(stride)
     rep = make_report(scan, plan, out / name, rng=SEED, title=title, render3d=False,
                       write_json=False)
     summary = fig_burr_map(scan, rep.result, out / f"{name}.png", title, dpi=PRINT_DPI)
     return [summary, *rep.files]
 
 
-@figure("fig90_report_stripgroove", paper=None, notebook="07-scan-explorer.py",
+@figure("fig90_report_stripgroove", test_params={"stride": 10}, paper=None, notebook="07-scan-explorer.py",
         caption="Burr report of the real SICK StripGroove scan (550 profiles) with the "
                 "three-region plan data/plans/stripgroove.yaml (left face poly2, groove floor and "
                 "right face lines): the burr map, burr height over the scan in the house colour "
                 "map (light = low, dark = high), region limits dashed. The burrs found sit at the "
                 "scan's ends, where the part's edges round off; the full report (fit overlays, "
                 "residual plots, CSV tables) is in the folder of the same name.")
-def fig90_report_stripgroove(out=None):
+def fig90_report_stripgroove(out=None, stride=1):
     """Burr report of the real SICK StripGroove scan with the three-region plan
     ``data/plans/stripgroove.yaml`` (left face, groove floor, right face)."""
 
     scan = read_scan(data_file("sick", "StripGroove_image_9.json"))
     plan = load_plan(data_file("plans", "stripgroove.yaml"))
     return _report(scan, plan, out, "fig90_report_stripgroove",
-                   "Burr report: SICK StripGroove (real scan)")
+                   "Burr report: SICK StripGroove (real scan)", stride=stride)
 
 
 def fork_scan(step=1.0, rng=SEED):
@@ -71,16 +73,17 @@ def fork_scan(step=1.0, rng=SEED):
     return scan, case
 
 
-@figure("fig91_report_fork", paper=None, notebook="07-scan-explorer.py",
+@figure("fig91_report_fork", test_params={"stride": 8}, paper=None, notebook="07-scan-explorer.py",
         caption="Burr report of the simulated bicycle-fork scan with the plan data/plans/fork.yaml "
                 "(flanks poly3, parting-line crest poly4): the flash along the parting line, its "
                 "height in the house colour map, and the 30 mm stretch without flash. The full "
                 "report is in the folder of the same name.")
-def fig91_report_fork(out=None):
+def fig91_report_fork(out=None, stride=1):
     """Burr report of the simulated bicycle-fork scan (the paper's case study, Sec. 3) with the
     plan ``data/plans/fork.yaml`` (flanks poly3, parting-line crest poly4)."""
 
     scan, _ = fork_scan()
     plan = load_plan(data_file("plans", "fork.yaml"))
     return _report(scan, plan, out, "fig91_report_fork",
-                   "Burr report: bicycle fork (simulated scan, flash on the parting line)")
+                   "Burr report: bicycle fork (simulated scan, flash on the parting line)",
+                   stride=stride)

@@ -156,8 +156,9 @@ def draw_plan_fit(ax, x, z, result, highlight=None, title=None):
                                      label=f"{region.name}: {rr.model}")[0])
         path = np.asarray(rr.summary["toolpath"], dtype=float).reshape(-1, 4)
         if len(path):
+            first = not drawn["toolpath"]
             drawn["toolpath"].append(ax.plot(path[:, 0], path[:, 1], "--", color=colors[k],
-                                             lw=0.8)[0])
+                                             lw=0.8, label="cutter centres" if first else None)[0])
     b = result.burr
     drawn["burrs"] = ax.plot(x[b], z[b], "o", color=COLORS["burr"], ms=2.5,
                              label="burr points")[0]

@@ -172,8 +172,9 @@ def burr_norm(top):
 
 
 def category_colors(n):
-    """``n`` colour-blind-safe categorical colours (Okabe-Ito, without yellow and black; cycled)."""
-    base = _CYCLE[:6]
+    """``n`` colour-blind-safe categorical colours for regions, segments, series (Okabe-Ito
+    without yellow and black, and without vermillion, which means burr; cycled)."""
+    base = [_OI[k] for k in ("blue", "bluish_green", "orange", "reddish_purple", "sky_blue")]
     return [base[k % len(base)] for k in range(n)]
 
 
@@ -234,7 +235,7 @@ def _decimals_for(uncertainty, sig=1):
     u = abs(float(uncertainty))
     if not math.isfinite(u) or u == 0:
         return None
-    return max(0, sig - 1 - math.floor(math.log10(u)))
+    return sig - 1 - math.floor(math.log10(u))   # negative: round to tens, hundreds...
 
 
 def round_to_uncertainty(value, uncertainty, sig=None):
@@ -260,6 +261,8 @@ def round_to_uncertainty(value, uncertainty, sig=None):
     d = _decimals_for(u, sig)
     if d is None:
         return format_number(value), format_number(u)
+    if d < 0:
+        return f"{round(float(value), d):.0f}", f"{round(u, d):.0f}"
     return f"{float(value):.{d}f}", f"{u:.{d}f}"
 
 
