@@ -5,18 +5,18 @@ import os
 import sys
 
 from deburr_lab import figures
+from deburr_lab.paths import REPO_FIGURES
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 os.environ.setdefault("PYVISTA_OFF_SCREEN", "true")
 
 
 def main(argv=None):
-
     parser = argparse.ArgumentParser(prog="python -m deburr_lab.figures", description=__doc__)
     parser.add_argument("names", nargs="*", help="figures to make (default: all)")
     parser.add_argument("--out", default=None,
-                        help="output folder (default: figures/, or tests/baseline/ with "
-                             "--baselines)")
+                        help="output folder (default: the repository's figures/, or "
+                             "tests/baseline/ with --baselines)")
     parser.add_argument("--list", action="store_true", help="list the figures and exit")
     parser.add_argument("--baselines", action="store_true",
                         help=f"render the figures at {figures.BASELINE_DPI} dpi into the image "
@@ -29,7 +29,7 @@ def main(argv=None):
     if args.baselines:
         figures.write_baselines(args.names or None, out=args.out)
         return 0
-    figures.run(args.names or None, out=args.out)
+    figures.run(args.names or None, out=args.out or str(REPO_FIGURES))
     return 0
 
 
