@@ -6,14 +6,20 @@ STAMP := $(VENV)/.deburr-lab-installed
 export MPLBACKEND := Agg
 export PYVISTA_OFF_SCREEN := true
 
-.PHONY: figures test test-fast notebooks bench lab clean-venv
+.PHONY: figures baselines test test-fast notebooks bench lab clean-venv
 
 $(STAMP): environment.txt pyproject.toml scripts/bootstrap.sh
 	bash scripts/bootstrap.sh
 	touch $(STAMP)
 
+# Every figure at print size into figures/, and the gallery page figures/index.html.
 figures: $(STAMP)
 	$(PY) -m deburr_lab.figures --out figures
+
+# Approve figure changes: redraw the image tests' baselines (tests/baseline/, 50 dpi), then look
+# at `git status tests/baseline` and commit what was meant (docs/figures.md). NAMES=... for some.
+baselines: $(STAMP)
+	$(PY) -m deburr_lab.figures --baselines $(NAMES)
 
 # The whole suite: unit tests, then every notebook executed off screen (nbmake), as a user runs
 # them (their figures go to a scratch folder, paths.figures_dir()); then check that the notebooks

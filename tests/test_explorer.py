@@ -178,3 +178,48 @@ def test_explorer_opens_scan_and_plan_files(rng, tmp_path):
     assert ex.plan == _plan() and len(ex.scan) == 5
     ex.widgets["profile"].value = 3
     assert [s["region"] for s in ex.result.burr_segments] == ["flat"]
+
+
+def _row(**kw):
+    row = {"name": "r", "model": "line", "r2": 0.999, "eps_mm": 0.012, "iterations": 20,
+           "n_valid": 400, "n_inliers": 390, "mean_mm": 0.0, "std_mm": 0.004,
+           "max_abs_mm": 0.011, "n_burr_points": 0, "n_burrs": 0, "max_height_mm": None,
+           "pvalue": 0.5, "error": None, "runs_pvalue": 0.4, "durbin_watson": 1.98,
+           "structure_pvalue": 0.3, "residuals_ok": True, "residual_reasons": []}
+    row.update(kw)
+    return row
+
+
+@pytest.mark.parametrize("changes, word, words_in_reason", [
+    ({}, "pass", "random"),
+    ({"runs_pvalue": 1e-9}, "warn", "runs test p < 1e-6"),
+    ({"n_inliers": 150}, "warn", "150 of 400"),
+    ({"residuals_ok": None, "residual_reasons": None}, "warn", "fewer than 12"),
+    ({"residuals_ok": False, "residual_reasons": ["runs: 0.13 of the expected sign changes"]},
+     "fail", "runs: 0.13"),
+    ({"error": "too few points"}, "fail", "not fitted: too few points"),
+])
+def test_verdict_is_pass_warn_or_fail_with_a_reason(changes, word, words_in_reason):
+    from deburr_lab.viz.explorer import verdict
+
+    got, reason = verdict(_row(**changes))
+    assert got == word and words_in_reason in reason
+
+
+def test_stats_table_reads_at_a_glance():
+    """One-line headers, lengths in µm below 1 mm, tiny p-values as < 1e-6, the verdict's reason
+    on hover (title) and, for a warn or fail, listed below the table."""
+    import re
+
+    from deburr_lab.viz.explorer import _stats_html
+
+    page = _stats_html([_row(pvalue=4.53e-19, max_height_mm=0.4213),
+                        _row(name="bad", residuals_ok=False,
+                             residual_reasons=["runs: 0.13 of the expected sign changes"])])
+    headers = re.findall(r"<th[^>]*>(.*?)</th>", page)
+    assert all("<br" not in h and len(h) <= 8 for h in headers), headers
+    assert "< 1e-6" in page and "e-19" not in page
+    assert "12 µm" in page and "421 µm" in page and "4.0 µm" in page
+    assert ">pass</td>" in page and ">fail</td>" in page
+    assert "title='residual plot: runs: 0.13" in page
+    assert "<li><b>bad</b>: residual plot: runs: 0.13" in page

@@ -289,8 +289,8 @@ def test_region_render_is_byte_stable(tmp_path):
 
     image = np.asarray(Image.open(paths[0]))
     assert image.shape == (240, 320, 3)
-    # the red edge tubes are drawn
-    red = (image[..., 0] > 150) & (image[..., 1] < 90) & (image[..., 2] < 90)
+    # the edge tubes are drawn, in the house's vermillion (#D55E00) however they are shaded
+    red = (image[..., 0] > 120) & (image[..., 1] < 0.6 * image[..., 0]) & (image[..., 2] < 60)
     assert red.sum() > 50
 
 
