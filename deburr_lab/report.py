@@ -218,7 +218,7 @@ def _fig_region(scan, scan_result, k, fit_path, res_path):
     ax.set_xlabel("x (mm)")
     ax.set_ylabel("z (mm)")
     ax.set_title(f"region {region.name}: profile {prof.id} (y = {prof.y:.2f} mm){msg}")
-    fig.legend(loc="outside right upper", frameon=False)
+    fig.legend(loc="outside lower center", ncol=5, frameon=False)
     save_png(fig, fit_path, dpi=SCREEN_DPI)
 
     fig, (ax_r, ax_h) = plt.subplots(1, 2, figsize=figsize("double", 70.0), width_ratios=(2, 1),
@@ -231,6 +231,7 @@ def _fig_region(scan, scan_result, k, fit_path, res_path):
     # mm off would flatten everything else).
     lim = float(np.quantile(np.abs(all_d), 0.999)) if all_d.size else 1e-3
     lim = max(lim, 1e-3)
+    beyond = []
     if rr.ok:
         d = result.distance[rows]
         good = np.isfinite(d)
@@ -250,20 +251,21 @@ def _fig_region(scan, scan_result, k, fit_path, res_path):
         view = max(1.6 * lim, 2.5 * eps if eps is not None else 0.0)
         ax_r.set_ylim(-1e3 * view, 1e3 * view)
         above = good & (d > view)
-        if above.any():
-            ax_r.text(0.5, 0.98, f"{int(above.sum())} points above the view (up to "
-                      f"{format_length(float(d[above].max()))}), burr points among them",
-                      ha="center", va="top", transform=ax_r.transAxes, fontsize=6.5,
-                      color=COLORS["burr"])
         n_below = int(np.sum(good & (d < -view)))
+        beyond = []
+        if above.any():
+            beyond.append(f"{int(above.sum())} point(s) above the view (up to "
+                          f"{format_length(float(d[above].max()))})")
         if n_below:
-            ax_r.text(0.5, 0.02, f"{n_below} points below the view", ha="center",
-                      transform=ax_r.transAxes, fontsize=6.5, color="0.4")
+            beyond.append(f"{n_below} below")
+        if beyond:
+            note = "; ".join(beyond)
         fig.legend(loc="outside lower center", ncol=4, frameon=False)
     ax_r.axhline(0, color="0.3", lw=0.5)
     ax_r.set_xlabel("x (mm)")
     ax_r.set_ylabel("residual (µm, + sensor side)")
-    ax_r.set_title(f"{region.name}: residuals, profile {prof.id}")
+    ax_r.set_title(f"{region.name}: residuals, profile {prof.id}"
+                   + (f"\n{note}" if rr.ok and beyond else ""))
     if all_d.size:
         ax_h.hist(1e3 * np.clip(all_d, -lim, lim), bins=60, color=color, orientation="horizontal")
     ax_h.set_xlabel("inlier points, all profiles")

@@ -179,7 +179,7 @@ def fig05_panel_b(ax):
                 "base plate the prism stands on is a third segment, hatched: a two-face "
                 "intersection cannot describe it (the section is not convex there).")
 def fig05_regions(out=None):
-    """Workpiece and environment regions of a fitted boundary (Fig. 5a) and of two faces (Fig. 5b)."""
+    """Workpiece and environment regions of one fitted boundary (5a) and of two faces (5b)."""
     from matplotlib.patches import Patch
 
     plt = _plt()
@@ -271,7 +271,7 @@ def _p_text(p):
                 "(c) a real SICK StripGroove top face with three burrs planted where the part has "
                 "none (5-10 noise σ high); orange circles mark the planted truth.")
 def fig06_burrs(out=None):
-    """Automatic burr detection: processed edge, parting line, and a real profile with planted burrs."""
+    """Automatic burr detection: processed edge, parting line, real profile with planted burrs."""
 
     plt = _plt()
     cases = synthetic_cases()
@@ -365,8 +365,8 @@ def fig07_toolpath(out=None):
     for k in range(0, len(end), 20):
         tcp, axis = end.points[k, :2], end.points[k, 2:]
         tangent = np.array([axis[1], -axis[0]])
-        body = np.array([tcp - 3 * tangent, tcp - 3 * tangent + 4 * axis, tcp + 3 * tangent + 4 * axis,
-                         tcp + 3 * tangent, tcp - 3 * tangent])
+        body = np.array([tcp - 3 * tangent, tcp - 3 * tangent + 4 * axis,
+                         tcp + 3 * tangent + 4 * axis, tcp + 3 * tangent, tcp - 3 * tangent])
         ax.plot(body[:, 0], body[:, 1], color=COLORS["truth"], lw=0.7)
     ax.plot([], [], color=COLORS["truth"], lw=0.7, label="end placement: bottom on the contour")
     ax.set(title=f"(b) parting line: flank ({len(res.toolpath)} poses) and end ({len(end)})",

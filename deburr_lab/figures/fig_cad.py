@@ -246,7 +246,7 @@ def fig21_cad_sections(out=None, step=0.5, **params):
         ax.grid(True)
         ax.set_xlabel("local x (mm)")
         ax.set_ylabel("local z (mm)")
-        state = "closed" if section.closed else "open (window)"
+        state = "closed" if section.closed else "open"
         ax.set_title(f"{title}: section {k} of {len(frames)}\n{len(section.segments)} segments, "
                      f"{len(section.points)} points, {state}")
     return [save_png(fig, _out(out) / "fig21_cad_sections.png")]

@@ -104,7 +104,8 @@ def fork_section_figure(run, section=None):
     ax_f.plot(pts_x[ok & ~burr], 1e3 * d[ok & ~burr], ".", ms=1.0, color=COLORS["points"])
     ax_f.axhline(1e3 * eps, color=COLORS["eps"], lw=0.7, ls="--")
     ax_f.axhline(0.0, color=COLORS["fit"], lw=0.6)
-    ax_f.annotate(f"ε = {format_length(eps)}", (0.0, 1e3 * eps), xycoords=("axes fraction", "data"),
+    ax_f.annotate(f"ε = {format_length(eps)}", (0.0, 1e3 * eps),
+                  xycoords=("axes fraction", "data"),
                   xytext=(3, 2), textcoords="offset points", color=COLORS["eps"], fontsize=6.5)
     ax_f.annotate("burr points far above", (0.5, 1.0), xycoords="axes fraction", xytext=(0, -2),
                   textcoords="offset points", ha="center", va="top", fontsize=6.5,

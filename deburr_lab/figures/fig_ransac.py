@@ -140,7 +140,7 @@ def _burr_inset(ax, prof, bounds, half_width=1.6):
         ins.spines[side].set_visible(True)
     height = prof.burr_segments[0]["height_mm"] if prof.burr_segments else np.ptp(z)
     ins.set_title(f"burr, {format_length(height)} high", fontsize=6.5, pad=2)
-    scale_bar(ins, 1.0, loc="lower right")
+    scale_bar(ins, 1.0, loc="upper left")
     ax.indicate_inset_zoom(ins, edgecolor="0.4", lw=0.6)
     return ins
 
@@ -309,8 +309,8 @@ def fig13_edge(out=None, outlier_fraction=0.3):
     sx, sz = res.corner_sigma
     ax.plot(*v, "o", mfc="none", color="k", ms=4, mew=0.7, label="corner")
     ax.annotate(f"corner x = {format_measurement(v[0], sx, 'µm')}\n"
-                f"z = {format_measurement(v[1], sz, 'µm')}", v, xytext=(-40, 32),
-                textcoords="offset points", fontsize=6.5, ha="right",
+                f"z = {format_measurement(v[1], sz, 'µm')}", v, xytext=(-60, -70),
+                textcoords="offset points", fontsize=6.5, ha="center",
                 arrowprops=dict(arrowstyle="->", lw=0.6, color="k"))
     ax.set_title("(d) corner and cutter (6 mm end mill)")
     for a in axes.ravel():
@@ -402,7 +402,7 @@ def fig13_real(out=None):
         ax.axvline(xw, color="0.5", lw=0.6, ls="--")
         ax.annotate(f"wall\nx = {xw:.2f} mm", (xw, 68.0), xytext=(dx, 0),
                     textcoords="offset points", ha=ha, va="center", fontsize=6.5, color="0.3")
-    ax.set_title(f"(a) StripGroove row {GROOVE[1]}: three sequential lines")
+    ax.set_title(f"(a) StripGroove row {GROOVE[1]}: 3 lines")
     ax.legend(loc="center left", bbox_to_anchor=(0.0, 0.62), frameon=False)
     ax = axes[1]
     pts = prof["prism"]

@@ -4,8 +4,9 @@ is known) and on real SICK profiles (StripGroove's groove block, AnalyzeHeightMa
 cylinder).
 
 Each column is one case: the profile with the fitted model on top, its residual plot below
-(µm, grey band ± 2σ noise), and the statistics against their limits below, titled with the verdict of :func:`deburr_lab.selection.select_model`
-for that model (R^2, robust residual scale in noise units, Durbin-Watson, structure).
+(µm, grey band ± 2σ noise), and below that the statistics of
+:func:`deburr_lab.selection.select_model` for that model (R², robust residual scale in noise
+units, Durbin-Watson, runs, spread, structure), each next to the limit it is judged by.
 """
 import math
 from pathlib import Path
@@ -122,7 +123,8 @@ def criteria_rows(row, alpha=ALPHA):
     spread_ok = not (row["levene_pvalue"] < alpha and row["spread_ratio"] > SPREAD_LIMIT)
     struct_ok = not (row["structure_pvalue"] < alpha and row["structure_ratio"] > STRUCTURE_LIMIT)
     return [
-        ("R²", "–" if math.isnan(r2) else f"{r2:.4f}", "> 0.99", not math.isnan(r2) and r2 > 0.99),
+        ("R²", "–" if math.isnan(r2) else f"{r2:.4f}", "> 0.99",
+         not math.isnan(r2) and r2 > 0.99),
         ("scale/σ", f"{row['noise_ratio']:.2f}", f"≤ {NOISE_FACTOR:g}",
          row["noise_ratio"] <= NOISE_FACTOR),
         ("DW", f"{row['durbin_watson']:.2f}", f"{lo:g}-{hi:g}", lo <= row["durbin_watson"] <= hi),
@@ -181,11 +183,15 @@ def residual_figure(cases, title=None):
         caption="Residual plots of candidate models (paper Fig. 3) on seeded synthetic profiles "
                 "(5 µm noise, robot coordinates x ~ 700 mm): (a) a line on a slightly curved face "
                 "(a trend), (b) a line on a face whose noise grows 4x along x (a fan: uneven "
-                "spread), (c) a line on a circular arc (an unsuitable model), and the circle on "
-                "the same arc, which the selector accepts. Grey band: ± 2σ of the sensor noise "
+                "spread), (c) a line on a circular arc (an unsuitable model), and (d) the circle "
+                "on the same arc, which the selector accepts. Grey band: ± 2σ of the sensor noise "
                 "estimated from the residuals. Below each plot, the statistics that turn the "
                 "paper's four residual-plot criteria into tests, each next to the limit it is "
-                "judged by (deburr_lab.selection): R², the robust residual scale in noise units, Durbin-Watson, the runs test's share of the expected sign changes, the spread ratio across the profile's thirds and the structure a degree-8 Legendre fit explains, in noise units. Either R² or the scale must pass; a statistic beyond its limit fails (red) only when its test is significant, p < 0.01.")
+                "judged by (deburr_lab.selection): R², the robust residual scale in noise units, "
+                "Durbin-Watson, the runs test's share of the expected sign changes, the spread "
+                "ratio across the profile's thirds and the structure a degree-8 Legendre fit "
+                "explains, in noise units. Either R² or the scale must pass; a statistic beyond "
+                "its limit fails (red) only when its test is significant, p < 0.01.")
 def fig03_residuals(out=None, seed=2022, n_points=1600):
     """Fig. 3 on seeded synthetic profiles (5 um noise, robot coordinates)."""
     fig = residual_figure(synthetic_cases(seed=seed, n_points=n_points))
@@ -196,7 +202,7 @@ def fig03_residuals(out=None, seed=2022, n_points=1600):
         caption="Residual plots on real SICK profiles: (a) a line on StripGroove's block top "
                 "(bowed by ~0.3 mm: a trend), (b) a line on the tilted plane under the lying "
                 "cylinder of AnalyzeHeightMap, (c) a circle on the cylinder's arc, unsuitable "
-                "(the arc is not quite circular), and the model the selector accepts on the arc. "
+                "(the arc is not quite circular), and (d) the model the selector accepts on it. "
                 "Grey band: ± 2σ noise; below, the statistics against their limits.")
 def fig03_residuals_real(out=None, **params):
     """Fig. 3 on real SICK profiles (StripGroove, AnalyzeHeightMap)."""

@@ -35,8 +35,8 @@ import math
 import numpy as np
 from cycler import cycler
 
-__all__ = ["SINGLE_COLUMN_MM", "DOUBLE_COLUMN_MM", "PRINT_DPI", "SCREEN_DPI", "MM_PER_INCH", "RC", "OKABE_ITO",
-           "COLORS", "BURR_CMAP", "DEVIATION_CMAP", "figsize", "house_style", "use", "burr_cmap",
+__all__ = ["SINGLE_COLUMN_MM", "DOUBLE_COLUMN_MM", "PRINT_DPI", "SCREEN_DPI", "MM_PER_INCH", "RC",
+           "OKABE_ITO", "COLORS", "BURR_CMAP", "DEVIATION_CMAP", "figsize", "house_style", "use", "burr_cmap",
            "deviation_cmap", "length_unit", "format_length", "round_to_uncertainty",
            "format_measurement", "format_pvalue", "format_number", "scale_bar",
            "category_colors", "LengthFormatter", "burr_norm"]
