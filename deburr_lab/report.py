@@ -35,7 +35,7 @@ from deburr_lab.plan.regions import RegionPlan, load_plan
 from deburr_lab.viz.explorer import draw_plan_fit, draw_plan_residuals, region_colors, render_scan3d
 from deburr_lab.viz.images import png_bytes, save_png
 from deburr_lab.viz.style import (COLORS, SCREEN_DPI, burr_cmap, burr_norm, figsize,
-                                  format_length, house_style)
+                                  format_length, format_number, format_pvalue, house_style)
 
 __all__ = ["Report", "make_report", "burr_rows", "region_rows", "BURR_COLUMNS", "REGION_COLUMNS"]
 
@@ -341,16 +341,30 @@ def _fig_scan3d(scan, scan_result, path, max_profiles=400):
     return Path(path)
 
 
+def _cell(column, value):
+    """A table cell as a reader needs it (the CSV files keep every digit): heights and areas with
+    their unit by magnitude, positions to the scan's 1 um, R^2 to 4 decimals, p-values floored."""
+    if not isinstance(value, float):
+        return "" if value is None else str(value)
+    if not math.isfinite(value):
+        return "–"
+    if column.endswith("_mm") and column not in ("y_mm",):
+        return format_length(value)
+    if column.startswith("r2"):
+        return f"{value:.4f}"
+    if "pvalue" in column:
+        return format_pvalue(value)
+    if column in ("x_min", "x_max", "x_start", "x_end", "y_mm", "tool_radius", "threshold",
+                  "eps"):
+        return f"{value:.3f}"
+    return format_number(value, 3)
+
+
 def _table_html(columns, rows):
     head = "".join(f"<th>{html.escape(c)}</th>" for c in columns)
     body = []
     for row in rows:
-        cells = []
-        for c in columns:
-            v = row[c]
-            if isinstance(v, float):
-                v = f"{v:.6g}"
-            cells.append(f"<td>{html.escape('' if v is None else str(v))}</td>")
+        cells = [f"<td>{html.escape(_cell(c, row[c]))}</td>" for c in columns]
         body.append(f"<tr>{''.join(cells)}</tr>")
     return f"<table>\n<tr>{head}</tr>\n" + "\n".join(body) + "\n</table>"
 
@@ -375,8 +389,8 @@ def _page(title, source, plan, regions, burrs, n_profiles, figures, tables, timi
     heights = [b["height_mm"] for b in burrs]
     n_with = len({b["profile"] for b in burrs})
     summary = (f"{len(burrs)} burr segments in {n_with} of {n_profiles} profiles"
-               + (f"; height max {max(heights):.3f} mm, median {float(np.median(heights)):.3f} mm"
-                  if heights else ""))
+               + (f"; height max {format_length(max(heights))}, median "
+                  f"{format_length(float(np.median(heights)))}" if heights else ""))
     parts = [
         "<!DOCTYPE html>", "<html lang='en'>", "<head>", "<meta charset='utf-8'>",
         f"<title>{html.escape(title)}</title>", f"<style>{_CSS}</style>", "</head>", "<body>",

@@ -223,3 +223,25 @@ def test_stats_table_reads_at_a_glance():
     assert ">pass</td>" in page and ">fail</td>" in page
     assert "title='residual plot: runs: 0.13" in page
     assert "<li><b>bad</b>: residual plot: runs: 0.13" in page
+
+
+def test_3d_view_colours_burrs_with_the_house_burr_map(rng):
+    """The explorer's 3D view uses the same burr-height map as the report's burr map
+    (viz.style.burr_cmap): its coloured pixels are colours of that map."""
+    from deburr_lab.viz.explorer import render_scan3d
+    from deburr_lab.viz.style import burr_cmap
+
+    scan = _scan(rng)
+    result = P.fit_scan_with_plan(scan, _plan(), rng=0, progress=False)
+    plotter = render_scan3d(scan, result, window_size=(400, 300), point_size=6.0)
+    plotter.remove_scalar_bar()
+    image = plotter.screenshot(return_img=True)[..., :3].astype(float)
+    plotter.close()
+    lut = burr_cmap()(np.linspace(0, 1, 256))[:, :3] * 255
+    # not the white background nor the light-grey scan points (the tallest burr is near black)
+    plain = (np.linalg.norm(image - 255.0, axis=-1) < 40) | \
+        (np.linalg.norm(image - 211.0, axis=-1) < 40)
+    coloured = image[~plain]
+    assert len(coloured) > 20
+    nearest = np.min(np.linalg.norm(coloured[:, None, :] - lut[None], axis=-1), axis=1)
+    assert np.median(nearest) < 30
