@@ -73,16 +73,16 @@ def fork_scan(step=1.0, rng=SEED):
     return scan, case
 
 
-@figure("fig91_report_fork", test_params={"stride": 8}, paper=None, notebook="07-scan-explorer.py",
+@figure("fig91_report_fork", test_params={"step": 4.0}, paper=None, notebook="07-scan-explorer.py",
         caption="Burr report of the simulated bicycle-fork scan with the plan data/plans/fork.yaml "
                 "(flanks poly3, parting-line crest poly4): the flash along the parting line, its "
                 "height in the house colour map, and the 30 mm stretch without flash. The full "
                 "report is in the folder of the same name.")
-def fig91_report_fork(out=None, stride=1):
+def fig91_report_fork(out=None, stride=1, step=1.0):
     """Burr report of the simulated bicycle-fork scan (the paper's case study, Sec. 3) with the
     plan ``data/plans/fork.yaml`` (flanks poly3, parting-line crest poly4)."""
 
-    scan, _ = fork_scan()
+    scan, _ = fork_scan(step=step)
     plan = load_plan(data_file("plans", "fork.yaml"))
     return _report(scan, plan, out, "fig91_report_fork",
                    "Burr report: bicycle fork (simulated scan, flash on the parting line)",

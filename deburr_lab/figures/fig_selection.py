@@ -58,7 +58,7 @@ def synthetic_cases(seed=2022, n_points=1600):
         dict(label="(a) line, slightly curved face", points=a, model="line", noise=None),
         dict(label="(b) line, noise growing in x", points=b, model="line", noise=None),
         dict(label="(c) line on an arc: unsuitable", points=c, model="line", noise=None),
-        dict(label="(d) accepted: circle on the arc", points=c, model="circle", noise=None),
+        dict(label="(d) accepted: circle", points=c, model="circle", noise=None),
     ]
 
 
