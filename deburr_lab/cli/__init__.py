@@ -10,7 +10,7 @@ import os
 import sys
 
 from deburr_lab import __version__
-from deburr_lab.cli import profile, report, scan
+from deburr_lab.cli import export, profile, report, scan
 from deburr_lab.cli.options import EXIT_BAD_INPUT, EXIT_INTERNAL, PROG, Parser, UsageError
 from deburr_lab.errors import DeburrLabError
 
@@ -18,7 +18,7 @@ __all__ = ['main', 'build_parser', 'COMMANDS']
 
 
 #: Subcommands: name -> module with ``add_parser(subparsers)`` and ``run(args) -> exit code``.
-COMMANDS = {"profile": profile, "scan": scan, "report": report}
+COMMANDS = {"profile": profile, "scan": scan, "report": report, "export": export}
 
 
 def build_parser():
