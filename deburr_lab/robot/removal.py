@@ -49,6 +49,7 @@ from deburr_lab.errors import DataError
 from deburr_lab.robot.collision import dense_poses, make_scene
 from deburr_lab.robot.tool import Cutter
 from deburr_lab.viz.images import save_png
+from deburr_lab.viz.style import burr_cmap, figsize, format_length
 
 __all__ = ["RemovalReport", "BurrRegion", "simulate_removal", "removal_from_points", "plot_removal",
            "save_removal_png"]
@@ -513,7 +514,7 @@ def plot_removal(report, title=None, max_burrs=3):
 
     regions = report.regions[:max_burrs]
     n = max(len(regions), 1)
-    fig, axes = plt.subplots(n, 2, figsize=(11, 2.6 * n + 0.9), squeeze=False,
+    fig, axes = plt.subplots(n, 2, figsize=figsize("double", 48.0 * n + 14.0), squeeze=False,
                              layout="constrained")
     for row, reg in zip(axes, regions):
         x, y, size, unrolled = _unrolled(reg.uv, reg.pitch)
@@ -521,22 +522,22 @@ def plot_removal(report, title=None, max_burrs=3):
         for ax, value, what in ((row[0], reg.thickness, "before"), (row[1], reg.left, "after")):
             img, extent = _raster(x, y, np.where(value > _VISIBLE_MM, value, np.nan), size)
             im = ax.imshow(img, origin="lower", extent=extent, vmin=0.0, vmax=vmax,
-                           cmap="viridis", interpolation="nearest",
+                           cmap=burr_cmap(), interpolation="nearest",
                            aspect="auto" if unrolled else "equal")
             d = reg.to_dict()
             mm3 = d["before_mm3"] if what == "before" else d["left_mm3"]
-            ax.set_title(f"{what}: {mm3:.3f} mm$^3$" + ("" if what == "before" else
-                         f" left ({100 - d['removed_pct']:.2f} %), max {d['max_left_mm']:.3f} mm"),
-                         fontsize=9)
-            ax.set_xlabel("along the burr (mm)" if unrolled else "u (mm)", fontsize=8)
-            ax.set_ylabel("across (mm)" if unrolled else "v (mm)", fontsize=8)
+            ax.set_title(f"{what}: {mm3:.3f} mm³" + ("" if what == "before" else
+                         f" left ({100 - d['removed_pct']:.2f} %), max "
+                         f"{format_length(d['max_left_mm'])}"))
+            ax.set_xlabel("along the burr (mm)" if unrolled else "u (mm)")
+            ax.set_ylabel("across (mm)" if unrolled else "v (mm)")
             ax.set_facecolor("#f2f2f2")
         fig.colorbar(im, ax=row.tolist(), label="burr thickness (mm)", shrink=0.9)
     if not regions:
         axes[0, 0].text(0.5, 0.5, "no burr volume found", ha="center", transform=axes[0, 0].transAxes)
     head = title or "simulated removal along the tool path"
-    fig.suptitle(f"{head}: {report.before_mm3:.3f} mm$^3$ of burr, {report.removed_pct:.2f} % "
-                 f"removed, {report.left_mm3:.4f} mm$^3$ left", fontsize=10)
+    fig.suptitle(f"{head}: {report.before_mm3:.3f} mm³ of burr, {report.removed_pct:.2f} % "
+                 f"removed, {report.left_mm3:.4f} mm³ left")
     return fig
 
 
