@@ -34,8 +34,17 @@ from deburr_lab.plan.fit import fit_scan_with_plan
 from deburr_lab.plan.regions import RegionPlan, load_plan
 from deburr_lab.viz.explorer import draw_plan_fit, draw_plan_residuals, region_colors, render_scan3d
 from deburr_lab.viz.images import png_bytes, save_png
-from deburr_lab.viz.style import (COLORS, SCREEN_DPI, burr_cmap, burr_norm, figsize,
-                                  format_length, format_number, format_pvalue, house_style)
+from deburr_lab.viz.style import (
+    COLORS,
+    SCREEN_DPI,
+    burr_cmap,
+    burr_norm,
+    figsize,
+    format_length,
+    format_number,
+    format_pvalue,
+    house_style,
+)
 
 __all__ = ["Report", "make_report", "burr_rows", "region_rows", "BURR_COLUMNS", "REGION_COLUMNS"]
 

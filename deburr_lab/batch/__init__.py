@@ -12,11 +12,24 @@ import glob
 import shutil
 from pathlib import Path
 
-from deburr_lab.batch.outputs import (PAGE, write_index, write_scan_page, write_summary_csv,
-                                      write_summary_parquet)
+from deburr_lab.batch.outputs import (
+    PAGE,
+    write_index,
+    write_scan_page,
+    write_summary_csv,
+    write_summary_parquet,
+)
 from deburr_lab.batch.run import INPROCESS, BatchResult, default_workers, run_tasks
-from deburr_lab.batch.tasks import (COLUMNS, MANIFEST, OUT, ScanTask, file_sha256,
-                                    options_sha256, run_task, verified_row)
+from deburr_lab.batch.tasks import (
+    COLUMNS,
+    MANIFEST,
+    OUT,
+    ScanTask,
+    file_sha256,
+    options_sha256,
+    run_task,
+    verified_row,
+)
 from deburr_lab.errors import DataError
 
 __all__ = ['run_batch', 'expand_inputs', 'ScanTask', 'BatchResult', 'run_task', 'verified_row',

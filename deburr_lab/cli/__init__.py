@@ -11,8 +11,15 @@ import sys
 
 from deburr_lab import __version__
 from deburr_lab.cli import batch, export, profile, report, scan
-from deburr_lab.cli.options import (EXIT_BAD_INPUT, EXIT_INTERNAL, PROG, Parser, UsageError,
-                                    check_outputs, output_kinds)
+from deburr_lab.cli.options import (
+    EXIT_BAD_INPUT,
+    EXIT_INTERNAL,
+    PROG,
+    Parser,
+    UsageError,
+    check_outputs,
+    output_kinds,
+)
 from deburr_lab.errors import DeburrLabError
 
 __all__ = ['main', 'build_parser', 'COMMANDS']

@@ -17,8 +17,17 @@ from pathlib import Path
 
 from deburr_lab.batch import INPROCESS, ScanTask, expand_inputs, run_batch, write_scan_page
 from deburr_lab.cli import report, scan
-from deburr_lab.cli.options import (EXIT_SOME_FAILED, PROG, Parser, UsageError, add_fit_options,
-                                    add_quiet_option, add_read_options, plan_of, reporter)
+from deburr_lab.cli.options import (
+    EXIT_SOME_FAILED,
+    PROG,
+    Parser,
+    UsageError,
+    add_fit_options,
+    add_quiet_option,
+    add_read_options,
+    plan_of,
+    reporter,
+)
 from deburr_lab.engine.profile import check_model_name
 from deburr_lab.errors import DataError
 from deburr_lab.io.formats import SUFFIXES

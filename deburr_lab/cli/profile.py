@@ -2,8 +2,15 @@
 from __future__ import annotations
 
 from deburr_lab.cli import summaries
-from deburr_lab.cli.options import (add_fit_options, add_quiet_option, add_read_options,
-                                    fit_kwargs, json_bytes, plan_of, reporter)
+from deburr_lab.cli.options import (
+    add_fit_options,
+    add_quiet_option,
+    add_read_options,
+    fit_kwargs,
+    json_bytes,
+    plan_of,
+    reporter,
+)
 from deburr_lab.engine.profile import check_model_name, process_profile
 from deburr_lab.errors import DataError
 from deburr_lab.io.atomic import write_atomic

@@ -2,8 +2,13 @@
 from __future__ import annotations
 
 from deburr_lab.cli import summaries
-from deburr_lab.cli.options import (add_quiet_option, add_read_options, read_kwargs, reporter,
-                                    seed_option)
+from deburr_lab.cli.options import (
+    add_quiet_option,
+    add_read_options,
+    read_kwargs,
+    reporter,
+    seed_option,
+)
 from deburr_lab.io.formats import read_scan
 from deburr_lab.plan.regions import load_plan
 from deburr_lab.report import make_report

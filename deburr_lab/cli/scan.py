@@ -2,8 +2,16 @@
 from __future__ import annotations
 
 from deburr_lab.cli import summaries
-from deburr_lab.cli.options import (add_fit_options, add_quiet_option, add_read_options,
-                                    fit_kwargs, json_bytes, plan_of, read_kwargs, reporter)
+from deburr_lab.cli.options import (
+    add_fit_options,
+    add_quiet_option,
+    add_read_options,
+    fit_kwargs,
+    json_bytes,
+    plan_of,
+    read_kwargs,
+    reporter,
+)
 from deburr_lab.engine.arrays import results_to_arrays
 from deburr_lab.engine.fast import FAST_MODELS, scan_arrays_and_failures
 from deburr_lab.engine.profile import check_model_name, process_scan

@@ -16,8 +16,7 @@ from deburr_lab.sim import mesh_burrs
 from deburr_lab.sim.fork import superellipse_ring
 from deburr_lab.studies.fork import run_case
 from deburr_lab.viz import render3d
-from deburr_lab.viz.style import (COLORS, burr_cmap, burr_norm, figsize, format_length,
-                                  scale_bar)
+from deburr_lab.viz.style import COLORS, burr_cmap, burr_norm, figsize, format_length, scale_bar
 
 __all__ = ["fork_section_figure", "fork_before_after_figure", "fork_burr_map_figure", "fork_run"]
 
@@ -140,7 +139,7 @@ def fork_section_figure(run, section=None):
 
 
 def _pv_mesh(mesh):
-    import pyvista as pv
+    pv = render3d.pyvista()
 
     faces = np.column_stack([np.full(len(mesh.faces), 3), mesh.faces]).ravel()
     return pv.PolyData(np.asarray(mesh.vertices, dtype=float), faces)
@@ -160,9 +159,7 @@ def _render(meshes, camera, size=(900, 700), marks=()):
     marks : (K, 2) float
         Pixel positions of the world points ``marks``.
     """
-    import pyvista as pv
-
-    pv.OFF_SCREEN = True
+    pv = render3d.pyvista()
     plotter = pv.Plotter(off_screen=True, window_size=size)
     plotter.set_background("white")
     for mesh, colour in meshes:
@@ -270,7 +267,7 @@ def fork_before_after_figure(run):
 def fork_burr_map_figure(run):
     """3D burr map: detected height along the parting line on the part, and versus truth."""
     import matplotlib.pyplot as plt
-    import pyvista as pv
+    pv = render3d.pyvista()
     from matplotlib.cm import ScalarMappable
 
     r = run.result

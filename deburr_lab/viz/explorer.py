@@ -25,9 +25,17 @@ from deburr_lab.models import MODELS, get_model
 from deburr_lab.plan.fit import fit_scan_with_plan, fit_with_plan
 from deburr_lab.plan.regions import Region, RegionPlan, load_plan, save_plan, validate
 from deburr_lab.selection.residuals import residual_tests
+from deburr_lab.viz import render3d
 from deburr_lab.viz.images import png_bytes
-from deburr_lab.viz.style import (COLORS, burr_cmap, category_colors, format_length,
-                                  format_number, format_pvalue, house_style)
+from deburr_lab.viz.style import (
+    COLORS,
+    burr_cmap,
+    category_colors,
+    format_length,
+    format_number,
+    format_pvalue,
+    house_style,
+)
 
 __all__ = [
     "ScanExplorer", "default_plan", "draw_plan_fit", "draw_plan_residuals", "region_colors",
@@ -591,7 +599,7 @@ def scan_cloud(scan, scan_result=None):
     pyvista.PolyData
         Valid points only; ``burr_height`` is 0 away from burrs (and where nothing was fitted).
     """
-    import pyvista as pv
+    pv = render3d.pyvista()
 
     y = np.broadcast_to(np.asarray(scan.y, dtype=float)[:, None], scan.x.shape)
     y = np.where(np.isfinite(y), y, np.arange(len(scan))[:, None].astype(float))
@@ -630,7 +638,7 @@ def render_scan3d(scan, scan_result=None, window_size=(900, 600), point_size=2.0
     -------
     pyvista.Plotter
     """
-    import pyvista as pv
+    pv = render3d.pyvista()
 
     cloud = scan_cloud(scan, scan_result)
     height = cloud.point_data["burr_height"]

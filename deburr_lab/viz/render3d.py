@@ -13,7 +13,7 @@ import numpy as np
 from deburr_lab.cad.sensor import LJX8080, sensor_poses
 from deburr_lab.viz.style import COLORS, OKABE_ITO
 
-__all__ = ["REGION_COLOURS", "to_pyvista", "new_plotter", "add_part", "add_regions",
+__all__ = ["pyvista", "REGION_COLOURS", "to_pyvista", "new_plotter", "add_part", "add_regions",
            "add_sensor", "add_frames", "add_spindle", "regions_plotter", "sensor_plotter",
            "spindle_plotter", "laser_fan", "save_screenshot", "parallel_camera",
            "pixels_per_mm", "world_to_pixel"]
@@ -25,11 +25,18 @@ _PART_COLOUR = COLORS["part"]
 _LASER_COLOUR = COLORS["laser"]
 
 
-def _pv():
+def pyvista():
+    """The :mod:`pyvista` module, set up to render off screen without warnings.
+
+    Every 3D view of the package imports pyvista through here: it renders off screen (no display
+    is needed; VTK 9.4+ falls back to EGL/OSMesa) and VTK's logger is set to errors only, because
+    VTK's X11 window otherwise prints "bad X server connection" on every off-screen render on a
+    machine without a display (reports, notebooks, the explorer).
+    """
     import pyvista as pv
 
     pv.OFF_SCREEN = True
-    try:  # VTK warns about the missing X server on every off-screen window
+    try:
         import vtk
 
         vtk.vtkLogger.SetStderrVerbosity(vtk.vtkLogger.VERBOSITY_ERROR)
@@ -40,7 +47,7 @@ def _pv():
 
 def to_pyvista(mesh):
     """A trimesh as :class:`pyvista.PolyData` (triangles)."""
-    pv = _pv()
+    pv = pyvista()
     faces = np.asarray(mesh.faces, np.int64)
     cells = np.c_[np.full(len(faces), 3), faces].ravel()
     return pv.PolyData(np.asarray(mesh.vertices, float), cells)
@@ -48,7 +55,7 @@ def to_pyvista(mesh):
 
 def new_plotter(window_size=(1000, 700), shape=(1, 1)):
     """An off-screen plotter with a white background and fixed lighting."""
-    pv = _pv()
+    pv = pyvista()
     plotter = pv.Plotter(off_screen=True, window_size=list(window_size), shape=shape,
                          border=False, lighting="light_kit")
     plotter.set_background("white")
@@ -63,7 +70,7 @@ def add_part(plotter, mesh, colour=_PART_COLOUR, opacity=1.0, edges=False):
 
 def add_regions(plotter, regions, radius=None, label=True):
     """Draw regions as tubes coloured by kind (:data:`REGION_COLOURS`); returns the actors."""
-    pv = _pv()
+    pv = pyvista()
     actors = []
     seen = set()
     for region in regions:
@@ -104,7 +111,7 @@ def add_sensor(plotter, pose, sensor, points=None, head_size=(44.0, 22.0, 14.0),
     head_size : (3,) float
         Head box along the profile x, y, z axes, mm (drawn above the window).
     """
-    pv = _pv()
+    pv = pyvista()
     T = np.asarray(pose, float)
     ex, ey, ez, o = T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3]
     fan = laser_fan(T, sensor)
@@ -136,7 +143,7 @@ def add_sensor(plotter, pose, sensor, points=None, head_size=(44.0, 22.0, 14.0),
 
 def add_frames(plotter, frames, scale=4.0, every=1):
     """Draw section frames as short x (red), y (green), z (blue) axes."""
-    pv = _pv()
+    pv = pyvista()
     frames = np.asarray(frames, float)[::every]
     for k, colour in ((0, OKABE_ITO["vermillion"]), (1, OKABE_ITO["bluish_green"]),
                       (2, OKABE_ITO["blue"])):
@@ -150,7 +157,7 @@ def add_frames(plotter, frames, scale=4.0, every=1):
 def add_spindle(plotter, tip, axis, cutter_radius=3.0, cutter_length=12.0, body_radius=10.0,
                 body_length=45.0):
     """Draw a milling cutter (tip at ``tip``, along unit ``axis`` away from the part) and spindle."""
-    pv = _pv()
+    pv = pyvista()
     tip = np.asarray(tip, float)
     axis = np.asarray(axis, float) / np.linalg.norm(axis)
     cutter = pv.Cylinder(center=tip + axis * cutter_length / 2, direction=axis, radius=cutter_radius,
