@@ -1,0 +1,145 @@
+"""Every tolerance of the inspection, in one place, with where its value comes from.
+
+The defaults are chosen for laser line scans of machined or cast parts of 20-300 mm (the bundled
+CAD parts, the SICK EdgeMatcher3D pair); each can be changed with :func:`dataclasses.replace`.
+"""
+from dataclasses import dataclass
+
+__all__ = ["Settings", "DEFAULT"]
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Tolerances of registration, nominal fit and burr detection.
+
+    Attributes
+    ----------
+    coarse_points : int
+        Scan points kept (voxel grid) for the coarse FPFH stage: FPFH + RANSAC cost grows with
+        the points, and 2,000-6,000 describe a part of 100-300 voxels across (Rusu et al. 2009,
+        FPFH, use 1-5 k points per view).
+    normal_radius_vox, feature_radius_vox : float
+        Normal and FPFH radii in coarse voxels (open3d's tutorial values: 2 and 5).
+    ransac_batches, ransac_batch : int
+        RANSAC on the feature correspondences: batches of hypotheses (3 correspondences each).
+        20 x 1,000 hypotheses find a 3-sample of 10 % inliers with probability 1 - 1e-9.
+    ransac_inlier_vox : float
+        A correspondence is an inlier within this many coarse voxels (open3d: 1.5).
+    feature_neighbours : int
+        Each scan voxel is paired with its nearest reference features in FPFH space (2: the
+        right partner is often second on repetitive faces).
+    ransac_keep, ransac_verify : int
+        Hypotheses kept per batch by correspondence count, and the best of them by count that
+        are then judged by geometric fitness (voxels within the inlier distance).
+    max_tilt_deg : float
+        Coarse hypotheses whose tilt of the sensor axis exceeds this are dropped. Scans look down
+        on a part resting in its CAD orientation (z up) within ~10 degrees (issue 14 req. 1);
+        30 leaves margin and rules out upside-down mirror solutions of flat parts.
+    yaw_candidates : int
+        The best coarse pose is also tried turned by k * 360 / yaw_candidates about the sensor
+        axis and refined: a multi-start against wrong basins, and the test for ambiguous
+        (rotationally symmetric) solutions.
+    fine_schedule : tuple of (int, float)
+        ICP stages ``(points, Tukey k in mm)``: few points and a wide kernel first, then more
+        points and a kernel a few noise sigmas wide (coarse to fine).
+    fine_iterations : int
+        Gauss-Newton steps per stage at most (each stage converges in 3-10 here).
+    probe_points, probe_iterations : int
+        Points and steps per kernel width when each yaw candidate is refined and scored
+        (candidates far off cost the most closest-point queries: keep them small).
+    max_distance : float
+        mm; a scan point is ``matched`` when the reference surface lies within this distance.
+        Larger than the tallest burr the issue plants (1 mm) with margin.
+    min_fitness : float
+        The registration must match at least this fraction of the points it registered
+        (segmented part / ROI) ...
+    min_overlap : float
+        ... and cover at least this fraction of the reference's sensor-side surface sampled in
+        the scanned area (both low when the reference is the wrong part).
+    max_rmse_sigma : float
+        ... and its RMSE must stay within this many noise sigmas of the scan (plus the reference's
+        own noise for a golden scan): a wrong pose leaves residuals spread over the kernel.
+    ambiguity_margin : float
+        Two distinct poses whose scores differ by less than this fraction are ambiguous
+        (a symmetric part): an error, not a guess.
+    distinct_deg, distinct_mm : float
+        Poses closer than this are the same solution.
+    sigma_floor : float
+        mm; noise below this is not believed (float rounding, 1 um: the LJ-X8080's repeatability
+        is 0.5 um, issue 2).
+    eps_sigma : float
+        ``--eps auto``: a point is burr beyond this many noise sigmas (issue 14 req. 2: design
+        points beyond 5 sigma must be none).
+    prior_offset, prior_slope : float
+        The bounded correction of each section segment (profile x reference patch): offset up to
+        ``prior_offset`` mm plus this many noise sigmas... (see ``prior_offset_sigma``), and a
+        tilt up to ``prior_slope`` (mm/mm) - residual registration error (<= 0.02 mm, 0.02 deg)
+        and the form error of a casting over a segment.
+    prior_offset_sigma : float
+    min_burr_points : int
+        Fewer points are a spike, not a burr (burrs.py uses chains of 4).
+    min_segment_points : int
+        Segments with fewer points keep the nominal as it is (no correction).
+    link_pitch : float
+        Burr points closer than this many scan pitches are one region.
+    segment_jump : float
+        mm; burr regions that run on into unmatched points without a larger height step are
+        background (table, fixture).
+    segment_slope_deg, segment_jump_min : float
+        Part segmentation: grid neighbours are one surface when their height step is below
+        ``tan(segment_slope_deg)`` pitches (80: a laser line loses steeper walls anyway,
+        sensor.py's ``dropout_angle_deg``) and at least ``segment_jump_min`` mm (noise).
+    segment_erode_mm : float
+        mm; erosion that cuts thin bridges between a part and its fixture before the largest
+        blob is taken (the EdgeMatcher3D disk touches its frame along ~1 mm).
+    segment_piece : float
+        After the bridge-cutting erosion, pieces of the part at least this fraction of the
+        largest are kept (shadows split a part into big pieces; a fixture bar erodes to slivers).
+    patch_angle_deg : float
+        Mesh faces meeting at a smaller dihedral angle are one surface patch (a fillet, a
+        cylinder); larger angles are the edges that separate section segments (sections.py
+        uses 60 for sharp edges to deburr; 30 splits chamfers from faces as well).
+    reference_knn : int
+        Golden-scan references: neighbours of the local plane fit.
+    """
+
+    coarse_points: int = 4000
+    normal_radius_vox: float = 2.5
+    feature_radius_vox: float = 5.0
+    ransac_batches: int = 20
+    ransac_batch: int = 1000
+    ransac_inlier_vox: float = 1.5
+    feature_neighbours: int = 2
+    ransac_keep: int = 20
+    ransac_verify: int = 100
+    max_tilt_deg: float = 30.0
+    yaw_candidates: int = 8
+    probe_points: int = 2000
+    probe_iterations: int = 10
+    fine_schedule: tuple = ((4000, 4.0), (10000, 1.0), (30000, 0.25), (60000, 0.08))
+    fine_iterations: int = 30
+    max_distance: float = 2.0
+    min_fitness: float = 0.6
+    min_overlap: float = 0.5
+    max_rmse_sigma: float = 4.0
+    ambiguity_margin: float = 0.05
+    distinct_deg: float = 2.0
+    distinct_mm: float = 2.0
+    sigma_floor: float = 0.001
+    eps_sigma: float = 5.0
+    prior_offset: float = 0.02
+    prior_offset_sigma: float = 3.0
+    prior_slope: float = 0.002
+    min_burr_points: int = 4
+    min_segment_points: int = 20
+    link_pitch: float = 2.5
+    segment_jump: float = 1.0
+    segment_piece: float = 0.2
+    segment_slope_deg: float = 80.0
+    segment_jump_min: float = 0.1
+    segment_erode_mm: float = 2.0
+    patch_angle_deg: float = 30.0
+    reference_knn: int = 8
+
+
+DEFAULT = Settings()
