@@ -453,6 +453,8 @@ COMMANDS = {
     "profile": (_add_profile, _run_profile),
     "scan": (_add_scan, _run_scan),
     "report": (_add_report, _run_report),
+    "inspect": (lambda sub: __import__("deburr_lab.inspect.cli").inspect.cli.add_parser(sub),
+                lambda args: __import__("deburr_lab.inspect.cli").inspect.cli.run(args)),
 }
 
 

@@ -1,13 +1,12 @@
 """Burr points joined into 3D burrs, across profiles, with their size.
 
-On a grid (height maps, profile scans) burr points are joined through their 8 neighbours,
-bridging gaps of one cell (a dropout inside a burr); in a cloud, points closer than
-``link_pitch`` pitches are joined (a radius graph). A candidate region that runs on, without a
+Burr points closer than ``link_pitch`` scan pitches are joined (a radius graph in 3D, for
+grids and clouds alike: a burr on an edge oblique to the laser line is seen by each profile in a
+few points, columns away from the previous profile's). A candidate region that runs on, without a
 height jump, into points the reference does not explain (a table, a fixture clamped to the
 part) is background, not burr. A burr along an edge over 200 profiles is one region.
 """
 import numpy as np
-from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
@@ -45,15 +44,21 @@ def label_burrs(sp, cand, unmatched, settings=DEFAULT):
     background = np.zeros(k, bool)
     if not cand.any():
         return label, background
+    idx = np.flatnonzero(cand)
+    pts = sp.points[idx]
+    # 3D neighbours, not grid ones: a burr along an edge oblique to the laser line is hit by
+    # each profile in a few points, several columns from the previous profile's
+    pairs = cKDTree(pts).query_pairs(settings.link_pitch * sp.pitch, output_type="ndarray")
+    g = coo_matrix((np.ones(len(pairs), bool), (pairs[:, 0], pairs[:, 1])),
+                   shape=(len(idx), len(idx)))
+    _, comp = connected_components(g, directed=False)
+    raw = np.zeros(k, np.int64)
+    raw[idx] = comp + 1
     if sp.grid:
-        n, m = sp.shape
-        mask = np.zeros((n, m), bool)
-        mask[sp.row[cand], sp.col[cand]] = True
-        bridged = ndimage.binary_closing(mask, structure=np.ones((3, 3), bool)) | mask
-        lab, _ = ndimage.label(bridged, structure=np.ones((3, 3), int))
-        raw = lab[sp.row, sp.col]
-        raw = np.where(cand, raw, 0)
         # background: a region with an unexplained 4-neighbour at a similar height
+        n, m = sp.shape
+        lab = np.zeros((n, m), np.int64)
+        lab[sp.row, sp.col] = raw
         z = np.full((n, m), np.nan)
         z[sp.row, sp.col] = sp.points[:, 2]
         um = np.zeros((n, m), bool)
@@ -63,22 +68,12 @@ def label_burrs(sp, cand, unmatched, settings=DEFAULT):
                            ((slice(0, -1), slice(None)), (slice(1, None), slice(None)))):
             for a, b in ((sl_a, sl_b), (sl_b, sl_a)):
                 with np.errstate(invalid="ignore"):
-                    hit = (lab[a] > 0) & mask[a] & um[b] & \
-                        (np.abs(z[a] - z[b]) < settings.segment_jump)
+                    hit = (lab[a] > 0) & um[b] & (np.abs(z[a] - z[b]) < settings.segment_jump)
                 touch.update(np.unique(lab[a][hit]).tolist())
         if touch:
             bg = np.isin(raw, np.array(sorted(touch))) & cand
             background[bg] = True
             raw = np.where(bg, 0, raw)
-    else:
-        idx = np.flatnonzero(cand)
-        pts = sp.points[idx]
-        pairs = cKDTree(pts).query_pairs(settings.link_pitch * sp.pitch, output_type="ndarray")
-        g = coo_matrix((np.ones(len(pairs), bool), (pairs[:, 0], pairs[:, 1])),
-                       shape=(len(idx), len(idx)))
-        _, comp = connected_components(g, directed=False)
-        raw = np.zeros(k, np.int64)
-        raw[idx] = comp + 1
     sizes = np.bincount(raw[raw > 0]) if (raw > 0).any() else np.zeros(1, int)
     good = np.flatnonzero(sizes >= settings.min_burr_points)
     good = good[good > 0]
