@@ -18,6 +18,12 @@ from pathlib import Path
 import numpy as np
 
 from deburr_lab.errors import DataError
+from deburr_lab.inspect.outputs import write_outputs
+from deburr_lab.inspect.pipeline import inspect
+from deburr_lab.inspect.reference import load_reference
+from deburr_lab.inspect.scanpoints import read_scan_points
+from deburr_lab.inspect.segment import parse_roi
+from deburr_lab.plan.regions import load_plan
 
 __all__ = ["add_parser", "run"]
 
@@ -102,18 +108,10 @@ def _init_of(text):
 
 def run(args):
     """Run ``inspect``; returns the exit code (errors are raised as DeburrLabError)."""
-    from deburr_lab.inspect.outputs import write_outputs
-    from deburr_lab.inspect.pipeline import inspect
-    from deburr_lab.inspect.reference import load_reference
-    from deburr_lab.inspect.scanpoints import read_scan_points
-    from deburr_lab.inspect.segment import parse_roi
-
     roi = parse_roi(args.roi) if args.roi is not None else None
     init = _init_of(args.init)
     plan = None
     if args.plan is not None:
-        from deburr_lab.plan import load_plan
-
         plan = load_plan(args.plan)
     scan = read_scan_points(args.input, units=args.units, scan_axis=args.scan_axis,
                             bin_width=args.bin_width)

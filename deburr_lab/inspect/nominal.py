@@ -15,6 +15,7 @@ weight). The deviation of a point is then its signed distance to the moved nomin
 """
 import numpy as np
 
+from deburr_lab.cad.sections import cut_sections
 from deburr_lab.inspect.settings import DEFAULT
 
 __all__ = ["segment_ids", "fit_segments", "section_frames_of", "section_curves"]
@@ -122,6 +123,4 @@ def section_curves(mesh, transform, y, half_width=400.0):
         Polylines in profile coordinates ``(x, z)`` of the scan (the section frame is the
         profile's own).
     """
-    from deburr_lab.sections import cut_sections
-
     return cut_sections(mesh, section_frames_of(transform, y), half_width=half_width)

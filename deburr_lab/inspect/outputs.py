@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from deburr_lab.inspect.regions3d import BURR_COLUMNS
+from deburr_lab.io.atomic import write_npz
 
 __all__ = ["registration_dict", "burrs_csv", "points_npz", "write_outputs", "EXTRA_WRITERS"]
 
@@ -64,8 +65,6 @@ def burrs_csv(rows):
 
 def points_npz(result):
     """``points.npz`` bytes (stored members, fixed timestamps)."""
-    from deburr_lab.cli import write_npz
-
     return write_npz(result.arrays())
 
 

@@ -164,7 +164,7 @@ def inspect(scan_points, reference, init="auto", max_distance=None, eps="auto", 
     t0 = time.process_time()
     q = apply(reg.transform, sp.points)
     c = reference.closest(q, limit=max_distance)
-    matched = c.distance <= max_distance
+    matched = (c.distance <= max_distance) & c.support
     reg.fitness = float(np.mean(matched))
     reg.fitness_part = float(np.mean(matched[part])) if part.any() else 0.0
     reg.overlap = _overlap(reg.transform, sp, part, reference, max_distance, rng)

@@ -24,6 +24,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from deburr_lab.errors import DataError
+from deburr_lab.io.mesh import load_mesh
 from deburr_lab.inspect.registration import noise_sigma
 from deburr_lab.inspect.settings import DEFAULT
 
@@ -47,13 +48,18 @@ class Closest:
     plane : (K,) float
         Point-to-plane residual ``(p - c) . normal`` (c on the foot's plane).
     patch : (K,) int64
+    support : (K,) bool
+        The reference has surface under the foot point (always, for a mesh; for a golden scan,
+        its nearest point lies within ``support_pitch`` pitches of the foot along the surface:
+        not across a shadow gap of the golden scan, where nothing is known).
     """
 
-    __slots__ = ("foot", "normal", "distance", "signed", "plane", "patch")
+    __slots__ = ("foot", "normal", "distance", "signed", "plane", "patch", "support")
 
-    def __init__(self, foot, normal, distance, signed, plane, patch):
+    def __init__(self, foot, normal, distance, signed, plane, patch, support=None):
         self.foot, self.normal, self.distance = foot, normal, distance
         self.signed, self.plane, self.patch = signed, plane, patch
+        self.support = np.isfinite(distance) if support is None else support
 
 
 # mm: edge length of the subdivided mesh whose vertices prefilter far points.
@@ -70,7 +76,8 @@ def _scatter_closest(c, near):
         return out
 
     return Closest(put(c.foot, np.nan), put(c.normal, 0.0), put(c.distance, np.inf),
-                   put(c.signed, np.nan), put(c.plane, np.nan), put(c.patch, -1))
+                   put(c.signed, np.nan), put(c.plane, np.nan), put(c.patch, -1),
+                   put(c.support, False))
 
 
 def _mesh_patches(mesh, angle_deg):
@@ -296,7 +303,9 @@ class ScanReference:
         centre = self.points[idx].mean(axis=1)
         plane = np.einsum("ij,ij->i", p - centre, normal)
         foot = p - plane[:, None] * normal
-        return Closest(foot, normal, dist[:, 0], plane, plane, self.patch[nearest])
+        lateral = np.linalg.norm(self.points[nearest] - foot, axis=1)
+        support = lateral <= self.settings.support_pitch * self.pitch
+        return Closest(foot, normal, dist[:, 0], plane, plane, self.patch[nearest], support)
 
     def view_points(self, step):
         """The reference points (all of them are seen from above) and their normals."""
@@ -331,8 +340,6 @@ def load_reference(path, units=None, scan_axis="y", bin_width=None, roi=None, se
         raise DataError(path, "no such file")
     suffix = p.suffix.lower()
     if suffix in MESH_SUFFIXES or (suffix == ".ply" and _ply_has_faces(p)):
-        from deburr_lab.sections import load_mesh
-
         return MeshReference(load_mesh(p, units=units), settings=settings)
     ref = read_scan_points(p, units=units, scan_axis=scan_axis, bin_width=bin_width)
     keep = roi_mask(ref.points, roi) if roi is not None else segment_part(ref, settings)

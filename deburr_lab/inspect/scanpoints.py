@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from deburr_lab.errors import DataError
+from deburr_lab.io import read_scan
 
 __all__ = ["ScanPoints", "from_scan", "read_scan_points", "SCAN_UNITS"]
 
@@ -144,8 +145,6 @@ def read_scan_points(path, units=None, scan_axis="y", bin_width=None):
     bin_width : float, optional
         Point clouds: profile bin width, file units (see :func:`deburr_lab.io.read_point_cloud`).
     """
-    from deburr_lab.io import read_scan
-
     if units is not None and units not in SCAN_UNITS:
         raise DataError(path, f"unknown units {units!r}; use one of {', '.join(SCAN_UNITS)}")
     suffix = str(path).lower().rsplit(".", 1)[-1]

@@ -101,6 +101,10 @@ class Settings:
         uses 60 for sharp edges to deburr; 30 splits chamfers from faces as well).
     reference_knn : int
         Golden-scan references: neighbours of the local plane fit.
+    support_pitch : float
+        Golden-scan references: a scan point is explained only where the golden scan has a
+        point within this many pitches of its foot (a grid has one every pitch; more is a
+        shadow gap of the golden scan, where a wall the scan sees has no reference).
     """
 
     coarse_points: int = 4000
@@ -140,6 +144,7 @@ class Settings:
     segment_erode_mm: float = 2.0
     patch_angle_deg: float = 30.0
     reference_knn: int = 8
+    support_pitch: float = 1.5
 
 
 DEFAULT = Settings()

@@ -1,10 +1,10 @@
 """Simulated inspections with known answers: a CAD part, misplaced, burred, on a table.
 
-A part from ``data/cad`` is given burrs (:mod:`deburr_lab.mesh_burrs`: beads on convex edges,
+A part from ``data/cad`` is given burrs (:mod:`deburr_lab.sim.mesh_burrs`: beads on convex edges,
 flash along a parting line across a face, a gate stub), placed in the sensor's frame by a
 known pose (any turn about the sensor axis, a tilt, a shift), set on a table beside two fixture
 blocks the CAD model does not have, and scanned by a wide laser line sensor
-(:func:`deburr_lab.sensor.scan_mesh`) along a straight line: a height map of the scene, as a
+(:func:`deburr_lab.cad.sensor.scan_mesh`) along a straight line: a height map of the scene, as a
 SICK Ruler or a Keyence LJ-X with a long field would give.
 
 The truth of every valid point comes from the noise-free scan: its distance to the nominal
@@ -20,9 +20,10 @@ from scipy.spatial.transform import Rotation
 
 from deburr_lab.inspect.reference import MeshReference
 from deburr_lab.inspect.scanpoints import from_scan
-from deburr_lab.mesh_burrs import fin_along, plant, plant_edge_burrs, stub
-from deburr_lab.sections import sharp_edges
-from deburr_lab.sensor import LaserLineSensor, scan_mesh
+from deburr_lab.cad.regions import sharp_edges
+from deburr_lab.cad.sensor import LaserLineSensor, scan_mesh
+from deburr_lab.io import Scan
+from deburr_lab.sim.mesh_burrs import edge_geometry, fin_along, plant, plant_edge_burrs, stub
 
 __all__ = ["WIDE", "SimulatedInspection", "pose_matrix", "plant_burrs", "simulate_scan"]
 
@@ -68,8 +69,6 @@ def plant_burrs(mesh, heights=(0.05, 0.3, 1.0), flash=0.5, gate=0.8):
     burred : trimesh.Trimesh
     truths : list of deburr_lab.mesh_burrs.BurrTruth
     """
-    from deburr_lab.mesh_burrs import edge_geometry
-
     edges = [e for e in sharp_edges(mesh, angle_deg=60.0, min_length=15.0)
              if e.up[:, 2].mean() > 0.3]
     edges.sort(key=lambda e: -e.length)
@@ -222,8 +221,6 @@ def simulate_scan(mesh, pose, burrs=True, n_profiles=1000, sensor=WIDE, fixture=
     poses[:, 2, 3] = 0.5 * (lo[2] + hi[2])
     clean = scan_mesh(scene, poses, dataclasses.replace(sensor, noise=0.0), rng=rng).scan
     # the scan frame: x across = world x - origin; shift x so that scan coordinates are world ones
-    from deburr_lab.io import Scan
-
     x = np.where(clean.valid, clean.x + poses[:, 0, 3][:, None], np.nan)
     z0 = np.where(clean.valid, clean.z + poses[:, 2, 3][:, None], np.nan)
     z = z0 + rng.normal(0.0, sensor.noise, z0.shape)
