@@ -192,30 +192,12 @@ def inspect(scan_points, reference, init="auto", max_distance=None, eps="auto", 
     # the surface each point stands for: its cell, over the cosine of the surface's tilt
     n_scan = c.normal @ reg.transform[:3, :3]
     area = sp.pitch_area / np.maximum(np.abs(n_scan[:, 2]), 0.2)
-    burrs = measure_burrs(label, q, _local_mean(sp, deviation, burr), sp.row, area, region)
+    burrs = measure_burrs(label, q, deviation, sp.row, area, region)
     timings["burrs"] = time.process_time() - t0
     return InspectResult(sp, reference, reg, deviation, c.signed, matched, burr, label, region,
                          seg, c.patch, part, float(sigma),
                          float(np.median(eps_pt)) if len(eps_pt) else float("nan"), burrs,
                          max_distance, timings)
-
-
-def _local_mean(sp, values, mask):
-    """``values`` averaged over each masked point's 3 x 3 grid neighbours in the mask (the
-    noise of a burr's height drops 3x, so its maximum is not the luckiest noise sample)."""
-    if not sp.grid or not mask.any():
-        return values
-    from scipy import ndimage
-
-    g = np.zeros(sp.shape)
-    w = np.zeros(sp.shape)
-    g[sp.row[mask], sp.col[mask]] = values[mask]
-    w[sp.row[mask], sp.col[mask]] = 1.0
-    num = ndimage.uniform_filter(g, size=3, mode="constant")
-    den = ndimage.uniform_filter(w, size=3, mode="constant")
-    out = values.copy()
-    out[mask] = (num / np.maximum(den, 1e-12))[sp.row[mask], sp.col[mask]]
-    return out
 
 
 def _robust_sigma(r, floor):

@@ -7,6 +7,7 @@ height jump, into points the reference does not explain (a table, a fixture clam
 part) is background, not burr. A burr along an edge over 200 profiles is one region.
 """
 import numpy as np
+from scipy.ndimage import median_filter
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
@@ -108,8 +109,8 @@ def measure_burrs(label, points_ref, deviation, row, area, region):
     list of dict
         ``length_mm``: the larger of the region's extent along its main axis and the length of
         the line through its per-profile centroids (an edge burr seen by many profiles, or one
-        running along a profile); ``mean_height_mm``: the mean of the per-profile maximum
-        heights (the crest); ``area_mm2`` and ``volume_mm3``: the footprint on the nominal
+        running along a profile); ``max_height_mm``: the highest running median (5 profiles)
+        of the per-profile maximum heights (crests); ``mean_height_mm``: the mean crest; ``area_mm2`` and ``volume_mm3``: the footprint on the nominal
         surface and the volume above it.
     """
     rows = []
@@ -132,11 +133,15 @@ def measure_burrs(label, points_ref, deviation, row, area, region):
         cx = np.stack([np.bincount(inv, p[:, d]) for d in range(3)], 1) / \
             np.bincount(inv)[:, None]
         poly = float(np.linalg.norm(np.diff(cx, axis=0), axis=1).sum()) if len(ur) > 1 else 0.0
+        # the highest crest, as the running median of 5 profile crests: the maximum of
+        # thousands of noisy points would sit ~3.5 sigma above the burr (the luckiest sample)
+        top = float(np.max(median_filter(crest, size=5, mode="nearest"))) if len(crest) >= 5 \
+            else float(np.median(crest)) if len(crest) >= 3 else float(h.max())
         reg = region[i]
         reg_major = int(np.bincount(reg - reg.min()).argmax() + reg.min()) if len(reg) else -1
         rows.append({"burr_id": b, "n_points": int(len(i)), "x": float(c[0]), "y": float(c[1]),
                      "z": float(c[2]), "length_mm": max(ext, poly),
-                     "max_height_mm": float(h.max()), "mean_height_mm": float(crest.mean()),
+                     "max_height_mm": top, "mean_height_mm": float(crest.mean()),
                      "area_mm2": float(area[i].sum()),
                      "volume_mm3": float(np.sum(area[i] * np.maximum(h, 0.0))),
                      "region": reg_major})

@@ -12,6 +12,7 @@ import numpy as np
 
 from deburr_lab.errors import DataError
 from deburr_lab.io import read_scan
+from deburr_lab.io.cloud import default_bin_width, read_cloud_points
 
 __all__ = ["ScanPoints", "from_scan", "read_scan_points", "SCAN_UNITS"]
 
@@ -150,8 +151,8 @@ def read_scan_points(path, units=None, scan_axis="y", bin_width=None):
     suffix = str(path).lower().rsplit(".", 1)[-1]
     kw, scale = {}, 1.0
     if suffix in ("ply", "pcd"):
-        kw = {"scan_axis": scan_axis, "bin_width": bin_width}
-    elif bin_width is not None or scan_axis != "y":
+        return _cloud_points(path, units, scan_axis, bin_width)
+    if bin_width is not None or scan_axis != "y":
         raise DataError(path, "--scan-axis and --bin-width apply to point clouds (.ply, .pcd) only")
     if suffix == "json":
         if units not in (None, "mm"):
@@ -164,3 +165,32 @@ def read_scan_points(path, units=None, scan_axis="y", bin_width=None):
     if len(scan) == 0:
         raise DataError(path, "the scan has no profiles")
     return from_scan(scan, scale=scale)
+
+
+def _cloud_points(path, units, scan_axis, bin_width):
+    """A cloud as :class:`ScanPoints` without any grid: ``row`` is the profile bin of each point
+    along ``scan_axis`` (the segments of the nominal fit), results in file order."""
+    if scan_axis not in ("x", "y"):
+        raise DataError(path, f"--scan-axis must be x or y, got {scan_axis!r}")
+    inch = units == "inch"
+    pts, _ = read_cloud_points(path, units="mm" if inch else units)
+    if inch:
+        pts = pts * SCAN_UNITS["inch"]
+    finite = np.flatnonzero(np.all(np.isfinite(pts), axis=1))
+    p = pts[finite]
+    a = 1 if scan_axis == "y" else 0
+    s, u = p[:, a], p[:, 1 - a]
+    width = default_bin_width(s, u) if bin_width is None else float(bin_width) * (
+        SCAN_UNITS["inch"] if inch else 1.0)
+    row = np.floor((s - s.min()) / width + 0.5).astype(np.int64)
+    _, row = np.unique(row, return_inverse=True)
+    col = np.zeros(len(p), np.int64)
+    # spacing of the points: the median distance to the nearest other point
+    from scipy.spatial import cKDTree
+
+    sample = p[:: max(1, len(p) // 20000)]
+    d, _ = cKDTree(p).query(sample, k=2, workers=-1)
+    spacing = float(np.median(d[:, 1])) if len(sample) else 1.0
+    return ScanPoints(p, finite.astype(np.int64), len(pts), row.astype(np.int64), col,
+                      (int(row.max()) + 1, 1), False, max(spacing, width), spacing, spacing,
+                      str(path))

@@ -8,7 +8,7 @@ from deburr_lab.io.csv import writer_args
 from deburr_lab.io.scan import Scan
 from deburr_lab.io.units import check_path, unit_scale
 
-__all__ = ['read_point_cloud', 'write_point_cloud']
+__all__ = ['read_point_cloud', 'write_point_cloud', 'default_bin_width', 'read_cloud_points']
 
 
 _AXES = {"x": 0, "y": 1}
@@ -78,7 +78,7 @@ def read_point_cloud(path, scan_axis="y", bin_width=None, units=None, max_bytes=
     u = pts[:, 1 - _AXES[scan_axis]]
     h = pts[:, 2]
     if bin_width is None:
-        bin_width = _default_bin_width(s, u)
+        bin_width = default_bin_width(s, u)
     if not bin_width > 0:
         raise DataError(path, f"bin_width must be > 0, got {bin_width}")
     index = np.floor((s - s.min()) / bin_width + 0.5).astype(np.int64)
@@ -108,8 +108,42 @@ def read_point_cloud(path, scan_axis="y", bin_width=None, units=None, max_bytes=
                       "n_file_points": int(n_file)})
 
 
-def _default_bin_width(s, u):
-    """Profile pitch of a cloud written profile by profile, else its mean point spacing."""
+def read_cloud_points(path, units=None):
+    """The points of a PLY/PCD cloud in file order, in mm, never binned.
+
+    Returns
+    -------
+    points : (P, 3) float
+        Every point of the file (non-finite ones included, as NaN rows).
+    scale : float
+        mm per file unit applied.
+    """
+    p = check_path(path)
+    if p.suffix.lower() not in (".ply", ".pcd"):
+        raise DataError(path, f"point clouds must be .ply or .pcd, got {p.suffix!r}")
+    import open3d as o3d
+
+    with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
+        cloud = o3d.io.read_point_cloud(str(p), format="auto", remove_nan_points=False,
+                                        remove_infinite_points=False)
+    pts = np.asarray(cloud.points, dtype=np.float64)
+    if pts.size == 0:
+        raise DataError(path, "no points (not a readable PLY/PCD point cloud?)")
+    finite = np.all(np.isfinite(pts), axis=1)
+    if finite.sum() < 2:
+        raise DataError(path, "fewer than 2 finite points")
+    scale = unit_scale(path, pts[finite, 0], np.ones(int(finite.sum()), bool), units)
+    return pts * scale, scale
+
+
+def default_bin_width(s, u):
+    """Profile pitch of a cloud written profile by profile, else its mean point spacing.
+
+    Parameters
+    ----------
+    s, u : (P,) float
+        Coordinates along and across the scan axis.
+    """
     levels, counts = np.unique(np.round(s, 9), return_counts=True)
     if levels.size > 1 and np.median(counts) >= 3:
         return float(np.median(np.diff(levels)))
