@@ -28,6 +28,7 @@ def test_identity_init_keeps_a_scan_already_in_the_cad_frame():
     assert res.registration.method.startswith("init")
 
 
+@pytest.mark.slow       # (the command-line test of exit 2 covers this in the fast suite)
 def test_wrong_reference_does_not_hold():
     sim = case()
     other = MeshReference(mesh("angle_block.STL"))

@@ -175,7 +175,8 @@ def inspect(scan_points, reference, init="auto", max_distance=None, eps="auto", 
     seg, n_seg = segment_ids(sp.row, c.patch)
     sig0 = _robust_sigma(c.signed[matched], reg.sigma_mm)
     corr, _, _ = fit_segments(c.signed, sp.points[:, 0], seg, n_seg, matched, sig0, settings)
-    deviation = c.signed - corr
+    # no nominal beyond max_distance: NaN there, as at dropouts (and the same for every run)
+    deviation = np.where(c.distance <= max_distance, c.signed - corr, np.nan)
     sigma = _robust_sigma(deviation[matched], reg.sigma_mm)
     eps_pt = np.full(len(sp), settings.eps_sigma * sigma if eps == "auto" else float(eps))
     region = c.patch.copy()

@@ -63,7 +63,7 @@ class Closest:
 
 
 # mm: edge length of the subdivided mesh whose vertices prefilter far points.
-_PREFILTER_EDGE = 1.0
+_PREFILTER_EDGE = 2.0
 
 
 def _scatter_closest(c, near):
@@ -146,8 +146,10 @@ class MeshReference:
         p = np.asarray(points, dtype=np.float64)
         if limit is None:
             return self._closest(p)
-        d, _ = self._near.query(p, k=1, distance_upper_bound=limit + _PREFILTER_EDGE, workers=-1)
-        near = np.isfinite(d)
+        # an approximate neighbour (within 2x the true distance) is enough to rule points out
+        reach = limit + _PREFILTER_EDGE
+        d, _ = self._near.query(p, k=1, eps=1.0, distance_upper_bound=2.0 * reach, workers=-1)
+        near = d <= 2.0 * reach
         return _scatter_closest(self._closest(p[near]), near)
 
     def _closest(self, p):

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from deburr_lab.figures import save_png
+from deburr_lab.viz.images import save_png
 from deburr_lab.inspect.registration import apply
 
 __all__ = ["write_report", "deviation_figure", "section_figure", "worst_profiles"]

@@ -102,13 +102,27 @@ def plant_burrs(mesh, heights=(0.05, 0.3, 1.0), flash=0.5, gate=0.8):
             pieces += p
             truths.append(t)
     if gate:
-        base = _on_top(mesh, np.array([[lo[0] + 0.7 * (hi[0] - lo[0]),
-                                        lo[1] + 0.3 * (hi[1] - lo[1]), top]]))
+        base = _flat_spot(mesh, top, radius=1.5 + 1.5)
         if base is not None:
-            cyl, t = stub(base[0], [0.0, 0.0, 1.0], 1.5, gate, name="gate")
+            cyl, t = stub(base, [0.0, 0.0, 1.0], 1.5, gate, name="gate")
             pieces.append(cyl)
             truths.append(t)
     return (plant(burred, pieces) if pieces else burred), truths
+
+
+def _flat_spot(mesh, top, radius):
+    """A point of the top face (z = top) with flat top face all around within ``radius``."""
+    lo, hi = mesh.bounds
+    ring = radius * np.column_stack([np.cos(np.linspace(0, 2 * np.pi, 16, endpoint=False)),
+                                     np.sin(np.linspace(0, 2 * np.pi, 16, endpoint=False)),
+                                     np.zeros(16)])
+    for fx in (0.7, 0.3, 0.5, 0.85, 0.15):
+        for fy in (0.3, 0.7, 0.5, 0.15, 0.85):
+            c = np.array([lo[0] + fx * (hi[0] - lo[0]), lo[1] + fy * (hi[1] - lo[1]), top])
+            got = _on_top(mesh, np.vstack([c, c + ring, c + 0.5 * ring]))
+            if got is not None and np.allclose(got[:, 2], top):
+                return got[0]
+    return None
 
 
 def _on_top(mesh, path):

@@ -1,0 +1,124 @@
+"""Benchmark of ``deburr-lab inspect`` (issue 14): pose error, burr scores and CPU time per stage.
+
+Simulated: each bundled CAD part that fits the wide sensor's field (featuretype, angle_block,
+idler_riser, fandisk; plate_holes is wider than the field, the hinge taller than its range) is
+given burrs (edge beads 0.05 / 0.3 / 1.0 mm, a gate stub), misplaced by a seeded random pose
+(any turn about the sensor axis, up to 10 degrees of tilt, up to 20 mm of shift), set on a table
+beside a fixture, scanned 1,000 x 3,200 (:mod:`deburr_lab.inspect.simulate`) and inspected.
+Real: the SICK EdgeMatcher3D match scan against its teach scan (golden part), both ways.
+
+CPU seconds (``time.process_time``: the machine is shared, wall time means little), one run
+each. Writes ``benchmarks/results_inspect.md``.
+
+    python benchmarks/bench_inspect.py [--quick]
+"""
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+from deburr_lab.inspect import inspect
+from deburr_lab.inspect.reference import load_reference
+from deburr_lab.inspect.registration import pose_error
+from deburr_lab.inspect.scanpoints import read_scan_points
+from deburr_lab.inspect.simulate import pose_matrix, simulate_scan
+from deburr_lab.io.mesh import load_mesh
+from deburr_lab.paths import data_file
+
+PARTS = ("featuretype.STL", "angle_block.STL", "idler_riser.STL", "fandisk.obj")
+
+
+def random_pose(rng):
+    """Any turn about z, a tilt of up to 10 degrees in a random direction, a shift <= 20 mm."""
+    tilt = rng.uniform(0, 10)
+    direction = rng.uniform(0, 2 * np.pi)
+    shift = rng.normal(size=3)
+    shift *= rng.uniform(0, 20) / np.linalg.norm(shift)
+    return pose_matrix(rng.uniform(-180, 180), tilt * np.cos(direction), tilt * np.sin(direction),
+                       shift)
+
+
+def burr_scores(sim, res):
+    truth = sim.on_burr & (sim.height > res.eps_mm)
+    tp, fp = np.sum(res.burr & truth), np.sum(res.burr & ~truth)
+    fn = np.sum(~res.burr & truth)
+    f1 = 2 * tp / max(2 * tp + fp + fn, 1)
+    false_design = np.sum(res.burr & sim.on_part) / max(sim.on_part.sum(), 1)
+    out5 = int(np.sum(sim.on_part & res.matched & (res.deviation > 5 * res.sigma_mm)))
+    errs = []
+    for t in sim.truths:
+        if t.kind != "edge":
+            continue
+        h = t.height.max()
+        on = sim.on_burr & (np.abs(sim.height - h) < 0.05 * h) & res.burr
+        ids, cnt = np.unique(res.burr_id[on], return_counts=True)
+        if len(ids):
+            got = res.burrs[int(ids[np.argmax(cnt)])]["max_height_mm"]
+            errs.append((h, got, len(ids)))
+    return f1, false_design, out5, errs
+
+
+def simulated(n_profiles, seed):
+    lines = ["| part | pose (yaw, tilt deg) | pose error deg / mm | F1 | false burr / design | "
+             "design > 5 sigma | bead heights true -> found (regions) | CPU s: segment, register, "
+             "closest, nominal, burrs |", "|---|---|---|---|---|---|---|---|"]
+    rng = np.random.default_rng(seed)
+    for name in PARTS:
+        mesh = load_mesh(data_file("cad", name))
+        P = random_pose(rng)
+        sim = simulate_scan(mesh, P, burrs=(0.05, 0.3, 1.0), n_profiles=n_profiles, rng=seed)
+        t0 = time.process_time()
+        res = inspect(sim.points, sim.reference, rng=seed, check=False)
+        total = time.process_time() - t0
+        ang, dist = pose_error(res.registration.transform, np.linalg.inv(P),
+                               sim.points.points[sim.on_part].mean(0))
+        f1, fd, out5, errs = burr_scores(sim, res)
+        yaw = np.degrees(np.arctan2(P[1, 0], P[0, 0]))
+        tilt = np.degrees(np.arccos(np.clip(P[2, 2], -1, 1)))
+        beads = ", ".join(f"{h:g} -> {g:.4f} ({k})" for h, g, k in errs)
+        t = res.timings
+        lines.append(f"| {name} | {yaw:.1f}, {tilt:.1f} | {ang:.4f} / {dist:.4f} | {f1:.3f} | "
+                     f"{fd:.2e} | {out5} | {beads} | {t['segment']:.2f}, {t['registration']:.2f}, "
+                     f"{t['closest']:.2f}, {t['nominal']:.2f}, {t['burrs']:.2f} (total {total:.2f}) |")
+        print(lines[-1], flush=True)
+    return lines
+
+
+def real():
+    lines = ["| scan vs golden | turn found (deg) | fitness (all / part) | rmse mm | noise sigma mm "
+             "| matched | burr points (% of matched) | burrs | CPU s |", "|---|---|---|---|---|---|---|---|---|"]
+    for scan, ref in (("match", "teach"), ("teach", "match")):
+        sp = read_scan_points(data_file("sick", f"EdgeMatcher3D_{scan}Images.json"))
+        t0 = time.process_time()
+        reference = load_reference(data_file("sick", f"EdgeMatcher3D_{ref}Images.json"))
+        res = inspect(sp, reference, rng=0)
+        total = time.process_time() - t0
+        reg = res.registration
+        yaw = np.degrees(np.arctan2(reg.transform[1, 0], reg.transform[0, 0]))
+        nb = int(res.burr.sum())
+        lines.append(f"| {scan} vs {ref} | {yaw:.2f} | {reg.fitness:.3f} / {reg.fitness_part:.3f} | "
+                     f"{reg.rmse_mm:.4f} | {reg.sigma_mm:.4f} | {int(res.matched.sum())} | {nb} "
+                     f"({100.0 * nb / max(res.matched.sum(), 1):.3f} %) | {len(res.burrs)} | "
+                     f"{total:.1f} |")
+        print(lines[-1], flush=True)
+    return lines
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true", help="300 profiles instead of 1,000")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    n = 300 if args.quick else 1000
+    out = ["# deburr-lab inspect benchmark", "",
+           f"Simulated 1 scan per part, {n} x 3,200 points, seed {args.seed}; CPU seconds on a "
+           "shared 2-core machine.", ""]
+    out += simulated(n, args.seed) + ["", "Real SICK EdgeMatcher3D teach/match pair:", ""] + real()
+    path = Path(__file__).with_name("results_inspect.md")
+    path.write_text("\n".join(out) + "\n")
+    print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()
