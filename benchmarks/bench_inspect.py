@@ -17,10 +17,11 @@ import time
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from deburr_lab.inspect import inspect
 from deburr_lab.inspect.reference import load_reference
-from deburr_lab.inspect.registration import pose_error
+from deburr_lab.inspect.registration import apply, pose_error
 from deburr_lab.inspect.scanpoints import read_scan_points
 from deburr_lab.inspect.simulate import pose_matrix, simulate_scan
 from deburr_lab.io.mesh import load_mesh
@@ -47,11 +48,14 @@ def burr_scores(sim, res):
     false_design = np.sum(res.burr & sim.on_part) / max(sim.on_part.sum(), 1)
     out5 = int(np.sum(sim.on_part & res.matched & (res.deviation > 5 * res.sigma_mm)))
     errs = []
+    cad = apply(np.linalg.inv(sim.pose), sim.points.points)
     for t in sim.truths:
         if t.kind != "edge":
             continue
         h = t.height.max()
-        on = sim.on_burr & (np.abs(sim.height - h) < 0.05 * h) & res.burr
+        # this bead's burr points: on a burr body near its root line
+        d, _ = cKDTree(t.path).query(cad, distance_upper_bound=t.width.max() + h)
+        on = sim.on_burr & np.isfinite(d) & res.burr
         ids, cnt = np.unique(res.burr_id[on], return_counts=True)
         if len(ids):
             got = res.burrs[int(ids[np.argmax(cnt)])]["max_height_mm"]
@@ -61,7 +65,7 @@ def burr_scores(sim, res):
 
 def simulated(n_profiles, seed):
     lines = ["| part | pose (yaw, tilt deg) | pose error deg / mm | F1 | false burr / design | "
-             "design > 5 sigma | bead heights true -> found (regions) | CPU s: segment, register, "
+             "design > 5 sigma | bead heights true -> found (burrs it is split into) | CPU s: segment, register, "
              "closest, nominal, burrs |", "|---|---|---|---|---|---|---|---|"]
     rng = np.random.default_rng(seed)
     for name in PARTS:

@@ -19,7 +19,7 @@ from deburr_lab.inspect.regions3d import label_burrs, measure_burrs
 from deburr_lab.inspect.registration import (Registration, RegistrationError, apply,
                                              noise_sigma, register)
 from deburr_lab.inspect.segment import segment_part
-from deburr_lab.inspect.settings import DEFAULT
+from deburr_lab.inspect.settings import DEFAULT, KDTREE_WORKERS as _WORKERS
 
 __all__ = ["InspectResult", "inspect", "check_registration"]
 
@@ -96,11 +96,11 @@ def _overlap(reg_T, scan_points, part, reference, max_distance, rng):
     Ti = np.linalg.inv(reg_T)
     q = apply(Ti, ref_pts)
     src = scan_points.points[part]
-    d2, _ = cKDTree(src[:, :2]).query(q[:, :2], k=1, workers=-1)
+    d2, _ = cKDTree(src[:, :2]).query(q[:, :2], k=1, workers=_WORKERS)
     inside = d2 < 2.0 * scan_points.pitch
     if inside.sum() < 10:
         return 0.0
-    d3, _ = cKDTree(src).query(q[inside], k=1, workers=-1)
+    d3, _ = cKDTree(src).query(q[inside], k=1, workers=_WORKERS)
     tol = max(3.0 * scan_points.pitch, 0.25 * max_distance)
     return float(np.mean(d3 < tol))
 

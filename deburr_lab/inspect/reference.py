@@ -26,7 +26,7 @@ from scipy.spatial import cKDTree
 from deburr_lab.errors import DataError
 from deburr_lab.io.mesh import load_mesh
 from deburr_lab.inspect.registration import noise_sigma
-from deburr_lab.inspect.settings import DEFAULT
+from deburr_lab.inspect.settings import DEFAULT, KDTREE_WORKERS as _WORKERS
 
 __all__ = ["MeshReference", "ScanReference", "Closest", "load_reference", "MESH_SUFFIXES"]
 
@@ -148,7 +148,7 @@ class MeshReference:
             return self._closest(p)
         # an approximate neighbour (within 2x the true distance) is enough to rule points out
         reach = limit + _PREFILTER_EDGE
-        d, _ = self._near.query(p, k=1, eps=1.0, distance_upper_bound=2.0 * reach, workers=-1)
+        d, _ = self._near.query(p, k=1, eps=1.0, distance_upper_bound=2.0 * reach, workers=_WORKERS)
         near = d <= 2.0 * reach
         return _scatter_closest(self._closest(p[near]), near)
 
@@ -295,11 +295,11 @@ class ScanReference:
         (``limit`` as for :meth:`MeshReference.closest`)."""
         p = np.asarray(points, dtype=np.float64)
         if limit is not None:
-            d, _ = self.tree.query(p, k=1, distance_upper_bound=limit, workers=-1)
+            d, _ = self.tree.query(p, k=1, distance_upper_bound=limit, workers=_WORKERS)
             near = np.isfinite(d)
             return _scatter_closest(self.closest(p[near]), near)
         k = self.settings.reference_knn
-        dist, idx = self.tree.query(p, k=k, workers=-1)
+        dist, idx = self.tree.query(p, k=k, workers=_WORKERS)
         nearest = idx[:, 0]
         normal = self.normals[nearest]
         centre = self.points[idx].mean(axis=1)

@@ -23,7 +23,7 @@ from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from deburr_lab.errors import DeburrLabError
-from deburr_lab.inspect.settings import DEFAULT
+from deburr_lab.inspect.settings import DEFAULT, KDTREE_WORKERS as _WORKERS
 
 __all__ = ["Registration", "RegistrationError", "register", "coarse", "refine", "voxel_down",
            "apply", "pose_error", "noise_sigma"]
@@ -199,7 +199,7 @@ def coarse(src, ref_points, ref_normals, settings=DEFAULT, rng=None):
     r, rn = voxel_down(ref_points, voxel, ref_normals)
     # the same normal estimate on both sides: FPFH compares histograms of normals
     fs, fr = _features(s, voxel, settings), _features(r, voxel, settings)
-    _, j = cKDTree(fr).query(fs, k=settings.feature_neighbours, workers=-1)
+    _, j = cKDTree(fr).query(fs, k=settings.feature_neighbours, workers=_WORKERS)
     a = np.repeat(s, settings.feature_neighbours, axis=0)
     b = r[j.ravel()]
     n = len(a)
@@ -233,7 +233,7 @@ def coarse(src, ref_points, ref_normals, settings=DEFAULT, rng=None):
     top = np.argsort(-count, kind="stable")[:settings.ransac_verify]
     tree = cKDTree(r)
     fit = np.array([np.mean(tree.query(s @ R[h].T + t[h], k=1, distance_upper_bound=thr,
-                                       workers=-1)[0] < thr) for h in top])
+                                       workers=_WORKERS)[0] < thr) for h in top])
     h = top[int(np.argmax(fit))]
     R, t = R[h], t[h]
     inl = np.linalg.norm(a @ R.T + t - b, axis=1) < thr

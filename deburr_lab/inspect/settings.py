@@ -5,7 +5,11 @@ CAD parts, the SICK EdgeMatcher3D pair); each can be changed with :func:`datacla
 """
 from dataclasses import dataclass
 
-__all__ = ["Settings", "DEFAULT"]
+__all__ = ["Settings", "DEFAULT", "KDTREE_WORKERS"]
+
+# KD-tree queries run in the calling thread: the many small queries of ICP lose more to starting
+# threads than they gain on a 2-core machine (profiled: 7 s of 26 in lock waits with workers=-1).
+KDTREE_WORKERS = 1
 
 
 @dataclass(frozen=True)
@@ -118,9 +122,9 @@ class Settings:
     ransac_verify: int = 100
     max_tilt_deg: float = 30.0
     yaw_candidates: int = 8
-    probe_points: int = 2000
-    probe_iterations: int = 10
-    fine_schedule: tuple = ((4000, 4.0), (10000, 1.0), (30000, 0.25), (60000, 0.08))
+    probe_points: int = 1000
+    probe_iterations: int = 6
+    fine_schedule: tuple = ((3000, 4.0), (8000, 1.0), (20000, 0.25), (40000, 0.08))
     fine_iterations: int = 30
     max_distance: float = 2.0
     min_fitness: float = 0.6
