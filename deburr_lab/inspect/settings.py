@@ -50,7 +50,8 @@ class Settings:
         Gauss-Newton steps per stage at most (each stage converges in 3-10 here).
     probe_points, probe_iterations : int
         Points and steps per kernel width when each yaw candidate is refined and scored
-        (candidates far off cost the most closest-point queries: keep them small).
+        (candidates far off cost the most closest-point queries; 1,000 points and 6 steps
+        left angle_block.STL in the half-turned basin in bench_inspect.py: too few).
     max_distance : float
         mm; a scan point is ``matched`` when the reference surface lies within this distance.
         Larger than the tallest burr the issue plants (1 mm) with margin.
@@ -122,9 +123,9 @@ class Settings:
     ransac_verify: int = 100
     max_tilt_deg: float = 30.0
     yaw_candidates: int = 8
-    probe_points: int = 1000
-    probe_iterations: int = 6
-    fine_schedule: tuple = ((3000, 4.0), (8000, 1.0), (20000, 0.25), (40000, 0.08))
+    probe_points: int = 2000
+    probe_iterations: int = 10
+    fine_schedule: tuple = ((4000, 4.0), (10000, 1.0), (30000, 0.25), (60000, 0.08))
     fine_iterations: int = 30
     max_distance: float = 2.0
     min_fitness: float = 0.6
