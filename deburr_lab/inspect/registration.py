@@ -175,7 +175,7 @@ def _to_T(R, t):
     return T
 
 
-def coarse(src, ref_points, ref_normals, settings=DEFAULT, rng=None):
+def coarse(src, ref_points, ref_normals, settings=DEFAULT, rng=None, return_all=False):
     """Coarse pose scan -> reference from FPFH correspondences and RANSAC (no initial guess).
 
     Parameters
@@ -192,6 +192,8 @@ def coarse(src, ref_points, ref_normals, settings=DEFAULT, rng=None):
     voxel : float
         The voxel size used (mm).
     n_inliers : int
+        With ``return_all``, ``T`` is a list of up to ``coarse_starts`` distinct poses, best
+        first (by geometric fitness).
     """
     rng = np.random.default_rng(rng)
     voxel = _voxel_for(ref_points, settings.coarse_points)
@@ -226,7 +228,7 @@ def coarse(src, ref_points, ref_normals, settings=DEFAULT, rng=None):
         pool_t.append(t[top])
         pool_c.append(count[top])
     if not pool_R:
-        return np.eye(4), voxel, 0
+        return ([np.eye(4)] if return_all else np.eye(4)), voxel, 0
     R, t, count = np.concatenate(pool_R), np.concatenate(pool_t), np.concatenate(pool_c)
     # the hypotheses most correspondences agree with are judged by the geometry itself: the
     # share of scan voxels with reference surface within the inlier distance (open3d's fitness)
@@ -234,13 +236,22 @@ def coarse(src, ref_points, ref_normals, settings=DEFAULT, rng=None):
     tree = cKDTree(r)
     fit = np.array([np.mean(tree.query(s @ R[h].T + t[h], k=1, distance_upper_bound=thr,
                                        workers=_WORKERS)[0] < thr) for h in top])
-    h = top[int(np.argmax(fit))]
-    R, t = R[h], t[h]
-    inl = np.linalg.norm(a @ R.T + t - b, axis=1) < thr
-    if inl.sum() >= 3:
-        R2, t2 = _kabsch(a[inl][None], b[inl][None])
-        R, t = R2[0], t2[0]
-    return _to_T(R, t), voxel, int(count[h])
+    poses = []
+    for h in top[np.argsort(-fit, kind="stable")]:
+        Rh, th = R[h], t[h]
+        inl = np.linalg.norm(a @ Rh.T + th - b, axis=1) < thr
+        if inl.sum() >= 3:
+            R2, t2 = _kabsch(a[inl][None], b[inl][None])
+            Rh, th = R2[0], t2[0]
+        T = _to_T(Rh, th)
+        centre = s.mean(0)
+        if all(_distinct(T, P, centre, settings) for P, _ in poses):
+            poses.append((T, int(count[h])))
+        if len(poses) == settings.coarse_starts:
+            break
+    if not return_all:
+        return poses[0][0], voxel, poses[0][1]
+    return [P for P, _ in poses], voxel, poses[0][1]
 
 
 def _tukey(r, k):
@@ -248,7 +259,18 @@ def _tukey(r, k):
     return (1.0 - u * u) ** 2
 
 
-def refine(points, reference, T, k, iterations=30, tol=1e-6):
+def point_normals(points, k=16):
+    """(K, 3) unit normals of scan points (open3d, ``k`` nearest neighbours), towards +z."""
+    import open3d as o3d
+
+    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    pc.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(k))
+    n = np.asarray(pc.normals)
+    return np.where(n[:, 2:3] < 0, -n, n)
+
+
+def refine(points, reference, T, k, iterations=30, tol=1e-6, normals=None,
+           max_normal_deg=DEFAULT.max_normal_deg):
     """Robust point-to-plane ICP from ``T``: Gauss-Newton steps with Tukey weights of width ``k``.
 
     Parameters
@@ -260,6 +282,9 @@ def refine(points, reference, T, k, iterations=30, tol=1e-6):
         Start pose, scan -> reference.
     k : float
         Tukey kernel width, mm: residuals beyond it get no weight.
+    normals : (K, 3) float, optional
+        The points' own normals: pairs whose normals differ by more than ``max_normal_deg``
+        get no weight (a wall the reference lacks next to a face it has).
 
     Returns
     -------
@@ -276,7 +301,12 @@ def refine(points, reference, T, k, iterations=30, tol=1e-6):
     for _ in range(iterations):
         p = apply(T, points)
         c = reference.closest(p, limit=k)
-        w = _tukey(c.distance, k)
+        # no say for points over a golden scan's shadow gaps: a local plane extrapolated there
+        # pulls (from the true pose, 2.7 degrees off in one stage without this)
+        w = _tukey(c.distance, k) * c.support
+        if normals is not None:
+            cos = np.einsum("ij,ij->i", normals @ T[:3, :3].T, c.normal)
+            w = w * (cos > np.cos(np.radians(max_normal_deg)))
         used = int(np.count_nonzero(w))
         if used < 6:
             break
@@ -305,7 +335,8 @@ def _sample(n, m, rng):
 
 
 def _score(points, reference, T, k):
-    return float(np.mean(_tukey(reference.closest(apply(T, points), limit=k).distance, k)))
+    c = reference.closest(apply(T, points), limit=k)
+    return float(np.mean(_tukey(c.distance, k) * c.support))
 
 
 def _yaw_about(T, centre, deg):
@@ -345,19 +376,24 @@ def register(points, reference, part=None, init="auto", sigma=None, settings=DEF
     src = points if part is None else points[part]
     sigma = settings.sigma_floor if sigma is None else float(sigma)
     centre = np.median(src, axis=0)
+    src_n = point_normals(src)
     candidates = []
     if isinstance(init, str) and init == "auto":
         ref_pts, ref_n = reference.view_points(_view_step(reference))
-        T0, voxel, _ = coarse(src, ref_pts, ref_n, settings, rng)
-        probe = src[_sample(len(src), settings.probe_points, rng)]
+        found, voxel, _ = coarse(src, ref_pts, ref_n, settings, rng, return_all=True)
+        T0 = found[0]
+        pick = _sample(len(src), settings.probe_points, rng)
+        probe, probe_n = src[pick], src_n[pick]
         k0 = max(settings.fine_schedule[0][1], 2.0 * voxel)
-        starts = [(0.0, T0)] + [(360.0 * j / settings.yaw_candidates,
+        starts = [(0.0, T) for T in found] + [(360.0 * j / settings.yaw_candidates,
                                  _yaw_about(T0, centre, 360.0 * j / settings.yaw_candidates))
                                 for j in range(1, settings.yaw_candidates)]
         for yaw, T in starts:
-            T, _, _, _ = refine(probe, reference, T, k0, settings.probe_iterations)
+            T, _, _, _ = refine(probe, reference, T, k0, settings.probe_iterations,
+                                normals=probe_n, max_normal_deg=settings.max_normal_deg)
             T, _, _, _ = refine(probe, reference, T, settings.fine_schedule[1][1],
-                                settings.probe_iterations)
+                                settings.probe_iterations, normals=probe_n,
+                                max_normal_deg=settings.max_normal_deg)
             candidates.append({"yaw_deg": yaw, "T": T})
         kscore = max(settings.fine_schedule[2][1], 6.0 * sigma)
         for c in candidates:
@@ -376,8 +412,9 @@ def register(points, reference, part=None, init="auto", sigma=None, settings=DEF
     converged, rmse = False, float("inf")
     for n_pts, k in settings.fine_schedule:
         k = max(k, 4.0 * sigma)
-        sample = src[_sample(len(src), n_pts, rng)]
-        T, rmse, _, converged = refine(sample, reference, T, k, settings.fine_iterations)
+        pick = _sample(len(src), n_pts, rng)
+        T, rmse, _, converged = refine(src[pick], reference, T, k, settings.fine_iterations,
+                                       normals=src_n[pick], max_normal_deg=settings.max_normal_deg)
     cand = [{"yaw_deg": round(c["yaw_deg"], 6), "score": round(c["score"], 6),
              "distinct": bool(_distinct(c["T"], T, centre, settings))} for c in candidates]
     return Registration(T, rmse, sigma, method, converged, cand, float(ambiguity))

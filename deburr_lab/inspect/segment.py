@@ -107,7 +107,8 @@ def segment_part(scan_points, settings=DEFAULT):
         hull = Delaunay(xy[_hull_subset(xy)])
     except Exception:          # a degenerate (collinear) blob: keep the blob itself
         return blob[sp.row, sp.col]
-    return hull.find_simplex(sp.points[:, :2]) >= 0
+    # inside the outline, but not the table or fixture that reaches in from the border
+    return (hull.find_simplex(sp.points[:, :2]) >= 0) & ~background[sp.row, sp.col]
 
 
 def _erode(mask, size):

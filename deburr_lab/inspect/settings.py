@@ -43,6 +43,15 @@ class Settings:
         The best coarse pose is also tried turned by k * 360 / yaw_candidates about the sensor
         axis and refined: a multi-start against wrong basins, and the test for ambiguous
         (rotationally symmetric) solutions.
+    coarse_starts : int
+        Distinct coarse poses (best geometric fitness first) that are refined and scored
+        besides the turned copies of the best (a golden scan's own noise and table left the best
+        RANSAC pose 16 degrees off, the third best 3).
+    max_normal_deg : float
+        ICP pairs whose normals (scan point's own, reference's) differ more get no weight: a
+        wall one scan sees and the other does not, next to the face they share (it pulled a
+        golden-scan registration 0.4 degrees off; Rusinkiewicz & Levoy 2001, normal
+        compatibility).
     fine_schedule : tuple of (int, float)
         ICP stages ``(points, Tukey k in mm)``: few points and a wide kernel first, then more
         points and a kernel a few noise sigmas wide (coarse to fine).
@@ -123,6 +132,8 @@ class Settings:
     ransac_verify: int = 100
     max_tilt_deg: float = 30.0
     yaw_candidates: int = 8
+    coarse_starts: int = 3
+    max_normal_deg: float = 30.0
     probe_points: int = 2000
     probe_iterations: int = 10
     fine_schedule: tuple = ((4000, 4.0), (10000, 1.0), (30000, 0.25), (60000, 0.08))
