@@ -41,6 +41,7 @@ def registration_dict(result):
         "fitness": _r(reg.fitness), "rmse_mm": _r(reg.rmse_mm), "method": reg.method,
         "converged": bool(reg.converged),
         "fitness_part": _r(reg.fitness_part), "overlap": _r(reg.overlap),
+        "inliers": _r(reg.inliers),
         "noise_sigma_mm": _r(reg.sigma_mm), "ambiguity": _r(reg.ambiguity),
         "candidates": reg.candidates,
         "reference": result.reference.kind, "max_distance_mm": _r(result.max_distance),

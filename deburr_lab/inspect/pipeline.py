@@ -110,6 +110,9 @@ def check_registration(reg, source=None, settings=DEFAULT):
     problems = []
     if reg.fitness_part < settings.min_fitness:
         problems.append(f"fitness {reg.fitness_part:.3f} < {settings.min_fitness}")
+    if reg.inliers < settings.min_inliers:
+        problems.append(f"only {reg.inliers:.3f} of the part within "
+                        f"{settings.inlier_sigma:g} noise sigmas (< {settings.min_inliers})")
     if reg.overlap < settings.min_overlap:
         problems.append(f"overlap {reg.overlap:.3f} < {settings.min_overlap}")
     if not reg.rmse_mm <= settings.max_rmse_sigma * reg.sigma_mm:
@@ -168,6 +171,9 @@ def inspect(scan_points, reference, init="auto", max_distance=None, eps="auto", 
     reg.fitness = float(np.mean(matched))
     reg.fitness_part = float(np.mean(matched[part])) if part.any() else 0.0
     reg.overlap = _overlap(reg.transform, sp, part, reference, max_distance, rng)
+    tol = max(settings.inlier_sigma * reg.sigma_mm, settings.inlier_floor)
+    close = matched & (np.abs(np.nan_to_num(c.plane, nan=np.inf)) <= tol)
+    reg.inliers = float(np.mean(close[part])) if part.any() else 0.0
     timings["closest"] = time.process_time() - t0
     if check:
         check_registration(reg, sp.source, settings)

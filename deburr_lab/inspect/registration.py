@@ -56,7 +56,7 @@ class Registration:
         Coarse candidates after refinement: ``yaw_deg`` offset, ``score``, distinct or not.
     ambiguity : float
         Best score of a distinct candidate over the best score (1.0: ambiguous).
-    fitness, fitness_part, overlap : float
+    fitness, fitness_part, overlap, inliers : float
         Filled in by :func:`deburr_lab.inspect.pipeline.inspect` once all points are judged.
     """
 
@@ -70,6 +70,7 @@ class Registration:
     fitness: float = float("nan")
     fitness_part: float = float("nan")
     overlap: float = float("nan")
+    inliers: float = float("nan")
 
 
 def apply(T, points):
@@ -382,18 +383,17 @@ def register(points, reference, part=None, init="auto", sigma=None, settings=DEF
         ref_pts, ref_n = reference.view_points(_view_step(reference))
         found, voxel, _ = coarse(src, ref_pts, ref_n, settings, rng, return_all=True)
         T0 = found[0]
-        pick = _sample(len(src), settings.probe_points, rng)
-        probe, probe_n = src[pick], src_n[pick]
+        probe = src[_sample(len(src), settings.probe_points, rng)]
         k0 = max(settings.fine_schedule[0][1], 2.0 * voxel)
         starts = [(0.0, T) for T in found] + [(360.0 * j / settings.yaw_candidates,
                                  _yaw_about(T0, centre, 360.0 * j / settings.yaw_candidates))
                                 for j in range(1, settings.yaw_candidates)]
         for yaw, T in starts:
-            T, _, _, _ = refine(probe, reference, T, k0, settings.probe_iterations,
-                                normals=probe_n, max_normal_deg=settings.max_normal_deg)
+            # (no normal test here: candidates start degrees off, where it drops the very
+            # points that would pull them in - measured, a wrong candidate then won)
+            T, _, _, _ = refine(probe, reference, T, k0, settings.probe_iterations)
             T, _, _, _ = refine(probe, reference, T, settings.fine_schedule[1][1],
-                                settings.probe_iterations, normals=probe_n,
-                                max_normal_deg=settings.max_normal_deg)
+                                settings.probe_iterations)
             candidates.append({"yaw_deg": yaw, "T": T})
         kscore = max(settings.fine_schedule[2][1], 6.0 * sigma)
         for c in candidates:

@@ -70,6 +70,10 @@ class Settings:
     min_overlap : float
         ... and cover at least this fraction of the reference's sensor-side surface sampled in
         the scanned area (both low when the reference is the wrong part).
+    min_inliers, inlier_sigma, inlier_floor : float
+        ... and at least ``min_inliers`` of the part must lie within ``inlier_sigma`` noise
+        sigmas (at least ``inlier_floor`` mm) of the reference: a pose a few degrees off keeps
+        its fitness within ``max_distance`` and a small RMSE over its kernel, not this.
     max_rmse_sigma : float
         ... and its RMSE must stay within this many noise sigmas of the scan (plus the reference's
         own noise for a golden scan): a wrong pose leaves residuals spread over the kernel.
@@ -141,6 +145,9 @@ class Settings:
     max_distance: float = 2.0
     min_fitness: float = 0.6
     min_overlap: float = 0.5
+    min_inliers: float = 0.5
+    inlier_sigma: float = 5.0
+    inlier_floor: float = 0.01
     max_rmse_sigma: float = 4.0
     ambiguity_margin: float = 0.05
     distinct_deg: float = 2.0
