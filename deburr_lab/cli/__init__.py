@@ -10,7 +10,7 @@ import os
 import sys
 
 from deburr_lab import __version__
-from deburr_lab.cli import profile, report, scan
+from deburr_lab.cli import export, profile, report, scan
 from deburr_lab.cli.options import EXIT_BAD_INPUT, EXIT_INTERNAL, PROG, Parser, UsageError
 from deburr_lab.errors import DeburrLabError
 from deburr_lab.inspect import cli as inspect_cli
@@ -19,7 +19,8 @@ __all__ = ['main', 'build_parser', 'COMMANDS']
 
 
 #: Subcommands: name -> module with ``add_parser(subparsers)`` and ``run(args) -> exit code``.
-COMMANDS = {"profile": profile, "scan": scan, "report": report, "inspect": inspect_cli}
+COMMANDS = {"profile": profile, "scan": scan, "report": report, "export": export,
+            "inspect": inspect_cli}
 
 
 def build_parser():
