@@ -6,8 +6,11 @@ rename), so a failure leaves nothing half-written. Floats are rounded (transform
 millimetres 1e-6) so that the same input and seed give the same bytes.
 
 Other stages add files through :data:`EXTRA_WRITERS`: callables ``(result, options) ->
-{file name: bytes}`` run after the four files of the contract (issue 15 hooks ``toolpath.csv``
-in here, from ``deburr_lab.robot``).
+{file name: bytes}`` run after the four files of the contract, into the same temporary folder
+(so they are all-or-nothing with it). Issue 15 hooks ``toolpath.csv`` in here: a writer that
+turns ``result.burrs`` / ``result.burr_id`` with ``result.points_ref()``, ``result.normal`` and
+``result.deviation`` into ``deburr_lab.robot`` spans and ``RobotPath.to_csv`` bytes; ``options``
+is ``vars(args)`` of the command (add the path options to :func:`deburr_lab.inspect.cli.add_parser`).
 """
 import io
 import json

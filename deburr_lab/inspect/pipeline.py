@@ -41,6 +41,9 @@ class InspectResult:
     burr_id, region, segment, patch : (K,) int64
     part : (K,) bool
         The points that were registered (segmentation / all).
+    normal : (K, 3) float
+        Outward unit normal of the reference at each point's foot (reference frame; zeros where
+        unmatched): the contact normal a tool path (issue 15) needs.
     sigma_mm, eps_mm : float
     burrs : list of dict
         :data:`~deburr_lab.inspect.regions3d.BURR_COLUMNS` rows.
@@ -60,6 +63,7 @@ class InspectResult:
     segment: np.ndarray
     patch: np.ndarray
     part: np.ndarray
+    normal: np.ndarray
     sigma_mm: float
     eps_mm: float
     burrs: list
@@ -202,7 +206,8 @@ def inspect(scan_points, reference, init="auto", max_distance=None, eps="auto", 
     burrs = measure_burrs(label, q, deviation, sp.row, area, region)
     timings["burrs"] = time.process_time() - t0
     return InspectResult(sp, reference, reg, deviation, c.signed, matched, burr, label, region,
-                         seg, c.patch, part, float(sigma),
+                         seg, c.patch, part, np.where(matched[:, None], c.normal, 0.0),
+                         float(sigma),
                          float(np.median(eps_pt)) if len(eps_pt) else float("nan"), burrs,
                          max_distance, timings)
 

@@ -377,7 +377,9 @@ def register(points, reference, part=None, init="auto", sigma=None, settings=DEF
     src = points if part is None else points[part]
     sigma = settings.sigma_floor if sigma is None else float(sigma)
     centre = np.median(src, axis=0)
-    src_n = point_normals(src)
+    # normal test for golden scans only: against an exact mesh it dropped the wall points that
+    # hold the part laterally (bench_inspect.py: angle_block 2 degrees off with it)
+    src_n = point_normals(src) if reference.kind == "scan" else None
     candidates = []
     if isinstance(init, str) and init == "auto":
         ref_pts, ref_n = reference.view_points(_view_step(reference))
@@ -414,7 +416,8 @@ def register(points, reference, part=None, init="auto", sigma=None, settings=DEF
         k = max(k, 4.0 * sigma)
         pick = _sample(len(src), n_pts, rng)
         T, rmse, _, converged = refine(src[pick], reference, T, k, settings.fine_iterations,
-                                       normals=src_n[pick], max_normal_deg=settings.max_normal_deg)
+                                       normals=None if src_n is None else src_n[pick],
+                                       max_normal_deg=settings.max_normal_deg)
     cand = [{"yaw_deg": round(c["yaw_deg"], 6), "score": round(c["score"], 6),
              "distinct": bool(_distinct(c["T"], T, centre, settings))} for c in candidates]
     return Registration(T, rmse, sigma, method, converged, cand, float(ambiguity))

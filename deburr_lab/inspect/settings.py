@@ -48,10 +48,10 @@ class Settings:
         besides the turned copies of the best (a golden scan's own noise and table left the best
         RANSAC pose 16 degrees off, the third best 3).
     max_normal_deg : float
-        ICP pairs whose normals (scan point's own, reference's) differ more get no weight: a
-        wall one scan sees and the other does not, next to the face they share (it pulled a
-        golden-scan registration 0.4 degrees off; Rusinkiewicz & Levoy 2001, normal
-        compatibility).
+        Golden-scan references: ICP pairs whose normals (scan point's own, reference's) differ
+        more get no weight - a wall one scan sees and the other does not, next to the face they
+        share (Rusinkiewicz & Levoy 2001, normal compatibility). Not used against meshes, where
+        it drops the wall points that hold the part laterally.
     fine_schedule : tuple of (int, float)
         ICP stages ``(points, Tukey k in mm)``: few points and a wide kernel first, then more
         points and a kernel a few noise sigmas wide (coarse to fine).
