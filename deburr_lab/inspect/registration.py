@@ -412,7 +412,10 @@ def register(points, reference, part=None, init="auto", sigma=None, settings=DEF
         ambiguity = 0.0
         method = "init+tukey-icp"
     converged, rmse = False, float("inf")
-    for n_pts, k in settings.fine_schedule:
+    # the last stage's kernel a few noise sigmas wide: a low burr (0.05 mm) inside a wider
+    # kernel still pulls the pose by microns along its edge
+    final = (settings.fine_schedule[-1][0], settings.final_kernel_sigma * sigma)
+    for n_pts, k in (*settings.fine_schedule, final):
         k = max(k, 4.0 * sigma)
         pick = _sample(len(src), n_pts, rng)
         T, rmse, _, converged = refine(src[pick], reference, T, k, settings.fine_iterations,

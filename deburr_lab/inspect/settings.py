@@ -55,6 +55,9 @@ class Settings:
     fine_schedule : tuple of (int, float)
         ICP stages ``(points, Tukey k in mm)``: few points and a wide kernel first, then more
         points and a kernel a few noise sigmas wide (coarse to fine).
+    final_kernel_sigma : float
+        A last ICP stage with a Tukey kernel this many noise sigmas wide (at least 4), so that
+        low burrs (0.05 mm at 5 um noise) have no say in the pose.
     fine_iterations : int
         Gauss-Newton steps per stage at most (each stage converges in 3-10 here).
     probe_points, probe_iterations : int
@@ -142,6 +145,7 @@ class Settings:
     probe_iterations: int = 10
     fine_schedule: tuple = ((4000, 4.0), (10000, 1.0), (30000, 0.25), (60000, 0.08))
     fine_iterations: int = 30
+    final_kernel_sigma: float = 5.0
     max_distance: float = 2.0
     min_fitness: float = 0.6
     min_overlap: float = 0.5
