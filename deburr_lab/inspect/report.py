@@ -57,7 +57,9 @@ def deviation_figure(result, lim=None):
     ax[2].set_ylabel("points")
     ax[2].legend()
     ax[2].set_title(f"sigma {result.sigma_mm * 1000:.2f} um")
-    fig.tight_layout()
+    if fig.get_layout_engine() is None:   # (the house style brings its own)
+        if fig.get_layout_engine() is None:
+            fig.tight_layout()
     return fig
 
 
@@ -116,7 +118,8 @@ def write_report(result, out):
     for i, prof in enumerate(worst_profiles(result)):
         fig, ax = plt.subplots(figsize=(9, 3.6))
         section_figure(result, prof, ax=ax)
-        fig.tight_layout()
+        if fig.get_layout_engine() is None:
+            fig.tight_layout()
         save_png(fig, out / f"section_{i}.png")
         sections.append((prof, f"section_{i}.png"))
     from deburr_lab.inspect.outputs import registration_dict
