@@ -43,6 +43,7 @@ bench: $(STAMP)
 	$(PY) benchmarks/bench_cad.py
 	$(PY) benchmarks/bench_sweep.py
 	$(PY) benchmarks/bench_robot.py
+	$(PY) benchmarks/bench_batch.py
 
 lab: $(STAMP) notebooks
 	$(VENV)/bin/jupyter lab notebooks/
