@@ -21,13 +21,14 @@ from deburr_lab.cli.options import (
     output_kinds,
 )
 from deburr_lab.errors import DeburrLabError
+from deburr_lab.inspect import cli as inspect_cli
 
 __all__ = ['main', 'build_parser', 'COMMANDS']
 
 
 #: Subcommands: name -> module with ``add_parser(subparsers)`` and ``run(args) -> exit code``.
 COMMANDS = {"profile": profile, "scan": scan, "report": report, "export": export,
-            "batch": batch}
+            "batch": batch, "inspect": inspect_cli}
 
 
 def build_parser():
