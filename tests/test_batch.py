@@ -8,8 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from deburr_lab.batch import (COLUMNS, MANIFEST, ScanTask, expand_inputs, run_batch,
-                              verified_row)
+from deburr_lab.batch import COLUMNS, MANIFEST, ScanTask, expand_inputs, run_batch, verified_row
 from deburr_lab.cli import main
 from deburr_lab.cli.batch import run_command
 from deburr_lab.errors import DataError
@@ -161,15 +160,12 @@ def test_bad_arguments_are_exit_2(scans, tmp_path, capsys, extra, message):
     assert not (tmp_path / "o").exists()
 
 
-def test_reference_needs_the_inspect_command(scans, tmp_path, capsys):
-    from deburr_lab.cli import batch
-
+def test_reference_runs_the_inspect_command(scans, tmp_path, capsys):
+    # part1 is a golden scan of another part: each input is a row, done or failed, never a crash.
     code, _, err = _run(["batch", scans / "part0.npz", "--out", tmp_path / "o", "--reference",
                          scans / "part1.npz"], capsys)
-    if batch.inspect_cli is None:
-        assert code == 2 and "inspect command" in err and "not merged" in err
-    else:
-        assert code in (0, 1)
+    assert code in (0, 1), err
+    assert (tmp_path / "o" / "summary.csv").exists()
 
 
 def test_plan_batch_writes_a_report_per_scan(scans, tmp_path, capsys):

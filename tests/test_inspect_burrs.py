@@ -2,13 +2,13 @@
 import dataclasses
 
 import numpy as np
+from inspect_cases import result
 from scipy.spatial import cKDTree
 
-from deburr_lab.inspect.registration import apply
 from deburr_lab.inspect.nominal import fit_segments, segment_ids
 from deburr_lab.inspect.regions3d import BURR_COLUMNS
+from deburr_lab.inspect.registration import apply
 from deburr_lab.inspect.settings import DEFAULT
-from inspect_cases import result
 
 
 def _scores(res, sim):

@@ -1,15 +1,14 @@
 """Golden-scan references: a scan of a good part, queried locally, its fixture left out."""
 import numpy as np
 import pytest
+from inspect_cases import case
 
 from deburr_lab.inspect import ScanReference, inspect
 from deburr_lab.inspect.reference import load_reference
 from deburr_lab.inspect.registration import pose_error
 from deburr_lab.inspect.scanpoints import read_scan_points
 from deburr_lab.inspect.segment import roi_mask, segment_part
-from deburr_lab.inspect.simulate import pose_matrix
 from deburr_lab.paths import data_file
-from inspect_cases import case
 
 
 @pytest.mark.xfail(reason="known failure: a simulated golden scan (part flat on the table) and a "

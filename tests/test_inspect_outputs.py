@@ -6,6 +6,7 @@ import json
 import numpy as np
 import open3d as o3d
 import pytest
+from inspect_cases import case
 
 from deburr_lab.cli import main
 from deburr_lab.errors import DataError
@@ -13,7 +14,6 @@ from deburr_lab.inspect.scanpoints import from_scan, read_scan_points
 from deburr_lab.io.cloud import read_point_cloud
 from deburr_lab.io.mesh import load_mesh
 from deburr_lab.paths import data_file
-from inspect_cases import case
 
 KEYS = ["burr", "burr_id", "deviation_mm", "matched", "region"]          # issue 14, exact
 COLUMNS = ["burr_id", "n_points", "x", "y", "z", "length_mm", "max_height_mm",
@@ -28,13 +28,19 @@ def scan_npz(tmp_path_factory):
     return path, sim
 
 
-def test_inspect_writes_the_contract_byte_stable(scan_npz, tmp_path):
+def test_inspect_writes_the_contract_byte_stable(scan_npz, tmp_path, capsys):
     path, sim = scan_npz
     ref = str(data_file("cad", "featuretype.STL"))
     outs = [tmp_path / "a", tmp_path / "b"]
-    for out in outs:
+    for out, quiet in zip(outs, ([], ["--quiet"])):
+        capsys.readouterr()
         assert main(["inspect", str(path), "--reference", ref, "--out", str(out),
-                     "--seed", "3"]) == 0
+                     "--seed", "3", *quiet]) == 0
+        err = capsys.readouterr().err.strip().splitlines()
+        if quiet:
+            assert err == []
+        else:   # issue 16 req 3: the closing summary line
+            assert err[-1].startswith(f"{sim.scan.z.shape[0]} profiles, ") and " burr" in err[-1]
     names = sorted(p.name for p in outs[0].iterdir())
     assert {"registration.json", "points.npz", "burrs.csv", "report.html"} <= set(names)
     for name in names:

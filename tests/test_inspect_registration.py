@@ -2,12 +2,11 @@
 import numpy as np
 import pytest
 import trimesh
+from inspect_cases import POSE, SMALL, case, mesh, result
 
-from deburr_lab.inspect import RegistrationError, inspect
-from deburr_lab.inspect import simulate
+from deburr_lab.inspect import RegistrationError, inspect, simulate
 from deburr_lab.inspect.reference import MeshReference
 from deburr_lab.inspect.registration import noise_sigma, pose_error, voxel_down
-from inspect_cases import POSE, SMALL, case, mesh, result
 
 
 def test_half_turn_tilt_and_shift_recovered_to_issue_tolerance():

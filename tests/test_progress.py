@@ -7,8 +7,14 @@ import pytest
 
 from deburr_lab.cli import main
 from deburr_lab.io import write_scan_npz
-from deburr_lab.progress import (LINE_SECONDS, Reporter, Summary, collect_summaries,
-                                 progress_bar, progress_iter)
+from deburr_lab.progress import (
+    LINE_SECONDS,
+    Reporter,
+    Summary,
+    collect_summaries,
+    progress_bar,
+    progress_iter,
+)
 from deburr_lab.sim.synthetic import make_sweep, to_scan
 
 

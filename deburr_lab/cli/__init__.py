@@ -10,7 +10,7 @@ import os
 import sys
 
 from deburr_lab import __version__
-from deburr_lab.cli import batch, export, profile, report, scan
+from deburr_lab.cli import batch, export, inspect, profile, report, scan
 from deburr_lab.cli.options import (
     EXIT_BAD_INPUT,
     EXIT_INTERNAL,
@@ -21,14 +21,13 @@ from deburr_lab.cli.options import (
     output_kinds,
 )
 from deburr_lab.errors import DeburrLabError
-from deburr_lab.inspect import cli as inspect_cli
 
 __all__ = ['main', 'build_parser', 'COMMANDS']
 
 
 #: Subcommands: name -> module with ``add_parser(subparsers)`` and ``run(args) -> exit code``.
 COMMANDS = {"profile": profile, "scan": scan, "report": report, "export": export,
-            "batch": batch, "inspect": inspect_cli}
+            "batch": batch, "inspect": inspect}
 
 
 def build_parser():

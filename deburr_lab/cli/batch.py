@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 
 from deburr_lab.batch import INPROCESS, ScanTask, expand_inputs, run_batch, write_scan_page
-from deburr_lab.cli import report, scan
+from deburr_lab.cli import inspect, report, scan
 from deburr_lab.cli.options import (
     EXIT_SOME_FAILED,
     PROG,
@@ -32,15 +32,8 @@ from deburr_lab.engine.profile import check_model_name
 from deburr_lab.errors import DataError
 from deburr_lab.io.formats import SUFFIXES
 
-try:        # the inspect command lives on its own branch until it is merged
-    from deburr_lab.inspect import cli as inspect_cli
-except ImportError:
-    inspect_cli = None
-
 #: Commands a batch runs per scan.
-TASK_COMMANDS = {"scan": scan, "report": report}
-if inspect_cli is not None:
-    TASK_COMMANDS["inspect"] = inspect_cli
+TASK_COMMANDS = {"scan": scan, "report": report, "inspect": inspect}
 
 
 def _workers(text):
@@ -123,10 +116,6 @@ def _command_of(args):
                               + (f" (got {', '.join(chosen)})" if chosen else ""))
     common = _read_argv(args) + ["--quiet"]
     if args.reference is not None:
-        if inspect_cli is None:
-            raise DataError(args.reference, "--reference runs the inspect command, which this "
-                                            "installation does not have yet (branch 'inspect' is "
-                                            "not merged); use --model or --plan")
         return ("inspect", ["--reference", args.reference, "--out", "{out}",
                             f"--seed={args.seed}", *common], (args.reference,), None)
     if args.plan is not None:

@@ -7,7 +7,7 @@ nominal surface), :mod:`~deburr_lab.inspect.segment` (ROI / automatic part segme
 :mod:`~deburr_lab.inspect.nominal` (per-section nominal with a bounded fit),
 :mod:`~deburr_lab.inspect.regions3d` (3D burrs), :mod:`~deburr_lab.inspect.pipeline`
 (:func:`inspect`), :mod:`~deburr_lab.inspect.outputs` and :mod:`~deburr_lab.inspect.report`
-(files), :mod:`~deburr_lab.inspect.simulate` (known answers), :mod:`~deburr_lab.inspect.cli`.
+(files), :mod:`~deburr_lab.inspect.simulate` (known answers), :mod:`deburr_lab.cli.inspect` (the command).
 """
 from deburr_lab.inspect.pipeline import InspectResult, check_registration, inspect
 from deburr_lab.inspect.reference import MeshReference, ScanReference, load_reference

@@ -10,11 +10,10 @@ Other stages add files through :data:`EXTRA_WRITERS`: callables ``(result, optio
 (so they are all-or-nothing with it). Issue 15 hooks ``toolpath.csv`` in here: a writer that
 turns ``result.burrs`` / ``result.burr_id`` with ``result.points_ref()``, ``result.normal`` and
 ``result.deviation`` into ``deburr_lab.robot`` spans and ``RobotPath.to_csv`` bytes; ``options``
-is ``vars(args)`` of the command (add the path options to :func:`deburr_lab.inspect.cli.add_parser`).
+is ``vars(args)`` of the command (add the path options to :func:`deburr_lab.cli.inspect.add_parser`).
 """
 import io
 import json
-import math
 import os
 import shutil
 import tempfile
@@ -22,36 +21,15 @@ from pathlib import Path
 
 import numpy as np
 
+from deburr_lab.inspect.records import registration_dict
 from deburr_lab.inspect.regions3d import BURR_COLUMNS
+from deburr_lab.inspect.report import write_report
 from deburr_lab.io.atomic import write_npz
 
-__all__ = ["registration_dict", "burrs_csv", "points_npz", "write_outputs", "EXTRA_WRITERS"]
+__all__ = ["burrs_csv", "points_npz", "write_outputs", "EXTRA_WRITERS"]
 
 #: ``[(result, options) -> {name: bytes}]``; see the module docstring.
 EXTRA_WRITERS = []
-
-
-def _r(v, digits=6):
-    v = float(v)
-    return None if not math.isfinite(v) else round(v, digits)
-
-
-def registration_dict(result):
-    """``registration.json`` content: the contract keys first, then the supporting numbers."""
-    reg = result.registration
-    return {
-        "transform": [[round(float(v), 12) + 0.0 for v in row] for row in reg.transform],
-        "fitness": _r(reg.fitness), "rmse_mm": _r(reg.rmse_mm), "method": reg.method,
-        "converged": bool(reg.converged),
-        "fitness_part": _r(reg.fitness_part), "overlap": _r(reg.overlap),
-        "inliers": _r(reg.inliers),
-        "noise_sigma_mm": _r(reg.sigma_mm), "ambiguity": _r(reg.ambiguity),
-        "candidates": reg.candidates,
-        "reference": result.reference.kind, "max_distance_mm": _r(result.max_distance),
-        "sigma_mm": _r(result.sigma_mm), "eps_mm": _r(result.eps_mm),
-        "n_points": int(len(result.scan)), "n_matched": int(result.matched.sum()),
-        "n_burr_points": int(result.burr.sum()), "n_burrs": len(result.burrs),
-    }
 
 
 def burrs_csv(rows):
@@ -99,7 +77,6 @@ def write_outputs(result, out, report=True, options=None):
         for name, data in files.items():
             (tmp / name).write_bytes(data)
         if report:
-            from deburr_lab.inspect.report import write_report
 
             write_report(result, tmp)
         for writer in EXTRA_WRITERS:

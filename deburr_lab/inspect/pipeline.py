@@ -16,10 +16,16 @@ from scipy.spatial import cKDTree
 
 from deburr_lab.inspect.nominal import fit_segments, segment_ids
 from deburr_lab.inspect.regions3d import label_burrs, measure_burrs
-from deburr_lab.inspect.registration import (Registration, RegistrationError, apply,
-                                             noise_sigma, register)
+from deburr_lab.inspect.registration import (
+    Registration,
+    RegistrationError,
+    apply,
+    noise_sigma,
+    register,
+)
 from deburr_lab.inspect.segment import segment_part
-from deburr_lab.inspect.settings import DEFAULT, KDTREE_WORKERS as _WORKERS
+from deburr_lab.inspect.settings import DEFAULT
+from deburr_lab.inspect.settings import KDTREE_WORKERS as _WORKERS
 
 __all__ = ["InspectResult", "inspect", "check_registration"]
 

@@ -24,9 +24,10 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from deburr_lab.errors import DataError
-from deburr_lab.io.mesh import load_mesh
 from deburr_lab.inspect.registration import noise_sigma
-from deburr_lab.inspect.settings import DEFAULT, KDTREE_WORKERS as _WORKERS
+from deburr_lab.inspect.settings import DEFAULT
+from deburr_lab.inspect.settings import KDTREE_WORKERS as _WORKERS
+from deburr_lab.io.mesh import load_mesh
 
 __all__ = ["MeshReference", "ScanReference", "Closest", "load_reference", "MESH_SUFFIXES"]
 

@@ -23,7 +23,8 @@ from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from deburr_lab.errors import DeburrLabError
-from deburr_lab.inspect.settings import DEFAULT, KDTREE_WORKERS as _WORKERS
+from deburr_lab.inspect.settings import DEFAULT
+from deburr_lab.inspect.settings import KDTREE_WORKERS as _WORKERS
 
 __all__ = ["Registration", "RegistrationError", "register", "coarse", "refine", "voxel_down",
            "apply", "pose_error", "noise_sigma"]

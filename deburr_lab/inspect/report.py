@@ -8,8 +8,9 @@ from pathlib import Path
 
 import numpy as np
 
-from deburr_lab.viz.images import save_png
+from deburr_lab.inspect.records import registration_dict
 from deburr_lab.inspect.registration import apply
+from deburr_lab.viz.images import save_png
 
 __all__ = ["write_report", "deviation_figure", "section_figure", "worst_profiles"]
 
@@ -122,7 +123,6 @@ def write_report(result, out):
             fig.tight_layout()
         save_png(fig, out / f"section_{i}.png")
         sections.append((prof, f"section_{i}.png"))
-    from deburr_lab.inspect.outputs import registration_dict
 
     reg = registration_dict(result)
     rows = "".join(f"<tr><td>{html.escape(k)}</td><td>{html.escape(str(v))}</td></tr>"

@@ -18,10 +18,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from deburr_lab.inspect.reference import MeshReference
-from deburr_lab.inspect.scanpoints import from_scan
 from deburr_lab.cad.regions import sharp_edges
 from deburr_lab.cad.sensor import LaserLineSensor, scan_mesh
+from deburr_lab.inspect.reference import MeshReference
+from deburr_lab.inspect.scanpoints import from_scan
 from deburr_lab.io import Scan
 from deburr_lab.sim.mesh_burrs import edge_geometry, fin_along, plant, plant_edge_burrs, stub
 

@@ -13,10 +13,12 @@ nothing written (:class:`~deburr_lab.inspect.registration.RegistrationError`).
 """
 import argparse
 import json
+import math
 from pathlib import Path
 
 import numpy as np
 
+from deburr_lab.cli.options import add_quiet_option, reporter
 from deburr_lab.errors import DataError
 from deburr_lab.inspect.outputs import write_outputs
 from deburr_lab.inspect.pipeline import inspect
@@ -24,6 +26,7 @@ from deburr_lab.inspect.reference import load_reference
 from deburr_lab.inspect.scanpoints import read_scan_points
 from deburr_lab.inspect.segment import parse_roi
 from deburr_lab.plan.regions import load_plan
+from deburr_lab.progress import Summary
 
 __all__ = ["add_parser", "run"]
 
@@ -86,6 +89,7 @@ def add_parser(subparsers):
                    help="golden-scan reference: the part, in the reference's frame (default: "
                         "automatic segmentation)")
     p.add_argument("--seed", type=_seed, default=0, metavar="N", help="RANSAC seed (default 0)")
+    add_quiet_option(p)
     return p
 
 
@@ -108,6 +112,7 @@ def _init_of(text):
 
 def run(args):
     """Run ``inspect``; returns the exit code (errors are raised as DeburrLabError)."""
+    rep = reporter(args)
     roi = parse_roi(args.roi) if args.roi is not None else None
     init = _init_of(args.init)
     plan = None
@@ -123,4 +128,15 @@ def run(args):
                      plan=plan, rng=args.seed)
     write_outputs(result, args.out, options=vars(args))
     print(Path(args.out) / "report.html")
+    rep.finish(_summary(result, rep.elapsed()))
     return 0
+
+
+def _summary(result, seconds):
+    """Profiles of the scan, those with a point on the reference, 3D burrs, the highest."""
+    profiles = np.asarray(result.scan.row)
+    n_profiles = int(result.scan.shape[0]) if result.scan.grid else int(np.unique(profiles).size)
+    n_matched = int(np.unique(profiles[result.matched]).size)
+    heights = [float(b["max_height_mm"]) for b in result.burrs]
+    return Summary(n_profiles, n_matched, len(heights), max(heights) if heights else math.nan,
+                   seconds)
