@@ -7,11 +7,10 @@ import math
 
 import numpy as np
 
-from deburr_lab.models.registry import get_model
+from deburr_lab.models.registry import KERNEL_MODELS, get_model
 
-KERNEL_FAMILIES = {"line": (0, 1), "circle": (2, 0)}
-
-KERNEL_FAMILIES.update({f"poly{d}": (1, d) for d in range(1, 7)})
+#: ``{name: (family code, degree)}`` of the compiled families, from the models' capabilities.
+KERNEL_FAMILIES = KERNEL_MODELS
 
 def kernel_params(family, deg, w):
     """Absolute kernel parameters -> the models' named parameters."""

@@ -20,7 +20,8 @@ from deburr_lab.models.conic import Circle, Ellipse
 from deburr_lab.models.corner import Corner
 from deburr_lab.models.line import Line
 from deburr_lab.models.polynomial import Poly1, Poly2, Poly3, Poly4, Poly5, Poly6, Polynomial
-from deburr_lab.models.registry import MODELS, ORDER, get_model
+from deburr_lab.models.base import Capabilities
+from deburr_lab.models.registry import AUTO, KERNEL_MODELS, MODEL_CHOICES, MODELS, ORDER, get_model
 from deburr_lab.models.superellipse import Superellipse
 
 __all__ = [
@@ -40,6 +41,10 @@ __all__ = [
     'Corner',
     'MODELS',
     'ORDER',
+    'AUTO',
+    'MODEL_CHOICES',
+    'KERNEL_MODELS',
+    'Capabilities',
     'get_model',
     'as_points',
 ]

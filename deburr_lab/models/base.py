@@ -4,13 +4,15 @@
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
 
 from deburr_lab.errors import DataError
 
-__all__ = ['EstimateFailure', 'CurveModel', 'as_points']
+__all__ = ['EstimateFailure', 'CurveModel', 'Capabilities', 'as_points', 'KERNEL_LINE',
+           'KERNEL_POLY', 'KERNEL_CIRCLE']
 
 
 # --- Tolerances (one place; all relative to the centred, scaled data unless said otherwise) ------
@@ -36,6 +38,64 @@ GN_MAX_ITER = 50           # Gauss-Newton/LM iterations of the geometric refinem
 GN_RTOL = 1e-10            # relative step that ends a refinement: 1e-10 of a 20 mm part is 2 pm.
 
 GN_COST_RTOL = 1e-10       # relative decrease of the squared distances that ends a refinement
+
+# --- Codes of the compiled families ------------------------------------------------------------
+# The RANSAC kernels (deburr_lab.fit) and the engine's residual kernels (deburr_lab.engine) run
+# these three shapes in compiled loops; a model says which one it is in its capabilities.
+KERNEL_LINE = 0
+KERNEL_POLY = 1
+KERNEL_CIRCLE = 2
+
+
+@dataclass(frozen=True)
+class Capabilities:
+    """What a curve model can do, declared by the model so that callers never test its name
+    (scikit-learn's estimator tags).
+
+    Attributes
+    ----------
+    kernel : (int, int) or None
+        ``(family code, degree)`` of the compiled RANSAC and residual kernels that run this model
+        (:data:`KERNEL_LINE`, :data:`KERNEL_POLY`, :data:`KERNEL_CIRCLE`; degree 1-6 for a
+        polynomial, else ignored); None: the model runs through its numpy protocol.
+    sequential : bool
+        Fitted as several RANSAC runs in a row (the corner: fit a line, remove its inliers, fit
+        again, intersect) instead of one RANSAC on minimal samples.
+    cutter : {"offset", "corner"}
+        How the cutter is placed: ``"offset"`` by the radius along the contour normal, the gouging
+        poses removed; ``"corner"`` exactly around a vertex (rolling round a convex one, stopping
+        where the offset faces meet in a concave one).
+    closed : bool
+        A closed curve (circle, ellipse, superellipse): positive outside, several arcs can cover
+        an x range.
+    straight : bool
+        The curve is a straight line: the distance to it is ``|residual|`` everywhere (no dense
+        polyline needed for clearances).
+    graph : bool
+        The curve is the graph ``z = f(x)`` (callable as ``model(x)``): a point of the contour at
+        x is ``(x, f(x))`` exactly.
+
+    Examples
+    --------
+    >>> from deburr_lab.models import get_model
+    >>> get_model("poly4").capabilities.kernel
+    (1, 4)
+    >>> get_model("corner").capabilities.cutter
+    'corner'
+    """
+
+    kernel: tuple | None = None
+    sequential: bool = False
+    cutter: str = "offset"
+    closed: bool = False
+    straight: bool = False
+    graph: bool = False
+
+    @property
+    def compiled(self):
+        """True when the compiled kernels run the model (``kernel`` is set)."""
+        return self.kernel is not None
+
 
 class EstimateFailure:
     """A failed estimate: falsy, with the reason in ``message`` (skimage's ``FailedEstimation``).
@@ -123,8 +183,29 @@ class CurveModel:
     min_samples: ClassVar[int] = 0
     n_params: ClassVar[int] = 0
     param_names: ClassVar[tuple[str, ...]] = ()
+    #: What the model can do (:class:`Capabilities`); the engine, the cutter placement and the
+    #: fits read it instead of the model's name.
+    capabilities: ClassVar[Capabilities] = Capabilities()
 
     x_range = None
+
+    def degeneracy(self, points):
+        """Why this fitted model is degenerate for ``points`` (a reason string), or None.
+
+        The base protocol has no degeneracy test: every model that fits is taken as it is.
+        Models that can fit a shape the data do not support (a conic with an axis ratio of
+        thousands, a curve that does not span the points) override it.
+
+        Parameters
+        ----------
+        points : (N, 2) float
+            The points the model was fitted to.
+
+        Returns
+        -------
+        str or None
+        """
+        return None
 
     @property
     def params(self):

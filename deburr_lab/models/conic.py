@@ -11,8 +11,10 @@ from deburr_lab.errors import DataError
 from deburr_lab.models.base import (
     COINCIDENT_TOL,
     COLLINEAR_TOL,
+    KERNEL_CIRCLE,
     MAX_COND,
     MAX_RADIUS_FACTOR,
+    Capabilities,
     CurveModel,
     EstimateFailure,
     as_points,
@@ -36,6 +38,7 @@ class ClosedCurve(CurveModel):
     """Helpers of closed curves (circle, ellipse, superellipse): evaluation over an x range."""
 
     arc = None   # (theta_start, theta_end) of the fitted points, for evaluate()
+    capabilities = Capabilities(closed=True)
 
     def _param_points(self, t):
         raise NotImplementedError
@@ -95,6 +98,7 @@ class Circle(ClosedCurve):
     min_samples = 3
     n_params = 3
     param_names = ("xc", "zc", "r")
+    capabilities = Capabilities(kernel=(KERNEL_CIRCLE, 0), closed=True)
 
     def __init__(self, xc, zc, r):
         self.xc, self.zc, self.r = float(xc), float(zc), float(r)

@@ -10,6 +10,7 @@ import numpy as np
 from deburr_lab.errors import DataError
 from deburr_lab.models.base import (
     PARALLEL_TOL,
+    Capabilities,
     CurveModel,
     EstimateFailure,
     as_points,
@@ -36,6 +37,7 @@ class Corner(CurveModel):
     min_samples = 4
     n_params = 4
     param_names = ("xc", "zc", "phi1", "phi2")
+    capabilities = Capabilities(sequential=True, cutter="corner")
 
     def __init__(self, xc, zc, phi1, phi2):
         self.xc, self.zc = float(xc), float(zc)

@@ -7,7 +7,9 @@ import numpy as np
 
 from deburr_lab.models.base import (
     COINCIDENT_TOL,
+    KERNEL_LINE,
     PARALLEL_TOL,
+    Capabilities,
     CurveModel,
     EstimateFailure,
     as_points,
@@ -36,6 +38,7 @@ class Line(CurveModel):
     min_samples = 2
     n_params = 2
     param_names = ("phi", "rho")
+    capabilities = Capabilities(kernel=(KERNEL_LINE, 1), straight=True)
 
     def __init__(self, phi, rho, t_range=None):
         self.phi, self.rho = line_canonical(float(phi), float(rho))

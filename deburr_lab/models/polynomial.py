@@ -10,7 +10,9 @@ import numpy as np
 from deburr_lab.errors import DataError
 from deburr_lab.models.base import (
     COINCIDENT_TOL,
+    KERNEL_POLY,
     MAX_COND,
+    Capabilities,
     CurveModel,
     EstimateFailure,
     as_points,
@@ -221,6 +223,7 @@ def _make_poly(degree):
         "degree": degree, "name": f"poly{degree}", "min_samples": degree + 1,
         "n_params": degree + 1,
         "param_names": ("x0",) + tuple(f"a{k}" for k in range(degree + 1)),
+        "capabilities": Capabilities(kernel=(KERNEL_POLY, degree), graph=True),
         "__doc__": f"Polynomial of degree {degree}: ``z = sum_k a_k (x - x0)**k``, "
                    f"k = 0..{degree}.",
         "__module__": __name__,

@@ -1,5 +1,6 @@
-"""The model registry: :data:`MODELS` by name, :data:`ORDER` (candidates from the lowest order up)
-and :func:`get_model`.
+"""The model registry: :data:`MODELS` by name, :data:`ORDER` (candidates from the lowest order up),
+:func:`get_model`, and the lists other modules derive from the models' capabilities
+(:data:`KERNEL_MODELS`, :data:`MODEL_CHOICES`) so that no module outside ``models`` lists names.
 """
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ from deburr_lab.models.line import Line
 from deburr_lab.models.polynomial import POLY_CLASSES
 from deburr_lab.models.superellipse import Superellipse
 
-__all__ = ['MODELS', 'ORDER', 'get_model']
+__all__ = ['MODELS', 'ORDER', 'AUTO', 'MODEL_CHOICES', 'KERNEL_MODELS', 'get_model']
 
 
 # ----------------------------------------------------------------------------------------------
@@ -26,6 +27,18 @@ MODELS = {cls.name: cls for cls in (Line, *(POLY_CLASSES[d] for d in range(1, 7)
 #: (rotation-invariant) residuals. The corner is not a smooth-curve candidate; the selector
 #: considers it only when asked (``candidates=[..., "corner"]``).
 ORDER = ("line", "poly2", "circle", "poly3", "poly4", "ellipse", "poly5", "poly6", "superellipse")
+
+#: The word that asks for model selection per profile instead of a family (the engine's
+#: ``model="auto"``, a plan region's ``model: auto``).
+AUTO = "auto"
+
+#: What a user may ask for: every registered family, then :data:`AUTO`.
+MODEL_CHOICES = (*MODELS, AUTO)
+
+#: ``{name: (family code, degree)}`` of the families the compiled kernels run
+#: (:attr:`Capabilities.kernel`), in registry order.
+KERNEL_MODELS = {name: cls.capabilities.kernel for name, cls in MODELS.items()
+                 if cls.capabilities.kernel is not None}
 
 def get_model(name):
     """The model class registered as ``name`` (a class is passed through).
