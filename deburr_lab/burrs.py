@@ -30,12 +30,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from deburr_lab import _burr_kernels as K
 from deburr_lab.errors import DataError
 
 __all__ = [
     "BurrSegment", "BurrTest", "BurrResult", "default_sensor", "orientation", "oriented_distance",
     "robust_scale", "auto_epsilon", "workpiece_region", "detect_burrs", "longest_run_pvalue",
-    "plant_bumps", "detect", "EPS_K", "SENSOR_PRECISION",
+    "plant_bumps", "detect", "EPS_K", "SENSOR_PRECISION", "MIN_POINTS", "MAX_GAP", "ALPHA",
+    "find_burrs", "segment_areas", "BurrArrays", "SegmentTable", "check_eps", "eps_rule",
+    "burr_result", "exceedance_probability",
 ]
 
 # k in eps = k * sigma: 3 sigma keeps a single noise point above eps at p0 = 0.00135 (one-sided),
@@ -46,6 +49,12 @@ EPS_K = 3.0
 SENSOR_PRECISION = 0.001
 # MAD -> standard deviation for normal noise: 1 / Phi^-1(3/4).
 MAD_TO_SIGMA = 1.482602218505602
+# A burr has at least this many points above epsilon (four noise points in a row above 3 sigma:
+# ~3e-12 per position); chains closer than MAX_GAP points below epsilon are one chain; the burr
+# test decides at level ALPHA.
+MIN_POINTS = 4
+MAX_GAP = 2
+ALPHA = 0.01
 
 
 @dataclass(frozen=True)
@@ -362,32 +371,268 @@ def longest_run_pvalue(length, n, p0):
     return float(-math.expm1(-lam))
 
 
-def _chains(exceed, max_gap):
-    """Chains of True in ``exceed`` (1-D), merging chains separated by <= max_gap False values.
+def check_eps(eps):
+    """The user's epsilon as a float, or NaN for ``"auto"``; DataError for anything else."""
+    if isinstance(eps, str):
+        if eps != "auto":
+            raise DataError(None, f"eps must be a number of mm or 'auto', got {eps!r}")
+        return math.nan
+    try:
+        value = float(eps)
+    except (TypeError, ValueError):
+        raise DataError(None, f"eps must be a number of mm or 'auto', got {eps!r}") from None
+    if not math.isfinite(value) or value < 0:
+        raise DataError(None, f"eps must be a finite number >= 0, got {eps!r}")
+    return value
 
-    Returns a list of (first, last) index pairs (inclusive) of exceedances.
+
+def eps_rule(eps, k=EPS_K, sensor_precision=SENSOR_PRECISION):
+    """How epsilon was set, in words (``BurrResult.eps_rule``)."""
+    if isinstance(eps, str) or eps != eps:
+        return (f"auto: {k:g} * max(1.4826 MAD(inlier residuals), sensor precision "
+                f"{sensor_precision:g} mm)")
+    return "user"
+
+
+@dataclass(frozen=True, repr=False)
+class SegmentTable:
+    """The burr segments of a batch of profiles, one row per segment, in profile order.
+
+    Attributes
+    ----------
+    profile : (C,) int
+        Profile (row of the batch) of each segment.
+    first, last : (C,) int
+        Its first and last point, as indices into the profile's valid points.
+    n_points : (C,) int
+        Points above epsilon in it.
+    x_start, x_end, height, area : (C,) float
+        As :class:`BurrSegment` (``area`` NaN until :func:`segment_areas` filled it).
     """
-    idx = np.flatnonzero(exceed)
-    if idx.size == 0:
-        return []
-    breaks = np.flatnonzero(np.diff(idx) > max_gap + 1)
-    starts = np.concatenate([[0], breaks + 1])
-    stops = np.concatenate([breaks, [idx.size - 1]])
-    return [(int(idx[a]), int(idx[b])) for a, b in zip(starts, stops)]
+
+    profile: np.ndarray
+    first: np.ndarray
+    last: np.ndarray
+    n_points: np.ndarray
+    x_start: np.ndarray
+    x_end: np.ndarray
+    height: np.ndarray
+    area: np.ndarray
+
+    def __len__(self):
+        return int(self.profile.shape[0])
+
+    def rows_of(self, i):
+        """``slice`` of the rows of profile ``i``."""
+        lo, hi = np.searchsorted(self.profile, [i, i + 1])
+        return slice(int(lo), int(hi))
 
 
-def _longest_run(exceed):
-    e = np.asarray(exceed, dtype=bool).ravel()
-    if not e.any():
-        return 0
-    # run lengths from the edges of the True runs (no Python loop over the points)
-    edges = np.flatnonzero(np.diff(np.concatenate(([False], e, [False])).astype(np.int8)))
-    return int((edges[1::2] - edges[::2]).max())
+@dataclass(frozen=True, repr=False)
+class BurrArrays:
+    """The burr stage of a batch of profiles (:func:`find_burrs`), as arrays.
+
+    Points are a profile's valid points in order (``[:n_valid[i]]`` of each row).
+
+    Attributes
+    ----------
+    eps, sigma : (N,) float
+        Epsilon used and robust noise scale, mm.
+    flags : (N, M) uint8
+        Per point: ``INLIER`` (1, input), ``BURR`` (2), ``SPIKE`` (4).
+    longest, n_burrs, n_exceed, n_spikes : (N,) int
+        Longest run of exceedances in a burr segment, burr segments, points above epsilon, spike
+        points.
+    segments : SegmentTable
+    n_valid : (N,) int
+    p0, pvalue : (N,) float
+        The burr test (:class:`BurrTest`): noise exceedance probability and p-value.
+    present : (N,) bool
+    alpha : float
+    """
+
+    eps: np.ndarray
+    sigma: np.ndarray
+    flags: np.ndarray
+    longest: np.ndarray
+    n_burrs: np.ndarray
+    n_exceed: np.ndarray
+    n_spikes: np.ndarray
+    segments: SegmentTable
+    n_valid: np.ndarray
+    p0: np.ndarray
+    pvalue: np.ndarray
+    present: np.ndarray
+    alpha: float
+
+    def burr(self, i):
+        """(n_valid,) bool: the burr points of profile ``i``."""
+        return (self.flags[i, : self.n_valid[i]] & K.BURR) != 0
+
+    def spikes(self, i):
+        """(n_valid,) bool: the spike points of profile ``i``."""
+        return (self.flags[i, : self.n_valid[i]] & K.SPIKE) != 0
+
+    def test(self, i):
+        """The :class:`BurrTest` of profile ``i``."""
+        return BurrTest(statistic=int(self.longest[i]), n=int(self.n_valid[i]),
+                        n_exceed=int(self.n_exceed[i]), p0=float(self.p0[i]),
+                        pvalue=float(self.pvalue[i]), alpha=float(self.alpha),
+                        burr_present=bool(self.present[i]))
+
+    def segment_list(self, i, rows=None):
+        """The :class:`BurrSegment` tuple of profile ``i``; ``rows`` maps its valid points to
+        input rows (default: the points' own indices)."""
+        t = self.segments
+        sl = t.rows_of(i)
+        out = []
+        for c in range(sl.start, sl.stop):
+            first, last = int(t.first[c]), int(t.last[c])
+            out.append(BurrSegment(
+                x_start=float(t.x_start[c]), x_end=float(t.x_end[c]),
+                height_mm=float(t.height[c]), area_mm2=float(t.area[c]),
+                start=first if rows is None else int(rows[first]),
+                stop=last if rows is None else int(rows[last]), n_points=int(t.n_points[c])))
+        return tuple(out)
+
+
+def exceedance_probability(eps, sigma):
+    """``P(N(0, sigma) > eps)``: the chance of one noise point above epsilon (0.5 at eps = 0 and
+    sigma = 0, 0 for eps > 0 and sigma = 0)."""
+    if sigma > 0:
+        return 0.5 * math.erfc(eps / (sigma * math.sqrt(2.0)))
+    return 0.0 if eps > 0 else 0.5
+
+
+def find_burrs(distance, x, n_valid, inliers, eps, *, feet=None, min_points=MIN_POINTS,
+               max_gap=MAX_GAP, sensor_precision=SENSOR_PRECISION, k=EPS_K, alpha=ALPHA):
+    """The burr stage of a batch of profiles (Section 2.3): epsilon, chains, segments and test.
+
+    The one implementation behind :func:`detect_burrs` (a batch of one) and the engine (a scan,
+    a region of a plan, a sweep): compiled (``deburr_lab._burr_kernels``); its numpy form is the
+    oracle ``tests/oracles/burrs_reference.py``.
+
+    Parameters
+    ----------
+    distance : (N, M) float
+        Oriented distances (+ on the sensor side) of each profile's valid points, packed:
+        profile ``i`` in ``[:n_valid[i]]``.
+    x : (N, M) float
+        The points' x, packed the same way.
+    n_valid : (N,) int
+    inliers : (N, M) bool or uint8, or None
+        The fit's inliers (the noise scale uses them; all points where a profile has none).
+    eps : float, "auto" or (N,) float
+        Epsilon, mm; NaN entries (or ``"auto"``) are automatic.
+    feet : (N, M, 2) float or callable, optional
+        Foot points of the points on the nominal contour (for the segment areas), or
+        ``feet(i) -> (n_valid[i], 2)`` called for the profiles with a segment only. None leaves
+        the areas NaN.
+    min_points, max_gap, sensor_precision, k, alpha : optional
+        As for :func:`detect_burrs`.
+
+    Returns
+    -------
+    BurrArrays
+    """
+    if sensor_precision < 0 or k <= 0:
+        raise ValueError("sensor_precision must be >= 0 and k > 0")
+    d = np.asarray(distance, dtype=np.float64)
+    n, m = d.shape
+    nv = np.ascontiguousarray(n_valid, dtype=np.int64)
+    if isinstance(eps, str):
+        eps_in = np.full(n, check_eps(eps))
+    else:
+        eps_in = np.ascontiguousarray(np.broadcast_to(np.asarray(eps, dtype=np.float64), (n,)))
+    flags = np.zeros((n, m), dtype=np.uint8)
+    if inliers is not None:
+        inl = np.asarray(inliers)
+        flags[:, : inl.shape[1]] = inl.astype(bool).view(np.uint8) if inl.dtype == bool else \
+            (inl & K.INLIER)
+    rules = K.BurrRules(float(k), float(sensor_precision), int(max_gap), int(min_points),
+                        MAD_TO_SIGMA)
+    cap = max(16, 2 * n)
+    while True:
+        out = K.BurrOut(np.empty(n), np.empty(n), np.zeros((n, 4), np.int64),
+                        np.empty((cap, 4), np.int64), np.empty((cap, 3)))
+        total = K.burr_stage(K.BurrBatch(d, np.asarray(x, dtype=np.float64), nv, flags, eps_in),
+                             rules, out)
+        if total <= cap:
+            break
+        cap = total
+    ci, cf = out.chain_i[:total], out.chain_f[:total]
+    table = SegmentTable(profile=ci[:, K.C_PROFILE], first=ci[:, K.C_FIRST],
+                         last=ci[:, K.C_LAST], n_points=ci[:, K.C_COUNT],
+                         x_start=cf[:, K.F_XSTART], x_end=cf[:, K.F_XEND],
+                         height=cf[:, K.F_HEIGHT], area=np.full(total, np.nan))
+    if feet is not None and total:
+        segment_areas(table, d, feet)
+    stats = out.stats
+    longest = stats[:, K.S_LONGEST]
+    p0 = np.empty(n)
+    pvalue = np.ones(n)
+    present = np.zeros(n, dtype=bool)
+    eps_out, sigma = out.eps, out.sigma
+    # (one profile at a time in Python's math: numpy's vectorised exp/erfc may differ in the
+    # last bit, and the p-values are stored as they are)
+    for i, (e, s) in enumerate(zip(eps_out.tolist(), sigma.tolist())):
+        p0[i] = exceedance_probability(e, s)
+    for i in np.flatnonzero(longest > 0).tolist():
+        pv = longest_run_pvalue(int(longest[i]), int(nv[i]), float(p0[i]))
+        pvalue[i] = pv
+        present[i] = pv < alpha
+    return BurrArrays(eps=eps_out, sigma=sigma, flags=flags, longest=longest,
+                      n_burrs=stats[:, K.S_BURRS], n_exceed=stats[:, K.S_EXCEED],
+                      n_spikes=stats[:, K.S_SPIKES], segments=table, n_valid=nv, p0=p0,
+                      pvalue=pvalue, present=present, alpha=float(alpha))
+
+
+def segment_areas(table, distance, feet, profiles=None):
+    """Fill ``table.area`` from the foot points: the trapezoid rule over the arc length of the
+    feet of each segment's points, the distances clipped at 0 (mm^2).
+
+    Parameters
+    ----------
+    table : SegmentTable
+    distance : (N, M) float
+        The packed oriented distances the segments were found on.
+    feet : (N, M, 2) or (P, M, 2) float, or callable
+        Packed foot points of every profile, or of the profiles ``profiles`` only (sorted), or
+        ``feet(i) -> (n_valid[i], 2)`` (called once per profile that has a segment).
+    profiles : (P,) int, optional
+        The profiles ``feet`` holds; only their segments get an area.
+    """
+    if len(table) == 0:
+        return
+    if callable(feet):
+        profiles = np.unique(table.profile)
+        m = distance.shape[1]
+        packed = np.zeros((profiles.size, m, 2))
+        for j, i in enumerate(profiles.tolist()):
+            f = np.asarray(feet(i), dtype=np.float64)
+            packed[j, : f.shape[0]] = f
+        feet = packed
+    if profiles is None:
+        chains = np.column_stack([table.profile, table.first, table.last, table.n_points])
+        K.segment_areas(distance, np.asarray(feet, dtype=np.float64),
+                        np.ascontiguousarray(chains), table.area)
+        return
+    profiles = np.asarray(profiles, dtype=np.int64)
+    mine = np.isin(table.profile, profiles)
+    local = np.searchsorted(profiles, table.profile[mine])
+    chains = np.column_stack([local, table.first[mine], table.last[mine], table.n_points[mine]])
+    area = np.empty(chains.shape[0])
+    K.segment_areas(np.ascontiguousarray(distance[profiles]), np.asarray(feet, dtype=np.float64),
+                    np.ascontiguousarray(chains), area)
+    table.area[mine] = area
 
 
 def detect_burrs(x, z, valid=None, model=None, *, eps="auto", sensor=None, inliers=None,
-                 min_points=4, max_gap=2, sensor_precision=SENSOR_PRECISION, k=EPS_K, alpha=0.01):
+                 min_points=MIN_POINTS, max_gap=MAX_GAP, sensor_precision=SENSOR_PRECISION,
+                 k=EPS_K, alpha=ALPHA):
     """Find burrs on one profile with the oriented sign test (Section 2.3, Figs. 5-6).
+
+    A batch of one through :func:`find_burrs`.
 
     Parameters
     ----------
@@ -421,6 +666,18 @@ def detect_burrs(x, z, valid=None, model=None, *, eps="auto", sensor=None, inlie
     ------
     DataError
         Mismatched shapes, no valid point, a model without ``residuals``, a negative epsilon.
+
+    Examples
+    --------
+    A flat face with a 0.1 mm bump, 2 um noise, the sensor above:
+
+    >>> from deburr_lab.models import Line
+    >>> x = np.linspace(0.0, 10.0, 1001)
+    >>> z = np.random.default_rng(0).normal(0.0, 0.002, x.size)
+    >>> z[500:520] += 0.1
+    >>> res = detect_burrs(x, z, model=Line(np.pi / 2, 0.0), sensor=(5.0, 50.0))
+    >>> [(round(s.x_start, 2), round(s.x_end, 2)) for s in res.segments], res.burr_present
+    ([(5.0, 5.19)], True)
     """
     x = np.asarray(x, dtype=float).ravel()
     z = np.asarray(z, dtype=float).ravel()
@@ -442,75 +699,40 @@ def detect_burrs(x, z, valid=None, model=None, *, eps="auto", sensor=None, inlie
         raise DataError(None, f"sensor must be two numbers (x, z), got {sensor}")
     sign = orientation(model, sensor)
     d = sign * np.asarray(model.residuals(points), dtype=float)
-
-    if inliers is None:
-        scale_from = d
-    else:
-        inliers = np.asarray(inliers, dtype=bool).ravel()
-        if inliers.size == x.size:
-            inliers = inliers[rows]
-        elif inliers.size != n_valid:
-            raise DataError(None, f"inliers has {inliers.size} entries; expected {x.size} rows "
+    inl = None
+    if inliers is not None:
+        inl = np.asarray(inliers, dtype=bool).ravel()
+        if inl.size == x.size:
+            inl = inl[rows]
+        elif inl.size != n_valid:
+            raise DataError(None, f"inliers has {inl.size} entries; expected {x.size} rows "
                                   f"or {n_valid} valid points")
-        scale_from = d[inliers] if inliers.any() else d
-    sigma = robust_scale(scale_from)
-    if isinstance(eps, str):
-        if eps != "auto":
-            raise DataError(None, f"eps must be a number of mm or 'auto', got {eps!r}")
-        if sensor_precision < 0 or k <= 0:
-            raise ValueError("sensor_precision must be >= 0 and k > 0")
-        # auto_epsilon(scale_from) without computing the same MAD a second time
-        eps_value = float(k * max(sigma, float(sensor_precision)))
-        eps_rule = f"auto: {k:g} * max(1.4826 MAD(inlier residuals), sensor precision {sensor_precision:g} mm)"
-    else:
-        eps_value = float(eps)
-        if not math.isfinite(eps_value) or eps_value < 0:
-            raise DataError(None, f"eps must be a finite number >= 0, got {eps!r}")
-        eps_rule = "user"
+        inl = inl[None, :]
+    eps_value = check_eps(eps)
+    if sensor_precision < 0 or k <= 0:
+        raise ValueError("sensor_precision must be >= 0 and k > 0")
+    has_project = hasattr(model, "project")
+    found = find_burrs(d[None, :], points[None, :, 0], np.array([n_valid]), inl, eps_value,
+                       feet=lambda i: model.project(points) if has_project else points,
+                       min_points=min_points, max_gap=max_gap, sensor_precision=sensor_precision,
+                       k=k, alpha=alpha)
+    return burr_result(found, 0, rows, x.size, d, sign, sensor, eps_rule(eps, k, sensor_precision))
 
-    exceed = d > eps_value
-    burr_v = np.zeros(n_valid, dtype=bool)
-    spike_v = np.zeros(n_valid, dtype=bool)
-    feet = None
-    segments = []
-    longest = 0
-    for first, last in _chains(exceed, max_gap):
-        chain = slice(first, last + 1)
-        count = int(exceed[chain].sum())
-        if count < min_points:
-            spike_v[chain] = exceed[chain]
-            continue
-        burr_v[chain] = exceed[chain]
-        longest = max(longest, _longest_run(exceed[chain]))
-        if feet is None:
-            feet = np.asarray(model.project(points), dtype=float) if hasattr(model, "project") else points
-        seg_feet = feet[chain]
-        s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(seg_feet, axis=0).T))])
-        h = np.clip(d[chain], 0.0, None)
-        area = float(np.sum(0.5 * (h[1:] + h[:-1]) * np.diff(s))) if h.size > 1 else 0.0
-        xs = points[chain, 0][exceed[chain]]
-        segments.append(BurrSegment(
-            x_start=float(xs.min()), x_end=float(xs.max()), height_mm=float(d[chain].max()),
-            area_mm2=area, start=int(rows[first]), stop=int(rows[last]), n_points=count))
 
-    if sigma > 0:
-        p0 = 0.5 * math.erfc(eps_value / (sigma * math.sqrt(2.0)))
-    else:
-        p0 = 0.0 if eps_value > 0 else 0.5
-    pvalue = longest_run_pvalue(longest, n_valid, p0) if longest else 1.0
-    test = BurrTest(statistic=int(longest), n=n_valid, n_exceed=int(exceed.sum()), p0=float(p0),
-                    pvalue=float(pvalue), alpha=float(alpha),
-                    burr_present=bool(longest > 0 and pvalue < alpha))
-
-    mask = np.zeros(x.size, dtype=bool)
-    mask[rows] = burr_v
-    spikes = np.zeros(x.size, dtype=bool)
-    spikes[rows] = spike_v
-    distance = np.full(x.size, np.nan)
-    distance[rows] = d
-    return BurrResult(mask=mask, spikes=spikes, distance=distance, segments=tuple(segments),
-                      eps=eps_value, eps_rule=eps_rule, sigma=sigma, sign=sign, sensor=sensor,
-                      test=test)
+def burr_result(found, i, rows, n_rows, d, sign, sensor, rule):
+    """Profile ``i`` of a :class:`BurrArrays` as a :class:`BurrResult` over its ``n_rows`` input
+    rows (``rows``: the input row of each valid point; ``d`` its oriented distances)."""
+    nv = int(found.n_valid[i])
+    mask = np.zeros(n_rows, dtype=bool)
+    mask[rows] = found.burr(i)
+    spikes = np.zeros(n_rows, dtype=bool)
+    spikes[rows] = found.spikes(i)
+    distance = np.full(n_rows, np.nan)
+    distance[rows] = d[:nv]
+    return BurrResult(mask=mask, spikes=spikes, distance=distance,
+                      segments=found.segment_list(i, rows), eps=float(found.eps[i]),
+                      eps_rule=rule, sigma=float(found.sigma[i]), sign=int(sign),
+                      sensor=tuple(sensor), test=found.test(i))
 
 
 #: The name docs/design.md gives the detector.
