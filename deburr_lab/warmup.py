@@ -14,8 +14,10 @@ import trimesh
 from deburr_lab import fit as ransac
 from deburr_lab import models
 from deburr_lab.cad import sensor
-from deburr_lab.engine import fast as fastscan
+from deburr_lab.engine import run_scan
+from deburr_lab.engine.serialize import round_mm_array, scan_json_bytes
 from deburr_lab.fit import corner
+from deburr_lab.seeds import Seeds
 from deburr_lab.io import csv as io_csv
 from deburr_lab.io import npz as io_npz
 from deburr_lab.sim import synthetic
@@ -23,8 +25,16 @@ from deburr_lab.sim import synthetic
 __all__ = ["warm_up"]
 
 
+def _kernel_families():
+    """One model name per compiled family (a polynomial's degree is an argument, not a kernel)."""
+    first = {}
+    for name, (code, _) in models.KERNEL_MODELS.items():
+        first.setdefault(code, name)
+    return tuple(first.values())
+
+
 def _ransac():
-    for family in ("line", "poly4", "circle"):
+    for family in _kernel_families():
         prof = synthetic.make_profile(family, n_points=400, burrs=1, rng=0)
         assert ransac.ransac(prof.points, family, rng=0), family
     tracker = ransac.Tracker("line")
@@ -51,13 +61,17 @@ def _corner():
     assert corner.fit_corner(pts, threshold=0.015, rng=0)
 
 
-def _fastscan():
-    for family in ("line", "poly4", "circle"):
-        kw = dict(width=12.0) if family == "circle" else {}
+def _engine():
+    for family in (*_kernel_families(), "corner"):
+        closed = models.get_model(family).capabilities.closed
         scan = synthetic.to_scan(synthetic.make_sweep(family, 3, n_points=300, burrs=1, rng=0,
-                                                      **kw))
-        assert fastscan.scan_arrays(scan, family, rng=0)["model"][0] == family, family
-        fastscan.scan_arrays(scan, family, rng=0, threshold=0.02, eps=0.01, sensor=(0.0, 50.0))
+                                                      **(dict(width=12.0) if closed else {})))
+        res = run_scan(scan, model=family, rng=0)
+        assert res.model[0] == family, family
+        scan_json_bytes(res)
+        run_scan(scan, model=family, rng=0, threshold=0.02, eps=0.01, sensor=(0.0, 50.0))
+    round_mm_array(np.array([0.5, -1e-7, np.nan]))
+    Seeds.spawned(0, 3).kernel_pairs([0, 1, 2])
 
 
 def _superellipse():
@@ -72,7 +86,7 @@ def _sensor():
     sensor.scan_mesh(box, pose[None], sensor.LaserLineSensor(n_points=64), rng=0)
 
 
-STEPS = (("ransac kernels", _ransac), ("fast scan kernels", _fastscan), ("superellipse distance", _superellipse),
+STEPS = (("ransac kernels", _ransac), ("engine kernels", _engine), ("superellipse distance", _superellipse),
          ("CSV parser", io_csv.warm_up), ("NPZ reader", io_npz.warm_up), ("sensor shading", _sensor),
          ("corner kernels", _corner))
 

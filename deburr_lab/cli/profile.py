@@ -2,7 +2,8 @@
 from __future__ import annotations
 
 from deburr_lab.cli.options import add_fit_options, fit_kwargs, json_bytes, plan_of
-from deburr_lab.engine.profile import check_model_name, process_profile
+from deburr_lab.engine.options import check_model_name
+from deburr_lab.engine.profile import process_profile
 from deburr_lab.errors import DataError
 from deburr_lab.io.atomic import write_atomic
 from deburr_lab.io.csv import read_profile_csv
@@ -17,10 +18,8 @@ def add_parser(sub):
     return p
 
 def run(args):
-
     plan = plan_of(args)
     if plan is not None:
-
         prof = read_profile_csv(args.input)
         result = fit_with_plan(prof.x, prof.z, prof.valid, plan, rng=args.seed)
         if not any(r.ok for r in result.regions):

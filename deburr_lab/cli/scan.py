@@ -1,14 +1,24 @@
-"""``deburr-lab scan IN (--model M | --plan PLAN) (--json OUT.json | --npz OUT.npz)``: a whole scan."""
+"""``deburr-lab scan IN (--model M | --plan PLAN) (--json OUT.json | --npz OUT.npz)``: a whole scan.
+
+Profiles that get no model are named in the output (NPZ ``reason``, JSON ``error``) and counted in
+one warning line on stderr; more than half of them make the exit code 1 (the output is written);
+all of them are an error (exit 2, no output).
+"""
 from __future__ import annotations
 
-from deburr_lab.cli.options import add_fit_options, fit_kwargs, json_bytes, plan_of
-from deburr_lab.engine.arrays import results_to_arrays
-from deburr_lab.engine.fast import FAST_MODELS, scan_arrays_and_failures
-from deburr_lab.engine.profile import check_model_name, process_scan
+import sys
+
+from deburr_lab.cli.options import PROG, add_fit_options, fit_kwargs, json_bytes, plan_of
+from deburr_lab.engine.options import check_model_name
+from deburr_lab.engine.profile import run_scan
+from deburr_lab.engine.serialize import failure_summary, scan_json_bytes
 from deburr_lab.errors import DataError
 from deburr_lab.io.atomic import write_atomic, write_npz_to
 from deburr_lab.io.formats import read_scan
 from deburr_lab.plan.fit import fit_scan_with_plan
+
+#: Exit code when more than half of the profiles got no model (the output is still written).
+EXIT_MOSTLY_FAILED = 1
 
 
 def add_parser(sub):
@@ -20,25 +30,18 @@ def add_parser(sub):
     out.add_argument("--npz", metavar="OUT.npz", dest="npz_out")
     return p
 
-def _scan_results(args):
 
-    check_model_name(args.model, args.input)
+def _read(args):
     scan = read_scan(args.input)
     if len(scan) == 0:
         raise DataError(args.input, "the scan has no profiles")
-    results = list(process_scan(scan, rng=args.seed, source=args.input, **fit_kwargs(args)))
-    if not any(hasattr(r, "burrs") for r in results):
-        reasons = sorted({r.message for r in results})
-        raise DataError(args.input, f"no profile could be processed ({'; '.join(reasons[:3])})")
-    return scan, results
+    return scan
+
 
 def run(args):
     plan = plan_of(args)
     if plan is not None:
-
-        scan = read_scan(args.input)
-        if len(scan) == 0:
-            raise DataError(args.input, "the scan has no profiles")
+        scan = _read(args)
         result = fit_scan_with_plan(scan, plan, rng=args.seed)
         if not any(r.ok for p in result.profiles for r in p.regions):
             raise DataError(args.input, "no region of any profile could be fitted")
@@ -48,35 +51,21 @@ def run(args):
             arrays = result.arrays()
             write_atomic(args.npz_out, lambda fh: write_npz_to(fh, arrays))
         return 0
-    if args.npz_out and _fast_model(args.model):
-        arrays = _fast_scan_arrays(args)
-        write_atomic(args.npz_out, lambda fh: write_npz_to(fh, arrays))
-        return 0
-    scan, results = _scan_results(args)
-    if args.json_out:
-        profiles = [{"profile": int(pid), **r.to_json_dict()} for pid, r in zip(scan.ids, results)]
-        write_atomic(args.json_out, json_bytes({"profiles": profiles}))
-    else:
-        arrays = results_to_arrays(scan, results)
-        write_atomic(args.npz_out, lambda fh: write_npz_to(fh, arrays))
-    return 0
-
-def _fast_model(model):
-
-    return str(model).lower() in FAST_MODELS
-
-def _fast_scan_arrays(args):
-    """``scan --npz`` for the compiled families: :func:`deburr_lab.fastscan.scan_arrays` (the
-    same arrays as :func:`results_to_arrays` of the pipeline's results, without the per-profile
-    objects and the cutter path, which the NPZ does not carry)."""
-
     name = check_model_name(args.model, args.input)
-    scan = read_scan(args.input)
-    if len(scan) == 0:
-        raise DataError(args.input, "the scan has no profiles")
-    arrays, messages = scan_arrays_and_failures(scan, name, eps=args.eps, sensor=args.sensor,
-                             threshold=args.threshold, rng=args.seed, source=args.input)
-    if len(messages) == len(scan):
-        reasons = sorted(set(messages))
-        raise DataError(args.input, f"no profile could be processed ({'; '.join(reasons[:3])})")
-    return arrays
+    scan = _read(args)
+    result = run_scan(scan, rng=args.seed, source=args.input, progress=False,
+                      **{**fit_kwargs(args), "model": name})
+    reasons = [why for _, why in result.failures()]
+    if len(reasons) == len(result):
+        raise DataError(args.input, f"no profile could be processed "
+                                    f"({'; '.join(sorted(set(reasons))[:3])})")
+    if args.json_out:
+        write_atomic(args.json_out, scan_json_bytes(result))
+    else:
+        arrays = result.arrays()
+        write_atomic(args.npz_out, lambda fh: write_npz_to(fh, arrays))
+    if reasons:
+        print(f"{PROG}: warning: {failure_summary(result)}", file=sys.stderr)
+        if 2 * len(reasons) > len(result):
+            return EXIT_MOSTLY_FAILED
+    return 0

@@ -1,70 +1,84 @@
-"""Compiled per-profile steps of :mod:`deburr_lab.fastscan` (numba, cached on disk).
+"""Compiled steps of the engine (numba, cached on disk); imported by :mod:`deburr_lab.engine.batch`
+and :mod:`deburr_lab.engine.backends` only.
 
-Private to :mod:`deburr_lab.fastscan`. Whole-scan (or chunk) calls around the RANSAC kernels of
-:mod:`deburr_lab._ransac_kernels` (called from Python, so that their own cache stays the only
-compiled copy of them):
+What they compute, for a batch of profiles (profile ``i``'s valid points packed in
+``P[i, :nv[i]]``, in profile order):
 
-- :func:`gather_all` (:func:`gather` per profile): the valid rows of each profile -> contiguous
-  points (+ row numbers when a row was dropped) and the default sensor position;
-- :func:`finish_all` (:func:`finish` per profile): from the fitted model (a kernel vector turned
-  into the family parameters by :func:`prm_from_kernel`, see below) and the fit's inlier mask,
-  everything the scan's NPZ needs: the oriented distances (rounded to 1 nm as the NPZ writer
-  does), the automatic epsilon, the exceedance chains and burr mask, the longest run, the burr
-  count and the fit's r2, written straight into the rows of the (N, M) output arrays.
+- :func:`gather_all`: the valid rows of each profile -> packed points, their input rows and the
+  default sensor position (:func:`deburr_lab.burrs.default_sensor`);
+- :func:`residuals_all`: the signed orthogonal distances of the compiled families' models
+  (line, polynomial with its Newton foot points, circle), turned to the sensor side, and the
+  foot points' x of a polynomial - the arithmetic of :meth:`Line.residuals`,
+  :meth:`Polynomial.residuals` (the same iteration cap and the same per-call stopping rule) and
+  :meth:`Circle.residuals`, operation by operation;
+- :func:`feet_all`: the foot points (the models' ``project``) of chosen profiles;
+- :func:`r2_all`: the fit's ``1 - SS_res / SS_tot`` on its inliers (all points without inliers),
+  the sums in four interleaved lanes (a difference to numpy's pairwise order of ~1e-16);
+- :func:`scatter_rows`: packed per-point results back to the input rows;
+- :func:`prm_from_kernel`: a RANSAC kernel vector -> the model parameters below.
 
-The arithmetic follows the reference implementation operation by operation
-(:meth:`deburr_lab.models.Line.residuals`, :meth:`Polynomial.residuals` with its Newton foot
-points - the same iteration cap and the same scan-wide stopping rule per call -,
-:meth:`Circle.residuals`, :func:`deburr_lab.burrs.detect_burrs`,
-:func:`deburr_lab.pipeline.fit_r_squared`); only sums (the r2 sums, the sensor's mean x) run in four
-interleaved lanes instead of numpy's pairwise order (a difference of ~1e-16 relative).
+Model parameter rows ``prm`` (one per profile):
 
-Model parameter vectors ``prm``:
-
-- line (family 0): ``(cos phi, sin phi, rho)``: residual ``x cos phi + z sin phi - rho``;
-- polynomial (family 1): ``(c_0 .. c_d, x0, scale)`` with ``z = sum c_k ((x - x0) / scale)**k``;
-- circle (family 2): ``(xc, zc, r)``: residual ``hypot(x - xc, z - zc) - r``.
+- line (:data:`KERNEL_LINE`): ``(cos phi, sin phi, rho)``: residual ``x cos phi + z sin phi - rho``;
+- polynomial (:data:`KERNEL_POLY`): ``(c_0 .. c_d, x0, scale)``, ``z = sum c_k ((x - x0) / scale)**k``;
+- circle (:data:`KERNEL_CIRCLE`): ``(xc, zc, r)``: residual ``hypot(x - xc, z - zc) - r``.
 """
 import math
+from collections import namedtuple
 
 import numpy as np
 from numba import njit
 
-FAMILY_LINE = 0
-FAMILY_POLY = 1
-FAMILY_CIRCLE = 2
-
-# Status codes of ``finish``.
-OK = 0
-SENSOR_ON_BOUNDARY = 1
+from deburr_lab.models.base import KERNEL_CIRCLE, KERNEL_LINE, KERNEL_POLY
 
 _JIT = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
 
+# Status of a profile's distances (residuals_all).
+OK = 0
+SENSOR_ON_BOUNDARY = 1
+NOT_FITTED = 2
 
+# Flag bits of a point (those of deburr_lab._burr_kernels): inlier, burr, spike.
+INLIER = 1
+BURR = 2
+SPIKE = 4
+
+#: A compiled family: ``family`` code, polynomial ``deg``, and the foot-point Newton's
+#: iteration cap ``iters`` and relative step tolerance ``xtol`` (``models.polynomial``).
+Curve = namedtuple("Curve", ["family", "deg", "iters", "xtol"])
+#: The packed points of a batch: ``P`` (N, M, 2), ``nv`` (N,), ``fitted`` (N,) bool.
+Packed = namedtuple("Packed", ["P", "nv", "fitted"])
+#: The distances: ``d`` (N, M) oriented distances, ``xfoot`` (N, M) a polynomial's foot x (not
+#: written for lines and circles), ``sign`` (N,) +-1 (0 where not fitted), ``status`` (N,).
+Distances = namedtuple("Distances", ["d", "xfoot", "sign", "status"])
+#: A gathered batch: ``P`` (N, M, 2) points, ``rows`` (N, M) their input rows, ``nv`` (N,),
+#: ``sensor`` (N, 2) the default sensor positions.
+Gathered = namedtuple("Gathered", ["P", "rows", "nv", "sensor"])
+#: Row outputs of :func:`scatter_rows`: ``inlier``, ``burr``, ``spike`` (N, M) bool and
+#: ``distance`` (N, M) float (NaN where a row has no distance).
+Rows = namedtuple("Rows", ["inlier", "burr", "spike", "distance"])
+#: A polynomial ready to evaluate: coefficients (in t) of f, f', f'', degree, x0, scale.
+Poly = namedtuple("Poly", ["c0", "c1", "c2", "deg", "x0", "scale"])
+
+
+# ------------------------------------------------------------------ gathering
 @njit(**_JIT)
-def gather(X, Z, V, i, k, P, rows):
+def _gather(X, Z, V, i, k, P, rows):
     """Valid rows (``V`` and finite x, z) of the first ``k`` rows of profile ``i`` into
-    ``P[:nv]`` (x, z) and ``rows[:nv]``; ``rows`` is written only when a row is dropped
-    (``nv < k``; else the rows are ``0..nv-1``).
+    ``P[:nv]`` (x, z) and their row numbers into ``rows[:nv]``.
 
     Returns ``(nv, sx, sz)`` with ``(sx, sz)`` :func:`deburr_lab.burrs.default_sensor` of the
     points: ``(mean x, max z + max(x span, z span, 10 mm))`` (NaN when ``nv == 0``; the mean
     summed in four lanes, not numpy's pairwise order: it only places the sensor)."""
     nv = 0
-    dense = True       # rows[:nv] are 0..nv-1 (written only from the first gap on)
     for j in range(k):
         x = X[i, j]
         z = Z[i, j]
         if V[i, j] and math.isfinite(x) and math.isfinite(z):
             P[nv, 0] = x
             P[nv, 1] = z
-            if not dense:
-                rows[nv] = j
+            rows[nv] = j
             nv += 1
-        elif dense:
-            dense = False
-            for q in range(nv):
-                rows[q] = q
     if nv == 0:
         return 0, math.nan, math.nan
     # sums and ranges in four interleaved lanes (one would wait for every operation)
@@ -123,6 +137,18 @@ def gather(X, Z, V, i, k, P, rows):
     return nv, sxs / nv, zhi + span
 
 
+@njit(**_JIT)
+def gather_all(X, Z, V, counts, out):
+    """Every profile's valid points into ``out.P[i, :out.nv[i]]`` (the first ``counts[i]`` rows
+    of ``X``, ``Z`` where ``V``), their rows into ``out.rows[i]``, its default sensor into
+    ``out.sensor[i]``."""
+    for i in range(X.shape[0]):
+        nv, sx, sz = _gather(X, Z, V, i, counts[i], out.P[i], out.rows[i])
+        out.nv[i] = nv
+        out.sensor[i, 0] = sx
+        out.sensor[i, 1] = sz
+
+
 # ------------------------------------------------------------------ polynomial foot points
 @njit(**_JIT)
 def _horner(c, n, t):
@@ -134,9 +160,9 @@ def _horner(c, n, t):
 
 
 @njit(**_JIT)
-def _poly_ders(prm, deg):
-    """Coefficients (in t) of f, f', f'' as ``Polynomial._eval`` builds them (numpy's polyder,
-    then / scale)."""
+def _poly(prm, deg):
+    """The :class:`Poly` of a parameter row: coefficients (in t) of f, f', f'' as
+    ``Polynomial._eval`` builds them (numpy's polyder, then / scale)."""
     scale = prm[deg + 2]
     c0 = np.empty(deg + 1)
     for j in range(deg + 1):
@@ -151,14 +177,20 @@ def _poly_ders(prm, deg):
             c2[j - 1] = (j * c1[j]) / scale
     else:
         c2[0] = (0.0 * c1[0]) / scale
-    return c0, c1, c2
+    return Poly(c0, c1, c2, deg, prm[deg + 1], scale)
 
 
 @njit(**_JIT)
-def _newton_foot(c0, c1, c2, deg, x0, scale, px, pz, x, vert, iters, tol, dist):
+def _newton_foot(pl, px, pz, x, vert, iters, tol, dist):
     """``Polynomial._newton_foot`` on the arrays (in place on ``x``; distances into ``dist``):
     at most ``iters`` steps, all points together, stopping when every step is <= tol."""
     m = px.shape[0]
+    c0 = pl.c0
+    c1 = pl.c1
+    c2 = pl.c2
+    deg = pl.deg
+    x0 = pl.x0
+    scale = pl.scale
     n2 = c2.shape[0]
     for _ in range(iters):
         big = 0.0
@@ -195,21 +227,23 @@ def _newton_foot(c0, c1, c2, deg, x0, scale, px, pz, x, vert, iters, tol, dist):
 
 
 @njit(**_JIT)
-def _poly_residuals(prm, deg, px, pz, iters, xtol, out):
-    """``Polynomial.residuals`` of the points (px, pz) into ``out``."""
+def _foot_x(pl, px, pz, iters, xtol, x):
+    """``Polynomial._foot_x``: the foot points' x of (px, pz) into ``x`` - Newton from the
+    vertical foot, two more starts half the vertical distance to either side for points beyond
+    the centre of curvature, the vertical foot where Newton ends farther than it."""
     m = px.shape[0]
-    x0 = prm[deg + 1]
-    scale = prm[deg + 2]
-    c0, c1, c2 = _poly_ders(prm, deg)
+    c0 = pl.c0
+    c1 = pl.c1
+    c2 = pl.c2
+    deg = pl.deg
     n2 = c2.shape[0]
-    tol = xtol * scale
+    tol = xtol * pl.scale
     vert = np.empty(m)
-    x = np.empty(m)
     dist = np.empty(m)
     nfar = 0
     far = np.empty(m, np.int64)
     for j in range(m):
-        t = (px[j] - x0) / scale
+        t = (px[j] - pl.x0) / pl.scale
         f = _horner(c0, deg + 1, t)
         f1 = _horner(c1, deg, t)
         f2 = _horner(c2, n2, t)
@@ -218,7 +252,7 @@ def _poly_residuals(prm, deg, px, pz, iters, xtol, out):
         if (1.0 + f1 * f1) + (f - pz[j]) * f2 <= 0:
             far[nfar] = j
             nfar += 1
-    _newton_foot(c0, c1, c2, deg, x0, scale, px, pz, x, vert, iters, tol, dist)
+    _newton_foot(pl, px, pz, x, vert, iters, tol, dist)
     if nfar > 0:
         fpx = np.empty(nfar)
         fpz = np.empty(nfar)
@@ -232,417 +266,181 @@ def _poly_residuals(prm, deg, px, pz, iters, xtol, out):
                 fpz[jj] = pz[j]
                 fv[jj] = vert[j]
                 fx[jj] = px[j] + side * vert[j]
-            _newton_foot(c0, c1, c2, deg, x0, scale, fpx, fpz, fx, fv, iters, tol, fd)
+            _newton_foot(pl, fpx, fpz, fx, fv, iters, tol, fd)
             for jj in range(nfar):
                 j = far[jj]
                 if fd[jj] < dist[j]:
                     x[j] = fx[jj]
                     dist[j] = fd[jj]
     for j in range(m):
-        xf = x[j] if dist[j] <= vert[j] else px[j]
-        t = (xf - x0) / scale
-        f = _horner(c0, deg + 1, t)
-        f1 = _horner(c1, deg, t)
+        if not dist[j] <= vert[j]:
+            x[j] = px[j]
+
+
+@njit(**_JIT)
+def _poly_residuals(pl, px, pz, iters, xtol, out, x):
+    """``Polynomial.residuals`` of (px, pz) into ``out``, the foot points' x into ``x``."""
+    _foot_x(pl, px, pz, iters, xtol, x)
+    deg = pl.deg
+    for j in range(px.shape[0]):
+        xf = x[j]
+        t = (xf - pl.x0) / pl.scale
+        f = _horner(pl.c0, deg + 1, t)
+        f1 = _horner(pl.c1, deg, t)
         norm = math.sqrt(1.0 + f1 * f1)
         out[j] = (px[j] - xf) * (-f1 / norm) + (pz[j] - f) * (1.0 / norm)
 
 
 @njit(**_JIT)
-def _residuals(family, deg, prm, px, pz, iters, xtol, out):
-    """The model's own signed orthogonal residuals of the points into ``out``."""
+def _residuals(curve, prm, px, pz, out, x):
+    """The model's own signed orthogonal residuals of (px, pz) into ``out`` (a polynomial's foot
+    x into ``x``)."""
     m = px.shape[0]
-    if family == FAMILY_LINE:
+    if curve.family == KERNEL_LINE:
         c = prm[0]
         s = prm[1]
         rho = prm[2]
         for j in range(m):
             out[j] = (px[j] * c + pz[j] * s) - rho
-    elif family == FAMILY_CIRCLE:
+    elif curve.family == KERNEL_CIRCLE:
         xc = prm[0]
         zc = prm[1]
         r = prm[2]
         for j in range(m):
             out[j] = math.hypot(px[j] - xc, pz[j] - zc) - r
     else:
-        _poly_residuals(prm, deg, px, pz, iters, xtol, out)
-
-
-# ------------------------------------------------------------------ exact median, branch-free
-@njit(**_JIT)
-def _kth(vals, n, k, centre, s1, s2):
-    """k-th smallest (0-based) of ``w = |vals[:n] - centre|`` (``centre`` NaN: of ``vals``
-    itself); ``vals`` is kept, ``s1`` and ``s2`` are scratch.
-
-    Quickselect whose partition has no data-dependent branch (each value is written to both
-    ends, the pointers advance by the comparison's result): profile residuals are noise, so a
-    branching partition mispredicts about every other point (~3x slower). The first pass reads
-    ``vals`` (taking ``|v - centre|`` on the fly), the others alternate between the scratch
-    arrays.
-    """
-    absdev = centre == centre
-    src = vals
-    dst = s1
-    lo = 0
-    hi = n
-    first = True
-    while hi - lo > 16:
-        x = src[lo]
-        y = src[(lo + hi) >> 1]
-        z = src[hi - 1]
-        if first and absdev:
-            x = abs(x - centre)
-            y = abs(y - centre)
-            z = abs(z - centre)
-        p = max(min(x, y), min(max(x, y), z))      # median of three
-        left = lo
-        right = hi - 1
-        if first and absdev:
-            for j in range(lo, hi):
-                v = abs(src[j] - centre)
-                b = 1 if v < p else 0
-                dst[left] = v
-                dst[right] = v
-                left += b
-                right -= 1 - b
-        else:
-            for j in range(lo, hi):
-                v = src[j]
-                b = 1 if v < p else 0
-                dst[left] = v
-                dst[right] = v
-                left += b
-                right -= 1 - b
-        first = False
-        other = s2 if dst is s1 else s1
-        if left == lo:
-            # nothing below the pivot (it is the minimum): split off the values equal to it
-            right = hi - 1
-            for j in range(lo, hi):
-                v = dst[j]
-                b = 1 if v <= p else 0
-                other[left] = v
-                other[right] = v
-                left += b
-                right -= 1 - b
-            if k < left:
-                return p
-            lo = left
-            src = other
-            dst = s2 if other is s1 else s1
-            continue
-        if k < left:
-            hi = left
-        else:
-            lo = left
-        src = dst
-        dst = other
-    if first:
-        for j in range(lo, hi):
-            s1[j] = abs(vals[j] - centre) if absdev else vals[j]
-        src = s1
-    # insertion sort of the rest
-    for i in range(lo + 1, hi):
-        v = src[i]
-        j = i - 1
-        while j >= lo and src[j] > v:
-            src[j + 1] = src[j]
-            j -= 1
-        src[j + 1] = v
-    return src[k]
-
-
-# Buckets of the histogram selection (the bucket of the wanted rank holds ~1 % of the residuals).
-_NB = 256
+        _poly_residuals(_poly(prm, curve.deg), px, pz, curve.iters, curve.xtol, out, x)
 
 
 @njit(**_JIT)
-def _bucket_kth(vals, n, centre, absdev, ids, bucket, r, s1, s2, s3):
-    """r-th smallest value of histogram bucket ``bucket`` (``ids``: each value's bucket;
-    branch-free compaction, then :func:`_kth` on the few values collected)."""
-    m = 0
-    for j in range(n):
-        s1[m] = abs(vals[j] - centre) if absdev else vals[j]
-        m += 1 if ids[j] == bucket else 0
-    return _kth(s1, m, r, math.nan, s2, s3)
-
-
-@njit(**_JIT)
-def _median(vals, n, centre, lo, hi, s1, s2):
-    """``np.median(w)`` exactly for ``w = |vals[:n] - centre|`` (``centre`` NaN: ``vals[:n]``),
-    given bounds ``lo <= w <= hi``: the middle value, or the mean of the two middle values as
-    ``(a + b) / 2``.
-
-    Histogram selection: [lo, hi] in ``_NB`` equal buckets (``int((w - lo) * inv)`` is
-    monotone in w, so bucket order is value order), the counts give the bucket of each middle
-    rank and its rank inside, and only that bucket's values are selected from. Two passes over
-    the values without data-dependent branches (a quickselect's partition mispredicts on noise).
-    ``vals`` is kept; ``s1`` and ``s2`` (>= n) are scratch.
-    """
-    absdev = centre == centre
-    half = n >> 1
-    ka = half if n & 1 else half - 1
-    kb = half
-    if not hi > lo:
-        return lo
-    inv = _NB / (hi - lo)
-    if not math.isfinite(inv):
-        # a range too narrow for the bucket scale: plain selection
-        for j in range(n):
-            s1[j] = abs(vals[j] - centre) if absdev else vals[j]
-        s3 = np.empty(n)
-        a = _kth(s1, n, ka, math.nan, s2, s3)
-        b = a if kb == ka else _kth(s1, n, kb, math.nan, s2, s3)
-        return a if kb == ka else (a + b) / 2
-    # four interleaved histograms: noise puts runs of values into the same bucket, and one
-    # counter would make every increment wait for the previous one's store
-    c4 = np.zeros(4 * _NB, np.int64)
-    ids = np.empty(n, np.uint8)
-    n4 = n & ~3
-    if absdev:
-        for j in range(0, n4, 4):
-            for q in range(4):
-                b = min(int((abs(vals[j + q] - centre) - lo) * inv), _NB - 1)
-                ids[j + q] = b
-                c4[q * _NB + b] += 1
-    else:
-        for j in range(0, n4, 4):
-            for q in range(4):
-                b = min(int((vals[j + q] - lo) * inv), _NB - 1)
-                ids[j + q] = b
-                c4[q * _NB + b] += 1
-    for j in range(n4, n):
-        v = abs(vals[j] - centre) if absdev else vals[j]
-        b = min(int((v - lo) * inv), _NB - 1)
-        ids[j] = b
-        c4[b] += 1
-    counts = np.empty(_NB, np.int64)
-    for b in range(_NB):
-        counts[b] = c4[b] + c4[_NB + b] + c4[2 * _NB + b] + c4[3 * _NB + b]
-    ba = -1
-    bb = -1
-    below_a = 0
-    below_b = 0
-    cum = 0
-    for b in range(_NB):
-        c = counts[b]
-        if ba < 0 and ka < cum + c:
-            ba = b
-            below_a = cum
-        if kb < cum + c:
-            bb = b
-            below_b = cum
-            break
-        cum += c
-    s3 = np.empty(n)
-    a = _bucket_kth(vals, n, centre, absdev, ids, ba, ka - below_a, s1, s2, s3)
-    if kb == ka:
-        return a
-    if bb == ba:
-        b = _kth(s1, int(counts[ba]), kb - below_b, math.nan, s2, s3)
-    else:
-        b = _bucket_kth(vals, n, centre, absdev, ids, bb, kb - below_b, s1, s2, s3)
-    return (a + b) / 2
-
-
-# ------------------------------------------------------------------ one profile's outputs
-@njit(**_JIT)
-def finish(family, deg, prm, P, nv, rows, dense, mask, sx, sz, eps_auto, eps_user, k_eps,
-           precision, mad_to_sigma, max_gap, min_points, iters, xtol, inl_row, burr_row,
-           dist_row):
-    """Distances, epsilon, burrs and r2 of one fitted profile (see the module docstring).
-
-    Parameters
-    ----------
-    P : (>= nv, 2) float64
-        Valid points in ``P[:nv]``; ``rows[:nv]`` their input rows (``dense``: rows ``0..nv-1``,
-        ``rows`` is not read).
-    mask : (nv,) bool
-        The fit's inliers.
-    sx, sz : float
-        Sensor position.
-    eps_auto, eps_user : automatic epsilon, or the user's value.
-    inl_row, burr_row, dist_row : (M,) outputs (rows not written stay as they are; ``burr_row``
-        must come in all False).
-
-    Returns
-    -------
-    status, eps, sigma, longest run, n_burrs, r2
-    """
-    px = P[:nv, 0]
-    pz = P[:nv, 1]
+def residuals_all(curve, prm, packed, sensor, out):
+    """Oriented distances of every fitted profile: the sign of the model's residual at the
+    sensor (``out.status`` SENSOR_ON_BOUNDARY where it is not finite or below 1e-12 mm), then
+    ``sign * residual`` of each point into ``out.d[i, :nv]``."""
     one_x = np.empty(1)
     one_z = np.empty(1)
     one = np.empty(1)
-    one_x[0] = sx
-    one_z[0] = sz
-    _residuals(family, deg, prm, one_x, one_z, iters, xtol, one)
-    v = one[0]
-    if not math.isfinite(v) or abs(v) < 1e-12:
-        return SENSOR_ON_BOUNDARY, 0.0, 0.0, 0, 0, math.nan
-    sign = 1.0 if v > 0 else -1.0
-    d = np.empty(nv)
-    if family == FAMILY_POLY:
-        res = np.empty(nv)
-        _residuals(family, deg, prm, px, pz, iters, xtol, res)
-    else:
-        res = d     # not read: lines and circles compute their residuals in the pass below
-    p0 = prm[0]
-    p1 = prm[1]
-    p2 = prm[2]
-    # the residuals (lines, circles: Line/Circle.residuals' arithmetic) -> oriented distances
-    if family == FAMILY_LINE:
+    one_f = np.empty(1)
+    for i in range(packed.P.shape[0]):
+        out.sign[i] = 0
+        if not packed.fitted[i]:
+            out.status[i] = NOT_FITTED
+            continue
+        one_x[0] = sensor[i, 0]
+        one_z[0] = sensor[i, 1]
+        _residuals(curve, prm[i], one_x, one_z, one, one_f)
+        v = one[0]
+        if not math.isfinite(v) or abs(v) < 1e-12:
+            out.status[i] = SENSOR_ON_BOUNDARY
+            continue
+        out.status[i] = OK
+        sign = 1.0 if v > 0 else -1.0
+        out.sign[i] = 1 if v > 0 else -1
+        nv = packed.nv[i]
+        d = out.d[i, :nv]
+        _residuals(curve, prm[i], packed.P[i, :nv, 0], packed.P[i, :nv, 1], d,
+                   out.xfoot[i, :nv])
         for j in range(nv):
-            d[j] = sign * ((px[j] * p0 + pz[j] * p1) - p2)
-    elif family == FAMILY_CIRCLE:
-        for j in range(nv):
-            d[j] = sign * (math.hypot(px[j] - p0, pz[j] - p1) - p2)
-    else:
-        for j in range(nv):
-            d[j] = sign * res[j]
-    # the inliers' finite distances, compacted (branch-free) for the noise scale
-    tmp = np.empty(nv + 1)
-    nt = 0
+            d[j] = sign * d[j]
+
+
+@njit(**_JIT)
+def feet_all(curve, prm, packed, dist, which, feet):
+    """Foot points (the models' ``project``) of the profiles ``which`` into ``feet[k, :nv]``:
+    a line's ``p - r n``, a circle's ``c + r u`` (``u`` the unit vector from the centre, +z at
+    the centre itself), a polynomial's ``(x, f(x))`` at the foot x of ``dist.xfoot``."""
+    for k in range(which.shape[0]):
+        i = which[k]
+        nv = packed.nv[i]
+        p = prm[i]
+        P = packed.P[i]
+        if curve.family == KERNEL_LINE:
+            c = p[0]
+            s = p[1]
+            for j in range(nv):
+                r = (P[j, 0] * c + P[j, 1] * s) - p[2]
+                feet[k, j, 0] = P[j, 0] - r * c
+                feet[k, j, 1] = P[j, 1] - r * s
+        elif curve.family == KERNEL_CIRCLE:
+            for j in range(nv):
+                dx = P[j, 0] - p[0]
+                dz = P[j, 1] - p[1]
+                rho = math.hypot(dx, dz)
+                if rho > 0:
+                    feet[k, j, 0] = p[0] + p[2] * (dx / rho)
+                    feet[k, j, 1] = p[1] + p[2] * (dz / rho)
+                else:
+                    feet[k, j, 0] = p[0] + p[2] * 0.0
+                    feet[k, j, 1] = p[1] + p[2] * 1.0
+        else:
+            pl = _poly(p, curve.deg)
+            for j in range(nv):
+                xf = dist.xfoot[i, j]
+                feet[k, j, 0] = xf
+                feet[k, j, 1] = _horner(pl.c0, pl.deg + 1, (xf - pl.x0) / pl.scale)
+
+
+# ------------------------------------------------------------------ r2
+@njit(**_JIT)
+def _r2(curve, prm, P, nv, flags, d):
+    """``1 - SS_res / SS_tot`` of one profile on its inliers (all points when none): orthogonal
+    residuals, observed z; a polynomial's inlier residuals from a call of their own (its Newton
+    stopping rule is per call, as ``model.residuals(inlier points)``); NaN when SS_tot is 0."""
+    pz = P[:nv, 1]
     n_inl = 0
     for j in range(nv):
-        dj = d[j]
-        inl = mask[j]
-        n_inl += 1 if inl else 0
-        tmp[nt] = dj
-        nt += 1 if (inl and math.isfinite(dj)) else 0
-    # their range, and the r2 sums of lines and circles (residuals per point: the inliers' own;
-    # r * r == d * d), in four interleaved lanes (one would wait for every operation)
-    lo0 = math.inf
-    lo1 = math.inf
-    lo2 = math.inf
-    lo3 = math.inf
-    hi0 = -math.inf
-    hi1 = -math.inf
-    hi2 = -math.inf
-    hi3 = -math.inf
-    n4 = nt & ~3
-    for j in range(0, n4, 4):
-        lo0 = min(lo0, tmp[j])
-        lo1 = min(lo1, tmp[j + 1])
-        lo2 = min(lo2, tmp[j + 2])
-        lo3 = min(lo3, tmp[j + 3])
-        hi0 = max(hi0, tmp[j])
-        hi1 = max(hi1, tmp[j + 1])
-        hi2 = max(hi2, tmp[j + 2])
-        hi3 = max(hi3, tmp[j + 3])
-    for j in range(n4, nt):
-        lo0 = min(lo0, tmp[j])
-        hi0 = max(hi0, tmp[j])
-    lo = min(min(lo0, lo1), min(lo2, lo3))
-    hi = max(max(hi0, hi1), max(hi2, hi3))
+        n_inl += 1 if (flags[j] & INLIER) != 0 else 0
     s0 = 0.0
-    s1_ = 0.0
-    s2_ = 0.0
+    s1 = 0.0
+    s2 = 0.0
     s3 = 0.0
     z0 = 0.0
     z1 = 0.0
     z2 = 0.0
     z3 = 0.0
-    n4 = nv & ~3
-    for j in range(0, n4, 4):
-        s0 += d[j] * d[j] if mask[j] else 0.0
-        s1_ += d[j + 1] * d[j + 1] if mask[j + 1] else 0.0
-        s2_ += d[j + 2] * d[j + 2] if mask[j + 2] else 0.0
-        s3 += d[j + 3] * d[j + 3] if mask[j + 3] else 0.0
-        z0 += pz[j] if mask[j] else 0.0
-        z1 += pz[j + 1] if mask[j + 1] else 0.0
-        z2 += pz[j + 2] if mask[j + 2] else 0.0
-        z3 += pz[j + 3] if mask[j + 3] else 0.0
-    for j in range(n4, nv):
-        s0 += d[j] * d[j] if mask[j] else 0.0
-        z0 += pz[j] if mask[j] else 0.0
-    ss_res = (s0 + s1_) + (s2_ + s3)
-    sum_z = (z0 + z1) + (z2 + z3)
-    if n_inl == 0:
-        nt = 0
-        for j in range(nv):
-            tmp[nt] = d[j]
-            keep = math.isfinite(d[j])
-            nt += 1 if keep else 0
-            lo = min(lo, d[j] if keep else math.inf)
-            hi = max(hi, d[j] if keep else -math.inf)
-    sigma = 0.0
-    if nt > 0:
-        s1 = np.empty(nt)
-        s2 = np.empty(nt)
-        med = _median(tmp, nt, math.nan, lo, hi, s1, s2)
-        # |d - med| lies in [0, max(med - lo, hi - med)] (rounded up a little: any upper bound
-        # serves, and the rounding of |d - med| may exceed the exact difference by an ulp)
-        top = max(med - lo, hi - med)
-        sigma = mad_to_sigma * _median(tmp, nt, med, 0.0, top + abs(top) * 1e-12 + 5e-324,
-                                       s1, s2)
-    if eps_auto:
-        eps = k_eps * (sigma if not precision > sigma else precision)
-    else:
-        eps = eps_user
-    # exceedance chains (gaps of <= max_gap points below eps merged); >= min_points: a burr
-    # (written straight into the output row)
-    longest = 0
-    n_burrs = 0
-    j = 0
-    while j < nv:
-        # blocks of 8 points without an exceedance are skipped with one test
-        while j + 8 <= nv and not ((d[j] > eps) | (d[j + 1] > eps) | (d[j + 2] > eps)
-                                   | (d[j + 3] > eps) | (d[j + 4] > eps) | (d[j + 5] > eps)
-                                   | (d[j + 6] > eps) | (d[j + 7] > eps)):
-            j += 8
-        if j >= nv:
-            break
-        if not d[j] > eps:
-            j += 1
-            continue
-        first = j
-        last = j
-        count = 1
-        jj = j + 1
-        while jj < nv:
-            if d[jj] > eps:
-                if jj - last > max_gap + 1:
-                    break
-                last = jj
-                count += 1
-            jj += 1
-        if count >= min_points:
-            n_burrs += 1
-            run = 0
-            for q in range(first, last + 1):
-                if d[q] > eps:
-                    burr_row[q if dense else rows[q]] = True
-                    run += 1
-                    if run > longest:
-                        longest = run
-                else:
-                    run = 0
-        j = last + 1
-    # r2 on the inliers (all points when there is none): orthogonal residuals, observed z
     if n_inl == 0:
         ss_res = 0.0
         sum_z = 0.0
         for j in range(nv):
             ss_res += d[j] * d[j]       # (-r)**2 == r**2
             sum_z += pz[j]
-    elif family == FAMILY_POLY:
-        # Polynomial.residuals of the inliers alone (its Newton stopping rule is per call)
-        qx = np.empty(n_inl)
-        qz = np.empty(n_inl)
-        q = 0
-        for j in range(nv):
-            qx[q] = px[j]
-            qz[q] = pz[j]
-            q += 1 if mask[j] else 0
-        e = np.empty(n_inl)
-        _residuals(family, deg, prm, qx, qz, iters, xtol, e)
-        ss_res = 0.0
-        for j in range(n_inl):
-            ss_res += e[j] * e[j]
+    else:
+        n4 = nv & ~3
+        for j in range(0, n4, 4):
+            m0 = (flags[j] & INLIER) != 0
+            m1 = (flags[j + 1] & INLIER) != 0
+            m2 = (flags[j + 2] & INLIER) != 0
+            m3 = (flags[j + 3] & INLIER) != 0
+            s0 += d[j] * d[j] if m0 else 0.0
+            s1 += d[j + 1] * d[j + 1] if m1 else 0.0
+            s2 += d[j + 2] * d[j + 2] if m2 else 0.0
+            s3 += d[j + 3] * d[j + 3] if m3 else 0.0
+            z0 += pz[j] if m0 else 0.0
+            z1 += pz[j + 1] if m1 else 0.0
+            z2 += pz[j + 2] if m2 else 0.0
+            z3 += pz[j + 3] if m3 else 0.0
+        for j in range(n4, nv):
+            m0 = (flags[j] & INLIER) != 0
+            s0 += d[j] * d[j] if m0 else 0.0
+            z0 += pz[j] if m0 else 0.0
+        ss_res = (s0 + s1) + (s2 + s3)
+        sum_z = (z0 + z1) + (z2 + z3)
+        if curve.family == KERNEL_POLY:
+            qx = np.empty(n_inl)
+            qz = np.empty(n_inl)
+            q = 0
+            for j in range(nv):
+                qx[q] = P[j, 0]
+                qz[q] = P[j, 1]
+                q += 1 if (flags[j] & INLIER) != 0 else 0
+            e = np.empty(n_inl)
+            xf = np.empty(n_inl)
+            _residuals(curve, prm, qx, qz, e, xf)
+            ss_res = 0.0
+            for j in range(n_inl):
+                ss_res += e[j] * e[j]
     cnt = n_inl if n_inl > 0 else nv
     mean = sum_z / cnt
-    # (four interleaved partial sums: one would wait for every addition; r2 is compared to the
-    # pipeline's pairwise numpy sums to ~1e-16 anyway)
     t0 = 0.0
     t1 = 0.0
     t2 = 0.0
@@ -654,38 +452,48 @@ def finish(family, deg, prm, P, nv, rows, dense, mask, sx, sz, eps_auto, eps_use
         y1 = pz[j + 1] - mean
         y2 = pz[j + 2] - mean
         y3 = pz[j + 3] - mean
-        t0 += y0 * y0 if (mask[j] or all_in) else 0.0
-        t1 += y1 * y1 if (mask[j + 1] or all_in) else 0.0
-        t2 += y2 * y2 if (mask[j + 2] or all_in) else 0.0
-        t3 += y3 * y3 if (mask[j + 3] or all_in) else 0.0
+        t0 += y0 * y0 if (all_in or (flags[j] & INLIER) != 0) else 0.0
+        t1 += y1 * y1 if (all_in or (flags[j + 1] & INLIER) != 0) else 0.0
+        t2 += y2 * y2 if (all_in or (flags[j + 2] & INLIER) != 0) else 0.0
+        t3 += y3 * y3 if (all_in or (flags[j + 3] & INLIER) != 0) else 0.0
     for j in range(n4, nv):
         y0 = pz[j] - mean
-        t0 += y0 * y0 if (mask[j] or all_in) else 0.0
+        t0 += y0 * y0 if (all_in or (flags[j] & INLIER) != 0) else 0.0
     ss_tot = (t0 + t1) + (t2 + t3)
-    # the rows (distances rounded to 1 nm as the NPZ writer does); contiguous without dropouts
-    if dense:
-        for j in range(nv):
-            inl_row[j] = mask[j]
-            dist_row[j] = np.rint(d[j] * 1e6) / 1e6
-    else:
-        for j in range(nv):
-            rr = rows[j]
-            inl_row[rr] = mask[j]
-            dist_row[rr] = np.rint(d[j] * 1e6) / 1e6
-    r2 = math.nan if ss_tot == 0.0 else 1.0 - ss_res / ss_tot
-    return OK, eps, sigma, longest, n_burrs, r2
+    return math.nan if ss_tot == 0.0 else 1.0 - ss_res / ss_tot
 
 
-# ------------------------------------------------------------------ whole-scan loops
 @njit(**_JIT)
-def gather_all(X, Z, V, counts, P3, rows, nv_out, sx_out, sz_out):
-    """:func:`gather` of every profile: profile ``i``'s valid points into ``P3[i, :nv_out[i]]``,
-    their rows into ``rows[i]``, its default sensor into ``(sx_out[i], sz_out[i])``."""
-    for i in range(X.shape[0]):
-        nv, sx, sz = gather(X, Z, V, i, counts[i], P3[i], rows[i])
-        nv_out[i] = nv
-        sx_out[i] = sx
-        sz_out[i] = sz
+def r2_all(curve, prm, packed, flags, d, r2):
+    """:func:`_r2` of every fitted profile into ``r2`` (NaN elsewhere). ``curve.family`` < 0:
+    the distances' squares are the residuals' (a model on the numpy path)."""
+    for i in range(packed.P.shape[0]):
+        r2[i] = math.nan
+        if packed.fitted[i]:
+            nv = packed.nv[i]
+            r2[i] = _r2(curve, prm[i], packed.P[i], nv, flags[i, :nv], d[i, :nv])
+
+
+# ------------------------------------------------------------------ back to the rows
+@njit(**_JIT)
+def scatter_rows(flags, d, rows, packed, out):
+    """Packed per-point flags and distances back to the input rows: ``out.inlier``,
+    ``out.burr``, ``out.spike`` (which come in all False) and ``out.distance`` (NaN at the rows
+    without a valid point, and everywhere in a profile not fitted)."""
+    for i in range(flags.shape[0]):
+        drow = out.distance[i]
+        for j in range(drow.shape[0]):
+            drow[j] = math.nan
+        if not packed.fitted[i]:
+            continue
+        nv = packed.nv[i]
+        for j in range(nv):
+            r = rows[i, j]
+            f = flags[i, j]
+            out.inlier[i, r] = (f & INLIER) != 0
+            out.burr[i, r] = (f & BURR) != 0
+            out.spike[i, r] = (f & SPIKE) != 0
+            drow[r] = d[i, j]
 
 
 @njit(**_JIT)
@@ -693,7 +501,7 @@ def prm_from_kernel(family, deg, w, prm):
     """``prm`` (finish's parameters) of a kernel vector ``w`` (``run``'s ``params``): the model's
     own parameters, as :func:`deburr_lab.ransac.build_model` makes them (a line in the
     canonical form of :func:`deburr_lab.models.line_canonical`, operation by operation)."""
-    if family == FAMILY_LINE:
+    if family == KERNEL_LINE:
         phi = math.atan2(w[1], w[0])
         rho = w[2]
         nx = math.cos(phi)
@@ -709,7 +517,7 @@ def prm_from_kernel(family, deg, w, prm):
         prm[0] = math.cos(phi)
         prm[1] = math.sin(phi)
         prm[2] = rho
-    elif family == FAMILY_CIRCLE:
+    elif family == KERNEL_CIRCLE:
         prm[0] = w[0]
         prm[1] = w[1]
         prm[2] = w[2]
@@ -719,39 +527,42 @@ def prm_from_kernel(family, deg, w, prm):
         prm[deg + 2] = 1.0
 
 
+
+
 @njit(**_JIT)
-def finish_all(family, deg, W, convert, PRM, P3, NV, counts, ROWS, MASK, SX, SZ, todo, lo, hi,
-               eps_auto, eps_user, k_eps, precision, mad_to_sigma, max_gap, min_points, iters,
-               xtol, inlier, burr, distance, st_out, eps_out, sigma_out, longest_out, nb_out,
-               r2_out):
-    """:func:`finish` of the profiles ``i`` in ``[lo, hi)`` with ``todo[i]``: model ``PRM[i]``
-    (``convert[i]``: made from the kernel vector ``W[i]`` first, :func:`prm_from_kernel`),
-    points ``P3[i, :NV[i]]`` of ``counts[i]`` rows (rows ``ROWS[i]`` when some were dropped),
-    inliers ``MASK[i, :NV[i]]``, sensor ``(SX[i], SZ[i])``: rows of ``inlier``, ``burr`` and
-    ``distance`` written (``distance`` comes in uninitialised: every row of the range is
-    written, NaN where there is no distance), the scalars into the ``*_out`` arrays."""
-    for i in range(lo, hi):
-        nv = NV[i]
-        dense = nv == counts[i]
-        drow = distance[i]
-        if not (todo[i] and dense):
-            drow[:] = np.nan
-        if not todo[i]:
-            continue
-        if convert[i]:
-            prm_from_kernel(family, deg, W[i], PRM[i])
-        st, e, sg, lg, nb, rr = finish(family, deg, PRM[i], P3[i], nv, ROWS[i], dense,
-                                       MASK[i, :nv], SX[i], SZ[i], eps_auto, eps_user, k_eps,
-                                       precision, mad_to_sigma, max_gap, min_points, iters, xtol,
-                                       inlier[i], burr[i], drow)
-        if dense:
-            if st == OK:
-                drow[nv:] = np.nan
+def prm_from_kernels(family, deg, W, which, prm):
+    """:func:`prm_from_kernel` of the rows ``which`` of ``W`` into the same rows of ``prm``."""
+    for k in range(which.shape[0]):
+        i = which[k]
+        prm_from_kernel(family, deg, W[i], prm[i])
+
+
+@njit(**_JIT)
+def normals_at(curve, prm, packed, dist, which, point, out):
+    """``out[k]``: the model's own unit normal (``model.normal``) at the foot of point
+    ``point[k]`` of profile ``which[k]``: a line's ``(cos phi, sin phi)``, a circle's unit vector
+    from the centre (+z at the centre itself), a polynomial's ``(-f', 1) / |.|`` at the point's
+    foot x (``dist.xfoot``)."""
+    for k in range(which.shape[0]):
+        i = which[k]
+        j = point[k]
+        p = prm[i]
+        if curve.family == KERNEL_LINE:
+            out[k, 0] = p[0]
+            out[k, 1] = p[1]
+        elif curve.family == KERNEL_CIRCLE:
+            dx = packed.P[i, j, 0] - p[0]
+            dz = packed.P[i, j, 1] - p[1]
+            rho = math.hypot(dx, dz)
+            if rho > 0:
+                out[k, 0] = dx / rho
+                out[k, 1] = dz / rho
             else:
-                drow[:] = np.nan
-        st_out[i] = st
-        eps_out[i] = e
-        sigma_out[i] = sg
-        longest_out[i] = lg
-        nb_out[i] = nb
-        r2_out[i] = rr
+                out[k, 0] = 0.0
+                out[k, 1] = 1.0
+        else:
+            pl = _poly(p, curve.deg)
+            f1 = _horner(pl.c1, pl.deg, (dist.xfoot[i, j] - pl.x0) / pl.scale)
+            norm = math.sqrt(1.0 + f1 * f1)
+            out[k, 0] = -f1 / norm
+            out[k, 1] = 1.0 / norm

@@ -1,5 +1,7 @@
-"""What the engine returns per profile (:class:`ProfileResult`, or :class:`ProfileFailure` with the
-reason) and the command line's per-profile JSON (:data:`JSON_KEYS`, deterministic rounding).
+"""What the engine returns: a :class:`ScanResult` of arrays (a batch's ``(N, M)`` masks and
+distances, per-profile arrays, the burr segments as a table), from which a :class:`ProfileResult`
+(or a :class:`ProfileFailure` with the reason) is built on demand, with the command line's
+per-profile JSON (:data:`JSON_KEYS`, deterministic rounding).
 """
 from __future__ import annotations
 
@@ -8,7 +10,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ['ProfileResult', 'ProfileFailure', 'JSON_KEYS']
+from deburr_lab.burrs import BurrResult
+from deburr_lab.toolpath.cutter import cutter_path
+
+__all__ = ['ScanResult', 'ProfileResult', 'ProfileFailure', 'JSON_KEYS', 'round_mm', 'round_sig']
 
 
 #: Keys of the per-profile JSON, in output order (the command line's contract).
@@ -19,18 +24,209 @@ JSON_KEYS = ("model", "params", "r2", "eps_mm", "n_points", "n_valid", "iteratio
 # noise, and it makes the JSON byte-stable across platforms; parameters keep 12 significant digits
 # (polynomial coefficients of high order are tiny); p-values keep 6 significant digits.
 MM_DIGITS = 6
+PARAM_DIGITS = 12
+PVALUE_DIGITS = 6
+
 
 def round_mm(v):
     v = float(v)
     return round(v, MM_DIGITS) if math.isfinite(v) else None
 
+
 def round_sig(v, digits):
     v = float(v)
     return float(f"{v:.{digits}g}") if math.isfinite(v) else None
 
+
 @dataclass(frozen=True, repr=False)
+class ScanResult:
+    """Every profile of a batch, as arrays (the engine's output; :func:`deburr_lab.engine.run`).
+
+    Attributes
+    ----------
+    batch : Batch
+        The input (rows, gathered points).
+    requested : str
+        The model asked for (a family or ``"auto"``).
+    options : Options
+    model : (N,) str array
+        The family fitted per profile ("" where there is no model).
+    reason : tuple of (str or None)
+        Why a profile has no model (None where it has one).
+    ok : (N,) bool
+        The profile has a model, distances and burrs.
+    iterations : (N,) int
+    inlier, burr, spikes : (N, M) bool
+        Per input row (False outside a profile's rows and at dropouts).
+    distance : (N, M) float
+        Oriented distance to the model, mm, + on the sensor side (NaN where undefined).
+    found : burrs.BurrArrays
+        The burr stage (epsilon, sigma, test, segments) on the packed points.
+    r2 : (N,) float
+    sign : (N,) int
+        The factor that turned the model's residuals to the sensor side (0 without a model).
+    sensor : (N, 2) float
+    packed_distance : (N, M) float
+        The distances of each profile's valid points, packed (the burr stage's input).
+    backends : dict
+        Family -> the backend that fitted it (models and fit results on demand).
+    selections : dict
+        Profile -> the model selection of ``model="auto"``.
+    """
+
+    batch: object
+    requested: str
+    options: object
+    model: np.ndarray
+    reason: tuple
+    ok: np.ndarray
+    iterations: np.ndarray
+    inlier: np.ndarray
+    burr: np.ndarray
+    spikes: np.ndarray
+    distance: np.ndarray
+    found: object
+    r2: np.ndarray
+    sign: np.ndarray
+    sensor: np.ndarray
+    packed_distance: np.ndarray
+    backends: dict
+    selections: dict = field(default_factory=dict)
+    _cache: dict = field(default_factory=dict, compare=False)
+
+    def __len__(self):
+        return len(self.batch)
+
+    def __iter__(self):
+        return (self.profile(i) for i in range(len(self)))
+
+    def __getitem__(self, i):
+        return self.profile(int(i))
+
+    def __repr__(self):
+        return (f"ScanResult(profiles={len(self)}, fitted={int(self.ok.sum())}, "
+                f"model={self.requested!r}, burr_segments={len(self.found.segments)})")
+
+    # ------------------------------------------------------------------ per profile
+    def profile(self, i):
+        """Profile ``i``: a :class:`ProfileResult`, or a :class:`ProfileFailure` with the reason."""
+        b = self.batch
+        if not self.ok[i]:
+            return ProfileFailure(message=self.reason[i], n_points=int(b.n_points[i]),
+                                  n_valid=int(b.n_valid[i]), profile_id=int(b.ids[i]),
+                                  requested=self.requested_of(i))
+        return ProfileResult(self, i)
+
+    def requested_of(self, i):
+        """The model asked for on profile ``i``."""
+        return self.requested if isinstance(self.requested, str) else self.requested[i]
+
+    def tracking(self):
+        """``{family: {"warm": n, "cold": n}}``: fits started from the previous profile's model
+        of the family, and from scratch."""
+        return {name: b.tracking() for name, b in self.backends.items()}
+
+    def failures(self):
+        """``[(profile index, reason)]`` of the profiles without a model, in order."""
+        return [(i, self.reason[i]) for i in np.flatnonzero(~self.ok).tolist()]
+
+    def model_of(self, i):
+        """The fitted model object of profile ``i`` (built on demand)."""
+        key = ("model", i)
+        if key not in self._cache:
+            self._cache[key] = self.backends[self.model[i]].model(i, self.batch)
+        return self._cache[key]
+
+    def fit_of(self, i):
+        """The robust fit of profile ``i`` (``RansacResult`` or ``CornerResult``)."""
+        return self.backends[self.model[i]].result(i)
+
+    def vertex_of(self, i):
+        """The model's vertex ``(x, z)`` (a corner) or None."""
+        return self.backends[self.model[i]].vertex(i, self.batch)
+
+    def segments_of(self, i):
+        """The :class:`~deburr_lab.burrs.BurrSegment` tuple of profile ``i`` (rows of its own)."""
+        return self.found.segment_list(i, self.batch.local_rows(i))
+
+    def row_slice(self, arr, i):
+        """Profile ``i``'s rows of an ``(N, M)`` row array (its region's rows, for a region)."""
+        b = self.batch
+        if b.region is None:
+            return arr[i, : int(b.counts[i])]
+        return arr[i, b.rows_of(i)]
+
+    def burrs_of(self, i):
+        """The :class:`~deburr_lab.burrs.BurrResult` of profile ``i``."""
+        f = self.found
+        return BurrResult(mask=self.row_slice(self.burr, i).copy(),
+                          spikes=self.row_slice(self.spikes, i).copy(),
+                          distance=self.row_slice(self.distance, i).copy(),
+                          segments=self.segments_of(i), eps=float(f.eps[i]),
+                          eps_rule=self._eps_rule(), sigma=float(f.sigma[i]),
+                          sign=int(self.sign[i]), sensor=self.sensor_of(i), test=f.test(i))
+
+    def _eps_rule(self):
+        from deburr_lab.burrs import eps_rule
+
+        return eps_rule(self.options.eps)
+
+    def sensor_of(self, i):
+        return (float(self.sensor[i, 0]), float(self.sensor[i, 1]))
+
+    def toolpath_of(self, i):
+        """The cutter path of profile ``i`` (:func:`deburr_lab.toolpath.cutter_path` over its
+        burr segments, or the whole contour with ``options.whole``); computed once."""
+        key = ("toolpath", i)
+        path = self._cache.get(key)
+        if path is None:
+            o = self.options
+            sl = self.found.segments.rows_of(i)
+            t = self.found.segments
+            ranges = list(zip(t.x_start[sl].tolist(), t.x_end[sl].tolist()))
+            path = cutter_path(self.model_of(i), sensor=self.sensor_of(i),
+                               radius=float(o.tool_radius), step=o.step, mode=o.mode,
+                               x_ranges=ranges, lead=o.lead, whole=o.whole,
+                               points=self.batch.points_of(i), sign=int(self.sign[i]),
+                               feet=self._feet(i) if (ranges or o.whole) else None)
+            self._cache[key] = path
+        return path
+
+    def _feet(self, i):
+        """Foot points of profile ``i``'s valid points when its backend has them cheaply."""
+        backend = self.backends[self.model[i]]
+        if not hasattr(backend, "prm"):
+            return None
+        nv = int(self.batch.n_valid[i])
+        return backend.feet(self.batch, [i], self.packed_distance)[0, :nv]
+
+    # ------------------------------------------------------------------ arrays
+    def arrays(self):
+        """The ``scan --npz`` arrays: ``profile``, ``inlier``, ``burr``, ``distance_mm`` (N, M;
+        rounded to 1 nm), per profile ``model``, ``r2``, ``eps_mm``, ``iterations``,
+        ``burr_present``, ``pvalue``, ``n_burrs`` and ``reason`` ("" where fitted, else why
+        the profile has no model)."""
+        ok = self.ok
+        f = self.found
+        n = len(self)
+        model = np.full(n, "", dtype="<U12")
+        model[ok] = self.model[ok]
+        r2 = np.where(ok, self.r2, np.nan)
+        eps = np.where(ok, f.eps, np.nan)
+        pvalue = np.where(ok, f.pvalue, np.nan)
+        reason = np.array(["" if r is None else r for r in self.reason], dtype=str) if n else \
+            np.zeros(0, dtype="<U1")
+        return {"profile": np.asarray(self.batch.ids, dtype=np.int64), "inlier": self.inlier,
+                "burr": self.burr, "distance_mm": np.round(self.distance, MM_DIGITS),
+                "model": model, "r2": r2, "eps_mm": eps,
+                "iterations": np.where(ok, self.iterations, 0).astype(np.int64),
+                "burr_present": f.present & ok, "pvalue": pvalue,
+                "n_burrs": np.where(ok, f.n_burrs, 0).astype(np.int64), "reason": reason}
+
+
 class ProfileResult:
-    """Everything the pipeline found on one profile.
+    """Everything the engine found on one profile (a view of a :class:`ScanResult` row; the
+    objects are built when first asked for).
 
     Attributes
     ----------
@@ -40,7 +236,7 @@ class ProfileResult:
         The fitted nominal boundary.
     fit : RansacResult or CornerResult
         The robust fit (``iterations``, ``threshold``...). ``model`` may differ from ``fit.model``
-        for the numpy-path families: the pipeline polishes it by least squares on the consensus
+        for the numpy-path families: the engine polishes it by least squares on the consensus
         set (kept only when the MSAC cost drops).
     inlier : (M,) bool
         Points within the fit's threshold of ``model``, per input row (False at dropouts).
@@ -60,34 +256,47 @@ class ProfileResult:
     source : str or None
     """
 
-    model_name: str
-    model: object
-    fit: object
-    inlier: np.ndarray
-    r2: float
-    burrs: object
-    toolpath: object
-    corner: tuple | None
-    n_points: int
-    n_valid: int
-    sensor: tuple
-    requested: str
-    selection: object = field(default=None)
-    profile_id: int | None = None
-    source: str | None = None
+    __slots__ = ("_scan", "_i", "_burrs")
+
+    def __init__(self, scan, i):
+        self._scan = scan
+        self._i = int(i)
+        self._burrs = None
+
+    model_name = property(lambda self: str(self._scan.model[self._i]))
+    model = property(lambda self: self._scan.model_of(self._i))
+    fit = property(lambda self: self._scan.fit_of(self._i))
+    inlier = property(lambda self: self._scan.row_slice(self._scan.inlier, self._i).copy())
+    r2 = property(lambda self: float(self._scan.r2[self._i]))
+    toolpath = property(lambda self: self._scan.toolpath_of(self._i))
+    corner = property(lambda self: self._scan.vertex_of(self._i))
+    n_points = property(lambda self: int(self._scan.batch.n_points[self._i]))
+    n_valid = property(lambda self: int(self._scan.batch.n_valid[self._i]))
+    sensor = property(lambda self: self._scan.sensor_of(self._i))
+    requested = property(lambda self: self._scan.requested_of(self._i))
+    selection = property(lambda self: self._scan.selections.get(self._i))
+    profile_id = property(lambda self: int(self._scan.batch.ids[self._i]))
+    source = property(lambda self: self._scan.batch.source)
+
+    @property
+    def burrs(self):
+        if self._burrs is None:
+            self._burrs = self._scan.burrs_of(self._i)
+        return self._burrs
 
     @property
     def iterations(self):
-        return int(getattr(self.fit, "iterations", 0))
+        return int(self._scan.iterations[self._i])
 
     @property
     def burr_present(self):
-        return bool(self.burrs.test.burr_present)
+        return bool(self._scan.found.present[self._i])
 
     def __repr__(self):
+        f, i = self._scan.found, self._i
         return (f"ProfileResult(model={self.model_name!r}, n_valid={self.n_valid}/{self.n_points}, "
-                f"r2={self.r2:.6f}, eps={self.burrs.eps:.4g}, burrs={len(self.burrs.segments)}, "
-                f"burr_present={self.burr_present}, pvalue={self.burrs.test.pvalue:.3g}, "
+                f"r2={self.r2:.6f}, eps={float(f.eps[i]):.4g}, burrs={int(f.n_burrs[i])}, "
+                f"burr_present={self.burr_present}, pvalue={float(f.pvalue[i]):.3g}, "
                 f"poses={len(self.toolpath)})")
 
     def to_json_dict(self):
@@ -95,7 +304,7 @@ class ProfileResult:
         b = self.burrs
         return {
             "model": self.model_name,
-            "params": {k: round_sig(v, 12) for k, v in self.model.params.items()},
+            "params": {k: round_sig(v, PARAM_DIGITS) for k, v in self.model.params.items()},
             "r2": round_mm(self.r2),
             "eps_mm": round_mm(b.eps),
             "n_points": int(self.n_points),
@@ -108,10 +317,11 @@ class ProfileResult:
             "corner": None if self.corner is None else [round_mm(v) for v in self.corner],
             "toolpath": self.toolpath.to_list(MM_DIGITS),
             "burr_present": bool(b.test.burr_present),
-            "pvalue": round_sig(b.test.pvalue, 6),
+            "pvalue": round_sig(b.test.pvalue, PVALUE_DIGITS),
         }
 
     to_dict = to_json_dict
+
 
 @dataclass(frozen=True)
 class ProfileFailure:
@@ -124,6 +334,11 @@ class ProfileFailure:
     requested: str | None = None
 
     burr_present = False
+
+    @property
+    def reason(self):
+        """Why the profile has no model (the same as ``message``)."""
+        return self.message
 
     def to_json_dict(self):
         """Same keys as :meth:`ProfileResult.to_json_dict` (empty/null values) plus ``error``."""

@@ -154,6 +154,13 @@ class TrackResult:
     def __len__(self):
         return int(self.counts.shape[0])
 
+    @property
+    def kernel(self):
+        """``(S, W)`` the compiled kernel's parameter vectors per section (the absolute
+        parameters, then the inliers' extent; NaN where the fit failed): what the models are
+        built from, and what the engine's compiled residuals read."""
+        return self._kernel
+
     def __repr__(self):
         return (f"TrackResult({self.family}, sections={len(self)}, ok={int(self.success.sum())}, "
                 f"cold={int(self.cold.sum())}, mean iterations={float(self.iterations.mean()):.2f}, "

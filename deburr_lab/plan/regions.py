@@ -32,11 +32,12 @@ import numpy as np
 
 from deburr_lab import models
 from deburr_lab.errors import PlanError
+from deburr_lab.toolpath.path import DEFAULT_RADIUS
 
 __all__ = ['Region', 'RegionPlan', 'load_plan', 'save_plan', 'plan_from_dict', 'plan_from_section', 'validate', 'region_masks', 'AUTO']
 
 
-AUTO = "auto"
+AUTO = models.AUTO
 
 # Keys a region may carry in a plan file; anything else is a typo worth an error.
 _REGION_KEYS = ("name", "x_min", "x_max", "segment", "model", "threshold", "eps", "sensor",
@@ -44,8 +45,8 @@ _REGION_KEYS = ("name", "x_min", "x_max", "segment", "model", "threshold", "eps"
 
 _PLAN_KEYS = ("name", "regions", "defaults", "section", "notes")
 
-# Default cutter: the paper's verification used a 6 mm four-edge end mill (Sec. 3).
-DEFAULT_TOOL_RADIUS = 3.0
+# Default cutter: the paper's 6 mm end mill (deburr_lab.toolpath.DEFAULT_RADIUS).
+DEFAULT_TOOL_RADIUS = DEFAULT_RADIUS
 
 @dataclass(frozen=True)
 class Region:

@@ -31,20 +31,36 @@ from deburr_lab.toolpath.geometry import (
     dense_nominal,
     finite_rows,
     is_corner,
+    is_straight,
     perp,
     polyline_distance,
     ray_distance,
     resample,
     snap,
 )
-from deburr_lab.toolpath.path import TOL, ToolPath
+from deburr_lab.toolpath.path import (
+    DEFAULT_LEAD,
+    DEFAULT_RADIUS,
+    DEFAULT_STEP,
+    MODES,
+    TOL,
+    ToolPath,
+)
 
-__all__ = ['cutter_path']
+__all__ = ['cutter_path', 'offset']
 
 
-def _contour_feet(model, points, step):
-    """Points on the visible contour every ``step`` mm of arc length, and its dense polyline."""
-    feet = np.asarray(model.project(points), dtype=float)
+def offset(feet, normals, radius, mode):
+    """The cutter on contact points (Fig. 7): ``(tcp, centres)`` (K, 2) for ``feet`` and unit
+    ``normals`` (K, 2) towards the sensor - the centre ``foot + r n``; the tool point the centre
+    (``mode="flank"``) or the contact point itself (``"end"``)."""
+    centres = feet + radius * normals
+    return (centres if mode == "flank" else feet), centres
+
+def _contour_feet(model, points, step, feet=None):
+    """Points on the visible contour every ``step`` mm of arc length, and its dense polyline
+    (``feet``: the projections of ``points``, when the caller has them)."""
+    feet = np.asarray(model.project(points) if feet is None else feet, dtype=float)
     feet = finite_rows(feet)
     if len(feet) == 0:
         raise DataError(None, "the model does not project the profile points onto a contour")
@@ -106,8 +122,9 @@ def _corner_path(model, sign, points, radius, step):
         np.abs(np.diff(normals, axis=0)) > 1e-12, axis=1)
     return feet[keep], normals[keep]
 
-def cutter_path(model, *, sensor, radius=3.0, step=0.1, mode="flank", x_ranges=None, lead=1.0,
-                whole=False, points=None, tol=TOL):
+def cutter_path(model, *, sensor, radius=DEFAULT_RADIUS, step=DEFAULT_STEP, mode="flank",
+                x_ranges=None, lead=DEFAULT_LEAD, whole=False, points=None, tol=TOL, sign=None,
+                feet=None):
     """Place the cutter along the nominal contour (Fig. 7).
 
     Parameters
@@ -133,6 +150,10 @@ def cutter_path(model, *, sensor, radius=3.0, step=0.1, mode="flank", x_ranges=N
         model's own ``evaluate()`` range).
     tol : float, optional
         Gouge tolerance, mm.
+    sign : {+1, -1}, optional
+        :func:`deburr_lab.burrs.orientation` of the model and sensor, when the caller has it.
+    feet : (N, 2) array, optional
+        ``model.project(points)``, when the caller has it (the engine's compiled foot points).
 
     Returns
     -------
@@ -140,14 +161,14 @@ def cutter_path(model, *, sensor, radius=3.0, step=0.1, mode="flank", x_ranges=N
         Empty (0 poses) when there is nothing to cut.
     """
 
-    if mode not in ("flank", "end"):
+    if mode not in MODES:
         raise ValueError(f"mode must be 'flank' or 'end', got {mode!r}")
     if not (radius > 0 and step > 0 and lead >= 0):
         raise ValueError(f"need radius > 0, step > 0, lead >= 0 (got {radius}, {step}, {lead})")
     if not whole and not x_ranges:
         empty = np.empty((0, 2))
         return ToolPath(np.empty((0, 4)), empty, empty, mode, float(radius), float(step), 0, None)
-    sign = orientation(model, sensor)
+    sign = orientation(model, sensor) if sign is None else int(sign)
     if points is None:
         points = np.asarray(model.evaluate(), dtype=float)
     points = np.asarray(points, dtype=float)
@@ -157,7 +178,8 @@ def cutter_path(model, *, sensor, radius=3.0, step=0.1, mode="flank", x_ranges=N
         feet, normals = _corner_path(model, sign, points, radius, step)
         extent = (float(points[:, 0].min()), float(points[:, 0].max())) if len(points) else None
     else:
-        feet, dense, extent = _contour_feet(model, points, step)
+        feet, dense, extent = _contour_feet(model, points, step,
+                                            None if feet is None else finite_rows(feet))
         normals = _oriented_normals(model, feet, sign)
     if not whole and len(feet):
         keep = np.zeros(len(feet), dtype=bool)
@@ -165,14 +187,13 @@ def cutter_path(model, *, sensor, radius=3.0, step=0.1, mode="flank", x_ranges=N
             lo, hi = sorted((float(lo), float(hi)))
             keep |= (feet[:, 0] >= lo - lead - 1e-9) & (feet[:, 0] <= hi + lead + 1e-9)
         feet, normals = feet[keep], normals[keep]
-    centres = feet + radius * normals
+    tcp, centres = offset(feet, normals, radius, mode)
     clipped = 0
     if dense is not None and len(centres):
         clearance = (np.abs(np.asarray(model.residuals(centres), dtype=float))
-                     if getattr(model, "name", None) == "line" else polyline_distance(centres, dense))
+                     if is_straight(model) else polyline_distance(centres, dense))
         fine = clearance >= radius - tol
         clipped = int((~fine).sum())
-        feet, normals, centres = feet[fine], normals[fine], centres[fine]
-    tcp = centres if mode == "flank" else feet
+        feet, normals, centres, tcp = feet[fine], normals[fine], centres[fine], tcp[fine]
     return ToolPath(points=np.column_stack([tcp, normals]), feet=feet, centres=centres, mode=mode,
                     radius=float(radius), step=float(step), clipped=clipped, x_extent=extent)

@@ -8,6 +8,7 @@ import math
 import numpy as np
 
 from deburr_lab.errors import DataError
+from deburr_lab.models.base import Capabilities
 
 
 def unit(v):
@@ -17,8 +18,16 @@ def unit(v):
 def perp(d):
     return np.array([-d[1], d[0]])
 
+def capabilities(model):
+    """The model's :class:`~deburr_lab.models.Capabilities` (the defaults for a duck-typed model)."""
+    return getattr(model, "capabilities", None) or Capabilities()
+
 def is_corner(model):
-    return getattr(model, "name", None) == "corner"
+    """The cutter is placed exactly around the model's vertex (``capabilities.cutter``)."""
+    return capabilities(model).cutter == "corner"
+
+def is_straight(model):
+    return capabilities(model).straight
 
 def corner_geometry(model):
     p = model.params
@@ -84,7 +93,7 @@ def dense_nominal(model, x_range, near=None):
         if near is None or len(near) == 0:
             return poly
         probe_near = near[np.linspace(0, len(near) - 1, min(len(near), 64)).astype(int)]
-        if getattr(model, "name", None) == "line":
+        if is_straight(model):
             # A line's polyline is one straight segment: the distance to its end points' segment
             # is the distance to the polyline (to ~1e-16 mm), without a 64 x n vertex search.
             d = point_segment_distance(probe_near, poly[:1], poly[-1:])
@@ -101,7 +110,7 @@ def distance_to(model, points, x_range=None):
     if is_corner(model):
         vertex, d1, d2 = corner_geometry(model)
         return np.minimum(ray_distance(points, vertex, d1), ray_distance(points, vertex, d2))
-    if getattr(model, "name", None) == "line" and x_range is None:
+    if is_straight(model) and x_range is None:
         return np.abs(np.asarray(model.residuals(points), dtype=float))
     if x_range is None:
         x_range = getattr(model, "x_range", None)
@@ -139,6 +148,6 @@ def projected_polyline(model, points, step):
 
 def snap(model, pts):
     """Points a chord's sagitta off the curve, put back on it (a polynomial exactly at z = f(x))."""
-    if callable(model) and getattr(model, "name", "").startswith("poly"):
+    if callable(model) and capabilities(model).graph:
         return np.column_stack([pts[:, 0], model(pts[:, 0])])
     return np.asarray(model.project(pts), dtype=float)

@@ -6,8 +6,17 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ['ToolPath', 'TOL']
+__all__ = ['ToolPath', 'TOL', 'DEFAULT_RADIUS', 'DEFAULT_STEP', 'DEFAULT_LEAD', 'MODES']
 
+
+# The cutter: the paper's verification used a 6 mm four-edge end mill (Sec. 3), radius 3 mm; poses
+# every 0.1 mm of contour, from 1 mm before a burr to 1 mm after it (lead-in and lead-out).
+DEFAULT_RADIUS = 3.0
+DEFAULT_STEP = 0.1
+DEFAULT_LEAD = 1.0
+# Cutter placements (Fig. 7): the flank on the contour (axis along the path) or the end (axis
+# along the normal).
+MODES = ("flank", "end")
 
 # Clearance tolerance, mm: 1 um, the acceptance criterion of the cutter placement; far above the
 # ~1e-12 mm round-off of the offsets and above the model projections' convergence tolerance.

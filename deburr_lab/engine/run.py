@@ -1,0 +1,165 @@
+"""The engine: a batch of profiles through every stage, each stage once, for every family.
+
+:func:`run` takes a :class:`~deburr_lab.engine.batch.Batch` (a scan, a plan region's rows of a
+scan, a sweep, one profile) and returns a :class:`~deburr_lab.engine.results.ScanResult`:
+
+1. the family of each profile: the one asked for, or ``"auto"``:
+   :func:`deburr_lab.engine.auto.select_family` per profile; profiles that cannot be fitted (no
+   points, too few) get their reason here;
+2. the fit, family by family, each profile in order, tracked (the backend of the family, chosen
+   by :func:`~deburr_lab.engine.backends.backend_for` from the model's capabilities);
+3. the side of the sensor and the oriented distances (the backend);
+4. epsilon, the burr chains, segments and test of every fitted profile at once
+   (:func:`deburr_lab.burrs.find_burrs`), the segments' areas from the backend's foot points;
+5. r2 (the backend) and the rows of the ``(N, M)`` outputs.
+
+The cutter path (:func:`deburr_lab.toolpath.cutter_path`) is placed per profile when asked for
+(``ScanResult.toolpath_of``, the JSON, ``ProfileResult.toolpath``): the NPZ does not carry it.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from deburr_lab.burrs import find_burrs, segment_areas
+from deburr_lab.engine import _kernels as K
+from deburr_lab.engine.auto import AUTO_MIN_POINTS, select_family
+from deburr_lab.engine.backends import FitState, backend_for, min_points_for
+from deburr_lab.engine.options import Options, check_model_name
+from deburr_lab.engine.results import ScanResult
+from deburr_lab.errors import DataError
+from deburr_lab.models import AUTO, get_model
+from deburr_lab.seeds import Seeds, profile_seeds
+
+__all__ = ["run"]
+
+
+def run(batch, model="line", *, options=None, seeds=None, track=True, tracker=None,
+        progress=None):
+    """Every stage of the engine on a batch of profiles (see the module docstring).
+
+    Parameters
+    ----------
+    batch : Batch
+    model : str
+        A family of :data:`deburr_lab.models.MODELS`, or ``"auto"``.
+    options : Options, optional
+        Epsilon, sensor, threshold, probability, cutter.
+    seeds : Seeds, optional
+        Per-profile seeds (default: :func:`profile_seeds` of fresh entropy).
+    track : bool
+        Start each profile's fit from the previous profile's model of its family.
+    tracker : deburr_lab.fit.Tracker, optional
+        A tracker carried over from earlier calls (one profile at a time, as a caller that
+        fits section by section keeps it); the family's fits go through it.
+    progress : bool or None
+        A tqdm bar over the profiles on stderr (None: only on a terminal and for more than 20).
+
+    Returns
+    -------
+    ScanResult
+    """
+    from tqdm import tqdm
+
+    source = batch.source
+    n, m = len(batch), batch.width
+    if isinstance(model, str) or not hasattr(model, "__len__"):
+        requested = check_model_name(model, source)
+    else:
+        if len(model) != n:
+            raise DataError(source, f"need one model per profile ({n}), got {len(model)}")
+        requested = tuple(check_model_name(name, source) for name in model)
+        if len(set(requested)) == 1 and n:
+            requested = requested[0]
+    options = Options() if options is None else options
+    seeds = Seeds.ints(profile_seeds(None, n)) if seeds is None else seeds
+    disable = (not progress) if progress is not None else (None if n > 20 else True)
+    with tqdm(total=n, disable=disable, unit="profile", leave=False) as bar:
+        state = FitState(n, m)
+        names, selections = _families(batch, requested, options, seeds, state, bar)
+        backends, members = {}, {}
+        for name in dict.fromkeys(x for x in names if x):
+            index = np.flatnonzero(names == name)
+            backend = backend_for(get_model(name))
+            if tracker is not None and getattr(tracker, "family", None) in (None, name):
+                backend.tracker = tracker
+            backend.fit(batch, index, options, seeds, state, track=track)
+            backends[name], members[name] = backend, index
+            if not isinstance(requested, str) or requested != AUTO:
+                bar.update(index.size)
+        return _finish(batch, requested, options, state, names, selections, backends, members)
+
+
+def _families(batch, requested, options, seeds, state, bar):
+    """The family of each profile ("" where it cannot be fitted, the reason in ``state``)."""
+    n = len(batch)
+    names = np.full(n, "", dtype=object)
+    selections = {}
+    nv, n_points = batch.n_valid, batch.n_points
+    for i in np.flatnonzero((n_points == 0) | (nv == 0)).tolist():
+        state.fail(i, "the profile has no points" if n_points[i] == 0 else
+                   f"all {int(n_points[i])} points are dropouts")
+    eligible = (n_points > 0) & (nv > 0)
+    wanted = np.array(requested if isinstance(requested, tuple) else [requested] * n,
+                      dtype=object)
+    auto = wanted == AUTO
+    if auto.any():
+        few = eligible & auto & (nv < AUTO_MIN_POINTS)
+        for i in np.flatnonzero(few).tolist():
+            state.fail(i, f"only {int(nv[i])} valid points: model 'auto' needs at least "
+                          f"{AUTO_MIN_POINTS}")
+        for i in np.flatnonzero(eligible & auto & ~few).tolist():
+            try:
+                name, selections[i] = select_family(
+                    batch.points_of(i), batch.source, options.threshold, options.probability,
+                    seeds.rng(i))
+            except DataError as err:
+                state.fail(i, err.message)
+            else:
+                names[i] = name
+            bar.update(1)
+    names[eligible & ~auto] = wanted[eligible & ~auto]
+    for name in dict.fromkeys(x for x in names if x):
+        need = min_points_for(get_model(name))
+        for i in np.flatnonzero((names == name) & (nv < need)).tolist():
+            state.fail(i, f"only {int(nv[i])} valid points: model {name!r} needs at least {need}")
+            names[i] = ""
+    return names, selections
+
+
+def _finish(batch, requested, options, state, names, selections, backends, members):
+    """Stages 3-5: distances, burrs, r2, the rows."""
+    n, m = len(batch), batch.width
+    sensor = batch.default_sensor.copy() if options.sensor is None else \
+        np.tile(np.asarray(options.sensor, dtype=np.float64), (n, 1))
+    d = np.full((n, m), np.nan)
+    xfoot = np.empty((n, m))
+    sign = np.zeros(n, dtype=np.int8)
+    for name, backend in backends.items():
+        index = members[name]
+        s, status = backend.distances(batch, index, sensor, d, xfoot, state)
+        sign[index] = s[index]
+        for i in index[status[index] == K.SENSOR_ON_BOUNDARY].tolist():
+            state.fail(i, f"sensor {(float(sensor[i, 0]), float(sensor[i, 1]))} lies on the "
+                          "fitted boundary: its side is undefined")
+    ok = state.ok.copy()
+    nv = np.where(ok, batch.n_valid, 0)
+    found = find_burrs(d, batch.points[:, :, 0], nv, state.flags, options.eps_value)
+    table = found.segments
+    for name, backend in backends.items():
+        which = np.intersect1d(members[name], table.profile)
+        if which.size:
+            segment_areas(table, d, backend.feet(batch, which, d), profiles=which)
+    r2 = np.full(n, np.nan)
+    for name, backend in backends.items():
+        index = members[name]
+        r2[index] = backend.r2(batch, index, state, d)[index]
+    rows = K.Rows(np.zeros((n, m), dtype=bool), np.zeros((n, m), dtype=bool),
+                  np.zeros((n, m), dtype=bool), np.empty((n, m)))
+    K.scatter_rows(found.flags, d, batch.rows, K.Packed(batch.points, batch.n_valid, ok), rows)
+    model = np.where(ok, names, "").astype("<U12")
+    return ScanResult(batch=batch, requested=requested, options=options, model=model,
+                      reason=tuple(None if ok[i] else state.reason[i] for i in range(n)), ok=ok,
+                      iterations=np.where(ok, state.iterations, 0), inlier=rows.inlier,
+                      burr=rows.burr, spikes=rows.spike, distance=rows.distance, found=found,
+                      r2=np.where(ok, r2, np.nan), sign=np.where(ok, sign, 0), sensor=sensor,
+                      packed_distance=d, backends=backends, selections=selections)
