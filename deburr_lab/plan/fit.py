@@ -1,29 +1,35 @@
-"""Fitting a profile or a scan with a region plan: region k of a profile is the engine's
-:func:`~deburr_lab.engine.process_profile` on its rows (its own model, threshold, epsilon, sensor and
+"""Fitting a profile or a scan with a region plan: region k of every profile is one masked batch
+through the engine (:func:`deburr_lab.engine.run`: its own model, threshold, epsilon, sensor and
 cutter), tracked from profile to profile; the results keep the per-row JSON/NPZ contract.
+
+Region ``k`` of profile ``i`` of a scan is seeded with ``default_rng(rng).spawn(n)[i]``'s child
+``k`` (:meth:`deburr_lab.seeds.Seeds.split`), exactly as fitting each profile with
+:func:`fit_with_plan` would.
 """
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from deburr_lab.engine.profile import process_profile
+from deburr_lab.engine.batch import Batch
+from deburr_lab.engine.options import Options
+from deburr_lab.engine.run import run
+from deburr_lab.engine.serialize import round_mm_array
 from deburr_lab.errors import DataError, PlanError
 from deburr_lab.plan.regions import RegionPlan, region_masks
+from deburr_lab.seeds import Seeds
 
 __all__ = ['RegionResult', 'PlanResult', 'ScanPlanResult', 'fit_with_plan', 'fit_scan_with_plan']
 
 
-def _region_kwargs(region):
-    """Keyword arguments of ``pipeline.process_profile`` for one region (None = pipeline default)."""
-    kwargs = {"model": region.model, "eps": region.eps, "tool_radius": region.tool_radius}
-    if region.threshold is not None:
-        kwargs["threshold"] = region.threshold
-    if region.sensor is not None:
-        kwargs["sensor"] = tuple(region.sensor)
-    return kwargs
+def _region_options(region):
+    """The engine's options for one region (None = the engine's default)."""
+    return Options(eps=region.eps, sensor=None if region.sensor is None else tuple(region.sensor),
+                   threshold=region.threshold, tool_radius=region.tool_radius)
+
 
 def _nan_to_none(value):
     if value is None:
@@ -31,7 +37,47 @@ def _nan_to_none(value):
     value = float(value)
     return value if math.isfinite(value) else None
 
-@dataclass(frozen=True)
+
+def _failed_summary(region, lo, hi, n_points, n_valid, message):
+    return {"name": region.name, "x_min": lo, "x_max": hi, "model": region.model, "params": {},
+            "r2": None, "eps_mm": None, "iterations": 0, "n_points": int(n_points),
+            "n_valid": int(n_valid), "burr_present": False, "pvalue": None, "burrs": [],
+            "corner": None, "toolpath": [], "error": message}
+
+
+class _Fitted:
+    """Every region of every profile: one engine result per region, and the rows."""
+
+    def __init__(self, batches, results, index, plan, too_few):
+        self.batches = batches          # per region: Batch
+        self.results = results          # per region: ScanResult
+        self.index = index              # (N, M) region of each row, -1 outside
+        self.plan = plan
+        self.too_few = too_few          # per region: {profile: message}
+
+    def summary(self, k, i):
+        region = self.plan.regions[k]
+        lo, hi = self.plan.x_range(region)
+        batch = self.batches[k]
+        res = self.results[k]
+        message = self.too_few[k].get(i)
+        if message is not None or not res.ok[i]:
+            return _failed_summary(region, lo, hi, batch.n_points[i], batch.n_valid[i],
+                                   message or res.reason[i])
+        d = res.profile(i).to_json_dict()
+        return {
+            "name": region.name, "x_min": lo, "x_max": hi, "model": d["model"],
+            "params": d["params"], "r2": d["r2"], "eps_mm": d["eps_mm"],
+            "iterations": d["iterations"], "n_points": d["n_points"], "n_valid": d["n_valid"],
+            "burr_present": bool(d["burr_present"]), "pvalue": d["pvalue"],
+            "burrs": [{**b, "region": region.name} for b in d["burrs"]],
+            "corner": d["corner"], "toolpath": d["toolpath"], "error": None,
+        }
+
+    def fitted(self, k, i):
+        return self.too_few[k].get(i) is None and bool(self.results[k].ok[i])
+
+
 class RegionResult:
     """The fit of one region of one profile.
 
@@ -39,13 +85,36 @@ class RegionResult:
     ``x_min``, ``x_max``, ``model`` (the fitted model, ``"auto"`` resolved), ``params``, ``r2``,
     ``eps_mm``, ``iterations``, ``n_points``, ``n_valid``, ``burr_present``, ``pvalue``, ``burrs``
     (each with ``region``), ``corner``, ``toolpath`` and ``error`` (None, or why the region could
-    not be fitted, e.g. too few valid points). ``rows`` are the region's row indices in the profile.
+    not be fitted, e.g. too few valid points). ``rows`` are the region's row indices in the
+    profile; ``result`` the engine's :class:`~deburr_lab.engine.ProfileResult` (None when not
+    fitted).
     """
 
-    name: str
-    rows: np.ndarray = field(repr=False)
-    summary: dict = field(repr=False)
-    result: object = field(default=None, repr=False, compare=False)
+    __slots__ = ("_fitted", "_k", "_i", "_summary")
+
+    def __init__(self, fitted, k, i):
+        self._fitted, self._k, self._i = fitted, int(k), int(i)
+        self._summary = None
+
+    @property
+    def name(self):
+        return self._fitted.plan.regions[self._k].name
+
+    @property
+    def rows(self):
+        return self._fitted.batches[self._k].rows_of(self._i)
+
+    @property
+    def summary(self):
+        if self._summary is None:
+            self._summary = self._fitted.summary(self._k, self._i)
+        return self._summary
+
+    @property
+    def result(self):
+        if not self.ok:
+            return None
+        return self._fitted.results[self._k].profile(self._i)
 
     @property
     def model(self):
@@ -57,7 +126,7 @@ class RegionResult:
 
     @property
     def ok(self):
-        return self.summary["error"] is None
+        return self._fitted.fitted(self._k, self._i)
 
     def __repr__(self):
         s = self.summary
@@ -65,6 +134,7 @@ class RegionResult:
             return f"RegionResult({self.name!r}, error={s['error']!r})"
         return (f"RegionResult({self.name!r}, model={s['model']!r}, r2={s['r2']}, "
                 f"eps_mm={s['eps_mm']}, n_burrs={len(s['burrs'])})")
+
 
 @dataclass(frozen=True)
 class PlanResult:
@@ -80,8 +150,9 @@ class PlanResult:
     inlier, burr : (M,) bool arrays
         Per input row; False outside every region.
     distance : (M,) float array
-        Signed orthogonal distance to the row's region fit, mm, + on the sensor side; NaN at
-        dropouts, outside every region and in regions that could not be fitted.
+        Signed orthogonal distance to the row's region fit, mm, + on the sensor side (rounded to
+        1 nm as in the JSON); NaN at dropouts, outside every region and in regions that could
+        not be fitted.
     n_points, n_valid : int
     x : (M,) float array
         The input x (for plotting and residual order).
@@ -138,20 +209,79 @@ class PlanResult:
             "regions": [{k: v for k, v in r.summary.items()} for r in self.regions],
         }
 
-def _failed_summary(region, lo, hi, rows, n_valid, message):
-    return {"name": region.name, "x_min": lo, "x_max": hi, "model": region.model, "params": {},
-            "r2": None, "eps_mm": None, "iterations": 0, "n_points": int(len(rows)),
-            "n_valid": int(n_valid), "burr_present": False, "pvalue": None, "burrs": [],
-            "corner": None, "toolpath": [], "error": message}
+
+def _run_region(x, z, valid, counts, ids, index, k, plan, seeds, track, tracker=None,
+                source=None, progress=None):
+    """Region ``k`` of every profile through the engine: ``(batch, result, too few)``; profiles
+    with fewer valid points than the region's ``min_points`` are not fitted (nor tracked
+    through) and get the reason in ``too few`` ``{profile: message}``."""
+    region = plan.regions[k]
+    mine = index == k
+    batch = Batch.from_arrays(x, z, valid, counts, ids, source=source, region=mine)
+    fit_batch, too_few = batch, {}
+    if region.min_points is not None:
+        sparse = np.flatnonzero(batch.n_valid < region.min_points)
+        too_few = {int(i): f"only {int(batch.n_valid[i])} valid points; the plan asks for at "
+                           f"least {region.min_points}" for i in sparse}
+        if too_few:
+            keep = np.ones(len(batch), dtype=bool)
+            keep[sparse] = False
+            fit_batch = Batch.from_arrays(x, z, valid & keep[:, None], counts, ids,
+                                          source=source, region=mine)
+    result = run(fit_batch, region.model, options=_region_options(region), seeds=seeds,
+                 track=track, tracker=tracker, progress=progress)
+    return batch, result, too_few
+
+
+def _fit_regions(x, z, valid, counts, ids, plan, seeds, track, trackers=None, source=None,
+                 progress=None):
+    """Every region of every profile (``(N, M)`` arrays): one engine run per region."""
+    x = np.asarray(x, dtype=np.float64)
+    m = x.shape[1]
+    inside = np.arange(m)[None, :] < counts[:, None]
+    index = np.where(inside, region_masks(x, plan), -1)
+    split = seeds.split(len(plan.regions))
+    runs = [_run_region(x, z, valid, counts, ids, index, k, plan, split[k], track,
+                        None if trackers is None else trackers[k], source, progress)
+            for k in range(len(plan.regions))]
+    return _Fitted([r[0] for r in runs], [r[1] for r in runs], index, plan, [r[2] for r in runs])
+
+
+def _rows_of(fitted, i):
+    """``(inlier, burr, distance)`` (M,) rows of profile ``i``, every region's rows merged
+    (distances rounded to 1 nm as the JSON rounds them)."""
+    m = fitted.index.shape[1]
+    inlier = np.zeros(m, dtype=bool)
+    burr = np.zeros(m, dtype=bool)
+    distance = np.full(m, np.nan)
+    for k, res in enumerate(fitted.results):
+        if not fitted.fitted(k, i):
+            continue
+        rows = fitted.index[i] == k
+        inlier[rows] = res.inlier[i, rows]
+        burr[rows] = res.burr[i, rows]
+        distance[rows] = res.distance[i, rows]
+    return inlier, burr, round_mm_array(distance)
+
+
+def _plan_result(fitted, i, x, n_valid):
+    k_rows = int(fitted.batches[0].counts[i])
+    inlier, burr, distance = _rows_of(fitted, i)
+    return PlanResult(plan=fitted.plan,
+                      regions=tuple(RegionResult(fitted, k, i) for k in range(len(fitted.results))),
+                      region_index=fitted.index[i, :k_rows], inlier=inlier[:k_rows],
+                      burr=burr[:k_rows], distance=distance[:k_rows], n_points=k_rows,
+                      n_valid=int(n_valid), x=x)
+
 
 def fit_with_plan(x, z, valid=None, plan=None, rng=None, trackers=None):
     """Fit each region of a profile with its own model, tolerances and cutter.
 
     Region k is fitted exactly as by hand:
-    ``pipeline.process_profile(x[rows], z[rows], valid[rows], model=, eps=, sensor=, tool_radius=,
-    threshold=, rng=np.random.default_rng(rng).spawn(len(plan.regions))[k], tracker=trackers[k])``
-    with ``rows`` the input rows inside the region's x-range (settings left at None in the plan are
-    left to the pipeline's defaults). Results are scattered back to the input rows.
+    ``engine.process_profile(x[rows], z[rows], valid[rows], model=, eps=, sensor=, tool_radius=,
+    threshold=, rng=np.random.default_rng(rng).spawn(len(plan.regions))[k])`` with ``rows`` the
+    input rows inside the region's x-range (settings left at None in the plan are left to the
+    engine's defaults). Results are scattered back to the input rows.
 
     Parameters
     ----------
@@ -162,10 +292,9 @@ def fit_with_plan(x, z, valid=None, plan=None, rng=None, trackers=None):
     plan : RegionPlan
     rng : {numpy.random.Generator, int}, optional
         Seeds every region's RANSAC (one spawned child generator per region).
-    trackers : sequence or None, optional
-        One pipeline tracker per region (in plan order), carried from profile to profile along a
-        scan: a :class:`deburr_lab.ransac.Tracker`, or a dict (family -> Tracker) as
-        :func:`deburr_lab.pipeline.process_scan` uses.
+    trackers : sequence of fit.Tracker or None, optional
+        One tracker per region (in plan order) carried from call to call along a scan (a
+        caller fitting profile by profile; :func:`fit_scan_with_plan` tracks by itself).
 
     Returns
     -------
@@ -178,7 +307,6 @@ def fit_with_plan(x, z, valid=None, plan=None, rng=None, trackers=None):
     DataError
         Arrays of different lengths.
     """
-
     if plan is None:
         raise PlanError(None, "fit_with_plan needs a plan")
     x = np.asarray(x, dtype=float)
@@ -191,48 +319,38 @@ def fit_with_plan(x, z, valid=None, plan=None, rng=None, trackers=None):
     n_regions = len(plan.regions)
     if trackers is not None and len(trackers) != n_regions:
         raise DataError(None, f"need one tracker per region ({n_regions}), got {len(trackers)}")
-    rngs = np.random.default_rng(rng).spawn(n_regions)
-    index = region_masks(x, plan)
-    inlier = np.zeros(x.shape, dtype=bool)
-    burr = np.zeros(x.shape, dtype=bool)
-    distance = np.full(x.shape, np.nan)
-    results = []
-    for k, region in enumerate(plan.regions):
-        lo, hi = plan.x_range(region)
-        rows = np.flatnonzero(index == k)
-        n_valid = int(valid[rows].sum())
-        if region.min_points is not None and n_valid < region.min_points:
-            message = (f"only {n_valid} valid points; the plan asks for at least "
-                       f"{region.min_points}")
-            results.append(RegionResult(region.name, rows,
-                                        _failed_summary(region, lo, hi, rows, n_valid, message)))
-            continue
-        try:
-            res = process_profile(x[rows], z[rows], valid[rows], rng=rngs[k],
-                                  tracker=None if trackers is None else trackers[k],
-                                  **_region_kwargs(region))
-        except DataError as err:
-            results.append(RegionResult(region.name, rows,
-                                        _failed_summary(region, lo, hi, rows, n_valid,
-                                                        err.message)))
-            continue
-        d = res.to_json_dict()
-        inlier[rows] = np.asarray(d["inlier"], dtype=bool)
-        burr[rows] = np.asarray(d["burr"], dtype=bool)
-        distance[rows] = np.array([np.nan if v is None else v for v in d["distance_mm"]],
-                                  dtype=float)
-        summary = {
-            "name": region.name, "x_min": lo, "x_max": hi, "model": d["model"],
-            "params": d["params"], "r2": d["r2"], "eps_mm": d["eps_mm"],
-            "iterations": d["iterations"], "n_points": d["n_points"], "n_valid": d["n_valid"],
-            "burr_present": bool(d["burr_present"]), "pvalue": d["pvalue"],
-            "burrs": [{**b, "region": region.name} for b in d["burrs"]],
-            "corner": d["corner"], "toolpath": d["toolpath"], "error": None,
-        }
-        results.append(RegionResult(region.name, rows, summary, res))
-    return PlanResult(plan=plan, regions=tuple(results), region_index=index, inlier=inlier,
-                      burr=burr, distance=distance, n_points=int(x.size),
-                      n_valid=int(valid.sum()), x=x)
+    fitted = _fit_regions(x[None, :], z[None, :], valid[None, :], np.array([x.size]),
+                          np.zeros(1, dtype=np.int64), plan, Seeds.given([rng]), track=True,
+                          trackers=trackers, progress=False)
+    return _plan_result(fitted, 0, x, int(valid.sum()))
+
+
+class _Profiles:
+    """The :class:`PlanResult` of every profile, built when asked for."""
+
+    def __init__(self, fitted, scan_x, n_valid):
+        self._fitted, self._x, self._nv = fitted, scan_x, n_valid
+        self._cache = {}
+
+    def __len__(self):
+        return self._x.shape[0]
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return tuple(self[j] for j in range(*i.indices(len(self))))
+        i = int(i)
+        if i < 0:
+            i += len(self)
+        if not 0 <= i < len(self):
+            raise IndexError(i)
+        if i not in self._cache:
+            k = int(self._fitted.batches[0].counts[i])
+            self._cache[i] = _plan_result(self._fitted, i, self._x[i, :k], self._nv[i])
+        return self._cache[i]
+
+    def __iter__(self):
+        return (self[i] for i in range(len(self)))
+
 
 @dataclass(frozen=True)
 class ScanPlanResult:
@@ -241,8 +359,8 @@ class ScanPlanResult:
     Attributes
     ----------
     plan : RegionPlan
-    profiles : tuple of PlanResult
-        One per scan profile, in scan order.
+    profiles : sequence of PlanResult
+        One per scan profile, in scan order (built when first read).
     ids : (N,) int array
         Profile ids.
     y : (N,) float array
@@ -251,17 +369,21 @@ class ScanPlanResult:
         M, the scan's row count per profile (for the (N, M) arrays).
     elapsed_s : float
         Wall time of the fit, seconds (the only non-deterministic number; not compared).
+    regions : tuple of ScanResult
+        The engine's result of each region, as arrays.
     """
 
     plan: RegionPlan = field(repr=False)
-    profiles: tuple = field(repr=False)
+    profiles: object = field(repr=False)
     ids: np.ndarray = field(repr=False)
     y: np.ndarray = field(repr=False)
     width: int = 0
     elapsed_s: float = field(default=0.0, compare=False)
+    regions: tuple = field(default=(), repr=False, compare=False)
+    _fitted: object = field(default=None, repr=False, compare=False)
 
     def __repr__(self):
-        n_burrs = sum(len(p.burr_segments) for p in self.profiles)
+        n_burrs = sum(len(r.found.segments) for r in self.regions)
         return (f"ScanPlanResult(plan={self.plan.name!r}, n_profiles={len(self.profiles)}, "
                 f"regions={list(self.plan.names)}, n_burr_segments={n_burrs}, "
                 f"elapsed_s={self.elapsed_s:.2f})")
@@ -282,7 +404,56 @@ class ScanPlanResult:
         (NaN where undefined), ``region`` (N, M) int (-1 outside), per-profile ``model``
         ("plan"), ``r2``, ``eps_mm``, ``iterations``, ``burr_present``, ``profile`` (ids), ``y``,
         and per profile and region ``region_names`` (R,), ``region_model``, ``region_r2``,
-        ``region_eps_mm``, ``region_iterations``, ``region_burr_present`` (N, R)."""
+        ``region_eps_mm``, ``region_iterations``, ``region_burr_present`` (N, R); values as the
+        JSON rounds them."""
+        fitted = self._fitted
+        if fitted is None:
+            return self._arrays_from_profiles()
+        n, m, n_regions = len(self.profiles), self.width, len(self.plan.regions)
+        ok = np.zeros((n, n_regions), dtype=bool)
+        for k in range(n_regions):
+            ok[:, k] = fitted.results[k].ok
+            for i in fitted.too_few[k]:
+                ok[i, k] = False
+        inlier = np.zeros((n, m), dtype=bool)
+        burr = np.zeros((n, m), dtype=bool)
+        distance = np.full((n, m), np.nan)
+        r2, eps = np.full((n, n_regions), np.nan), np.full((n, n_regions), np.nan)
+        iterations = np.zeros((n, n_regions), dtype=np.int64)
+        present = np.zeros((n, n_regions), dtype=bool)
+        model = np.full((n, n_regions), "", dtype=object)
+        for k, res in enumerate(fitted.results):
+            rows = (fitted.index == k) & ok[:, k][:, None]
+            inlier |= res.inlier & rows
+            burr |= res.burr & rows
+            distance = np.where(rows, res.distance, distance)
+            okk = ok[:, k]
+            r2[okk, k] = round_mm_array(res.r2[okk])
+            eps[okk, k] = round_mm_array(res.found.eps[okk])
+            iterations[okk, k] = res.iterations[okk]
+            present[okk, k] = res.found.present[okk]
+            model[okk, k] = res.model[okk]
+        any_ok = ok.any(axis=1)
+        with np.errstate(all="ignore"):
+            r2_top = np.where(any_ok, np.fmin.reduce(np.where(ok, r2, np.nan), axis=1), np.nan)
+            eps_top = np.where(any_ok, np.fmax.reduce(np.where(ok, eps, np.nan), axis=1),
+                               np.nan)
+        region = np.where(fitted.index >= 0, fitted.index, -1).astype(np.int16)
+        return {
+            "inlier": inlier, "burr": burr, "distance_mm": round_mm_array(distance),
+            "region": region, "model": np.array(["plan"] * n),
+            "r2": r2_top, "eps_mm": eps_top,
+            "iterations": iterations.sum(axis=1).astype(np.int64),
+            "burr_present": present.any(axis=1),
+            "profile": np.asarray(self.ids, dtype=np.int64), "y": np.asarray(self.y, dtype=float),
+            "region_names": np.array(self.plan.names),
+            "region_model": model.astype(str), "region_r2": r2, "region_eps_mm": eps,
+            "region_iterations": iterations, "region_burr_present": present,
+        }
+
+    def _arrays_from_profiles(self):
+        """:meth:`arrays` of a result put together by hand (profiles without the engine's
+        region results): profile by profile."""
         n, m, n_regions = len(self.profiles), self.width, len(self.plan.regions)
         out = {
             "inlier": np.zeros((n, m), dtype=bool), "burr": np.zeros((n, m), dtype=bool),
@@ -326,11 +497,6 @@ class ScanPlanResult:
         height[~np.isfinite(arrays["distance_mm"])] = np.nan
         return height
 
-def _make_trackers(n):
-    # What pipeline.process_scan passes as ``tracker``: a dict family -> ransac.Tracker that the
-    # pipeline fills on first use (with the region's threshold), so a region is tracked exactly
-    # as a whole profile is, also with model "auto".
-    return [{} for _ in range(n)]
 
 def fit_scan_with_plan(scan, plan, rng=None, track=True, progress=None):
     """Fit every profile of a scan with a plan, tracking each region's model along the scan.
@@ -343,8 +509,9 @@ def fit_scan_with_plan(scan, plan, rng=None, track=True, progress=None):
         Profile i uses ``np.random.default_rng(rng).spawn(len(scan))[i]`` as its ``rng`` in
         :func:`fit_with_plan`.
     track : bool
-        Carry one tracker per region from profile to profile (the region's fit on the previous
-        profile seeds the next, :class:`deburr_lab.ransac.Tracker`; this makes long scans fast).
+        Carry each region's model from profile to profile (the region's fit on the previous
+        profile seeds the next, :class:`deburr_lab.fit.Tracker`'s rules; this makes long scans
+        fast).
     progress : bool or None
         tqdm progress bar; None shows it only on a terminal.
 
@@ -352,22 +519,17 @@ def fit_scan_with_plan(scan, plan, rng=None, track=True, progress=None):
     -------
     ScanPlanResult
     """
-    import time
-
-    from tqdm.auto import tqdm
-
-    n = len(scan)
-    rngs = np.random.default_rng(rng).spawn(n)
-    trackers = _make_trackers(len(plan.regions)) if track else None
     start = time.perf_counter()
-    results = []
-    disable = None if progress is None else not progress
-    for i in tqdm(range(n), desc=f"plan {plan.name}", unit="profile", disable=disable,
-                  leave=False):
-        prof = scan.profile(i)
-        results.append(fit_with_plan(prof.x, prof.z, prof.valid, plan, rng=rngs[i],
-                                     trackers=trackers))
+    fitted = _fit_regions(scan.x, scan.z, scan.valid, np.asarray(scan.counts, dtype=np.int64),
+                          np.asarray(scan.ids, dtype=np.int64), plan,
+                          Seeds.spawned(rng, len(scan)), track, source=scan.source,
+                          progress=progress)
     elapsed = time.perf_counter() - start
-    return ScanPlanResult(plan=plan, profiles=tuple(results), ids=np.asarray(scan.ids),
-                          y=np.asarray(scan.y, dtype=float), width=int(scan.x.shape[1]),
-                          elapsed_s=elapsed)
+    inside = np.arange(scan.x.shape[1])[None, :] < np.asarray(scan.counts)[:, None]
+    n_valid = (np.asarray(scan.valid, dtype=bool) & np.isfinite(scan.z) & np.isfinite(scan.x)
+               & inside).sum(axis=1)
+    return ScanPlanResult(plan=plan, profiles=_Profiles(fitted, np.asarray(scan.x), n_valid),
+                          ids=np.asarray(scan.ids), y=np.asarray(scan.y, dtype=float),
+                          width=int(scan.x.shape[1]), elapsed_s=elapsed,
+                          regions=tuple(fitted.results), _fitted=fitted)
+
