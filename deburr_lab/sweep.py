@@ -1,13 +1,14 @@
 """The 3D sweep: scanned sections -> per-section fit, burrs, cutter -> one tool path in the part frame.
 
-For every section (one laser profile, taken at a known sensor pose) :func:`sweep` runs the
-pipeline's stages - the model chosen from the CAD section (paper step 1, :func:`cad_models`),
-RANSAC on the scanned profile seeded with the previous section's model (tracking), the oriented
-burr test, the cutter placement - either called directly (``engine="fast"``, default) or through
-:func:`deburr_lab.engine.process_profile` (``engine="pipeline"``). It keeps one cutter pose per
-section: at the middle of the tallest burr, or at the region's path point (local
-``x = x_path``) where the section has no burr, so the path is continuous along the region. The
-in-plane pose is then mapped to the part frame:
+The sections go through the engine as one batch (:func:`deburr_lab.engine.run`): the model
+chosen from the CAD section (paper step 1, :func:`cad_models`), RANSAC on each scanned profile
+seeded with the previous section's model (tracking), the oriented burr test. The sweep then
+keeps one cutter pose per section: at the middle of the tallest burr, or at the region's path
+point (local ``x = x_path``) where the section has no burr, so the path is continuous along the
+region; the pose is placed on the model at the profile point nearest that x (foot ``p - d n``,
+centre ``foot + r n``), for every section at once (a corner: rolled around its vertex by
+:func:`deburr_lab.toolpath.cutter_path`). The in-plane poses are then mapped to the part frame,
+all sections at once:
 
 - a profile point ``(x, z)`` is the part point ``pose @ hand_eye @ [x, 0, z, 1]``, where ``pose``
   is the robot flange pose at the scan and ``hand_eye`` the sensor -> flange transform (identity:
@@ -33,19 +34,17 @@ from pathlib import Path
 
 import numpy as np
 
-from deburr_lab import burrs as burrs_mod
-from deburr_lab import fit as ransac_mod
-from deburr_lab.engine.profile import process_profile
+from deburr_lab.engine.batch import Batch
+from deburr_lab.engine.options import Options
+from deburr_lab.engine.run import run
 from deburr_lab.errors import DataError
-from deburr_lab.models import get_model
+from deburr_lab.seeds import Seeds
 from deburr_lab.selection.select import select_model
-from deburr_lab.toolpath.cutter import cutter_path
+from deburr_lab.toolpath.cutter import cutter_path, offset
+from deburr_lab.toolpath.geometry import is_corner
 
 __all__ = ['SweepResult', 'SectionResult', 'sweep', 'cad_models', 'to_part', 'removal_residual', 'CSV_COLUMNS']
 
-
-# Half width (mm of local x) of the profile stretch used to place the one cutter pose per section.
-_POSE_HALF_WIDTH = 0.5
 
 CSV_COLUMNS = ("x", "y", "z", "i", "j", "k", "nx", "ny", "nz", "section", "s_mm", "cut_step",
                "burr", "engaged", "height_mm")
@@ -115,13 +114,13 @@ class SweepResult:
         lead-out); the tool is lifted off elsewhere.
     tracking : dict
         ``{family: {"warm": n, "cold": n}}``: sections fitted from the previous section's model
-        and from scratch (fast engine).
+        and from scratch (``{}`` without tracking).
     timings : dict
         Seconds spent per stage (``fit_burr_path``, ``pose``, ``total``) and per section.
     errors : tuple of str
         Messages of the sections that failed ("" where ok).
     results : tuple
-        The per-section ``ProfileResult`` (or None), when ``keep=True``.
+        The per-section :class:`SectionResult` (or None), when ``keep=True``.
     """
 
     s: np.ndarray
@@ -215,7 +214,7 @@ def _section_models(models, n):
 def sweep(x, z, valid, poses, *, models="line", s=None, eps="auto", sensor=None, tool_radius=3.0,
           mode="flank", hand_eye=None, lead=0.0, step=None, x_path=0.0, window=None,
           threshold=None, track=True, keep=False, rng=None, progress=None, pose_step=0.02,
-          engine="fast", decimate=1, engage_margin=1.0):
+          decimate=1, engage_margin=1.0):
     """Process a scanned sweep section by section and chain the cutter poses into a 3D path.
 
     Parameters
@@ -231,7 +230,8 @@ def sweep(x, z, valid, poses, *, models="line", s=None, eps="auto", sensor=None,
     s : (F,) float, optional
         Arc length of the sections (default: cumulative distance between pose origins).
     eps, sensor, threshold : optional
-        Passed to :func:`deburr_lab.pipeline.process_profile` (sensor in profile coordinates).
+        The engine's options (:class:`deburr_lab.engine.Options`; sensor in profile
+        coordinates).
     tool_radius : float
         Cutter radius (mm).
     mode : {"flank", "end"}
@@ -246,23 +246,17 @@ def sweep(x, z, valid, poses, *, models="line", s=None, eps="auto", sensor=None,
     window : (2,) float, optional
         Keep only rows with ``window[0] <= x <= window[1]`` (the scan centred on the burr, Fig. 4).
     track : bool
-        Seed every fit with the previous section's model (:class:`deburr_lab.ransac.Tracker`, one
-        per family: warm start, cold start when the section changed, threshold kept from the
-        first cold fit).
+        Seed every fit with the previous section's model (the rules of
+        :class:`deburr_lab.fit.Tracker` per family: warm start, cold start when the section
+        changed, threshold kept from the first cold fit).
     keep : bool
-        Keep the per-section ``ProfileResult`` objects in ``results``.
+        Keep a :class:`SectionResult` per section in ``results``.
     rng : {numpy.random.Generator, int}, optional
         Section ``k`` uses child ``k`` of ``default_rng(rng).spawn(F)``.
     progress : bool or None
         tqdm bar (None: only on a terminal).
     pose_step : float
-        Contour sampling (mm) of the pipeline engine's cutter placement.
-    engine : {"fast", "pipeline"}
-        ``"fast"``: the stages called directly - RANSAC (``fit_corner`` for corners), the burr
-        test, one cutter pose placed on the model (the exact corner roll of
-        :func:`deburr_lab.toolpath.cutter_path` for corners). ``"pipeline"``:
-        :func:`deburr_lab.pipeline.process_profile` per section (adds its least-squares polish
-        and the cutter path over every burr segment; about 3x slower).
+        Contour sampling (mm) of a corner's cutter placement.
     decimate : int
         Use every ``decimate``-th valid point of a profile (1 = all).
     engage_margin : float
@@ -272,8 +266,6 @@ def sweep(x, z, valid, poses, *, models="line", s=None, eps="auto", sensor=None,
     -------
     SweepResult
     """
-    from tqdm import tqdm
-
     t_start = time.perf_counter()
     x = np.atleast_2d(np.asarray(x, dtype=float))
     z = np.atleast_2d(np.asarray(z, dtype=float))
@@ -308,55 +300,34 @@ def sweep(x, z, valid, poses, *, models="line", s=None, eps="auto", sensor=None,
     if not step > 0:
         raise DataError(None, f"section step must be > 0 mm, got {step!r}")
     lead_steps = int(math.ceil(lead / step - 1e-9)) if lead > 0 else 0
-    if engine not in ("fast", "pipeline"):
-        raise DataError(None, f"engine must be 'fast' or 'pipeline', got {engine!r}")
     if int(decimate) < 1:
         raise DataError(None, f"decimate must be >= 1, got {decimate!r}")
     if window is not None:
         lo, hi = sorted(float(v) for v in window)
         valid = valid & (x >= lo) & (x <= hi)
-    names = _section_models(models, F)
-    rngs = np.random.default_rng(rng).spawn(F)
-    # one ransac.Tracker per model family, carried from section to section
-    trackers = {} if track else None
-
-    nan2 = np.full((F, 2), np.nan)
-    ok = np.zeros(F, bool)
-    burr = np.zeros(F, bool)
-    height = np.zeros(F)
-    area = np.zeros(F)
-    x_cut = np.full(F, np.nan)
-    feet, normals, centres = nan2.copy(), nan2.copy(), nan2.copy()
-    eps_out = np.full(F, np.nan)
-    ratio = np.full(F, np.nan)
-    iters = np.zeros(F, int)
-    model_names = [""] * F
-    errors = [""] * F
-    results = [None] * F
-    disable = (not progress) if progress is not None else (None if F > 20 else True)
-    run_section = _section_pipeline if engine == "pipeline" else _section_fast
-    opts = dict(eps=eps, sensor=sensor, tool_radius=tool_radius, threshold=threshold, mode=mode,
-                pose_step=pose_step, x_path=float(x_path), decimate=int(decimate))
+    if decimate > 1:
+        # every decimate-th valid point of each section
+        rank = np.cumsum(valid, axis=1) - 1
+        valid = valid & (rank % int(decimate) == 0)
+    names = [getattr(m, "name", m) for m in _section_models(models, F)]
+    options = Options(eps=eps, sensor=sensor, threshold=threshold, tool_radius=tool_radius,
+                      mode=mode, step=pose_step)
+    batch = Batch.from_arrays(x, z, valid)
     t_loop = time.perf_counter()
-    for k in tqdm(range(F), disable=disable, unit="section", desc="sweep", leave=False):
-        row = valid[k]
-        try:
-            out = run_section(x[k], z[k], row, names[k], rngs[k], trackers, **opts)
-        except DataError as err:
-            errors[k] = err.message
-            continue
-        if out.pose is None:
-            errors[k] = "no cutter pose at the target (the fitted contour does not reach it there)"
-            continue
-        feet[k], normals[k], centres[k] = out.pose
-        ok[k] = True
-        burr[k], height[k], area[k], x_cut[k] = out.burr, out.height, out.area, out.x_cut
-        model_names[k] = out.model_name
-        eps_out[k] = out.burrs.eps
-        ratio[k] = float(np.mean(out.inlier[row])) if row.any() else np.nan
-        iters[k] = int(getattr(out.fit, "iterations", 0))
-        if keep:
-            results[k] = out
+    res = run(batch, names, options=options, seeds=Seeds.spawned(rng, F), track=track,
+              progress=progress)
+    burr, height, area, target = _tallest(res, float(x_path))
+    feet, normals, centres = _poses(res, target, float(tool_radius), mode, pose_step)
+    ok = res.ok & np.isfinite(feet).all(axis=1)
+    errors = ["" if res.ok[k] else res.reason[k] for k in range(F)]
+    for k in np.flatnonzero(res.ok & ~ok).tolist():
+        errors[k] = "no cutter pose at the target (the fitted contour does not reach it there)"
+    burr &= ok
+    height = np.where(ok, height, 0.0)
+    area = np.where(ok, area, 0.0)
+    x_cut = np.where(ok, target, np.nan)
+    nan2 = np.full((F, 2), np.nan)
+    feet, normals, centres = (np.where(ok[:, None], a, nan2) for a in (feet, normals, centres))
     t_pose = time.perf_counter()
     contact = to_part(T, feet)
     centre3 = to_part(T, centres)
@@ -372,19 +343,23 @@ def sweep(x, z, valid, poses, *, models="line", s=None, eps="auto", sensor=None,
         engaged[shift:] |= burr[:-shift]
         engaged[:-shift] |= burr[shift:]
     engaged &= ok
+    nv = np.maximum(batch.n_valid, 1)
+    ratio = np.where(ok, res.inlier.sum(axis=1) / nv, np.nan)
+    results = _section_results(res, ok, burr, height, area, x_cut, feet, normals, centres) \
+        if keep else ()
     t_end = time.perf_counter()
     timings = {"setup": t_loop - t_start, "fit_burr_path": t_pose - t_loop,
                "pose_to_part": t_end - t_pose, "total": t_end - t_start,
                "per_section_ms": 1e3 * (t_end - t_start) / F}
-    return SweepResult(s=s, ok=ok, model=tuple(model_names), burr=burr, height=height, area=area,
-                       x_cut=x_cut, centre_local=centres, normal_local=normals, position=position,
-                       axis=axis, normal=n3, contact=contact, eps=eps_out, inlier_ratio=ratio,
-                       iterations=iters, mode=mode, radius=float(tool_radius), step=float(step),
-                       lead=float(lead), lead_steps=lead_steps, engaged=engaged, timings=timings,
-                       tracking={name: {"warm": int(getattr(tr, "n_warm", 0)),
-                                        "cold": int(getattr(tr, "n_cold", 0))}
-                                 for name, tr in (trackers or {}).items()},
-                       errors=tuple(errors), results=tuple(results) if keep else ())
+    return SweepResult(s=s, ok=ok, model=tuple(str(m) if o else "" for m, o in zip(res.model, ok)),
+                       burr=burr, height=height, area=area, x_cut=x_cut, centre_local=centres,
+                       normal_local=normals, position=position, axis=axis, normal=n3,
+                       contact=contact, eps=np.where(ok, res.found.eps, np.nan),
+                       inlier_ratio=ratio, iterations=np.where(ok, res.iterations, 0),
+                       mode=mode, radius=float(tool_radius), step=float(step), lead=float(lead),
+                       lead_steps=lead_steps, engaged=engaged, timings=timings,
+                       tracking=res.tracking() if track else {}, errors=tuple(errors),
+                       results=results)
 
 @dataclass(frozen=True, repr=False)
 class SectionResult:
@@ -406,7 +381,7 @@ class SectionResult:
     pose : tuple of (2,) arrays or None
         In-plane ``(foot, normal, centre)`` of the cutter.
     toolpath : ToolPath or None
-        The pipeline engine's cutter path over the burr segments.
+        The cutter path over the burr segments (:func:`deburr_lab.toolpath.cutter_path`).
     """
 
     model_name: str
@@ -425,111 +400,100 @@ class SectionResult:
         return (f"SectionResult(model={self.model_name!r}, burr={self.burr}, "
                 f"height={self.height:.4f} mm, x_cut={self.x_cut:.3f})")
 
-def _tallest(burr_result, x):
-    """``(burr, height, area, x_mid)`` of the tallest burr segment (x_mid NaN without burr).
+def _section_results(res, ok, burr, height, area, x_cut, feet, normals, centres):
+    """A :class:`SectionResult` per section (None where the section failed)."""
+    out = []
+    for k in range(len(res)):
+        if not ok[k]:
+            out.append(None)
+            continue
+        prof = res.profile(k)
+        out.append(SectionResult(prof.model_name, prof.model, prof.fit, prof.inlier, prof.burrs,
+                                 bool(burr[k]), float(height[k]), float(area[k]),
+                                 float(x_cut[k]), (feet[k], normals[k], centres[k]),
+                                 prof.toolpath))
+    return tuple(out)
+
+def _tallest(res, x_path):
+    """Per section ``(burr, height, area, x target)``: the tallest burr segment of a section with
+    a burr (the first of equal ones) and the middle of its x range, else the path point.
 
     The cutter aims at the middle of the segment's x-range, not at its highest point: on a
     flat-topped fin the highest point wanders across the top with the noise, and the path would
     zigzag by the fin's width from section to section.
     """
-    segs = burr_result.segments
-    if not (segs and burr_result.burr_present):
-        return False, 0.0, 0.0, np.nan
-    top = max(segs, key=lambda g: g.height_mm)
-    return True, float(top.height_mm), float(top.area_mm2), 0.5 * (top.x_start + top.x_end)
+    n = len(res)
+    t = res.found.segments
+    burr = np.zeros(n, dtype=bool)
+    height, area = np.zeros(n), np.zeros(n)
+    target = np.full(n, x_path)
+    if len(t):
+        present = res.found.present[t.profile] & res.ok[t.profile]
+        # the tallest segment of each profile: sort by (profile, -height, order), take the first
+        order = np.lexsort((np.arange(len(t)), -t.height, t.profile))
+        first = order[np.r_[True, t.profile[order][1:] != t.profile[order][:-1]]]
+        first = first[present[first]]
+        p = t.profile[first]
+        burr[p] = True
+        height[p] = t.height[first]
+        area[p] = t.area[first]
+        target[p] = 0.5 * (t.x_start[first] + t.x_end[first])
+    return burr, height, area, target
 
-def _place(model, sign, sensor, points, x_target, radius, mode, step):
-    """Cutter ``(foot, normal, centre)`` touching the model at local ``x_target``, or None.
+def _poses(res, target, radius, mode, pose_step):
+    """In-plane ``(foot, normal, centre)`` (F, 2) of every section's cutter at its target x
+    (NaN where there is none): on the model at the profile point nearest the target (the model's
+    foot ``p - d n`` of that point, the normal turned to the sensor); a corner rolled around its
+    vertex by :func:`deburr_lab.toolpath.cutter_path` on the points near the target."""
+    batch = res.batch
+    n = len(res)
+    feet = np.full((n, 2), np.nan)
+    normals = np.full((n, 2), np.nan)
+    centres = np.full((n, 2), np.nan)
+    px = np.where(np.arange(batch.width)[None, :] < batch.n_valid[:, None],
+                  batch.points[:, :, 0], np.inf)
+    nearest = np.argmin(np.abs(px - target[:, None]), axis=1)
+    for name, backend in res.backends.items():
+        mine = np.flatnonzero(res.ok & (res.model == name))
+        if mine.size == 0:
+            continue
+        if is_corner(res.model_of(int(mine[0]))):
+            for k in mine.tolist():
+                feet[k], normals[k], centres[k] = _corner_pose(res, k, target[k], radius, mode,
+                                                               pose_step)
+            continue
+        j = nearest[mine]
+        p = batch.points[mine, j]
+        sign = res.sign[mine].astype(float)
+        d = sign * res.packed_distance[mine, j]          # the model's own residual
+        own = backend.normals(batch, mine, j)
+        foot = p - d[:, None] * own
+        nrm = sign[:, None] * own
+        length = np.hypot(nrm[:, 0], nrm[:, 1])
+        good = np.isfinite(foot).all(axis=1) & (length > 0)
+        nrm = nrm / np.where(length > 0, length, 1.0)[:, None]
+        _, centre = offset(foot, nrm, radius, mode)
+        rows = mine[good]
+        feet[rows], normals[rows], centres[rows] = foot[good], nrm[good], centre[good]
+    return feet, normals, centres
 
-    Curves: the foot is the projection of the profile point nearest ``x_target`` and the normal
-    the model's own, turned to the sensor side (``sign``) - the placement of
-    :func:`deburr_lab.toolpath.cutter_path` at one point, without its gouge check (a contour
-    concave towards the tool with a radius below ``r`` needs :func:`toolpath.gouge_check` on
-    the path). Corners: ``cutter_path`` itself on the points near the target (the exact roll
-    about the vertex).
-    """
-    if getattr(model, "name", "") == "corner":
+# Half width (mm of local x) of the profile stretch a corner's cutter pose is placed on.
+_POSE_HALF_WIDTH = 0.5
 
-        near = points[np.abs(points[:, 0] - x_target) <= _POSE_HALF_WIDTH]
-        if len(near) < 2:
-            near = points
-        tp = cutter_path(model, sensor=sensor, radius=radius,
-                         step=step, mode=mode, x_ranges=[(x_target, x_target)], lead=2.0 * step,
-                         points=near)
-        if len(tp) == 0:
-            return None
-        k = int(np.argmin(np.abs(tp.feet[:, 0] - x_target)))
-        return tp.feet[k], tp.points[k, 2:], tp.centres[k]
-    i = int(np.argmin(np.abs(points[:, 0] - x_target)))
-    p = points[i:i + 1]
-    # two foot-point solves, not three: p - foot is along the normal, so foot = p - d n
-    n = np.asarray(model.normal(p), dtype=float)[0]
-    d = float(np.asarray(model.residuals(p), dtype=float)[0])
-    foot = p[0] - d * n
-    n = sign * n
-    norm = np.hypot(*n)
-    if not (np.isfinite(foot).all() and norm > 0):
-        return None
-    n = n / norm
-    centre = foot + radius * n
-    return foot, n, centre
-
-def _section_fast(x, z, row, name, rng, trackers, *, eps, sensor, tool_radius, threshold, mode,
-                  pose_step, x_path, decimate):
-
-    if decimate > 1:
-        keep = np.zeros_like(row)
-        keep[np.flatnonzero(row)[::decimate]] = True
-        row = keep
-    n_valid = int(row.sum())
-    if n_valid == 0:
-        raise DataError(None, f"all {row.size} points are dropouts")
-    name = getattr(name, "name", name)
-    cls = get_model(name)
-    need = max(int(cls.min_samples) * 2, 5)
-    if n_valid < need:
-        raise DataError(None, f"only {n_valid} valid points: model {name!r} needs at least {need}")
-    points = np.column_stack([x[row], z[row]])
-    if name == "corner":
-        fit = ransac_mod.fit_corner(points, threshold=threshold, rng=rng)
-    elif trackers is not None:
-        # warm start from the previous section's model, cold start when the section changed;
-        # the first cold fit's automatic threshold is kept (the sensor noise does not change)
-        if name not in trackers:
-            trackers[name] = ransac_mod.Tracker(name, threshold=threshold)
-        fit = trackers[name].fit(points, rng=rng)
-    else:
-        fit = ransac_mod.ransac(points, name, threshold=threshold, rng=rng)
-    model = getattr(fit, "model", None)
-    if not fit or model is None:
-        raise DataError(None, f"{name} fit failed: {getattr(fit, 'reason', None) or 'no model'}")
-    inl = np.asarray(fit.inliers, dtype=bool)
-    inlier = np.zeros(row.size, dtype=bool)
-    inlier[np.flatnonzero(row)] = inl
-    sensor = burrs_mod.default_sensor(points) if sensor is None else sensor
-    b = burrs_mod.detect_burrs(x, z, row, model, eps=eps, sensor=sensor, inliers=inl)
-    burr, height, area, x_peak = _tallest(b, x)
-    target = x_peak if burr else x_path
-    pose = _place(model, b.sign, b.sensor, points, target, tool_radius, mode, pose_step)
-    return SectionResult(name, model, fit, inlier, b, burr, height, area, target, pose)
-
-def _section_pipeline(x, z, row, name, rng, trackers, *, eps, sensor, tool_radius, threshold,
-                      mode, pose_step, x_path, decimate):
-
-    if decimate > 1:
-        keep = np.zeros_like(row)
-        keep[np.flatnonzero(row)[::decimate]] = True
-        row = keep
-    res = process_profile(x, z, row, model=getattr(name, "name", name), eps=eps, sensor=sensor,
-                          tool_radius=tool_radius, threshold=threshold, rng=rng, tracker=trackers,
-                          mode=mode, lead=0.0, step=pose_step)
-    points = np.column_stack([x[row], z[row]])
-    burr, height, area, x_peak = _tallest(res.burrs, x)
-    target = x_peak if burr else x_path
-    pose = _place(res.model, res.burrs.sign, res.burrs.sensor, points, target, tool_radius, mode,
-                  pose_step)
-    return SectionResult(res.model_name, res.model, res.fit, res.inlier, res.burrs, burr, height,
-                         area, target, pose, toolpath=res.toolpath)
+def _corner_pose(res, k, x_target, radius, mode, step):
+    """``cutter_path`` on the points near ``x_target``; the pose nearest it (NaN: none)."""
+    points = res.batch.points_of(k)
+    near = points[np.abs(points[:, 0] - x_target) <= _POSE_HALF_WIDTH]
+    if len(near) < 2:
+        near = points
+    tp = cutter_path(res.model_of(k), sensor=res.sensor_of(k), radius=radius, step=step,
+                     mode=mode, x_ranges=[(x_target, x_target)], lead=2.0 * step, points=near,
+                     sign=int(res.sign[k]))
+    if len(tp) == 0:
+        nan = np.full(2, np.nan)
+        return nan, nan, nan
+    j = int(np.argmin(np.abs(tp.feet[:, 0] - x_target)))
+    return tp.feet[j], tp.points[j, 2:], tp.centres[j]
 
 def cad_models(sections, window=None, depth=None, n_select=5, candidates=None, noise=0.002,
                rng=0):

@@ -243,20 +243,28 @@ def test_concave_edge_refused():
         mesh_burrs.plant_edge_burrs(L, concave[0], 0.3, 0.5)
 
 
-def test_pipeline_engine_agrees_with_fast_engine():
-    """Both engines run the same stages: same burrs, heights and cutter centres on planted data."""
+def test_sweep_sections_are_the_engines_profiles():
+    """The sweep runs its sections through the engine as one batch: each section's burrs are the
+    engine's for the same rows and seeds, and its pose sits at the tallest segment's middle."""
+    from deburr_lab.engine import Batch, run
+    from deburr_lab.seeds import Seeds
+
     F = 6
     h = np.array([0.3, 0.4, 0.0, 0.5, 0.2, 0.0])
     x, z = _flat_scan(F, bump_height=h)
     frames = _straight_frames(F)
-    fast = sweep.sweep(x, z, None, frames, models="line", rng=4, progress=False)
-    slow = sweep.sweep(x, z, None, frames, models="line", rng=4, progress=False,
-                       engine="pipeline", keep=True)
-    np.testing.assert_array_equal(fast.burr, slow.burr)
-    np.testing.assert_array_equal(fast.burr, h > 0)
-    np.testing.assert_allclose(fast.height, slow.height, atol=2e-3)
-    np.testing.assert_allclose(fast.position, slow.position, atol=2e-3)
-    assert slow.results[0].toolpath is not None
+    r = sweep.sweep(x, z, None, frames, models="line", rng=4, progress=False, keep=True)
+    res = run(Batch.from_arrays(x, z, np.isfinite(z)), "line", seeds=Seeds.spawned(4, F))
+    np.testing.assert_array_equal(r.burr, h > 0)
+    for k in range(F):
+        mine, engine = r.results[k], res.profile(k)
+        assert mine.burrs.segments == engine.burrs.segments
+        np.testing.assert_array_equal(mine.inlier, engine.inlier)
+        if h[k] > 0:
+            top = max(engine.burrs.segments, key=lambda g: g.height_mm)
+            assert r.height[k] == top.height_mm
+            assert r.x_cut[k] == 0.5 * (top.x_start + top.x_end)
+    assert r.results[0].toolpath is not None and len(r.results[0].toolpath) > 0
 
 
 def test_fork_with_5um_sensor_noise(fork_run):
