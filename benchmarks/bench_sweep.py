@@ -1,16 +1,19 @@
 """Benchmark: a whole 3D sweep of the fork case, >= 1,000 sections, scan -> 3D tool path.
 
-Target (issue 5, req. 7): at most 10 s for the sweep of 1,000+ sections on this machine. The
-sweep is what runs on the robot: scanned profiles in, 3D path out (fit, burr test, cutter pose
-per section, mapping to the part frame). The simulated scan itself (ray casting 3,200 points per
-section against the 139k-triangle casting) is timed separately: on the robot the sensor makes it.
+Targets: issue 5, req. 7: at most 10 s for the sweep of 1,000+ sections on this machine; issue 12,
+req. 3: >= 16,000 sections/s per core (the LJ-X8080's profile rate), burr test and cutter pose
+included. The sweep is what runs on the robot: scanned profiles in, 3D path out (fit, burr test,
+cutter pose per section, mapping to the part frame), all sections through the engine as one
+batch. The simulated scan itself (ray casting 3,200 points per section against the 139k-triangle
+casting) is timed separately: on the robot the sensor makes it.
 
 Usage::
 
-    python benchmarks/bench_sweep.py [--step 0.28] [--engine fast] [--json out.json]
+    python benchmarks/bench_sweep.py [--step 0.28] [--repeats 3] [--json out.json]
 
-Prints wall and CPU seconds per stage, the per-section cost, where the time goes (cProfile,
-top functions), and the accuracy against the planted truth, and writes them as JSON when asked.
+Prints wall and CPU seconds per stage, the per-section cost (CPU time, best of ``--repeats``: the
+machine is shared), where the time goes (cProfile, top functions), and the accuracy against the
+planted truth, and writes them as JSON when asked.
 """
 import argparse
 import cProfile
@@ -26,12 +29,13 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 TARGET_S = 10.0
+TARGET_RATE = 16_000.0      # sections per second per core
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--step", type=float, default=0.28, help="section spacing, mm (0.28: 1,030 sections)")
-    parser.add_argument("--engine", default="fast", choices=("fast", "pipeline"))
+    parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--decimate", type=int, default=1)
     parser.add_argument("--profile", action="store_true", help="cProfile the sweep (slower)")
     parser.add_argument("--json", default=None, help="write the numbers to this file")
@@ -50,16 +54,22 @@ def main(argv=None):
     # warm-up on a few sections: numba kernels load from their cache once per process
     sweep.sweep(x[:3], z[:3], valid[:3], poses[:3], models="poly4", s=case.s[:3],
                 window=(-4.0, 4.0), rng=0, progress=False)
-    prof = cProfile.Profile() if args.profile else None
-    t3, c3 = time.perf_counter(), time.process_time()
-    if prof:
+    kw = dict(models="poly4", s=case.s, window=(-4.0, 4.0), lead=20.0, rng=2, progress=None,
+              decimate=args.decimate)
+    best_cpu = best_wall = float("inf")
+    for _ in range(args.repeats):
+        t3, c3 = time.perf_counter(), time.process_time()
+        result = sweep.sweep(x, z, valid, poses, **kw)
+        t4, c4 = time.perf_counter(), time.process_time()
+        best_cpu, best_wall = min(best_cpu, c4 - c3), min(best_wall, t4 - t3)
+    if args.profile:
+        prof = cProfile.Profile()
         prof.enable()
-    result = sweep.sweep(x, z, valid, poses, models="poly4", s=case.s, window=(-4.0, 4.0),
-                         lead=20.0, rng=2, progress=None, engine=args.engine,
-                         decimate=args.decimate)
-    if prof:
+        sweep.sweep(x, z, valid, poses, **kw)
         prof.disable()
-    t4, c4 = time.perf_counter(), time.process_time()
+    else:
+        prof = None
+    t4 = time.perf_counter()
     csv = result.to_csv(Path(os.environ.get("TMPDIR", "/tmp")) / "bench_sweep_path.csv")
     t5 = time.perf_counter()
 
@@ -70,13 +80,15 @@ def main(argv=None):
     planted = (h > 0.1) & ~edge & result.ok
     rel = np.abs(result.height[planted] - h[planted]) / h[planted]
     out = {
-        "sections": n, "step_mm": args.step, "engine": args.engine, "decimate": args.decimate,
+        "sections": n, "step_mm": args.step, "decimate": args.decimate, "repeats": args.repeats,
         "points_per_profile": int(x.shape[1]),
         "points_in_window": float(np.mean(np.sum(valid & (np.abs(x) <= 4.0), axis=1))),
         "case_build_s": t1 - t0, "scan_s": t2 - t1, "scan_cpu_s": c2 - c1,
-        "sweep_s": t4 - t3, "sweep_cpu_s": c4 - c3, "csv_s": t5 - t4,
-        "sweep_ms_per_section": 1e3 * (t4 - t3) / n,
-        "target_s": TARGET_S, "meets_target": bool(t4 - t3 <= TARGET_S),
+        "sweep_s": best_wall, "sweep_cpu_s": best_cpu, "csv_s": t5 - t4,
+        "sweep_ms_per_section": 1e3 * best_cpu / n,
+        "sections_per_cpu_s": n / best_cpu, "target_rate": TARGET_RATE,
+        "meets_rate": bool(n / best_cpu >= TARGET_RATE),
+        "target_s": TARGET_S, "meets_target": bool(best_wall <= TARGET_S),
         "ok_sections": int(result.ok.sum()), "burr_sections": int(result.burr.sum()),
         "missed": int((~result.burr[planted]).sum()),
         "height_rel_err_max": float(rel.max()), "height_rel_err_median": float(np.median(rel)),
@@ -84,12 +96,14 @@ def main(argv=None):
         "load_average_1min": os.getloadavg()[0],
     }
     print(f"fork sweep: {n} sections, {out['points_in_window']:.0f} points per profile in the "
-          f"+/- 4 mm window ({args.engine} engine)")
+          f"+/- 4 mm window")
     print(f"  build case {out['case_build_s']:.2f} s | simulated scan {out['scan_s']:.2f} s "
           f"({n * x.shape[1] / 1e6:.2f} M rays)")
-    print(f"  sweep scan -> 3D path: {out['sweep_s']:.2f} s wall, {out['sweep_cpu_s']:.2f} s CPU "
-          f"= {out['sweep_ms_per_section']:.2f} ms/section  (target <= {TARGET_S:.0f} s: "
-          f"{'met' if out['meets_target'] else 'NOT met'}; load average {out['load_average_1min']:.1f})")
+    print(f"  sweep scan -> 3D path (best of {args.repeats}): {out['sweep_s']:.3f} s wall, "
+          f"{out['sweep_cpu_s']:.3f} s CPU = {out['sweep_ms_per_section']:.4f} ms/section = "
+          f"{out['sections_per_cpu_s']:.0f} sections per CPU second (target >= "
+          f"{TARGET_RATE:.0f}: {'met' if out['meets_rate'] else 'NOT met'}; load average "
+          f"{out['load_average_1min']:.1f})")
     print(f"  accuracy: {out['missed']} missed of {int(planted.sum())} planted, height error "
           f"max {100 * out['height_rel_err_max']:.2f} %, centre-to-surface error max "
           f"{out['centre_to_surface_err_max_um']:.2f} um; path CSV {csv}")

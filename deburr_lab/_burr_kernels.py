@@ -448,29 +448,34 @@ def _np_sum(a, n):
 
 
 @njit(**_JIT)
-def segment_areas(d, feet, chain_i, area):
-    """``area[c]``: the cross-section of burr chain ``c`` between its points and the nominal
-    contour: ``sum(0.5 (h[q] + h[q+1]) ds[q])`` over the chain, ``h = max(d, 0)``, ``ds`` the
-    steps of the cumulative arc length of the foot points ``feet[profile, first..last]`` (numpy's
-    ``cumsum``, ``diff`` and ``sum`` in their own order); 0 for a one-point chain."""
+def segment_areas(d, chain_i, rows, feet, area):
+    """``area[k]``: the cross-section of burr chain ``rows[k]`` between its points and the
+    nominal contour: ``sum(0.5 (h[q] + h[q+1]) ds[q])`` over the chain, ``h = max(d, 0)``, ``ds``
+    the steps of the cumulative arc length of its points' foot points (numpy's ``cumsum``,
+    ``diff`` and ``sum`` in their own order); 0 for a one-point chain. ``feet`` holds the foot
+    points of the chains ``rows`` one after the other (``first .. last`` of each)."""
     m = d.shape[1]
     s = np.empty(m + 1)
     terms = np.empty(m + 1)
-    for c in range(chain_i.shape[0]):
+    at = 0
+    for k in range(rows.shape[0]):
+        c = rows[k]
         i = chain_i[c, C_PROFILE]
         first = chain_i[c, C_FIRST]
-        last = chain_i[c, C_LAST]
-        n = last - first + 1
+        n = chain_i[c, C_LAST] - first + 1
         if n < 2:
-            area[c] = 0.0
+            area[k] = 0.0
+            at += n
             continue
         s[0] = 0.0
         acc = 0.0
-        for q in range(first, last):
-            acc += math.hypot(feet[i, q + 1, 0] - feet[i, q, 0], feet[i, q + 1, 1] - feet[i, q, 1])
-            s[q - first + 1] = acc
+        for q in range(n - 1):
+            acc += math.hypot(feet[at + q + 1, 0] - feet[at + q, 0],
+                              feet[at + q + 1, 1] - feet[at + q, 1])
+            s[q + 1] = acc
         for q in range(n - 1):
             h0 = max(d[i, first + q], 0.0)
             h1 = max(d[i, first + q + 1], 0.0)
             terms[q] = 0.5 * (h1 + h0) * (s[q + 1] - s[q])
-        area[c] = _np_sum(terms, n - 1)
+        area[k] = _np_sum(terms, n - 1)
+        at += n

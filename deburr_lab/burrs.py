@@ -427,6 +427,17 @@ class SegmentTable:
         lo, hi = np.searchsorted(self.profile, [i, i + 1])
         return slice(int(lo), int(hi))
 
+    def point_rows(self, rows):
+        """``(offsets (K + 1,), points (P, 2))`` of the segments ``rows``: their points
+        ``first .. last`` one after the other, as ``(profile, point)`` pairs, segment ``k``'s at
+        ``offsets[k]:offsets[k + 1]``."""
+        rows = np.asarray(rows, dtype=np.int64)
+        n = self.last[rows] - self.first[rows] + 1
+        offsets = np.r_[0, np.cumsum(n)]
+        prof = np.repeat(self.profile[rows], n)
+        point = np.repeat(self.first[rows] - offsets[:-1], n) + np.arange(offsets[-1])
+        return offsets, np.column_stack([prof, point])
+
 
 @dataclass(frozen=True, repr=False)
 class BurrArrays:
@@ -446,7 +457,8 @@ class BurrArrays:
     segments : SegmentTable
     n_valid : (N,) int
     p0, pvalue : (N,) float
-        The burr test (:class:`BurrTest`): noise exceedance probability and p-value.
+        The burr test (:class:`BurrTest`): noise exceedance probability (NaN where a profile
+        has no burr segment: :meth:`test` computes it) and p-value.
     present : (N,) bool
     alpha : float
     """
@@ -475,8 +487,11 @@ class BurrArrays:
 
     def test(self, i):
         """The :class:`BurrTest` of profile ``i``."""
+        p0 = float(self.p0[i])
+        if p0 != p0:
+            p0 = exceedance_probability(float(self.eps[i]), float(self.sigma[i]))
         return BurrTest(statistic=int(self.longest[i]), n=int(self.n_valid[i]),
-                        n_exceed=int(self.n_exceed[i]), p0=float(self.p0[i]),
+                        n_exceed=int(self.n_exceed[i]), p0=p0,
                         pvalue=float(self.pvalue[i]), alpha=float(self.alpha),
                         burr_present=bool(self.present[i]))
 
@@ -524,10 +539,10 @@ def find_burrs(distance, x, n_valid, inliers, eps, *, feet=None, min_points=MIN_
         The fit's inliers (the noise scale uses them; all points where a profile has none).
     eps : float, "auto" or (N,) float
         Epsilon, mm; NaN entries (or ``"auto"``) are automatic.
-    feet : (N, M, 2) float or callable, optional
-        Foot points of the points on the nominal contour (for the segment areas), or
-        ``feet(i) -> (n_valid[i], 2)`` called for the profiles with a segment only. None leaves
-        the areas NaN.
+    feet : callable, optional
+        ``feet(i) -> (n_valid[i], 2)``: the foot points of profile ``i``'s points on the
+        nominal contour (for the segment areas; called for the profiles with a segment only).
+        None leaves the areas NaN (:func:`segment_areas` fills them).
     min_points, max_gap, sensor_precision, k, alpha : optional
         As for :func:`detect_burrs`.
 
@@ -551,7 +566,7 @@ def find_burrs(distance, x, n_valid, inliers, eps, *, feet=None, min_points=MIN_
             (inl & K.INLIER)
     rules = K.BurrRules(float(k), float(sensor_precision), int(max_gap), int(min_points),
                         MAD_TO_SIGMA)
-    cap = max(16, 2 * n)
+    cap = max(64, 8 * n)
     while True:
         out = K.BurrOut(np.empty(n), np.empty(n), np.zeros((n, 4), np.int64),
                         np.empty((cap, 4), np.int64), np.empty((cap, 3)))
@@ -569,15 +584,15 @@ def find_burrs(distance, x, n_valid, inliers, eps, *, feet=None, min_points=MIN_
         segment_areas(table, d, feet)
     stats = out.stats
     longest = stats[:, K.S_LONGEST]
-    p0 = np.empty(n)
+    p0 = np.full(n, np.nan)
     pvalue = np.ones(n)
     present = np.zeros(n, dtype=bool)
     eps_out, sigma = out.eps, out.sigma
-    # (one profile at a time in Python's math: numpy's vectorised exp/erfc may differ in the
-    # last bit, and the p-values are stored as they are)
-    for i, (e, s) in enumerate(zip(eps_out.tolist(), sigma.tolist())):
-        p0[i] = exceedance_probability(e, s)
+    # (the profiles with a burr segment, one at a time in Python's math: numpy's vectorised
+    # exp/erfc may differ in the last bit, and the p-values are stored as they are; p0 of the
+    # others is computed when their test is asked for)
     for i in np.flatnonzero(longest > 0).tolist():
+        p0[i] = exceedance_probability(float(eps_out[i]), float(sigma[i]))
         pv = longest_run_pvalue(int(longest[i]), int(nv[i]), float(p0[i]))
         pvalue[i] = pv
         present[i] = pv < alpha
@@ -587,7 +602,7 @@ def find_burrs(distance, x, n_valid, inliers, eps, *, feet=None, min_points=MIN_
                       pvalue=pvalue, present=present, alpha=float(alpha))
 
 
-def segment_areas(table, distance, feet, profiles=None):
+def segment_areas(table, distance, feet, rows=None):
     """Fill ``table.area`` from the foot points: the trapezoid rule over the arc length of the
     feet of each segment's points, the distances clipped at 0 (mm^2).
 
@@ -596,35 +611,36 @@ def segment_areas(table, distance, feet, profiles=None):
     table : SegmentTable
     distance : (N, M) float
         The packed oriented distances the segments were found on.
-    feet : (N, M, 2) or (P, M, 2) float, or callable
-        Packed foot points of every profile, or of the profiles ``profiles`` only (sorted), or
-        ``feet(i) -> (n_valid[i], 2)`` (called once per profile that has a segment).
-    profiles : (P,) int, optional
-        The profiles ``feet`` holds; only their segments get an area.
+    feet : (P, 2) float or callable
+        The foot points of the segments ``rows`` (their points ``first .. last``) one after the
+        other (:meth:`SegmentTable.point_rows`), or ``feet(i) -> (n_valid[i], 2)``, the feet of
+        all of profile ``i``'s points (called once per profile with a segment).
+    rows : (K,) int, optional
+        The segments to fill (default: all).
     """
-    if len(table) == 0:
+    rows = np.arange(len(table)) if rows is None else np.asarray(rows, dtype=np.int64)
+    if rows.size == 0:
         return
     if callable(feet):
-        profiles = np.unique(table.profile)
-        m = distance.shape[1]
-        packed = np.zeros((profiles.size, m, 2))
-        for j, i in enumerate(profiles.tolist()):
-            f = np.asarray(feet(i), dtype=np.float64)
-            packed[j, : f.shape[0]] = f
-        feet = packed
-    if profiles is None:
-        chains = np.column_stack([table.profile, table.first, table.last, table.n_points])
-        K.segment_areas(distance, np.asarray(feet, dtype=np.float64),
-                        np.ascontiguousarray(chains), table.area)
-        return
-    profiles = np.asarray(profiles, dtype=np.int64)
-    mine = np.isin(table.profile, profiles)
-    local = np.searchsorted(profiles, table.profile[mine])
-    chains = np.column_stack([local, table.first[mine], table.last[mine], table.n_points[mine]])
-    area = np.empty(chains.shape[0])
-    K.segment_areas(np.ascontiguousarray(distance[profiles]), np.asarray(feet, dtype=np.float64),
-                    np.ascontiguousarray(chains), area)
-    table.area[mine] = area
+        parts = []
+        for i, sel in _by_profile(table.profile[rows]):
+            f = np.asarray(feet(int(i)), dtype=np.float64)
+            parts += [f[a: b + 1] for a, b in zip(table.first[rows[sel]].tolist(),
+                                                   table.last[rows[sel]].tolist())]
+        feet = np.concatenate(parts)
+    chains = np.column_stack([table.profile, table.first, table.last, table.n_points])
+    area = np.empty(rows.size)
+    K.segment_areas(np.asarray(distance, dtype=np.float64), chains, rows,
+                    np.ascontiguousarray(feet, dtype=np.float64), area)
+    table.area[rows] = area
+
+
+def _by_profile(profiles):
+    """``[(profile, positions)]`` of a sorted array of profile numbers."""
+    cuts = np.flatnonzero(np.diff(profiles)) + 1
+    starts = np.r_[0, cuts]
+    stops = np.r_[cuts, profiles.size]
+    return [(profiles[a], np.arange(a, b)) for a, b in zip(starts.tolist(), stops.tolist())]
 
 
 def detect_burrs(x, z, valid=None, model=None, *, eps="auto", sensor=None, inliers=None,

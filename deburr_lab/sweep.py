@@ -344,7 +344,7 @@ def sweep(x, z, valid, poses, *, models="line", s=None, eps="auto", sensor=None,
         engaged[:-shift] |= burr[shift:]
     engaged &= ok
     nv = np.maximum(batch.n_valid, 1)
-    ratio = np.where(ok, res.inlier.sum(axis=1) / nv, np.nan)
+    ratio = np.where(ok, res.n_inliers / nv, np.nan)
     results = _section_results(res, ok, burr, height, area, x_cut, feet, normals, centres) \
         if keep else ()
     t_end = time.perf_counter()
@@ -450,9 +450,7 @@ def _poses(res, target, radius, mode, pose_step):
     feet = np.full((n, 2), np.nan)
     normals = np.full((n, 2), np.nan)
     centres = np.full((n, 2), np.nan)
-    px = np.where(np.arange(batch.width)[None, :] < batch.n_valid[:, None],
-                  batch.points[:, :, 0], np.inf)
-    nearest = np.argmin(np.abs(px - target[:, None]), axis=1)
+    nearest = batch.nearest(target)
     for name, backend in res.backends.items():
         mine = np.flatnonzero(res.ok & (res.model == name))
         if mine.size == 0:

@@ -11,7 +11,7 @@ What they compute, for a batch of profiles (profile ``i``'s valid points packed 
   foot points' x of a polynomial - the arithmetic of :meth:`Line.residuals`,
   :meth:`Polynomial.residuals` (the same iteration cap and the same per-call stopping rule) and
   :meth:`Circle.residuals`, operation by operation;
-- :func:`feet_all`: the foot points (the models' ``project``) of chosen profiles;
+- :func:`feet_at`: the foot points (the models' ``project``) of chosen points;
 - :func:`r2_all`: the fit's ``1 - SS_res / SS_tot`` on its inliers (all points without inliers),
   the sums in four interleaved lanes (a difference to numpy's pairwise order of ~1e-16);
 - :func:`scatter_rows`: packed per-point results back to the input rows;
@@ -57,8 +57,9 @@ Gathered = namedtuple("Gathered", ["P", "rows", "nv", "sensor"])
 #: Row outputs of :func:`scatter_rows`: ``inlier``, ``burr``, ``spike`` (N, M) bool and
 #: ``distance`` (N, M) float (NaN where a row has no distance).
 Rows = namedtuple("Rows", ["inlier", "burr", "spike", "distance"])
-#: A polynomial ready to evaluate: coefficients (in t) of f, f', f'', degree, x0, scale.
-Poly = namedtuple("Poly", ["c0", "c1", "c2", "deg", "x0", "scale"])
+#: A polynomial ready to evaluate: coefficients (in t) of f, f', f'', degree, x0, scale, and
+#: ``c12`` the coefficients of f' and f'' padded with zeros to deg + 1 (one fused Horner loop).
+Poly = namedtuple("Poly", ["c0", "c1", "c2", "deg", "x0", "scale", "c12"])
 
 
 # ------------------------------------------------------------------ gathering
@@ -177,7 +178,29 @@ def _poly(prm, deg):
             c2[j - 1] = (j * c1[j]) / scale
     else:
         c2[0] = (0.0 * c1[0]) / scale
-    return Poly(c0, c1, c2, deg, prm[deg + 1], scale)
+    c12 = np.zeros((deg + 1, 2))
+    for j in range(deg):
+        c12[j, 0] = c1[j]
+    for j in range(n2):
+        c12[j, 1] = c2[j]
+    return Poly(c0, c1, c2, deg, prm[deg + 1], scale, c12)
+
+
+@njit(**_JIT)
+def _horner3(pl, t):
+    """``(f, f', f'')`` at ``t``: the three Horner chains of :func:`_horner` in one loop (the
+    zero coefficients padded on top of f' and f'' leave their values as they are)."""
+    c0 = pl.c0
+    c12 = pl.c12
+    k = pl.deg
+    f = c0[k]
+    f1 = c12[k, 0]
+    f2 = c12[k, 1]
+    for j in range(k - 1, -1, -1):
+        f = f * t + c0[j]
+        f1 = f1 * t + c12[j, 0]
+        f2 = f2 * t + c12[j, 1]
+    return f, f1, f2
 
 
 @njit(**_JIT)
@@ -185,21 +208,14 @@ def _newton_foot(pl, px, pz, x, vert, iters, tol, dist):
     """``Polynomial._newton_foot`` on the arrays (in place on ``x``; distances into ``dist``):
     at most ``iters`` steps, all points together, stopping when every step is <= tol."""
     m = px.shape[0]
-    c0 = pl.c0
-    c1 = pl.c1
-    c2 = pl.c2
-    deg = pl.deg
     x0 = pl.x0
     scale = pl.scale
-    n2 = c2.shape[0]
     for _ in range(iters):
         big = 0.0
         nan = False
         for j in range(m):
             t = (x[j] - x0) / scale
-            f = _horner(c0, deg + 1, t)
-            f1 = _horner(c1, deg, t)
-            f2 = _horner(c2, n2, t)
+            f, f1, f2 = _horner3(pl, t)
             g = (x[j] - px[j]) + (f - pz[j]) * f1
             a = 1.0 + f1 * f1
             h = a + (f - pz[j]) * f2
@@ -222,7 +238,7 @@ def _newton_foot(pl, px, pz, x, vert, iters, tol, dist):
             break
     for j in range(m):
         t = (x[j] - x0) / scale
-        f = _horner(c0, deg + 1, t)
+        f = _horner(pl.c0, pl.deg + 1, t)
         dist[j] = math.hypot(x[j] - px[j], f - pz[j])
 
 
@@ -321,6 +337,8 @@ def residuals_all(curve, prm, packed, sensor, out):
     one_z = np.empty(1)
     one = np.empty(1)
     one_f = np.empty(1)
+    px = np.empty(packed.P.shape[1])
+    pz = np.empty(packed.P.shape[1])
     for i in range(packed.P.shape[0]):
         out.sign[i] = 0
         if not packed.fitted[i]:
@@ -338,46 +356,51 @@ def residuals_all(curve, prm, packed, sensor, out):
         out.sign[i] = 1 if v > 0 else -1
         nv = packed.nv[i]
         d = out.d[i, :nv]
-        _residuals(curve, prm[i], packed.P[i, :nv, 0], packed.P[i, :nv, 1], d,
-                   out.xfoot[i, :nv])
+        # (x and z apart: the points' interleaved columns would be read with a stride)
+        for j in range(nv):
+            px[j] = packed.P[i, j, 0]
+            pz[j] = packed.P[i, j, 1]
+        _residuals(curve, prm[i], px[:nv], pz[:nv], d, out.xfoot[i, :nv])
         for j in range(nv):
             d[j] = sign * d[j]
 
 
 @njit(**_JIT)
-def feet_all(curve, prm, packed, dist, which, feet):
-    """Foot points (the models' ``project``) of the profiles ``which`` into ``feet[k, :nv]``:
-    a line's ``p - r n``, a circle's ``c + r u`` (``u`` the unit vector from the centre, +z at
-    the centre itself), a polynomial's ``(x, f(x))`` at the foot x of ``dist.xfoot``."""
-    for k in range(which.shape[0]):
-        i = which[k]
-        nv = packed.nv[i]
+def feet_at(curve, prm, packed, dist, pairs, feet):
+    """Foot points (the models' ``project``) of the points ``pairs[k] = (profile, point)``
+    into ``feet[k]``: a line's ``p - r n``, a circle's ``c + r u`` (``u`` the unit vector from
+    the centre, +z at the centre itself), a polynomial's ``(x, f(x))`` at the point's foot x
+    (``dist.xfoot``, from :func:`residuals_all`)."""
+    last = -1
+    pl = _poly(prm[0], max(curve.deg, 1)) if curve.family == KERNEL_POLY else \
+        _poly(np.ones(4), 1)
+    for k in range(pairs.shape[0]):
+        i = pairs[k, 0]
+        j = pairs[k, 1]
         p = prm[i]
-        P = packed.P[i]
+        px = packed.P[i, j, 0]
+        pz = packed.P[i, j, 1]
         if curve.family == KERNEL_LINE:
-            c = p[0]
-            s = p[1]
-            for j in range(nv):
-                r = (P[j, 0] * c + P[j, 1] * s) - p[2]
-                feet[k, j, 0] = P[j, 0] - r * c
-                feet[k, j, 1] = P[j, 1] - r * s
+            r = (px * p[0] + pz * p[1]) - p[2]
+            feet[k, 0] = px - r * p[0]
+            feet[k, 1] = pz - r * p[1]
         elif curve.family == KERNEL_CIRCLE:
-            for j in range(nv):
-                dx = P[j, 0] - p[0]
-                dz = P[j, 1] - p[1]
-                rho = math.hypot(dx, dz)
-                if rho > 0:
-                    feet[k, j, 0] = p[0] + p[2] * (dx / rho)
-                    feet[k, j, 1] = p[1] + p[2] * (dz / rho)
-                else:
-                    feet[k, j, 0] = p[0] + p[2] * 0.0
-                    feet[k, j, 1] = p[1] + p[2] * 1.0
+            dx = px - p[0]
+            dz = pz - p[1]
+            rho = math.hypot(dx, dz)
+            if rho > 0:
+                feet[k, 0] = p[0] + p[2] * (dx / rho)
+                feet[k, 1] = p[1] + p[2] * (dz / rho)
+            else:
+                feet[k, 0] = p[0] + p[2] * 0.0
+                feet[k, 1] = p[1] + p[2] * 1.0
         else:
-            pl = _poly(p, curve.deg)
-            for j in range(nv):
-                xf = dist.xfoot[i, j]
-                feet[k, j, 0] = xf
-                feet[k, j, 1] = _horner(pl.c0, pl.deg + 1, (xf - pl.x0) / pl.scale)
+            if i != last:
+                pl = _poly(p, curve.deg)
+                last = i
+            xf = dist.xfoot[i, j]
+            feet[k, 0] = xf
+            feet[k, 1] = _horner(pl.c0, pl.deg + 1, (xf - pl.x0) / pl.scale)
 
 
 # ------------------------------------------------------------------ r2
@@ -566,3 +589,29 @@ def normals_at(curve, prm, packed, dist, which, point, out):
             norm = math.sqrt(1.0 + f1 * f1)
             out[k, 0] = -f1 / norm
             out[k, 1] = 1.0 / norm
+
+
+@njit(**_JIT)
+def nearest_points(P, nv, target, out):
+    """``out[i]``: the first of profile ``i``'s valid points whose x is nearest ``target[i]``
+    (``argmin |x - target|``; 0 for a profile without points)."""
+    for i in range(P.shape[0]):
+        best = math.inf
+        k = 0
+        t = target[i]
+        for j in range(nv[i]):
+            dx = abs(P[i, j, 0] - t)
+            if dx < best:
+                best = dx
+                k = j
+        out[i] = k
+
+
+@njit(**_JIT)
+def count_flag(flags, nv, bit, out):
+    """``out[i]``: the points of profile ``i`` (its first ``nv[i]``) with flag ``bit`` set."""
+    for i in range(flags.shape[0]):
+        c = 0
+        for j in range(nv[i]):
+            c += 1 if (flags[i, j] & bit) != 0 else 0
+        out[i] = c

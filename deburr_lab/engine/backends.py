@@ -87,7 +87,7 @@ class KernelBackend:
         self.width = self.deg + 3 if self.family == KERNEL_POLY else 3
         self.single = {}        # profile -> RansacResult of a one-by-one fit
         self.tracks = []        # (TrackResult, batch rows of its sections)
-        self.where = {}         # profile -> (track number, section)
+        self.where = None       # (N, 2): profile -> (track number, section), -1 for none
         self.prm = None
         self.threshold = None
 
@@ -96,6 +96,7 @@ class KernelBackend:
         """Fit the profiles ``index`` (batch rows, in order) into ``state``."""
         n = len(batch)
         self.prm = np.zeros((n, self.width))
+        self.where = np.full((n, 2), -1, dtype=np.int64)
         thr = None if options.threshold is None else float(options.threshold)
         p = float(options.probability)
         index = np.asarray(index, dtype=np.int64)
@@ -166,8 +167,9 @@ class KernelBackend:
         self.tracks.append((tr, rows))
         ok = tr.success & member
         m = sections.shape[1]
-        for j in np.flatnonzero(member).tolist():
-            self.where[int(rows[j])] = (number, j)
+        sections = np.flatnonzero(member)
+        self.where[rows[sections], 0] = number
+        self.where[rows[sections], 1] = sections
         good = rows[ok]
         state.ok[good] = True
         state.iterations[good] = tr.iterations[ok]
@@ -202,12 +204,13 @@ class KernelBackend:
         self._xfoot = xfoot
         return out.sign, out.status
 
-    def feet(self, batch, which, d):
-        """Foot points of the profiles ``which``: (len(which), M, 2)."""
-        which = np.asarray(which, dtype=np.int64)
-        feet = np.zeros((which.size, batch.width, 2))
-        K.feet_all(self.curve, self.prm, K.Packed(batch.points, batch.n_valid, None),
-                   K.Distances(d, self._xfoot, None, None), which, feet)
+    def feet(self, batch, pairs):
+        """Foot points (P, 2) of the points ``pairs`` (P, 2) = (profile, point), after
+        :meth:`distances`."""
+        pairs = np.ascontiguousarray(pairs, dtype=np.int64)
+        feet = np.empty((pairs.shape[0], 2))
+        K.feet_at(self.curve, self.prm, K.Packed(batch.points, batch.n_valid, None),
+                  K.Distances(None, self._xfoot, None, None), pairs, feet)
         return feet
 
     def normals(self, batch, which, point):
@@ -231,13 +234,13 @@ class KernelBackend:
             warm += int(np.count_nonzero(ok & ~tr.cold))
         return {"warm": warm, "cold": cold}
 
-    def r2(self, batch, index, state, d):
-        n = len(batch)
-        fitted = np.zeros(n, dtype=bool)
-        fitted[index] = state.ok[index]
-        out = np.full(n, np.nan)
-        K.r2_all(self.curve, self.prm, K.Packed(batch.points, batch.n_valid, fitted),
-                 state.flags, d, out)
+    def r2(self, batch, index, ok, flags, d):
+        """(N,) r2 of the fitted profiles ``index`` (NaN elsewhere)."""
+        fitted = np.zeros(len(batch), dtype=bool)
+        fitted[index] = ok[index]
+        out = np.full(len(batch), np.nan)
+        K.r2_all(self.curve, self.prm, K.Packed(batch.points, batch.n_valid, fitted), flags, d,
+                 out)
         return out
 
     # ------------------------------------------------------------------ objects on demand
@@ -245,14 +248,14 @@ class KernelBackend:
         """The fit of profile ``i`` as a :class:`~deburr_lab.fit.RansacResult`."""
         if i in self.single:
             return self.single[i]
-        number, j = self.where[i]
+        number, j = self.where[i].tolist()
         return self.tracks[number][0].result(j)
 
     def model(self, i, batch):
         """The fitted model of profile ``i`` (with its fitted extent)."""
         if i in self.single:
             return self.single[i].model
-        number, j = self.where[i]
+        number, j = self.where[i].tolist()
         tr, rows = self.tracks[number]
         return tr.model(j, _Sections(batch, rows))
 
@@ -357,23 +360,29 @@ class ProtocolBackend:
             status[i] = K.OK
         return sign, status
 
-    def feet(self, batch, which, d):
-        which = np.asarray(which, dtype=np.int64)
-        feet = np.zeros((which.size, batch.width, 2))
-        for k, i in enumerate(which.tolist()):
+    def feet(self, batch, pairs):
+        """Foot points (P, 2) of the points ``pairs`` = (profile, point): each profile's
+        ``model.project`` of all its points (one call, as the model's own projection runs),
+        then the points asked for."""
+        pairs = np.asarray(pairs, dtype=np.int64)
+        feet = np.empty((pairs.shape[0], 2))
+        profiles = pairs[:, 0]
+        for i in np.unique(profiles).tolist():
             model = self.models[i]
             pts = batch.points_of(i)
-            feet[k, : pts.shape[0]] = model.project(pts) if hasattr(model, "project") else pts
+            full = model.project(pts) if hasattr(model, "project") else pts
+            sel = profiles == i
+            feet[sel] = np.asarray(full, dtype=float)[pairs[sel, 1]]
         return feet
 
-    def r2(self, batch, index, state, d):
+    def r2(self, batch, index, ok, flags, d):
         n = len(batch)
         fitted = np.zeros(n, dtype=bool)
-        fitted[index] = state.ok[index]
+        fitted[index] = ok[index]
         out = np.full(n, np.nan)
         generic = K.Curve(-1, 0, 0, 0.0)
-        K.r2_all(generic, np.zeros((n, 1)), K.Packed(batch.points, batch.n_valid, fitted),
-                 state.flags, d, out)
+        K.r2_all(generic, np.zeros((n, 1)), K.Packed(batch.points, batch.n_valid, fitted), flags,
+                 d, out)
         return out
 
     def normals(self, batch, which, point):

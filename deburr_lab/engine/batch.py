@@ -105,6 +105,14 @@ class Batch:
         return cls.from_arrays(scan.x, scan.z, scan.valid, scan.counts, scan.ids,
                                source if source is not None else scan.source, region)
 
+    def nearest(self, target):
+        """(N,) int: each profile's valid point whose x is nearest ``target`` (N,) (the first
+        of equal ones)."""
+        out = np.zeros(len(self), dtype=np.int64)
+        K.nearest_points(self.points, self.n_valid, np.ascontiguousarray(target, dtype=float),
+                         out)
+        return out
+
     def points_of(self, i):
         """(n_valid, 2) view: profile ``i``'s valid points."""
         return self.points[i, : self.n_valid[i]]

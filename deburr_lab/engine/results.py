@@ -6,11 +6,12 @@ per-profile JSON (:data:`JSON_KEYS`, deterministic rounding).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from deburr_lab.burrs import BurrResult
+from deburr_lab.engine import _kernels as K
 from deburr_lab.toolpath.cutter import cutter_path
 
 __all__ = ['ScanResult', 'ProfileResult', 'ProfileFailure', 'JSON_KEYS', 'round_mm', 'round_sig']
@@ -38,16 +39,18 @@ def round_sig(v, digits):
     return float(f"{v:.{digits}g}") if math.isfinite(v) else None
 
 
-@dataclass(frozen=True, repr=False)
 class ScanResult:
     """Every profile of a batch, as arrays (the engine's output; :func:`deburr_lab.engine.run`).
+
+    The row arrays (``inlier``, ``burr``, ``spikes``, ``distance``) and ``r2`` are computed when
+    first read: a sweep, which needs neither, does not pay for them.
 
     Attributes
     ----------
     batch : Batch
         The input (rows, gathered points).
-    requested : str
-        The model asked for (a family or ``"auto"``).
+    requested : str or tuple of str
+        The model asked for (a family or ``"auto"``; or one per profile).
     options : Options
     model : (N,) str array
         The family fitted per profile ("" where there is no model).
@@ -61,7 +64,7 @@ class ScanResult:
     distance : (N, M) float
         Oriented distance to the model, mm, + on the sensor side (NaN where undefined).
     found : burrs.BurrArrays
-        The burr stage (epsilon, sigma, test, segments) on the packed points.
+        The burr stage (epsilon, sigma, test, segments, point flags) on the packed points.
     r2 : (N,) float
     sign : (N,) int
         The factor that turned the model's residuals to the sensor side (0 without a model).
@@ -70,29 +73,53 @@ class ScanResult:
         The distances of each profile's valid points, packed (the burr stage's input).
     backends : dict
         Family -> the backend that fitted it (models and fit results on demand).
+    members : dict
+        Family -> the profiles it fitted.
     selections : dict
         Profile -> the model selection of ``model="auto"``.
     """
 
-    batch: object
-    requested: str
-    options: object
-    model: np.ndarray
-    reason: tuple
-    ok: np.ndarray
-    iterations: np.ndarray
-    inlier: np.ndarray
-    burr: np.ndarray
-    spikes: np.ndarray
-    distance: np.ndarray
-    found: object
-    r2: np.ndarray
-    sign: np.ndarray
-    sensor: np.ndarray
-    packed_distance: np.ndarray
-    backends: dict
-    selections: dict = field(default_factory=dict)
-    _cache: dict = field(default_factory=dict, compare=False)
+    def __init__(self, batch, requested, options, model, reason, ok, iterations, found, sign,
+                 sensor, packed_distance, backends, members, selections):
+        self.batch, self.requested, self.options = batch, requested, options
+        self.model, self.reason, self.ok, self.iterations = model, reason, ok, iterations
+        self.found, self.sign, self.sensor = found, sign, sensor
+        self.packed_distance, self.backends, self.members = packed_distance, backends, members
+        self.selections = selections
+        self._cache = {}
+
+    @property
+    def r2(self):
+        """(N,) ``1 - SS_res / SS_tot`` of each fit on its inliers (NaN without a model)."""
+        r2 = self._cache.get("r2")
+        if r2 is None:
+            n = len(self)
+            r2 = np.full(n, np.nan)
+            for name, backend in self.backends.items():
+                index = self.members[name]
+                r2[index] = backend.r2(self.batch, index, self.ok, self.found.flags,
+                                       self.packed_distance)[index]
+            r2 = self._cache["r2"] = np.where(self.ok, r2, np.nan)
+        return r2
+
+    @property
+    def n_inliers(self):
+        """(N,) int: the fit's inliers per profile."""
+        out = np.zeros(len(self), dtype=np.int64)
+        K.count_flag(self.found.flags, self.batch.n_valid, K.INLIER, out)
+        return np.where(self.ok, out, 0)
+
+    def _rows(self):
+        rows = self._cache.get("rows")
+        if rows is None:
+            rows = self._cache["rows"] = _scatter(self)
+        return rows
+
+    inlier = property(lambda self: self._rows()[0], doc="(N, M) bool: fit inliers per row.")
+    burr = property(lambda self: self._rows()[1], doc="(N, M) bool: burr points per row.")
+    spikes = property(lambda self: self._rows()[2], doc="(N, M) bool: spike points per row.")
+    distance = property(lambda self: self._rows()[3],
+                        doc="(N, M) float: oriented distances per row (NaN where none).")
 
     def __len__(self):
         return len(self.batch)
@@ -193,12 +220,12 @@ class ScanResult:
         return path
 
     def _feet(self, i):
-        """Foot points of profile ``i``'s valid points when its backend has them cheaply."""
+        """Foot points of profile ``i``'s valid points (its backend's: compiled, or the model's
+        ``project``)."""
         backend = self.backends[self.model[i]]
-        if not hasattr(backend, "prm"):
-            return None
         nv = int(self.batch.n_valid[i])
-        return backend.feet(self.batch, [i], self.packed_distance)[0, :nv]
+        pairs = np.column_stack([np.full(nv, i), np.arange(nv)])
+        return backend.feet(self.batch, pairs)
 
     # ------------------------------------------------------------------ arrays
     def arrays(self):
@@ -222,6 +249,17 @@ class ScanResult:
                 "iterations": np.where(ok, self.iterations, 0).astype(np.int64),
                 "burr_present": f.present & ok, "pvalue": pvalue,
                 "n_burrs": np.where(ok, f.n_burrs, 0).astype(np.int64), "reason": reason}
+
+
+def _scatter(result):
+    """The packed per-point flags and distances of ``result`` back on the input rows."""
+    b = result.batch
+    n, m = len(b), b.width
+    rows = K.Rows(np.zeros((n, m), dtype=bool), np.zeros((n, m), dtype=bool),
+                  np.zeros((n, m), dtype=bool), np.empty((n, m)))
+    K.scatter_rows(result.found.flags, result.packed_distance, b.rows,
+                   K.Packed(b.points, b.n_valid, result.ok), rows)
+    return rows
 
 
 class ProfileResult:

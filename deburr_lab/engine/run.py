@@ -11,7 +11,7 @@ scan, a sweep, one profile) and returns a :class:`~deburr_lab.engine.results.Sca
 3. the side of the sensor and the oriented distances (the backend);
 4. epsilon, the burr chains, segments and test of every fitted profile at once
    (:func:`deburr_lab.burrs.find_burrs`), the segments' areas from the backend's foot points;
-5. r2 (the backend) and the rows of the ``(N, M)`` outputs.
+5. r2 (the backend) and the rows of the ``(N, M)`` outputs, when first read.
 
 The cutter path (:func:`deburr_lab.toolpath.cutter_path`) is placed per profile when asked for
 (``ScanResult.toolpath_of``, the JSON, ``ProfileResult.toolpath``): the NPZ does not carry it.
@@ -131,7 +131,7 @@ def _finish(batch, requested, options, state, names, selections, backends, membe
     n, m = len(batch), batch.width
     sensor = batch.default_sensor.copy() if options.sensor is None else \
         np.tile(np.asarray(options.sensor, dtype=np.float64), (n, 1))
-    d = np.full((n, m), np.nan)
+    d = np.empty((n, m))            # (read only in [:n_valid] of a fitted profile)
     xfoot = np.empty((n, m))
     sign = np.zeros(n, dtype=np.int8)
     for name, backend in backends.items():
@@ -145,21 +145,16 @@ def _finish(batch, requested, options, state, names, selections, backends, membe
     nv = np.where(ok, batch.n_valid, 0)
     found = find_burrs(d, batch.points[:, :, 0], nv, state.flags, options.eps_value)
     table = found.segments
-    for name, backend in backends.items():
-        which = np.intersect1d(members[name], table.profile)
-        if which.size:
-            segment_areas(table, d, backend.feet(batch, which, d), profiles=which)
-    r2 = np.full(n, np.nan)
-    for name, backend in backends.items():
-        index = members[name]
-        r2[index] = backend.r2(batch, index, state, d)[index]
-    rows = K.Rows(np.zeros((n, m), dtype=bool), np.zeros((n, m), dtype=bool),
-                  np.zeros((n, m), dtype=bool), np.empty((n, m)))
-    K.scatter_rows(found.flags, d, batch.rows, K.Packed(batch.points, batch.n_valid, ok), rows)
+    family_of = np.full(n, -1)
+    for g, name in enumerate(backends):
+        family_of[members[name]] = g
+    for g, backend in enumerate(backends.values()):
+        rows = np.flatnonzero(family_of[table.profile] == g)
+        if rows.size:
+            _, pairs = table.point_rows(rows)
+            segment_areas(table, d, backend.feet(batch, pairs), rows)
     model = np.where(ok, names, "").astype("<U12")
-    return ScanResult(batch=batch, requested=requested, options=options, model=model,
-                      reason=tuple(None if ok[i] else state.reason[i] for i in range(n)), ok=ok,
-                      iterations=np.where(ok, state.iterations, 0), inlier=rows.inlier,
-                      burr=rows.burr, spikes=rows.spike, distance=rows.distance, found=found,
-                      r2=np.where(ok, r2, np.nan), sign=np.where(ok, sign, 0), sensor=sensor,
-                      packed_distance=d, backends=backends, selections=selections)
+    return ScanResult(batch, requested, options, model,
+                      tuple(None if ok[i] else state.reason[i] for i in range(n)), ok,
+                      np.where(ok, state.iterations, 0), found, np.where(ok, sign, 0), sensor,
+                      d, backends, members, selections)

@@ -9,6 +9,7 @@ import numpy as np
 
 from deburr_lab.errors import DataError
 from deburr_lab.models.base import Capabilities
+from deburr_lab.toolpath import _geometry_kernels as GK
 
 
 def unit(v):
@@ -57,25 +58,21 @@ def point_segment_distance(p, a, b):
     t = np.clip(np.sum((p - a) * ab, axis=1) / denom, 0.0, 1.0)
     return np.hypot(*(p - a - t[:, None] * ab).T)
 
-def polyline_distance(points, poly, chunk=64):
+def polyline_distance(points, poly):
     """Distance of ``points`` (N, 2) to a polyline (P, 2): nearest vertex, then its two segments.
 
-    Brute force over the vertices in chunks of points (no scipy.spatial import: the command line
-    starts faster, and N is a few hundred poses).
+    Compiled (``_geometry_kernels``; its numpy form, brute force over the vertices, is the test
+    oracle in ``tests/test_toolpath.py``); on a polyline whose x never decreases the nearest
+    vertex is found from the point's x outwards, so a dense nominal of 16,000 vertices costs a
+    few vertices per point.
     """
-    points = np.asarray(points, dtype=float)
-    poly = np.asarray(poly, dtype=float)
+    points = np.ascontiguousarray(points, dtype=float)
+    poly = np.ascontiguousarray(poly, dtype=float)
     if len(poly) == 1 or len(points) == 0:
         return np.hypot(*(points - poly[0]).T) if len(poly) else np.full(len(points), np.inf)
-    idx = np.empty(len(points), dtype=np.intp)
-    for start in range(0, len(points), chunk):
-        block = points[start:start + chunk]
-        d2 = (block[:, None, 0] - poly[None, :, 0]) ** 2 + (block[:, None, 1] - poly[None, :, 1]) ** 2
-        idx[start:start + chunk] = np.argmin(d2, axis=1)
-    lo = np.clip(idx - 1, 0, len(poly) - 2)
-    hi = np.clip(idx, 0, len(poly) - 2)
-    return np.minimum(point_segment_distance(points, poly[lo], poly[lo + 1]),
-                      point_segment_distance(points, poly[hi], poly[hi + 1]))
+    out = np.empty(len(points))
+    GK.polyline_distance(points.reshape(-1, 2), poly, out)
+    return out
 
 def dense_nominal(model, x_range, near=None):
     """The nominal curve over ``x_range`` as a polyline with vertices every ~DENSE_SPACING mm.
