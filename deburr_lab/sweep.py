@@ -253,8 +253,9 @@ def sweep(x, z, valid, poses, *, models="line", s=None, eps="auto", sensor=None,
         Keep a :class:`SectionResult` per section in ``results``.
     rng : {numpy.random.Generator, int}, optional
         Section ``k`` uses child ``k`` of ``default_rng(rng).spawn(F)``.
-    progress : bool or None
-        tqdm bar (None: only on a terminal).
+    progress : bool, None or deburr_lab.progress.Reporter
+        Progress (:func:`deburr_lab.progress.progress_bar`; None: a tqdm bar only on a terminal,
+        for more than 20 sections).
     pose_step : float
         Contour sampling (mm) of a corner's cutter placement.
     decimate : int

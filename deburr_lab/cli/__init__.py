@@ -10,15 +10,17 @@ import os
 import sys
 
 from deburr_lab import __version__
-from deburr_lab.cli import profile, report, scan
-from deburr_lab.cli.options import EXIT_BAD_INPUT, EXIT_INTERNAL, PROG, Parser, UsageError
+from deburr_lab.cli import batch, export, profile, report, scan
+from deburr_lab.cli.options import (EXIT_BAD_INPUT, EXIT_INTERNAL, PROG, Parser, UsageError,
+                                    check_outputs, output_kinds)
 from deburr_lab.errors import DeburrLabError
 
 __all__ = ['main', 'build_parser', 'COMMANDS']
 
 
 #: Subcommands: name -> module with ``add_parser(subparsers)`` and ``run(args) -> exit code``.
-COMMANDS = {"profile": profile, "scan": scan, "report": report}
+COMMANDS = {"profile": profile, "scan": scan, "report": report, "export": export,
+            "batch": batch}
 
 
 def build_parser():
@@ -27,12 +29,28 @@ def build_parser():
     parser.add_argument("--version", action="version", version=f"{PROG} {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
     sub.required = True
-    for command in COMMANDS.values():
-        command.add_parser(sub)
+    for name, command in COMMANDS.items():
+        _OUTPUT_KINDS[name] = output_kinds(command.add_parser(sub))
     return parser
+
+# name -> output_kinds() of its parser, filled by build_parser
+_OUTPUT_KINDS = {}
 
 def _input_of(args):
     return getattr(args, "input", None)
+
+def _os_error(err, where):
+    """One line for an OSError: the file it is about (the output, if that is where it happened)
+    and the reason in words, never a raw errno."""
+    name = err.filename or where
+    reason = err.strerror or str(err)
+    if isinstance(err, FileNotFoundError):
+        reason = "no such file or folder" if err.filename else str(err)
+    elif isinstance(err, IsADirectoryError):
+        reason = "is a folder, not a file"
+    elif isinstance(err, PermissionError):
+        reason = "permission denied"
+    return f"{name}: {reason}" if name else reason
 
 def _one_line(text):
     return " ".join(str(text).split())
@@ -50,17 +68,15 @@ def main(argv=None):
         return _fail(err)
     where = _input_of(args)
     try:
+        check_outputs(args, _OUTPUT_KINDS.get(args.command, {}))
         return COMMANDS[args.command].run(args)
     except DeburrLabError as err:
         path = getattr(err, "path", None) or where
         message = getattr(err, "message", None) or str(err)
         return _fail(f"{path}: {message}" if path else message)
-    except FileNotFoundError as err:
-        name = err.filename or where
-        return _fail(f"{name}: no such file" if err.filename else f"{where}: {err}")
-    except IsADirectoryError as err:
-        return _fail(f"{err.filename or where}: is a directory, not a file")
-    except (OSError, ValueError, UnicodeError) as err:
+    except OSError as err:
+        return _fail(_os_error(err, where))
+    except (ValueError, UnicodeError) as err:
         return _fail(f"{where}: {err}")
     except Exception as err:       # a bug, not bad input: still one line, but say so
         if os.environ.get("DEBURR_LAB_DEBUG"):

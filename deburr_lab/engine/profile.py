@@ -114,8 +114,9 @@ def run_scan(scan, *, model="line", rng=None, track=True, progress=None, source=
         the compiled sampler directly, so its warm and cold fits use the same seed).
     track : bool, optional
         Track the model from profile to profile (per family).
-    progress : bool or None, optional
-        tqdm progress bar on stderr (None: only on a terminal and for more than 20 profiles).
+    progress : bool, None or deburr_lab.progress.Reporter, optional
+        Progress on stderr (:func:`deburr_lab.progress.progress_bar`; None: a tqdm bar only on a
+        terminal and for more than 20 profiles).
     source : str, optional
         File name for messages (default ``scan.source``).
     **kwargs

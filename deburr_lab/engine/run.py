@@ -28,6 +28,7 @@ from deburr_lab.engine.options import Options, check_model_name
 from deburr_lab.engine.results import ScanResult
 from deburr_lab.errors import DataError
 from deburr_lab.models import AUTO, get_model
+from deburr_lab.progress import progress_bar
 from deburr_lab.seeds import Seeds, profile_seeds
 
 __all__ = ["run"]
@@ -51,15 +52,14 @@ def run(batch, model="line", *, options=None, seeds=None, track=True, tracker=No
     tracker : deburr_lab.fit.Tracker, optional
         A tracker carried over from earlier calls (one profile at a time, as a caller that
         fits section by section keeps it); the family's fits go through it.
-    progress : bool or None
-        A tqdm bar over the profiles on stderr (None: only on a terminal and for more than 20).
+    progress : bool, None or deburr_lab.progress.Reporter
+        Progress over the profiles on stderr (:func:`deburr_lab.progress.progress_bar`; None:
+        a tqdm bar only on a terminal and for more than 20 profiles).
 
     Returns
     -------
     ScanResult
     """
-    from tqdm import tqdm
-
     source = batch.source
     n, m = len(batch), batch.width
     if isinstance(model, str) or not hasattr(model, "__len__"):
@@ -72,8 +72,7 @@ def run(batch, model="line", *, options=None, seeds=None, track=True, tracker=No
             requested = requested[0]
     options = Options() if options is None else options
     seeds = Seeds.ints(profile_seeds(None, n)) if seeds is None else seeds
-    disable = (not progress) if progress is not None else (None if n > 20 else True)
-    with tqdm(total=n, disable=disable, unit="profile", leave=False) as bar:
+    with progress_bar(progress, n, unit="profile", min_total=20) as bar:
         state = FitState(n, m)
         names, selections = _families(batch, requested, options, seeds, state, bar)
         backends, members = {}, {}

@@ -18,6 +18,7 @@ import numpy as np
 
 from deburr_lab.engine import _json_kernels as K
 from deburr_lab.engine.results import MM_DIGITS, PARAM_DIGITS, PVALUE_DIGITS, round_mm, round_sig
+from deburr_lab.progress import progress_bar
 
 __all__ = ["scan_json_bytes", "profile_json_bytes", "failure_summary", "short_reason",
            "round_mm_array"]
@@ -102,10 +103,15 @@ def profile_json_bytes(result, i, profile_key=True):
     return b"".join(parts)
 
 
-def scan_json_bytes(result):
-    """The ``scan --json`` document of ``result`` (``{"profiles": [...]}`` and a newline)."""
-    body = b",".join(profile_json_bytes(result, i) for i in range(len(result)))
-    return b'{"profiles":[' + body + b"]}\n"
+def scan_json_bytes(result, progress=False):
+    """The ``scan --json`` document of ``result`` (``{"profiles": [...]}`` and a newline);
+    ``progress`` (:func:`deburr_lab.progress.progress_bar`) over its profiles."""
+    parts = []
+    with progress_bar(progress, len(result), unit="profile", min_total=20) as bar:
+        for i in range(len(result)):
+            parts.append(profile_json_bytes(result, i))
+            bar.update(1)
+    return b'{"profiles":[' + b",".join(parts) + b"]}\n"
 
 
 _DETAIL = re.compile(r"\s*\(.*\)\s*$")

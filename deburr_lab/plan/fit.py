@@ -512,8 +512,9 @@ def fit_scan_with_plan(scan, plan, rng=None, track=True, progress=None):
         Carry each region's model from profile to profile (the region's fit on the previous
         profile seeds the next, :class:`deburr_lab.fit.Tracker`'s rules; this makes long scans
         fast).
-    progress : bool or None
-        tqdm progress bar; None shows it only on a terminal.
+    progress : bool, None or deburr_lab.progress.Reporter
+        Progress on stderr (:func:`deburr_lab.progress.progress_bar`; None: a tqdm bar only on
+        a terminal), over the profiles of each region.
 
     Returns
     -------
