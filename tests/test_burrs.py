@@ -298,3 +298,58 @@ def test_clean_full_size_profiles_of_every_fast_family():
         res = process_profile(p.x, p.z, p.valid, model=family, sensor=p.sensor, rng=seed)
         false += bool(res.burrs.segments) or res.burr_present
     assert false <= 5
+
+
+# ------------------------------------------------------------------ the compiled burr stage
+@pytest.mark.parametrize("family", FAMILIES)
+def test_compiled_stage_equals_the_numpy_detector(family):
+    """detect_burrs runs the compiled batch stage (burrs.find_burrs); the numpy detector it
+    replaced (tests/oracles/burrs_reference.py) gives the same masks, segments, epsilon and test,
+    to the bit, on planted burrs, spikes and clutter, with every option."""
+    from oracles.burrs_reference import detect_burrs_reference
+
+    for seed in range(3):
+        p = make_profile(family, n_points=800, burrs=3, spikes=3, outlier_fraction=0.2,
+                         dropouts=1, rng=seed)
+        model = p.truth_model()
+        for kw in (dict(), dict(eps=0.01), dict(sensor=(0.0, -100.0)),
+                   dict(inliers=p.valid & ~p.burr), dict(min_points=2, max_gap=0)):
+            want = detect_burrs_reference(p.x, p.z, p.valid, model, **kw)
+            got = burrs.detect_burrs(p.x, p.z, p.valid, model, **kw)
+            np.testing.assert_array_equal(got.mask, want.mask)
+            np.testing.assert_array_equal(got.spikes, want.spikes)
+            np.testing.assert_array_equal(got.distance, want.distance)
+            assert got.segments == want.segments and got.test == want.test
+            assert (got.eps, got.sigma, got.sign, got.eps_rule) == \
+                (want.eps, want.sigma, want.sign, want.eps_rule)
+
+
+def test_the_stage_sums_in_numpys_order():
+    """The burr areas' sum is numpy's pairwise sum to the bit (any length)."""
+    from deburr_lab._burr_kernels import _np_sum
+
+    rng = np.random.default_rng(1)
+    for n in list(range(0, 300)) + [1000, 3199, 20000]:
+        a = rng.normal(size=n) * 10 ** rng.uniform(-5, 5, size=n)
+        assert _np_sum(a, n) == float(np.sum(a)), n
+
+
+def test_a_batch_of_profiles_is_each_profile_alone():
+    """find_burrs on several packed profiles = find_burrs on each one (rows do not mix)."""
+    profs = [make_profile("poly2", n_points=300 + 50 * k, burrs=2, rng=k) for k in range(4)]
+    m = max(len(p.points) for p in profs)
+    d = np.zeros((4, m))
+    x = np.zeros((4, m))
+    nv = np.array([len(p.points) for p in profs])
+    for k, p in enumerate(profs):
+        pts = p.points
+        r = p.truth_model().residuals(pts)
+        d[k, : len(r)], x[k, : len(r)] = r, pts[:, 0]
+    feet = [p.truth_model().project(p.points) for p in profs]
+    both = burrs.find_burrs(d, x, nv, None, "auto", feet=lambda i: feet[i])
+    for k in range(4):
+        one = burrs.find_burrs(d[k: k + 1, : nv[k]], x[k: k + 1, : nv[k]], nv[k: k + 1], None,
+                               "auto", feet=lambda i, k=k: feet[k])
+        assert both.eps[k] == one.eps[0] and both.pvalue[k] == one.pvalue[0]
+        np.testing.assert_array_equal(both.burr(k), one.burr(0))
+        assert both.segment_list(k) == one.segment_list(0)

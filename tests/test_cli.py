@@ -293,3 +293,44 @@ def test_bad_threshold_is_one_line_exit_2(profile_csv, tmp_path, capsys, value):
                          "--json", out], capsys)
     assert code == 2 and len(err.strip().splitlines()) == 1 and "--threshold" in err
     assert not out.exists()
+
+
+def _scan_with_failures(tmp_path, n_bad, n=6):
+    """A scan of n line profiles whose first n_bad are all dropouts."""
+    from deburr_lab.io.npz import write_scan_npz
+    from deburr_lab.io.scan import Scan
+    from deburr_lab.sim.synthetic import make_sweep, to_scan
+
+    scan = to_scan(make_sweep("line", n, n_points=300, rng=2, burrs=1))
+    z = np.array(scan.z)
+    z[:n_bad] = np.nan
+    src = tmp_path / f"bad{n_bad}.npz"
+    write_scan_npz(Scan(x=scan.x, z=z, valid=np.isfinite(z), y=scan.y, ids=scan.ids,
+                        counts=scan.counts), src)
+    return src
+
+
+@pytest.mark.parametrize("fmt", ["npz", "json"])
+def test_profiles_without_a_model_are_counted_named_and_decide_the_exit_code(tmp_path, capsys,
+                                                                           fmt):
+    """No silent losses (issue 13 req 3): one warning line with the count and the reason, the
+    reason per profile in the output, exit 1 when more than half failed (the file is written)."""
+    for n_bad, code in ((2, 0), (4, 1)):
+        src = _scan_with_failures(tmp_path, n_bad)
+        out = tmp_path / f"out{n_bad}.{fmt}"
+        got, _, err = _run(["scan", src, "--model", "line", f"--{fmt}", out], capsys)
+        assert got == code and out.exists()
+        warning = [line for line in err.splitlines() if "warning" in line]
+        assert warning == [f"deburr-lab: warning: {n_bad} of 6 profiles not fitted "
+                           f"(all dropouts)"]
+        if fmt == "npz":
+            with np.load(out) as z:
+                assert z["reason"].tolist() == ["all 300 points are dropouts"] * n_bad + \
+                    [""] * (6 - n_bad)
+        else:
+            doc = json.loads(out.read_text())
+            assert [p.get("error") for p in doc["profiles"]] == \
+                ["all 300 points are dropouts"] * n_bad + [None] * (6 - n_bad)
+    # --quiet silences progress and the summary, not the warning
+    got, _, err = _run(["scan", src, "--model", "line", f"--{fmt}", out, "--quiet"], capsys)
+    assert got == 1 and err.strip().startswith("deburr-lab: warning: 4 of 6")

@@ -162,3 +162,38 @@ def test_toolpath_is_the_design_array():
     arr = np.asarray(path)
     assert arr.shape == (3, 4)
     np.testing.assert_allclose(arr, [[0, 3, 0, 1], [0.5, 3, 0, 1], [1, 3, 0, 1]], atol=1e-12)
+
+
+def _polyline_distance_numpy(points, poly, chunk=64):
+    """The numpy form of geometry.polyline_distance (brute force over the vertices): the oracle
+    of the compiled one."""
+    from deburr_lab.toolpath.geometry import point_segment_distance
+
+    idx = np.empty(len(points), dtype=np.intp)
+    for start in range(0, len(points), chunk):
+        block = points[start:start + chunk]
+        d2 = (block[:, None, 0] - poly[None, :, 0]) ** 2 + (block[:, None, 1] - poly[None, :, 1]) ** 2
+        idx[start:start + chunk] = np.argmin(d2, axis=1)
+    lo = np.clip(idx - 1, 0, len(poly) - 2)
+    hi = np.clip(idx, 0, len(poly) - 2)
+    return np.minimum(point_segment_distance(points, poly[lo], poly[lo + 1]),
+                      point_segment_distance(points, poly[hi], poly[hi + 1]))
+
+
+def test_compiled_polyline_distance_is_the_brute_force_one():
+    """Searching outwards from x on a graph (and every vertex elsewhere) finds numpy's nearest
+    vertex - ties and repeated x included - and the same distances to the bit."""
+    from deburr_lab.toolpath.geometry import polyline_distance
+
+    rng = np.random.default_rng(0)
+    for t in range(120):
+        n = int(rng.integers(2, 3000))
+        x = np.sort(rng.uniform(-10, 10, n)) if t % 3 else rng.uniform(-10, 10, n)
+        if t % 7 == 0:
+            x = np.round(x, 1)
+        poly = np.column_stack([x, np.sin(x) * rng.uniform(0, 3)])
+        pts = rng.uniform(-12, 12, (50, 2))
+        if t % 5 == 0:
+            pts[:10] = poly[rng.integers(0, n, 10)]
+        np.testing.assert_array_equal(polyline_distance(pts, poly),
+                                      _polyline_distance_numpy(pts, poly))
