@@ -21,11 +21,13 @@ figures: $(STAMP)
 baselines: $(STAMP)
 	$(PY) -m deburr_lab.figures --baselines $(NAMES)
 
-# The whole suite: unit tests, then every notebook executed off screen (nbmake), as a user runs
+# The whole suite: unit tests, the package's numpydoc examples (doctests), then every notebook
+# executed off screen (nbmake), as a user runs
 # them (their figures go to a scratch folder, paths.figures_dir()); then check that the notebooks
 # left every tracked file as it was.
 test: $(STAMP) notebooks
 	$(PY) -m pytest tests
+	$(PY) -m pytest --doctest-modules deburr_lab -p no:cacheprovider
 	env -u DEBURR_LAB_FIGURES $(PY) -m pytest -p no:cacheprovider -p no:dash --nbmake --nbmake-timeout=600 notebooks/*.ipynb -o "filterwarnings=" -o "addopts="
 	@if git rev-parse --is-inside-work-tree >/dev/null 2>&1; then \
 		git diff --quiet -- figures data notebooks || { echo "make test: the notebooks changed tracked files:"; git diff --stat -- figures data notebooks; exit 1; }; \

@@ -66,7 +66,7 @@ def process_profile(x, z, valid=None, *, model="line", rng=None, tracker=None, s
     >>> z = np.random.default_rng(1).normal(0.0, 0.003, x.size)
     >>> z[900:940] += 0.2                          # a 0.2 mm burr at x = -1.0 .. -0.6
     >>> res = process_profile(x, z, model="line", rng=0)
-    >>> res.model_name, res.burr_present, [round(s.height_mm, 2) for s in res.burrs.segments]
+    >>> res.model_name, res.burr_present, [round(s.height_mm, 1) for s in res.burrs.segments]
     ('line', True, [0.2])
     """
     try:

@@ -148,7 +148,7 @@ def select_model(points, candidates=None, r2_threshold=0.99, noise=None, rule="d
 
     Examples
     --------
-    >>> from deburr_lab.synthetic import make_profile
+    >>> from deburr_lab.sim.synthetic import make_profile
     >>> sel = select_model(make_profile("circle", rng=3).points)
     >>> sel.name, sel.accepted
     ('circle', True)

@@ -11,7 +11,7 @@ The points are generated with plain numpy formulas; :mod:`deburr_lab.models` is 
 
 Examples
 --------
->>> from deburr_lab.synthetic import make_profile
+>>> from deburr_lab.sim.synthetic import make_profile
 >>> p = make_profile("circle", burrs=2, rng=1)
 >>> p.x.shape, len(p.burr_segments), bool(p.burr.any())
 ((3200,), 2, True)

@@ -1,0 +1,13 @@
+"""pytest configuration shared by the test suite and the doctests of the package
+(``pytest --doctest-modules deburr_lab``, run by ``make test``)."""
+import numpy as np
+import pytest
+
+
+@pytest.fixture(autouse=True)
+def _stable_numpy_printing(doctest_namespace):
+    """Doctests print arrays and numbers the same on every numpy 2.x: numpy 1.25's scalar repr
+    (``0.5``, not ``np.float64(0.5)``), 8 digits, ``np`` in the namespace."""
+    doctest_namespace["np"] = np
+    with np.printoptions(precision=8, suppress=False, legacy="1.25"):
+        yield
