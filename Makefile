@@ -22,9 +22,8 @@ baselines: $(STAMP)
 	$(PY) -m deburr_lab.figures --baselines $(NAMES)
 
 # The whole suite: unit tests, the package's numpydoc examples (doctests), then every notebook
-# executed off screen (nbmake), as a user runs
-# them (their figures go to a scratch folder, paths.figures_dir()); then check that the notebooks
-# left every tracked file as it was.
+# executed off screen (nbmake), as a user runs them (their figures go to a scratch folder,
+# paths.figures_dir()); then check that the notebooks left every tracked file as it was.
 test: $(STAMP) notebooks
 	$(PY) -m pytest tests
 	$(PY) -m pytest --doctest-modules deburr_lab -p no:cacheprovider
