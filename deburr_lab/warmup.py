@@ -62,7 +62,8 @@ def _corner():
 
 
 def _engine():
-    for family in (*_kernel_families(), "corner"):
+    sequential = next(n for n, c in models.MODELS.items() if c.capabilities.sequential)
+    for family in (*_kernel_families(), sequential):
         closed = models.get_model(family).capabilities.closed
         scan = synthetic.to_scan(synthetic.make_sweep(family, 3, n_points=300, burrs=1, rng=0,
                                                       **(dict(width=12.0) if closed else {})))

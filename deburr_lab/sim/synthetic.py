@@ -22,7 +22,7 @@ import numpy as np
 
 from deburr_lab.errors import DataError
 from deburr_lab.io.scan import Scan
-from deburr_lab.models import get_model
+from deburr_lab.models import MODELS, get_model
 
 __all__ = ["LJX8080", "FAMILIES", "SyntheticProfile", "make_profile", "random_params",
            "make_sweep", "to_scan", "true_z", "true_normal"]
@@ -31,8 +31,8 @@ __all__ = ["LJX8080", "FAMILIES", "SyntheticProfile", "make_profile", "random_pa
 # noise on machined/cast metal is 2-10 um, so the preset uses 5 um.
 LJX8080 = dict(n_points=3200, width=32.0, noise=0.005)
 
-FAMILIES = ("line", "poly1", "poly2", "poly3", "poly4", "poly5", "poly6", "circle", "ellipse",
-            "superellipse", "corner")
+#: The families the generator plants: every model of the registry (deburr_lab.models.MODELS).
+FAMILIES = tuple(MODELS)
 
 _BURR_MARGIN = 1.0        # mm kept free between burrs and from the profile ends (task spec)
 _VERTEX_CLEARANCE = 0.5   # mm: random burrs keep off a corner's vertex (normal jumps there)

@@ -21,7 +21,7 @@ import numpy as np
 
 from deburr_lab.errors import DataError, PlanError
 from deburr_lab.io.formats import read_scan
-from deburr_lab.models import MODELS, get_model
+from deburr_lab.models import AUTO, MODELS, get_model
 from deburr_lab.plan.fit import fit_scan_with_plan, fit_with_plan
 from deburr_lab.plan.regions import Region, RegionPlan, load_plan, save_plan, validate
 from deburr_lab.selection.residuals import residual_tests
@@ -47,7 +47,7 @@ def region_colors(n):
     return [to_rgb(c) for c in category_colors(n)]
 
 
-def default_plan(scan, model="auto"):
+def default_plan(scan, model=AUTO):
     """One region over the whole x extent of ``scan`` (a starting point to split)."""
 
     x = scan.x[scan.valid]
@@ -361,7 +361,7 @@ class ScanExplorer:
                                           min=self._x_lo, max=self._x_hi, step=pitch,
                                           description="x range (mm)", readout_format=".2f",
                                           continuous_update=False, layout=layout, style=style),
-            "model": w.Dropdown(options=["auto", *MODELS], value=region.model,
+            "model": w.Dropdown(options=[AUTO, *MODELS], value=region.model,
                                 description="model"),
             "threshold": w.FloatSlider(value=region.threshold or AUTO_VALUE, min=0.0, max=1.0,
                                        step=0.005, readout_format=".3f",
