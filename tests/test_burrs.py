@@ -326,12 +326,12 @@ def test_compiled_stage_equals_the_numpy_detector(family):
 
 def test_the_stage_sums_in_numpys_order():
     """The burr areas' sum is numpy's pairwise sum to the bit (any length)."""
-    from deburr_lab._burr_kernels import _np_sum
+    from deburr_lab.numeric import pairwise_sum
 
     rng = np.random.default_rng(1)
     for n in list(range(0, 300)) + [1000, 3199, 20000]:
         a = rng.normal(size=n) * 10 ** rng.uniform(-5, 5, size=n)
-        assert _np_sum(a, n) == float(np.sum(a)), n
+        assert pairwise_sum(a, n) == float(np.sum(a)), n
 
 
 def test_a_batch_of_profiles_is_each_profile_alone():

@@ -197,3 +197,32 @@ def test_compiled_polyline_distance_is_the_brute_force_one():
             pts[:10] = poly[rng.integers(0, n, 10)]
         np.testing.assert_array_equal(polyline_distance(pts, poly),
                                       _polyline_distance_numpy(pts, poly))
+
+
+@pytest.mark.parametrize("family", ["line", "poly1", "poly2", "poly4", "poly6"])
+def test_compiled_placement_is_the_numpy_one(family):
+    """Lines and polynomial graphs are placed by one compiled call (offset_path): the numpy
+    placement it replaced (tests/oracles/cutter_reference.py) gives the same poses - to the bit
+    on graphs, within 1e-14 mm on lines (numpy's matmul runs through BLAS' fused multiply-adds) -
+    with every mode, the whole contour, another radius and lead, and a sensor on either side."""
+    from deburr_lab.engine import process_profile
+    from oracles.cutter_reference import cutter_path_reference
+
+    for seed in range(3):
+        p = make_profile(family, n_points=1600, burrs=3, rng=seed)
+        for sensor in ((0.0, 100.0), (0.0, -100.0)):
+            r = process_profile(p.x, p.z, p.valid, model=family, rng=seed, sensor=sensor)
+            ranges = [(s.x_start, s.x_end) for s in r.burrs.segments]
+            for kw in (dict(), dict(mode="end"), dict(whole=True), dict(radius=8.0, lead=0.3)):
+                want = cutter_path_reference(r.model, sensor=sensor, x_ranges=ranges,
+                                             points=p.points, **kw)
+                got = toolpath.cutter_path(r.model, sensor=sensor, x_ranges=ranges,
+                                           points=p.points, **kw)
+                assert got.points.shape == want.points.shape
+                assert (got.clipped, got.x_extent, got.mode) == \
+                    (want.clipped, want.x_extent, want.mode)
+                if family == "line":
+                    np.testing.assert_allclose(got.points, want.points, rtol=0, atol=1e-14)
+                else:
+                    np.testing.assert_array_equal(got.points, want.points)
+                    np.testing.assert_array_equal(got.centres, want.centres)

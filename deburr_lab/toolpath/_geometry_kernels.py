@@ -7,10 +7,19 @@ two segments - with the same arithmetic, so the distances are the same to the bi
 whose x never decreases (a graph, a dense nominal contour) the nearest vertex is searched
 outwards from the point's x (a vertex ``dx`` away is at least ``dx`` away), so a point costs a
 few vertices instead of all of them; on any other polyline every vertex is tried.
+
+:func:`offset_path` is the cutter placement of :func:`deburr_lab.toolpath.cutter_path` on a line
+or a polynomial graph, with numpy's arithmetic step by step (``linspace``, ``interp``, the pairwise
+sum of a length, the median): ``tests/test_toolpath.py`` holds it against the numpy placement
+(``tests/oracles/cutter_reference.py``).
 """
 import math
+from collections import namedtuple
 
+import numpy as np
 from numba import njit
+
+from deburr_lab.numeric import pairwise_sum
 
 _JIT = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
 
@@ -26,55 +35,69 @@ def _segment_distance(px, pz, ax, az, bx, bz):
     return math.hypot((px - ax) - t * abx, (pz - az) - t * abz)
 
 
+# Vertices per block of the nearest-vertex search (each block's bounding box bounds its distance).
+BLOCK = 64
+
+
 @njit(**_JIT)
-def _nearest_vertex(px, pz, poly, monotone):
-    """Index of the first vertex at the smallest squared distance ``dx**2 + dz**2``."""
+def _blocks(poly):
+    """Bounding boxes ``(x lo, x hi, z lo, z hi)`` of the polyline's blocks of BLOCK vertices."""
     n = poly.shape[0]
-    if not monotone:
-        best = math.inf
-        k = 0
-        for j in range(n):
-            dx = poly[j, 0] - px
-            dz = poly[j, 1] - pz
-            d2 = dx * dx + dz * dz
-            if d2 < best:
-                best = d2
-                k = j
-        return k
-    # the first vertex with x >= px, then outwards while a vertex could still be nearer
-    lo = 0
-    hi = n
-    while lo < hi:
-        mid = (lo + hi) >> 1
-        if poly[mid, 0] < px:
-            lo = mid + 1
-        else:
-            hi = mid
-    start = min(lo, n - 1)
+    nb = (n + BLOCK - 1) // BLOCK
+    box = np.empty((nb, 4))
+    for b in range(nb):
+        xl = math.inf
+        xh = -math.inf
+        zl = math.inf
+        zh = -math.inf
+        for j in range(b * BLOCK, min(n, (b + 1) * BLOCK)):
+            xl = min(xl, poly[j, 0])
+            xh = max(xh, poly[j, 0])
+            zl = min(zl, poly[j, 1])
+            zh = max(zh, poly[j, 1])
+        box[b, 0] = xl
+        box[b, 1] = xh
+        box[b, 2] = zl
+        box[b, 3] = zh
+    return box
+
+
+@njit(**_JIT)
+def _nearest_vertex(px, pz, poly, box):
+    """Index of the first vertex at the smallest squared distance ``dx**2 + dz**2`` (numpy's
+    ``argmin`` of them): the block whose box is nearest first, then every block whose box could
+    still hold a nearer vertex (or an equal one earlier in the polyline)."""
+    n = poly.shape[0]
+    nb = box.shape[0]
+    lb = np.empty(nb)
+    first = 0
+    for b in range(nb):
+        dx = max(box[b, 0] - px, 0.0, px - box[b, 1])
+        dz = max(box[b, 2] - pz, 0.0, pz - box[b, 3])
+        lb[b] = dx * dx + dz * dz
+        if lb[b] < lb[first]:
+            first = b
     best = math.inf
-    k = start
-    j = start
-    while j < n:                 # rightwards: a later vertex must be strictly nearer
+    k = 0
+    for j in range(first * BLOCK, min(n, (first + 1) * BLOCK)):
         dx = poly[j, 0] - px
-        if dx * dx > best:
-            break
         dz = poly[j, 1] - pz
         d2 = dx * dx + dz * dz
         if d2 < best:
             best = d2
             k = j
-        j += 1
-    j = start - 1
-    while j >= 0:                # leftwards: an earlier vertex wins a tie
-        dx = poly[j, 0] - px
-        if dx * dx > best:
-            break
-        dz = poly[j, 1] - pz
-        d2 = dx * dx + dz * dz
-        if d2 <= best:
-            best = d2
-            k = j
-        j -= 1
+    for b in range(nb):
+        if b == first or lb[b] > best:
+            continue
+        if lb[b] == best and b * BLOCK > k:
+            continue
+        for j in range(b * BLOCK, min(n, (b + 1) * BLOCK)):
+            dx = poly[j, 0] - px
+            dz = poly[j, 1] - pz
+            d2 = dx * dx + dz * dz
+            if d2 < best or (d2 == best and j < k):
+                best = d2
+                k = j
     return k
 
 
@@ -82,15 +105,11 @@ def _nearest_vertex(px, pz, poly, monotone):
 def polyline_distance(points, poly, out):
     """``out[k]``: distance of ``points[k]`` to the polyline ``poly`` (P >= 2 vertices)."""
     n = poly.shape[0]
-    monotone = True
-    for j in range(1, n):
-        if poly[j, 0] < poly[j - 1, 0]:
-            monotone = False
-            break
+    box = _blocks(poly)
     for k in range(points.shape[0]):
         px = points[k, 0]
         pz = points[k, 1]
-        idx = _nearest_vertex(px, pz, poly, monotone)
+        idx = _nearest_vertex(px, pz, poly, box)
         lo = min(max(idx - 1, 0), n - 2)
         hi = min(max(idx, 0), n - 2)
         d_lo = _segment_distance(px, pz, poly[lo, 0], poly[lo, 1], poly[lo + 1, 0],
@@ -98,3 +117,265 @@ def polyline_distance(points, poly, out):
         d_hi = _segment_distance(px, pz, poly[hi, 0], poly[hi, 1], poly[hi + 1, 0],
                                  poly[hi + 1, 1])
         out[k] = min(d_lo, d_hi)
+
+
+# ------------------------------------------------------------------ the cutter on a line or graph
+#: A straight line or a polynomial graph, as the cutter placement reads it: ``kind`` 0 (line:
+#: unit normal ``(nx, nz)``, ``rho``, its fitted ``t`` range ``t0, t1`` when ``has_t``) or 1
+#: (graph: ``c0`` the coefficients of f and ``c1`` of f' in ``t = (x - x0) / scale``).
+Shape = namedtuple("Shape", ["kind", "c0", "c1", "x0", "scale", "nx", "nz", "rho", "t0", "t1",
+                             "has_t"])
+#: The placement: the side of the sensor ``sign``, cutter ``radius``, pose ``step``, ``lead``,
+#: ``whole`` contour or only ``ranges``, gouge ``tol``, the dense polyline's vertex ``spacing``.
+Cut = namedtuple("Cut", ["sign", "radius", "step", "lead", "whole", "tol", "spacing"])
+
+# Status of offset_path.
+PATH_OK = 0
+PATH_NOT_ON_CURVE = 1       # the evaluated curve misses the feet: the caller's numpy path
+PATH_POINT = 2              # the contour is one point: the caller's numpy path
+
+
+@njit(**_JIT)
+def _horner(c, t):
+    out = c[c.shape[0] - 1]
+    for j in range(c.shape[0] - 2, -1, -1):
+        out *= t
+        out += c[j]
+    return out
+
+
+@njit(**_JIT)
+def _linspace(start, stop, num, out):
+    """``numpy.linspace(start, stop, num)`` into ``out[:num]`` (its arithmetic)."""
+    div = num - 1
+    delta = stop - start
+    if div > 0:
+        step = delta / div
+        if step == 0:
+            for i in range(num):
+                out[i] = (i / div) * delta + start
+        else:
+            for i in range(num):
+                out[i] = i * step + start
+        out[num - 1] = stop
+    elif num == 1:
+        out[0] = 0.0 * delta + start
+
+
+@njit(**_JIT)
+def _evaluate(shape, lo, hi, n):
+    """``model.evaluate(x_range=(lo, hi), n)``: (n, 2) points of the line or graph."""
+    out = np.empty((n, 2))
+    t = np.empty(n)
+    if shape.kind == 0:
+        dx = shape.nz                   # direction (sin phi, -cos phi)
+        dz = -shape.nx
+        fx = shape.rho * shape.nx
+        fz = shape.rho * shape.nz
+        if abs(dx) > 1e-6:
+            _linspace((lo - fx) / dx, (hi - fx) / dx, n, t)
+        elif shape.has_t:
+            _linspace(shape.t0, shape.t1, n, t)
+        else:
+            _linspace(-1.0, 1.0, n, t)
+        for i in range(n):
+            out[i, 0] = fx + t[i] * dx
+            out[i, 1] = fz + t[i] * dz
+    else:
+        _linspace(lo, hi, n, t)
+        for i in range(n):
+            out[i, 0] = t[i]
+            out[i, 1] = _horner(shape.c0, (t[i] - shape.x0) / shape.scale)
+    return out
+
+
+@njit(**_JIT)
+def _length(poly):
+    """``numpy.sum(numpy.hypot(*numpy.diff(poly, axis=0).T))``."""
+    n = poly.shape[0] - 1
+    seg = np.empty(max(n, 0))
+    for i in range(n):
+        seg[i] = math.hypot(poly[i + 1, 0] - poly[i, 0], poly[i + 1, 1] - poly[i, 1])
+    return pairwise_sum(seg, n)
+
+
+@njit(**_JIT)
+def _knot(x, xp, j):
+    """The last knot ``<= x`` of the sorted ``xp``, searched forwards from knot ``j`` (the
+    targets of a resampling increase)."""
+    n = xp.shape[0]
+    j = max(j, 0)
+    while j + 1 < n and xp[j + 1] <= x:
+        j += 1
+    return j
+
+
+@njit(**_JIT)
+def _interp(x, xp, fp, j):
+    """``numpy.interp(x, xp, fp)`` of one value at knot ``j`` (:func:`_knot`; numpy's rules at
+    the ends and on a knot)."""
+    n = xp.shape[0]
+    if x != x:
+        return x
+    if x < xp[0]:
+        return fp[0]
+    if x > xp[n - 1]:
+        return fp[n - 1]
+    if j == n - 1 or xp[j] == x:
+        return fp[j]
+    slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
+    res = slope * (x - xp[j]) + fp[j]
+    if res != res:
+        res = slope * (x - xp[j + 1]) + fp[j + 1]
+        if res != res and fp[j] == fp[j + 1]:
+            res = fp[j]
+    return res
+
+
+@njit(**_JIT)
+def _resample(poly, step):
+    """``geometry.resample``: points every ``step`` of arc length (both ends kept)."""
+    n = poly.shape[0]
+    s = np.empty(n)
+    s[0] = 0.0
+    acc = 0.0
+    for i in range(n - 1):
+        acc += math.hypot(poly[i + 1, 0] - poly[i, 0], poly[i + 1, 1] - poly[i, 1])
+        s[i + 1] = acc
+    if s[n - 1] <= 0:
+        return poly[:1].copy()
+    k = max(int(math.floor(s[n - 1] / step + 1e-9)), 1)
+    extra = 1 if s[n - 1] - k * step > 1e-9 else 0
+    m = k + 1 + extra
+    out = np.empty((m, 2))
+    xs = poly[:, 0].copy()
+    zs = poly[:, 1].copy()
+    j = 0
+    for i in range(k + 1):
+        target = i * step
+        j = _knot(target, s, j)
+        out[i, 0] = _interp(target, s, xs, j)
+        out[i, 1] = _interp(target, s, zs, j)
+    if extra:
+        j = _knot(s[n - 1], s, j)
+        out[m - 1, 0] = _interp(s[n - 1], s, xs, j)
+        out[m - 1, 1] = _interp(s[n - 1], s, zs, j)
+    return out
+
+
+@njit(**_JIT)
+def _median(v):
+    w = np.sort(v)
+    m = w.shape[0]
+    return w[m // 2] if m % 2 else (w[m // 2 - 1] + w[m // 2]) / 2
+
+
+@njit(**_JIT)
+def _on_curve(shape, poly, feet, length):
+    """``dense_nominal``'s test: the median distance of 64 of the feet (evenly spread) to the
+    polyline is below 1e-6 of its length (the evaluated arc is the one the feet are on)."""
+    nf = feet.shape[0]
+    k = min(nf, 64)
+    probe = np.empty(k)
+    _linspace(0.0, nf - 1.0, k, probe)
+    near = np.empty((k, 2))
+    for i in range(k):
+        j = int(probe[i])
+        near[i, 0] = feet[j, 0]
+        near[i, 1] = feet[j, 1]
+    d = np.empty(k)
+    if shape.kind == 0:
+        n = poly.shape[0]
+        for i in range(k):
+            d[i] = _segment_distance(near[i, 0], near[i, 1], poly[0, 0], poly[0, 1],
+                                     poly[n - 1, 0], poly[n - 1, 1])
+    else:
+        polyline_distance(near, poly, d)
+    return _median(d) < 1e-6 * max(1.0, length)
+
+
+@njit(**_JIT)
+def offset_path(shape, cut, feet, ranges):
+    """The cutter path of :func:`deburr_lab.toolpath.cutter_path` on a line or a graph, for
+    the profile points' feet ``feet`` (K, 2): the contour sampled every ``cut.step`` of arc
+    length on its dense polyline over the feet's x extent (points snapped onto the curve), the
+    normals turned to the sensor, the poses within ``ranges`` (R, 2) +- ``cut.lead`` (or all),
+    the centres ``foot + r n``, those closer than ``r - tol`` to the contour removed.
+
+    Returns ``(status, feet, normals, centres, clipped, lo, hi)``; ``status`` PATH_OK, or
+    PATH_NOT_ON_CURVE / PATH_POINT where the caller places the cutter in numpy."""
+    empty = np.empty((0, 2))
+    lo = math.inf
+    hi = -math.inf
+    for j in range(feet.shape[0]):
+        lo = min(lo, feet[j, 0])
+        hi = max(hi, feet[j, 0])
+    if hi - lo < 1e-9:
+        return PATH_POINT, empty, empty, empty, 0, lo, hi
+    probe = _evaluate(shape, lo, hi, 400)
+    length = _length(probe)
+    n = int(min(max(math.ceil(length / cut.spacing) + 1, 400), 200_000))
+    dense = _evaluate(shape, lo, hi, n)
+    if not _on_curve(shape, dense, feet, length):
+        return PATH_NOT_ON_CURVE, empty, empty, empty, 0, lo, hi
+    if dense[0, 0] > dense[n - 1, 0]:
+        dense = dense[::-1].copy()
+    pts = _resample(dense, cut.step)
+    m = pts.shape[0]
+    foot = np.empty((m, 2))
+    nrm = np.empty((m, 2))
+    for i in range(m):
+        if shape.kind == 0:
+            r = (pts[i, 0] * shape.nx + pts[i, 1] * shape.nz) - shape.rho
+            foot[i, 0] = pts[i, 0] - r * shape.nx
+            foot[i, 1] = pts[i, 1] - r * shape.nz
+            ax = shape.nx
+            az = shape.nz
+        else:
+            t = (pts[i, 0] - shape.x0) / shape.scale
+            foot[i, 0] = pts[i, 0]
+            foot[i, 1] = _horner(shape.c0, t)
+            f1 = _horner(shape.c1, t)
+            norm = math.sqrt(1.0 + f1 * f1)
+            ax = -f1 / norm
+            az = 1.0 / norm
+        ax = cut.sign * ax
+        az = cut.sign * az
+        length_n = math.sqrt(ax * ax + az * az)
+        nrm[i, 0] = ax / length_n
+        nrm[i, 1] = az / length_n
+    keep = np.zeros(m, np.bool_)
+    for i in range(m):
+        if cut.whole:
+            keep[i] = True
+            continue
+        for q in range(ranges.shape[0]):
+            if (foot[i, 0] >= ranges[q, 0] - cut.lead - 1e-9
+                    and foot[i, 0] <= ranges[q, 1] + cut.lead + 1e-9):
+                keep[i] = True
+    k = 0
+    for i in range(m):
+        if keep[i]:
+            foot[k] = foot[i]
+            nrm[k] = nrm[i]
+            k += 1
+    foot = foot[:k]
+    nrm = nrm[:k]
+    centres = np.empty((k, 2))
+    for i in range(k):
+        centres[i, 0] = foot[i, 0] + cut.radius * nrm[i, 0]
+        centres[i, 1] = foot[i, 1] + cut.radius * nrm[i, 1]
+    clearance = np.empty(k)
+    if shape.kind == 0:
+        for i in range(k):
+            clearance[i] = abs((centres[i, 0] * shape.nx + centres[i, 1] * shape.nz) - shape.rho)
+    elif k:
+        polyline_distance(centres, dense, clearance)
+    fine = 0
+    for i in range(k):
+        if clearance[i] >= cut.radius - cut.tol:
+            foot[fine] = foot[i]
+            nrm[fine] = nrm[i]
+            centres[fine] = centres[i]
+            fine += 1
+    return PATH_OK, foot[:fine].copy(), nrm[:fine].copy(), centres[:fine].copy(), k - fine, lo, hi

@@ -12,7 +12,9 @@ Two placements of the end mill (radius ``r``, default 3 mm: the paper's 6 mm fou
 Points are sampled every ``step`` mm of arc length along the contour, over the burr segments
 widened by ``lead`` mm on both sides (lead-in and lead-out), or over the whole visible contour.
 
-The two-line corner is placed exactly: around a convex vertex the centre rolls on a circle of
+Lines and polynomial graphs are placed by one compiled call with the numpy steps' arithmetic
+(``toolpath._geometry_kernels.offset_path``; the numpy placement is the test oracle
+``tests/oracles/cutter_reference.py``). The two-line corner is placed exactly: around a convex vertex the centre rolls on a circle of
 radius ``r`` about the vertex; in a concave corner it stops where the two offset lines meet, so the
 cutter keeps ``r`` from both faces. For other models, centres that come closer than ``r`` to the
 contour (concave curvature tighter than the cutter) are removed and counted in ``ToolPath.clipped``.
@@ -32,6 +34,8 @@ from deburr_lab.toolpath.geometry import (
     finite_rows,
     is_corner,
     is_straight,
+    line_or_graph,
+    offset_path,
     perp,
     polyline_distance,
     ray_distance,
@@ -174,6 +178,18 @@ def cutter_path(model, *, sensor, radius=DEFAULT_RADIUS, step=DEFAULT_STEP, mode
     points = np.asarray(points, dtype=float)
     points = finite_rows(points)
     dense = None
+    shape = None if is_corner(model) else line_or_graph(model)
+    if shape is not None:
+        # a line or a polynomial graph: the compiled placement (the same steps, in one call)
+        f = finite_rows(np.asarray(model.project(points) if feet is None else feet, dtype=float))
+        placed = offset_path(shape, f, x_ranges or [], sign=sign, radius=radius, step=step,
+                             lead=lead, whole=whole, tol=tol) if len(f) else None
+        if placed is not None:
+            feet, normals, centres, clipped, extent = placed
+            tcp = centres if mode == "flank" else feet
+            return ToolPath(points=np.column_stack([tcp, normals]), feet=feet, centres=centres,
+                            mode=mode, radius=float(radius), step=float(step), clipped=clipped,
+                            x_extent=extent)
     if is_corner(model):
         feet, normals = _corner_path(model, sign, points, radius, step)
         extent = (float(points[:, 0].min()), float(points[:, 0].max())) if len(points) else None

@@ -62,9 +62,8 @@ def polyline_distance(points, poly):
     """Distance of ``points`` (N, 2) to a polyline (P, 2): nearest vertex, then its two segments.
 
     Compiled (``_geometry_kernels``; its numpy form, brute force over the vertices, is the test
-    oracle in ``tests/test_toolpath.py``); on a polyline whose x never decreases the nearest
-    vertex is found from the point's x outwards, so a dense nominal of 16,000 vertices costs a
-    few vertices per point.
+    oracle in ``tests/test_toolpath.py``); the vertices are searched in blocks whose bounding
+    boxes prune the far ones, so a dense nominal of 16,000 vertices costs a few blocks a point.
     """
     points = np.ascontiguousarray(points, dtype=float)
     poly = np.ascontiguousarray(poly, dtype=float)
@@ -148,3 +147,39 @@ def snap(model, pts):
     if callable(model) and capabilities(model).graph:
         return np.column_stack([pts[:, 0], model(pts[:, 0])])
     return np.asarray(model.project(pts), dtype=float)
+
+
+def line_or_graph(model):
+    """The compiled placement's description of a straight line (``phi``, ``rho``) or a
+    polynomial graph (``coef_t``, ``x0``, ``scale``): a ``_geometry_kernels.Shape``, or None for
+    any other model (those are placed in numpy)."""
+    caps = capabilities(model)
+    none = np.zeros(1)
+    if caps.straight and hasattr(model, "phi") and hasattr(model, "rho"):
+        t_range = getattr(model, "t_range", None)
+        t0, t1 = (0.0, 0.0) if t_range is None else (float(t_range[0]), float(t_range[1]))
+        return GK.Shape(0, none, none, 0.0, 1.0, math.cos(model.phi), math.sin(model.phi),
+                        float(model.rho), t0, t1, t_range is not None)
+    if caps.graph and hasattr(model, "coef_t"):
+        c0 = np.ascontiguousarray(model.coef_t, dtype=float)
+        # f' as Polynomial._eval builds it (numpy's polyder, then / scale)
+        c1 = np.ascontiguousarray(np.polynomial.polynomial.polyder(c0) / model.scale)
+        if c1.size == 0:
+            c1 = np.zeros(1)
+        return GK.Shape(1, c0, c1, float(model.x0), float(model.scale), 0.0, 0.0, 0.0, 0.0, 0.0,
+                        False)
+    return None
+
+
+def offset_path(shape, feet, ranges, *, sign, radius, step, lead, whole, tol):
+    """:func:`deburr_lab.toolpath.cutter_path` on a line or graph (``_geometry_kernels``):
+    ``(feet, normals, centres, clipped, extent)`` of the poses, or None where the contour has to
+    be placed in numpy (a one-point contour, an evaluated arc that misses the feet)."""
+    ranges = np.array([sorted((float(a), float(b))) for a, b in ranges], dtype=float).reshape(-1, 2)
+    cut = GK.Cut(float(sign), float(radius), float(step), float(lead), bool(whole), float(tol),
+                 DENSE_SPACING)
+    status, f, n, c, clipped, lo, hi = GK.offset_path(
+        shape, cut, np.ascontiguousarray(feet, dtype=float), np.ascontiguousarray(ranges))
+    if status != GK.PATH_OK:
+        return None
+    return f, n, c, int(clipped), (float(lo), float(hi))
