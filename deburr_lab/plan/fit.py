@@ -16,6 +16,13 @@ import numpy as np
 
 from deburr_lab.engine.batch import Batch
 from deburr_lab.engine.options import Options
+from deburr_lab.engine.results import (
+    MM_DIGITS,
+    PARAM_DIGITS,
+    PVALUE_DIGITS,
+    round_mm,
+    round_sig,
+)
 from deburr_lab.engine.run import run
 from deburr_lab.engine.serialize import round_mm_array
 from deburr_lab.errors import DataError, PlanError
@@ -64,18 +71,29 @@ class _Fitted:
         if message is not None or not res.ok[i]:
             return _failed_summary(region, lo, hi, batch.n_points[i], batch.n_valid[i],
                                    message or res.reason[i])
-        d = res.profile(i).to_json_dict()
-        return {
-            "name": region.name, "x_min": lo, "x_max": hi, "model": d["model"],
-            "params": d["params"], "r2": d["r2"], "eps_mm": d["eps_mm"],
-            "iterations": d["iterations"], "n_points": d["n_points"], "n_valid": d["n_valid"],
-            "burr_present": bool(d["burr_present"]), "pvalue": d["pvalue"],
-            "burrs": [{**b, "region": region.name} for b in d["burrs"]],
-            "corner": d["corner"], "toolpath": d["toolpath"], "error": None,
-        }
+        vertex = res.vertex_of(i)
+        return {"name": region.name, "x_min": lo, "x_max": hi, **_region_fields(res, i),
+                "burrs": [{**b, "region": region.name} for b in _segments_json(res, i)],
+                "corner": None if vertex is None else [round_mm(v) for v in vertex],
+                "toolpath": res.toolpath_of(i).to_list(MM_DIGITS), "error": None}
 
     def fitted(self, k, i):
         return self.too_few[k].get(i) is None and bool(self.results[k].ok[i])
+
+
+def _region_fields(res, i):
+    """A region's fields of the per-profile JSON (``to_json_dict`` without its per-row lists)."""
+    f = res.found
+    return {"model": str(res.model[i]),
+            "params": {k: round_sig(v, PARAM_DIGITS) for k, v in res.model_of(i).params.items()},
+            "r2": round_mm(res.r2[i]), "eps_mm": round_mm(f.eps[i]),
+            "iterations": int(res.iterations[i]), "n_points": int(res.batch.n_points[i]),
+            "n_valid": int(res.batch.n_valid[i]), "burr_present": bool(f.present[i]),
+            "pvalue": round_sig(f.pvalue[i], PVALUE_DIGITS)}
+
+
+def _segments_json(res, i):
+    return [{k: round_mm(v) for k, v in s.to_dict().items()} for s in res.segments_of(i)]
 
 
 class RegionResult:
