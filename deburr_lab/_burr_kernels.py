@@ -135,9 +135,11 @@ _NB = 256
 
 
 @njit(**_JIT)
-def _bucket_kth(vals, n, centre, absdev, ids, bucket, r, s1, s2, s3):
+def _bucket_kth(vals, n, centre, absdev, ids, bucket, r, scratch):
     """r-th smallest value of histogram bucket ``bucket`` (``ids``: each value's bucket;
-    branch-free compaction, then :func:`_kth` on the few values collected)."""
+    branch-free compaction, then :func:`_kth` on the few values collected); ``scratch`` three
+    arrays of >= n."""
+    s1, s2, s3 = scratch
     m = 0
     for j in range(n):
         s1[m] = abs(vals[j] - centre) if absdev else vals[j]
@@ -213,13 +215,13 @@ def _median(vals, n, centre, lo, hi, s1, s2):
             break
         cum += c
     s3 = np.empty(n)
-    a = _bucket_kth(vals, n, centre, absdev, ids, ba, ka - below_a, s1, s2, s3)
+    a = _bucket_kth(vals, n, centre, absdev, ids, ba, ka - below_a, (s1, s2, s3))
     if kb == ka:
         return a
     if bb == ba:
         b = _kth(s1, int(counts[ba]), kb - below_b, math.nan, s2, s3)
     else:
-        b = _bucket_kth(vals, n, centre, absdev, ids, bb, kb - below_b, s1, s2, s3)
+        b = _bucket_kth(vals, n, centre, absdev, ids, bb, kb - below_b, (s1, s2, s3))
     return (a + b) / 2
 
 
@@ -265,11 +267,18 @@ def _robust_scale(d, flags, nv, mad_to_sigma, tmp, s1, s2):
 
 # ------------------------------------------------------------------ chains
 @njit(**_JIT)
-def _chains(d, x, flags, nv, eps, max_gap, min_points, i, out, c0):
-    """The chains of points above ``eps`` in ``d[:nv]`` (gaps of <= ``max_gap`` points below it
-    merged): their points flagged burr (chains of >= ``min_points`` exceedances) or spike, each
-    burr chain a row ``c0, c0 + 1, ...`` of the chain tables (rows beyond their size are counted,
-    not written). Returns (longest run in a burr chain, burr chains, exceedances, spike points)."""
+def _chains(batch, i, eps, rules, out, c0):
+    """The chains of points above ``eps`` among profile ``i``'s distances (gaps of <=
+    ``rules.max_gap`` points below it merged): their points flagged burr (chains of >=
+    ``rules.min_points`` exceedances) or spike, each burr chain a row ``c0, c0 + 1, ...`` of the
+    chain tables (rows beyond their size are counted, not written). Returns (longest run in a
+    burr chain, burr chains, exceedances, spike points)."""
+    d = batch.d[i]
+    x = batch.x[i]
+    flags = batch.flags[i]
+    nv = batch.nv[i]
+    max_gap = rules.max_gap
+    min_points = rules.min_points
     longest = 0
     n_burrs = 0
     n_exceed = 0
@@ -360,8 +369,7 @@ def burr_stage(batch, rules, out):
             e = k * (sigma if not precision > sigma else precision)
         out.eps[i] = e
         out.sigma[i] = sigma
-        lg, nb, ne, ns = _chains(d, batch.x[i], flags, nv, e, rules.max_gap, rules.min_points,
-                                 i, out, total)
+        lg, nb, ne, ns = _chains(batch, i, e, rules, out, total)
         out.stats[i, S_LONGEST] = lg
         out.stats[i, S_BURRS] = nb
         out.stats[i, S_EXCEED] = ne

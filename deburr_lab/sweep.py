@@ -268,48 +268,17 @@ def sweep(x, z, valid, poses, *, models="line", s=None, eps="auto", sensor=None,
     SweepResult
     """
     t_start = time.perf_counter()
-    x = np.atleast_2d(np.asarray(x, dtype=float))
-    z = np.atleast_2d(np.asarray(z, dtype=float))
-    if x.shape != z.shape:
-        raise DataError(None, f"x and z must have the same (F, M) shape, got {x.shape}, {z.shape}")
+    x, z, valid, T = _arrays(x, z, valid, poses, hand_eye)
     F = x.shape[0]
-    if F == 0 or x.shape[1] == 0:
-        raise DataError(None, "the sweep has no sections (empty scan)")
-    valid = np.isfinite(z) if valid is None else np.asarray(valid, dtype=bool) & np.isfinite(z)
-    if valid.shape != x.shape:
-        raise DataError(None, f"valid must be (F, M) = {x.shape}, got {valid.shape}")
-    poses = np.asarray(poses, dtype=float)
-    if poses.shape != (F, 4, 4):
-        raise DataError(None, f"need one (4, 4) pose per section: expected ({F}, 4, 4), "
-                              f"got {poses.shape}")
-    if not np.isfinite(poses).all():
-        raise DataError(None, "poses contain NaN or inf")
     if mode not in ("flank", "end"):
         raise DataError(None, f"mode must be 'flank' or 'end', got {mode!r}")
     if not (tool_radius > 0):
         raise DataError(None, f"tool radius must be > 0 mm, got {tool_radius!r}")
     if not (lead >= 0):
         raise DataError(None, f"lead must be >= 0 mm, got {lead!r}")
-    T = _sensor_poses(poses, hand_eye)
-    if s is None:
-        s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(T[:, :3, 3], axis=0), axis=1))])
-    s = np.asarray(s, dtype=float)
-    if s.shape != (F,):
-        raise DataError(None, f"s must have one value per section ({F}), got {s.shape}")
-    if step is None:
-        step = float(np.median(np.diff(s))) if F > 1 else 1.0
-    if not step > 0:
-        raise DataError(None, f"section step must be > 0 mm, got {step!r}")
+    s, step = _stations(T, s, step)
     lead_steps = int(math.ceil(lead / step - 1e-9)) if lead > 0 else 0
-    if int(decimate) < 1:
-        raise DataError(None, f"decimate must be >= 1, got {decimate!r}")
-    if window is not None:
-        lo, hi = sorted(float(v) for v in window)
-        valid = valid & (x >= lo) & (x <= hi)
-    if decimate > 1:
-        # every decimate-th valid point of each section
-        rank = np.cumsum(valid, axis=1) - 1
-        valid = valid & (rank % int(decimate) == 0)
+    valid = _rows_used(x, valid, window, decimate)
     names = [getattr(m, "name", m) for m in _section_models(models, F)]
     options = Options(eps=eps, sensor=sensor, threshold=threshold, tool_radius=tool_radius,
                       mode=mode, step=pose_step)
@@ -338,12 +307,8 @@ def sweep(x, z, valid, poses, *, models="line", s=None, eps="auto", sensor=None,
     else:
         position, axis = contact, n3.copy()
     axis[~ok] = np.nan
-    margin = int(math.ceil(engage_margin / step - 1e-9)) if engage_margin > 0 else 0
-    engaged = burr.copy()
-    for shift in range(1, margin + 1):
-        engaged[shift:] |= burr[:-shift]
-        engaged[:-shift] |= burr[shift:]
-    engaged &= ok
+    engaged = _engaged(burr, ok, int(math.ceil(engage_margin / step - 1e-9))
+                       if engage_margin > 0 else 0)
     nv = np.maximum(batch.n_valid, 1)
     ratio = np.where(ok, res.n_inliers / nv, np.nan)
     results = _section_results(res, ok, burr, height, area, x_cut, feet, normals, centres) \
@@ -361,6 +326,61 @@ def sweep(x, z, valid, poses, *, models="line", s=None, eps="auto", sensor=None,
                        lead_steps=lead_steps, engaged=engaged, timings=timings,
                        tracking=res.tracking() if track else {}, errors=tuple(errors),
                        results=results)
+
+def _arrays(x, z, valid, poses, hand_eye):
+    """The sweep's (F, M) rows and sensor poses, checked."""
+    x = np.atleast_2d(np.asarray(x, dtype=float))
+    z = np.atleast_2d(np.asarray(z, dtype=float))
+    if x.shape != z.shape:
+        raise DataError(None, f"x and z must have the same (F, M) shape, got {x.shape}, {z.shape}")
+    F = x.shape[0]
+    if F == 0 or x.shape[1] == 0:
+        raise DataError(None, "the sweep has no sections (empty scan)")
+    valid = np.isfinite(z) if valid is None else np.asarray(valid, dtype=bool) & np.isfinite(z)
+    if valid.shape != x.shape:
+        raise DataError(None, f"valid must be (F, M) = {x.shape}, got {valid.shape}")
+    poses = np.asarray(poses, dtype=float)
+    if poses.shape != (F, 4, 4):
+        raise DataError(None, f"need one (4, 4) pose per section: expected ({F}, 4, 4), "
+                              f"got {poses.shape}")
+    if not np.isfinite(poses).all():
+        raise DataError(None, "poses contain NaN or inf")
+    return x, z, valid, _sensor_poses(poses, hand_eye)
+
+def _stations(T, s, step):
+    """Arc length of each section along the path (default: between the pose origins) and the
+    section step (default: its median spacing)."""
+    F = T.shape[0]
+    if s is None:
+        s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(T[:, :3, 3], axis=0), axis=1))])
+    s = np.asarray(s, dtype=float)
+    if s.shape != (F,):
+        raise DataError(None, f"s must have one value per section ({F}), got {s.shape}")
+    if step is None:
+        step = float(np.median(np.diff(s))) if F > 1 else 1.0
+    if not step > 0:
+        raise DataError(None, f"section step must be > 0 mm, got {step!r}")
+    return s, step
+
+def _rows_used(x, valid, window, decimate):
+    """The valid rows inside ``window``, every ``decimate``-th of each section."""
+    if int(decimate) < 1:
+        raise DataError(None, f"decimate must be >= 1, got {decimate!r}")
+    if window is not None:
+        lo, hi = sorted(float(v) for v in window)
+        valid = valid & (x >= lo) & (x <= hi)
+    if decimate > 1:
+        rank = np.cumsum(valid, axis=1) - 1
+        valid = valid & (rank % int(decimate) == 0)
+    return valid
+
+def _engaged(burr, ok, margin):
+    """Burr sections widened by ``margin`` sections both ways (lead-in and lead-out), fitted."""
+    engaged = burr.copy()
+    for shift in range(1, margin + 1):
+        engaged[shift:] |= burr[:-shift]
+        engaged[:-shift] |= burr[shift:]
+    return engaged & ok
 
 @dataclass(frozen=True, repr=False)
 class SectionResult:

@@ -153,6 +153,8 @@ def gather_all(X, Z, V, counts, out):
 # ------------------------------------------------------------------ polynomial foot points
 @njit(**_JIT)
 def _horner(c, n, t):
+    """``sum_k c[k] t**k`` over the first ``n`` coefficients, by Horner's rule (numpy's
+    ``Polynomial._eval`` order)."""
     out = c[n - 1]
     for j in range(n - 2, -1, -1):
         out *= t

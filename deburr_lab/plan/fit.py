@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import namedtuple
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -228,14 +229,18 @@ class PlanResult:
         }
 
 
-def _run_region(x, z, valid, counts, ids, index, k, plan, seeds, track, tracker=None,
-                source=None, progress=None):
+#: A scan's rows as the region runs read them (``(N, M)`` x, z, valid; ``(N,)`` counts, ids).
+_Rows = namedtuple("_Rows", ["x", "z", "valid", "counts", "ids", "source"])
+
+
+def _run_region(rows, index, k, plan, seeds, track, tracker=None, progress=None):
     """Region ``k`` of every profile through the engine: ``(batch, result, too few)``; profiles
     with fewer valid points than the region's ``min_points`` are not fitted (nor tracked
     through) and get the reason in ``too few`` ``{profile: message}``."""
     region = plan.regions[k]
     mine = index == k
-    batch = Batch.from_arrays(x, z, valid, counts, ids, source=source, region=mine)
+    batch = Batch.from_arrays(rows.x, rows.z, rows.valid, rows.counts, rows.ids,
+                              source=rows.source, region=mine)
     fit_batch, too_few = batch, {}
     if region.min_points is not None:
         sparse = np.flatnonzero(batch.n_valid < region.min_points)
@@ -244,23 +249,22 @@ def _run_region(x, z, valid, counts, ids, index, k, plan, seeds, track, tracker=
         if too_few:
             keep = np.ones(len(batch), dtype=bool)
             keep[sparse] = False
-            fit_batch = Batch.from_arrays(x, z, valid & keep[:, None], counts, ids,
-                                          source=source, region=mine)
+            fit_batch = Batch.from_arrays(rows.x, rows.z, rows.valid & keep[:, None],
+                                          rows.counts, rows.ids, source=rows.source,
+                                          region=mine)
     result = run(fit_batch, region.model, options=_region_options(region), seeds=seeds,
                  track=track, tracker=tracker, progress=progress)
     return batch, result, too_few
 
 
-def _fit_regions(x, z, valid, counts, ids, plan, seeds, track, trackers=None, source=None,
-                 progress=None):
-    """Every region of every profile (``(N, M)`` arrays): one engine run per region."""
-    x = np.asarray(x, dtype=np.float64)
-    m = x.shape[1]
-    inside = np.arange(m)[None, :] < counts[:, None]
-    index = np.where(inside, region_masks(x, plan), -1)
+def _fit_regions(rows, plan, seeds, track, trackers=None, progress=None):
+    """Every region of every profile of ``rows`` (:data:`_Rows`): one engine run per region."""
+    m = rows.x.shape[1]
+    inside = np.arange(m)[None, :] < rows.counts[:, None]
+    index = np.where(inside, region_masks(rows.x, plan), -1)
     split = seeds.split(len(plan.regions))
-    runs = [_run_region(x, z, valid, counts, ids, index, k, plan, split[k], track,
-                        None if trackers is None else trackers[k], source, progress)
+    runs = [_run_region(rows, index, k, plan, split[k], track,
+                        None if trackers is None else trackers[k], progress)
             for k in range(len(plan.regions))]
     return _Fitted([r[0] for r in runs], [r[1] for r in runs], index, plan, [r[2] for r in runs])
 
@@ -337,9 +341,10 @@ def fit_with_plan(x, z, valid=None, plan=None, rng=None, trackers=None):
     n_regions = len(plan.regions)
     if trackers is not None and len(trackers) != n_regions:
         raise DataError(None, f"need one tracker per region ({n_regions}), got {len(trackers)}")
-    fitted = _fit_regions(x[None, :], z[None, :], valid[None, :], np.array([x.size]),
-                          np.zeros(1, dtype=np.int64), plan, Seeds.given([rng]), track=True,
-                          trackers=trackers, progress=False)
+    rows = _Rows(x[None, :], z[None, :], valid[None, :], np.array([x.size]),
+                 np.zeros(1, dtype=np.int64), None)
+    fitted = _fit_regions(rows, plan, Seeds.given([rng]), track=True, trackers=trackers,
+                          progress=False)
     return _plan_result(fitted, 0, x, int(valid.sum()))
 
 
@@ -539,10 +544,10 @@ def fit_scan_with_plan(scan, plan, rng=None, track=True, progress=None):
     ScanPlanResult
     """
     start = time.perf_counter()
-    fitted = _fit_regions(scan.x, scan.z, scan.valid, np.asarray(scan.counts, dtype=np.int64),
-                          np.asarray(scan.ids, dtype=np.int64), plan,
-                          Seeds.spawned(rng, len(scan)), track, source=scan.source,
-                          progress=progress)
+    rows = _Rows(np.asarray(scan.x, dtype=np.float64), scan.z, scan.valid,
+                 np.asarray(scan.counts, dtype=np.int64), np.asarray(scan.ids, dtype=np.int64),
+                 scan.source)
+    fitted = _fit_regions(rows, plan, Seeds.spawned(rng, len(scan)), track, progress=progress)
     elapsed = time.perf_counter() - start
     inside = np.arange(scan.x.shape[1])[None, :] < np.asarray(scan.counts)[:, None]
     n_valid = (np.asarray(scan.valid, dtype=bool) & np.isfinite(scan.z) & np.isfinite(scan.x)

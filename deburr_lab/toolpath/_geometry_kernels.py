@@ -137,6 +137,7 @@ PATH_POINT = 2              # the contour is one point: the caller's numpy path
 
 @njit(**_JIT)
 def _horner(c, t):
+    """``sum_k c[k] t**k`` by Horner's rule (``Polynomial._eval``'s order)."""
     out = c[c.shape[0] - 1]
     for j in range(c.shape[0] - 2, -1, -1):
         out *= t
@@ -265,6 +266,7 @@ def _resample(poly, step):
 
 @njit(**_JIT)
 def _median(v):
+    """``numpy.median`` of ``v``: the middle value, or the mean of the two middle ones."""
     w = np.sort(v)
     m = w.shape[0]
     return w[m // 2] if m % 2 else (w[m // 2 - 1] + w[m // 2]) / 2
