@@ -36,7 +36,7 @@ import numpy as np
 
 from deburr_lab.engine.batch import Batch
 from deburr_lab.engine.options import Options
-from deburr_lab.engine.run import run
+from deburr_lab.engine.stages import run
 from deburr_lab.errors import DataError
 from deburr_lab.seeds import Seeds
 from deburr_lab.selection.select import select_model

@@ -216,3 +216,24 @@ def test_bad_options_are_one_clear_error():
         Options(threshold=0.0)
     with pytest.raises(DataError, match="unknown model"):
         run_scan(_scan("line", seed=1, n_profiles=2, n_points=100), model="spline")
+
+
+def test_auto_never_drops_a_profile_whose_chosen_family_fails(monkeypatch):
+    """model="auto": when the selected family does not fit (a corner chosen on a flat face: no
+    second face), the profile takes the next candidate of its selection - it is not dropped."""
+    import sys
+
+    from deburr_lab.selection.select import select_model
+
+    engine_stages = sys.modules["deburr_lab.engine.stages"]
+
+    def corner_first(points, source, threshold, probability, rng):
+        sel = select_model(points, candidates=("line", "poly2"))
+        return "corner", sel
+
+    monkeypatch.setattr(engine_stages, "select_family", corner_first)
+    scan = to_scan(make_sweep("line", 3, n_points=400, rng=5, burrs=1))
+    res = run_scan(scan, model="auto", rng=1)
+    assert res.ok.all() and set(res.model.tolist()) <= {"line", "poly2"}
+    assert res.failures() == []
+    assert res.arrays()["burr_present"].all()

@@ -5,7 +5,7 @@ from deburr_lab.engine.batch import Batch
 from deburr_lab.engine.options import MODEL_NAMES, Options, check_model_name
 from deburr_lab.engine.profile import process_profile, process_scan, profile_seeds, run_scan
 from deburr_lab.engine.results import JSON_KEYS, ProfileFailure, ProfileResult, ScanResult
-from deburr_lab.engine.run import run
+from deburr_lab.engine.stages import run
 
 __all__ = [
     'run',

@@ -132,6 +132,22 @@ class KernelBackend:
         if k < index.size:
             self._track(batch, index[k:], thr, p, seeds, initial, ratio, state)
 
+    def fit_one(self, batch, i, options, seeds, state):
+        """Fit profile ``i`` alone (untracked, :func:`~deburr_lab.fit.ransac`); whether it got
+        a model."""
+        if self.prm is None:
+            self.prm = np.zeros((len(batch), self.width))
+            self.where = np.full((len(batch), 2), -1, dtype=np.int64)
+        res = fit_api.ransac(batch.points_of(i), self.name, threshold=options.threshold,
+                             probability=float(options.probability), rng=seeds.rng(i))
+        if not res:
+            state.fail(i, f"{self.name} fit failed: {res.reason or 'no model found'}")
+            return False
+        state.reason[i] = None
+        state.flags[i, :] = 0
+        self._keep_single(i, res, state)
+        return True
+
     def _keep_single(self, i, res, state):
         self.single[i] = res
         state.ok[i] = True
@@ -284,29 +300,40 @@ class ProtocolBackend:
         if tracker is None and track and not sequential:
             tracker = fit_api.Tracker(self.name, threshold=thr, probability=p)
         for i in np.asarray(index, dtype=np.int64).tolist():
-            pts = batch.points_of(i)
-            rng = seeds.rng(i)
-            if sequential:
-                res = fit_api.fit_corner(pts, threshold=thr, probability=p, rng=rng)
-                if tracker is not None:
-                    tracker.update(res)
-            elif tracker is not None:
-                res = tracker.fit(pts, rng=rng)
-            else:
-                res = fit_api.ransac(pts, self.name, threshold=thr, probability=p, rng=rng)
-            model = getattr(res, "model", None)
-            if not res or model is None:
-                reason = getattr(res, "reason", None) or "no model found"
-                state.fail(i, f"{self.name} fit failed: {reason}")
-                continue
-            model, inliers = self._polish(pts, model, res)
-            self.models[i] = model
-            self.results[i] = res
-            state.ok[i] = True
-            state.iterations[i] = int(getattr(res, "iterations", 0))
-            state.flags[i, : inliers.shape[0]] = inliers
+            self._fit_profile(batch, i, thr, p, seeds, state, tracker)
         self.threshold = getattr(tracker, "threshold", thr)
         self._tracker = tracker
+
+    def fit_one(self, batch, i, options, seeds, state):
+        """Fit profile ``i`` alone (untracked); whether it got a model."""
+        return self._fit_profile(batch, i, options.threshold, float(options.probability), seeds,
+                                 state, None)
+
+    def _fit_profile(self, batch, i, thr, p, seeds, state, tracker):
+        pts = batch.points_of(i)
+        rng = seeds.rng(i)
+        if self.cls.capabilities.sequential:
+            res = fit_api.fit_corner(pts, threshold=thr, probability=p, rng=rng)
+            if tracker is not None:
+                tracker.update(res)
+        elif tracker is not None:
+            res = tracker.fit(pts, rng=rng)
+        else:
+            res = fit_api.ransac(pts, self.name, threshold=thr, probability=p, rng=rng)
+        model = getattr(res, "model", None)
+        if not res or model is None:
+            reason = getattr(res, "reason", None) or "no model found"
+            state.fail(i, f"{self.name} fit failed: {reason}")
+            return False
+        model, inliers = self._polish(pts, model, res)
+        self.models[i] = model
+        self.results[i] = res
+        state.ok[i] = True
+        state.reason[i] = None
+        state.iterations[i] = int(getattr(res, "iterations", 0))
+        state.flags[i, :] = 0
+        state.flags[i, : inliers.shape[0]] = inliers
+        return True
 
     def _polish(self, points, model, fit):
         """Least-squares refit on the consensus set, kept only when it lowers the MSAC cost.

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from deburr_lab.engine.batch import Batch
 from deburr_lab.engine.options import Options, check_model_name
-from deburr_lab.engine.run import run
+from deburr_lab.engine.stages import run
 from deburr_lab.errors import DataError
 from deburr_lab.seeds import Seeds, profile_seeds
 

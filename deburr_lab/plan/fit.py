@@ -24,7 +24,7 @@ from deburr_lab.engine.results import (
     round_mm,
     round_sig,
 )
-from deburr_lab.engine.run import run
+from deburr_lab.engine.stages import run
 from deburr_lab.engine.serialize import round_mm_array
 from deburr_lab.errors import DataError, PlanError
 from deburr_lab.plan.regions import RegionPlan, region_masks

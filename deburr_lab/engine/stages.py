@@ -5,7 +5,8 @@ scan, a sweep, one profile) and returns a :class:`~deburr_lab.engine.results.Sca
 
 1. the family of each profile: the one asked for, or ``"auto"``:
    :func:`deburr_lab.engine.auto.select_family` per profile; profiles that cannot be fitted (no
-   points, too few) get their reason here;
+   points, too few) get their reason here; with ``"auto"``, a profile whose selected family does
+   not fit takes the next candidate (it is never dropped because one candidate failed);
 2. the fit, family by family, each profile in order, tracked (the backend of the family, chosen
    by :func:`~deburr_lab.engine.backends.backend_for` from the model's capabilities);
 3. the side of the sensor and the oriented distances (the backend);
@@ -22,12 +23,12 @@ import numpy as np
 
 from deburr_lab.burrs import find_burrs, segment_areas
 from deburr_lab.engine import _kernels as K
-from deburr_lab.engine.auto import AUTO_MIN_POINTS, select_family
+from deburr_lab.engine.auto import AUTO_MIN_POINTS, AUTO_PREFILTER, select_family
 from deburr_lab.engine.backends import FitState, backend_for, min_points_for
 from deburr_lab.engine.options import Options, check_model_name
 from deburr_lab.engine.results import ScanResult
 from deburr_lab.errors import DataError
-from deburr_lab.models import AUTO, get_model
+from deburr_lab.models import AUTO, MODELS, get_model
 from deburr_lab.progress import progress_bar
 from deburr_lab.seeds import Seeds, profile_seeds
 
@@ -85,7 +86,35 @@ def run(batch, model="line", *, options=None, seeds=None, track=True, tracker=No
             backends[name], members[name] = backend, index
             if not isinstance(requested, str) or requested != AUTO:
                 bar.update(index.size)
+        for i in [i for i in selections if not state.ok[i] and names[i]]:
+            _fall_back(batch, i, names, selections[i], options, seeds, state, backends, members)
         return _finish(batch, requested, options, state, names, selections, backends, members)
+
+
+def _fall_back(batch, i, names, selection, options, seeds, state, backends, members):
+    """``model="auto"``: a profile whose selected family does not fit takes the next candidate
+    of its selection (lowest BIC first), then the flexible prefit's family: one candidate that
+    fails never drops the profile."""
+    tried = {names[i]}
+    rows = [r for r in getattr(selection, "table", ()) if r.get("bic") is not None
+            and np.isfinite(r["bic"])]
+    order = [r["name"] for r in sorted(rows, key=lambda r: r["bic"])] + [AUTO_PREFILTER]
+    for name in dict.fromkeys(order):
+        if name in tried or name not in MODELS:
+            continue
+        tried.add(name)
+        if batch.n_valid[i] < min_points_for(get_model(name)):
+            continue
+        backend = backends.get(name)
+        if backend is None:
+            backend = backends[name] = backend_for(get_model(name))
+            members[name] = np.zeros(0, dtype=np.int64)
+        if backend.fit_one(batch, i, options, seeds, state):
+            first = names[i]
+            members[first] = members[first][members[first] != i]
+            names[i] = name
+            members[name] = np.append(members[name], i)
+            return
 
 
 def _families(batch, requested, options, seeds, state, bar):
