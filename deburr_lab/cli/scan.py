@@ -1,8 +1,17 @@
-"""``deburr-lab scan IN (--model M | --plan PLAN) (--json OUT.json | --npz OUT.npz)``: a whole scan."""
+"""``deburr-lab scan IN (--model M | --plan PLAN) (--json OUT.json | --npz OUT.npz)``: a whole scan.
+
+Profiles that get no model are named in the output (NPZ ``reason``, JSON ``error``) and counted in
+one warning line on stderr; more than half of them make the exit code 1 (the output is written);
+all of them are an error (exit 2, no output).
+"""
 from __future__ import annotations
+
+import sys
 
 from deburr_lab.cli import summaries
 from deburr_lab.cli.options import (
+    EXIT_SOME_FAILED,
+    PROG,
     add_fit_options,
     add_quiet_option,
     add_read_options,
@@ -12,14 +21,13 @@ from deburr_lab.cli.options import (
     read_kwargs,
     reporter,
 )
-from deburr_lab.engine.arrays import results_to_arrays
-from deburr_lab.engine.fast import FAST_MODELS, scan_arrays_and_failures
-from deburr_lab.engine.profile import check_model_name, process_scan
+from deburr_lab.engine.options import check_model_name
+from deburr_lab.engine.profile import run_scan
+from deburr_lab.engine.serialize import failure_summary, scan_json_bytes
 from deburr_lab.errors import DataError
 from deburr_lab.io.atomic import write_atomic, write_npz_to
 from deburr_lab.io.formats import read_scan
 from deburr_lab.plan.fit import fit_scan_with_plan
-
 
 def add_parser(sub):
     p = sub.add_parser("scan", help="a scan (long CSV profile,x,z / NPZ / SICK JSON) -> JSON or NPZ")
@@ -32,27 +40,19 @@ def add_parser(sub):
     add_quiet_option(p)
     return p
 
-def _scan_results(args, rep):
 
-    check_model_name(args.model, args.input)
+def _read(args):
     scan = read_scan(args.input, **read_kwargs(args))
     if len(scan) == 0:
         raise DataError(args.input, "the scan has no profiles")
-    results = list(process_scan(scan, rng=args.seed, source=args.input, progress=rep,
-                                **fit_kwargs(args)))
-    if not any(hasattr(r, "burrs") for r in results):
-        reasons = sorted({r.message for r in results})
-        raise DataError(args.input, f"no profile could be processed ({'; '.join(reasons[:3])})")
-    return scan, results
+    return scan
+
 
 def run(args):
     rep = reporter(args)
     plan = plan_of(args)
     if plan is not None:
-
-        scan = read_scan(args.input, **read_kwargs(args))
-        if len(scan) == 0:
-            raise DataError(args.input, "the scan has no profiles")
+        scan = _read(args)
         result = fit_scan_with_plan(scan, plan, rng=args.seed, progress=rep)
         if not any(r.ok for p in result.profiles for r in p.regions):
             raise DataError(args.input, "no region of any profile could be fitted")
@@ -63,38 +63,26 @@ def run(args):
             write_atomic(args.npz_out, lambda fh: write_npz_to(fh, arrays))
         rep.finish(summaries.of_plan(result, rep.elapsed()))
         return 0
-    if args.npz_out and _fast_model(args.model):
-        arrays = _fast_scan_arrays(args)
-        write_atomic(args.npz_out, lambda fh: write_npz_to(fh, arrays))
-        rep.finish(summaries.of_arrays(arrays, rep.elapsed()))
-        return 0
-    scan, results = _scan_results(args, rep)
-    if args.json_out:
-        profiles = [{"profile": int(pid), **r.to_json_dict()} for pid, r in zip(scan.ids, results)]
-        write_atomic(args.json_out, json_bytes({"profiles": profiles}))
-        rep.finish(summaries.of_profile_dicts(profiles, rep.elapsed()))
-    else:
-        arrays = results_to_arrays(scan, results)
-        write_atomic(args.npz_out, lambda fh: write_npz_to(fh, arrays))
-        rep.finish(summaries.of_arrays(arrays, rep.elapsed()))
-    return 0
-
-def _fast_model(model):
-
-    return str(model).lower() in FAST_MODELS
-
-def _fast_scan_arrays(args):
-    """``scan --npz`` for the compiled families: :func:`deburr_lab.fastscan.scan_arrays` (the
-    same arrays as :func:`results_to_arrays` of the pipeline's results, without the per-profile
-    objects and the cutter path, which the NPZ does not carry)."""
-
     name = check_model_name(args.model, args.input)
-    scan = read_scan(args.input, **read_kwargs(args))
-    if len(scan) == 0:
-        raise DataError(args.input, "the scan has no profiles")
-    arrays, messages = scan_arrays_and_failures(scan, name, eps=args.eps, sensor=args.sensor,
-                             threshold=args.threshold, rng=args.seed, source=args.input)
-    if len(messages) == len(scan):
-        reasons = sorted(set(messages))
-        raise DataError(args.input, f"no profile could be processed ({'; '.join(reasons[:3])})")
-    return arrays
+    scan = _read(args)
+    # progress where the time goes: the fits (NPZ), or the per-profile JSON with its cutter
+    # paths (the engine's batch fits are a small part of it)
+    result = run_scan(scan, rng=args.seed, source=args.input,
+                      progress=False if args.json_out else rep,
+                      **{**fit_kwargs(args), "model": name})
+    reasons = [why for _, why in result.failures()]
+    if len(reasons) == len(result):
+        raise DataError(args.input, f"no profile could be processed "
+                                    f"({'; '.join(sorted(set(reasons))[:3])})")
+    arrays = result.arrays()
+    if args.json_out:
+        write_atomic(args.json_out, scan_json_bytes(result, progress=rep))
+    else:
+        write_atomic(args.npz_out, lambda fh: write_npz_to(fh, arrays))
+    if reasons:
+        # (not silenced by --quiet: a profile without a model is a finding, not progress)
+        print(f"{PROG}: warning: {failure_summary(result)}", file=sys.stderr)
+    rep.finish(summaries.of_arrays(arrays, rep.elapsed()))
+    if 2 * len(reasons) > len(result):
+        return EXIT_SOME_FAILED
+    return 0
