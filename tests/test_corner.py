@@ -1,4 +1,6 @@
-"""deburr_lab.corner.fit_corner: the same results as the reference ransac.fit_corner."""
+"""deburr_lab.fit.fit_corner: the same results as its numpy oracle, the guards' paths, the
+fallbacks, and robustness on an independent generator against scikit-image's sequential fit."""
+import json
 import math
 
 import numpy as np
@@ -13,10 +15,11 @@ from tests.oracles.corner_reference import fit_corner_reference
 # The reference: ransac's numpy implementation (ransac.fit_corner is corner.fit_corner).
 REFERENCE = fit_corner_reference
 
-# Vertex and covariance: closed-form solve and reassociated sums instead of LAPACK and numpy's
-# pairwise sums (a few ulps); everything else is compared exactly. A noise-free face has a
-# covariance of rounding errors alone (~1e-34 mm**2): COV_ATOL (a vertex sigma of 1e-12 mm).
+# Vertex, refined lines and covariance: sequential sums in the kernel instead of numpy's pairwise
+# ones (a few ulps); everything else is compared exactly. A noise-free face has a covariance of
+# rounding errors alone (~1e-34 mm**2): COV_ATOL (a vertex sigma of 1e-12 mm).
 VERTEX_TOL = 1e-11
+LINE_TOL = 1e-11
 COV_RTOL = 1e-9
 COV_ATOL = 1e-24
 
@@ -49,7 +52,13 @@ def assert_same(new, ref):
         _same_fit(f, g)
     assert len(new.lines) == len(ref.lines)
     for a, b in zip(new.lines, ref.lines):
-        assert a.params == b.params
+        assert abs(a.phi - b.phi) <= LINE_TOL and abs(a.rho - b.rho) <= LINE_TOL
+    assert new.fallback == ref.fallback
+    if ref.fallback_model is None:
+        assert new.fallback_model is None
+    else:
+        assert new.fallback_model.params == ref.fallback_model.params
+        assert np.array_equal(new.fallback_inliers, ref.fallback_inliers)
     np.testing.assert_allclose(new.corner, ref.corner, rtol=0, atol=VERTEX_TOL)
     np.testing.assert_allclose(new.corner_cov, ref.corner_cov, rtol=COV_RTOL, atol=COV_ATOL)
     if ref.model is None:
@@ -57,10 +66,11 @@ def assert_same(new, ref):
     else:
         assert type(new.model) is type(ref.model)
         pn, pr = new.model.params, ref.model.params
-        assert pn["phi1"] == pr["phi1"] and pn["phi2"] == pr["phi2"]
+        assert abs(pn["phi1"] - pr["phi1"]) <= LINE_TOL and abs(pn["phi2"] - pr["phi2"]) <= LINE_TOL
         assert abs(pn["xc"] - pr["xc"]) <= VERTEX_TOL and abs(pn["zc"] - pr["zc"]) <= VERTEX_TOL
     assert new.n_inliers == ref.n_inliers
     assert new.to_dict().keys() == ref.to_dict().keys()
+    assert json.dumps(new.to_dict())   # JSON-able
 
 
 def both(points, **kw):
@@ -152,11 +162,35 @@ def test_same_seed_same_result():
 # ------------------------------------------------------------------------- the guards' paths
 
 
-def test_ghost_rejection(rng, edge_with_ghost):
-    pts, _ = edge_with_ghost(rng)
+def test_a_ghost_under_the_first_face_is_never_a_candidate(rng, edge_with_ghost):
+    # The ghost (800 points, more than the chamfer's 600) lies inside the top face's x-span:
+    # face B is searched beside that span only.
+    pts, is_ghost = edge_with_ghost(rng)
     new, ref = both(pts, threshold=0.015, rng=0)
     assert new, new.reason
-    assert any("ghost" in why for why in new.rejected)
+    assert not np.any(new.inliers & is_ghost)
+    assert np.allclose(new.corner, [10.0, 0.0], atol=0.002)
+    assert_same(new, ref)
+
+
+def test_a_ghost_as_the_first_face_gives_way_to_the_surface_above_it(rng):
+    # A multipath ghost 1 mm under the top face holds the most points (interleaved with the
+    # face's own: one reading per column); the top test finds the face above it.
+    xt = np.sort(rng.uniform(-16.0, 0.0, 1500))
+    ghost = rng.random(xt.size) < 0.6
+    top = np.column_stack((xt, np.where(ghost, -1.0 - 0.02 * xt, 0.0)))
+    x2 = np.linspace(0.0, 8.0, 801)[1:]
+    chamfer = np.column_stack((x2, -0.6 * x2))
+    pts = np.concatenate([top, chamfer])
+    pts[:, 1] += rng.normal(0, 0.003, pts.shape[0])
+    is_ghost = np.r_[ghost, np.zeros(x2.size, bool)]
+    first = R.ransac(pts, "line", threshold=0.01, rng=0)
+    assert np.mean(is_ghost[first.inliers]) > 0.9          # plain RANSAC takes the ghost
+    new, ref = both(pts, threshold=0.01, rng=0)
+    assert new, new.reason
+    assert new.rejected[0].startswith("first face: clutter")
+    assert not np.any(new.inliers & is_ghost)
+    assert np.allclose(new.corner, [0.0, 0.0], atol=0.003)
     assert_same(new, ref)
 
 
@@ -231,8 +265,15 @@ def test_max_candidates_and_automatic_threshold_on_rejections(rng, edge_with_gho
                dict(probability=0.9, max_trials=50, threshold=0.015)):
         new, ref = both(pts, rng=5, **kw)
         assert_same(new, ref)
-    new, _ = both(pts, rng=5, max_candidates=1, threshold=0.015)
-    assert not new and "no second face (ghost" in new.reason
+    # One candidate only, and it is the clutter under the chamfer: no corner, the reason says
+    # why, and a fallback model is given.
+    pts, _ = edge_with_ghost(rng, ghost_points=0, face2_points=500)
+    xg = rng.uniform(10.5, 15.5, 900)
+    allp = np.concatenate([pts, np.column_stack((xg, -(xg - 10.0) - 1.0))])
+    new, ref = both(allp, rng=5, max_candidates=1, threshold=0.015)
+    assert not new and new.reason.startswith("no second face (clutter")
+    assert new.fallback in ("line", "poly3") and new.fallback_model is not None
+    assert_same(new, ref)
 
 
 def test_no_second_face(rng):
@@ -247,10 +288,10 @@ def test_no_second_face(rng):
 
 
 def test_second_face_too_few_points(rng):
-    # One point off the first face, min_face=1: the second fit has too few points.
+    # One point beside the first face, min_face=1: the second fit has too few points.
     x = np.linspace(-10, 10, 300)
     pts = np.column_stack((x, 0.0 * x))
-    pts = np.concatenate([pts, [[0.0, 3.0]]])
+    pts = np.concatenate([pts, [[12.0, 3.0]]])
     new, ref = both(pts, threshold=0.01, rng=0, min_face=1)
     assert not new
     assert "too few points" in new.reason
@@ -311,3 +352,117 @@ def test_int_seeds_draw_what_default_rng_draws():
     for rng in (2**70 + 3, np.int64(17), np.uint32(5), True):
         new, ref = both(prof.points, threshold=0.015, rng=rng)
         assert_same(new, ref)
+
+
+# ------------------------------------------------------------------------------- fallbacks
+def test_fallbacks_say_what_they_used(rng):
+    # A flat face (no edge in view): the face itself.
+    x = np.linspace(-10, 10, 800)
+    flat = np.column_stack((x, 0.05 * x + rng.normal(0, 0.003, x.size)))
+    new, ref = both(flat, threshold=0.01, rng=1)
+    assert not new and new.fallback == "line"
+    assert new.fallback_model.name == "line" and new.fallback_inliers.mean() > 0.95
+    assert_same(new, ref)
+    # A rounded edge (an arc, no two straight faces): a polynomial.
+    t = np.linspace(-1.2, 1.2, 1600)
+    arc = np.column_stack((8 * np.sin(t), 8 * np.cos(t) + rng.normal(0, 0.003, t.size)))
+    new, ref = both(arc, threshold=0.01, rng=2)
+    assert not new and new.fallback == R.corner.CORNER_FALLBACK_POLY
+    assert new.fallback_model.name == "poly3"
+    assert_same(new, ref)
+    # The CAD nominal, when given, comes first; without fallback there is none.
+    from deburr_lab.models import Corner
+    nominal = Corner(0.0, 8.0, math.radians(-150), math.radians(-30))
+    new, ref = both(arc, threshold=0.01, rng=2, nominal=nominal)
+    assert new.fallback == "nominal" and new.fallback_model is nominal
+    assert_same(new, ref)
+    new, ref = both(arc, threshold=0.01, rng=2, fallback=False)
+    assert new.fallback is None and new.fallback_model is None
+    assert_same(new, ref)
+
+
+# ------------------------------------------- the independent generator (tests/corner_cases.py)
+def _skimage_corner(pts, thr, seed):
+    """scikit-image's sequential fit: LineModelND, remove its inliers, LineModelND, intersect."""
+    from skimage.measure import LineModelND, ransac
+
+    kw = dict(residual_threshold=thr, max_trials=10_000, stop_probability=0.99, rng=seed)
+    m1, in1 = ransac(pts, LineModelND, 2, **kw)
+    if m1 is None or np.count_nonzero(~in1) < 2:
+        return None
+    m2, _ = ransac(pts[~in1], LineModelND, 2, **kw)
+    if m2 is None:
+        return None
+    lines = []
+    for m in (m1, m2):
+        o, d = (np.asarray(v, float) for v in (m.origin, m.direction))
+        lines.append(R.ransac.__globals__["models"].Line(math.atan2(d[0], -d[1]),
+                                                         float(-d[1] * o[0] + d[0] * o[1])))
+    v = lines[0].intersect(lines[1])
+    return v if isinstance(v, np.ndarray) else None
+
+
+def _vertex_errors(cases, auto=False):
+    """(ours, skimage): vertex errors (mm, inf for no corner) on the same profiles and
+    thresholds (3 z-noise sigmas for skimage, and for ours unless ``auto``)."""
+    ours, peer = [], []
+    for i, c in enumerate(cases):
+        thr = max(3.0 * c.noise, R.THRESHOLD_FLOOR)
+        res = R.fit_corner(c.points, threshold=None if auto else thr, rng=i)
+        ours.append(float(np.hypot(*(res.corner - c.vertex))) if res else math.inf)
+        v = _skimage_corner(c.points, thr, i)
+        peer.append(float(np.hypot(*(v - c.vertex))) if v is not None else math.inf)
+    return np.array(ours), np.array(peer)
+
+
+# A fit whose vertex is further than this from the truth found the wrong structure (5x the
+# largest noise, the benchmark's failure distance).
+FAIL_MM = 0.05
+
+
+def test_shallow_corners_fail_no_more_than_skimage():
+    """Issue 13 req. 2: 40 shallow corners (20-45 deg bends, 30-45 % outliers: burrs on the
+    faces and at the vertex, sub-surface clutter, dropouts) from an independent generator.
+    Measured: ours 1 failure (given threshold and automatic), skimage 9; 39 of 40 vertices
+    within 3 z-noise sigmas."""
+    from tests.corner_cases import shallow_set
+
+    cases = shallow_set()
+    ours, peer = _vertex_errors(cases)
+    fails, peer_fails = int(np.sum(~(ours < FAIL_MM))), int(np.sum(~(peer < FAIL_MM)))
+    assert fails <= min(peer_fails, 2), (fails, peer_fails)
+    sigma = np.array([c.noise for c in cases])
+    assert np.sum(ours <= 3 * sigma) >= 0.95 * len(cases)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("auto", [False, True])
+def test_corner_cases_fail_no_more_than_skimage(auto):
+    """120 corners over bends of 10-170 deg, faces down to 15 % of the profile, 0-50 %
+    outliers, burrs and dropouts at the vertex, ghosts and clutter below the faces. Measured:
+    ours 1 failure with the given threshold, 3 with the automatic one; skimage 10."""
+    from tests.corner_cases import corner_set
+
+    cases = corner_set()
+    ours, peer = _vertex_errors(cases, auto=auto)
+    fails, peer_fails = int(np.sum(~(ours < FAIL_MM))), int(np.sum(~(peer < FAIL_MM)))
+    assert fails <= min(peer_fails, 4), (fails, peer_fails)
+    sigma = np.array([c.noise for c in cases])
+    assert np.sum(ours <= 3 * sigma) >= 0.94 * len(cases)
+
+
+def test_the_joint_refinement_gives_back_the_points_near_the_vertex():
+    """A 12 deg bend: the first face's band holds the second face's points for ~0.1 mm past
+    the vertex; refined jointly, the vertex is closer to the truth (mean over 8 seeds)."""
+    from tests.corner_cases import corner_case
+
+    err = {True: [], False: []}
+    for k in range(8):
+        c = corner_case([5, k], bend_deg=12.0, outlier_fraction=0.1, vertex_burr=False,
+                        vertex_dropout=False, noise=0.008)
+        for refine in (True, False):
+            res = R.fit_corner(c.points, threshold=3 * c.noise, rng=k, refine=refine)
+            assert res, res.reason
+            err[refine].append(float(np.hypot(*(res.corner - c.vertex))))
+    assert np.mean(err[True]) < np.mean(err[False])
+    assert max(err[True]) < 3 * 0.008

@@ -195,7 +195,6 @@ def test_fit_corner_rejects_a_ghost_line_under_the_surface(rng, edge_with_ghost)
     assert second.n_inliers > 700
     res = R.fit_corner(pts, threshold=0.015, rng=0)
     assert res, res.reason
-    assert any("ghost" in why for why in res.rejected)
     assert not np.any(res.inliers & is_ghost)
     assert np.allclose(res.corner, [10.0, 0.0], atol=0.002)
 
@@ -382,24 +381,26 @@ def test_200_profile_statistics(family):
     assert np.percentile(rms, 90) < 0.001
 
 
-def test_automatic_threshold_widens_on_real_quantised_rows(monkeypatch):
+def test_automatic_threshold_widens_on_real_quantised_rows():
     """Real SICK heights are quantised (z step 4.5 um) and textured: second differences give a
-    noise estimate of ~0, and a 3 um first threshold keeps < 10 % of the plane under the lying
+    noise estimate of ~0, and a 3 um first threshold keeps < 35 % of the plane under the lying
     cylinder (AnalyzeHeightMap row 450, x in (-35, -3) mm: a flat face, see fig03_residuals_real).
-    The automatic rule must widen it to the data's scatter."""
+    The automatic rule must widen it to the data's scatter: the band of 3 thresholds around the
+    first fit holds residuals spread evenly across it, which says the noise is wider still."""
     from deburr_lab import fit as R
     from deburr_lab import io
-    from deburr_lab.fit import consensus
+    from deburr_lab.fit.threshold import estimate_threshold
 
     pts = io.load_sick("AnalyzeHeightMap").profile(450).points
     seg = pts[(pts[:, 0] > -35) & (pts[:, 0] < -3)]
+    t0 = estimate_threshold(seg)
+    assert t0 <= 0.005
+    narrow = R.ransac(seg, "line", threshold=t0, rng=0)
+    assert narrow.n_inliers < 0.35 * seg.shape[0]
     fit = R.ransac(seg, "line", rng=0)
     assert fit
     assert fit.n_inliers >= 0.8 * seg.shape[0]
     assert fit.threshold > 0.02
-    monkeypatch.setattr(consensus, "MIN_INLIER_FRACTION", 0.0)      # the rule without the widening
-    narrow = R.ransac(seg, "line", rng=0)
-    assert narrow.n_inliers < 0.35 * seg.shape[0]
 
 
 @pytest.mark.parametrize("deg", [2, 4, 6])

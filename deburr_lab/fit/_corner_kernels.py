@@ -1,28 +1,38 @@
-"""Compiled guard arithmetic of :func:`deburr_lab.corner.fit_corner` (numba, cached on disk).
+"""Compiled arithmetic of :func:`deburr_lab.fit.corner.fit_corner` (numba, cached on disk).
 
-Private to :mod:`deburr_lab.corner`. The line fits themselves run in
-:func:`deburr_lab._ransac_kernels.run`, called from Python (so that its own cache stays the only
-compiled copy of it); around them, one call after the first face and one per candidate:
+Private to :mod:`deburr_lab.fit.corner`. The line fits run in the RANSAC kernel, called from
+Python (its own cache stays the only compiled copy of it); around them these kernels do every
+pass over the points, on a few packed arrays with named slots instead of long argument lists:
 
-- :func:`prepare`: the points' columns, the points off the first face (contiguous, with their
-  row numbers) for the second fit, and the first face's 2-98 % x-span;
-- :func:`guard`: the rejection tests of a candidate in the reference's order - the x-overlap
-  with the first face (ghost), the points above it inside its own x-span (the clutter test's
-  precondition: the caller then fits them and calls :func:`decide` unless they are clutter),
-  the vertex, the faces' nearest inliers to it (max_gap) and their side counts (a ray) - and for
-  the accepted candidate the second face's mask, both masks clipped to their rays and the
-  vertex covariance. It returns a status (``ACCEPT``, ``GHOST``, ``CLUTTER_TEST``,
-  ``NO_VERTEX``, ``FAR``, ``NOT_A_RAY``) and its numbers in an output vector (``O_*``);
-- :func:`drop`: a rejected candidate's inliers leave the remaining points.
+- ``F`` (F_ROWS, cap) float64: the points' columns (``F_X``, ``F_Z``) and scratch (``F_D``);
+- ``B`` (B_ROWS, cap) bool: masks over all points - face A (``B_IN1``), the points still in play
+  (``B_POOL``), the two sides of face A (``B_LEFT``, ``B_RIGHT``), a candidate face
+  (``B_CAND``), the final faces (``B_M1``, ``B_M2``) and scratch;
+- ``L`` (L_SIZE,) float64: the two lines ``a x + b z = r`` (``L_A1`` .. ``L_R2``, unit normals);
+- ``S`` (S_SIZE,) float64: the scalars in and out (threshold, spans, vertex, rays, gaps,
+  covariance; ``S_*``).
 
-The arithmetic follows :func:`deburr_lab.ransac.fit_corner` and its helpers (``_span``,
-``_x_overlap``, ``_nearest``, ``_ray_angle``, ``_line_cov_terms``, ``_vertex_cov``) operation by
-operation on the same rows, without building sub-arrays (mask passes instead of fancy indexing),
-so that every count, mask and comparison is the reference's. Two places differ only by rounding:
-the vertex is solved in closed form (LU with partial pivoting, as LAPACK, but without its
-reciprocal scaling and fused multiply-adds), and the covariance sums are reassociated (and use
-fused multiply-adds) instead of numpy's pairwise / BLAS order (~1e-15 relative). An int ``rng``'s
-draws come from :func:`pcg64_draws` (numpy's SeedSequence and PCG64), bit for bit.
+What each kernel computes, in the order :func:`fit_corner` calls them:
+
+- :func:`load`: the columns, and the diagonal of the points' bounding box (default max_gap);
+- :func:`span_of`: the 2-98 % x-span of a mask's points (every ``max(1, k // 256)``-th of them);
+- :func:`top_points`: the top test's points - off the candidate, in the pool, inside its
+  x-span, more than the threshold above it - gathered for a line fit;
+- :func:`top_shared`: bins of the candidate's span where both it and the line above it have
+  points (the top test's verdict);
+- :func:`sides`: the points in play off face A, left and right of its x-span (two masks);
+- :func:`gather` / :func:`scatter`: a mask's points into a contiguous (m, 2) array with their
+  rows, and a fit's inliers on those rows back into a mask over all points;
+- :func:`vertex_test`: the vertex of the two lines, each face's ray from it (direction, the
+  share of its points on that side, the nearest point's distance);
+- :func:`refine`: joint refinement - each point to the nearer ray within the threshold, both
+  faces refitted by total least squares, while the two-ray MSAC cost drops - then the final
+  faces' masks and the vertex covariance.
+
+The arithmetic is the oracle's (``tests/oracles/corner_reference.py``) operation by operation
+on the same rows; sums of squares (total least squares, covariance) run sequentially instead of
+numpy's pairwise order (~1e-16 relative). An int ``rng``'s draws come from :func:`pcg64_draws`
+(numpy's SeedSequence and PCG64), bit for bit.
 """
 import math
 
@@ -30,55 +40,91 @@ import numpy as np
 from numba import njit
 
 _JIT = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
-# Sums that only feed the covariance may be reassociated (vectorised) and use fused
-# multiply-adds; no pass whose result is compared exactly uses these flags.
-_JIT_SUM = dict(cache=True, nogil=True, fastmath={"reassoc", "nsz", "contract"},
-                error_model="numpy")
 
-# Number of points a face's x-span is taken from (``ransac._thin``'s k).
+# Number of points a face's x-span is taken from, and its bounds (the 2 % and 98 % order
+# statistics of those).
 THIN = 256
-# Bounds of the x-span (``ransac._span``): the 2 % and 98 % order statistics of the thinned x.
 SPAN_LO = 0.02
 SPAN_HI = 0.98
-# ``models.PARALLEL_TOL``: |det| of the two unit normals below it: no vertex.
+# models.base.PARALLEL_TOL: |det| of the two unit normals below it: no vertex.
 PARALLEL_TOL = 1e-9
-# Squared distance of the points off a face (the nearest-inlier minimum skips them).
 BIG = 1e308
 
-# What ``guard`` / ``decide`` found (the reference's rejection reasons, in its order).
-ACCEPT = 0        # a corner: masks and covariance written
-GHOST = 1         # the candidate's inliers lie within the first face's x-span
-CLUTTER_TEST = 2  # enough points above the candidate: the caller fits a line to them, then
-                  # calls ``decide`` unless that line makes the candidate clutter
-NO_VERTEX = 3     # the lines do not intersect
-FAR = 4           # the vertex is more than max_gap from a face's nearest inlier
-NOT_A_RAY = 5     # a face's inliers lie on both sides of the vertex
-
-# Layout of the output vector ``out``.
-O_OVERLAP = 0     # second-face inliers inside the first face's x-span (count)
-O_LO2 = 1         # the second face's x-span
-O_HI2 = 2
-O_ABOVE = 3       # points above the candidate in its x-span (count; rows in ``above``)
-O_VX = 4          # vertex
-O_VZ = 5
-O_GAP = 6         # distance from the vertex to the farther of the faces' nearest inliers, mm
-O_MAX_GAP = 7     # max_gap used (the default computed when asked for)
-O_PHI1 = 8        # ray directions (towards each face's points)
-O_PHI2 = 9
-O_CXX = 10        # vertex covariance
-O_CXZ = 11
-O_CZZ = 12
-O_NEAR2 = 13      # distance from the vertex to the second face's nearest inlier, mm
-O_SIDE2 = 14      # the second face's side of the vertex (+1 / -1) and the fraction on it
-O_FRAC2 = 15
-O_SIZE = 16
+# Rows of F.
+F_X = 0
+F_Z = 1
+F_D = 2
+F_ROWS = 3
+# Rows of B.
+B_IN1 = 0
+B_POOL = 1
+B_LEFT = 2
+B_RIGHT = 3
+B_CAND = 4
+B_M1 = 5
+B_M2 = 6
+B_TMP = 7
+B_ROWS = 8
+# Slots of L.
+L_A1 = 0
+L_B1 = 1
+L_R1 = 2
+L_A2 = 3
+L_B2 = 4
+L_R2 = 5
+L_SIZE = 6
+# Slots of S.
+S_THR = 0         # inlier distance (in)
+S_LO = 1          # a span (out of top_points: the candidate's)
+S_HI = 2
+S_COUNT = 3       # points of the spanned mask
+S_VX = 4          # vertex
+S_VZ = 5
+S_U1X = 6         # ray directions (towards each face's points)
+S_U1Z = 7
+S_U2X = 8
+S_U2Z = 9
+S_F1 = 10         # share of each face's points on its ray's side
+S_F2 = 11
+S_G1 = 12         # distance from the vertex to each face's nearest point
+S_G2 = 13
+S_CXX = 14        # vertex covariance
+S_CXZ = 15
+S_CZZ = 16
+S_KEPT = 17       # refits kept by the joint refinement
+S_N1 = 18         # final face sizes
+S_N2 = 19
+S_N = 20          # points (in; the workspace may be longer)
+S_SIZE = 21
 
 
 @njit(**_JIT)
-def _span(t, k):
-    """``(lo, hi)`` of ``ransac._span`` from the thinned values ``t[:k]`` (``(nan, nan)``
-    without values): the order statistics of their sorted copy; a profile in x order thins to
-    sorted values, which need no sort."""
+def load(P, F):
+    """The columns of the (N, 2) points into ``F[F_X]``, ``F[F_Z]``; returns the diagonal of
+    their bounding box (0 without points)."""
+    n = P.shape[0]
+    xlo = math.inf
+    xhi = -math.inf
+    zlo = math.inf
+    zhi = -math.inf
+    for i in range(n):
+        x = P[i, 0]
+        z = P[i, 1]
+        F[F_X, i] = x
+        F[F_Z, i] = z
+        xlo = min(xlo, x)
+        xhi = max(xhi, x)
+        zlo = min(zlo, z)
+        zhi = max(zhi, z)
+    if n == 0:
+        return 0.0
+    return math.hypot(xhi - xlo, zhi - zlo)
+
+
+@njit(**_JIT)
+def _span_sorted(t, k):
+    """(lo, hi): the SPAN_LO / SPAN_HI order statistics of ``t[:k]`` (sorted here unless it
+    already is: a profile in x order thins to sorted values)."""
     if k <= 0:
         return math.nan, math.nan
     ordered = True
@@ -90,340 +136,417 @@ def _span(t, k):
 
 
 @njit(**_JIT)
-def _thin_len(cnt):
-    """``(step, length)`` of ``ransac._thin`` for ``cnt`` values."""
+def span_of(F, B, row, S):
+    """The 2-98 % x-span of the points of ``B[row]`` (the first ``S[S_N]``) from every
+    ``max(1, k // THIN)``-th of them in order (k their count) into ``S[S_LO]``, ``S[S_HI]``,
+    k into ``S[S_COUNT]``."""
+    n = int(S[S_N])
+    X = F[F_X]
+    M = B[row]
+    cnt = 0
+    for i in range(n):
+        cnt += M[i]
     step = max(1, cnt // THIN)
-    return step, (cnt + step - 1) // step
-
-
-@njit(**_JIT)
-def _span_of(A, mask, cnt):
-    """``ransac._span`` of ``A[i]`` over the ``cnt`` entries with ``mask`` (in order): the
-    inliers of rank 0, step, 2 step, ... (branches: the masks come in long runs, and a pick is
-    rare, so both are predicted)."""
-    step, k = _thin_len(cnt)
-    t = np.empty(k + 1)
+    k = (cnt + step - 1) // step
+    t = np.empty(max(k, 1))
     j = 0
     r = 0
     nxt = 0
-    for i in range(mask.shape[0]):
-        if mask[i]:
+    for i in range(n):
+        if M[i]:
             if r == nxt and j < k:
-                t[j] = A[i]
+                t[j] = X[i]
                 j += 1
                 nxt += step
             r += 1
-    return _span(t, j)
+    lo, hi = _span_sorted(t, j)
+    S[S_LO] = lo
+    S[S_HI] = hi
+    S[S_COUNT] = cnt
 
 
 @njit(**_JIT)
-def prepare(P, in1, X, Z, sub, subX, subZ, idx, D):
-    """Columns of the points (``X``, ``Z``) and the points off the first face (``~in1``) into
-    ``sub[:m]`` (and its columns ``subX``, ``subZ``) with their rows in ``idx[:m]``; ``D`` is
-    scratch (as long as ``X``).
+def top_points(F, B, cand, pool, L, line, S, ABOVE):
+    """The top test's points of candidate ``B[cand]`` (line ``line`` of ``L``: 0 face 1, 1
+    face 2): those of ``B[pool]`` off the candidate, inside its x-span (:func:`span_of`, left
+    in ``S``) and more than ``S[S_THR]`` above it, gathered in order into ``ABOVE``; returns
+    their count."""
+    span_of(F, B, cand, S)
+    n = int(S[S_N])
+    lo = S[S_LO]
+    hi = S[S_HI]
+    thr = S[S_THR]
+    a = L[3 * line]
+    b = L[3 * line + 1]
+    r = L[3 * line + 2]
+    X = F[F_X]
+    Z = F[F_Z]
+    C = B[cand]
+    Q = B[pool]
+    k = 0
+    for i in range(n):
+        x = X[i]
+        z = Z[i]
+        ABOVE[k, 0] = x
+        ABOVE[k, 1] = z
+        k += Q[i] & (not C[i]) & (x >= lo) & (x <= hi) & (x * a + z * b - r > thr)
+    return k
 
-    Returns ``(m, n1, lo1, hi1)``: ``n1`` the first face's inliers and ``(lo1, hi1)`` their
-    x-span (``ransac._span``: every ``max(1, n1 // THIN)``-th of them in order, here from their
-    row numbers)."""
-    n = P.shape[0]
-    rows = D.view(np.int64)
-    r = 0
+
+@njit(**_JIT)
+def _occupy(occ, x, lo, scale, bins):
+    k = math.floor((x - lo) * scale)
+    if k >= 0 and k < bins:
+        occ[int(k)] = True
+
+
+@njit(**_JIT)
+def top_shared(F, B, cand, S, ABOVE, top_mask, bins):
+    """``(shared, occupied)``: of ``bins`` equal bins over the candidate's x-span
+    (``S[S_LO]``, ``S[S_HI]``), those holding a point of the candidate ``B[cand]``, and those
+    holding one of it and one of the line above it (``ABOVE[top_mask]``)."""
+    n = int(S[S_N])
+    lo = S[S_LO]
+    hi = S[S_HI]
+    if not hi > lo:
+        return 0, 0
+    scale = bins / (hi - lo)
+    occ_c = np.zeros(bins, np.bool_)
+    occ_t = np.zeros(bins, np.bool_)
+    X = F[F_X]
+    C = B[cand]
+    for i in range(n):
+        if C[i]:
+            _occupy(occ_c, X[i], lo, scale, bins)
+    for j in range(top_mask.shape[0]):
+        if top_mask[j]:
+            _occupy(occ_t, ABOVE[j, 0], lo, scale, bins)
+    shared = 0
+    occupied = 0
+    for q in range(bins):
+        occupied += occ_c[q]
+        shared += occ_c[q] & occ_t[q]
+    return shared, occupied
+
+
+@njit(**_JIT)
+def sides(F, B, S):
+    """``B[B_LEFT]`` / ``B[B_RIGHT]``: the points of ``B[B_POOL]`` off face A (``B[B_IN1]``)
+    with x below / above its span ``S[S_LO]``, ``S[S_HI]``; returns their counts."""
+    n = int(S[S_N])
+    lo = S[S_LO]
+    hi = S[S_HI]
+    X = F[F_X]
+    cl = 0
+    cr = 0
+    for i in range(n):
+        rest = B[B_POOL, i] & (not B[B_IN1, i])
+        x = X[i]
+        le = rest & (x < lo)
+        ri = rest & (x > hi)
+        B[B_LEFT, i] = le
+        B[B_RIGHT, i] = ri
+        cl += le
+        cr += ri
+    return cl, cr
+
+
+@njit(**_JIT)
+def gather(F, B, row, S, SUB, IDX):
+    """The points of ``B[row]`` (the first ``S[S_N]``) in order into ``SUB[:m]`` with their
+    rows in ``IDX[:m]``; returns m."""
+    n = int(S[S_N])
+    X = F[F_X]
+    Z = F[F_Z]
+    M = B[row]
     m = 0
     for i in range(n):
-        # (branches: a face's inliers come in long runs)
-        x = P[i, 0]
-        z = P[i, 1]
-        X[i] = x
-        Z[i] = z
-        if in1[i]:
-            rows[r] = i
-            r += 1
-        else:
-            sub[m, 0] = x
-            sub[m, 1] = z
-            subX[m] = x
-            subZ[m] = z
-            idx[m] = i
-            m += 1
-    step, k = _thin_len(r)
-    t = np.empty(max(k, 1))
-    for j in range(k):
-        t[j] = X[rows[j * step]]
-    lo1, hi1 = _span(t, k)
-    return m, r, lo1, hi1
+        SUB[m, 0] = X[i]
+        SUB[m, 1] = Z[i]
+        IDX[m] = i
+        m += M[i]
+    return m
 
 
 @njit(**_JIT)
-def _min_bits(D, k):
-    """Minimum of the non-negative ``D[:k]`` (``BIG`` when empty) from their bit patterns, which
-    order as integers: a vectorised integer reduction instead of a float compare chain. Leaves
-    ``D[0]`` holding it."""
-    if k == 0:
-        return BIG
-    Dv = D.view(np.int64)
-    b = Dv[0]
-    for i in range(k):
-        v = Dv[i]
-        b = v if v < b else b
-    Dv[0] = b
-    return D[0]
-
-
-@njit(**_JIT)
-def _ray_result(D, k, nonneg, pos, neg, n_face):
-    """``ransac._nearest`` (squared: the minimum of ``D[:k]``, the face's squared distances to
-    the vertex, BIG off the face) and ``ransac._ray_angle``'s side and fraction from the counts
-    of the face's inliers at ``t >= 0``, ``t > 0`` and ``t < 0`` along its line."""
-    best = _min_bits(D, k)
-    side = 1.0 if nonneg * 2 >= n_face else -1.0
-    cnt = pos if side > 0 else neg
-    return best, side, float(cnt) / max(n_face, 1)
+def scatter(B, row, S, IDX, sub_mask):
+    """``B[row]`` (the first ``S[S_N]``) = the rows ``IDX[j]`` where ``sub_mask[j]`` (a fit on
+    gathered points)."""
+    n = int(S[S_N])
+    M = B[row]
+    for i in range(n):
+        M[i] = False
+    for j in range(sub_mask.shape[0]):
+        if sub_mask[j]:
+            M[IDX[j]] = True
 
 
 @njit(**_JIT)
 def _vertex(a1, b1, r1, a2, b2, r2):
-    """``(ok, vx, vz)``: n1 . v = r1, n2 . v = r2 by LU with partial pivoting; ``ok`` False when
-    |det| <= PARALLEL_TOL (``models.Line.intersect``)."""
-    det = a1 * b2 - b1 * a2
+    """``(ok, vx, vz)``: n1 . v = r1, n2 . v = r2 by LU with partial pivoting; ``ok`` False
+    when |det| <= PARALLEL_TOL (``models.Line.intersect``)."""
+    if abs(a1 * b2 - b1 * a2) <= PARALLEL_TOL:
+        return False, 0.0, 0.0
     p00, p01, q0, p10, p11, q1 = a1, b1, r1, a2, b2, r2
     if abs(a2) > abs(a1):
         p00, p01, q0, p10, p11, q1 = a2, b2, r2, a1, b1, r1
     f = p10 / p00
     vz = (q1 - f * q0) / (p11 - f * p01)
     vx = (q0 - p01 * vz) / p00
-    return abs(det) > PARALLEL_TOL, vx, vz
+    return True, vx, vz
 
 
 @njit(**_JIT)
-def guard(X, Z, in1, n1, lo1, hi1, a1, b1, r1, subX, subZ, m, mask2, n2, a2, b2, r2, thr,
-          min_face, max_overlap, top_fraction, auto_gap, max_gap, ray_fraction, idx, above, D, B,
-          out, out1, out2):
-    """The rejection tests of a second-face candidate, in the reference's order; returns a
-    status (``ACCEPT``, ``GHOST``, ... ) and fills ``out`` (``O_*``).
-
-    ``X``, ``Z`` / ``in1`` / ``n1``: all points (columns) and the first face's inliers, with
-    their x-span ``(lo1, hi1)``; ``subX[:m]``, ``subZ[:m]`` the points the candidate was
-    fitted on, ``mask2``
-    its inliers (``n2``), ``idx`` their rows. Lines ``a x + b z = r`` with the unit normal
-    ``(a, b) = (cos phi, sin phi)`` of the models (direction ``(b, -a)``). On ``CLUTTER_TEST``,
-    ``above`` holds the points off the candidate, inside its x-span and above it by more than
-    ``thr`` (in order). ``D`` (float) and ``B`` (bool) are scratch as long as ``X``. On
-    ``ACCEPT``, ``out1`` / ``out2`` are the two faces' masks over all points, clipped to their
-    rays. ``auto_gap``: max_gap is the default, ``max(2, 0.2 x-range)``."""
-    vok, vx, vz = _vertex(a1, b1, r1, a2, b2, r2)
-    if not vok:
-        vx = 0.0
-        vz = 0.0
-    lo2, hi2 = _span_of(subX, mask2, n2)
-    out[O_LO2] = lo2
-    out[O_HI2] = hi2
-    # One pass over the candidate's points: the x-overlap (its inliers inside the first face's
-    # x-span), the points above it inside its own x-span, and its nearest inlier to the vertex
-    # and side counts along the line (the ray test).
-    d2x = b2
-    d2z = -a2
-    ov = 0
-    k = 0
+def _ray(X, Z, M, n, a, b, vx, vz):
+    """The ray from ``(vx, vz)`` along the line with unit normal ``(a, b)`` towards most of the
+    points of mask ``M``: ``(ux, uz, share on that side, nearest point's distance)``."""
+    dx = b
+    dz = -a
+    cnt = 0
     nonneg = 0
     pos = 0
     neg = 0
-    for i in range(m):
-        x = subX[i]
-        z = subZ[i]
-        f = mask2[i]
-        ov += f & (x >= lo1) & (x <= hi1)
-        res = x * a2 + z * b2 - r2
-        k += (not f) & (x >= lo2) & (x <= hi2) & (res > thr)
-        ex = x - vx
-        ez = z - vz
-        d = ex * ex + ez * ez
-        D[i] = d if f else BIG
-        t = ex * d2x + ez * d2z
-        nonneg += f & (t >= 0)
-        pos += f & (t > 0)
-        neg += f & (t < 0)
-    g2, s2, f2 = _ray_result(D, m, nonneg, pos, neg, n2)
-    out[O_OVERLAP] = ov
-    out[O_ABOVE] = k
-    out[O_NEAR2] = math.sqrt(g2)
-    out[O_SIDE2] = s2
-    out[O_FRAC2] = f2
-    if ov / max(n2, 1) > max_overlap:
-        return GHOST
-    if k >= max(min_face, top_fraction * n2):
-        # The clutter test's points.
-        j = 0
-        for i in range(m):
-            x = subX[i]
-            z = subZ[i]
-            above[j, 0] = x
-            above[j, 1] = z
-            res = x * a2 + z * b2 - r2
-            j += (not mask2[i]) & (x >= lo2) & (x <= hi2) & (res > thr)
-        return CLUTTER_TEST
-    return decide(X, Z, in1, n1, a1, b1, r1, m, mask2, a2, b2, r2, thr, auto_gap, max_gap,
-                  ray_fraction, idx, D, B, out, out1, out2)
+    near = BIG
+    for i in range(n):
+        if M[i]:
+            ex = X[i] - vx
+            ez = Z[i] - vz
+            t = ex * dx + ez * dz
+            cnt += 1
+            nonneg += t >= 0
+            pos += t > 0
+            neg += t < 0
+            near = min(near, ex * ex + ez * ez)
+    side = 1.0 if nonneg * 2 >= cnt else -1.0
+    frac = (pos if side > 0 else neg) / max(cnt, 1)
+    return side * dx, side * dz, frac, (math.sqrt(near) if cnt else math.inf)
 
 
 @njit(**_JIT)
-def decide(X, Z, in1, n1, a1, b1, r1, m, mask2, a2, b2, r2, thr, auto_gap, max_gap,
-           ray_fraction, idx, D, B, out, out1, out2):
-    """The vertex tests of :func:`guard` (after the clutter test; the second face's numbers
-    are in ``out``) and, for a corner, the clipped masks and the vertex covariance."""
-    vok, vx, vz = _vertex(a1, b1, r1, a2, b2, r2)
-    if not vok:
-        return NO_VERTEX
-    out[O_VX] = vx
-    out[O_VZ] = vz
-    d1x = b1
-    d1z = -a1
-    d2x = b2
-    d2z = -a2
-    g2 = out[O_NEAR2]
-    s2 = out[O_SIDE2]
-    f2 = out[O_FRAC2]
-    # The second face's mask over all points, and the ray directions: the second face's, and
-    # both candidates of the first face's (its side comes out of the same pass).
-    n = in1.shape[0]
+def vertex_test(F, B, L, S):
+    """The vertex of the lines of ``L`` and the rays of face A (``B[B_IN1]``) and the candidate
+    (``B[B_CAND]``) from it into ``S`` (S_VX .. S_G2); returns False when they are parallel."""
+    ok, vx, vz = _vertex(L[L_A1], L[L_B1], L[L_R1], L[L_A2], L[L_B2], L[L_R2])
+    if not ok:
+        return False
+    n = int(S[S_N])
+    X = F[F_X]
+    Z = F[F_Z]
+    S[S_VX] = vx
+    S[S_VZ] = vz
+    S[S_U1X], S[S_U1Z], S[S_F1], S[S_G1] = _ray(X, Z, B[B_IN1], n, L[L_A1], L[L_B1], vx, vz)
+    S[S_U2X], S[S_U2Z], S[S_F2], S[S_G2] = _ray(X, Z, B[B_CAND], n, L[L_A2], L[L_B2], vx, vz)
+    return True
+
+
+@njit(**_JIT)
+def _canon(a, b, r):
+    """``(cos phi, sin phi, rho)`` of ``models.Line(atan2(b, a), r)``: the normal turned so
+    that nz >= 0 (+x for a vertical line), as ``line_canonical`` does it."""
+    phi = math.atan2(b, a)
+    nx = math.cos(phi)
+    nz = math.sin(phi)
+    if abs(nz) <= 1e-15:
+        phi = 0.0
+        r = r if nx > 0 else -r
+    else:
+        if nz < 0:
+            phi = phi + math.pi
+            r = -r
+        phi = math.atan2(math.sin(phi), math.cos(phi))
+    return math.cos(phi), math.sin(phi), r
+
+
+@njit(**_JIT)
+def _tls(X, Z, M, n):
+    """``(ok, a, b, r)``: the total least squares line of the points of mask ``M`` in closed
+    form - centroid, centred second moments, the direction of the largest spread at half the
+    angle ``atan2(2 sxz, sxx - szz)`` - canonical (:func:`_canon`)."""
+    cnt = 0
+    sx = 0.0
+    sz = 0.0
     for i in range(n):
-        out2[i] = False
-    for j in range(m):
-        if mask2[j]:
-            out2[idx[j]] = True
-    phi2 = math.atan2(s2 * d2z, s2 * d2x)
-    phi1p = math.atan2(d1z, d1x)
-    phi1m = math.atan2(-d1z, -d1x)
-    u2x = math.cos(phi2)
-    u2z = math.sin(phi2)
-    upx = math.cos(phi1p)
-    upz = math.sin(phi1p)
-    umx = math.cos(phi1m)
-    umz = math.sin(phi1m)
-    lim = -thr
-    # One pass over all points: the first face's nearest inlier and side counts, and the ray
-    # clipping of both faces (a face is a ray: points near a line's extension beyond the
-    # vertex are not on it); exact comparisons only.
-    nonneg = 0
-    pos = 0
-    neg = 0
+        if M[i]:
+            cnt += 1
+            sx += X[i]
+            sz += Z[i]
+    if cnt < 2:
+        return False, 0.0, 0.0, 0.0
+    cx = sx / cnt
+    cz = sz / cnt
+    sxx = 0.0
+    szz = 0.0
+    sxz = 0.0
     for i in range(n):
-        f = in1[i]
+        if M[i]:
+            qx = X[i] - cx
+            qz = Z[i] - cz
+            sxx += qx * qx
+            szz += qz * qz
+            sxz += qx * qz
+    if not sxx + szz > 0.0:
+        return False, 0.0, 0.0, 0.0
+    alpha = 0.5 * math.atan2(2.0 * sxz, sxx - szz)
+    a = -math.sin(alpha)
+    b = math.cos(alpha)
+    a, b, r = _canon(a, b, a * cx + b * cz)
+    return True, a, b, r
+
+
+@njit(**_JIT)
+def _assign(X, Z, n, g, L, thr, M1, M2):
+    """Each point to the nearer of the two rays from the vertex (``g`` = (vx, vz, u1x, u1z,
+    u2x, u2z): vertex and ray directions, lines of ``L``) when within ``thr`` of it, into
+    ``M1`` / ``M2`` (ties to ray 1); returns the two-ray MSAC cost ``sum(min(d**2, thr**2))``
+    and the two counts. Squared distances (no root): to the line beside a ray, to the vertex
+    behind it."""
+    t2 = thr * thr
+    cost = 0.0
+    c1 = 0
+    c2 = 0
+    vx = g[0]
+    vz = g[1]
+    u1x, u1z, u2x, u2z = g[2], g[3], g[4], g[5]
+    a1, b1, a2, b2 = L[L_A1], L[L_B1], L[L_A2], L[L_B2]
+    for i in range(n):
         ex = X[i] - vx
         ez = Z[i] - vz
-        d = ex * ex + ez * ez
-        D[i] = d if f else BIG
-        t = ex * d1x + ez * d1z
-        nonneg += f & (t >= 0)
-        pos += f & (t > 0)
-        neg += f & (t < 0)
-        out1[i] = f & (ex * upx + ez * upz > lim)
-        B[i] = f & (ex * umx + ez * umz > lim)
-        out2[i] = out2[i] & (ex * u2x + ez * u2z > lim)
-    g1, s1, f1 = _ray_result(D, n, nonneg, pos, neg, n1)
-    g1 = math.sqrt(g1)
-    gap = max(g1, g2)
-    out[O_GAP] = gap
-    if auto_gap:
-        max_gap = 2.0
-        if gap > 2.0:  # (the default is at least 2 mm: the x range only when it matters)
-            xmin = math.inf
-            xmax = -math.inf
-            for i in range(n):
-                xmin = min(xmin, X[i])
-                xmax = max(xmax, X[i])
-            max_gap = max(2.0, 0.2 * (xmax - xmin))
-    out[O_MAX_GAP] = max_gap
-    if gap > max_gap:
-        return FAR
-    if min(f1, f2) < ray_fraction:
-        return NOT_A_RAY
-    phi1 = phi1p
-    if s1 < 0:
-        phi1 = phi1m
+        e2 = ex * ex + ez * ez
+        r = ex * a1 + ez * b1
+        q1 = r * r if ex * u1x + ez * u1z >= 0.0 else e2
+        r = ex * a2 + ez * b2
+        q2 = r * r if ex * u2x + ez * u2z >= 0.0 else e2
+        d = min(q1, q2)
+        inl = d < t2
+        f1 = inl & (q1 <= q2)
+        f2 = inl & (q2 < q1)
+        M1[i] = f1
+        M2[i] = f2
+        c1 += f1
+        c2 += f2
+        cost += d if inl else t2
+    return cost, c1, c2
+
+
+@njit(**_JIT)
+def refine(F, B, L, S, rounds):
+    """The accepted corner (lines ``L``, vertex and rays in ``S``) refined jointly: the points
+    to the nearer ray (:func:`_assign`), both faces refitted (:func:`_tls`) and the new vertex
+    and rays kept while the two-ray cost drops, at most ``rounds`` times and until the faces'
+    point counts move by at most max(2, 0.2 %); then the final masks in
+    ``B[B_M1]``, ``B[B_M2]``, lines in ``L``, vertex, rays and covariance in ``S``. ``rounds``
+    0: the masks of the corner as it is."""
+    n = int(S[S_N])
+    X = F[F_X]
+    Z = F[F_Z]
+    thr = S[S_THR]
+    g = np.empty(6)
+    g[0] = S[S_VX]
+    g[1] = S[S_VZ]
+    g[2] = S[S_U1X]
+    g[3] = S[S_U1Z]
+    g[4] = S[S_U2X]
+    g[5] = S[S_U2Z]
+    M1 = B[B_M1]
+    M2 = B[B_M2]
+    T1 = B[B_TMP]
+    T2 = B[B_CAND]
+    cost, c1, c2 = _assign(X, Z, n, g, L, thr, M1, M2)
+    cand = np.empty(L_SIZE)
+    w = np.empty(6)
+    kept = 0
+    for _ in range(rounds):
+        if c1 < 2 or c2 < 2:
+            break
+        ok1, cand[L_A1], cand[L_B1], cand[L_R1] = _tls(X, Z, M1, n)
+        ok2, cand[L_A2], cand[L_B2], cand[L_R2] = _tls(X, Z, M2, n)
+        if not (ok1 and ok2):
+            break
+        ok, w[0], w[1] = _vertex(cand[L_A1], cand[L_B1], cand[L_R1], cand[L_A2], cand[L_B2],
+                                 cand[L_R2])
+        if not ok:
+            break
+        w[2], w[3], _, _ = _ray(X, Z, M1, n, cand[L_A1], cand[L_B1], w[0], w[1])
+        w[4], w[5], _, _ = _ray(X, Z, M2, n, cand[L_A2], cand[L_B2], w[0], w[1])
+        c, k1, k2 = _assign(X, Z, n, w, cand, thr, T1, T2)
+        if not c < cost:
+            break
+        settled = abs(k1 - c1) + abs(k2 - c2) <= max(2, (k1 + k2) // 500)
+        cost, c1, c2 = c, k1, k2
+        for j in range(L_SIZE):
+            L[j] = cand[j]
+        for j in range(6):
+            g[j] = w[j]
         for i in range(n):
-            out1[i] = B[i]
-    out[O_PHI1] = phi1
-    out[O_PHI2] = phi2
-    _, _, v1, v2 = _faces_var(X, Z, out1, out2, a1, b1, d1x, d1z, a2, b2, d2x, d2z, vx, vz)
-    # Cov = var1 g1 g1^T + var2 g2 g2^T, g1, g2 the columns of N^-1 (ransac._vertex_cov).
+            M1[i] = T1[i]
+            M2[i] = T2[i]
+        kept += 1
+        if settled:
+            break
+    S[S_VX] = g[0]
+    S[S_VZ] = g[1]
+    S[S_U1X] = g[2]
+    S[S_U1Z] = g[3]
+    S[S_U2X] = g[4]
+    S[S_U2Z] = g[5]
+    S[S_KEPT] = kept
+    S[S_N1] = c1
+    S[S_N2] = c2
+    _covariance(X, Z, M1, M2, n, L, S)
+
+
+@njit(**_JIT)
+def _face_var(X, Z, M, n, a, b, vx, vz):
+    """Variance of a TLS face's offset at the vertex: ``s**2 (1/k + u**2 / S_tt)`` with ``s**2``
+    the residual variance about the face's centroid (k - 2 dof), ``u`` the vertex's distance
+    from the centroid along the face and ``S_tt`` the points' spread along it."""
+    cnt = 0
+    sx = 0.0
+    sz = 0.0
+    for i in range(n):
+        if M[i]:
+            cnt += 1
+            sx += X[i]
+            sz += Z[i]
+    if cnt == 0:
+        return math.nan
+    cx = sx / cnt
+    cz = sz / cnt
+    dx = b
+    dz = -a
+    rr = 0.0
+    tt = 0.0
+    for i in range(n):
+        if M[i]:
+            qx = X[i] - cx
+            qz = Z[i] - cz
+            r = qx * a + qz * b
+            t = qx * dx + qz * dz
+            rr += r * r
+            tt += t * t
+    var = rr / max(cnt - 2, 1)
+    u = (vx - cx) * dx + (vz - cz) * dz
+    return var * (1.0 / cnt + (u * u / tt if tt > 0 else 0.0))
+
+
+@njit(**_JIT)
+def _covariance(X, Z, M1, M2, n, L, S):
+    """First-order covariance of the vertex of two TLS faces into ``S[S_CXX..S_CZZ]``: the
+    vertex solves n1 . v = r1, n2 . v = r2, so dv = N^-1 (e1, e2) and Cov = var1 g1 g1^T +
+    var2 g2 g2^T with g1, g2 the columns of N^-1 and var_k of :func:`_face_var`."""
+    vx = S[S_VX]
+    vz = S[S_VZ]
+    a1, b1, a2, b2 = L[L_A1], L[L_B1], L[L_A2], L[L_B2]
+    v1 = _face_var(X, Z, M1, n, a1, b1, vx, vz)
+    v2 = _face_var(X, Z, M2, n, a2, b2, vx, vz)
     det = a1 * b2 - b1 * a2
     g1x = b2 / det
     g1z = -a2 / det
     g2x = -b1 / det
     g2z = a1 / det
-    out[O_CXX] = v1 * g1x * g1x + v2 * g2x * g2x
-    out[O_CXZ] = v1 * g1x * g1z + v2 * g2x * g2z
-    out[O_CZZ] = v1 * g1z * g1z + v2 * g2z * g2z
-    return ACCEPT
-
-
-@njit(**_JIT)
-def drop(sub, subX, subZ, idx, m, mask2):
-    """Remove a rejected candidate's inliers from the remaining points ``sub[:m]`` (and its
-    columns, ``idx[:m]``), in place, order kept; returns the new count."""
-    k = 0
-    for i in range(m):
-        x = subX[i]
-        z = subZ[i]
-        sub[k, 0] = x
-        sub[k, 1] = z
-        subX[k] = x
-        subZ[k] = z
-        idx[k] = idx[i]
-        k += np.int64(1) - np.int64(mask2[i])
-    return k
-
-
-@njit(**_JIT_SUM)
-def _faces_var(X, Z, m1, m2, a1, b1, d1x, d1z, a2, b2, d2x, d2z, vx, vz):
-    """``(n1, n2, var(e1), var(e2))`` of the two faces at the vertex (``ransac._line_cov_terms``
-    and the variances of ``ransac._vertex_cov``): centroids, then the residual and along-line
-    sums about them (two passes, as the reference: no cancellation even for noise-free
-    faces), sums reassociated."""
-    n = m1.shape[0]
-    c1 = 0
-    c2 = 0
-    sx1 = 0.0
-    sz1 = 0.0
-    sx2 = 0.0
-    sz2 = 0.0
-    for i in range(n):
-        w1 = 1.0 if m1[i] else 0.0
-        w2 = 1.0 if m2[i] else 0.0
-        c1 += m1[i]
-        c2 += m2[i]
-        sx1 += w1 * X[i]
-        sz1 += w1 * Z[i]
-        sx2 += w2 * X[i]
-        sz2 += w2 * Z[i]
-    cx1 = sx1 / c1
-    cz1 = sz1 / c1
-    cx2 = sx2 / c2
-    cz2 = sz2 / c2
-    rr1 = 0.0
-    tt1 = 0.0
-    rr2 = 0.0
-    tt2 = 0.0
-    for i in range(n):
-        w1 = 1.0 if m1[i] else 0.0
-        w2 = 1.0 if m2[i] else 0.0
-        qx = X[i] - cx1
-        qz = Z[i] - cz1
-        r = qx * a1 + qz * b1
-        t = qx * d1x + qz * d1z
-        rr1 += w1 * (r * r)
-        tt1 += w1 * (t * t)
-        qx = X[i] - cx2
-        qz = Z[i] - cz2
-        r = qx * a2 + qz * b2
-        t = qx * d2x + qz * d2z
-        rr2 += w2 * (r * r)
-        tt2 += w2 * (t * t)
-    u1 = (vx - cx1) * d1x + (vz - cz1) * d1z
-    u2 = (vx - cx2) * d2x + (vz - cz2) * d2z
-    v1 = rr1 / max(c1 - 2, 1) * (1.0 / c1 + (u1 * u1 / tt1 if tt1 > 0 else 0.0))
-    v2 = rr2 / max(c2 - 2, 1) * (1.0 / c2 + (u2 * u2 / tt2 if tt2 > 0 else 0.0))
-    return c1, c2, v1, v2
+    S[S_CXX] = v1 * g1x * g1x + v2 * g2x * g2x
+    S[S_CXZ] = v1 * g1x * g1z + v2 * g2x * g2z
+    S[S_CZZ] = v1 * g1z * g1z + v2 * g2z * g2z
 
 
 # ------------------------------------------------------------------------------ seeds

@@ -26,7 +26,7 @@ from deburr_lab import models
 from deburr_lab.errors import DataError
 from deburr_lab.fit import _ransac_kernels as K
 from deburr_lab.fit.kernel import KERNEL_FAMILIES, NO_INIT, build_model, kernel_vector
-from deburr_lab.fit.threshold import estimate_threshold, threshold_from_all, threshold_from_inliers
+from deburr_lab.fit.threshold import estimate_threshold, threshold_from_fit
 
 __all__ = ['max_trials_for', 'RansacResult', 'ransac']
 
@@ -39,13 +39,14 @@ LO_STEPS = 3
 # refit by refit (3 refits left 3 of 40 seeded profiles > 5 um off the truth, 10 refits none).
 LO_STEPS_NUMPY = 10
 
-# Automatic threshold: when the first fit keeps fewer than this fraction of the points, its
-# threshold is taken to be below the data's scatter and is widened (at most MAX_WIDENINGS times).
-# 0.35 sits well under the 50 %-outlier design point, so seeded synthetic profiles (<= 50 %
-# outliers) never trigger it; real SICK rows with a 3 um first guess keep 5-30 %.
-MIN_INLIER_FRACTION = 0.35
+# Automatic threshold: rounds of "3 sigmas of the residuals in a band around the model
+# (threshold.threshold_from_fit), refit from the model" after the first guess, until the
+# threshold moves by at most THRESHOLD_SETTLE of itself. A first guess below the noise widens by
+# up to 1 / 0.25 x BAND_FACTOR = 12x a round (real quantised SICK rows: 3 um -> 20-40 um in two),
+# one above it settles in one round.
+MAX_THRESHOLD_ROUNDS = 4
 
-MAX_WIDENINGS = 3
+THRESHOLD_SETTLE = 0.25
 
 def max_trials_for(probability, inlier_ratio, sample_size):
     """Number of RANSAC hypotheses needed to draw one all-inlier sample with probability P.
@@ -206,10 +207,11 @@ def ransac(points, model, *, threshold=None, probability=0.99, max_trials=10_000
     model : str or CurveModel class
         A name of :data:`deburr_lab.models.MODELS` ("line", "poly4", "circle", "ellipse", ...) or a class.
     threshold : float, optional
-        Inlier distance, mm (orthogonal). None: two stages, a first guess from the raw points
+        Inlier distance, mm (orthogonal). None: automatic - a first guess from the raw points
         (:func:`estimate_threshold`: 3 sigmas from the 10 % quantile of second differences), then
-        ``3 * 1.4826 * MAD`` of the first fit's inlier residuals; refit when that differs by more
-        than 25 %. Never below :data:`THRESHOLD_FLOOR` (3 um).
+        3 sigmas of the fit's residuals within a band of 3 thresholds around it, corrected for
+        the band's truncation (:func:`~deburr_lab.fit.threshold.band_sigma`), and a refit, until
+        it settles (:func:`auto_threshold_fit`). Never below :data:`THRESHOLD_FLOOR` (3 um).
     probability : float
         P, the wanted probability of drawing at least one all-inlier sample.
     max_trials : int
@@ -250,35 +252,12 @@ def ransac(points, model, *, threshold=None, probability=0.99, max_trials=10_000
     name = model_name(model)
     n = pts.shape[0]
     if threshold is None:
-        # Two stages: a first guess from the raw points, then 3 robust sigmas of the first fit's
-        # inlier residuals; refit (from the first model) when that differs by more than 25 %.
         if not np.isfinite(pts).all():
             raise DataError(None, "points contain NaN or inf (drop dropouts before fitting)")
         kw = dict(probability=probability, max_trials=max_trials, scoring=scoring, refine=refine,
                   batch_size=batch_size, sample=sample, min_inliers=min_inliers)
         gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
-        t0 = estimate_threshold(pts)
-        first = ransac(pts, model, threshold=t0, rng=gen, initial=initial, **kw)
-        if not first:
-            return first
-        t1 = threshold_from_inliers(first, pts)
-        for _ in range(MAX_WIDENINGS):
-            # Far fewer inliers than the 50 % design point: the first guess sits below the data's
-            # real scatter (surface texture, quantised heights: real SICK rows give sigma_hat ~ 0
-            # from second differences). Widen to 3 robust sigmas of *all* residuals to the current
-            # model (a breakdown point of 50 %), refit, and repeat while that still holds.
-            if first.n_inliers >= MIN_INLIER_FRACTION * n:
-                break
-            t1 = max(t1, threshold_from_all(first, pts))
-            wider = ransac(pts, model, threshold=t1, rng=gen, initial=first.model, **kw)
-            if not wider:
-                break
-            first = wider
-            t1 = max(threshold_from_inliers(first, pts), first.threshold)
-        if abs(t1 - first.threshold) <= 0.25 * first.threshold:
-            return first
-        second = ransac(pts, model, threshold=t1, rng=gen, initial=first.model, **kw)
-        return second if second else first
+        return auto_threshold_fit(pts, model, gen, initial, kw)
     threshold = float(threshold)
     if not threshold > 0.0:
         raise DataError(None, f"threshold must be > 0 mm, got {threshold!r}")
@@ -290,6 +269,30 @@ def ransac(points, model, *, threshold=None, probability=0.99, max_trials=10_000
         raise DataError(None, "points contain NaN or inf (drop dropouts before fitting)")
     return _ransac_numpy(pts, model_class(model), threshold, probability, max_trials, scoring,
                          refine, rng, initial, batch_size, sample, min_inliers)
+
+def auto_threshold_fit(pts, model, gen, initial, kw, first_guess=None):
+    """:func:`ransac` with the automatic threshold: a first guess (``first_guess`` or
+    :func:`estimate_threshold`), then rounds of :func:`threshold_from_fit` (three sigmas of the
+    residuals within a band around the model, corrected for the band's truncation) and a refit
+    from the model, while the threshold moves by more than THRESHOLD_SETTLE of itself.
+
+    The noise estimate never comes from the inliers of the threshold it replaces: their MAD
+    shrinks with that threshold (a first guess of half the noise gave ~0.4 noise sigmas and
+    stayed there), the band's does not.
+    """
+    t = estimate_threshold(pts) if first_guess is None else float(first_guess)
+    fit = ransac(pts, model, threshold=t, rng=gen, initial=initial, **kw)
+    for _ in range(MAX_THRESHOLD_ROUNDS):
+        if not fit:
+            return fit
+        t1 = threshold_from_fit(fit.model, pts, fit.threshold)
+        if abs(t1 - fit.threshold) <= THRESHOLD_SETTLE * fit.threshold:
+            break
+        again = ransac(pts, model, threshold=t1, rng=gen, initial=fit.model, **kw)
+        if not again:
+            break
+        fit = again
+    return fit
 
 def min_inlier_count(min_inliers, ns):
     return max(2 * ns, 5) if min_inliers is None else int(min_inliers)

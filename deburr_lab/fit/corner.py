@@ -26,12 +26,22 @@ import numpy as np
 
 from deburr_lab.errors import DataError
 from deburr_lab.fit import _corner_kernels as CK
-from deburr_lab.fit.consensus import check_points, min_inlier_count, ransac, ransac_kernel
+from deburr_lab.fit.consensus import (
+    RansacResult,
+    check_points,
+    min_inlier_count,
+    ransac,
+    ransac_kernel,
+)
 from deburr_lab.models.base import PARALLEL_TOL
 from deburr_lab.models.corner import Corner
+from deburr_lab.models.line import Line
 
 __all__ = ["fit_corner", "CornerResult", "CORNER_MAX_X_OVERLAP", "CORNER_MIN_SIN",
-           "CORNER_TOP_FRACTION", "CORNER_TOP_COVER", "CORNER_RAY_FRACTION"]
+           "CORNER_TOP_FRACTION", "CORNER_TOP_COVER", "CORNER_RAY_FRACTION",
+           "CORNER_REFINE_ROUNDS", "CORNER_LINE_FALLBACK", "CORNER_FALLBACK_POLY", "CORNER_MIN_SHARE",
+           "CORNER_TOP_BIN_POINTS", "CORNER_TOP_MIN_BINS", "CORNER_TOP_MAX_BINS",
+           "CORNER_GAP_MIN", "CORNER_GAP_FRACTION"]
 
 # A second face whose inliers lie this much inside the first face's x-span is a ghost (multipath
 # clutter under the first face, or the first face found again at an offset).
@@ -44,10 +54,47 @@ CORNER_MIN_SIN = 0.05
 # of its x-span (burrs above a real face are local bumps: they never span half a face).
 CORNER_TOP_FRACTION = 0.3
 
-CORNER_TOP_COVER = 0.5
+CORNER_TOP_COVER = 0.3
+
+# ... "spans" counted in bins shared with the candidate: the line above has points in at least
+# CORNER_TOP_COVER of the bins where the candidate has its own (equal bins over its 2-98 %
+# x-span, about CORNER_TOP_BIN_POINTS candidate points each, within [MIN, MAX] bins). A surface
+# above a multipath ghost interleaves with it bin by bin; flat-topped burrs replace the surface
+# where they stand (one reading per sensor column) and share only their edge bins with it,
+# however many of them line up along a face (30 of 40 shallow corners with many fins lost a
+# face to the old test of the line's extent).
+CORNER_TOP_BIN_POINTS = 3
+
+CORNER_TOP_MIN_BINS = 16
+
+CORNER_TOP_MAX_BINS = 512
+
+# Default max_gap: the vertex lies at most max(CORNER_GAP_MIN, CORNER_GAP_FRACTION x the diagonal
+# of the points' bounding box) from each face's nearest inlier (a dropout at the vertex plus a
+# burr beside it take 3-4 mm of a 20 mm profile away; the diagonal, not the x-range, so that the
+# steep faces of a sharp edge get the same allowance).
+CORNER_GAP_MIN = 2.0
+
+CORNER_GAP_FRACTION = 0.3
 
 # Fraction of a face's inliers that must lie on one side of the vertex (a ray, not a line).
 CORNER_RAY_FRACTION = 0.9
+
+# Joint refinement of an accepted corner: rounds of "each point to the nearer ray, refit both
+# faces" while the two-ray MSAC cost drops (2-3 settle it; a face that took the other's points
+# near the vertex gives them back in the first).
+CORNER_REFINE_ROUNDS = 4
+
+# No corner: the single face is the fallback model when it holds at least this share of the
+# points (a flat profile, no edge in view); otherwise a RANSAC polynomial of this family.
+CORNER_LINE_FALLBACK = 0.6
+
+CORNER_FALLBACK_POLY = "poly3"
+
+# The two faces hold at least this share of the points: two short tangent segments of an arc
+# (a rounded edge) meet near the data too, but they are not the profile's corner. Real edges
+# keep >= 50 % with up to 50 % outliers.
+CORNER_MIN_SHARE = 0.3
 
 @dataclass(frozen=True, repr=False)
 class CornerResult:
@@ -74,6 +121,14 @@ class CornerResult:
         Why second-face candidates were turned down (ghost / clutter lines, parallel, far vertex).
     iterations : int
         Hypotheses drawn over all RANSAC runs.
+    fallback : str or None
+        When no corner was found: the model used instead - ``"nominal"`` (the CAD corner
+        passed as ``nominal``), ``"line"`` (one face holds most of the points: no edge in
+        view) or ``"poly3"`` (a RANSAC polynomial); None on success or when nothing fits.
+    fallback_model : CurveModel or None
+        That model.
+    fallback_inliers : (N,) bool or None
+        Its inliers (within the threshold).
     """
 
     model: object
@@ -88,6 +143,9 @@ class CornerResult:
     threshold: float
     rejected: tuple = ()
     iterations: int = 0
+    fallback: str | None = None
+    fallback_model: object = None
+    fallback_inliers: np.ndarray | None = None
 
     def __bool__(self):
         return bool(self.success)
@@ -121,7 +179,9 @@ class CornerResult:
             "n_face1": int(self.inliers1.sum()), "n_face2": int(self.inliers2.sum()),
             "success": bool(self.success), "reason": self.reason,
             "threshold": float(self.threshold), "rejected": list(self.rejected),
-            "iterations": int(self.iterations),
+            "iterations": int(self.iterations), "fallback": self.fallback,
+            "fallback_model": (None if self.fallback_model is None
+                               else self.fallback_model.to_dict()),
         }
 
 
@@ -135,48 +195,127 @@ _CORNER_FIELDS = tuple(CornerResult.__dataclass_fields__)
 _LOCAL = threading.local()
 
 
+class _Work:
+    """Scratch of one fit (:mod:`._corner_kernels`' packed arrays), kept per thread."""
+
+    __slots__ = ("cap", "F", "B", "L", "S", "SUB", "ABOVE", "IDX")
+
+    def __init__(self, cap):
+        self.cap = cap
+        self.F = np.empty((CK.F_ROWS, cap))
+        self.B = np.zeros((CK.B_ROWS, cap), np.bool_)
+        self.L = np.zeros(CK.L_SIZE)
+        self.S = np.zeros(CK.S_SIZE)
+        self.SUB = np.empty((cap, 2))
+        self.ABOVE = np.empty((cap, 2))
+        self.IDX = np.empty(cap, np.int64)
+
+
 def _workspace(n):
-    """Scratch arrays for ``n`` points, kept per thread between calls (~200 kB for a 3,200-point
-    profile: allocating them afresh costs ~2 us a call). Profiles of more than WORKSPACE_MAX
+    """Scratch arrays for ``n`` points, kept per thread between calls (~250 kB for a 3,200-point
+    profile: allocating them afresh costs a few us a call). Profiles of more than WORKSPACE_MAX
     points get their own."""
     ws = getattr(_LOCAL, "ws", None)
-    if ws is not None and ws[0] >= n:
+    if ws is not None and ws.cap >= n:
         return ws
-    cap = max(n, 4096)
-    ws = (cap, np.empty(cap), np.empty(cap), np.empty((cap, 2)), np.empty(cap), np.empty(cap),
-          np.empty(cap, np.int64), np.empty(cap), np.empty(cap, np.bool_), np.empty((cap, 2)),
-          np.empty(CK.O_SIZE))
+    ws = _Work(max(n, 4096))
     if n <= WORKSPACE_MAX:
         _LOCAL.ws = ws
     return ws
 
 
-def _fit_line(P, thr, probability, max_trials, refine, draw, need):
-    """``ransac(P, "line", threshold=thr, rng=gen, ...)`` for contiguous float64 points, with the
-    seed from ``draw()`` (the Generator's ``bit_generator.random_raw``, or the same draws
-    precomputed) as ``ransac.rng_seed`` takes it."""
-    seed = int(draw() & 0xFFFFFFFF)
-    return ransac_kernel(P, "line", 0, 1, thr, probability, max_trials, "msac", refine, seed,
-                             None, None, need)
+class _Fit:
+    """What the steps of one :func:`fit_corner` call share: the points, the workspace, the
+    line-fit options and the seeds."""
+
+    __slots__ = ("P", "n", "w", "thr", "probability", "max_trials", "refine", "draw", "need",
+                 "iters", "rejected")
+
+    def line(self, P):
+        """``ransac(P, "line", threshold=thr, rng=gen, ...)`` for contiguous float64 points,
+        with the seed from ``draw()`` as ``ransac.rng_seed`` takes it; counts its hypotheses."""
+        seed = int(self.draw() & 0xFFFFFFFF)
+        fit = ransac_kernel(P, "line", 0, 1, self.thr, self.probability, self.max_trials,
+                            "msac", self.refine, seed, None, None, self.need)
+        self.iters += fit.iterations
+        return fit
+
+    def line_on(self, row):
+        """A line fit on the points of mask ``B[row]``: ``(fit, m)``, its inliers scattered
+        into ``B[B_CAND]`` (m: the points it was fitted on)."""
+        w = self.w
+        m = CK.gather(w.F, w.B, row, w.S, w.SUB, w.IDX)
+        fit = self.line(w.SUB[:m])
+        if fit:
+            CK.scatter(w.B, CK.B_CAND, w.S, w.IDX, fit.inliers)
+        return fit, m
+
+    def set_line(self, k, line):
+        """Line ``k`` (0: face A, 1: the candidate) of ``L`` from a model."""
+        L = self.w.L
+        L[3 * k] = math.cos(line.phi)
+        L[3 * k + 1] = math.sin(line.phi)
+        L[3 * k + 2] = line.rho
+
+    def clutter(self, cand, pool, line_k):
+        """The top test of candidate ``B[cand]`` (its line: ``line_k`` of ``L``) among the
+        points of ``B[pool]``: True when a surface lies above it (see fit_corner)."""
+        w = self.w
+        k = CK.top_points(w.F, w.B, cand, pool, w.L, line_k, w.S, w.ABOVE)
+        n_c = int(w.S[CK.S_COUNT])
+        if k < max(self.need, CORNER_TOP_FRACTION * n_c):
+            return False
+        top = self.line(w.ABOVE[:k])
+        if not (top and top.n_inliers >= CORNER_TOP_FRACTION * n_c):
+            return False
+        bins = min(max(n_c // CORNER_TOP_BIN_POINTS, CORNER_TOP_MIN_BINS), CORNER_TOP_MAX_BINS)
+        shared, occupied = CK.top_shared(w.F, w.B, cand, w.S, w.ABOVE, top.inliers, bins)
+        return shared >= CORNER_TOP_COVER * occupied
 
 
-_CLUTTER = -1  # (a status of the clutter test, which runs here)
-# Rejection reasons by the kernels' status codes.
-_WHY = {_CLUTTER: "clutter: a surface lies above it across its x-span",
-        CK.GHOST: "ghost: lies under the first face (x-spans overlap)",
-        CK.NO_VERTEX: "parallel to the first face",
-        CK.NOT_A_RAY: "a face extends across the vertex (not a corner)"}
+def _full_fit(fit, mask):
+    """``fit`` (on a subset of the points) with its inliers over all of them."""
+    res = object.__new__(RansacResult)
+    res.__dict__.update(fit.__dict__)
+    res.__dict__.update(inliers=mask, n_inliers=int(np.count_nonzero(mask)))
+    return res
 
 
-def _fail(n, reason, thr, fits=(), in1=None, rejected=(), iters=0):
-    """A failed :class:`CornerResult` (as the reference's ``fail``)."""
+def _fail(ctx, reason, fits=(), in1=None, fit1=None, fallback=True, nominal=None, pts=None):
+    """A failed :class:`CornerResult` with its fallback model (the oracle's ``fail``)."""
+    n = ctx.n
     empty = np.zeros(n, bool)
+    thr = ctx.thr
+    name, model, inl = None, None, empty
+    if fallback and thr is not None and math.isfinite(thr) and n >= 2:
+        name, model, inl = _fallback(ctx, pts, fit1, nominal)
     return CornerResult(model=None, lines=tuple(f.model for f in fits), fits=tuple(fits),
-                           inliers1=empty if in1 is None else in1, inliers2=empty,
-                           corner=np.full(2, np.nan), corner_cov=np.full((2, 2), np.nan),
-                           success=False, reason=reason,
-                           threshold=float(thr if thr is not None else np.nan),
-                           rejected=tuple(rejected), iterations=iters)
+                        inliers1=empty if in1 is None else in1, inliers2=empty,
+                        corner=np.full(2, np.nan), corner_cov=np.full((2, 2), np.nan),
+                        success=False, reason=reason,
+                        threshold=float(thr if thr is not None else np.nan),
+                        rejected=tuple(ctx.rejected), iterations=ctx.iters, fallback=name,
+                        fallback_model=model, fallback_inliers=inl)
+
+
+def _fallback(ctx, pts, fit1, nominal):
+    """``(name, model, inliers)`` when no corner was found: the CAD nominal when given, the
+    single face when it holds CORNER_LINE_FALLBACK of the points, else a RANSAC
+    CORNER_FALLBACK_POLY (the single face if that fails too)."""
+    n = ctx.n
+    if nominal is not None:
+        return "nominal", nominal, np.abs(nominal.residuals(pts)) < ctx.thr
+    if fit1 is not None and fit1.model is not None and fit1.n_inliers >= CORNER_LINE_FALLBACK * n:
+        return "line", fit1.model, fit1.inliers
+    seed = int(ctx.draw() & 0xFFFFFFFF)
+    poly = ransac(pts, CORNER_FALLBACK_POLY, threshold=ctx.thr, probability=ctx.probability,
+                  max_trials=ctx.max_trials, refine=ctx.refine, rng=seed, min_inliers=ctx.need)
+    ctx.iters += poly.iterations
+    if poly:
+        return CORNER_FALLBACK_POLY, poly.model, poly.inliers
+    if fit1 is not None and fit1:
+        return "line", fit1.model, fit1.inliers
+    return None, None, np.zeros(n, bool)
 
 
 def _result(*values):
@@ -187,64 +326,100 @@ def _result(*values):
 
 
 def fit_corner(points, *, threshold=None, probability=0.99, max_trials=10_000, rng=None,
-               max_gap=None, max_candidates=4, min_face=None, refine=True):
-    """Two-line processed edge (paper 2.4, Fig. 13): fit a line, remove its inliers, fit again.
+               max_gap=None, max_candidates=4, min_face=None, refine=True, nominal=None,
+               fallback=True):
+    """Two-line processed edge (paper 2.4, Fig. 13): fit a line, then the second face beside it.
 
-    Guards against the known failure where a ghost reflection or a clutter line below the surface
-    wins over a real face. A second-face candidate is rejected, its points removed and the next
-    one tried (up to ``max_candidates``) when
-
-    - it is nearly parallel to the first face (``|sin| < 0.05``);
-    - its inliers lie within the first face's x-span (> 20 %): seen from the sensor the surface
-      is a function of x, so a line under a face is a multipath ghost, not material;
-    - it is not the top of its own x-span: the points above it hold a line with >= 30 % of its
-      inliers spanning >= half of its x-span (it is clutter under the real face);
-    - the faces do not meet near the data: the vertex is more than ``max_gap`` mm from both
-      faces' nearest inliers, or a face's inliers do not lie on one side of the vertex (a ray).
+    1. Face A: a RANSAC line on all points.
+    2. Face A must be the top of its own x-span: when the points above it, inside its 2-98 %
+       x-span, hold a line with >= 30 % of its inliers that has points in >= 30 % of the bins
+       where A has its own, A is a multipath ghost under the surface; its points leave and
+       face A is fitted again on the rest.
+    3. Face B is searched on the remaining points *beside* face A's x-span, the side with more
+       points first: seen from the sensor the surface is a function of x, so whatever lies
+       inside A's span, above or below it, is burr or clutter (searching there, a ghost line
+       under a face or a row of burr tops wins over a short second face). A candidate is
+       rejected, its points removed and the next one fitted (``max_candidates`` in all) when it
+       is nearly parallel to A (``|sin| < 0.05``), when it is clutter (the test of step 2), or
+       when the faces do not meet near the data: the vertex more than ``max_gap`` from either
+       face's nearest inlier, or a face's inliers not on one side of it (a ray), or when the
+       two faces hold < 30 % of the points (tangent segments of a rounded edge).
+    4. Joint refinement (``refine``): every point is given to the nearer of the two rays within
+       the threshold, both faces are refitted by total least squares and the vertex moved while
+       the two-ray MSAC cost drops (a first face that took the other's points near the vertex -
+       a shallow bend - gives them back).
+    5. The vertex covariance from the final faces.
+    6. No corner: the result is falsy and ``fallback`` says what to use instead, with
+       ``fallback_model`` - ``"nominal"`` (the CAD corner ``nominal``), ``"line"`` (face A holds
+       >= 60 % of the points: no edge in view) or ``"poly3"`` (a RANSAC polynomial).
 
     Parameters
     ----------
     points : (N, 2) float array
     threshold : float, optional
-        Inlier distance, mm; None: estimated by the first line fit (:func:`ransac`).
+        Inlier distance, mm; None: the automatic threshold of the first line fit
+        (:func:`~deburr_lab.fit.ransac`).
     probability, max_trials, refine :
-        As for :func:`ransac`.
+        As for :func:`~deburr_lab.fit.ransac` (``refine`` also switches step 4).
     rng : numpy.random.Generator or int, optional
     max_gap : float, optional
         Largest distance, mm, from the vertex to the nearest inlier of each face; default
-        ``max(2 mm, 20 % of the x-span)`` (a burr on the edge or a dropout gap takes the points near
-        the vertex away, so this is a few mm, not a few um).
+        ``max(2 mm, 30 % of the diagonal of the points' bounding box)`` (a dropout at the vertex
+        and a burr beside it take a few mm of points away).
     max_candidates : int
         Second-face candidates tried before giving up.
     min_face : int, optional
         Fewest inliers of a face (default: ``max(10, 1 % of N)``).
+    nominal : models.Corner, optional
+        The CAD corner, the fallback when no corner is found.
+    fallback : bool
+        Compute the fallback model of a failed fit.
 
     Returns
     -------
     CornerResult
+
+    Examples
+    --------
+    >>> x = np.linspace(-10.0, 10.0, 2001)
+    >>> res = fit_corner(np.column_stack((x, -np.abs(x))), threshold=0.01, rng=0)
+    >>> bool(res), np.round(res.corner, 6).tolist()
+    (True, [0.0, 0.0])
     """
     pts = check_points(points)  # (non-finite points: the first line fit raises)
     n_cand = int(max_candidates)
+    ctx = _Fit()
+    ctx.rejected = []
+    ctx.iters = 0
+    ctx.n = n = pts.shape[0]
+    ctx.thr = None
     draw = None
     if (threshold is not None and (type(rng) is int or isinstance(rng, np.integer))
             and 0 <= rng < 2**64 and n_cand <= MAX_PRECOMPUTED):
-        # The draws of default_rng(rng), at most one per line fit (first face, then a second
-        # face and a clutter fit per candidate), without building the Generator.
+        # The draws of default_rng(rng), at most one per line fit (first face, the top test of
+        # face A and its refit, a second face and a top test per candidate, the fallback
+        # polynomial), without building the Generator.
         seed = int(rng)
-        raw = np.empty(1 + 2 * max(n_cand, 0), np.uint64)
+        raw = np.empty(4 + 2 * max(n_cand, 0), np.uint64)
         CK.pcg64_draws(seed & 0xFFFFFFFF, seed >> 32, 1 if seed < 2**32 else 2, raw)
         draw = iter(raw.tolist()).__next__
     else:
         gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
-    n = pts.shape[0]
     min_face = max(10, n // 100) if min_face is None else int(min_face)
+    ctx.need = need = min_inlier_count(min_face, 2)
+    ctx.refine = refine = bool(refine)
+    ctx.probability = probability
     if threshold is None:
         fit1 = ransac(pts, "line", threshold=None, rng=gen, probability=probability,
                       max_trials=max_trials, refine=refine, min_inliers=min_face)
+        ctx.max_trials = int(max_trials)
+        ctx.draw = gen.bit_generator.random_raw
+        ctx.iters = fit1.iterations
         if not fit1:
-            return _fail(n, f"first face: {fit1.reason}", fit1.threshold, iters=fit1.iterations)
-        thr = fit1.threshold
-        max_trials = int(max_trials)
+            ctx.thr = fit1.threshold
+            return _fail(ctx, f"first face: {fit1.reason}", fallback=fallback, nominal=nominal,
+                         pts=pts)
+        ctx.thr = thr = fit1.threshold
     else:
         # ransac()'s checks, in its order.
         if not (0.0 < probability < 1.0):
@@ -255,86 +430,116 @@ def fit_corner(points, *, threshold=None, probability=0.99, max_trials=10_000, r
         thr = float(threshold)
         if not thr > 0.0:
             raise DataError(None, f"threshold must be > 0 mm, got {thr!r}")
+        ctx.thr = thr
+        ctx.max_trials = max_trials
+        ctx.draw = draw if draw is not None else gen.bit_generator.random_raw
     P = np.ascontiguousarray(pts)
-    refine = bool(refine)
-    need = min_inlier_count(min_face, 2)
-    if draw is None:
-        draw = gen.bit_generator.random_raw
+    ctx.P = P
+    ctx.w = w = _workspace(n)
     if threshold is not None:
-        fit1 = _fit_line(P, thr, probability, max_trials, refine, draw, need)
+        fit1 = ctx.line(P)
         if not fit1:
-            return _fail(n, f"first face: {fit1.reason}", fit1.threshold, iters=fit1.iterations)
-    in1 = fit1.inliers
+            return _fail(ctx, f"first face: {fit1.reason}", fallback=fallback, nominal=nominal,
+                         pts=pts)
+    return _faces(ctx, pts, fit1, max_gap, n_cand, min_face, fallback, nominal)
+
+
+def _faces(ctx, pts, fit1, max_gap, n_cand, min_face, fallback, nominal):
+    """Steps 2-6 of :func:`fit_corner` after the first line fit."""
+    w = ctx.w
+    n = ctx.n
+    B, S = w.B, w.S
+    S[CK.S_N] = n
+    S[CK.S_THR] = ctx.thr
+    diag = CK.load(ctx.P, w.F)
+    if max_gap is None:
+        max_gap = max(CORNER_GAP_MIN, CORNER_GAP_FRACTION * diag) if n else CORNER_GAP_MIN
+    B[CK.B_IN1, :n] = fit1.inliers
+    B[CK.B_POOL, :n] = True
+    ctx.set_line(0, fit1.model)
+    if ctx.clutter(CK.B_IN1, CK.B_POOL, 0):
+        ctx.rejected.append("first face: clutter: a surface lies above it across its x-span")
+        np.logical_not(B[CK.B_IN1, :n], out=B[CK.B_POOL, :n])
+        again, _ = ctx.line_on(CK.B_POOL)
+        if not again:
+            return _fail(ctx, f"first face: clutter, and above it: {again.reason}",
+                         fallback=fallback, nominal=nominal, pts=pts)
+        fit1 = _full_fit(again, B[CK.B_CAND, :n].copy())
+        B[CK.B_IN1, :n] = fit1.inliers
+        ctx.set_line(0, fit1.model)
     l1 = fit1.model
-    iters = fit1.iterations
-    rejected = []
-    _, X, Z, sub, subX, subZ, idx, scratch, bscratch, above, out = _workspace(n)
-    m, n1, lo1, hi1 = CK.prepare(P, in1, X, Z, sub, subX, subZ, idx, scratch)
-    a1, b1 = math.cos(l1.phi), math.sin(l1.phi)
-    r1 = l1.rho
-    auto_gap = max_gap is None
-    gap_arg = 0.0 if auto_gap else float(max_gap)
-    in1c = in2 = None
-    for _ in range(n_cand):
-        if m < min_face:
-            break
-        fit2 = _fit_line(sub[:m], thr, probability, max_trials, refine, draw, need)
-        iters += fit2.iterations
-        if not fit2:
-            rejected.append(f"second face: {fit2.reason}")
-            break
-        l2 = fit2.model
-        mask2 = fit2.inliers
-        n2 = fit2.n_inliers
-        a2, b2 = math.cos(l2.phi), math.sin(l2.phi)
-        sin = abs(float(a1 * b2 - b1 * a2))
-        if sin < CORNER_MIN_SIN:
-            rejected.append(f"parallel to the first face (|sin| = {sin:.3f})")
-            m = CK.drop(sub, subX, subZ, idx, m, mask2)
-            continue
-        if n2 == 0:  # (the reference's _span of no points)
-            raise IndexError("index 0 is out of bounds for axis 0 with size 0")
-        if in1c is None:
-            in1c = np.empty(n, np.bool_)
-            in2 = np.empty(n, np.bool_)
-        r2 = l2.rho
-        code = CK.guard(X, Z, in1, n1, lo1, hi1, a1, b1, r1, subX, subZ, m, mask2, n2, a2, b2,
-                        r2, thr, min_face, CORNER_MAX_X_OVERLAP, CORNER_TOP_FRACTION,
-                        auto_gap, gap_arg, CORNER_RAY_FRACTION, idx, above, scratch, bscratch,
-                        out, in1c, in2)
-        if code == CK.CLUTTER_TEST:
-            top_pts = above[: int(out[CK.O_ABOVE])]
-            top = _fit_line(top_pts, thr, probability, max_trials, refine, draw, need)
-            iters += top.iterations
-            clutter = False
-            if top and top.n_inliers >= CORNER_TOP_FRACTION * n2:
-                xt = top_pts[:, 0][top.inliers]
-                span = out[CK.O_HI2] - out[CK.O_LO2]
-                clutter = (xt.max() - xt.min()) >= CORNER_TOP_COVER * span
-            if clutter:
-                code = _CLUTTER
+    CK.span_of(w.F, B, CK.B_IN1, S)
+    cl, cr = CK.sides(w.F, B, S)
+    order = ((CK.B_RIGHT, cr), (CK.B_LEFT, cl)) if cr > cl else ((CK.B_LEFT, cl),
+                                                                  (CK.B_RIGHT, cr))
+    a1, b1 = w.L[CK.L_A1], w.L[CK.L_B1]
+    tried = 0
+    for side, count in order:
+        while tried < n_cand:
+            if count < min_face:
+                break
+            tried += 1
+            fit2, _ = ctx.line_on(side)
+            if not fit2:
+                ctx.rejected.append(f"second face: {fit2.reason}")
+                break
+            l2 = fit2.model
+            ctx.set_line(1, l2)
+            a2, b2 = w.L[CK.L_A2], w.L[CK.L_B2]
+            sin = abs(a1 * b2 - b1 * a2)
+            why = None
+            if sin < CORNER_MIN_SIN:
+                why = f"parallel to the first face (|sin| = {sin:.3f})"
+            elif ctx.clutter(CK.B_CAND, side, 1):
+                why = "clutter: a surface lies above it across its x-span"
+            elif not CK.vertex_test(w.F, B, w.L, S):
+                why = "parallel to the first face"
             else:
-                code = CK.decide(X, Z, in1, n1, a1, b1, r1, m, mask2, a2, b2, r2, thr, auto_gap,
-                                 gap_arg, CORNER_RAY_FRACTION, idx, scratch, bscratch, out,
-                                 in1c, in2)
-        if code == CK.ACCEPT:
-            o = out.tolist()
-            vx, vz, phi1, phi2 = o[CK.O_VX], o[CK.O_VZ], o[CK.O_PHI1], o[CK.O_PHI2]
-            cxx, cxz, czz = o[CK.O_CXX], o[CK.O_CXZ], o[CK.O_CZZ]
-            if (math.isfinite(vx) and math.isfinite(vz) and math.isfinite(phi1)
-                    and math.isfinite(phi2) and abs(math.sin(phi2 - phi1)) > PARALLEL_TOL):
-                corner = Corner(vx, vz, phi1, phi2)
-            else:  # (raises the reference's DataError)
-                corner = Corner.from_params(xc=vx, zc=vz, phi1=phi1, phi2=phi2)
-            return _result(corner, (l1, l2), (fit1, fit2), in1c, in2, np.array([vx, vz]),
-                           np.array([[cxx, cxz], [cxz, czz]]), True, None, thr, tuple(rejected),
-                           iters)
-        if code == CK.FAR:
-            gap = float(out[CK.O_GAP])
-            mg = float(out[CK.O_MAX_GAP]) if auto_gap else max_gap
-            rejected.append(f"faces meet {gap:.2f} mm from the data (> {mg:.3g} mm)")
-        else:
-            rejected.append(_WHY[code])
-        m = CK.drop(sub, subX, subZ, idx, m, mask2)
-    reason = "no second face" + (f" ({'; '.join(rejected)})" if rejected else "")
-    return _fail(n, reason, thr, (fit1,), in1, rejected, iters)
+                gap = max(S[CK.S_G1], S[CK.S_G2])
+                if gap > max_gap:
+                    why = f"faces meet {gap:.2f} mm from the data (> {max_gap:.3g} mm)"
+                elif min(S[CK.S_F1], S[CK.S_F2]) < CORNER_RAY_FRACTION:
+                    why = "a face extends across the vertex (not a corner)"
+                elif fit1.n_inliers + fit2.n_inliers < CORNER_MIN_SHARE * n:
+                    share = 100.0 * (fit1.n_inliers + fit2.n_inliers) / n
+                    why = (f"the faces hold {share:.0f} % of the points "
+                           f"(< {100 * CORNER_MIN_SHARE:.0f} %)")
+            if why is not None:
+                ctx.rejected.append(why)
+                row = B[side, :n]
+                row &= ~B[CK.B_CAND, :n]
+                count -= fit2.n_inliers
+                continue
+            return _accept(ctx, fit1, fit2)
+    reason = "no second face" + (f" ({'; '.join(ctx.rejected)})" if ctx.rejected else "")
+    return _fail(ctx, reason, (fit1,), fit1.inliers, fit1, fallback, nominal, pts)
+
+
+def _line_of(L, k):
+    """``models.Line`` of line ``k`` of ``L`` (canonical: the kernel's lines already are)."""
+    return Line(math.atan2(L[3 * k + 1], L[3 * k]), L[3 * k + 2])
+
+
+def _accept(ctx, fit1, fit2):
+    """The corner of two accepted faces: joint refinement, masks, covariance (steps 4-5)."""
+    w = ctx.w
+    n = ctx.n
+    S = w.S
+    CK.refine(w.F, w.B, w.L, S, CORNER_REFINE_ROUNDS if ctx.refine else 0)
+    s = S.tolist()
+    vx, vz = s[CK.S_VX], s[CK.S_VZ]
+    phi1 = math.atan2(s[CK.S_U1Z], s[CK.S_U1X])
+    phi2 = math.atan2(s[CK.S_U2Z], s[CK.S_U2X])
+    if (math.isfinite(vx) and math.isfinite(vz) and abs(math.sin(phi2 - phi1)) > PARALLEL_TOL):
+        corner = Corner(vx, vz, phi1, phi2)
+    else:  # (raises the oracle's DataError)
+        corner = Corner.from_params(xc=vx, zc=vz, phi1=phi1, phi2=phi2)
+    if s[CK.S_KEPT] > 0:
+        lines = (_line_of(w.L, 0), _line_of(w.L, 1))
+    else:
+        lines = (fit1.model, fit2.model)
+    cxx, cxz, czz = s[CK.S_CXX], s[CK.S_CXZ], s[CK.S_CZZ]
+    return _result(corner, lines, (fit1, fit2), w.B[CK.B_M1, :n].copy(),
+                   w.B[CK.B_M2, :n].copy(), np.array([vx, vz]),
+                   np.array([[cxx, cxz], [cxz, czz]]), True, None, ctx.thr,
+                   tuple(ctx.rejected), ctx.iters, None, None, None)

@@ -1,5 +1,13 @@
-"""The automatic RANSAC inlier distance: robust noise estimates from second differences and from a
-first fit's residuals (three robust sigmas, never below the floor).
+"""Noise and the automatic RANSAC inlier distance, per profile.
+
+- :func:`estimate_threshold`: a first guess from the raw points (second differences);
+- :func:`band_sigma`: the noise sigma from a fitted model's residuals inside a band around it,
+  corrected for the band's truncation - so that a threshold below the real scatter (a stale one
+  carried from another profile) does not shrink the estimate it is replaced by;
+- :func:`threshold_from_fit`: three such sigmas, the threshold the automatic rule converges to;
+- :func:`local_noise_scale`: the noise along one profile (a shiny band of 3-5x the noise beside
+  matte surface), a robust scale of second differences per block of points, for an epsilon that
+  follows it.
 """
 from __future__ import annotations
 
@@ -7,7 +15,8 @@ import math
 
 import numpy as np
 
-__all__ = ['estimate_threshold', 'THRESHOLD_FLOOR']
+__all__ = ['estimate_threshold', 'band_sigma', 'threshold_from_fit', 'local_noise_scale',
+           'THRESHOLD_FLOOR', 'THRESHOLD_SIGMAS', 'BAND_FACTOR']
 
 
 # Smallest automatic threshold, mm: about the repeatability of an LJ-X8080-class sensor (2-3 um),
@@ -17,10 +26,46 @@ THRESHOLD_FLOOR = 0.003
 # Automatic threshold = this many robust noise sigmas (chi-square 1 dof: 3 sigma keeps 99.7 %).
 THRESHOLD_SIGMAS = 3.0
 
+# The noise is re-estimated from the residuals within BAND_FACTOR x the current threshold of the
+# model: wide enough that a threshold of 1/3 of the real noise still sees +-1 sigma of it (and
+# the truncation correction below recovers sigma), narrow enough that points of another face or a
+# burr's body stay out. 3 x (3 sigma) = 9 sigma: a right threshold loses nothing to truncation.
+BAND_FACTOR = 3.0
+
 # The q-quantile of |N(0, 1)| is Phi^-1((1 + q) / 2); q = 0.1 gives 0.12566.
 _NOISE_QUANTILE = 0.1
 
 _ABS_NORMAL_Q = 0.12566134685507402
+
+# Median of |N(0, 1)|: Phi^-1(3/4).
+_ABS_NORMAL_MEDIAN = 0.6744897501960817
+
+
+def _truncation_table(c_lo=0.25, c_hi=12.0, size=96):
+    """``(rho, c)``: the median of ``|r|`` over ``|r| < B`` divided by ``B``, for Gaussian
+    residuals of sigma ``B / c`` (``rho = Phi^-1(1/4 + Phi(c) / 2) / c``), on a log grid of c
+    (rho decreasing). Computed once at import from math.erf (Phi) and bisection (Phi^-1)."""
+    def phi(v):
+        return 0.5 * (1.0 + math.erf(v / math.sqrt(2.0)))
+
+    def phi_inv(p):
+        lo, hi = -10.0, 10.0
+        for _ in range(80):
+            mid = 0.5 * (lo + hi)
+            if phi(mid) < p:
+                lo = mid
+            else:
+                hi = mid
+        return 0.5 * (lo + hi)
+
+    c = np.geomspace(c_lo, c_hi, size)
+    rho = np.array([phi_inv(0.25 + 0.5 * phi(v)) / v for v in c])
+    return rho, c
+
+
+#: rho(c) of :func:`band_sigma` (rho decreasing in c), for np.interp on the reversed arrays.
+TRUNC_RHO, TRUNC_C = _truncation_table()
+
 
 def estimate_threshold(points, sigmas=THRESHOLD_SIGMAS, floor=THRESHOLD_FLOOR):
     """First-guess inlier threshold from the raw profile, mm: ``max(sigmas * sigma_hat, floor)``.
@@ -30,7 +75,7 @@ def estimate_threshold(points, sigmas=THRESHOLD_SIGMAS, floor=THRESHOLD_FLOOR):
     add almost nothing. Outliers scattered among the points spoil most triples (3 per outlier),
     so instead of the median the 10 % quantile of ``|d2|`` is used (``/ 0.12566``, the 10 %
     quantile of ``|N(0, 1)|``); with heavy contamination it still overestimates, which
-    :func:`ransac` corrects from the inliers' residuals (see there).
+    :func:`ransac` corrects from the fit's residuals (:func:`threshold_from_fit`).
 
     Parameters
     ----------
@@ -42,6 +87,13 @@ def estimate_threshold(points, sigmas=THRESHOLD_SIGMAS, floor=THRESHOLD_FLOOR):
     Returns
     -------
     float
+
+    Examples
+    --------
+    >>> x = np.linspace(0.0, 30.0, 3000)
+    >>> z = np.random.default_rng(0).normal(0.0, 0.005, x.size)
+    >>> round(estimate_threshold(np.column_stack((x, z))), 3)     # 3 x 5 um
+    0.015
     """
     pts = np.asarray(points, dtype=float)
     if pts.shape[0] < 5:
@@ -55,27 +107,136 @@ def estimate_threshold(points, sigmas=THRESHOLD_SIGMAS, floor=THRESHOLD_FLOOR):
     sigma = float(np.partition(d2, k)[k]) / _ABS_NORMAL_Q / math.sqrt(6.0)
     return float(max(sigmas * sigma, floor))
 
-def _median(a):
+
+def band_sigma(residuals, band):
+    """Noise sigma from residuals to a fitted model, counting only those within ``band`` of it.
+
+    The median of ``|r|`` over ``|r| < band`` is matched to that of a Gaussian truncated at
+    ``band`` (:data:`TRUNC_RHO`): for ``band`` >> sigma it is the usual ``median |r| / 0.6745``;
+    for a band of about the noise or less the truncated median would say far less than the noise
+    - the bias of a MAD over the inliers of a too-small threshold -, and the correction undoes
+    it. Residuals spread evenly over the band (noise at least as wide as the band) give
+    ``band / 0.25`` (a lower bound; the caller widens the band and looks again).
+
+    Parameters
+    ----------
+    residuals : (N,) float array
+        Signed distances to the model, mm (all points: the band picks).
+    band : float
+        Half-width of the band, mm.
+
+    Returns
+    -------
+    float
+        Sigma, mm; NaN with fewer than 5 residuals inside the band.
+
+    Examples
+    --------
+    >>> r = np.random.default_rng(1).normal(0.0, 0.01, 20000)
+    >>> round(band_sigma(r, 0.1), 3), round(band_sigma(r, 0.01), 3)   # band 10 and 1 sigma
+    (0.01, 0.01)
+    """
+    r = np.abs(np.asarray(residuals, dtype=float))
+    band = float(band)
+    a = r[r < band]
+    if a.shape[0] < 5 or not band > 0.0:
+        return math.nan
     k = a.shape[0] // 2
-    return float(np.partition(a, k)[k])
+    med = float(np.partition(a, k)[k])
+    return _sigma_from_ratio(med / band, band)
 
-def _robust_threshold(fit, pts, idx, sigmas=THRESHOLD_SIGMAS, floor=THRESHOLD_FLOOR):
-    """``max(sigmas * 1.4826 * MAD(r), floor)`` over the residuals of rows ``idx`` to ``fit.model``."""
-    res = np.asarray(fit.model.residuals(take_rows(pts, idx)), float)
-    sigma = 1.4826 * _median(np.abs(res - _median(res)))
-    return max(sigmas * sigma, floor)
 
-def threshold_from_inliers(fit, pts):
-    """Robust threshold over the inliers' orthogonal residuals (at most ~500 of them, a strided
-    subsample: the MAD of 500 normal residuals is within ~5 % of the noise, and the threshold only
-    needs that)."""
-    idx = np.flatnonzero(fit.inliers)
-    return _robust_threshold(fit, pts, idx[:: max(1, idx.shape[0] // 500)])
+def _sigma_from_ratio(rho, band):
+    if rho >= TRUNC_RHO[0]:
+        return band / TRUNC_C[0]
+    if rho <= TRUNC_RHO[-1]:
+        return rho * band / _ABS_NORMAL_MEDIAN
+    c = float(np.interp(rho, TRUNC_RHO[::-1], TRUNC_C[::-1]))
+    return band / c
 
-def threshold_from_all(fit, pts):
-    """Robust threshold over every point's residual (strided subsample of ~1,000): robust while
-    fewer than half the points are outliers."""
-    return _robust_threshold(fit, pts, np.arange(0, pts.shape[0], max(1, pts.shape[0] // 1000)))
+
+def threshold_from_fit(model, points, threshold, sigmas=THRESHOLD_SIGMAS,
+                       floor=THRESHOLD_FLOOR, max_points=1000):
+    """``max(sigmas * band_sigma(r, BAND_FACTOR * threshold), floor)`` over the residuals of
+    ``points`` (a strided subsample of at most ``max_points``: the median of 1,000 residuals is
+    within ~4 % of the noise) to ``model``; ``threshold`` itself when the band is empty."""
+    pts = np.asarray(points, dtype=float)
+    step = max(1, pts.shape[0] // max_points)
+    res = np.asarray(model.residuals(pts[::step]), float)
+    sigma = band_sigma(res, BAND_FACTOR * float(threshold))
+    if not math.isfinite(sigma):
+        return float(threshold)
+    return float(max(sigmas * sigma, floor))
+
+
+# Points per block of :func:`local_noise_scale` (its resolution along the profile).
+LOCAL_BLOCK = 64
+
+
+def local_noise_scale(points, block=LOCAL_BLOCK, floor=0.0):
+    """Noise sigma along one profile: (N,) mm, a robust scale per block of points.
+
+    For each point the distance from the chord of its two neighbours (``1.5 sigma**2`` variance
+    for independent noise, whatever the slope) is taken; per block of ``block`` consecutive points
+    the median of their absolute values gives the block's sigma (``/ 0.6745 / sqrt(1.5)``), the
+    median of each block and its two neighbours removes a block spoiled by a burr's edge or a
+    cluster of spikes, and the values are interpolated linearly between block centres. A shiny
+    band whose noise is 3-5x the rest of the profile gets its own sigma; the burr stage can use
+    ``k * local_noise_scale(...)`` as a local epsilon.
+
+    Parameters
+    ----------
+    points : (N, 2) float array
+        Profile points in scan order (N >= 3).
+    block : int
+        Points per block (>= 8).
+    floor : float
+        Smallest sigma returned, mm.
+
+    Returns
+    -------
+    (N,) float array
+
+    Examples
+    --------
+    >>> x = np.linspace(0.0, 30.0, 3000)
+    >>> noise = np.where((x > 10) & (x < 20), 0.02, 0.005)      # a shiny band, 4x the noise
+    >>> z = np.random.default_rng(2).normal(0.0, 1.0, x.size) * noise
+    >>> s = local_noise_scale(np.column_stack((x, z)))
+    >>> [round(float(np.median(s[m])), 3) for m in (x < 8, (x > 12) & (x < 18))]
+    [0.005, 0.02]
+    """
+    pts = np.asarray(points, dtype=float)
+    n = pts.shape[0]
+    if n < 3:
+        return np.full(n, max(floor, 0.0))
+    block = max(8, int(block))
+    a, b, c = pts[:-2], pts[1:-1], pts[2:]
+    cx = c[:, 0] - a[:, 0]
+    cz = c[:, 1] - a[:, 1]
+    length = np.hypot(cx, cz)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        d = np.abs(cx * (b[:, 1] - a[:, 1]) - cz * (b[:, 0] - a[:, 0])) / length
+    d = np.concatenate([[np.nan], d, [np.nan]])        # (one per point; the ends have none)
+    d[~np.isfinite(d)] = np.nan
+    nb = max(1, n // block)
+    edges = np.linspace(0, n, nb + 1).astype(int)
+    sig = np.full(nb, np.nan)
+    for k in range(nb):
+        v = d[edges[k]:edges[k + 1]]
+        v = v[np.isfinite(v)]
+        if v.size:
+            sig[k] = float(np.median(v)) / _ABS_NORMAL_MEDIAN / math.sqrt(1.5)
+    if np.isnan(sig).all():
+        return np.full(n, max(floor, 0.0))
+    sig = np.where(np.isnan(sig), np.nanmedian(sig), sig)
+    if nb >= 3:
+        pad = np.concatenate([[sig[0]], sig, [sig[-1]]])
+        sig = np.median(np.stack([pad[:-2], pad[1:-1], pad[2:]]), axis=0)
+    centres = 0.5 * (edges[:-1] + edges[1:]) - 0.5
+    out = np.interp(np.arange(n), centres, sig)
+    return np.maximum(out, floor)
+
 
 def take_rows(a, sel):
     """``a[sel]`` for an (N, 2) array and a boolean or integer selection: ``np.take`` on the
