@@ -382,25 +382,38 @@ def test_200_profile_statistics(family):
 
 
 def test_automatic_threshold_widens_on_real_quantised_rows():
-    """Real SICK heights are quantised (z step 4.5 um) and textured: second differences give a
-    noise estimate of ~0, and a 3 um first threshold keeps < 35 % of the plane under the lying
-    cylinder (AnalyzeHeightMap row 450, x in (-35, -3) mm: a flat face, see fig03_residuals_real).
-    The automatic rule must widen it to the data's scatter: the band of 3 thresholds around the
-    first fit holds residuals spread evenly across it, which says the noise is wider still."""
+    """Real SICK heights are quantised (z step 4.5 um) and textured: the 10 % quantile of the
+    second differences is 0, and the 3 um floor it would give keeps < 35 % of the plane under
+    the lying cylinder (AnalyzeHeightMap row 450, x in (-35, -3) mm: a flat face, see
+    fig03_residuals_real). The automatic rule must reach the data's scatter: the first guess
+    comes from the 25 % quantile, and the band around the first fit says how wide it is."""
     from deburr_lab import fit as R
     from deburr_lab import io
-    from deburr_lab.fit.threshold import estimate_threshold
 
     pts = io.load_sick("AnalyzeHeightMap").profile(450).points
     seg = pts[(pts[:, 0] > -35) & (pts[:, 0] < -3)]
-    t0 = estimate_threshold(seg)
-    assert t0 <= 0.005
-    narrow = R.ransac(seg, "line", threshold=t0, rng=0)
+    z = seg[:, 1]
+    d2 = np.abs(z[:-2] - 2 * z[1:-1] + z[2:])
+    assert np.quantile(d2, 0.1) == 0.0
+    narrow = R.ransac(seg, "line", threshold=R.THRESHOLD_FLOOR, rng=0)
     assert narrow.n_inliers < 0.35 * seg.shape[0]
     fit = R.ransac(seg, "line", rng=0)
     assert fit
     assert fit.n_inliers >= 0.8 * seg.shape[0]
     assert fit.threshold > 0.02
+
+
+def test_automatic_threshold_is_not_widened_by_a_model_that_does_not_fit():
+    # A line on a parabola (5 um noise): the band around the best line holds evenly spread
+    # residuals (the curve, not noise); the cap from second differences keeps the threshold
+    # near the noise instead of covering the curve (it reached 0.41 mm without it).
+    from deburr_lab.fit.threshold import noise_from_differences
+
+    prof = make_profile("poly2", burrs=2, spikes=2, rng=101)
+    fit = R.ransac(prof.points, "line", rng=0)
+    _, sigma_med = noise_from_differences(prof.points)
+    assert fit.threshold <= 9 * sigma_med + 1e-12
+    assert fit.threshold < 0.06
 
 
 @pytest.mark.parametrize("deg", [2, 4, 6])

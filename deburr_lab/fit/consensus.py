@@ -26,7 +26,13 @@ from deburr_lab import models
 from deburr_lab.errors import DataError
 from deburr_lab.fit import _ransac_kernels as K
 from deburr_lab.fit.kernel import KERNEL_FAMILIES, NO_INIT, build_model, kernel_vector
-from deburr_lab.fit.threshold import estimate_threshold, threshold_from_fit
+from deburr_lab.fit.threshold import (
+    THRESHOLD_CAP,
+    THRESHOLD_FLOOR,
+    THRESHOLD_SIGMAS,
+    noise_from_differences,
+    threshold_from_fit,
+)
 
 __all__ = ['max_trials_for', 'RansacResult', 'ransac']
 
@@ -208,7 +214,8 @@ def ransac(points, model, *, threshold=None, probability=0.99, max_trials=10_000
         A name of :data:`deburr_lab.models.MODELS` ("line", "poly4", "circle", "ellipse", ...) or a class.
     threshold : float, optional
         Inlier distance, mm (orthogonal). None: automatic - a first guess from the raw points
-        (:func:`estimate_threshold`: 3 sigmas from the 10 % quantile of second differences), then
+        (:func:`~deburr_lab.fit.threshold.estimate_threshold`: 3 sigmas from the 10 % quantile of
+        second differences), then
         3 sigmas of the fit's residuals within a band of 3 thresholds around it, corrected for
         the band's truncation (:func:`~deburr_lab.fit.threshold.band_sigma`), and a refit, until
         it settles (:func:`auto_threshold_fit`). Never below :data:`THRESHOLD_FLOOR` (3 um).
@@ -278,14 +285,19 @@ def auto_threshold_fit(pts, model, gen, initial, kw, first_guess=None):
 
     The noise estimate never comes from the inliers of the threshold it replaces: their MAD
     shrinks with that threshold (a first guess of half the noise gave ~0.4 noise sigmas and
-    stayed there), the band's does not.
+    stayed there), the band's does not. It stays below THRESHOLD_CAP x 3 x the median-based
+    noise of second differences (:func:`~deburr_lab.fit.threshold.noise_from_differences`), so
+    a model that does not fit cannot widen its band to cover the misfit.
     """
-    t = estimate_threshold(pts) if first_guess is None else float(first_guess)
+    sigma_q, sigma_med = noise_from_differences(pts)
+    t = (max(THRESHOLD_SIGMAS * sigma_q, THRESHOLD_FLOOR) if first_guess is None
+         else float(first_guess))
+    cap = max(THRESHOLD_CAP * THRESHOLD_SIGMAS * sigma_med, t)
     fit = ransac(pts, model, threshold=t, rng=gen, initial=initial, **kw)
     for _ in range(MAX_THRESHOLD_ROUNDS):
         if not fit:
             return fit
-        t1 = threshold_from_fit(fit.model, pts, fit.threshold)
+        t1 = threshold_from_fit(fit.model, pts, fit.threshold, cap=cap)
         if abs(t1 - fit.threshold) <= THRESHOLD_SETTLE * fit.threshold:
             break
         again = ransac(pts, model, threshold=t1, rng=gen, initial=fit.model, **kw)

@@ -15,8 +15,9 @@ import math
 
 import numpy as np
 
-__all__ = ['estimate_threshold', 'band_sigma', 'threshold_from_fit', 'local_noise_scale',
-           'THRESHOLD_FLOOR', 'THRESHOLD_SIGMAS', 'BAND_FACTOR']
+__all__ = ['estimate_threshold', 'noise_from_differences', 'band_sigma', 'threshold_from_fit',
+           'local_noise_scale', 'THRESHOLD_FLOOR', 'THRESHOLD_SIGMAS', 'THRESHOLD_CAP',
+           'BAND_FACTOR']
 
 
 # Smallest automatic threshold, mm: about the repeatability of an LJ-X8080-class sensor (2-3 um),
@@ -32,10 +33,19 @@ THRESHOLD_SIGMAS = 3.0
 # burr's body stay out. 3 x (3 sigma) = 9 sigma: a right threshold loses nothing to truncation.
 BAND_FACTOR = 3.0
 
-# The q-quantile of |N(0, 1)| is Phi^-1((1 + q) / 2); q = 0.1 gives 0.12566.
-_NOISE_QUANTILE = 0.1
+# The q-quantile of |N(0, 1)| is Phi^-1((1 + q) / 2): 0.12566 (q = 0.1), 0.31864 (0.25),
+# 0.67449 (0.5). The first guess takes the 10 % quantile of |second differences|; on quantised
+# heights (real SICK rows: z steps of 4.5 um) that is 0 and the 25 % and then 50 % quantiles
+# stand in.
+_NOISE_QUANTILES = ((0.1, 0.12566134685507402), (0.25, 0.31863936396437514),
+                    (0.5, 0.6744897501960817))
 
-_ABS_NORMAL_Q = 0.12566134685507402
+# The automatic threshold stays below THRESHOLD_CAP x sigmas x the noise from the median of
+# |second differences| (which outliers can only raise): residuals spread evenly over the band
+# of a model that does not fit (a line on a curve, one face of a corner) look like noise wider
+# than the band and would widen the threshold until it covers the misfit (0.41 mm on a parabola
+# with 5 um noise; 0.15 mm on a textured real row is noise, and its cap is 0.2 mm).
+THRESHOLD_CAP = 3.0
 
 # Median of |N(0, 1)|: Phi^-1(3/4).
 _ABS_NORMAL_MEDIAN = 0.6744897501960817
@@ -74,8 +84,9 @@ def estimate_threshold(points, sigmas=THRESHOLD_SIGMAS, floor=THRESHOLD_FLOOR):
     ``z[i-1] - 2 z[i] + z[i+1]`` has std ``sqrt(6) sigma``, and smooth curves sampled every ~10 um
     add almost nothing. Outliers scattered among the points spoil most triples (3 per outlier),
     so instead of the median the 10 % quantile of ``|d2|`` is used (``/ 0.12566``, the 10 %
-    quantile of ``|N(0, 1)|``); with heavy contamination it still overestimates, which
-    :func:`ransac` corrects from the fit's residuals (:func:`threshold_from_fit`).
+    quantile of ``|N(0, 1)|``; the 25 % or 50 % quantile when it is 0 on quantised heights);
+    with heavy contamination it still overestimates, which :func:`ransac` corrects from the
+    fit's residuals (:func:`threshold_from_fit`).
 
     Parameters
     ----------
@@ -95,17 +106,32 @@ def estimate_threshold(points, sigmas=THRESHOLD_SIGMAS, floor=THRESHOLD_FLOOR):
     >>> round(estimate_threshold(np.column_stack((x, z))), 3)     # 3 x 5 um
     0.015
     """
+    sigma, _ = noise_from_differences(points)
+    return float(max(sigmas * sigma, floor))
+
+
+def noise_from_differences(points):
+    """``(sigma_q, sigma_median)``, mm: the noise from second differences of z along x (see
+    :func:`estimate_threshold`) - from their 10 % quantile (25 %, 50 % when it is 0: quantised
+    heights), and from their median (a bound that scattered outliers can only raise). Both 0
+    for fewer than 5 points."""
     pts = np.asarray(points, dtype=float)
     if pts.shape[0] < 5:
-        return float(floor)
+        return 0.0, 0.0
     x = pts[:, 0]
     z = pts[:, 1]
     if np.any(x[1:] < x[:-1]):
         z = z[np.argsort(x, kind="stable")]
     d2 = np.abs(z[:-2] - 2.0 * z[1:-1] + z[2:])
-    k = int(_NOISE_QUANTILE * (d2.shape[0] - 1))
-    sigma = float(np.partition(d2, k)[k]) / _ABS_NORMAL_Q / math.sqrt(6.0)
-    return float(max(sigmas * sigma, floor))
+    m = d2.shape[0] - 1
+    ks = [int(q * m) for q, _ in _NOISE_QUANTILES]
+    part = np.partition(d2, ks)
+    scale = 1.0 / math.sqrt(6.0)
+    med = float(part[ks[-1]]) / _NOISE_QUANTILES[-1][1] * scale
+    for k, (_, absq) in zip(ks, _NOISE_QUANTILES):
+        if part[k] > 0.0:
+            return float(part[k]) / absq * scale, med
+    return 0.0, med
 
 
 def band_sigma(residuals, band):
@@ -156,17 +182,17 @@ def _sigma_from_ratio(rho, band):
 
 
 def threshold_from_fit(model, points, threshold, sigmas=THRESHOLD_SIGMAS,
-                       floor=THRESHOLD_FLOOR, max_points=1000):
-    """``max(sigmas * band_sigma(r, BAND_FACTOR * threshold), floor)`` over the residuals of
-    ``points`` (a strided subsample of at most ``max_points``: the median of 1,000 residuals is
-    within ~4 % of the noise) to ``model``; ``threshold`` itself when the band is empty."""
+                       floor=THRESHOLD_FLOOR, max_points=1000, cap=math.inf):
+    """``clip(sigmas * band_sigma(r, BAND_FACTOR * threshold), floor, cap)`` over the residuals
+    of ``points`` (a strided subsample of at most ``max_points``: the median of 1,000 residuals
+    is within ~4 % of the noise) to ``model``; ``threshold`` itself when the band is empty."""
     pts = np.asarray(points, dtype=float)
     step = max(1, pts.shape[0] // max_points)
     res = np.asarray(model.residuals(pts[::step]), float)
     sigma = band_sigma(res, BAND_FACTOR * float(threshold))
     if not math.isfinite(sigma):
         return float(threshold)
-    return float(max(sigmas * sigma, floor))
+    return float(max(min(sigmas * sigma, cap), floor))
 
 
 # Points per block of :func:`local_noise_scale` (its resolution along the profile).
