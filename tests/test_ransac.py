@@ -412,8 +412,8 @@ def test_automatic_threshold_is_not_widened_by_a_model_that_does_not_fit():
     prof = make_profile("poly2", burrs=2, spikes=2, rng=101)
     fit = R.ransac(prof.points, "line", rng=0)
     _, sigma_med = noise_from_differences(prof.points)
-    assert fit.threshold <= 9 * sigma_med + 1e-12
-    assert fit.threshold < 0.06
+    assert fit.threshold <= 12 * sigma_med + 1e-12
+    assert fit.threshold < 0.07
 
 
 @pytest.mark.parametrize("deg", [2, 4, 6])

@@ -330,7 +330,7 @@ def scan_arrays_and_failures(scan, model, *, eps="auto", sensor=None, threshold=
     chunk = CHUNK
     threaded = n >= THREAD_MIN_PROFILES
     start = n           # first profile left to run_track
-    if thr is not None:
+    if True:  # (fit branch: run_track estimates each profile's automatic threshold itself)
         start = 0
     else:
         bufs = [(np.empty((chunk, m, 2)), np.empty((chunk, m), dtype=np.int64),

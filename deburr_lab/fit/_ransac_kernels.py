@@ -37,6 +37,7 @@ Random numbers come from a splitmix64 generator in the kernel (seeding numba's M
 cost 1 us a call), seeded from the caller's ``numpy.random.Generator``: same seed, same samples.
 """
 import math
+from collections import namedtuple
 
 import numpy as np
 from llvmlite import ir as llvm_ir
@@ -44,6 +45,24 @@ from numba import njit
 from numba import types as nb_types
 from numba.core import cgutils
 from numba.extending import intrinsic
+
+# (The automatic threshold's constants reach the kernels through the options vector, read at
+# run time; the Gaussian quantiles and the truncation table are fixed numbers, frozen into the
+# compiled code.)
+from deburr_lab.fit.threshold import (
+    ABS_NORMAL_Q10,
+    ABS_NORMAL_Q25,
+    ABS_NORMAL_Q50,
+    BAND_FACTOR,
+    MAX_THRESHOLD_ROUNDS,
+    NOISE_SUBSAMPLE,
+    THRESHOLD_CAP,
+    THRESHOLD_FLOOR,
+    THRESHOLD_SETTLE,
+    THRESHOLD_SIGMAS,
+    TRUNC_C_ASC,
+    TRUNC_RHO_ASC,
+)
 
 FAMILY_LINE = 0
 FAMILY_POLY = 1
@@ -90,6 +109,18 @@ MIN_POOL_RATIO = 0.3
 PREFETCH_LINES = 72
 
 _JIT = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
+
+#: One fit's working points and what every pass over them needs (built in :func:`_run`):
+#: family, degree, ``inv_s`` (1 / the polynomial's x scale), the float64 and float32 working
+#: coordinates, the squared threshold, MSAC or RANSAC scoring, local-optimisation rounds, and
+#: whether to refine at all.
+Frame = namedtuple("Frame", "family deg inv_s U Z U32 Z32 t2 msac steps refine")
+#: Scratch of the least-squares refits: candidate parameters, their mask, the normal-equation
+#: matrix and right-hand side, and their least-squares sums.
+LS = namedtuple("LS", "lo lo_mask A rhs Sl")
+#: The next section to prefetch (flat, empty for none) and how far it is requested.
+Pre = namedtuple("Pre", "nxt pf")
+
 # Scoring passes: sums may be reassociated (so the compiler vectorises them, 4-8 points per
 # instruction); still deterministic for a given machine and cache, but not the sequential order.
 _JIT_SUM = dict(cache=True, nogil=True, fastmath={"reassoc", "nsz", "contract"}, error_model="numpy")
@@ -119,10 +150,12 @@ def _prefetch(typingctx, arr, idx):
 
 
 @njit(**_JIT)
-def _pf(nxt, pf):
-    """Prefetch the next PREFETCH_LINES cache lines of ``nxt`` (the next section of a sweep, as
-    a flat float64 array) from element ``pf[0]`` on; nothing once it is all requested or for an
-    empty ``nxt`` (a single fit)."""
+def _pf(pre):
+    """Prefetch the next PREFETCH_LINES cache lines of ``pre.nxt`` (the next section of a
+    sweep, as a flat float64 array) from element ``pre.pf[0]`` on; nothing once it is all
+    requested or for an empty ``nxt`` (a single fit)."""
+    nxt = pre.nxt
+    pf = pre.pf
     end = min(nxt.shape[0], pf[0] + 8 * PREFETCH_LINES)
     for i in range(pf[0], end, 8):
         _prefetch(nxt, i)
@@ -242,8 +275,13 @@ def _finite_params(prm, k):
 
 
 @njit(**_JIT)
-def _from_sample(family, U, Z, idx, ns, deg, out, A, rhs):
-    """Minimal-sample model into ``out``; False for a degenerate sample."""
+def _from_sample(fr, idx, ns, out, A, rhs):
+    """Minimal-sample model of the points ``idx[:ns]`` of frame ``fr`` into ``out``; False for a
+    degenerate sample (coincident points, repeated x, a nearly straight circle triple)."""
+    family = fr.family
+    deg = fr.deg
+    U = fr.U
+    Z = fr.Z
     if family == FAMILY_LINE:
         x0 = U[idx[0]]
         z0 = Z[idx[0]]
@@ -310,10 +348,11 @@ def _store_power_sums(S, s, r):
 
 
 @njit(**_JIT)
-def _store_gauss_newton(S, prm, a00, a01, a02, a11, a12, g0, g1, g2, cnt):
-    """A circle's Gauss-Newton normal equations (upper triangle ``a``, right-hand side ``g``),
-    its inlier count and the model ``prm`` they were taken around into ``S`` (what
-    :func:`_refit` reads)."""
+def _store_gauss_newton(S, prm, sums):
+    """A circle's Gauss-Newton normal equations ``sums`` = (upper triangle a00, a01, a02, a11,
+    a12, right-hand side g0, g1, g2, inlier count) and the model ``prm`` they were taken around
+    into ``S`` (what :func:`_refit` reads)."""
+    a00, a01, a02, a11, a12, g0, g1, g2, cnt = sums
     S[0] = a00
     S[1] = a01
     S[2] = a02
@@ -522,7 +561,7 @@ def _poly_sums_update(U, Z, old, new, deg, S):
 
 
 @njit(**_JIT_SUM)
-def _refit(family, U, Z, mask, deg, out, A, rhs, S):
+def _refit(fr, mask, out, A, rhs, S):
     """Least-squares model on the points of ``mask`` into ``out``; False if it cannot be fitted.
 
     line: total least squares; polynomial: vertical least squares (normal equations from power
@@ -530,7 +569,10 @@ def _refit(family, U, Z, mask, deg, out, A, rhs, S):
     optimisation's rounds iterate it). ``S`` holds the sums of ``mask`` (filled by
     :func:`_score_mask` with it).
     """
-    n = U.shape[0]
+    family = fr.family
+    deg = fr.deg
+    U = fr.U
+    Z = fr.Z
     if family == FAMILY_LINE:
         # Total least squares from the inliers' moments (S, filled by _score_mask).
         cnt = S[0]
@@ -582,13 +624,19 @@ def _refit(family, U, Z, mask, deg, out, A, rhs, S):
 
 
 @njit(**_JIT_SUM)
-def _score_mask(family, prm, deg, inv_s, U, Z, t2, msac, mask, S):
+def _score_mask(fr, prm, t2, mask, S):
     """Full cost of a hypothesis, its inlier count, and its inlier mask written into ``mask``.
 
     float64, branch-free loops (one per family). ``S`` (S_SIZE,) receives the inliers'
     least-squares sums (line moments, a circle's Gauss-Newton normal equations around ``prm``):
     the refit of the local optimisation then needs no pass of its own.
     """
+    family = fr.family
+    deg = fr.deg
+    inv_s = fr.inv_s
+    U = fr.U
+    Z = fr.Z
+    msac = fr.msac
     n = U.shape[0]
     cost = 0.0
     cnt = 0
@@ -654,7 +702,7 @@ def _score_mask(family, prm, deg, inv_s, U, Z, t2, msac, mask, S):
             g0 -= j0 * res
             g1 -= j1 * res
             g2 += res
-        _store_gauss_newton(S, prm, a00, a01, a02, a11, a12, g0, g1, g2, cnt)
+        _store_gauss_newton(S, prm, (a00, a01, a02, a11, a12, g0, g1, g2, cnt))
     else:
         c0, c1, c2, c3, c4, c5, c6 = _sextic(prm, deg)
         g1 = c1 * inv_s
@@ -678,7 +726,7 @@ def _score_mask(family, prm, deg, inv_s, U, Z, t2, msac, mask, S):
 
 
 @njit(**_JIT_VEC)
-def _score_rough(family, prm, deg, inv_s, U32, Z32, t2, msac, mask, S, tc):
+def _score_rough(fr, prm, t2, mask, S, tc):
     """:func:`_score_mask` over the float32 working points, in float32 (circle, polynomial):
     the first step of a local optimisation from a rough model (a minimal sample's, a previous
     section's), whose refit is then scored in float64. A quarter of the float64 pass's time
@@ -686,6 +734,12 @@ def _score_rough(family, prm, deg, inv_s, U32, Z32, t2, msac, mask, S, tc):
     threshold ``tc``); the circle's Gauss-Newton sums go into ``S`` as in _score_mask (float32
     sums: ~1e-6 relative, a step of the local optimisation only).
     """
+    family = fr.family
+    deg = fr.deg
+    inv_s = fr.inv_s
+    U32 = fr.U32
+    Z32 = fr.Z32
+    msac = fr.msac
     n = U32.shape[0]
     t2f = np.float32(t2)
     tcf = np.float32(tc)
@@ -725,7 +779,7 @@ def _score_rough(family, prm, deg, inv_s, U32, Z32, t2, msac, mask, S, tc):
             g0 -= j0 * res
             g1 -= j1 * res
             g2 += res
-        _store_gauss_newton(S, prm, a00, a01, a02, a11, a12, g0, g1, g2, cnt)
+        _store_gauss_newton(S, prm, (a00, a01, a02, a11, a12, g0, g1, g2, cnt))
     else:
         c0, c1, c2, c3, c4, c5, c6 = _sextic(prm, deg)
         f0 = np.float32(c0)
@@ -756,18 +810,17 @@ def _score_rough(family, prm, deg, inv_s, U32, Z32, t2, msac, mask, S, tc):
 
 
 @njit(**_JIT)
-def _score_step(rough, family, prm, deg, inv_s, U, Z, U32, Z32, t2, msac, mask, S):
+def _score_step(rough, fr, prm, mask, S):
     """(cost, inliers) and the mask of ``prm`` at the threshold: :func:`_score_rough` over the
     float32 points when ``rough``, else :func:`_score_mask`."""
     if rough:
-        c, m, _ = _score_rough(family, prm, deg, inv_s, U32, Z32, t2, msac, mask, S, t2)
+        c, m, _ = _score_rough(fr, prm, fr.t2, mask, S, fr.t2)
         return c, m
-    return _score_mask(family, prm, deg, inv_s, U, Z, t2, msac, mask, S)
+    return _score_mask(fr, prm, fr.t2, mask, S)
 
 
 @njit(**_JIT)
-def _polish_start(family, U, Z, U32, Z32, deg, inv_s, t2, msac, best, mask, lo, lo_mask, A, rhs,
-                  wide, Sb, Sl, nxt, pf, keep):
+def _polish_start(fr, best, mask, wide, Sb, ls, pre, keep):
     """First step of a local optimisation from a rough model ``best``: a mask pass on the points
     within ``wide`` thresholds (when ``wide`` > 1; float32 for circle and polynomial, float64 for a
     line, whose moments would cancel in float32), the refit on it, and the float64 mask pass of
@@ -775,38 +828,40 @@ def _polish_start(family, U, Z, U32, Z32, deg, inv_s, t2, msac, best, mask, lo, 
     ``best``, ``mask`` and the sums ``Sb`` are updated (with ``keep``, a polynomial's power sums of
     ``mask`` for :func:`_local_opt`, and, but for a line, that mask pass in float32:
     ``_local_opt`` then needs ``rough``); returns (cost, inliers, refits)."""
+    family = fr.family
+    t2 = fr.t2
+    lo, lo_mask, A, rhs, Sl = ls
     k = best.shape[0]
     band = t2 * wide * wide if wide > 1.0 else t2
     if family == FAMILY_LINE:
-        _score_mask(family, best, deg, inv_s, U, Z, band, msac, lo_mask, Sl)
-        c_r = _cost32(family, best, deg, inv_s, U32, Z32, t2, msac)[0]
+        _score_mask(fr, best, band, lo_mask, Sl)
+        c_r = _cost32(family, best, fr.deg, fr.inv_s, fr.U32, fr.Z32, t2, fr.msac)[0]
     else:
-        c_r = _score_rough(family, best, deg, inv_s, U32, Z32, band, msac, lo_mask, Sl, t2)[2]
-    _pf(nxt, pf)
+        c_r = _score_rough(fr, best, band, lo_mask, Sl, t2)[2]
+    _pf(pre)
     # Followed by a local optimisation, a polynomial or circle scores this step in float32 too:
     # only its mask (and its sums) go on, into the next refit, whose float64 pass decides
     # (_local_opt). (A circle's Gauss-Newton sums in float32: ~1e-6 relative, ~2 nm in x and z
     # for the rounded centre, against microns of noise.)
     rough = keep and family != FAMILY_LINE
-    if _refit(family, U, Z, lo_mask, deg, lo, A, rhs, Sl) and _finite_params(lo, k):
-        _pf(nxt, pf)
-        c, m = _score_step(rough, family, lo, deg, inv_s, U, Z, U32, Z32, t2, msac, mask, Sb)
-        _pf(nxt, pf)
+    if _refit(fr, lo_mask, lo, A, rhs, Sl) and _finite_params(lo, k):
+        _pf(pre)
+        c, m = _score_step(rough, fr, lo, mask, Sb)
+        _pf(pre)
         r = 1
         if c <= c_r:
             for j in range(k):
                 best[j] = lo[j]
         else:
-            c, m = _score_step(rough, family, best, deg, inv_s, U, Z, U32, Z32, t2, msac, mask,
-                               Sb)
+            c, m = _score_step(rough, fr, best, mask, Sb)
     else:
-        c, m = _score_step(rough, family, best, deg, inv_s, U, Z, U32, Z32, t2, msac, mask, Sb)
+        c, m = _score_step(rough, fr, best, mask, Sb)
         r = 0
     if keep and family == FAMILY_POLY:
         # The power sums of ``mask`` from those of the band (the refit's pass computed them,
         # also when the solve failed after it)
         _copy(Sb, Sl)
-        _poly_sums_update(U, Z, lo_mask, mask, deg, Sb)
+        _poly_sums_update(fr.U, fr.Z, lo_mask, mask, fr.deg, Sb)
     return c, m, r
 
 
@@ -991,26 +1046,29 @@ def _draw_inliers(rs, mask, cnt, ns, idx, spread):
 
 
 @njit(**_JIT)
-def _local_opt(family, U, Z, deg, inv_s, t2, msac, best, best_mask, cost, cnt, lo, lo_mask, A, rhs,
-               steps, Sb, Sl, nxt, pf, rough):
+def _local_opt(fr, best, best_mask, start, Sb, ls, pre, rough):
     """Refit on the inliers while that lowers the cost; best/best_mask (and the sums Sb)
     updated in place. The loop stops when a refit does not lower the cost or the inlier count
     settles. A polynomial's refit solves from ``Sb``, which must hold the power sums of
     ``best_mask`` (:func:`_polish_start` with ``keep``); they are carried to the next mask by
     :func:`_poly_sums_update`. ``rough``: ``cost``, ``cnt`` and ``best_mask`` come from a float32
     pass (a polynomial's or circle's first step), redone in float64 if no refit improves on
-    them."""
+    them. ``start`` = (cost, cnt) of ``best``; at most ``fr.steps`` refits."""
+    family = fr.family
+    deg = fr.deg
+    lo, lo_mask, A, rhs, Sl = ls
+    cost, cnt = start
     k = best.shape[0]
     refits = 0
     exact = not rough
-    for _ in range(steps):
+    for _ in range(fr.steps):
         if not (_poly_solve(Sb, deg, lo, A, rhs) if family == FAMILY_POLY
-                else _refit(family, U, Z, best_mask, deg, lo, A, rhs, Sb)):
+                else _refit(fr, best_mask, lo, A, rhs, Sb)):
             break
         refits += 1
-        _pf(nxt, pf)
-        c, m = _score_mask(family, lo, deg, inv_s, U, Z, t2, msac, lo_mask, Sl)
-        _pf(nxt, pf)
+        _pf(pre)
+        c, m = _score_mask(fr, lo, fr.t2, lo_mask, Sl)
+        _pf(pre)
         if c < cost:
             cost = c
             exact = True
@@ -1022,105 +1080,306 @@ def _local_opt(family, U, Z, deg, inv_s, t2, msac, best, best_mask, cost, cnt, l
             if family != FAMILY_POLY:
                 _copy(Sb, Sl)
             elif not settled:  # (the next round's power sums; none after the last round)
-                _poly_sums_update(U, Z, best_mask, lo_mask, deg, Sb)
+                _poly_sums_update(fr.U, fr.Z, best_mask, lo_mask, deg, Sb)
             _copy(best_mask, lo_mask)
             if settled:
                 break
         else:
             break
     if not exact:
-        cost, cnt = _score_mask(family, best, deg, inv_s, U, Z, t2, msac, best_mask, Sb)
+        cost, cnt = _score_mask(fr, best, fr.t2, best_mask, Sb)
     return cost, cnt, refits
 
 
+#: The working arrays of one fit (:func:`_workspace`): float64 and float32 working coordinates,
+#: a scratch mask, the pre-test subsample, parameter vectors (best, candidate, refit), the
+#: least-squares sums of the best model and of a refit, the normal-equation matrix and
+#: right-hand side, a sample's indices, the sampler's state, a spare mask (the automatic
+#: threshold's refit), a buffer for the noise estimates and the band's histogram.
+Work = namedtuple("Work",
+                  "U Z U32 Z32 lo_mask Us Zs best cand lo Sb Sl A rhs idx rs spare buf hist")
+#: What the hypothesis loop of one fit reads and does not change: sample size, parameter
+#: count, spread samples, log(1 - P), the cap on hypotheses, the pre-test's margin, whether it
+#: runs, and whether samples come from a previous model's inliers.
+Loop = namedtuple("Loop", "ns k spread log1mp max_trials margin use_pretest pool_mask")
+#: The sampler and the minimal solver: the sampler's state, a sample's indices, the x order of
+#: an unsorted profile (or empty), the pre-test subsample, the solver's matrix and right-hand
+#: side.
+Draw = namedtuple("Draw", "rs idx order Us Zs A rhs")
+
+# Slots of the options vector ``opts`` of :func:`fit_one` and :func:`fit_sweep` (float64;
+# integers and flags are stored exactly).
+O_FAMILY = 0
+O_DEG = 1
+O_THRESHOLD = 2    # inlier distance, mm; NaN: automatic (see _fit_auto)
+O_LOG1MP = 3       # log(1 - P)
+O_MAX_TRIALS = 4
+O_MSAC = 5
+O_REFINE = 6
+O_SPREAD = 7
+O_LO_STEPS = 8
+O_SEED = 9         # fit_one: the sampler's seed (fit_sweep: per section, ``seeds``)
+O_ACCEPT = 10      # fit_sweep: a warm fit is kept at >= accept x the previous inlier ratio
+O_MIN_INL = 11     # fewest inliers of a successful fit
+O_HAS_INIT = 12    # fit_sweep: continue from the model at O_INIT, whose inlier ratio was ...
+O_RATIO0 = 13      # ... this (0: any warm fit is accepted)
+O_BAND = 14        # the automatic threshold (threshold.py): band factor, sigmas, cap, settle,
+O_SIGMAS = 15      # floor, rounds and the subsample of second differences / residuals
+O_CAP = 16
+O_SETTLE = 17
+O_FLOOR = 18
+O_ROUNDS = 19
+O_NOISE_SUB = 20
+O_INIT = 21        # up to MAX_DEGREE + 2 values: a model in absolute parameters
+O_SIZE = O_INIT + MAX_DEGREE + 2
+
+# Bins of the histogram the band's median is read from (_band_noise).
+BAND_BINS = 256
+
+# Columns of fit_sweep's per-section float outputs ``fstats``.
+F_THRESHOLD = 0    # in: the section's threshold (NaN: automatic); out: the one used
+F_COST = 1
+F_NOISE = 2        # noise sigma from the residuals in a band around the model (_band_noise)
+F_SIZE = 3
+# Columns of fit_sweep's per-section integer outputs ``istats``.
+I_STATUS = 0
+I_ITERS = 1
+I_TMAX = 2
+I_NINL = 3
+I_NDEGEN = 4
+I_NREFITS = 5
+I_COLD = 6
+I_SIZE = 7
+
 @njit(**_JIT)
 def _workspace(n):
-    """The working arrays of :func:`_run` for profiles of up to ``n`` points: a sweep allocates
-    them once instead of 16 allocations per section (~0.3 us of a ~18 us tracked section);
-    ``_run`` takes the leading part it needs and writes everything before it reads it."""
+    """The working arrays of :func:`_run` for profiles of up to ``n`` points (:data:`Work`): a
+    sweep allocates them once instead of 18 allocations per section (~0.3 us of a ~18 us
+    tracked section); ``_run`` takes the leading part it needs and writes everything before it
+    reads it."""
     m = MAX_DEGREE + 1
-    return (np.empty(n), np.empty(n), np.empty(n, np.float32), np.empty(n, np.float32),
-            np.empty(n, np.bool_), np.empty(PRETEST_POINTS, np.float32),
-            np.empty(PRETEST_POINTS, np.float32), np.zeros(m), np.zeros(m), np.zeros(m),
-            np.zeros(S_SIZE), np.zeros(S_SIZE), np.zeros((m, m)), np.zeros(m),
-            np.zeros(m, np.int64), np.empty(1, np.uint64))
+    return Work(np.empty(n), np.empty(n), np.empty(n, np.float32), np.empty(n, np.float32),
+                np.empty(n, np.bool_), np.empty(PRETEST_POINTS, np.float32),
+                np.empty(PRETEST_POINTS, np.float32), np.zeros(m), np.zeros(m), np.zeros(m),
+                np.zeros(S_SIZE), np.zeros(S_SIZE), np.zeros((m, m)), np.zeros(m),
+                np.zeros(m, np.int64), np.empty(1, np.uint64), np.empty(n, np.bool_),
+                np.empty(n + 8), np.zeros(BAND_BINS, np.int64))
 
 
 @njit(**_JIT)
-def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, spread, init, has_init,
-        lo_steps, mask):
-    """The adaptive MSAC/RANSAC loop on profile points ``P``: :func:`_run` without a next
-    section to prefetch (the parameters and results of ``_run``)."""
-    return _run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, spread, init,
-                has_init, lo_steps, mask, np.empty(0), np.zeros(1, np.int64),
+def fit_one(opts, P, init, mask):
+    """One profile's adaptive MSAC/RANSAC fit (:func:`_fit`, no next section to prefetch).
+
+    ``opts``: the options vector (``O_*``; threshold NaN: automatic); ``init``: a model to
+    start from in absolute parameters (empty: none); ``mask``: out, the inliers. Returns
+    ``(status, params, iterations, t_max, cost, n_inliers, n_degenerate, n_refits, noise,
+    threshold)`` (see :func:`_run`; the threshold the fit used)."""
+    pre = Pre(np.empty(0), np.zeros(1, np.int64))
+    return _fit(opts, opts[O_THRESHOLD], int(opts[O_SEED]), P, init, mask, pre,
                 _workspace(P.shape[0]))
 
 
 @njit(**_JIT)
-def _run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, spread, init, has_init,
-         lo_steps, mask, nxt, pf, ws):
-    """The adaptive MSAC/RANSAC loop on profile points ``P``.
+def _fit(opts, thr, seed, P, init, mask, pre, ws):
+    """:func:`_run` at threshold ``thr``, or with the automatic threshold (:func:`_fit_auto`)
+    when that is NaN; :func:`_run`'s tuple and the threshold used."""
+    if math.isnan(thr):
+        return _fit_auto(opts, seed, P, init, mask, pre, ws)
+    return _run(opts, thr, seed, P, init, mask, pre, ws) + (thr,)
 
-    Parameters
-    ----------
-    family : int
-        FAMILY_LINE, FAMILY_POLY or FAMILY_CIRCLE.
-    P : (N, 2) float64
-        Points (x, z), mm.
-    deg : int
-        Polynomial degree (ignored otherwise).
-    threshold : float
-        Inlier distance, mm.
-    log1mp : float
-        ``log(1 - P)``.
-    max_trials : int
-        Cap on hypotheses.
-    msac, refine, spread, has_init : bool
-        Truncated-quadratic scoring; local optimisation; spread samples; ``init`` is a model to try first.
-    seed : int
-        Seed of the sampler.
-    init : (K,) float64
-        Previous model in absolute parameters (the layout of the returned ``params``).
-    lo_steps : int
-        Local-optimisation rounds of the final polish (and of the start from ``init``).
-    mask : (N,) bool
-        Output: inliers of the returned model.
-    nxt, pf : (M,) float64, (1,) int64
-        The next section of a sweep (flat; empty for none), prefetched in bursts between the
-        passes over this one (:func:`_pf`) from element ``pf[0]`` on.
-    ws : tuple
-        Working arrays (:func:`_workspace`, for at least N points).
 
-    Returns
-    -------
-    status : int
-    params : (K + 4,) float64
-        Absolute parameters: line ``(a, b, rho)`` with ``a x + b z = rho``; circle ``(xc, zc, r)``;
-        polynomial ``(a_0 .. a_d, x0)`` with ``z = sum a_k (x - x0)**k``; then the inliers'
-        x extent and z at its two ends ``(xmin, xmax, z(xmin), z(xmax))`` (zeros without
-        inliers).
-    iterations, t_max : int
-    cost : float
-    n_inliers, n_degenerate, n_refits : int
-    """
+@njit(**_JIT)
+def _ok(res, min_inl):
+    """A successful :func:`_run` result: finite cost and at least ``min_inl`` inliers."""
+    return res[0] == OK and math.isfinite(res[4]) and res[5] >= min_inl
+
+
+@njit(**_JIT)
+def _fit_auto(opts, seed, P, init, mask, pre, ws):
+    """The automatic threshold (``fit.consensus.auto_threshold_fit``, compiled): a first guess
+    of 3 noise sigmas from second differences (:func:`_noise_d2`), the fit, then rounds of "3
+    sigmas of the residuals within a band of a few thresholds around the model, corrected for
+    the band's truncation (:func:`_band_noise`); refit from the model" until the threshold
+    settles - never above a cap from the median-based noise of the second differences, never
+    below the floor (``threshold.py``: BAND_FACTOR, THRESHOLD_CAP, THRESHOLD_SETTLE,
+    THRESHOLD_FLOOR). A refit that
+    fails leaves the previous fit. The rule's constants come from ``opts`` (O_BAND .. O_ROUNDS).
+    Returns :func:`_run`'s tuple and the threshold."""
+    sigmas = opts[O_SIGMAS]
+    floor = opts[O_FLOOR]
+    sq, smed = _noise_d2(P, ws.buf, int(opts[O_NOISE_SUB]))
+    t = max(sigmas * sq, floor)
+    cap = max(opts[O_CAP] * sigmas * smed, t)
+    min_inl = int(opts[O_MIN_INL])
+    res = _run(opts, t, seed, P, init, mask, pre, ws)
     n = P.shape[0]
-    if family == FAMILY_LINE:
-        ns = 2
-        k = 3
-    elif family == FAMILY_CIRCLE:
-        ns = 3
-        k = 3
+    for r in range(int(opts[O_ROUNDS])):
+        if not _ok(res, min_inl):
+            break
+        noise = res[8]
+        if not math.isfinite(noise):
+            break
+        t1 = max(min(sigmas * noise, cap), floor)
+        if abs(t1 - t) <= opts[O_SETTLE] * t:
+            break
+        spare = ws.spare[:n]
+        kv = _kernel_len(int(opts[O_FAMILY]), int(opts[O_DEG]))
+        again = _run(opts, t1, _round_seed(seed, r + 1), P, res[1][:kv].copy(), spare, pre, ws)
+        if not _ok(again, min_inl):
+            break
+        _copy(mask, spare)
+        res = again
+        t = t1
+    return res + (t,)
+
+
+@njit(**_JIT)
+def _kernel_len(family, deg):
+    """Entries of a model's kernel vector (the leading part of ``params`` that ``init`` reads)."""
+    return deg + 2 if family == FAMILY_POLY else 3
+
+
+@njit(**_JIT)
+def _round_seed(seed, r):
+    """The sampler's seed of the automatic threshold's refit ``r`` (32 bits, from ``seed``)."""
+    x = (np.uint64(seed) + np.uint64(r) * np.uint64(0x9E3779B97F4A7C15))
+    x = (x ^ (x >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    return np.int64(x >> np.uint64(32))
+
+
+@njit(**_JIT)
+def _noise_d2(P, buf, sub):
+    """``(sigma_q, sigma_median)``: the noise from |second differences| of z in x order on a
+    strided subsample of at most ``sub`` of them (``threshold.noise_from_differences``): from
+    their 10 % quantile (25 %, 50 % when it is 0, on quantised heights) and their median, over
+    the matching quantiles of |N(0, 6 sigma**2)|. Quantiles by cascaded selection (median, then
+    within the lower half)."""
+    n = P.shape[0]
+    if n < 5:
+        return 0.0, 0.0
+    unsorted = 0
+    for i in range(1, n):
+        unsorted += P[i, 0] < P[i - 1, 0]
+    m_all = n - 2
+    step = max(1, m_all // sub)
+    m = (m_all + step - 1) // step
+    d = buf[:m]
+    if unsorted:
+        order = np.argsort(P[:, 0], kind="mergesort")
+        for j in range(m):
+            i = j * step
+            d[j] = abs(P[order[i], 1] - 2.0 * P[order[i + 1], 1] + P[order[i + 2], 1])
     else:
-        ns = deg + 1
-        k = deg + 1
-    # Parameters, then the inliers' x extent and z at its ends.
-    nout = k + 1 if family == FAMILY_POLY else k
-    # (circle: then the arc the inliers cover, ``(ok, start, end)``, see _arc)
-    out = np.zeros(nout + 4 + (3 if family == FAMILY_CIRCLE else 0))
-    wU, wZ, wU32, wZ32, wmask, wUs, wZs, wbest, wcand, wlo, Sb, Sl, A, rhs, widx, rs = ws
-    # Working frame: line and circle relative to the first point; a polynomial centred at the
-    # middle of its x range and scaled to [-1, 1] (the end points' x for a profile in x order,
-    # checked below). float32 keeps ~1e-7 of the distances: < 5 nm over a 40 mm profile.
+        for j in range(m):
+            i = j * step
+            d[j] = abs(P[i, 1] - 2.0 * P[i + 1, 1] + P[i + 2, 1])
+    top = m - 1
+    k50 = int(0.5 * top)
+    k25 = int(0.25 * top)
+    k10 = int(0.1 * top)
+    a = np.partition(d, k50)
+    v50 = a[k50]
+    b = np.partition(a[: k50 + 1], k25)
+    v25 = b[k25]
+    c = np.partition(b[: k25 + 1], k10)
+    v10 = c[k10]
+    scale = 1.0 / math.sqrt(6.0)
+    med = v50 / ABS_NORMAL_Q50 * scale
+    if v10 > 0.0:
+        return v10 / ABS_NORMAL_Q10 * scale, med
+    if v25 > 0.0:
+        return v25 / ABS_NORMAL_Q25 * scale, med
+    return med, med
+
+
+@njit(**_JIT)
+def _band_hist(fr, prm, scale, step, hist):
+    """``hist[b]`` += 1 for every ``step``-th working point whose |orthogonal distance| to
+    ``prm`` (as :func:`_score_mask` measures it: exact for line and circle, first order for a
+    polynomial) times ``scale`` falls in bin b < BAND_BINS; returns their count. One loop per
+    family, its coefficients hoisted."""
+    U = fr.U
+    Z = fr.Z
+    n = U.shape[0]
+    cnt = 0
+    if fr.family == FAMILY_LINE:
+        a, b, c = prm[0], prm[1], prm[2]
+        for k in range(0, n, step):
+            q = abs(a * U[k] + b * Z[k] - c) * scale
+            if q < BAND_BINS:
+                hist[int(q)] += 1
+                cnt += 1
+    elif fr.family == FAMILY_CIRCLE:
+        xc, zc, r = prm[0], prm[1], prm[2]
+        for k in range(0, n, step):
+            dx = U[k] - xc
+            dz = Z[k] - zc
+            q = abs(math.sqrt(dx * dx + dz * dz) - r) * scale
+            if q < BAND_BINS:
+                hist[int(q)] += 1
+                cnt += 1
+    else:
+        c0, c1, c2, c3, c4, c5, c6 = _sextic(prm, fr.deg)
+        si = fr.inv_s
+        g1 = c1 * si
+        g2 = 2.0 * c2 * si
+        g3 = 3.0 * c3 * si
+        g4 = 4.0 * c4 * si
+        g5 = 5.0 * c5 * si
+        g6 = 6.0 * c6 * si
+        for k in range(0, n, step):
+            u = U[k]
+            p = (((((c6 * u + c5) * u + c4) * u + c3) * u + c2) * u + c1) * u + c0
+            d = ((((g6 * u + g5) * u + g4) * u + g3) * u + g2) * u + g1
+            v = Z[k] - p
+            q = abs(v) * scale / math.sqrt(1.0 + d * d)
+            if q < BAND_BINS:
+                hist[int(q)] += 1
+                cnt += 1
+    return cnt
+
+
+@njit(**_JIT)
+def _band_noise(fr, prm, band, hist, sub):
+    """Noise sigma from the residuals to ``prm`` within ``band`` of it
+    (``threshold.band_sigma``): of a strided subsample of at most ``sub`` points, the median of
+    those |r| - read from a histogram of BAND_BINS bins over the band (a pass without
+    allocation or selection; the median to 1/BAND_BINS of the band, 0.5 % of sigma for a right
+    threshold) - matched to a Gaussian's truncated at the band. NaN with fewer than 5 in it."""
+    n = fr.U.shape[0]
+    if not band > 0.0:
+        return math.nan
+    step = max(1, n // sub)
+    for j in range(BAND_BINS):
+        hist[j] = 0
+    scale = BAND_BINS / band
+    cnt = _band_hist(fr, prm, scale, step, hist)
+    if cnt < 5:
+        return math.nan
+    want = cnt // 2               # (the order statistic np.partition(a, cnt // 2) picks)
+    below = 0
+    j = 0
+    while below + hist[j] <= want:
+        below += hist[j]
+        j += 1
+    med = (j + (want - below + 0.5) / hist[j]) / scale
+    rho = med / band
+    if rho >= TRUNC_RHO_ASC[-1]:
+        return band / TRUNC_C_ASC[-1]
+    if rho <= TRUNC_RHO_ASC[0]:
+        return rho * band / ABS_NORMAL_Q50
+    return band / np.interp(rho, TRUNC_RHO_ASC, TRUNC_C_ASC)
+
+
+@njit(**_JIT)
+def _setup(opts, thr, P, ws):
+    """The working frame of a fit (:data:`Frame`) over ``ws``, and ``(cx, cz, s, unsorted)``:
+    line and circle relative to the first point; a polynomial centred at the middle of its x
+    range and scaled to [-1, 1] (the end points' x for a profile in x order). ``unsorted``: the
+    descents in x, -1 when a coordinate is not finite."""
+    family = int(opts[O_FAMILY])
+    deg = int(opts[O_DEG])
+    n = P.shape[0]
     cx = P[0, 0]
     cz = P[0, 1]
     s = 1.0
@@ -1129,14 +1388,12 @@ def _run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, spre
         xb = P[n - 1, 0]
         cx = 0.5 * (xa + xb)
         s = 0.5 * (xb - xa)
-    U = wU[:n]
-    Z = wZ[:n]
-    U32 = wU32[:n]
-    Z32 = wZ32[:n]
+    U = ws.U[:n]
+    Z = ws.Z[:n]
+    U32 = ws.U32[:n]
+    Z32 = ws.Z32[:n]
     unsorted = _frame(P, cx, cz, 1.0 / s if s > 1e-9 else 1.0, U, Z, U32, Z32)
-    if unsorted < 0:
-        return NOT_FINITE, out, 0, 0, math.inf, 0, 0, 0
-    if family == FAMILY_POLY and (unsorted > n // 100 or not s > 1e-9):
+    if unsorted >= 0 and family == FAMILY_POLY and (unsorted > n // 100 or not s > 1e-9):
         # (a few clutter points out of x order leave the end points' x a fine centre and scale:
         # |u| may then exceed 1 a little, which costs the normal equations nothing)
         ulo = math.inf
@@ -1147,161 +1404,142 @@ def _run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, spre
         cx = 0.5 * (ulo + uhi)
         s = max(0.5 * (uhi - ulo), 1e-9)
         _frame(P, cx, cz, 1.0 / s, U, Z, U32, Z32)
-    inv_s = 1.0 / s
-    _pf(nxt, pf)
-    m_sub = min(n, PRETEST_POINTS)
-    margin = PRETEST_SIGMAS * math.sqrt(m_sub) * (threshold * threshold if msac else 1.0)
-    order = np.empty(0, np.int64)
-    if spread and unsorted > n // 100:
-        # Spread samples keep their distance in index; on a profile in x order up to a few
-        # clutter points (< 1 %) that is their distance in x, otherwise sample in x order.
-        order = np.argsort(U)
+    refine = opts[O_REFINE] != 0.0
+    steps = int(opts[O_LO_STEPS]) if refine else 0
+    fr = Frame(family, deg, 1.0 / s, U, Z, U32, Z32, thr * thr, opts[O_MSAC] != 0.0, steps,
+               refine)
+    return fr, (cx, cz, s, unsorted)
 
-    best = wbest[:k]
-    cand = wcand[:k]
-    lo = wlo[:k]
-    lo_mask = wmask[:n]
-    idx = widx[:ns]
-    # (Sb: least-squares sums of the best model's inliers; Sl, A, rhs: scratch)
-    _fill(best, 0.0)
-    _seed(rs, seed)
-    t2 = threshold * threshold
-    best_cost = math.inf   # float64 cost of the best model (its mask is in ``mask``)
-    best32 = math.inf      # the same model's float32 cost: what hypotheses are compared with
-    scored = True          # ``mask``, best_cost and best_cnt belong to ``best``
-    best_cnt = 0
-    have = False
-    iters = 0
+
+@njit(**_JIT)
+def _to_working(fr, init, geo, best):
+    """A model in absolute parameters (``init``) into the working frame: ``best``."""
+    cx, cz, s, _ = geo
+    if fr.family == FAMILY_LINE:
+        best[0] = init[0]
+        best[1] = init[1]
+        best[2] = init[2] - init[0] * cx - init[1] * cz
+    elif fr.family == FAMILY_CIRCLE:
+        best[0] = init[0] - cx
+        best[1] = init[1] - cz
+        best[2] = init[2]
+    else:
+        # Taylor shift of sum a_j (x - x0)**j to the variable u, x = cx + s u (Horner on
+        # polynomials in u: multiply by (cx - x0) + s u, add a_j).
+        deg = fr.deg
+        shift = cx - init[deg + 1]
+        for j in range(deg + 1):
+            best[j] = 0.0
+        for j in range(deg, -1, -1):
+            for jj in range(deg, 0, -1):
+                best[jj] = best[jj] * shift + best[jj - 1] * s
+            best[0] = best[0] * shift + init[j]
+        best[0] -= cz
+
+
+@njit(**_JIT)
+def _search(fr, lp, dr, best, cand, mask, st, pre):
+    """The hypothesis loop: draw a minimal sample (from the previous model's inliers in
+    ``mask`` when ``lp.pool_mask``), fit it, pre-test it on the subsample (Hoeffding), score it
+    in float32 (the truncated cost only) and keep it when it beats the best, updating t_max from
+    its inlier ratio, until ``t_max`` hypotheses have been drawn. ``st`` = (iterations, t_max,
+    best32, have, best_cnt) on entry; returns (iterations, t_max, degenerate, best32, have,
+    improved)."""
+    iters, t_max, best32, have, best_cnt = st
+    n = fr.U.shape[0]
+    m_sub = dr.Us.shape[0]
+    k = lp.k
+    no_pool = np.empty(0, np.int64)
     n_degen = 0
-    n_refits = 0
-    t_max = max_trials
-    pool = np.empty(0, np.int64)
-    n_pool = n
-    pool_mask = False      # sample from the inliers of ``mask`` (tracking)
-    steps = lo_steps if refine else 0
-    polished = False
-    if has_init:
-        iters = 1
-        if family == FAMILY_LINE:
-            best[0] = init[0]
-            best[1] = init[1]
-            best[2] = init[2] - init[0] * cx - init[1] * cz
-        elif family == FAMILY_CIRCLE:
-            best[0] = init[0] - cx
-            best[1] = init[1] - cz
-            best[2] = init[2]
-        else:
-            # Taylor shift of sum a_j (x - x0)**j to the variable u, x = cx + s u (Horner on
-            # polynomials in u: multiply by (cx - x0) + s u, add a_j).
-            shift = cx - init[deg + 1]
-            for j in range(k):
-                best[j] = 0.0
-            for j in range(deg, -1, -1):
-                for jj in range(deg, 0, -1):
-                    best[jj] = best[jj] * shift + best[jj - 1] * s
-                best[0] = best[0] * shift + init[j]
-            best[0] -= cz
-        have = True
-        if refine:
-            # A previous section's model is often a few thresholds off: refit on a wide band
-            # first, and keep that when it is not worse than the previous model (so the previous
-            # model's own mask pass is needed only when it wins).
-            best_cost, best_cnt, r = _polish_start(family, U, Z, U32, Z32, deg, inv_s, t2, msac,
-                                                   best, mask, lo, lo_mask, A, rhs, WIDE, Sb, Sl,
-                                                   nxt, pf, steps > 0)
-            n_refits += r
-            best_cost, best_cnt, r = _local_opt(family, U, Z, deg, inv_s, t2, msac, best, mask,
-                                                best_cost, best_cnt, lo, lo_mask, A, rhs, steps,
-                                                Sb, Sl, nxt, pf, family != FAMILY_LINE)
-            n_refits += r
-            polished = True
-        else:
-            best_cost, best_cnt = _score_mask(family, best, deg, inv_s, U, Z, t2, msac, mask, Sb)
-        # What the pool's hypotheses are compared with (in float32: equal to ~1e-7, and a
-        # hypothesis from a minimal sample of the inliers does not come that close).
-        best32 = best_cost
-        if best_cnt >= ns and best_cnt >= MIN_POOL_RATIO * n:
-            # Sample near the (refined) previous model: from its inliers. A sample from this
-            # pool is all-inlier with probability 1, so t_max asks for one more hypothesis, a
-            # check that no better model sits in the pool.
-            pool_mask = True
-            t_max = min(max_trials, iters + 1)
-        else:
-            # The previous model does not describe this section: sample globally, keeping it
-            # as the model to beat.
-            t_max = min(max_trials, iters + _t_max(log1mp, best_cnt / n, ns, max_trials))
-    # An evenly spaced subsample for the pre-test of each hypothesis (see PRETEST_POINTS); not
-    # when sampling from a previous model's inliers (one hypothesis: nothing to save).
-    use_pretest = n >= 4 * m_sub and not pool_mask
-    Us = wUs[: m_sub if use_pretest else 0]
-    Zs = wZs[: m_sub if use_pretest else 0]
-    if use_pretest:
-        for i in range(m_sub):
-            j = (i * n) // m_sub
-            Us[i] = U32[j]
-            Zs[i] = Z32[j]
+    improved = False
     while iters < t_max:
         iters += 1
-        if pool_mask:
-            _draw_inliers(rs, mask, best_cnt, ns, idx, spread)
+        if lp.pool_mask:
+            _draw_inliers(dr.rs, mask, best_cnt, lp.ns, dr.idx, lp.spread)
         else:
-            _draw(rs, n_pool, pool, ns, idx, spread, order)
-        if not _from_sample(family, U, Z, idx, ns, deg, cand, A, rhs) or not _finite_params(cand, k):
+            _draw(dr.rs, n, no_pool, lp.ns, dr.idx, lp.spread, dr.order)
+        if not _from_sample(fr, dr.idx, lp.ns, cand, dr.A, dr.rhs) or not _finite_params(cand, k):
             n_degen += 1
             continue
-        if use_pretest and have:
+        if lp.use_pretest and have:
             # Pre-test (Hoeffding, per-point costs in [0, t**2]): a hypothesis whose cost on the
             # subsample exceeds the best's share by PRETEST_SIGMAS * sqrt(m) * t**2 is worse
             # on all points with probability > 1 - exp(-2 PRETEST_SIGMAS**2) = 1 - 4e-6.
-            cs, _ = _cost32(family, cand, deg, inv_s, Us, Zs, t2, msac)
-            if cs > best32 * (m_sub / n) + margin:
+            cs, _ = _cost32(fr.family, cand, fr.deg, fr.inv_s, dr.Us, dr.Zs, fr.t2, fr.msac)
+            if cs > best32 * (m_sub / n) + lp.margin:
                 continue
-        c, m = _cost32(family, cand, deg, inv_s, U32, Z32, t2, msac)
-        _pf(nxt, pf)
+        c, m = _cost32(fr.family, cand, fr.deg, fr.inv_s, fr.U32, fr.Z32, fr.t2, fr.msac)
+        _pf(pre)
         if not c < best32:
             continue
         # A new best: its float32 inlier count updates t_max. Its mask is written at the end,
         # for the winner only.
         best32 = c
         have = True
+        improved = True
         for j in range(k):
             best[j] = cand[j]
-        polished = False
-        scored = False
-        if not pool_mask:
-            t_max = min(max_trials, _t_max(log1mp, m / n, ns, max_trials))
-    if not have:
-        for i in range(n):
-            mask[i] = False
-        return OK, out, iters, t_max, math.inf, 0, n_degen, n_refits
-    if refine and not polished and not scored and family != FAMILY_LINE:
-        # Final polish, first step (circle, polynomial): from the winner's float32 mask. A
-        # polynomial starts on a wide band: from spread samples it can be a few thresholds off
-        # at the ends (a line or circle winner sits within the noise).
-        best_cost, best_cnt, r = _polish_start(family, U, Z, U32, Z32, deg, inv_s, t2, msac, best,
-                                               mask, lo, lo_mask, A, rhs,
-                                               WIDE if family == FAMILY_POLY else 0.0, Sb, Sl,
-                                               nxt, pf, steps > 0)
-        n_refits += r
-        scored = True
-    if not scored:
-        best_cost, best_cnt = _score_mask(family, best, deg, inv_s, U, Z, t2, msac, mask, Sb)
-    if refine and not polished:
-        # Final polish: the local optimisation's rounds.
-        best_cost, best_cnt, r = _local_opt(family, U, Z, deg, inv_s, t2, msac, best, mask,
-                                            best_cost, best_cnt, lo, lo_mask, A, rhs, steps,
-                                            Sb, Sl, nxt, pf, family != FAMILY_LINE)
-        n_refits += r
-    _pf(nxt, pf)
-    # The inliers' x extent, back in mm, and z at those two points: on a profile in x order
-    # the first and last inliers (found from both ends), otherwise a pass for the extremes.
-    ilo = 0.0
-    ihi = 0.0
-    jlo = 0.0
-    jhi = 0.0
+        if not lp.pool_mask:
+            t_max = min(lp.max_trials, _t_max(lp.log1mp, m / n, lp.ns, lp.max_trials))
+    return iters, t_max, n_degen, best32, have, improved
+
+
+@njit(**_JIT)
+def _warm_start(fr, init, geo, best, mask, ws, pre):
+    """The previous section's model ``init`` (absolute) as the first hypothesis: into the
+    working frame, then (with refinement) a refit on a wide band and the local optimisation, or
+    its mask pass. Returns (cost, inliers, refits)."""
+    _to_working(fr, init, geo, best)
+    ls = LS(ws.lo[: best.shape[0]], ws.lo_mask[: fr.U.shape[0]], ws.A, ws.rhs, ws.Sl)
+    if fr.refine:
+        # A previous section's model is often a few thresholds off: refit on a wide band
+        # first, and keep that when it is not worse than the previous model (so the previous
+        # model's own mask pass is needed only when it wins).
+        cost, cnt, r = _polish_start(fr, best, mask, WIDE, ws.Sb, ls, pre, fr.steps > 0)
+        cost, cnt, r2 = _local_opt(fr, best, mask, (cost, cnt), ws.Sb, ls, pre,
+                                   fr.family != FAMILY_LINE)
+        return cost, cnt, r + r2
+    cost, cnt = _score_mask(fr, best, fr.t2, mask, ws.Sb)
+    return cost, cnt, 0
+
+
+@njit(**_JIT)
+def _final_polish(fr, best, mask, ws, pre):
+    """The polish of a winner from the hypothesis loop: the first step from its float32 mask
+    (circle, polynomial; a polynomial on a wide band - from spread samples it can be a few
+    thresholds off at the ends) or its float64 mask pass (line), then the local optimisation.
+    Returns (cost, inliers, refits)."""
+    ls = LS(ws.lo[: best.shape[0]], ws.lo_mask[: fr.U.shape[0]], ws.A, ws.rhs, ws.Sl)
+    refits = 0
+    if fr.refine and fr.family != FAMILY_LINE:
+        cost, cnt, refits = _polish_start(fr, best, mask,
+                                          WIDE if fr.family == FAMILY_POLY else 0.0, ws.Sb, ls,
+                                          pre, fr.steps > 0)
+    else:
+        cost, cnt = _score_mask(fr, best, fr.t2, mask, ws.Sb)
+    if fr.refine:
+        cost, cnt, r = _local_opt(fr, best, mask, (cost, cnt), ws.Sb, ls, pre,
+                                  fr.family != FAMILY_LINE)
+        refits += r
+    return cost, cnt, refits
+
+
+@njit(**_JIT)
+def _absolute(fr, best, mask, cnt, geo, out):
+    """The result vector ``out`` of :func:`_run`: the model back in absolute parameters, then the
+    inliers' x extent and z at its two ends (on a profile in x order the first and last inliers,
+    otherwise the extremes of a pass), and a circle's arc."""
+    cx, cz, s, unsorted = geo
+    family = fr.family
+    U = fr.U
+    Z = fr.Z
+    n = U.shape[0]
+    k = best.shape[0]
+    nout = k + 1 if family == FAMILY_POLY else k
+    ilo = ihi = jlo = jhi = 0.0
     first = 0
     last = n - 1
-    if best_cnt > 0:
+    if cnt > 0:
         if unsorted == 0:
             while not mask[first]:
                 first += 1
@@ -1320,7 +1558,6 @@ def _run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, spre
         ihi = U[last] * s + cx
         jlo = Z[first] + cz
         jhi = Z[last] + cz
-    _pf(nxt, pf)
     out[nout] = ilo
     out[nout + 1] = ihi
     out[nout + 2] = jlo
@@ -1333,7 +1570,7 @@ def _run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, spre
         out[0] = best[0] + cx
         out[1] = best[1] + cz
         out[2] = best[2]
-        ok, a0, a1 = _arc_ends(U, Z, mask, best[0], best[1], first, last, best_cnt)
+        ok, a0, a1 = _arc_ends(U, Z, mask, best[0], best[1], first, last, cnt)
         out[nout + 4] = 1.0 if ok else 0.0
         out[nout + 5] = a0
         out[nout + 6] = a1
@@ -1341,10 +1578,101 @@ def _run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, spre
         f = 1.0
         for j in range(k):
             out[j] = best[j] * f
-            f *= inv_s
+            f *= fr.inv_s
         out[0] += cz
         out[k] = cx
-    return OK, out, iters, t_max, best_cost, best_cnt, n_degen, n_refits
+
+
+@njit(**_JIT)
+def _run(opts, thr, seed, P, init, mask, pre, ws):
+    """The adaptive MSAC/RANSAC loop on profile points ``P`` at threshold ``thr``.
+
+    ``opts``: the options vector (``O_*``); ``seed``: the sampler's; ``init``: a previous
+    model in absolute parameters (the layout of ``params``; empty: none), scored first and, when
+    it still describes the section, the pool its samples come from; ``mask``: out, the
+    inliers; ``pre``: the next section to prefetch between passes; ``ws``: the working arrays
+    (:func:`_workspace`, for at least N points).
+
+    Returns ``(status, params, iterations, t_max, cost, n_inliers, n_degenerate, n_refits,
+    noise)``: ``params`` the absolute parameters - line ``(a, b, rho)`` with ``a x + b z =
+    rho``; circle ``(xc, zc, r)``; polynomial ``(a_0 .. a_d, x0)`` with ``z = sum a_k (x -
+    x0)**k`` - then the inliers' x extent and z at its two ends ``(xmin, xmax, z(xmin),
+    z(xmax))`` (zeros without inliers; a circle then its arc ``(ok, start, end)``); ``noise``
+    the sigma of the residuals in a band of ``opts[O_BAND]`` thresholds (:func:`_band_noise`).
+    """
+    n = P.shape[0]
+    family = int(opts[O_FAMILY])
+    deg = int(opts[O_DEG])
+    ns = 2 if family == FAMILY_LINE else (3 if family == FAMILY_CIRCLE else deg + 1)
+    k = deg + 1 if family == FAMILY_POLY else 3
+    nout = k + 1 if family == FAMILY_POLY else k
+    out = np.zeros(nout + 4 + (3 if family == FAMILY_CIRCLE else 0))
+    fr, geo = _setup(opts, thr, P, ws)
+    if geo[3] < 0:
+        return NOT_FINITE, out, 0, 0, math.inf, 0, 0, 0, math.nan
+    _pf(pre)
+    max_trials = int(opts[O_MAX_TRIALS])
+    log1mp = opts[O_LOG1MP]
+    spread = opts[O_SPREAD] != 0.0
+    m_sub = min(n, PRETEST_POINTS)
+    order = np.empty(0, np.int64)
+    if spread and geo[3] > n // 100:
+        # Spread samples keep their distance in index; on a profile in x order up to a few
+        # clutter points (< 1 %) that is their distance in x, otherwise sample in x order.
+        order = np.argsort(fr.U)
+    best = ws.best[:k]
+    _fill(best, 0.0)
+    _seed(ws.rs, seed)
+    iters = 0
+    n_refits = 0
+    t_max = max_trials
+    pool_mask = False
+    best_cost = math.inf
+    best_cnt = 0
+    if init.shape[0] > 0:
+        iters = 1
+        best_cost, best_cnt, n_refits = _warm_start(fr, init, geo, best, mask, ws, pre)
+        if best_cnt >= ns and best_cnt >= MIN_POOL_RATIO * n:
+            # Sample near the (refined) previous model: from its inliers. A sample from this
+            # pool is all-inlier with probability 1, so t_max asks for one more hypothesis, a
+            # check that no better model sits in the pool.
+            pool_mask = True
+            t_max = min(max_trials, iters + 1)
+        else:
+            # The previous model does not describe this section: sample globally, keeping it
+            # as the model to beat.
+            t_max = min(max_trials, iters + _t_max(log1mp, best_cnt / n, ns, max_trials))
+    # An evenly spaced subsample for the pre-test of each hypothesis (see PRETEST_POINTS); not
+    # when sampling from a previous model's inliers (one hypothesis: nothing to save).
+    use_pretest = n >= 4 * m_sub and not pool_mask
+    Us = ws.Us[: m_sub if use_pretest else 0]
+    Zs = ws.Zs[: m_sub if use_pretest else 0]
+    if use_pretest:
+        for i in range(m_sub):
+            j = (i * n) // m_sub
+            Us[i] = fr.U32[j]
+            Zs[i] = fr.Z32[j]
+    margin = PRETEST_SIGMAS * math.sqrt(m_sub) * (thr * thr if fr.msac else 1.0)
+    lp = Loop(ns, k, spread, log1mp, max_trials, margin, use_pretest, pool_mask)
+    dr = Draw(ws.rs, ws.idx[:ns], order, Us, Zs, ws.A, ws.rhs)
+    # (what the pool's hypotheses are compared with: the warm start's float64 cost, equal in
+    # float32 to ~1e-7, and a hypothesis from a minimal sample of the inliers does not come
+    # that close)
+    iters, t_max, n_degen, _, have, improved = _search(
+        fr, lp, dr, best, ws.cand[:k], mask, (iters, t_max, best_cost, init.shape[0] > 0,
+                                               best_cnt), pre)
+    if not have:
+        _fill(mask, False)
+        return OK, out, iters, t_max, math.inf, 0, n_degen, n_refits, math.nan
+    if improved:
+        # (otherwise the warm start is the winner, scored and polished already)
+        best_cost, best_cnt, r = _final_polish(fr, best, mask, ws, pre)
+        n_refits += r
+    _pf(pre)
+    _absolute(fr, best, mask, best_cnt, geo, out)
+    _pf(pre)
+    noise = _band_noise(fr, best, opts[O_BAND] * thr, ws.hist, int(opts[O_NOISE_SUB]))
+    return OK, out, iters, t_max, best_cost, best_cnt, n_degen, n_refits, noise
 
 
 @njit(**_JIT)
@@ -1421,107 +1749,147 @@ def _next_section(P3, counts, i):
     return P3[j].reshape(-1)[: 2 * counts[j] if i + 1 < P3.shape[0] else 0]
 
 
-# Status codes of ``run_track`` per profile (besides OK and NOT_FINITE).
+# Status codes of ``fit_sweep`` per profile (besides OK and NOT_FINITE).
 FAILED = 2
 
 
 @njit(**_JIT)
-def run_track(family, P3, counts, deg, threshold, log1mp, max_trials, msac, refine, seeds, spread,
-              lo_steps, accept, min_inl, params_out, cost_out, stats_out, mask_out, init0, have0,
-              ratio0):
+def _store(i, res, cold, params_out, fstats, istats):
+    """Section ``i``'s result (``_fit``'s tuple) into the sweep's outputs."""
+    _copy(params_out[i], res[1])
+    fstats[i, F_THRESHOLD] = res[9]
+    fstats[i, F_COST] = res[4]
+    fstats[i, F_NOISE] = res[8]
+    istats[i, I_ITERS] = res[2]
+    istats[i, I_TMAX] = res[3]
+    istats[i, I_NINL] = res[5]
+    istats[i, I_NDEGEN] = res[6]
+    istats[i, I_NREFITS] = res[7]
+    istats[i, I_COLD] = 1 if cold else 0
+
+
+@njit(**_JIT)
+def fit_sweep(opts, P3, counts, seeds, params_out, fstats, istats, mask_out):
     """Fit a sweep of sections, each starting from the previous section's model (tracking).
 
-    The rules of :class:`deburr_lab.ransac.Tracker`, in one compiled loop: profile ``i`` is
-    ``P3[i, :counts[i]]``; a warm fit (``run`` with the last good model as ``init``, seed
-    ``seeds[i, 0]``) is kept when it succeeds with an inlier ratio >= ``accept`` x the last good
-    one; otherwise a cold fit (seed ``seeds[i, 1]``) runs too and the better score of the
-    successful ones wins. A fit succeeds with at least ``min_inl`` inliers. ``have0``: the sweep
-    continues a tracker whose last good model is ``init0`` (a kernel vector) with inlier ratio
-    ``ratio0``.
+    The rules of :class:`deburr_lab.fit.Tracker`, in one compiled loop: section ``i`` is
+    ``P3[i, :counts[i]]``; a warm fit (the last good model as ``init``, seed ``seeds[i, 0]``)
+    is kept when it succeeds with an inlier ratio >= ``opts[O_ACCEPT]`` x the last good one;
+    otherwise a cold fit (seed ``seeds[i, 1]``) runs too and the better score of the successful
+    ones wins. A fit succeeds with at least ``opts[O_MIN_INL]`` inliers. Each section has its
+    own threshold, ``fstats[i, F_THRESHOLD]`` - NaN: the automatic one, estimated on that
+    section (:func:`_fit_auto`) for its warm and its cold fit. ``opts[O_HAS_INIT]``: the sweep
+    continues a tracker whose last good model is at ``opts[O_INIT:]`` with inlier ratio
+    ``opts[O_RATIO0]``.
 
-    Outputs per profile: ``params_out[i]`` the ``params`` of ``run``; ``cost_out[i]``;
-    ``stats_out[i] = (status, iterations, t_max, n_inliers, n_degenerate, n_refits, cold)``
-    (status OK, NOT_FINITE or FAILED; cold 1 when the cold fit's result was kept or was the only
-    one run); ``mask_out[i, :counts[i]]`` the inliers.
+    Outputs per section: ``params_out[i]`` the ``params`` of :func:`_run`; ``fstats[i]`` the
+    threshold used, the cost and the noise (``F_*``); ``istats[i]`` = (status, iterations,
+    t_max, n_inliers, n_degenerate, n_refits, cold) (``I_*``; status OK, NOT_FINITE or FAILED;
+    cold 1 when the cold fit's result was kept or was the only one run); ``mask_out[i,
+    :counts[i]]`` the inliers.
     """
+    family = int(opts[O_FAMILY])
+    deg = int(opts[O_DEG])
+    accept = opts[O_ACCEPT]
+    min_inl = int(opts[O_MIN_INL])
+    kv = _kernel_len(family, deg)
     n_prof = P3.shape[0]
-    width = params_out.shape[1]
-    prev = np.zeros(width)
-    have_prev = have0
-    prev_ratio = ratio0
-    if have0:
-        prev[: init0.shape[0]] = init0
+    prev = np.zeros(params_out.shape[1])
+    have_prev = opts[O_HAS_INIT] != 0.0
+    prev_ratio = opts[O_RATIO0]
+    if have_prev:
+        for j in range(kv):
+            prev[j] = opts[O_INIT + j]
     m_max = P3.shape[1]
     spare = np.empty(m_max, np.bool_)
     ns = 2 if family == FAMILY_LINE else (3 if family == FAMILY_CIRCLE else deg + 1)
-    pf = np.zeros(1, np.int64)
     ws = _workspace(m_max)
+    none = np.empty(0)
+    solo = Pre(none, np.zeros(1, np.int64))
     for i in range(n_prof):
         n = counts[i]
         P = P3[i, :n]
         mask = mask_out[i, :n]
         _fill(mask, False)
+        thr = fstats[i, F_THRESHOLD]
+        fstats[i, F_COST] = math.inf
+        fstats[i, F_NOISE] = math.nan
         if n < max(ns, min_inl):
-            stats_out[i, 0] = FAILED
+            istats[i, I_STATUS] = FAILED
             continue
         warm_ok = False
         warm_cost = math.inf
         if have_prev:
-            pf[0] = 0
-            st, w, it, tm, c, ni, nd, nr = _run(family, P, deg, threshold, log1mp, max_trials,
-                                                msac, refine, seeds[i, 0], spread, prev, True,
-                                                lo_steps, mask, _next_section(P3, counts, i), pf,
-                                                ws)
-            if st == NOT_FINITE:
-                stats_out[i, 0] = NOT_FINITE
+            pre = Pre(_next_section(P3, counts, i), np.zeros(1, np.int64))
+            res = _fit(opts, thr, seeds[i, 0], P, prev[:kv], mask, pre, ws)
+            if res[0] == NOT_FINITE:
+                istats[i, I_STATUS] = NOT_FINITE
                 continue
-            warm_ok = ni >= min_inl and math.isfinite(c)
-            if warm_ok and ni / n >= accept * prev_ratio:  # (Tracker.fit's test, to the bit)
-                _copy(params_out[i], w)
-                cost_out[i] = c
-                stats_out[i, 0] = OK
-                stats_out[i, 1] = it
-                stats_out[i, 2] = tm
-                stats_out[i, 3] = ni
-                stats_out[i, 4] = nd
-                stats_out[i, 5] = nr
-                stats_out[i, 6] = 0
-                _copy(prev, w)
-                prev_ratio = ni / n
-                continue
+            warm_ok = res[5] >= min_inl and math.isfinite(res[4])
             if warm_ok:
-                warm_cost = c
-                _copy(params_out[i], w)
-                cost_out[i] = c
-                stats_out[i, 0] = OK
-                stats_out[i, 1] = it
-                stats_out[i, 2] = tm
-                stats_out[i, 3] = ni
-                stats_out[i, 4] = nd
-                stats_out[i, 5] = nr
-                stats_out[i, 6] = 0
+                _store(i, res, False, params_out, fstats, istats)
+                istats[i, I_STATUS] = OK
+                warm_cost = res[4]
+                if res[5] / n >= accept * prev_ratio:  # (Tracker.fit's test, to the bit)
+                    _copy(prev, res[1])
+                    prev_ratio = res[5] / n
+                    continue
         cmask = spare[:n]
-        st, w, it, tm, c, ni, nd, nr = run(family, P, deg, threshold, log1mp, max_trials, msac,
-                                           refine, seeds[i, 1], spread, prev, False, lo_steps,
-                                           cmask)
-        if st == NOT_FINITE:
-            stats_out[i, 0] = NOT_FINITE
+        res = _fit(opts, thr, seeds[i, 1], P, none, cmask, solo, ws)
+        if res[0] == NOT_FINITE:
+            istats[i, I_STATUS] = NOT_FINITE
             continue
-        cold_ok = ni >= min_inl and math.isfinite(c)
-        if warm_ok and (not cold_ok or warm_cost <= c):
-            pass  # the warm result (already written) stays
-        else:
+        cold_ok = res[5] >= min_inl and math.isfinite(res[4])
+        if not (warm_ok and (not cold_ok or warm_cost <= res[4])):
             _copy(mask, cmask)
-            _copy(params_out[i], w)
-            cost_out[i] = c
-            stats_out[i, 0] = OK if cold_ok else FAILED
-            stats_out[i, 1] = it
-            stats_out[i, 2] = tm
-            stats_out[i, 3] = ni
-            stats_out[i, 4] = nd
-            stats_out[i, 5] = nr
-            stats_out[i, 6] = 1
-        if stats_out[i, 0] == OK:
+            _store(i, res, True, params_out, fstats, istats)
+            istats[i, I_STATUS] = OK if cold_ok else FAILED
+        if istats[i, I_STATUS] == OK:
             _copy(prev, params_out[i])
-            prev_ratio = stats_out[i, 3] / n
+            prev_ratio = istats[i, I_NINL] / n
             have_prev = True
+
+
+# ------------------------------------------------------------------------- Python entries
+def options(family, deg, threshold, log1mp, max_trials, msac, refine, spread, lo_steps,
+            seed=0, accept=0.0, min_inl=0, init=None, ratio0=0.0):
+    """The options vector of :func:`fit_one` / :func:`fit_sweep` (``O_*`` slots); ``threshold``
+    None or NaN: automatic; ``init``: a model (kernel vector) a sweep continues from."""
+    opts = [float(family), float(deg), math.nan if threshold is None else float(threshold),
+            float(log1mp), float(max_trials), float(bool(msac)), float(bool(refine)),
+            float(bool(spread)), float(lo_steps), float(seed), float(accept), float(min_inl),
+            0.0, float(ratio0), BAND_FACTOR, THRESHOLD_SIGMAS, THRESHOLD_CAP, THRESHOLD_SETTLE,
+            THRESHOLD_FLOOR, float(MAX_THRESHOLD_ROUNDS), float(NOISE_SUBSAMPLE)]
+    opts += [0.0] * (O_SIZE - O_INIT)
+    if init is not None:
+        opts[O_HAS_INIT] = 1.0
+        opts[O_INIT:O_INIT + len(init)] = [float(v) for v in init]
+    return np.array(opts)
+
+
+def run(family, P, deg, threshold, log1mp, max_trials, msac, refine, seed, spread, init, has_init,
+        lo_steps, mask):
+    """The earlier positional entry point (``engine/fast.py`` calls it): :func:`fit_one` with
+    these options, returning ``(status, params, iterations, t_max, cost, n_inliers,
+    n_degenerate, n_refits)``; ``threshold`` None: automatic."""
+    opts = options(family, deg, threshold, log1mp, max_trials, msac, refine, spread, lo_steps,
+                   seed % 2**32)
+    res = fit_one(opts, P, init if has_init else _NO_INIT, mask)
+    return res[:8]
+
+
+def run_track(family, P3, counts, deg, threshold, log1mp, max_trials, msac, refine, seeds, spread,
+              lo_steps, accept, min_inl, params_out, cost_out, stats_out, mask_out, init0, have0,
+              ratio0):
+    """The earlier positional entry point (``engine/fast.py`` calls it): :func:`fit_sweep` at
+    one threshold for every section (None: each section's automatic one), the costs into
+    ``cost_out``."""
+    opts = options(family, deg, threshold, log1mp, max_trials, msac, refine, spread, lo_steps,
+                   accept=accept, min_inl=min_inl, init=init0 if have0 else None, ratio0=ratio0)
+    fstats = np.empty((P3.shape[0], F_SIZE))
+    fstats[:, F_THRESHOLD] = math.nan if threshold is None else float(threshold)
+    fit_sweep(opts, P3, counts, seeds, params_out, fstats, stats_out, mask_out)
+    cost_out[:] = fstats[:, F_COST]
+
+
+_NO_INIT = np.empty(0)

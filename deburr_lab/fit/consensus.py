@@ -27,8 +27,10 @@ from deburr_lab.errors import DataError
 from deburr_lab.fit import _ransac_kernels as K
 from deburr_lab.fit.kernel import KERNEL_FAMILIES, NO_INIT, build_model, kernel_vector
 from deburr_lab.fit.threshold import (
+    MAX_THRESHOLD_ROUNDS,
     THRESHOLD_CAP,
     THRESHOLD_FLOOR,
+    THRESHOLD_SETTLE,
     THRESHOLD_SIGMAS,
     noise_from_differences,
     threshold_from_fit,
@@ -44,15 +46,6 @@ LO_STEPS = 3
 # superellipse hypothesis from six points covers part of the arc, and its inlier band widens
 # refit by refit (3 refits left 3 of 40 seeded profiles > 5 um off the truth, 10 refits none).
 LO_STEPS_NUMPY = 10
-
-# Automatic threshold: rounds of "3 sigmas of the residuals in a band around the model
-# (threshold.threshold_from_fit), refit from the model" after the first guess, until the
-# threshold moves by at most THRESHOLD_SETTLE of itself. A first guess below the noise widens by
-# up to 1 / 0.25 x BAND_FACTOR = 12x a round (real quantised SICK rows: 3 um -> 20-40 um in two),
-# one above it settles in one round.
-MAX_THRESHOLD_ROUNDS = 4
-
-THRESHOLD_SETTLE = 0.25
 
 def max_trials_for(probability, inlier_ratio, sample_size):
     """Number of RANSAC hypotheses needed to draw one all-inlier sample with probability P.
@@ -124,6 +117,11 @@ class RansacResult:
         Degenerate minimal samples skipped.
     refits : int
         Least-squares refits run by the local optimisation.
+    noise : float
+        Noise sigma, mm, from the residuals within a band of 2 thresholds around the model,
+        corrected for the band's truncation (:func:`~deburr_lab.fit.threshold.band_sigma`): not
+        shrunk by a threshold below the real scatter, unlike a MAD of the inliers. NaN when
+        unknown (a failed fit; the numpy families at a given threshold).
     """
 
     model: object
@@ -139,6 +137,7 @@ class RansacResult:
     refits: int = 0
     scoring: str = "msac"
     extra: dict = field(default_factory=dict)
+    noise: float = math.nan
 
     def __bool__(self):
         return bool(self.success)
@@ -165,6 +164,7 @@ class RansacResult:
             "score": float(self.score), "success": bool(self.success), "reason": self.reason,
             "threshold": float(self.threshold), "trials_degenerate": int(self.trials_degenerate),
             "refits": int(self.refits), "scoring": self.scoring,
+            "noise": None if not math.isfinite(self.noise) else float(self.noise),
         }
 
 def model_class(model):
@@ -216,7 +216,7 @@ def ransac(points, model, *, threshold=None, probability=0.99, max_trials=10_000
         Inlier distance, mm (orthogonal). None: automatic - a first guess from the raw points
         (:func:`~deburr_lab.fit.threshold.estimate_threshold`: 3 sigmas from the 10 % quantile of
         second differences), then
-        3 sigmas of the fit's residuals within a band of 3 thresholds around it, corrected for
+        3 sigmas of the fit's residuals within a band of 2 thresholds around it, corrected for
         the band's truncation (:func:`~deburr_lab.fit.threshold.band_sigma`), and a refit, until
         it settles (:func:`auto_threshold_fit`). Never below :data:`THRESHOLD_FLOOR` (3 um).
     probability : float
@@ -257,7 +257,11 @@ def ransac(points, model, *, threshold=None, probability=0.99, max_trials=10_000
     if max_trials < 1:
         raise DataError(None, f"max_trials must be >= 1, got {max_trials}")
     name = model_name(model)
-    n = pts.shape[0]
+    if threshold is None and name in KERNEL_FAMILIES:
+        # (the automatic threshold in the compiled loop: _ransac_kernels._fit_auto)
+        family, deg = KERNEL_FAMILIES[name]
+        return ransac_kernel(pts, name, family, deg, None, probability, max_trials, scoring,
+                             refine, rng, initial, sample, min_inliers)
     if threshold is None:
         if not np.isfinite(pts).all():
             raise DataError(None, "points contain NaN or inf (drop dropouts before fitting)")
@@ -338,7 +342,7 @@ def ransac_kernel(pts, name, family, deg, threshold, probability, max_trials, sc
     ns = 2 if family == 0 else (3 if family == 2 else deg + 1)
     n = pts.shape[0]
     if n < ns:
-        return failure_result(None, n, 0, 0, threshold,
+        return failure_result(None, n, 0, 0, THRESHOLD_FLOOR if threshold is None else threshold,
                         f"too few points ({n} < {ns} needed for a {name} sample)", scoring)
     spread = (family == 1) if sample is None else (sample == "spread")
     if initial is not None:
@@ -352,29 +356,32 @@ def ransac_kernel(pts, name, family, deg, threshold, probability, max_trials, sc
         has_init = False
     seed, _ = rng_seed(rng)
     mask = np.empty(n, np.bool_)
-    status, w, iters, t_max, cost, n_inl, n_degen, n_refits = K.run(
-        family, np.ascontiguousarray(pts), deg, threshold, math.log1p(-probability), max_trials,
-        scoring == "msac", bool(refine), seed, spread, init, has_init, LO_STEPS, mask)
+    need = min_inlier_count(min_inliers, ns)
+    opts = K.options(family, deg, threshold, math.log1p(-probability), max_trials,
+                     scoring == "msac", refine, spread, LO_STEPS, seed, min_inl=need)
+    status, w, iters, t_max, cost, n_inl, n_degen, n_refits, noise, threshold = K.fit_one(
+        opts, np.ascontiguousarray(pts), init if has_init else NO_INIT, mask)
     if status == K.NOT_FINITE:
         raise DataError(None, "points contain NaN or inf (drop dropouts before fitting)")
     if not math.isfinite(cost) or (n_inl == 0 and n_degen >= iters):
         return failure_result(None, n, iters, t_max, threshold, "all samples degenerate", scoring, n_degen)
     fitted = fitted_model(name, family, deg, w, n_inl, pts, mask)
-    need = min_inlier_count(min_inliers, ns)
     if n_inl < need:
         return failure_result(None, n, iters, t_max, threshold,
                         f"too few inliers ({n_inl} < {need})", scoring, n_degen, model=fitted,
                         inliers=mask, n_inliers=n_inl, score=cost, refits=n_refits)
     return _ok_result(fitted, mask, iters, t_max, cost, threshold, n_inl, n_degen, n_refits,
-                      scoring)
+                      scoring, noise)
 
-def _ok_result(model, mask, iters, t_max, cost, threshold, n_inl, n_degen, n_refits, scoring):
+def _ok_result(model, mask, iters, t_max, cost, threshold, n_inl, n_degen, n_refits, scoring,
+               noise=math.nan):
     """A successful :class:`RansacResult`, built without the frozen dataclass's per-field
     ``object.__setattr__`` (2 us, a tenth of a tracked fit): the same instance state."""
     res = object.__new__(RansacResult)
     res.__dict__.update(model=model, inliers=mask, iterations=iters, t_max=t_max, score=cost,
                         success=True, reason=None, threshold=threshold, n_inliers=n_inl,
-                        trials_degenerate=n_degen, refits=n_refits, scoring=scoring, extra={})
+                        trials_degenerate=n_degen, refits=n_refits, scoring=scoring, extra={},
+                        noise=noise)
     return res
 
 def _cost_of(res, t2, msac):

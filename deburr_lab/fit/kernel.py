@@ -54,5 +54,5 @@ def kernel_vector(family, deg, model):
         return np.array([p["xc"], p["zc"], p["r"]])
     return np.array([p[f"a{k}"] for k in range(deg + 1)] + [p["x0"]], dtype=np.float64)
 
-#: ``init`` of a kernel call without a warm start.
-NO_INIT = np.zeros(1)
+#: ``init`` of a kernel call without a warm start (empty: none).
+NO_INIT = np.empty(0)

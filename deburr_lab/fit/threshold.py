@@ -28,27 +28,46 @@ THRESHOLD_FLOOR = 0.003
 THRESHOLD_SIGMAS = 3.0
 
 # The noise is re-estimated from the residuals within BAND_FACTOR x the current threshold of the
-# model: wide enough that a threshold of 1/3 of the real noise still sees +-1 sigma of it (and
-# the truncation correction below recovers sigma), narrow enough that points of another face or a
-# burr's body stay out. 3 x (3 sigma) = 9 sigma: a right threshold loses nothing to truncation.
-BAND_FACTOR = 3.0
+# model: wide enough that a threshold of half the real noise still sees +-1 sigma of it (and the
+# truncation correction below recovers sigma), narrow enough that burr flanks and clutter near
+# the surface stay mostly out (2 x 3 sigma: 0-5 % high with 50 % outliers on the benchmark
+# mix, 3 x: up to 15 %); a right threshold loses nothing to truncation.
+BAND_FACTOR = 2.0
 
 # The q-quantile of |N(0, 1)| is Phi^-1((1 + q) / 2): 0.12566 (q = 0.1), 0.31864 (0.25),
 # 0.67449 (0.5). The first guess takes the 10 % quantile of |second differences|; on quantised
 # heights (real SICK rows: z steps of 4.5 um) that is 0 and the 25 % and then 50 % quantiles
 # stand in.
-_NOISE_QUANTILES = ((0.1, 0.12566134685507402), (0.25, 0.31863936396437514),
-                    (0.5, 0.6744897501960817))
+ABS_NORMAL_Q10 = 0.12566134685507402
+
+ABS_NORMAL_Q25 = 0.31863936396437514
+
+ABS_NORMAL_Q50 = 0.6744897501960817
+
+_NOISE_QUANTILES = ((0.1, ABS_NORMAL_Q10), (0.25, ABS_NORMAL_Q25), (0.5, ABS_NORMAL_Q50))
+
+# Second differences (and residuals, for a band's noise) read from a profile: a strided
+# subsample of at most this many (their 10 % quantile and median are within ~8 % and ~5 % of
+# the noise, and the automatic rule's rounds only need to tell 15 %; the compiled fits read
+# the same subsample).
+NOISE_SUBSAMPLE = 512
+
+# Automatic threshold: rounds of "3 sigmas of the residuals in a band around the model
+# (threshold_from_fit), refit from the model" after the first guess, until the threshold moves
+# by at most THRESHOLD_SETTLE of itself. A first guess below the noise widens by up to
+# 1 / 0.25 x BAND_FACTOR = 8x a round; one above it shrinks to the noise in one or two.
+MAX_THRESHOLD_ROUNDS = 4
+
+THRESHOLD_SETTLE = 0.15
 
 # The automatic threshold stays below THRESHOLD_CAP x sigmas x the noise from the median of
 # |second differences| (which outliers can only raise): residuals spread evenly over the band
 # of a model that does not fit (a line on a curve, one face of a corner) look like noise wider
 # than the band and would widen the threshold until it covers the misfit (0.41 mm on a parabola
-# with 5 um noise; 0.15 mm on a textured real row is noise, and its cap is 0.2 mm).
-THRESHOLD_CAP = 3.0
-
-# Median of |N(0, 1)|: Phi^-1(3/4).
-_ABS_NORMAL_MEDIAN = 0.6744897501960817
+# with 5 um noise). Real textured faces scatter by 2-3x what their second differences say (the
+# texture is correlated over a few pixels: StripGroove's top face, +-0.15 mm around a line, 20
+# um from second differences): 4, not 3, keeps a line on most of such a face.
+THRESHOLD_CAP = 4.0
 
 
 def _truncation_table(c_lo=0.25, c_hi=12.0, size=96):
@@ -73,8 +92,13 @@ def _truncation_table(c_lo=0.25, c_hi=12.0, size=96):
     return rho, c
 
 
-#: rho(c) of :func:`band_sigma` (rho decreasing in c), for np.interp on the reversed arrays.
+#: rho(c) of :func:`band_sigma` (rho decreasing in c), and the same in increasing rho (for
+#: np.interp).
 TRUNC_RHO, TRUNC_C = _truncation_table()
+
+TRUNC_RHO_ASC = np.ascontiguousarray(TRUNC_RHO[::-1])
+
+TRUNC_C_ASC = np.ascontiguousarray(TRUNC_C[::-1])
 
 
 def estimate_threshold(points, sigmas=THRESHOLD_SIGMAS, floor=THRESHOLD_FLOOR):
@@ -123,6 +147,7 @@ def noise_from_differences(points):
     if np.any(x[1:] < x[:-1]):
         z = z[np.argsort(x, kind="stable")]
     d2 = np.abs(z[:-2] - 2.0 * z[1:-1] + z[2:])
+    d2 = d2[:: max(1, d2.shape[0] // NOISE_SUBSAMPLE)]
     m = d2.shape[0] - 1
     ks = [int(q * m) for q, _ in _NOISE_QUANTILES]
     part = np.partition(d2, ks)
@@ -172,17 +197,17 @@ def band_sigma(residuals, band):
     return _sigma_from_ratio(med / band, band)
 
 
+
 def _sigma_from_ratio(rho, band):
-    if rho >= TRUNC_RHO[0]:
-        return band / TRUNC_C[0]
-    if rho <= TRUNC_RHO[-1]:
-        return rho * band / _ABS_NORMAL_MEDIAN
-    c = float(np.interp(rho, TRUNC_RHO[::-1], TRUNC_C[::-1]))
-    return band / c
+    if rho >= TRUNC_RHO_ASC[-1]:
+        return band / TRUNC_C_ASC[-1]
+    if rho <= TRUNC_RHO_ASC[0]:
+        return rho * band / ABS_NORMAL_Q50
+    return band / float(np.interp(rho, TRUNC_RHO_ASC, TRUNC_C_ASC))
 
 
 def threshold_from_fit(model, points, threshold, sigmas=THRESHOLD_SIGMAS,
-                       floor=THRESHOLD_FLOOR, max_points=1000, cap=math.inf):
+                       floor=THRESHOLD_FLOOR, max_points=NOISE_SUBSAMPLE, cap=math.inf):
     """``clip(sigmas * band_sigma(r, BAND_FACTOR * threshold), floor, cap)`` over the residuals
     of ``points`` (a strided subsample of at most ``max_points``: the median of 1,000 residuals
     is within ~4 % of the noise) to ``model``; ``threshold`` itself when the band is empty."""
@@ -252,7 +277,7 @@ def local_noise_scale(points, block=LOCAL_BLOCK, floor=0.0):
         v = d[edges[k]:edges[k + 1]]
         v = v[np.isfinite(v)]
         if v.size:
-            sig[k] = float(np.median(v)) / _ABS_NORMAL_MEDIAN / math.sqrt(1.5)
+            sig[k] = float(np.median(v)) / ABS_NORMAL_Q50 / math.sqrt(1.5)
     if np.isnan(sig).all():
         return np.full(n, max(floor, 0.0))
     sig = np.where(np.isnan(sig), np.nanmedian(sig), sig)

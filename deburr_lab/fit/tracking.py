@@ -21,7 +21,7 @@ from deburr_lab.fit.consensus import (
     model_name,
     ransac,
 )
-from deburr_lab.fit.kernel import KERNEL_FAMILIES, NO_INIT, build_model, kernel_vector
+from deburr_lab.fit.kernel import KERNEL_FAMILIES, build_model, kernel_vector
 from deburr_lab.fit.threshold import THRESHOLD_FLOOR
 
 __all__ = ['Tracker', 'TrackResult', 'track']
@@ -46,8 +46,10 @@ class Tracker:
     accept : float
         Warm result accepted when its inlier ratio >= accept * the previous one.
     **ransac_kw
-        Passed to :func:`ransac`. Without a ``threshold``, the first cold fit's automatic
-        threshold is kept for the following sections (the sensor's noise does not change).
+        Passed to :func:`ransac`. Without a ``threshold``, every section gets its own automatic
+        threshold, for its warm and its cold fit (the noise changes along a scan - matte and
+        shiny areas of a casting - and a threshold carried from another section truncates the
+        inliers and the noise estimate made from them).
 
     Attributes
     ----------
@@ -102,8 +104,6 @@ class Tracker:
         if res and (not cold or res.score <= cold.score):
             cold = res
         if cold:
-            if self.threshold is None:
-                self.threshold = cold.threshold
             self.update(cold)
         return cold
 
@@ -131,7 +131,13 @@ class TrackResult:
     reason : tuple of (str or None)
         Why a section failed.
     threshold : float
-        Inlier distance used, mm.
+        Inlier distance, mm: the one given, or (automatic, per section) the median over the
+        sections that fitted.
+    thresholds : (S,) float
+        Inlier distance used per section, mm.
+    noise : (S,) float
+        Noise sigma per section, mm, from the residuals in a band of 2 thresholds around its
+        model (:func:`~deburr_lab.fit.threshold.band_sigma`; NaN where the fit failed).
     """
 
     family: str
@@ -150,6 +156,8 @@ class TrackResult:
     reason: tuple
     threshold: float
     _kernel: np.ndarray = field(default=None, repr=False)
+    thresholds: np.ndarray = None
+    noise: np.ndarray = None
 
     def __len__(self):
         return int(self.counts.shape[0])
@@ -179,9 +187,11 @@ class TrackResult:
         """Section ``i`` as a :class:`RansacResult` (what :meth:`Tracker.fit` returns)."""
         k = int(self.counts[i])
         mask = self.inliers[i, :k].copy()
+        thr = self.threshold if self.thresholds is None else float(self.thresholds[i])
+        noise = math.nan if self.noise is None else float(self.noise[i])
         fields = dict(iterations=int(self.iterations[i]), t_max=int(self.t_max[i]),
-                      threshold=self.threshold, trials_degenerate=int(self.trials_degenerate[i]),
-                      refits=int(self.refits[i]))
+                      threshold=thr, trials_degenerate=int(self.trials_degenerate[i]),
+                      refits=int(self.refits[i]), noise=noise)
         if not self.success[i]:
             return RansacResult(model=None, inliers=mask, score=float(self.score[i]),
                                 success=False, reason=self.reason[i],
@@ -220,9 +230,12 @@ def track(sections, model, *, threshold=None, counts=None, probability=0.99, max
         Section points (x, z), mm, finite within each section's count.
     model : str
         "line", "poly1".."poly6" or "circle".
-    threshold : float, optional
-        Inlier distance, mm; None: the automatic threshold of :func:`ransac` on the first
-        section, kept for the others.
+    threshold : float or (S,) float array, optional
+        Inlier distance, mm: one for all sections, or one per section (NaN entries: automatic);
+        None: every section's own automatic threshold (:func:`ransac`'s rule, compiled: 3 noise
+        sigmas from second differences, then from the residuals in a band around the model),
+        for its warm and its cold fit - a threshold carried over from another section would
+        truncate the inliers where the noise is larger.
     counts : (S,) int array, optional
         Points per section of an (S, M, 2) array (default: M each); rows beyond are ignored.
     probability, max_trials, scoring, refine, min_inliers :
@@ -234,7 +247,7 @@ def track(sections, model, *, threshold=None, counts=None, probability=0.99, max
     seeds : (S,) or (S, 2) int array, optional
         The sampler's 32-bit seeds per section (warm, cold) instead of a draw from ``rng``; one
         column: the same seed for both, as :class:`Tracker` fits with an int ``rng`` (this is how
-        :func:`deburr_lab.pipeline.process_scan` seeds its profiles).
+        :func:`deburr_lab.engine.process_scan` seeds its profiles).
     initial, initial_ratio : CurveModel and float, optional
         Continue a tracker: the first section starts from ``initial`` (a previous section's
         model) whose inlier ratio was ``initial_ratio`` (None: any warm fit is accepted), as
@@ -243,6 +256,16 @@ def track(sections, model, *, threshold=None, counts=None, probability=0.99, max
     Returns
     -------
     TrackResult
+
+    Examples
+    --------
+    >>> x = np.linspace(0.0, 30.0, 600)
+    >>> gen = np.random.default_rng(0)
+    >>> secs = np.stack([np.column_stack((x, 0.01 * k + gen.normal(0, s, x.size)))
+    ...                  for k, s in enumerate([0.002, 0.002, 0.008, 0.008])])
+    >>> res = track(secs, "line", rng=1)
+    >>> bool(res.success.all()), (res.thresholds[2:] > 2 * res.thresholds[:2]).all()
+    (True, np.True_)
     """
     name = model_name(model)
     if name not in KERNEL_FAMILIES:
@@ -260,51 +283,71 @@ def track(sections, model, *, threshold=None, counts=None, probability=0.99, max
             raise DataError(None, f"counts must be {full.shape[0]} values in [0, {P3.shape[1]}]")
     else:
         counts = full
-    gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
-    if threshold is None:
-        first = next((i for i in range(len(counts)) if counts[i] > 0), None)
-        fit = ransac(P3[first, : counts[first]], name, probability=probability,
-                     max_trials=max_trials, scoring=scoring, refine=refine, rng=gen,
-                     min_inliers=min_inliers) if first is not None else None
-        threshold = fit.threshold if fit else THRESHOLD_FLOOR
-    threshold = float(threshold)
-    if not threshold > 0.0:
-        raise DataError(None, f"threshold must be > 0 mm, got {threshold!r}")
+    n_sec = P3.shape[0]
+    per_section = _section_thresholds(threshold, n_sec)
+    seeds = _section_seeds(rng, seeds, n_sec)
     ns = 2 if family == 0 else (3 if family == 2 else deg + 1)
     need = min_inlier_count(min_inliers, ns)
-    n_sec = P3.shape[0]
-    width = (deg + 2 if family == 1 else 3) + 4 + (3 if family == 2 else 0)
-    kparams = np.full((n_sec, width), np.nan)
-    cost = np.full(n_sec, np.inf)
-    stats = np.zeros((n_sec, 7), dtype=np.int64)
-    stats[:, 0] = K.FAILED
-    mask = np.zeros(P3.shape[:2], dtype=bool)
-    if seeds is None:
-        seeds = gen.integers(0, 2**32, size=(n_sec, 2), dtype=np.int64)
-    else:
-        seeds = np.asarray(seeds, dtype=np.int64) % 2**32
-        if seeds.ndim == 1:
-            seeds = np.column_stack((seeds, seeds))
-        if seeds.shape != (n_sec, 2):
-            raise DataError(None, f"seeds must be ({n_sec},) or ({n_sec}, 2), got {seeds.shape}")
-        seeds = np.ascontiguousarray(seeds)
+    init0 = None
     if initial is not None:
         if getattr(initial, "name", None) != name:
             raise DataError(None, f"initial model is a {getattr(initial, 'name', initial)!r}, "
                                   f"not a {name!r}")
-        init0 = np.ascontiguousarray(kernel_vector(family, deg, initial), dtype=np.float64)
-        ratio0 = 0.0 if initial_ratio is None else float(initial_ratio)
-    else:
-        init0, ratio0 = NO_INIT, 0.0
-    K.run_track(family, P3, counts, deg, threshold, math.log1p(-probability), int(max_trials),
-                scoring == "msac", bool(refine), seeds, family == 1, LO_STEPS, float(accept),
-                need, kparams, cost, stats, mask, init0, initial is not None, ratio0)
-    status = stats[:, 0]
+        init0 = kernel_vector(family, deg, initial)
+    opts = K.options(family, deg, None, math.log1p(-probability), int(max_trials),
+                     scoring == "msac", refine, family == 1, LO_STEPS, accept=float(accept),
+                     min_inl=need, init=init0,
+                     ratio0=0.0 if initial_ratio is None else float(initial_ratio))
+    width = (deg + 2 if family == 1 else 3) + 4 + (3 if family == 2 else 0)
+    kparams = np.full((n_sec, width), np.nan)
+    fstats = np.empty((n_sec, K.F_SIZE))
+    fstats[:, K.F_THRESHOLD] = per_section
+    istats = np.zeros((n_sec, K.I_SIZE), dtype=np.int64)
+    istats[:, K.I_STATUS] = K.FAILED
+    mask = np.zeros(P3.shape[:2], dtype=bool)
+    K.fit_sweep(opts, P3, counts, seeds, kparams, fstats, istats, mask)
+    return _track_result(name, family, deg, kparams, fstats, istats, mask, counts, need,
+                         threshold)
+
+
+def _section_thresholds(threshold, n_sec):
+    """(S,) thresholds from ``track``'s argument (NaN: automatic); DataError for bad ones."""
+    if threshold is None:
+        return np.full(n_sec, np.nan)
+    t = np.asarray(threshold, dtype=np.float64)
+    if t.ndim == 0:
+        t = np.full(n_sec, float(t))
+    if t.shape != (n_sec,):
+        raise DataError(None, f"threshold must be one value or {n_sec} (one per section), got "
+                              f"shape {t.shape}")
+    if not np.all((t > 0.0) | np.isnan(t)):
+        bad = t[~((t > 0.0) | np.isnan(t))][0]
+        raise DataError(None, f"threshold must be > 0 mm, got {float(bad)!r}")
+    return np.ascontiguousarray(t)
+
+
+def _section_seeds(rng, seeds, n_sec):
+    """(S, 2) int64 seeds (warm, cold) from ``seeds`` or one draw of ``rng``."""
+    if seeds is None:
+        gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+        return gen.integers(0, 2**32, size=(n_sec, 2), dtype=np.int64)
+    seeds = np.asarray(seeds, dtype=np.int64) % 2**32
+    if seeds.ndim == 1:
+        seeds = np.column_stack((seeds, seeds))
+    if seeds.shape != (n_sec, 2):
+        raise DataError(None, f"seeds must be ({n_sec},) or ({n_sec}, 2), got {seeds.shape}")
+    return np.ascontiguousarray(seeds)
+
+
+def _track_result(name, family, deg, kparams, fstats, istats, mask, counts, need, threshold):
+    """The :class:`TrackResult` of a sweep's kernel outputs (named parameters per section)."""
+    status = istats[:, K.I_STATUS]
     success = status == K.OK
     reason = tuple(None if s == K.OK else (
         "points contain NaN or inf" if s == K.NOT_FINITE else
-        f"too few inliers ({stats[i, 3]} < {need})") for i, s in enumerate(status))
+        f"too few inliers ({istats[i, K.I_NINL]} < {need})") for i, s in enumerate(status))
     names = model_class(name).param_names
+    n_sec = kparams.shape[0]
     params = np.full((n_sec, len(names)), np.nan)
     ok = success
     if family == 0:
@@ -318,9 +361,17 @@ def track(sections, model, *, threshold=None, counts=None, probability=0.99, max
     else:
         params[ok, 0] = kparams[ok, deg + 1]
         params[ok, 1:] = kparams[ok, : deg + 1]
+    used = fstats[:, K.F_THRESHOLD].copy()
+    noise = np.where(success, fstats[:, K.F_NOISE], np.nan)
+    if threshold is not None and np.ndim(threshold) == 0:
+        summary = float(threshold)
+    else:
+        summary = float(np.median(used[success])) if success.any() else THRESHOLD_FLOOR
     return TrackResult(family=name, params=params, param_names=tuple(names), inliers=mask,
-                       counts=counts, n_inliers=stats[:, 3].copy(), iterations=stats[:, 1].copy(),
-                       t_max=stats[:, 2].copy(), trials_degenerate=stats[:, 4].copy(),
-                       refits=stats[:, 5].copy(), score=cost, success=success,
-                       cold=stats[:, 6].astype(bool), reason=reason, threshold=threshold,
-                       _kernel=kparams)
+                       counts=counts, n_inliers=istats[:, K.I_NINL].copy(),
+                       iterations=istats[:, K.I_ITERS].copy(),
+                       t_max=istats[:, K.I_TMAX].copy(),
+                       trials_degenerate=istats[:, K.I_NDEGEN].copy(),
+                       refits=istats[:, K.I_NREFITS].copy(), score=fstats[:, K.F_COST].copy(),
+                       success=success, cold=istats[:, K.I_COLD].astype(bool), reason=reason,
+                       threshold=summary, _kernel=kparams, thresholds=used, noise=noise)
