@@ -25,13 +25,15 @@ What each kernel computes, in the order :func:`fit_corner` calls them:
   rows, and a fit's inliers on those rows back into a mask over all points;
 - :func:`vertex_test`: the vertex of the two lines, each face's ray from it (direction, the
   share of its points on that side, the nearest point's distance);
-- :func:`refine`: joint refinement - each point to the nearer ray within the threshold, both
-  faces refitted by total least squares, while the two-ray MSAC cost drops - then the final
-  faces' masks and the vertex covariance.
+- :func:`refine`: joint refinement - each point to the nearer ray within the threshold (one
+  pass that also sums each face's moments), both faces refitted by total least squares from
+  those moments, while the two-ray MSAC cost drops - then the final faces' masks and the vertex
+  covariance.
 
 The arithmetic is the oracle's (``tests/oracles/corner_reference.py``) operation by operation
-on the same rows; sums of squares (total least squares, covariance) run sequentially instead of
-numpy's pairwise order (~1e-16 relative). An int ``rng``'s draws come from :func:`pcg64_draws`
+on the same rows; sums of squares (total least squares, covariance) run sequentially, the
+refinement's from one-pass moments about the vertex, instead of numpy's pairwise order after a
+centring pass (~1e-15 relative). An int ``rng``'s draws come from :func:`pcg64_draws`
 (numpy's SeedSequence and PCG64), bit for bit.
 """
 import math
@@ -40,6 +42,11 @@ import numpy as np
 from numba import njit
 
 _JIT = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
+# Passes whose sums only feed a refit, a cost compared with another one or the covariance may
+# be reassociated (vectorised, 4 points per instruction) and use fused multiply-adds; their
+# comparisons against the threshold stay exact.
+_JIT_SUM = dict(cache=True, nogil=True, fastmath={"reassoc", "nsz", "contract"},
+                error_model="numpy")
 
 # Number of points a face's x-span is taken from, and its bounds (the 2 % and 98 % order
 # statistics of those).
@@ -357,57 +364,23 @@ def _canon(a, b, r):
     return math.cos(phi), math.sin(phi), r
 
 
-@njit(**_JIT)
-def _tls(X, Z, M, n):
-    """``(ok, a, b, r)``: the total least squares line of the points of mask ``M`` in closed
-    form - centroid, centred second moments, the direction of the largest spread at half the
-    angle ``atan2(2 sxz, sxx - szz)`` - canonical (:func:`_canon`)."""
-    cnt = 0
-    sx = 0.0
-    sz = 0.0
-    for i in range(n):
-        if M[i]:
-            cnt += 1
-            sx += X[i]
-            sz += Z[i]
-    if cnt < 2:
-        return False, 0.0, 0.0, 0.0
-    cx = sx / cnt
-    cz = sz / cnt
-    sxx = 0.0
-    szz = 0.0
-    sxz = 0.0
-    for i in range(n):
-        if M[i]:
-            qx = X[i] - cx
-            qz = Z[i] - cz
-            sxx += qx * qx
-            szz += qz * qz
-            sxz += qx * qz
-    if not sxx + szz > 0.0:
-        return False, 0.0, 0.0, 0.0
-    alpha = 0.5 * math.atan2(2.0 * sxz, sxx - szz)
-    a = -math.sin(alpha)
-    b = math.cos(alpha)
-    a, b, r = _canon(a, b, a * cx + b * cz)
-    return True, a, b, r
-
-
-@njit(**_JIT)
-def _assign(X, Z, n, g, L, thr, M1, M2):
+@njit(**_JIT_SUM)
+def _assign(X, Z, n, g, L, thr, M1, M2, mom):
     """Each point to the nearer of the two rays from the vertex (``g`` = (vx, vz, u1x, u1z,
     u2x, u2z): vertex and ray directions, lines of ``L``) when within ``thr`` of it, into
     ``M1`` / ``M2`` (ties to ray 1); returns the two-ray MSAC cost ``sum(min(d**2, thr**2))``
     and the two counts. Squared distances (no root): to the line beside a ray, to the vertex
-    behind it."""
+    behind it. ``mom`` (2, 6) receives each face's moments about the vertex (count, sums of
+    x, z, x**2, z**2, x z), from which :func:`_tls_moments` refits it without another pass."""
     t2 = thr * thr
     cost = 0.0
-    c1 = 0
-    c2 = 0
     vx = g[0]
     vz = g[1]
     u1x, u1z, u2x, u2z = g[2], g[3], g[4], g[5]
     a1, b1, a2, b2 = L[L_A1], L[L_B1], L[L_A2], L[L_B2]
+    n1 = n2 = 0
+    x1 = z1 = xx1 = zz1 = xz1 = 0.0
+    x2 = z2 = xx2 = zz2 = xz2 = 0.0
     for i in range(n):
         ex = X[i] - vx
         ez = Z[i] - vz
@@ -422,18 +395,67 @@ def _assign(X, Z, n, g, L, thr, M1, M2):
         f2 = inl & (q2 < q1)
         M1[i] = f1
         M2[i] = f2
-        c1 += f1
-        c2 += f2
         cost += d if inl else t2
-    return cost, c1, c2
+        w1 = 1.0 if f1 else 0.0
+        w2 = 1.0 if f2 else 0.0
+        n1 += f1
+        n2 += f2
+        x1 += w1 * ex
+        z1 += w1 * ez
+        xx1 += w1 * (ex * ex)
+        zz1 += w1 * (ez * ez)
+        xz1 += w1 * (ex * ez)
+        x2 += w2 * ex
+        z2 += w2 * ez
+        xx2 += w2 * (ex * ex)
+        zz2 += w2 * (ez * ez)
+        xz2 += w2 * (ex * ez)
+    mom[0, 0], mom[0, 1], mom[0, 2], mom[0, 3], mom[0, 4], mom[0, 5] = n1, x1, z1, xx1, zz1, xz1
+    mom[1, 0], mom[1, 1], mom[1, 2], mom[1, 3], mom[1, 4], mom[1, 5] = n2, x2, z2, xx2, zz2, xz2
+    return cost, n1, n2
+
+
+@njit(**_JIT)
+def _tls_moments(mom, k, vx, vz):
+    """``(ok, a, b, r, cx, cz)``: the total least squares line of face ``k`` from its moments
+    about the vertex ``(vx, vz)`` (:func:`_assign`) - the centroid, the centred second moments,
+    the direction of the largest spread at half the angle ``atan2(2 sxz, sxx - szz)`` -
+    canonical (:func:`_canon`), and the centroid."""
+    cnt = mom[k, 0]
+    if cnt < 2:
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0
+    mx = mom[k, 1] / cnt
+    mz = mom[k, 2] / cnt
+    sxx = mom[k, 3] - cnt * mx * mx
+    szz = mom[k, 4] - cnt * mz * mz
+    sxz = mom[k, 5] - cnt * mx * mz
+    if not sxx + szz > 0.0:
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0
+    alpha = 0.5 * math.atan2(2.0 * sxz, sxx - szz)
+    a = -math.sin(alpha)
+    b = math.cos(alpha)
+    cx = vx + mx
+    cz = vz + mz
+    a, b, r = _canon(a, b, a * cx + b * cz)
+    return True, a, b, r, cx, cz
+
+
+@njit(**_JIT)
+def _toward(a, b, cx, cz, vx, vz):
+    """Direction of the ray from ``(vx, vz)`` along the line with unit normal ``(a, b)``
+    towards the point ``(cx, cz)`` (a face's centroid)."""
+    t = (cx - vx) * b + (cz - vz) * -a
+    side = 1.0 if t >= 0.0 else -1.0
+    return side * b, side * -a
 
 
 @njit(**_JIT)
 def refine(F, B, L, S, rounds):
     """The accepted corner (lines ``L``, vertex and rays in ``S``) refined jointly: the points
-    to the nearer ray (:func:`_assign`), both faces refitted (:func:`_tls`) and the new vertex
-    and rays kept while the two-ray cost drops, at most ``rounds`` times and until the faces'
-    point counts move by at most max(2, 0.2 %); then the final masks in
+    to the nearer ray (:func:`_assign`, one pass that also sums each face's moments), both
+    faces refitted from those moments (:func:`_tls_moments`), the new vertex and the rays
+    towards each face's centroid kept while the two-ray cost drops, at most ``rounds`` times
+    and until the faces' point counts move by at most max(2, 0.2 %); then the final masks in
     ``B[B_M1]``, ``B[B_M2]``, lines in ``L``, vertex, rays and covariance in ``S``. ``rounds``
     0: the masks of the corner as it is."""
     n = int(S[S_N])
@@ -451,24 +473,26 @@ def refine(F, B, L, S, rounds):
     M2 = B[B_M2]
     T1 = B[B_TMP]
     T2 = B[B_CAND]
-    cost, c1, c2 = _assign(X, Z, n, g, L, thr, M1, M2)
+    mom = np.empty((2, 6))
+    tmom = np.empty((2, 6))
+    cost, c1, c2 = _assign(X, Z, n, g, L, thr, M1, M2, mom)
     cand = np.empty(L_SIZE)
     w = np.empty(6)
     kept = 0
     for _ in range(rounds):
         if c1 < 2 or c2 < 2:
             break
-        ok1, cand[L_A1], cand[L_B1], cand[L_R1] = _tls(X, Z, M1, n)
-        ok2, cand[L_A2], cand[L_B2], cand[L_R2] = _tls(X, Z, M2, n)
+        ok1, cand[L_A1], cand[L_B1], cand[L_R1], cx1, cz1 = _tls_moments(mom, 0, g[0], g[1])
+        ok2, cand[L_A2], cand[L_B2], cand[L_R2], cx2, cz2 = _tls_moments(mom, 1, g[0], g[1])
         if not (ok1 and ok2):
             break
         ok, w[0], w[1] = _vertex(cand[L_A1], cand[L_B1], cand[L_R1], cand[L_A2], cand[L_B2],
                                  cand[L_R2])
         if not ok:
             break
-        w[2], w[3], _, _ = _ray(X, Z, M1, n, cand[L_A1], cand[L_B1], w[0], w[1])
-        w[4], w[5], _, _ = _ray(X, Z, M2, n, cand[L_A2], cand[L_B2], w[0], w[1])
-        c, k1, k2 = _assign(X, Z, n, w, cand, thr, T1, T2)
+        w[2], w[3] = _toward(cand[L_A1], cand[L_B1], cx1, cz1, w[0], w[1])
+        w[4], w[5] = _toward(cand[L_A2], cand[L_B2], cx2, cz2, w[0], w[1])
+        c, k1, k2 = _assign(X, Z, n, w, cand, thr, T1, T2, tmom)
         if not c < cost:
             break
         settled = abs(k1 - c1) + abs(k2 - c2) <= max(2, (k1 + k2) // 500)
@@ -477,6 +501,9 @@ def refine(F, B, L, S, rounds):
             L[j] = cand[j]
         for j in range(6):
             g[j] = w[j]
+        for j in range(2):
+            for q in range(6):
+                mom[j, q] = tmom[j, q]
         for i in range(n):
             M1[i] = T1[i]
             M2[i] = T2[i]
@@ -495,7 +522,7 @@ def refine(F, B, L, S, rounds):
     _covariance(X, Z, M1, M2, n, L, S)
 
 
-@njit(**_JIT)
+@njit(**_JIT_SUM)
 def _face_var(X, Z, M, n, a, b, vx, vz):
     """Variance of a TLS face's offset at the vertex: ``s**2 (1/k + u**2 / S_tt)`` with ``s**2``
     the residual variance about the face's centroid (k - 2 dof), ``u`` the vertex's distance

@@ -467,8 +467,8 @@ def _faces(ctx, pts, fit1, max_gap, n_cand, min_face, fallback, nominal):
         fit1 = _full_fit(again, B[CK.B_CAND, :n].copy())
         B[CK.B_IN1, :n] = fit1.inliers
         ctx.set_line(0, fit1.model)
-    l1 = fit1.model
-    CK.span_of(w.F, B, CK.B_IN1, S)
+        CK.span_of(w.F, B, CK.B_IN1, S)
+    # (S holds face A's x-span: from its top test, or from the line refitted after it)
     cl, cr = CK.sides(w.F, B, S)
     order = ((CK.B_RIGHT, cr), (CK.B_LEFT, cl)) if cr > cl else ((CK.B_LEFT, cl),
                                                                   (CK.B_RIGHT, cr))

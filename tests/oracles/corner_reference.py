@@ -179,6 +179,17 @@ def _assign(pts, v, u1, u2, l1, l2, thr):
     return cost, m1, m2
 
 
+def _toward(line, pts, v):
+    """Direction of the ray from ``v`` along ``line`` towards the centroid of ``pts`` (its
+    face's points after an assignment: all on that side but for the noise at the vertex)."""
+    a, b, _ = _abr(line)
+    dx, dz = b, -a
+    n = pts.shape[0]
+    t = (float(np.sum(pts[:, 0])) / n - v[0]) * dx + (float(np.sum(pts[:, 1])) / n - v[1]) * dz
+    side = 1.0 if t >= 0.0 else -1.0
+    return (side * dx, side * dz)
+
+
 def _refine(pts, l1, l2, v, u1, u2, thr, rounds):
     """Joint refinement of the two faces (step 4): returns ``(l1, l2, v, u1, u2, m1, m2)``.
     A round is kept when it lowers the two-ray cost; the rounds end once the faces' point
@@ -197,8 +208,8 @@ def _refine(pts, l1, l2, v, u1, u2, thr, rounds):
         w = _vertex(g1, g2)
         if w is None:
             break
-        w1, _, _ = _ray(g1, take_rows(pts, m1), w)
-        w2, _, _ = _ray(g2, take_rows(pts, m2), w)
+        w1 = _toward(g1, take_rows(pts, m1), w)
+        w2 = _toward(g2, take_rows(pts, m2), w)
         c, n1, n2 = _assign(pts, w, w1, w2, g1, g2, thr)
         if not c < cost:
             break
