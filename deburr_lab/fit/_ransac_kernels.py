@@ -46,9 +46,9 @@ from numba import types as nb_types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-# (The automatic threshold's constants reach the kernels through the options vector, read at
-# run time; the Gaussian quantiles and the truncation table are fixed numbers, frozen into the
-# compiled code.)
+# (The automatic threshold's and the degeneracy test's constants reach the kernels through the
+# options vector, read at run time; the Gaussian quantiles and the truncation table are fixed
+# numbers, frozen into the compiled code.)
 from deburr_lab.fit.threshold import (
     ABS_NORMAL_Q10,
     ABS_NORMAL_Q25,
@@ -63,6 +63,7 @@ from deburr_lab.fit.threshold import (
     TRUNC_C_ASC,
     TRUNC_RHO_ASC,
 )
+from deburr_lab.models.conic import DEGENERATE_RADIUS_FACTOR, DEGENERATE_SIDE
 
 FAMILY_LINE = 0
 FAMILY_POLY = 1
@@ -1100,8 +1101,10 @@ Work = namedtuple("Work",
                   "U Z U32 Z32 lo_mask Us Zs best cand lo Sb Sl A rhs idx rs spare buf hist")
 #: What the hypothesis loop of one fit reads and does not change: sample size, parameter
 #: count, spread samples, log(1 - P), the cap on hypotheses, the pre-test's margin, whether it
-#: runs, and whether samples come from a previous model's inliers.
-Loop = namedtuple("Loop", "ns k spread log1mp max_trials margin use_pretest pool_mask")
+#: runs, whether samples come from a previous model's inliers, and a circle's bounds (largest
+#: radius; the x - in the working frame - its extent must reach on either side).
+Loop = namedtuple("Loop",
+                  "ns k spread log1mp max_trials margin use_pretest pool_mask rmax ulo uhi")
 #: The sampler and the minimal solver: the sampler's state, a sample's indices, the x order of
 #: an unsorted profile (or empty), the pre-test subsample, the solver's matrix and right-hand
 #: side.
@@ -1130,7 +1133,9 @@ O_SETTLE = 17
 O_FLOOR = 18
 O_ROUNDS = 19
 O_NOISE_SUB = 20
-O_INIT = 21        # up to MAX_DEGREE + 2 values: a model in absolute parameters
+O_DEG_RADIUS = 21  # a degenerate circle (models.conic): radius factor, share beside on a side
+O_DEG_SIDE = 22
+O_INIT = 23        # up to MAX_DEGREE + 2 values: a model in absolute parameters
 O_SIZE = O_INIT + MAX_DEGREE + 2
 
 # Bins of the histogram the band's median is read from (_band_noise).
@@ -1372,6 +1377,42 @@ def _band_noise(fr, prm, band, hist, sub):
 
 
 @njit(**_JIT)
+def _degenerate_circle(prm, lp):
+    """A degenerate circle (``models.Circle.degeneracy``) in the working frame: its radius
+    dwarfs the profile, or it does not span the profile's x (points beside it would get
+    distances to its far side)."""
+    return prm[2] > lp.rmax or prm[0] - prm[2] > lp.ulo or prm[0] + prm[2] < lp.uhi
+
+
+@njit(**_JIT)
+def _circle_bounds(fr, opts):
+    """``(rmax, ulo, uhi)``: a circle hypothesis is degenerate with a radius above ``rmax``
+    (``opts[O_DEG_RADIUS]`` x the diagonal of the points' bounding box) or an x-extent that
+    leaves more than ``opts[O_DEG_SIDE]`` of the points beside it on either side (its extent
+    must reach the working x ``ulo`` and ``uhi``, those order statistics)."""
+    U = fr.U
+    Z = fr.Z
+    n = U.shape[0]
+    ulo_x = math.inf
+    uhi_x = -math.inf
+    zlo = math.inf
+    zhi = -math.inf
+    for i in range(n):
+        ulo_x = min(ulo_x, U[i])
+        uhi_x = max(uhi_x, U[i])
+        zlo = min(zlo, Z[i])
+        zhi = max(zhi, Z[i])
+    rmax = opts[O_DEG_RADIUS] * math.hypot(uhi_x - ulo_x, zhi - zlo)
+    k = int(opts[O_DEG_SIDE] * n)
+    if k == 0:
+        return rmax, ulo_x, uhi_x
+    a = np.partition(U, k)
+    ulo = a[k]
+    b = np.partition(U, n - 1 - k)
+    return rmax, ulo, b[n - 1 - k]
+
+
+@njit(**_JIT)
 def _setup(opts, thr, P, ws):
     """The working frame of a fit (:data:`Frame`) over ``ws``, and ``(cx, cz, s, unsorted)``:
     line and circle relative to the first point; a polynomial centred at the middle of its x
@@ -1459,6 +1500,9 @@ def _search(fr, lp, dr, best, cand, mask, st, pre):
         else:
             _draw(dr.rs, n, no_pool, lp.ns, dr.idx, lp.spread, dr.order)
         if not _from_sample(fr, dr.idx, lp.ns, cand, dr.A, dr.rhs) or not _finite_params(cand, k):
+            n_degen += 1
+            continue
+        if fr.family == FAMILY_CIRCLE and _degenerate_circle(cand, lp):
             n_degen += 1
             continue
         if lp.use_pretest and have:
@@ -1653,7 +1697,8 @@ def _run(opts, thr, seed, P, init, mask, pre, ws):
             Us[i] = fr.U32[j]
             Zs[i] = fr.Z32[j]
     margin = PRETEST_SIGMAS * math.sqrt(m_sub) * (thr * thr if fr.msac else 1.0)
-    lp = Loop(ns, k, spread, log1mp, max_trials, margin, use_pretest, pool_mask)
+    rmax, ulo, uhi = _circle_bounds(fr, opts) if family == FAMILY_CIRCLE else (0.0, 0.0, 0.0)
+    lp = Loop(ns, k, spread, log1mp, max_trials, margin, use_pretest, pool_mask, rmax, ulo, uhi)
     dr = Draw(ws.rs, ws.idx[:ns], order, Us, Zs, ws.A, ws.rhs)
     # (what the pool's hypotheses are compared with: the warm start's float64 cost, equal in
     # float32 to ~1e-7, and a hypothesis from a minimal sample of the inliers does not come
@@ -1664,10 +1709,19 @@ def _run(opts, thr, seed, P, init, mask, pre, ws):
     if not have:
         _fill(mask, False)
         return OK, out, iters, t_max, math.inf, 0, n_degen, n_refits, math.nan
+    winner = best.copy()
     if improved:
         # (otherwise the warm start is the winner, scored and polished already)
         best_cost, best_cnt, r = _final_polish(fr, best, mask, ws, pre)
         n_refits += r
+    if family == FAMILY_CIRCLE and _degenerate_circle(best, lp):
+        # The polish (or a previous section's model) left the sound circles: back to the
+        # hypothesis loop's winner, unpolished, or no model at all.
+        if not (improved and not _degenerate_circle(winner, lp)):
+            _fill(mask, False)
+            return OK, out, iters, t_max, math.inf, 0, n_degen, n_refits, math.nan
+        _copy(best, winner)
+        best_cost, best_cnt = _score_mask(fr, best, fr.t2, mask, ws.Sb)
     _pf(pre)
     _absolute(fr, best, mask, best_cnt, geo, out)
     _pf(pre)
@@ -1859,7 +1913,8 @@ def options(family, deg, threshold, log1mp, max_trials, msac, refine, spread, lo
             float(log1mp), float(max_trials), float(bool(msac)), float(bool(refine)),
             float(bool(spread)), float(lo_steps), float(seed), float(accept), float(min_inl),
             0.0, float(ratio0), BAND_FACTOR, THRESHOLD_SIGMAS, THRESHOLD_CAP, THRESHOLD_SETTLE,
-            THRESHOLD_FLOOR, float(MAX_THRESHOLD_ROUNDS), float(NOISE_SUBSAMPLE)]
+            THRESHOLD_FLOOR, float(MAX_THRESHOLD_ROUNDS), float(NOISE_SUBSAMPLE),
+            DEGENERATE_RADIUS_FACTOR, DEGENERATE_SIDE]
     opts += [0.0] * (O_SIZE - O_INIT)
     if init is not None:
         opts[O_HAS_INIT] = 1.0

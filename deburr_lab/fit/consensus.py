@@ -373,6 +373,13 @@ def ransac_kernel(pts, name, family, deg, threshold, probability, max_trials, sc
     return _ok_result(fitted, mask, iters, t_max, cost, threshold, n_inl, n_degen, n_refits,
                       scoring, noise)
 
+def degeneracy_of(model, points):
+    """``model.degeneracy(points)`` for models that have the test (closed curves: a sliver, a
+    radius that dwarfs the points, a curve that does not span them), else None."""
+    test = getattr(model, "degeneracy", None)
+    return test(points) if test is not None else None
+
+
 def _ok_result(model, mask, iters, t_max, cost, threshold, n_inl, n_degen, n_refits, scoring,
                noise=math.nan):
     """A successful :class:`RansacResult`, built without the frozen dataclass's per-field
@@ -422,7 +429,7 @@ def _ransac_numpy(pts, cls, threshold, probability, max_trials, scoring, refine,
             if mask.sum() < ns:
                 break
             cand = cls.from_estimate(pts[mask])
-            if not cand:
+            if not cand or degeneracy_of(cand, pts):
                 break
             n_refits += 1
             c, m = _cost_of(np.asarray(cand.residuals(pts), float), t2, msac)
@@ -453,7 +460,9 @@ def _ransac_numpy(pts, cls, threshold, probability, max_trials, scoring, refine,
         hyps = []
         for row in idx:
             h = cls.from_sample(pts[row])
-            hyps.append(h if h else None)
+            # (degenerate hypotheses - a sliver of an ellipse along a flat face, a curve that
+            # does not span the profile - are skipped like degenerate samples)
+            hyps.append(h if h and not degeneracy_of(h, pts) else None)
         ok = [h for h in hyps if h is not None]
         if ok:
             res = np.stack([np.asarray(h.residuals(pts), float) for h in ok])

@@ -31,11 +31,79 @@ ELLIPSE_ROOT_ITER = 60     # safeguarded Newton steps of Eberly's ellipse distan
                            # data): converges in 5-16; bisection alone would reach 2**-60.
 ELLIPSE_ROOT_RTOL = 1e-13  # relative step that ends it: 1e-13 of a unit ellipse, 2 pm at 20 mm.
 
+# Degenerate closed curves (issue 13 req. 4; ClosedCurve.degeneracy). A near-flat face fitted by
+# an ellipse came out a = 24 mm, b = 0.07 mm (ratio 340): its ends curl back within 0.1 mm of
+# the face, so points below the face past them get positive ("outside") distances.
+DEGENERATE_AXIS_RATIO = 100.0   # longer / shorter semi-axis above this: a sliver, not a section
+DEGENERATE_RADIUS_FACTOR = 1000.0  # a semi-axis above this x the points' extent: its sagitta over
+                                   # the points is < 1/8000 of their extent (1.3 um over 10 mm),
+                                   # a line within the noise
+DEGENERATE_SIDE = 0.025         # more than this share of the points beside the curve's x-extent
+                                # on one side: the curve does not span them (a sensor sees a
+                                # closed curve's upper arc only between its extreme x)
+
 # ----------------------------------------------------------------------------------------------
 class ClosedCurve(CurveModel):
-    """Helpers of closed curves (circle, ellipse, superellipse): evaluation over an x range."""
+    """Helpers of closed curves (circle, ellipse, superellipse): evaluation over an x range,
+    the degeneracy test."""
 
     arc = None   # (theta_start, theta_end) of the fitted points, for evaluate()
+
+    def _semi_axes(self):
+        """(longer, shorter) semi-axis, mm."""
+        raise NotImplementedError
+
+    def _x_extent(self):
+        """(xmin, xmax) of the whole closed curve, mm."""
+        raise NotImplementedError
+
+    def degeneracy(self, points):
+        """Why this curve cannot stand for the profile ``points``, or None when it can.
+
+        - axis ratio > :data:`DEGENERATE_AXIS_RATIO` (a sliver: its ends curl back within a
+          fraction of a millimetre of the points);
+        - a semi-axis > :data:`DEGENERATE_RADIUS_FACTOR` x the diagonal of the points' bounding
+          box (the points are as good as straight);
+        - more than :data:`DEGENERATE_SIDE` of the points beside the curve's x-extent on one
+          side (the curve does not span them: points past its ends get distances to its far
+          side).
+
+        Parameters
+        ----------
+        points : (N, 2) float array
+            The profile (or the points the curve is to describe), mm.
+
+        Returns
+        -------
+        str or None
+
+        Examples
+        --------
+        >>> Ellipse(0.0, 0.0, 24.0, 0.07, 0.0).degeneracy(np.array([[-20.0, 0.07], [20.0, 0.07]]))
+        'axis ratio 343 > 100'
+        >>> Circle(0.0, 0.0, 10.0).degeneracy(np.array([[-25.0, 0.0], [-5.0, 9.0], [5.0, 9.0]]))
+        'does not span the points: 33 % of them beside its x-extent [-10, 10] mm'
+        >>> print(Circle(0.0, 0.0, 10.0).degeneracy(np.array([[-5.0, 8.7], [5.0, 8.7]])))
+        None
+        """
+        pts = as_points(points)
+        big, small = self._semi_axes()
+        if not small > 0 or big / small > DEGENERATE_AXIS_RATIO:
+            ratio = math.inf if not small > 0 else big / small
+            return f"axis ratio {ratio:.0f} > {DEGENERATE_AXIS_RATIO:.0f}"
+        if pts.shape[0] == 0:
+            return None
+        extent = float(math.hypot(*np.ptp(pts, axis=0)))
+        if big > DEGENERATE_RADIUS_FACTOR * extent:
+            return (f"semi-axis {big:.4g} mm > {DEGENERATE_RADIUS_FACTOR:.0f} x the points' "
+                    f"extent ({extent:.3g} mm)")
+        lo, hi = self._x_extent()
+        n = pts.shape[0]
+        beside = max(np.count_nonzero(pts[:, 0] < lo), np.count_nonzero(pts[:, 0] > hi)) / n
+        if beside > DEGENERATE_SIDE:
+            return (f"does not span the points: {100 * beside:.0f} % of them beside its x-extent "
+                    f"[{lo:.3g}, {hi:.3g}] mm")
+        return None
 
     def _param_points(self, t):
         raise NotImplementedError
@@ -170,6 +238,12 @@ class Circle(ClosedCurve):
 
     def _angle_of(self, pts):
         return np.arctan2(pts[:, 1] - self.zc, pts[:, 0] - self.xc)
+
+    def _semi_axes(self):
+        return self.r, self.r
+
+    def _x_extent(self):
+        return self.xc - self.r, self.xc + self.r
 
     def _param_points(self, t):
         return np.column_stack([self.xc + self.r * np.cos(t), self.zc + self.r * np.sin(t)])
@@ -414,6 +488,15 @@ class Ellipse(ClosedCurve):
     def _angle_of(self, pts):
         u, v = self._frame(pts)
         return np.arctan2(v / self.b, u / self.a)
+
+    def _semi_axes(self):
+        return max(self.a, self.b), min(self.a, self.b)
+
+    def _x_extent(self):
+        # x of the rotated ellipse: xc + a cos t cos(theta) - b sin t sin(theta), whose
+        # amplitude is hypot(a cos(theta), b sin(theta))
+        half = math.hypot(self.a * math.cos(self.theta), self.b * math.sin(self.theta))
+        return self.xc - half, self.xc + half
 
     def _param_points(self, t):
         return self._to_world(self.a * np.cos(t), self.b * np.sin(t))

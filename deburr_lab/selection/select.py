@@ -192,6 +192,13 @@ def _select(points, candidates, r2_threshold, noise, rule, alpha, noise_factor, 
         if not model:
             rows.append(_empty_row(cls.name, cls.n_params, f"fit failed: {model.message}"))
             continue
+        degenerate = getattr(model, "degeneracy", None)
+        why_degenerate = degenerate(pts) if degenerate is not None else None
+        if why_degenerate:
+            # (a sliver ellipse along a flat face fits as well as a line and calls points below
+            # the face, past its ends, burrs: issue 13 req. 4)
+            rows.append(_empty_row(cls.name, cls.n_params, f"degenerate: {why_degenerate}"))
+            continue
         res = model.residuals(pts)
         tests = residual_tests(res, positions=pos, noise=noise_eff, alpha=alpha,
                                exact=EXACT_RTOL * extent)
