@@ -54,6 +54,7 @@ from deburr_lab.fit.threshold import (
     ABS_NORMAL_Q25,
     ABS_NORMAL_Q50,
     BAND_FACTOR,
+    FIRST_ROUND_TRIALS,
     MAX_THRESHOLD_ROUNDS,
     NOISE_SUBSAMPLE,
     THRESHOLD_CAP,
@@ -1135,7 +1136,8 @@ O_ROUNDS = 19
 O_NOISE_SUB = 20
 O_DEG_RADIUS = 21  # a degenerate circle (models.conic): radius factor, share beside on a side
 O_DEG_SIDE = 22
-O_INIT = 23        # up to MAX_DEGREE + 2 values: a model in absolute parameters
+O_FIRST_TRIALS = 23  # the automatic threshold's first round: at most this many hypotheses
+O_INIT = 24        # up to MAX_DEGREE + 2 values: a model in absolute parameters
 O_SIZE = O_INIT + MAX_DEGREE + 2
 
 # Bins of the histogram the band's median is read from (_band_noise).
@@ -1202,7 +1204,8 @@ def _ok(res, min_inl):
 @njit(**_JIT)
 def _fit_auto(opts, seed, P, init, mask, pre, ws):
     """The automatic threshold (``fit.consensus.auto_threshold_fit``, compiled): a first guess
-    of 3 noise sigmas from second differences (:func:`_noise_d2`), the fit, then rounds of "3
+    of 3 noise sigmas from second differences (:func:`_noise_d2`), a fit with at most
+    ``opts[O_FIRST_TRIALS]`` hypotheses, then rounds of "3
     sigmas of the residuals within a band of a few thresholds around the model, corrected for
     the band's truncation (:func:`_band_noise`); refit from the model" until the threshold
     settles - never above a cap from the median-based noise of the second differences, never
@@ -1216,7 +1219,12 @@ def _fit_auto(opts, seed, P, init, mask, pre, ws):
     t = max(sigmas * sq, floor)
     cap = max(opts[O_CAP] * sigmas * smed, t)
     min_inl = int(opts[O_MIN_INL])
-    res = _run(opts, t, seed, P, init, mask, pre, ws)
+    # The first round only has to place the band: its hypotheses are capped (a first guess
+    # below the noise leaves few inliers, and a 7-point sample's t_max reached the 10,000 cap,
+    # 5-10 ms, on textured real rows); a round that moves the threshold then runs in full.
+    first = opts.copy()
+    first[O_MAX_TRIALS] = min(opts[O_MAX_TRIALS], opts[O_FIRST_TRIALS])
+    res = _run(first, t, seed, P, init, mask, pre, ws)
     n = P.shape[0]
     for r in range(int(opts[O_ROUNDS])):
         if not _ok(res, min_inl):
@@ -1914,7 +1922,7 @@ def options(family, deg, threshold, log1mp, max_trials, msac, refine, spread, lo
             float(bool(spread)), float(lo_steps), float(seed), float(accept), float(min_inl),
             0.0, float(ratio0), BAND_FACTOR, THRESHOLD_SIGMAS, THRESHOLD_CAP, THRESHOLD_SETTLE,
             THRESHOLD_FLOOR, float(MAX_THRESHOLD_ROUNDS), float(NOISE_SUBSAMPLE),
-            DEGENERATE_RADIUS_FACTOR, DEGENERATE_SIDE]
+            DEGENERATE_RADIUS_FACTOR, DEGENERATE_SIDE, float(FIRST_ROUND_TRIALS)]
     opts += [0.0] * (O_SIZE - O_INIT)
     if init is not None:
         opts[O_HAS_INIT] = 1.0

@@ -27,6 +27,7 @@ from deburr_lab.errors import DataError
 from deburr_lab.fit import _ransac_kernels as K
 from deburr_lab.fit.kernel import KERNEL_FAMILIES, NO_INIT, build_model, kernel_vector
 from deburr_lab.fit.threshold import (
+    FIRST_ROUND_TRIALS,
     MAX_THRESHOLD_ROUNDS,
     THRESHOLD_CAP,
     THRESHOLD_FLOOR,
@@ -214,8 +215,8 @@ def ransac(points, model, *, threshold=None, probability=0.99, max_trials=10_000
         A name of :data:`deburr_lab.models.MODELS` ("line", "poly4", "circle", "ellipse", ...) or a class.
     threshold : float, optional
         Inlier distance, mm (orthogonal). None: automatic - a first guess from the raw points
-        (:func:`~deburr_lab.fit.threshold.estimate_threshold`: 3 sigmas from the 10 % quantile of
-        second differences), then
+        (:func:`~deburr_lab.fit.threshold.estimate_threshold`: 3 sigmas from the 10 % quantile
+        of second differences), then
         3 sigmas of the fit's residuals within a band of 2 thresholds around it, corrected for
         the band's truncation (:func:`~deburr_lab.fit.threshold.band_sigma`), and a refit, until
         it settles (:func:`auto_threshold_fit`). Never below :data:`THRESHOLD_FLOOR` (3 um).
@@ -283,7 +284,8 @@ def ransac(points, model, *, threshold=None, probability=0.99, max_trials=10_000
 
 def auto_threshold_fit(pts, model, gen, initial, kw, first_guess=None):
     """:func:`ransac` with the automatic threshold: a first guess (``first_guess`` or
-    :func:`estimate_threshold`), then rounds of :func:`threshold_from_fit` (three sigmas of the
+    :func:`estimate_threshold`) and a fit of at most FIRST_ROUND_TRIALS hypotheses, then rounds
+    of :func:`threshold_from_fit` (three sigmas of the
     residuals within a band around the model, corrected for the band's truncation) and a refit
     from the model, while the threshold moves by more than THRESHOLD_SETTLE of itself.
 
@@ -297,7 +299,8 @@ def auto_threshold_fit(pts, model, gen, initial, kw, first_guess=None):
     t = (max(THRESHOLD_SIGMAS * sigma_q, THRESHOLD_FLOOR) if first_guess is None
          else float(first_guess))
     cap = max(THRESHOLD_CAP * THRESHOLD_SIGMAS * sigma_med, t)
-    fit = ransac(pts, model, threshold=t, rng=gen, initial=initial, **kw)
+    first = dict(kw, max_trials=min(kw["max_trials"], FIRST_ROUND_TRIALS))
+    fit = ransac(pts, model, threshold=t, rng=gen, initial=initial, **first)
     for _ in range(MAX_THRESHOLD_ROUNDS):
         if not fit:
             return fit

@@ -60,6 +60,11 @@ MAX_THRESHOLD_ROUNDS = 4
 
 THRESHOLD_SETTLE = 0.15
 
+# The first round only has to place the band: at most this many hypotheses (a first guess below
+# the noise leaves few inliers and a 7-point sample's t_max at the 10,000 cap: 5-10 ms on real
+# textured rows); a round that then moves the threshold runs in full.
+FIRST_ROUND_TRIALS = 1000
+
 # The automatic threshold stays below THRESHOLD_CAP x sigmas x the noise from the median of
 # |second differences| (which outliers can only raise): residuals spread evenly over the band
 # of a model that does not fit (a line on a curve, one face of a corner) look like noise wider

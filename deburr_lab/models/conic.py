@@ -31,6 +31,25 @@ ELLIPSE_ROOT_ITER = 60     # safeguarded Newton steps of Eberly's ellipse distan
                            # data): converges in 5-16; bisection alone would reach 2**-60.
 ELLIPSE_ROOT_RTOL = 1e-13  # relative step that ends it: 1e-13 of a unit ellipse, 2 pm at 20 mm.
 
+# Gauss-Newton steps of a circle's geometric refinement: 3-6 on circular data; on points that
+# are no circle (a candidate in model selection) it creeps towards a line for all 50 of
+# GN_MAX_ITER (2 ms on a real row), and 20 leave it just as rejected.
+CIRCLE_MAX_ITER = 20
+
+# Refinement steps from a direct fit that is a sliver already (axis ratio above half the
+# degenerate one): it only creeps along the degenerate valley (20 steps on StripGroove's rows,
+# 4.5 ms, to end at ratios of 200-270), and 5 say where it goes.
+ELLIPSE_SLIVER_ITER = 5
+
+SUPER_FOOT_ITER = 60       # safeguarded Newton steps of a superellipse foot point: 3-6 from the
+
+                           # point's own coordinate; bisection alone would reach 2**-60.
+SUPER_FOOT_XTOL = 1e-14    # ... ending when a step is below 1e-14 of the semi-axis (0.3 pm at 30 mm).
+
+SUPER_DEEP = 0.1           # a point with |u/a|^p + |v/b|^p < 1 - SUPER_DEEP is deep inside: its
+
+SUPER_SCAN = 16            # foot is bracketed by a scan of each piece at SUPER_SCAN + 1 points.
+
 # Degenerate closed curves (issue 13 req. 4; ClosedCurve.degeneracy). A near-flat face fitted by
 # an ellipse came out a = 24 mm, b = 0.07 mm (ratio 340): its ends curl back within 0.1 mm of
 # the face, so points below the face past them get positive ("outside") distances.
@@ -41,6 +60,153 @@ DEGENERATE_RADIUS_FACTOR = 1000.0  # a semi-axis above this x the points' extent
 DEGENERATE_SIDE = 0.025         # more than this share of the points beside the curve's x-extent
                                 # on one side: the curve does not span them (a sensor sees a
                                 # closed curve's upper arc only between its extreme x)
+
+# --- closed-curve distances (compiled with numba on first use) ---------------------------------
+# The superellipse |u/a|^p + |v/b|^p = 1 (p = 2: the ellipse), used by Ellipse and Superellipse.
+def _super_kernel_py(pts, xc, zc, a, b, theta, p, want_jac, res, foot, nrm, jac):
+    """Signed distances of ``pts`` to a superellipse, with foot points, outward unit normals (world)
+    and, when ``want_jac``, the Jacobian ``d res / d(xc, zc, a, b, theta, p)``; fills the outputs.
+
+    Each quadrant of the curve is split where its slope is -1 into a top piece, the graph
+    ``v = b (1 - (u/a)^p)^(1/p)`` over ``u``, and a side piece, the same graph with u and v (and a
+    and b) swapped; on each piece ``|slope| <= 1``, so the foot parameter is well conditioned.
+    A point is folded into the first quadrant (the nearest point of a symmetric convex curve lies
+    in the point's own quadrant); on each piece a safeguarded Newton iteration (bisection when a
+    step leaves the bracket) finds the zero of the squared distance's derivative, starting from
+    the point's own coordinate; the nearer of the two pieces' feet is the foot point. The sign
+    (positive outside) comes from the implicit function. The Jacobian uses the envelope theorem:
+    pose derivatives are ``-n . dC``, shape derivatives the curve's normal displacement
+    ``dF/dq / |grad F|`` at the foot (``F = |u/a|^p + |v/b|^p - 1``).
+    """
+    c, s = math.cos(theta), math.sin(theta)
+    if p > 1.0 + 1e-9:
+        lr = min(max(math.log(b / a) / (p - 1.0), -60.0), 60.0)
+    else:                                  # p = 1 (a rhombus): one piece covers the quadrant
+        lr = -60.0 if b < a else 60.0
+    e = p * lr
+    l1p = e + math.log1p(math.exp(-e)) if e > 0.0 else math.log1p(math.exp(e))
+    ls = -l1p / p                          # split point: (u/a, v/b) = (exp(ls), exp(ls + lr))
+    ends = (a * math.exp(ls), b * math.exp(ls + lr))
+    for i in range(pts.shape[0]):
+        dx, dz = pts[i, 0] - xc, pts[i, 1] - zc
+        u, v = dx * c + dz * s, -dx * s + dz * c
+        qu, qv = abs(u), abs(v)
+        best = math.inf
+        fu = fv = nu = nv = 0.0
+        # deep inside, the squared distance along a piece may have several minima: a coarse scan
+        # picks the bracket; elsewhere it has one and the point's own coordinate is the seed
+        deep = (qu / a) ** p + (qv / b) ** p < 1.0 - SUPER_DEEP
+        for k in range(2):
+            if k == 0:
+                X, Y, A, B, lo, hi = qu, qv, a, b, 0.0, ends[0]
+            else:
+                X, Y, A, B, lo, hi = qv, qu, b, a, 0.0, ends[1]
+            iterate = True
+            if deep:
+                jbest, dbest = 0, math.inf
+                for j in range(SUPER_SCAN + 1):
+                    x = hi * j / SUPER_SCAN
+                    r = x / A
+                    h = max(1.0 - r ** p, 0.0)
+                    dj = (x - X) ** 2 + (B * h ** (1.0 / p) - Y) ** 2
+                    if dj < dbest:
+                        jbest, dbest = j, dj
+                step = hi / SUPER_SCAN
+                x, lo, hi = step * jbest, step * max(jbest - 1, 0), step * min(jbest + 1, SUPER_SCAN)
+            else:
+                # the far end first: when the squared distance still falls there, the foot lies
+                # on the other piece (or at the split point) and this piece needs no iteration
+                x = hi
+                r = x / A
+                rp1 = r ** (p - 1.0)
+                h = max(1.0 - rp1 * r, 1e-300)
+                hq = h ** (1.0 / p)
+                g = B * hq
+                g1 = -B / A * rp1 * hq / h
+                iterate = (x - X) + (g - Y) * g1 > 0.0
+                if iterate:
+                    x = min(max(X, lo), hi)
+            if iterate:
+                for _ in range(SUPER_FOOT_ITER):
+                    r = x / A
+                    rp1 = r ** (p - 1.0)
+                    h = max(1.0 - rp1 * r, 1e-300)
+                    hq = h ** (1.0 / p)
+                    g = B * hq
+                    g1 = -B / A * rp1 * hq / h
+                    d1 = (x - X) + (g - Y) * g1
+                    if d1 < 0.0:
+                        lo = x
+                    else:
+                        hi = x
+                    g2 = -B * (p - 1.0) / (A * A) * r ** (p - 2.0) * hq / (h * h)
+                    d2 = 1.0 + g1 * g1 + (g - Y) * g2
+                    xn = 0.5 * (lo + hi)
+                    if d2 > 0.0 and d2 < math.inf:
+                        xt = x - d1 / d2
+                        if lo <= xt <= hi:
+                            xn = xt
+                    if abs(xn - x) <= SUPER_FOOT_XTOL * A or hi - lo <= SUPER_FOOT_XTOL * A:
+                        break              # x, g, g1 agree to within the (tiny) last step
+                    x = xn
+            d = (x - X) ** 2 + (g - Y) ** 2
+            if d < best:
+                best = d
+                if k == 0:
+                    fu, fv, nu, nv = x, g, -g1, 1.0
+                else:
+                    fu, fv, nu, nv = g, x, 1.0, -g1
+        ln = math.sqrt(nu * nu + nv * nv)
+        nu, nv = nu / ln, nv / ln
+        dist = math.sqrt(best)
+        # the foot is the nearest point of a convex curve: the point is outside iff it lies on
+        # the outward normal's side
+        res[i] = dist if (qu - fu) * nu + (qv - fv) * nv >= 0.0 else -dist
+        ra, rb = fu / a, fv / b            # first quadrant, before the signs are restored
+        if u < 0.0:
+            fu, nu = -fu, -nu
+        if v < 0.0:
+            fv, nv = -fv, -nv
+        nx, nz = nu * c - nv * s, nu * s + nv * c
+        foot[i, 0], foot[i, 1] = xc + fu * c - fv * s, zc + fu * s + fv * c
+        nrm[i, 0], nrm[i, 1] = nx, nz
+        if want_jac:
+            jac[i, 0] = -nx
+            jac[i, 1] = -nz
+            jac[i, 4] = nu * fv - nv * fu      # rotating the curve moves the foot by (-fv, fu)
+            wa, wb = ra ** p, rb ** p
+            ga, gb = ra ** (p - 1.0) / a, rb ** (p - 1.0) / b
+            gn = math.sqrt(ga * ga + gb * gb)
+            if gn > 0.0 and gn < math.inf:
+                la = wa * math.log(ra) if ra > 0.0 else 0.0
+                lb = wb * math.log(rb) if rb > 0.0 else 0.0
+                jac[i, 2] = -wa / (a * gn)
+                jac[i, 3] = -wb / (b * gn)
+                jac[i, 5] = (la + lb) / (p * gn)
+            else:
+                jac[i, 2] = jac[i, 3] = jac[i, 5] = 0.0
+
+_SUPER_KERNEL = []
+
+def _super_kernel():
+    """The compiled :func:`_super_kernel_py` (numba, cached on disk; compiled on first use)."""
+    if not _SUPER_KERNEL:
+        from numba import njit
+
+        _SUPER_KERNEL.append(njit(cache=True, nogil=True, error_model="numpy")(_super_kernel_py))
+    return _SUPER_KERNEL[0]
+
+def closed_curve_eval(pts, xc, zc, a, b, theta, p, want_jac):
+    """``(res, foot, normal, jac)`` of ``(N, 2)`` points and the superellipse ``xc, zc, a, b,
+    theta, p`` (``p = 2``: an ellipse): signed distances (positive outside), foot points, outward
+    unit normals and, with ``want_jac``, the (N, 6) Jacobian of the distances
+    (:func:`_super_kernel_py`, compiled)."""
+    n = pts.shape[0]
+    res, foot, nrm = np.empty(n), np.empty((n, 2)), np.empty((n, 2))
+    jac = np.empty((n if want_jac else 0, 6))
+    _super_kernel()(np.ascontiguousarray(pts, dtype=np.float64), float(xc), float(zc), float(a),
+                    float(b), float(theta), float(p), bool(want_jac), res, foot, nrm, jac)
+    return res, foot, nrm, jac
 
 # ----------------------------------------------------------------------------------------------
 class ClosedCurve(CurveModel):
@@ -230,7 +396,7 @@ class Circle(ClosedCurve):
         if not r2 > 0 or math.sqrt(r2) > MAX_RADIUS_FACTOR:
             return EstimateFailure("collinear points (radius too large)")
         p = np.array([c[0], c[1], math.sqrt(r2)])
-        p = gauss_newton(lambda pp: _circle_res_jac(q, pp), p, sw)
+        p = gauss_newton(lambda pp: _circle_res_jac(q, pp), p, sw, max_iter=CIRCLE_MAX_ITER)
         if p is None or not p[2] > 0 or p[2] > MAX_RADIUS_FACTOR:
             return EstimateFailure("geometric refinement failed (points nearly collinear)")
         cc = centre + scale * p[:2]
@@ -428,7 +594,11 @@ class Ellipse(ClosedCurve):
         if isinstance(model, EstimateFailure):
             return model
         p = np.array([model.xc, model.zc, model.a, model.b, model.theta])
-        p = gauss_newton(lambda pp: _ellipse_res_jac(q, pp), p, sw, max_iter=ELLIPSE_MAX_ITER,
+        # A direct fit that is a sliver already (half the degenerate axis ratio) only creeps
+        # along the degenerate valley in its refinement: a few steps say where it goes.
+        sliver = max(p[2], p[3]) > 0.5 * DEGENERATE_AXIS_RATIO * min(p[2], p[3])
+        steps = ELLIPSE_SLIVER_ITER if sliver else ELLIPSE_MAX_ITER
+        p = gauss_newton(lambda pp: _ellipse_res_jac(q, pp), p, sw, max_iter=steps,
                           project=lambda pp: np.r_[pp[:2], np.abs(pp[2:4]), pp[4]])
         if p is None or min(p[2], p[3]) <= 0 or max(p[2], p[3]) > MAX_RADIUS_FACTOR:
             return EstimateFailure("geometric refinement failed (degenerate ellipse)")
@@ -465,25 +635,23 @@ class Ellipse(ClosedCurve):
         g = np.hypot(gu, gv)
         return gu / g, gv / g
 
+    def _eval(self, pts):
+        """(res, foot, normal): the compiled closed-curve kernel at p = 2 (exact foot points,
+        ~20x the vectorised numpy form :func:`_ellipse_foot` on a few hundred points)."""
+        res, foot, nrm, _ = closed_curve_eval(pts, self.xc, self.zc, self.a, self.b, self.theta,
+                                              2.0, False)
+        return res, foot, nrm
+
     def residuals(self, points):
         """``(N,)`` signed orthogonal distance, positive outside."""
-        pts = as_points(points)
-        u, v, fu, fv = self._foot(pts)
-        nu, nv = self._normal_frame(fu, fv)
-        return (u - fu) * nu + (v - fv) * nv
+        return self._eval(as_points(points))[0]
 
     def project(self, points):
-        pts = as_points(points)
-        _, _, fu, fv = self._foot(pts)
-        return self._to_world(fu, fv)
+        return self._eval(as_points(points))[1]
 
     def normal(self, points):
         """``(N, 2)`` outward unit normal at the foot point."""
-        pts = as_points(points)
-        _, _, fu, fv = self._foot(pts)
-        nu, nv = self._normal_frame(fu, fv)
-        c, s = math.cos(self.theta), math.sin(self.theta)
-        return np.column_stack([nu * c - nv * s, nu * s + nv * c])
+        return self._eval(as_points(points))[2]
 
     def _angle_of(self, pts):
         u, v = self._frame(pts)
@@ -527,6 +695,19 @@ def conic_to_ellipse(conic, centre, scale):
     return Ellipse._canonical(cc[0], cc[1], ax[0] * scale, ax[1] * scale, theta)
 
 def _ellipse_res_jac(q, p):
+    """Distances of the normalised points ``q`` to the ellipse ``p = (xc, zc, a, b, theta)``
+    and their Jacobian (the compiled kernel at p = 2; the envelope theorem, see
+    :func:`_ellipse_res_jac_numpy` for the same in numpy)."""
+    xc, zc, a, b, th = p
+    res, _, _, jac = closed_curve_eval(q, xc, zc, abs(a), abs(b), th, 2.0, True)
+    jac = jac[:, :5]
+    jac[:, 2] *= 1.0 if a >= 0 else -1.0
+    jac[:, 3] *= 1.0 if b >= 0 else -1.0
+    return res, jac
+
+
+def _ellipse_res_jac_numpy(q, p):
+    """:func:`_ellipse_res_jac` from :func:`_ellipse_foot` in numpy (the reference form)."""
     xc, zc, a, b, th = p
     e = Ellipse(xc, zc, abs(a), abs(b), th)
     e.theta = th                          # keep the unwrapped angle for a smooth Jacobian

@@ -1,5 +1,5 @@
 """The paper's square-ellipse, ``|u/a|**p + |v/b|**p = 1`` (p = 2: the ellipse), with exact distances
-(compiled foot-point solver) and robust starts for its fits.
+(the compiled foot-point solver of models.conic) and robust starts for its fits.
 """
 from __future__ import annotations
 
@@ -18,19 +18,10 @@ from deburr_lab.models.base import (
     point_weights,
     wrap_angle,
 )
-from deburr_lab.models.conic import ClosedCurve, conic_to_ellipse
+from deburr_lab.models.conic import ClosedCurve, closed_curve_eval, conic_to_ellipse
 
 __all__ = ['Superellipse']
 
-
-SUPER_FOOT_ITER = 60       # safeguarded Newton steps of a superellipse foot point: 3-6 from the
-
-                           # point's own coordinate; bisection alone would reach 2**-60.
-SUPER_FOOT_XTOL = 1e-14    # ... ending when a step is below 1e-14 of the semi-axis (0.3 pm at 30 mm).
-
-SUPER_DEEP = 0.1           # a point with |u/a|^p + |v/b|^p < 1 - SUPER_DEEP is deep inside: its
-
-SUPER_SCAN = 16            # foot is bracketed by a scan of each piece at SUPER_SCAN + 1 points.
 
 SUPER_SAMPLE_NFEV = 40     # MINPACK evaluations of a six-point superellipse hypothesis.
 
@@ -54,140 +45,6 @@ SUPER_POOR_FACTOR = 2.0    # a coarse fit whose RMS distance exceeds this times 
 
                            # (their noise) is poor: the next start is tried.
 SUPER_P_BOUNDS = (1.0, 12.0)  # superellipse exponents: convex shapes, up to nearly a rectangle.
-
-# --- superellipse distances (compiled with numba on first use) ----------------------------------
-def _super_kernel_py(pts, xc, zc, a, b, theta, p, want_jac, res, foot, nrm, jac):
-    """Signed distances of ``pts`` to a superellipse, with foot points, outward unit normals (world)
-    and, when ``want_jac``, the Jacobian ``d res / d(xc, zc, a, b, theta, p)``; fills the outputs.
-
-    Each quadrant of the curve is split where its slope is -1 into a top piece, the graph
-    ``v = b (1 - (u/a)^p)^(1/p)`` over ``u``, and a side piece, the same graph with u and v (and a
-    and b) swapped; on each piece ``|slope| <= 1``, so the foot parameter is well conditioned.
-    A point is folded into the first quadrant (the nearest point of a symmetric convex curve lies
-    in the point's own quadrant); on each piece a safeguarded Newton iteration (bisection when a
-    step leaves the bracket) finds the zero of the squared distance's derivative, starting from
-    the point's own coordinate; the nearer of the two pieces' feet is the foot point. The sign
-    (positive outside) comes from the implicit function. The Jacobian uses the envelope theorem:
-    pose derivatives are ``-n . dC``, shape derivatives the curve's normal displacement
-    ``dF/dq / |grad F|`` at the foot (``F = |u/a|^p + |v/b|^p - 1``).
-    """
-    c, s = math.cos(theta), math.sin(theta)
-    if p > 1.0 + 1e-9:
-        lr = min(max(math.log(b / a) / (p - 1.0), -60.0), 60.0)
-    else:                                  # p = 1 (a rhombus): one piece covers the quadrant
-        lr = -60.0 if b < a else 60.0
-    e = p * lr
-    l1p = e + math.log1p(math.exp(-e)) if e > 0.0 else math.log1p(math.exp(e))
-    ls = -l1p / p                          # split point: (u/a, v/b) = (exp(ls), exp(ls + lr))
-    ends = (a * math.exp(ls), b * math.exp(ls + lr))
-    for i in range(pts.shape[0]):
-        dx, dz = pts[i, 0] - xc, pts[i, 1] - zc
-        u, v = dx * c + dz * s, -dx * s + dz * c
-        qu, qv = abs(u), abs(v)
-        best = math.inf
-        fu = fv = nu = nv = 0.0
-        # deep inside, the squared distance along a piece may have several minima: a coarse scan
-        # picks the bracket; elsewhere it has one and the point's own coordinate is the seed
-        deep = (qu / a) ** p + (qv / b) ** p < 1.0 - SUPER_DEEP
-        for k in range(2):
-            if k == 0:
-                X, Y, A, B, lo, hi = qu, qv, a, b, 0.0, ends[0]
-            else:
-                X, Y, A, B, lo, hi = qv, qu, b, a, 0.0, ends[1]
-            iterate = True
-            if deep:
-                jbest, dbest = 0, math.inf
-                for j in range(SUPER_SCAN + 1):
-                    x = hi * j / SUPER_SCAN
-                    r = x / A
-                    h = max(1.0 - r ** p, 0.0)
-                    dj = (x - X) ** 2 + (B * h ** (1.0 / p) - Y) ** 2
-                    if dj < dbest:
-                        jbest, dbest = j, dj
-                step = hi / SUPER_SCAN
-                x, lo, hi = step * jbest, step * max(jbest - 1, 0), step * min(jbest + 1, SUPER_SCAN)
-            else:
-                # the far end first: when the squared distance still falls there, the foot lies
-                # on the other piece (or at the split point) and this piece needs no iteration
-                x = hi
-                r = x / A
-                rp1 = r ** (p - 1.0)
-                h = max(1.0 - rp1 * r, 1e-300)
-                hq = h ** (1.0 / p)
-                g = B * hq
-                g1 = -B / A * rp1 * hq / h
-                iterate = (x - X) + (g - Y) * g1 > 0.0
-                if iterate:
-                    x = min(max(X, lo), hi)
-            if iterate:
-                for _ in range(SUPER_FOOT_ITER):
-                    r = x / A
-                    rp1 = r ** (p - 1.0)
-                    h = max(1.0 - rp1 * r, 1e-300)
-                    hq = h ** (1.0 / p)
-                    g = B * hq
-                    g1 = -B / A * rp1 * hq / h
-                    d1 = (x - X) + (g - Y) * g1
-                    if d1 < 0.0:
-                        lo = x
-                    else:
-                        hi = x
-                    g2 = -B * (p - 1.0) / (A * A) * r ** (p - 2.0) * hq / (h * h)
-                    d2 = 1.0 + g1 * g1 + (g - Y) * g2
-                    xn = 0.5 * (lo + hi)
-                    if d2 > 0.0 and d2 < math.inf:
-                        xt = x - d1 / d2
-                        if lo <= xt <= hi:
-                            xn = xt
-                    if abs(xn - x) <= SUPER_FOOT_XTOL * A or hi - lo <= SUPER_FOOT_XTOL * A:
-                        break              # x, g, g1 agree to within the (tiny) last step
-                    x = xn
-            d = (x - X) ** 2 + (g - Y) ** 2
-            if d < best:
-                best = d
-                if k == 0:
-                    fu, fv, nu, nv = x, g, -g1, 1.0
-                else:
-                    fu, fv, nu, nv = g, x, 1.0, -g1
-        ln = math.sqrt(nu * nu + nv * nv)
-        nu, nv = nu / ln, nv / ln
-        dist = math.sqrt(best)
-        # the foot is the nearest point of a convex curve: the point is outside iff it lies on
-        # the outward normal's side
-        res[i] = dist if (qu - fu) * nu + (qv - fv) * nv >= 0.0 else -dist
-        ra, rb = fu / a, fv / b            # first quadrant, before the signs are restored
-        if u < 0.0:
-            fu, nu = -fu, -nu
-        if v < 0.0:
-            fv, nv = -fv, -nv
-        nx, nz = nu * c - nv * s, nu * s + nv * c
-        foot[i, 0], foot[i, 1] = xc + fu * c - fv * s, zc + fu * s + fv * c
-        nrm[i, 0], nrm[i, 1] = nx, nz
-        if want_jac:
-            jac[i, 0] = -nx
-            jac[i, 1] = -nz
-            jac[i, 4] = nu * fv - nv * fu      # rotating the curve moves the foot by (-fv, fu)
-            wa, wb = ra ** p, rb ** p
-            ga, gb = ra ** (p - 1.0) / a, rb ** (p - 1.0) / b
-            gn = math.sqrt(ga * ga + gb * gb)
-            if gn > 0.0 and gn < math.inf:
-                la = wa * math.log(ra) if ra > 0.0 else 0.0
-                lb = wb * math.log(rb) if rb > 0.0 else 0.0
-                jac[i, 2] = -wa / (a * gn)
-                jac[i, 3] = -wb / (b * gn)
-                jac[i, 5] = (la + lb) / (p * gn)
-            else:
-                jac[i, 2] = jac[i, 3] = jac[i, 5] = 0.0
-
-_SUPER_KERNEL = []
-
-def _super_kernel():
-    """The compiled :func:`_super_kernel_py` (numba, cached on disk; compiled on first use)."""
-    if not _SUPER_KERNEL:
-        from numba import njit
-
-        _SUPER_KERNEL.append(njit(cache=True, nogil=True, error_model="numpy")(_super_kernel_py))
-    return _SUPER_KERNEL[0]
 
 # ----------------------------------------------------------------------------------------------
 class Superellipse(ClosedCurve):
@@ -343,7 +200,7 @@ class Superellipse(ClosedCurve):
 
     def _eval(self, pts, want_jac=False):
         """(res, foot, normal, jac) of ``(N, 2)`` points: the compiled kernel's outputs."""
-        return _super_eval(pts, self.xc, self.zc, self.a, self.b, self.theta, self.p, want_jac)
+        return closed_curve_eval(pts, self.xc, self.zc, self.a, self.b, self.theta, self.p, want_jac)
 
     def _res_jac(self, pts):
         res, _, _, jac = self._eval(pts, True)
@@ -379,16 +236,8 @@ class Superellipse(ClosedCurve):
         c, s = math.cos(self.theta), math.sin(self.theta)
         return np.column_stack([self.xc + u * c - v * s, self.zc + u * s + v * c])
 
-def _super_eval(pts, xc, zc, a, b, theta, p, want_jac):
-    n = pts.shape[0]
-    res, foot, nrm = np.empty(n), np.empty((n, 2)), np.empty((n, 2))
-    jac = np.empty((n if want_jac else 0, 6))
-    _super_kernel()(np.ascontiguousarray(pts, dtype=np.float64), float(xc), float(zc), float(a),
-                    float(b), float(theta), float(p), bool(want_jac), res, foot, nrm, jac)
-    return res, foot, nrm, jac
-
 def _super_res_jac(q, prm, want_jac=True):
-    res, _, _, jac = _super_eval(q, *prm, want_jac)
+    res, _, _, jac = closed_curve_eval(q, *prm, want_jac)
     return res, jac
 
 def _super_cost(q, sw, prm):

@@ -8,7 +8,7 @@ import numpy as np
 from deburr_lab import models as _models
 from deburr_lab.errors import DataError
 
-__all__ = ['estimate_noise', 'robust_scale']
+__all__ = ['estimate_noise', 'robust_scale', 'fast_median']
 
 
                            # (the noise estimate itself scatters by a few % on 3,200 points).
@@ -17,12 +17,27 @@ NOISE_FLOOR = 1e-9         # noise sigma used at least, relative to the profile'
                            # float64 round-off of a right model is ~1e-15 of it, sensors ~1e-4.
 MAD_TO_SIGMA = 1.482602218505602   # 1 / Phi^-1(3/4): MAD of a Gaussian -> its sigma
 
+def fast_median(values):
+    """``np.median`` of a 1-D float array (the same number) by one partition: without
+    np.median's NaN checks and dispatch, which cost more than the selection itself on the few
+    hundred residuals of a model-selection candidate."""
+    v = np.asarray(values, dtype=np.float64)
+    n = v.shape[0]
+    if n == 0:
+        return math.nan
+    k = n // 2
+    if n % 2:
+        return float(np.partition(v, k)[k])
+    part = np.partition(v, (k - 1, k))
+    return 0.5 * (float(part[k - 1]) + float(part[k]))
+
+
 def robust_scale(values):
     """``1.4826 * MAD``: the standard deviation of Gaussian values, robust to outliers."""
-    v = np.asarray(values, dtype=np.float64)
+    v = np.asarray(values, dtype=np.float64).ravel()
     if v.size == 0:
         return math.nan
-    return MAD_TO_SIGMA * float(np.median(np.abs(v - np.median(v))))
+    return MAD_TO_SIGMA * fast_median(np.abs(v - fast_median(v)))
 
 def estimate_noise(points):
     """Model-free noise estimate of an ordered profile, mm.

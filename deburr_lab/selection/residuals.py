@@ -27,9 +27,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from deburr_lab.errors import DataError
-from deburr_lab.selection.noise import robust_scale
+from deburr_lab.selection.noise import fast_median, robust_scale
 
-__all__ = ['r_squared', 'adjusted_r_squared', 'information_criteria', 'runs_test', 'durbin_watson', 'ljung_box', 'residual_tests', 'ResidualTests']
+__all__ = ['r_squared', 'adjusted_r_squared', 'information_criteria', 'runs_test', 'durbin_watson',
+           'ljung_box', 'levene_median', 'residual_tests', 'ResidualTests']
 
 
 # --- Limits of the residual tests (effect sizes; a test fails when p < alpha AND beyond these) ---
@@ -140,7 +141,7 @@ def runs_test(values):
     continuity correction: the same numbers as ``statsmodels.sandbox.stats.runs.runstest_1samp(
     values, cutoff=0, correction=False)``.
     """
-    from scipy.stats import norm
+    from scipy.special import ndtr
 
     v = np.asarray(values, dtype=np.float64)
     s = v[v != 0] > 0
@@ -154,7 +155,7 @@ def runs_test(values):
     if not var > 0:
         return math.nan, math.nan, runs / mu
     z = (runs - mu) / math.sqrt(var)
-    return z, float(2.0 * norm.sf(abs(z))), runs / mu
+    return z, float(2.0 * ndtr(-abs(z))), runs / mu
 
 def durbin_watson(values):
     """Durbin-Watson statistic ``sum (e_i - e_{i-1})^2 / sum e_i^2`` (2 for white noise)."""
@@ -168,7 +169,7 @@ def ljung_box(values, lags=LJUNG_BOX_LAGS):
     ``Q = n (n + 2) sum_k r_k^2 / (n - k)``, chi-square with ``lags`` degrees of freedom (as
     ``statsmodels.stats.diagnostic.acorr_ljungbox(values, lags=[lags])``).
     """
-    from scipy.stats import chi2
+    from scipy.special import chdtrc
 
     e = np.asarray(values, dtype=np.float64)
     n = e.size
@@ -179,7 +180,27 @@ def ljung_box(values, lags=LJUNG_BOX_LAGS):
         return math.nan, math.nan, np.full(max(lags, 0), np.nan)
     acf = np.array([np.dot(d[k:], d[:-k]) / denom for k in range(1, lags + 1)])
     q = float(n * (n + 2) * np.sum(acf ** 2 / (n - np.arange(1, lags + 1))))
-    return q, float(chi2.sf(q, lags)), acf
+    return q, float(chdtrc(lags, q)), acf
+
+
+def levene_median(groups):
+    """Brown-Forsythe-Levene test (``scipy.stats.levene(*groups, center="median")``'s
+    statistic and p-value, without its per-call overhead): the one-way ANOVA F of the absolute
+    deviations from each group's median."""
+    from scipy.special import fdtrc
+
+    z = [np.abs(g - fast_median(g)) for g in groups]
+    k = len(z)
+    sizes = np.array([zi.size for zi in z], dtype=np.float64)
+    total = float(sizes.sum())
+    means = np.array([zi.mean() for zi in z])
+    grand = float(np.sum(sizes * means)) / total
+    between = float(np.sum(sizes * (means - grand) ** 2))
+    within = float(sum(np.sum((zi - m) ** 2) for zi, m in zip(z, means)))
+    if within <= 0.0:
+        return (math.inf, 0.0) if between > 0 else (math.nan, math.nan)
+    w = (total - k) / (k - 1) * between / within
+    return w, float(fdtrc(k - 1, total - k, w))
 
 # --- The paper's four residual-plot criteria ------------------------------------------------
 @dataclass(frozen=True, repr=False)
@@ -284,7 +305,7 @@ def residual_tests(residuals, positions=None, noise=None, alpha=0.01, exact=0.0)
         A test fails when its p-value is below ``alpha`` and its effect size exceeds the
         module's limit (``MEAN_LIMIT``, ``SPREAD_LIMIT``, ...); see the module docstring.
     """
-    from scipy import stats
+    from scipy.special import fdtrc, stdtr
 
     e = np.asarray(residuals, dtype=np.float64)
     if e.ndim != 1 or e.size < 12:
@@ -312,7 +333,7 @@ def residual_tests(residuals, positions=None, noise=None, alpha=0.01, exact=0.0)
     mean = float(e.mean())
     sd = float(e.std(ddof=1))
     mean_t = mean / (sd / math.sqrt(n)) if sd > 0 else 0.0
-    mean_p = float(2.0 * stats.t.sf(abs(mean_t), n - 1))
+    mean_p = float(2.0 * stdtr(n - 1, -abs(mean_t)))
     if mean_p < alpha and abs(mean) > MEAN_LIMIT * noise:
         reasons.append(f"mean {mean:.3g} mm is {abs(mean) / noise:.2f} noise from 0 "
                        f"(p={mean_p:.2g})")
@@ -321,20 +342,20 @@ def residual_tests(residuals, positions=None, noise=None, alpha=0.01, exact=0.0)
     thirds = np.array_split(e, 3)
     scales = np.array([robust_scale(t) for t in thirds])
     spread_ratio = float(scales.max() / scales.min()) if scales.min() > 0 else math.inf
-    if np.ptp(e) > 0:
-        levene_p = float(stats.levene(*thirds, center="median").pvalue)
-    else:
+    levene_p = levene_median(thirds)[1] if np.ptp(e) > 0 else 1.0
+    if not math.isfinite(levene_p):
         levene_p = 1.0
     if levene_p < alpha and spread_ratio > SPREAD_LIMIT:
         reasons.append(f"uneven spread: robust scale changes {spread_ratio:.2f}x across the "
                        f"profile (Levene p={levene_p:.2g})")
-    outliers = float(np.mean(np.abs(e - np.median(e)) > OUTLIER_K * noise))
+    med = fast_median(e)
+    outliers = float(np.count_nonzero(np.abs(e - med) > OUTLIER_K * noise)) / n
     if outliers > OUTLIER_LIMIT:
         reasons.append(f"unbounded: {100 * outliers:.1f} % of residuals beyond "
                        f"{OUTLIER_K:g} noise")
 
     # (3) no pattern
-    runs_z, runs_p, runs_ratio = runs_test(e - np.median(e))
+    runs_z, runs_p, runs_ratio = runs_test(e - med)
     if runs_p < alpha and runs_ratio < RUNS_LIMIT:
         reasons.append(f"runs: {runs_ratio:.2f} of the expected sign changes (p={runs_p:.2g})")
     dw = durbin_watson(e - mean)
@@ -351,14 +372,20 @@ def residual_tests(residuals, positions=None, noise=None, alpha=0.01, exact=0.0)
     # (4) no predictable information
     deg = int(min(STRUCTURE_DEGREE, n // 4))
     basis = np.polynomial.legendre.legvander(pos, deg)
-    coef = np.linalg.lstsq(basis, e, rcond=None)[0]
+    # (normal equations: a Legendre basis on [-1, 1] of degree <= 8 is well conditioned, and a
+    # 9 x 9 solve costs a tenth of lstsq's SVD on a few hundred rows)
+    gram = basis.T @ basis
+    try:
+        coef = np.linalg.solve(gram, basis.T @ e)
+    except np.linalg.LinAlgError:
+        coef = np.linalg.lstsq(basis, e, rcond=None)[0]
     rss1 = float(np.sum((e - basis @ coef) ** 2))
     rss0 = float(np.sum((e - mean) ** 2))
     explained = max(rss0 - rss1, 0.0)
     dof = n - deg - 1
     if rss1 > 0:
         f_stat = (explained / deg) / (rss1 / dof)
-        f_p = float(stats.f.sf(f_stat, deg, dof))
+        f_p = float(fdtrc(deg, dof, f_stat))
     else:
         f_stat, f_p = (math.inf, 0.0) if explained > 0 else (0.0, 1.0)
     structure_ratio = math.sqrt(explained / n) / noise

@@ -106,7 +106,8 @@ def _empty_row(name, n_params, reason):
     return row
 
 def select_model(points, candidates=None, r2_threshold=0.99, noise=None, rule="default",
-                 alpha=0.01, noise_factor=NOISE_FACTOR, exhaustive=False):
+                 alpha=0.01, noise_factor=NOISE_FACTOR, exhaustive=False, gates=None,
+                 fitted=None, quick=False):
     """Choose the lowest-order adequate curve model for one segment of a profile.
 
     Parameters
@@ -133,6 +134,18 @@ def select_model(points, candidates=None, r2_threshold=0.99, noise=None, rule="d
     exhaustive : bool
         Fit every candidate (full table); by default the candidates after the accepted one are
         listed as "not tried", which keeps the selection fast.
+    gates : dict, optional
+        ``{name: (other, ratio)}``: candidate ``name`` is fitted only when candidate ``other``
+        was, with a residual scale within ``ratio`` noise (a superellipse after an ellipse that
+        came close); otherwise it is listed as "not tried" (hopeless). Skips the slow fits that
+        cannot win.
+    fitted : dict, optional
+        ``{name: model}``: models fitted already (a robust prefit's), used instead of
+        ``from_estimate``.
+    quick : bool
+        Skip the residual tests of a candidate that fails the rule's R^2 / residual-scale part
+        (it cannot be adequate; its table row lists no test statistics). The choice is the
+        same; only the lowest-BIC fallback's tests are then computed afterwards.
 
     Returns
     -------
@@ -145,19 +158,80 @@ def select_model(points, candidates=None, r2_threshold=0.99, noise=None, rule="d
     :data:`~deburr_lab.models.ORDER`) are fitted too and the adequate one with the lowest BIC is
     accepted, so an ellipse is not reported as a quartic merely because the quartic also fits.
     Residual statistics are computed in the order of ``points``, which must follow the profile.
+    A candidate whose fit is degenerate (``degeneracy``: a sliver ellipse, a curve that does not
+    span the points) is rejected.
 
     Examples
     --------
-    >>> from deburr_lab.synthetic import make_profile
+    >>> from deburr_lab.sim.synthetic import make_profile
     >>> sel = select_model(make_profile("circle", rng=3).points)
     >>> sel.name, sel.accepted
     ('circle', True)
     """
     with single_thread_blas():
         return _select(points, candidates, r2_threshold, noise, rule, alpha, noise_factor,
-                       exhaustive)
+                       exhaustive, gates or {}, fitted or {}, quick)
 
-def _select(points, candidates, r2_threshold, noise, rule, alpha, noise_factor, exhaustive):
+
+class _Context:
+    """What every candidate of one selection is judged with."""
+
+    __slots__ = ("pts", "pos", "z", "n", "noise_eff", "extent", "alpha", "rule", "r2_threshold",
+                 "noise_factor")
+
+
+def _evaluate(ctx, cls, model, quick=False):
+    """The table row of one fitted candidate and ``(model, tests, bic, adequate)``.
+
+    ``quick``: a candidate that fails the rule's first part (R^2, or the residual scale at the
+    noise) is rejected without the residual tests, which could not make it adequate (its row's
+    test statistics are NaN; ``tests`` is None and computed later if it is the lowest-BIC
+    fallback)."""
+    pts = ctx.pts
+    res = model.residuals(pts)
+    r2 = r_squared(res, ctx.z)
+    aic, bic = information_criteria(res, cls.n_params)
+    ratio = robust_scale(res) / ctx.noise_eff
+    r2_ok = math.isfinite(r2) and r2 > ctx.r2_threshold
+    scale_ok = ctx.rule == "default" and ratio <= ctx.noise_factor
+    why = []
+    if not (r2_ok or scale_ok):
+        r2_txt = "nan" if not math.isfinite(r2) else f"{r2:.4f}"
+        msg = f"R^2 {r2_txt} <= {ctx.r2_threshold:g}"
+        if ctx.rule == "default":
+            msg += f" and residual scale {ratio:.2f} noise > {ctx.noise_factor:g}"
+        why.append(msg)
+    tests = None
+    if not (quick and why):
+        tests = residual_tests(res, positions=ctx.pos, noise=ctx.noise_eff, alpha=ctx.alpha,
+                               exact=EXACT_RTOL * ctx.extent)
+        why.extend(tests.reasons)
+    row = {"name": cls.name, "n_params": cls.n_params, "r2": r2,
+           "adj_r2": adjusted_r_squared(r2, ctx.n, cls.n_params),
+           "rms": float(np.sqrt(np.mean(res * res))), "noise_ratio": float(ratio),
+           "aic": aic, "bic": bic}
+    row.update({k: (math.nan if tests is None else float(getattr(tests, k)))
+                for k in ResidualTests.STATISTICS})
+    row.update(accepted=False, reason="; ".join(why) + ("" if tests is not None else
+                                                         " (residual tests not run)"))
+    return row, (model, tests, bic, not why)
+
+
+def _gate_reason(name, gates, rows):
+    """Why a gated candidate is not tried (its reference's residual scale), or None."""
+    if name not in gates:
+        return None
+    other, limit = gates[name]
+    ref = next((r for r in rows if r["name"] == other), None)
+    ratio = ref["noise_ratio"] if ref is not None else math.nan
+    if ref is not None and math.isfinite(ratio) and ratio <= limit:
+        return None
+    what = "not fitted" if ref is None or not math.isfinite(ratio) else f"{ratio:.3g} noise"
+    return f"not tried: hopeless ({other} left {what} > {limit:g})"
+
+
+def _select(points, candidates, r2_threshold, noise, rule, alpha, noise_factor, exhaustive,
+            gates, fitted, quick):
     pts = _models.as_points(points, min_rows=12)
     if rule not in ("default", "paper"):
         raise DataError(None, f"select_model: rule must be 'default' or 'paper', got {rule!r}")
@@ -172,14 +246,17 @@ def _select(points, candidates, r2_threshold, noise, rule, alpha, noise_factor, 
     noise = float(noise)
     if not noise >= 0 or not math.isfinite(noise):
         raise DataError(None, f"select_model: noise must be a finite sigma >= 0, got {noise}")
+    ctx = _Context()
+    ctx.pts = pts
     # noise-free input (CAD sections): judge residuals against float64 round-off of the extent
-    extent = float(np.ptp(pts, axis=0).max())
-    noise_eff = max(noise, NOISE_FLOOR * extent, 1e-300)
-    pos = positions_of(pts)
-    z = pts[:, 1]
-    n = pts.shape[0]
-
-    rows, fitted = [], {}
+    ctx.extent = float(np.ptp(pts, axis=0).max())
+    ctx.noise_eff = max(noise, NOISE_FLOOR * ctx.extent, 1e-300)
+    ctx.pos = positions_of(pts)
+    ctx.z = pts[:, 1]
+    ctx.n = pts.shape[0]
+    ctx.alpha, ctx.rule, ctx.r2_threshold = alpha, rule, r2_threshold
+    ctx.noise_factor = noise_factor
+    rows, fits = [], {}
     first = None            # index of the first adequate candidate
     for i, cls in enumerate(classes):
         if first is not None and not exhaustive and any(
@@ -188,7 +265,11 @@ def _select(points, candidates, r2_threshold, noise, rule, alpha, noise_factor, 
             rows.append(_empty_row(cls.name, cls.n_params,
                                    f"not tried: {classes[first].name} is adequate"))
             continue
-        model = cls.from_estimate(pts)
+        gate = None if exhaustive else _gate_reason(cls.name, gates, rows)
+        if gate:
+            rows.append(_empty_row(cls.name, cls.n_params, gate))
+            continue
+        model = fitted.get(cls.name) or cls.from_estimate(pts)
         if not model:
             rows.append(_empty_row(cls.name, cls.n_params, f"fit failed: {model.message}"))
             continue
@@ -199,57 +280,42 @@ def _select(points, candidates, r2_threshold, noise, rule, alpha, noise_factor, 
             # the face, past its ends, burrs: issue 13 req. 4)
             rows.append(_empty_row(cls.name, cls.n_params, f"degenerate: {why_degenerate}"))
             continue
-        res = model.residuals(pts)
-        tests = residual_tests(res, positions=pos, noise=noise_eff, alpha=alpha,
-                               exact=EXACT_RTOL * extent)
-        r2 = r_squared(res, z)
-        aic, bic = information_criteria(res, cls.n_params)
-        ratio = robust_scale(res) / noise_eff
-        r2_ok = math.isfinite(r2) and r2 > r2_threshold
-        scale_ok = rule == "default" and ratio <= noise_factor
-        why = []
-        if not (r2_ok or scale_ok):
-            r2_txt = "nan" if not math.isfinite(r2) else f"{r2:.4f}"
-            msg = f"R^2 {r2_txt} <= {r2_threshold:g}"
-            if rule == "default":
-                msg += f" and residual scale {ratio:.2f} noise > {noise_factor:g}"
-            why.append(msg)
-        why.extend(tests.reasons)
-        row = {"name": cls.name, "n_params": cls.n_params, "r2": r2,
-               "adj_r2": adjusted_r_squared(r2, n, cls.n_params),
-               "rms": float(np.sqrt(np.mean(res * res))), "noise_ratio": float(ratio),
-               "aic": aic, "bic": bic}
-        row.update({k: float(getattr(tests, k)) for k in ResidualTests.STATISTICS})
-        row.update(accepted=False, reason="; ".join(why))
+        row, fits[i] = _evaluate(ctx, cls, model, quick)
         rows.append(row)
-        fitted[i] = (model, tests, bic, not why)
-        if not why and first is None:
+        if fits[i][3] and first is None:
             first = i
-    chosen = None
-    if first is not None:
-        # lowest order = the first adequate candidate; at an equal parameter count (poly2 /
-        # circle, poly4 / ellipse) the adequate one with the lowest BIC wins
-        group = [first]
-        for j in range(first + 1, len(classes)):
-            if classes[j].n_params != classes[first].n_params:
-                break
-            group.append(j)
-        group = [j for j in group if j in fitted and fitted[j][3]]
-        chosen = min(group, key=lambda j: fitted[j][2])
-        for j, (_, _, bic, adequate) in fitted.items():
-            if j == chosen:
-                rows[j]["accepted"] = True
-            elif adequate:
-                rows[j]["reason"] = (f"adequate, but {classes[chosen].name} has a lower BIC"
-                                     if classes[j].n_params == classes[chosen].n_params else
-                                     f"adequate, but {classes[chosen].name} has a lower order")
-        model, tests = fitted[chosen][:2]
-        ok = True
-    elif fitted:
-        model, tests = min(fitted.values(), key=lambda f: f[2])[:2]
-        ok = False
-    else:
-        model, tests, ok = None, None, False
+    model, tests, ok = _choose(classes, rows, fits, first)
+    if model is not None and tests is None:
+        tests = residual_tests(model.residuals(pts), positions=ctx.pos, noise=ctx.noise_eff,
+                               alpha=alpha, exact=EXACT_RTOL * ctx.extent)
     return Selection(model=model, name=None if model is None else model.name, accepted=ok,
                      tests=tests, table=tuple(rows), noise=noise, rule=rule,
                      r2_threshold=float(r2_threshold))
+
+
+def _choose(classes, rows, fits, first):
+    """``(model, tests, accepted)``: the lowest adequate order - the first adequate candidate;
+    at an equal parameter count (poly2 / circle, poly4 / ellipse) the adequate one with the
+    lowest BIC - or, with none adequate, the fitted candidate with the lowest BIC. Marks the
+    table's rows."""
+    if first is None:
+        if not fits:
+            return None, None, False
+        model, tests = min(fits.values(), key=lambda f: f[2])[:2]
+        return model, tests, False
+    group = [first]
+    for j in range(first + 1, len(classes)):
+        if classes[j].n_params != classes[first].n_params:
+            break
+        group.append(j)
+    group = [j for j in group if j in fits and fits[j][3]]
+    chosen = min(group, key=lambda j: fits[j][2])
+    for j, (_, _, bic, adequate) in fits.items():
+        if j == chosen:
+            rows[j]["accepted"] = True
+        elif adequate:
+            rows[j]["reason"] = (f"adequate, but {classes[chosen].name} has a lower BIC"
+                                 if classes[j].n_params == classes[chosen].n_params else
+                                 f"adequate, but {classes[chosen].name} has a lower order")
+    model, tests = fits[chosen][:2]
+    return model, tests, True
