@@ -383,7 +383,7 @@ def fit_corner(points, *, threshold=None, probability=0.99, max_trials=10_000, r
     --------
     >>> x = np.linspace(-10.0, 10.0, 2001)
     >>> res = fit_corner(np.column_stack((x, -np.abs(x))), threshold=0.01, rng=0)
-    >>> bool(res), np.round(res.corner, 6).tolist()
+    >>> bool(res), [abs(round(float(v), 6)) for v in res.corner]
     (True, [0.0, 0.0])
     """
     pts = check_points(points)  # (non-finite points: the first line fit raises)

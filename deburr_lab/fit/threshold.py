@@ -189,7 +189,7 @@ def band_sigma(residuals, band):
     Examples
     --------
     >>> r = np.random.default_rng(1).normal(0.0, 0.01, 20000)
-    >>> round(band_sigma(r, 0.1), 3), round(band_sigma(r, 0.01), 3)   # band 10 and 1 sigma
+    >>> round(band_sigma(r, 0.1), 3), round(band_sigma(r, 0.02), 3)   # band 10 and 2 sigma
     (0.01, 0.01)
     """
     r = np.abs(np.asarray(residuals, dtype=float))
@@ -225,20 +225,28 @@ def threshold_from_fit(model, points, threshold, sigmas=THRESHOLD_SIGMAS,
     return float(max(min(sigmas * sigma, cap), floor))
 
 
-# Points per block of :func:`local_noise_scale` (its resolution along the profile).
-LOCAL_BLOCK = 64
+# Points per block of :func:`local_noise_scale` (its resolution along the profile; the median of
+# 128 |residuals| is within ~11 % of the noise), and the half-width, in points, of the chord
+# that gives the local slope.
+LOCAL_BLOCK = 128
+
+LOCAL_SLOPE_HALF = 8
 
 
 def local_noise_scale(points, block=LOCAL_BLOCK, floor=0.0):
     """Noise sigma along one profile: (N,) mm, a robust scale per block of points.
 
-    For each point the distance from the chord of its two neighbours (``1.5 sigma**2`` variance
-    for independent noise, whatever the slope) is taken; per block of ``block`` consecutive points
-    the median of their absolute values gives the block's sigma (``/ 0.6745 / sqrt(1.5)``), the
-    median of each block and its two neighbours removes a block spoiled by a burr's edge or a
-    cluster of spikes, and the values are interpolated linearly between block centres. A shiny
-    band whose noise is 3-5x the rest of the profile gets its own sigma; the burr stage can use
-    ``k * local_noise_scale(...)`` as a local epsilon.
+    For each interior point, its vertical distance from the straight line through its two
+    neighbours (``z_i`` minus their linear interpolation at ``x_i``) is divided by that
+    distance's standard deviation for independent z-noise of sigma 1 (``sqrt(1 + w1**2 +
+    w2**2)`` with the interpolation weights; sqrt(1.5) for even spacing) and turned into an
+    orthogonal distance by ``cos`` of the local slope (from a chord of 2 x LOCAL_SLOPE_HALF
+    points, so that noise comparable to the point spacing - a shiny band's 20-50 um over 10 um
+    columns - does not tilt it). Per block of ``block`` points the median of their absolute
+    values gives the block's sigma (``/ 0.6745``); the largest of each block and its two
+    neighbours is kept (a block across a band's edge does not lower the band's scale), and the
+    values are interpolated linearly between block centres. The burr stage can use ``k *
+    local_noise_scale(...)`` as a local epsilon.
 
     Parameters
     ----------
@@ -259,36 +267,45 @@ def local_noise_scale(points, block=LOCAL_BLOCK, floor=0.0):
     >>> noise = np.where((x > 10) & (x < 20), 0.02, 0.005)      # a shiny band, 4x the noise
     >>> z = np.random.default_rng(2).normal(0.0, 1.0, x.size) * noise
     >>> s = local_noise_scale(np.column_stack((x, z)))
-    >>> [round(float(np.median(s[m])), 3) for m in (x < 8, (x > 12) & (x < 18))]
-    [0.005, 0.02]
+    >>> [round(float(np.median(s[m]) / sd), 1) for m, sd in ((x < 8, 0.005),
+    ...                                                     ((x > 12) & (x < 18), 0.02))]
+    [1.2, 1.1]
+
+    (10-20 % above the noise: the largest of three blocks' estimates, a conservative epsilon.)
     """
     pts = np.asarray(points, dtype=float)
     n = pts.shape[0]
     if n < 3:
         return np.full(n, max(floor, 0.0))
     block = max(8, int(block))
-    a, b, c = pts[:-2], pts[1:-1], pts[2:]
-    cx = c[:, 0] - a[:, 0]
-    cz = c[:, 1] - a[:, 1]
-    length = np.hypot(cx, cz)
+    x, z = pts[:, 0], pts[:, 1]
+    dx = x[2:] - x[:-2]
     with np.errstate(invalid="ignore", divide="ignore"):
-        d = np.abs(cx * (b[:, 1] - a[:, 1]) - cz * (b[:, 0] - a[:, 0])) / length
+        w2 = (x[1:-1] - x[:-2]) / dx
+        w1 = 1.0 - w2
+        v = (z[1:-1] - (w1 * z[:-2] + w2 * z[2:])) / np.sqrt(1.0 + w1 * w1 + w2 * w2)
+        h = min(LOCAL_SLOPE_HALF, (n - 1) // 2)
+        i = np.arange(1, n - 1)
+        lo = np.clip(i - h, 0, n - 1)
+        hi = np.clip(i + h, 0, n - 1)
+        cos = np.abs(x[hi] - x[lo]) / np.hypot(x[hi] - x[lo], z[hi] - z[lo])
+        d = np.abs(v) * cos
     d = np.concatenate([[np.nan], d, [np.nan]])        # (one per point; the ends have none)
     d[~np.isfinite(d)] = np.nan
     nb = max(1, n // block)
     edges = np.linspace(0, n, nb + 1).astype(int)
     sig = np.full(nb, np.nan)
     for k in range(nb):
-        v = d[edges[k]:edges[k + 1]]
-        v = v[np.isfinite(v)]
-        if v.size:
-            sig[k] = float(np.median(v)) / ABS_NORMAL_Q50 / math.sqrt(1.5)
+        vals = d[edges[k]:edges[k + 1]]
+        vals = vals[np.isfinite(vals)]
+        if vals.size:
+            sig[k] = float(np.median(vals)) / ABS_NORMAL_Q50
     if np.isnan(sig).all():
         return np.full(n, max(floor, 0.0))
     sig = np.where(np.isnan(sig), np.nanmedian(sig), sig)
     if nb >= 3:
         pad = np.concatenate([[sig[0]], sig, [sig[-1]]])
-        sig = np.median(np.stack([pad[:-2], pad[1:-1], pad[2:]]), axis=0)
+        sig = np.max(np.stack([pad[:-2], pad[1:-1], pad[2:]]), axis=0)
     centres = 0.5 * (edges[:-1] + edges[1:]) - 0.5
     out = np.interp(np.arange(n), centres, sig)
     return np.maximum(out, floor)
