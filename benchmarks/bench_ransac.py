@@ -5,10 +5,18 @@ Every method runs on the same seeded LJ-X8080-like profiles in the same run (3,2
 spikes; dropout gaps), with the same threshold (3 x the profile's noise, >= 3 um), P = 0.99 and
 max_trials = 10,000. Writes ``benchmarks/results.md``.
 
+Also (issue 12 req. 3, issue 13 reqs. 1-2): the two-line corner on an independent generator
+(``tests/corner_cases.py``: bends of 10-170 deg, short faces, burrs and dropouts at the vertex)
+against scikit-image's sequential fit; ``model="auto"``'s selection (time and accuracy on the
+200-profile set of tests/test_selection.py's slow test, real SICK rows); the command line's CPU
+time per extra profile on profiles that all differ (cold fits) per family, corner and auto
+included, against scikit-image's bare fit of the same family in the same run; false burrs on
+varied-noise scans through the engine.
+
 Usage::
 
-    python benchmarks/bench_ransac.py            # default size (200 profiles/family), ~3-5 min
-    python benchmarks/bench_ransac.py --quick    # ~20 seconds (6 profiles, no start-up timing)
+    python benchmarks/bench_ransac.py            # default size (200 profiles/family), ~5-10 min
+    python benchmarks/bench_ransac.py --quick    # ~1 minute (6 profiles, no start-up timing)
 """
 import os
 
@@ -39,6 +47,8 @@ from deburr_lab.fit.tracking import _stack_sections
 from deburr_lab.sim.synthetic import make_profile, make_sweep
 
 FAMILIES = ("line", "corner", "poly4", "circle", "superellipse")
+# Families of the command-line case (cold fits of profiles that differ).
+CLI_FAMILIES = ("line", "poly4", "circle", "corner", "auto")
 PROBABILITY = 0.99
 MAX_TRIALS = 10_000
 # A fit whose boundary is further than this from the truth (RMS) found the wrong structure.
@@ -420,12 +430,154 @@ def run_cli(n_small, n_big, seed, log):
                 whole_small=whole[n_small], whole_big=whole[n_big], per_profile_ms=1e3 * per)
 
 
+# ------------------------------------------------------------------------------ corners
+def run_corner_cases(log):
+    """Failures (no corner, or the vertex > FAIL_RMS from the truth) and vertex errors of
+    fit_corner and of scikit-image's sequential fit on tests/corner_cases.py's profiles, the
+    same threshold (3 z-noise sigmas) for both; ours also with its automatic threshold."""
+    from tests.corner_cases import corner_set, shallow_set
+
+    out = {}
+    for label, cases in (("shallow (20-45 deg, 30-45 % outliers)", shallow_set()),
+                         ("all (10-170 deg, faces >= 15 %, 0-50 % outliers)", corner_set())):
+        row = {}
+        for name in ("deburr_lab", "deburr_lab (automatic threshold)", "skimage"):
+            errs, cpu = [], []
+            for i, c in enumerate(cases):
+                thr = max(3.0 * c.noise, R.THRESHOLD_FLOOR)
+                if name == "skimage":
+                    model, t, _ = _timed(skimage_fit, "corner", c.points, thr, i)
+                    v = model.vertex if model is not None else None
+                else:
+                    auto = "automatic" in name
+                    res, t, _ = _timed(lambda p, th, s: R.fit_corner(p, threshold=th, rng=s),
+                                       c.points, None if auto else thr, i)
+                    v = res.corner if res else None
+                cpu.append(t)
+                errs.append(float(np.hypot(*(v - c.vertex))) if v is not None else math.inf)
+            e = np.array(errs)
+            sig = np.array([c.noise for c in cases])
+            row[name] = dict(n=len(cases), fails=int(np.sum(~(e < FAIL_RMS))),
+                             within3=int(np.sum(e <= 3 * sig)),
+                             med_um=1e3 * float(np.median(e[np.isfinite(e)])),
+                             ms=1e3 * float(np.median(cpu)))
+            log(f"  corner {label[:8]:8s} {name:34s} failures {row[name]['fails']}/{len(cases)}, "
+                f"vertex within 3 sigma {row[name]['within3']}, median {row[name]['med_um']:.2f} um, "
+                f"{row[name]['ms']:.3f} ms")
+        out[label] = row
+    return out
+
+
+# ------------------------------------------------------------------------------ auto
+def run_auto(log, n_seeds=25):
+    """``model="auto"``'s family choice: CPU ms per profile and the planted family found on the
+    200-profile set of tests/test_selection.py's slow test; ms per real SICK row."""
+    from deburr_lab import io
+    from deburr_lab.engine.auto import select_family
+
+    fams = ("line", "poly2", "poly3", "poly4", "poly5", "poly6", "circle", "ellipse")
+    hits, times = 0, []
+    for fam in fams:
+        for seed in range(n_seeds):
+            prof = make_profile(fam, rng=1000 + seed, x_offset=700.0, z_offset=50.0)
+            (name, _), t, _ = _timed(select_family, prof.points, None, None, PROBABILITY, seed)
+            times.append(t)
+            hits += name == ("line" if fam == "line" else fam)
+    out = dict(n=len(times), hits=hits, synth_ms=1e3 * float(np.median(times)))
+    for scan_name in ("AnalyzeHeightMap", "StripGroove"):
+        scan = io.load_sick(scan_name)
+        ts = []
+        for i in range(0, len(scan), max(1, len(scan) // 30)):
+            pts = scan.profile(i).points
+            if pts.shape[0] >= 12:
+                ts.append(_timed(select_family, pts, None, None, PROBABILITY, i)[1])
+        out[scan_name] = 1e3 * float(np.median(ts))
+    log(f"  auto: {hits}/{len(times)} planted families, median {out['synth_ms']:.1f} ms; "
+        f"SICK rows {out['AnalyzeHeightMap']:.1f} / {out['StripGroove']:.1f} ms")
+    return out
+
+
+# ------------------------------------------------------------------------------ CLI, cold fits
+_CLI_COLD = textwrap.dedent("""
+    import os, sys, time
+    from deburr_lab.cli import main
+    args = sys.argv[2:]
+    assert main(args) == 0
+    best = float("inf")
+    for _ in range(int(sys.argv[1])):
+        os.unlink(args[-1])
+        t0 = time.process_time()
+        assert main(args) == 0
+        best = min(best, time.process_time() - t0)
+    print(best)
+""")
+
+
+def run_cli_cold(families, n_small, n_big, seed, log):
+    """CPU seconds per extra profile through ``deburr-lab scan IN.npz --model F --npz OUT``
+    on profiles that all differ (the benchmark mix, cold fits: no tracking benefit), best of
+    CLI_REPEATS in a fresh process, against scikit-image's bare fit of the same profiles in this
+    process (auto: against skimage's poly4 fit)."""
+    from deburr_lab.io.npz import write_scan_npz
+    from deburr_lab.sim.synthetic import to_scan
+
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        env = dict(os.environ, PYTHONPATH=str(HERE.parent))
+        for family in families:
+            gen_family = "poly4" if family == "auto" else family
+            profiles = make_profiles(gen_family, n_big, seed + 7)
+            times = {}
+            for n in (n_small, n_big):
+                src = Path(tmp) / f"{family}{n}.npz"
+                write_scan_npz(to_scan(profiles[:n]), src)
+                args = ["scan", str(src), "--model", family, "--npz",
+                        str(Path(tmp) / f"out_{family}{n}.npz")]
+                res = subprocess.run([sys.executable, "-c", _CLI_COLD, str(CLI_REPEATS), *args],
+                                     env=env, capture_output=True, text=True, check=True)
+                times[n] = float(res.stdout.split()[-1])
+            per = (times[n_big] - times[n_small]) / (n_big - n_small)
+            sk = [_timed(skimage_fit, gen_family, p.points, threshold_of(p), i)[1]
+                  for i, p in enumerate(profiles[:n_big])]
+            sk_ms = 1e3 * float(np.median(sk))
+            out[family] = dict(per_ms=1e3 * per, sk_ms=sk_ms, ratio=sk_ms / (1e3 * per))
+            log(f"  CLI cold {family:7s}: {1e3 * per:.3f} ms per extra profile; skimage "
+                f"{gen_family} {sk_ms:.3f} ms: {sk_ms / (1e3 * per):.1f}x")
+    return out
+
+
+# ------------------------------------------------------------------------------ varied noise
+def run_noise(log, n=50):
+    """False burr segments (> 0.05 mm) on clean profiles and recall of planted burrs through
+    the engine (``process_scan``, eps auto) on scans whose noise varies profile by profile
+    (2-10 um), with and without shiny bands (3-5x over 3-8 mm of half the profiles); and with 3
+    x ``fit.threshold.local_noise_scale`` as epsilon on the engine's distances (what the burr
+    stage can use)."""
+    from tests.noise_cases import evaluate, make_scan
+
+    out = {}
+    for bands in (False, True):
+        for family in ("line", "poly4", "circle"):
+            fi = ("line", "poly4", "circle").index(family)
+            clean, ct = make_scan(family, n, [1, fi, int(bands)], burrs=False, bands=bands)
+            dirty, dt = make_scan(family, n, [2, fi, int(bands)], burrs=True, bands=bands)
+            for local in (False, True):
+                fp = evaluate(family, clean, ct, local)[0]
+                _, found, total = evaluate(family, dirty, dt, local)
+                key = (("bands" if bands else "per-profile noise"), family,
+                       "local eps" if local else "engine eps")
+                out[key] = dict(false=fp, n=n, found=found, total=total)
+                log(f"  noise {key[0]:17s} {family:6s} {key[2]:10s}: false burrs on {fp}/{n} "
+                    f"clean profiles, recall {found}/{total}")
+    return out
+
+
 # ------------------------------------------------------------------------------ report
 def _fmt(v, spec):
     return "n/a" if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, spec)
 
 
-def write_report(path, args, fam_rows, tracking, startup, cli, wall):
+def write_report(path, args, fam_rows, tracking, startup, cli, wall, extra=None):
     lines = [
         "# RANSAC benchmark",
         "",
@@ -518,7 +670,48 @@ def write_report(path, args, fam_rows, tracking, startup, cli, wall):
             lines += [f"- skimage's line fit alone takes {sk['median_ms']:.3f} ms/profile (CPU, "
                       f"streaming): the CLI's whole per-profile time is "
                       f"{sk['median_ms'] / cli['per_profile_ms']:.1f}x less.", ""]
+    if extra:
+        lines += _extra_report(extra)
     Path(path).write_text("\n".join(lines))
+
+
+def _extra_report(extra):
+    """The report's sections of the corner-case, auto, cold CLI and varied-noise cases."""
+    lines = ["## Corners on an independent generator (tests/corner_cases.py)", "",
+             "Failure: no corner, or the vertex more than 50 um from the truth; same threshold (3 "
+             "z-noise sigmas) for both methods. CPU ms: median per profile.", "",
+             "| set | method | failures | vertex within 3 sigma | median vertex error (um) "
+             "| ms |", "|---|---|---|---|---|---|"]
+    for label, row in extra["corners"].items():
+        for name, r in row.items():
+            lines.append(f"| {label} | {name} | {r['fails']}/{r['n']} | {r['within3']} | "
+                         f"{r['med_um']:.2f} | {r['ms']:.3f} |")
+    a = extra["auto"]
+    lines += ["", "## model=auto (engine.auto.select_family)", "",
+              f"- the 200-profile selection set of tests/test_selection.py: {a['hits']}/{a['n']} "
+              f"planted families, median {a['synth_ms']:.1f} ms CPU per 3,200-point profile;",
+              f"- real SICK rows: median {a['AnalyzeHeightMap']:.1f} ms (AnalyzeHeightMap), "
+              f"{a['StripGroove']:.1f} ms (StripGroove).", ""]
+    if "cli_cold" in extra:
+        lines += ["## Command line, cold fits (`deburr-lab scan IN.npz --model F --npz OUT.npz`)",
+                  "", "Profiles that all differ (the benchmark mix): CPU ms per extra profile "
+                  "(best of 5 in a fresh process) against skimage's bare fit of the same profiles "
+                  "(auto: poly4 profiles, against skimage's poly4 fit).", "",
+                  "| model | CLI ms/profile | skimage ms/profile | ratio |", "|---|---|---|---|"]
+        for fam, r in extra["cli_cold"].items():
+            lines.append(f"| {fam} | {r['per_ms']:.3f} | {r['sk_ms']:.3f} | {r['ratio']:.1f}x |")
+        lines.append("")
+    lines += ["## Varied noise through the engine (tests/noise_cases.py)", "",
+              "50-profile scans, noise 2-10 um per profile; bands: 3-5x the noise over 3-8 mm of "
+              "half the profiles. False: clean profiles with a burr segment wider than 0.05 mm. "
+              "Engine eps: process_scan's automatic epsilon; local eps: 3 x "
+              "fit.threshold.local_noise_scale on the engine's distances.", "",
+              "| scans | family | epsilon | false burrs | recall |", "|---|---|---|---|---|"]
+    for (kind, fam, eps), r in extra["noise"].items():
+        lines.append(f"| {kind} | {fam} | {eps} | {r['false']}/{r['n']} | "
+                     f"{r['found']}/{r['total']} |")
+    lines.append("")
+    return lines
 
 
 def main(argv=None):
@@ -530,6 +723,8 @@ def main(argv=None):
     ap.add_argument("--families", default=",".join(FAMILIES))
     ap.add_argument("--no-cli", action="store_true")
     ap.add_argument("--no-startup", action="store_true")
+    ap.add_argument("--no-extra", action="store_true",
+                    help="skip the corner-case, auto, cold CLI and varied-noise cases")
     args = ap.parse_args(argv)
     n = args.profiles or (6 if args.quick else 200)
     # superellipse runs the numpy path over models.Superellipse, whose minimal-sample fit is a
@@ -563,8 +758,16 @@ def main(argv=None):
             cli = run_cli(10 if args.quick else 100, 40 if args.quick else 1600, args.seed, log)
         except (subprocess.CalledProcessError, ImportError) as exc:
             log(f"  CLI benchmark skipped: {exc}")
+    extra = None
+    if not args.no_extra:
+        log("[bench] corner cases, auto, command line (cold fits), varied noise")
+        extra = dict(corners=run_corner_cases(log), auto=run_auto(log, 3 if args.quick else 25),
+                     noise=run_noise(log, 10 if args.quick else 50))
+        if not args.no_cli:
+            extra["cli_cold"] = run_cli_cold(CLI_FAMILIES, 10 if args.quick else 40,
+                                             30 if args.quick else 200, args.seed, log)
     wall = time.perf_counter() - start
-    write_report(args.out, args, fam_rows, tracking, startup, cli, wall)
+    write_report(args.out, args, fam_rows, tracking, startup, cli, wall, extra)
     log(f"[bench] wrote {args.out} ({wall:.0f} s)")
 
 

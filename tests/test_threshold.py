@@ -116,3 +116,23 @@ def test_noise_from_differences_on_quantised_heights():
     sq, smed = T.noise_from_differences(np.column_stack((x, z)))
     assert sq > 0 and smed > 0
     assert T.estimate_threshold(np.column_stack((x, z))) > T.THRESHOLD_FLOOR
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("family", ["line", "poly4", "circle"])
+def test_varied_noise_scans_through_the_engine(family):
+    """Issue 13 req. 1 on tests/noise_cases.py's scans (noise 2-10 um per profile): with each
+    profile's own threshold no clean profile gets a false burr (measured 0/50 per family; the
+    first profile's threshold carried through the scan gave 1-2 of 50), recall >= 98 %. With
+    shiny bands, 3 x local_noise_scale as epsilon keeps false burrs at <= 2 of 50 (measured 0-2;
+    the engine's global epsilon: 25-30 of 50)."""
+    from tests.noise_cases import evaluate, make_scan
+
+    fi = ("line", "poly4", "circle").index(family)
+    clean, ct = make_scan(family, 50, [1, fi, 0], burrs=False, bands=False)
+    dirty, dt = make_scan(family, 50, [2, fi, 0], burrs=True, bands=False)
+    assert evaluate(family, clean, ct)[0] == 0
+    _, found, total = evaluate(family, dirty, dt)
+    assert found >= 0.98 * total
+    clean, ct = make_scan(family, 50, [1, fi, 1], burrs=False, bands=True)
+    assert evaluate(family, clean, ct, local=True)[0] <= 2
