@@ -79,6 +79,7 @@ def _super_kernel_py(pts, xc, zc, a, b, theta, p, want_jac, res, foot, nrm, jac)
     ``dF/dq / |grad F|`` at the foot (``F = |u/a|^p + |v/b|^p - 1``).
     """
     c, s = math.cos(theta), math.sin(theta)
+    p2 = p == 2.0          # an ellipse: squares and square roots instead of pow (3x faster)
     if p > 1.0 + 1e-9:
         lr = min(max(math.log(b / a) / (p - 1.0), -60.0), 60.0)
     else:                                  # p = 1 (a rhombus): one piece covers the quadrant
@@ -95,7 +96,8 @@ def _super_kernel_py(pts, xc, zc, a, b, theta, p, want_jac, res, foot, nrm, jac)
         fu = fv = nu = nv = 0.0
         # deep inside, the squared distance along a piece may have several minima: a coarse scan
         # picks the bracket; elsewhere it has one and the point's own coordinate is the seed
-        deep = (qu / a) ** p + (qv / b) ** p < 1.0 - SUPER_DEEP
+        deep = ((qu / a) ** 2 + (qv / b) ** 2 if p2 else (qu / a) ** p + (qv / b) ** p) \
+            < 1.0 - SUPER_DEEP
         for k in range(2):
             if k == 0:
                 X, Y, A, B, lo, hi = qu, qv, a, b, 0.0, ends[0]
@@ -107,8 +109,8 @@ def _super_kernel_py(pts, xc, zc, a, b, theta, p, want_jac, res, foot, nrm, jac)
                 for j in range(SUPER_SCAN + 1):
                     x = hi * j / SUPER_SCAN
                     r = x / A
-                    h = max(1.0 - r ** p, 0.0)
-                    dj = (x - X) ** 2 + (B * h ** (1.0 / p) - Y) ** 2
+                    h = max(1.0 - (r * r if p2 else r ** p), 0.0)
+                    dj = (x - X) ** 2 + (B * (math.sqrt(h) if p2 else h ** (1.0 / p)) - Y) ** 2
                     if dj < dbest:
                         jbest, dbest = j, dj
                 step = hi / SUPER_SCAN
@@ -118,9 +120,9 @@ def _super_kernel_py(pts, xc, zc, a, b, theta, p, want_jac, res, foot, nrm, jac)
                 # on the other piece (or at the split point) and this piece needs no iteration
                 x = hi
                 r = x / A
-                rp1 = r ** (p - 1.0)
+                rp1 = r if p2 else r ** (p - 1.0)
                 h = max(1.0 - rp1 * r, 1e-300)
-                hq = h ** (1.0 / p)
+                hq = math.sqrt(h) if p2 else h ** (1.0 / p)
                 g = B * hq
                 g1 = -B / A * rp1 * hq / h
                 iterate = (x - X) + (g - Y) * g1 > 0.0
@@ -129,9 +131,9 @@ def _super_kernel_py(pts, xc, zc, a, b, theta, p, want_jac, res, foot, nrm, jac)
             if iterate:
                 for _ in range(SUPER_FOOT_ITER):
                     r = x / A
-                    rp1 = r ** (p - 1.0)
+                    rp1 = r if p2 else r ** (p - 1.0)
                     h = max(1.0 - rp1 * r, 1e-300)
-                    hq = h ** (1.0 / p)
+                    hq = math.sqrt(h) if p2 else h ** (1.0 / p)
                     g = B * hq
                     g1 = -B / A * rp1 * hq / h
                     d1 = (x - X) + (g - Y) * g1
@@ -139,7 +141,7 @@ def _super_kernel_py(pts, xc, zc, a, b, theta, p, want_jac, res, foot, nrm, jac)
                         lo = x
                     else:
                         hi = x
-                    g2 = -B * (p - 1.0) / (A * A) * r ** (p - 2.0) * hq / (h * h)
+                    g2 = -B * (p - 1.0) / (A * A) * (1.0 if p2 else r ** (p - 2.0)) * hq / (h * h)
                     d2 = 1.0 + g1 * g1 + (g - Y) * g2
                     xn = 0.5 * (lo + hi)
                     if d2 > 0.0 and d2 < math.inf:
@@ -174,8 +176,8 @@ def _super_kernel_py(pts, xc, zc, a, b, theta, p, want_jac, res, foot, nrm, jac)
             jac[i, 0] = -nx
             jac[i, 1] = -nz
             jac[i, 4] = nu * fv - nv * fu      # rotating the curve moves the foot by (-fv, fu)
-            wa, wb = ra ** p, rb ** p
-            ga, gb = ra ** (p - 1.0) / a, rb ** (p - 1.0) / b
+            wa, wb = (ra * ra, rb * rb) if p2 else (ra ** p, rb ** p)
+            ga, gb = (ra / a, rb / b) if p2 else (ra ** (p - 1.0) / a, rb ** (p - 1.0) / b)
             gn = math.sqrt(ga * ga + gb * gb)
             if gn > 0.0 and gn < math.inf:
                 la = wa * math.log(ra) if ra > 0.0 else 0.0
