@@ -126,8 +126,9 @@ class KernelBackend:
             self._keep_single(i, res, state)
             if track:
                 initial, ratio = res.model, res.n_inliers / res.inliers.shape[0]
-                if thr is None:
-                    thr = float(res.threshold)
+        # without a threshold every section gets its own automatic one (fit.track's rule): a
+        # threshold carried from the first fit truncates the inliers where the noise grows along
+        # the scan, and epsilon from their MAD then calls clean profiles burred (issue 13)
         self.threshold = thr
         if k < index.size:
             self._track(batch, index[k:], thr, p, seeds, initial, ratio, state)
