@@ -38,7 +38,8 @@ __all__ = [
     "robust_scale", "auto_epsilon", "workpiece_region", "detect_burrs", "longest_run_pvalue",
     "plant_bumps", "detect", "EPS_K", "SENSOR_PRECISION", "MIN_POINTS", "MAX_GAP", "ALPHA",
     "find_burrs", "segment_areas", "BurrArrays", "SegmentTable", "check_eps", "eps_rule",
-    "burr_result", "exceedance_probability",
+    "burr_result", "exceedance_probability", "second_levels", "LEVEL_SHARE", "LEVEL_SIGMAS",
+    "LEVEL_SPREAD", "edge_flags",
 ]
 
 # k in eps = k * sigma: 3 sigma keeps a single noise point above eps at p0 = 0.00135 (one-sided),
@@ -55,6 +56,16 @@ MAD_TO_SIGMA = 1.482602218505602
 MIN_POINTS = 4
 MAX_GAP = 2
 ALPHA = 0.01
+# A second level (issue 13 req. 5): burr points at one height - within LEVEL_SPREAD of their
+# median, which is beyond LEVEL_SIGMAS noise sigmas - on at least LEVEL_SHARE of a profile's valid
+# points are a face the model does not describe (a step, a plate on a base, a rib), not a burr.
+# A burr is a bump a few tenths of a mm to ~1 mm wide on a 30-40 mm profile (<= 4 % of the points
+# on both generators, tests/test_multilevel.py) whose heights spread from 0 to its top; the
+# world generator's levels put 7-40 % of the points within 2 % of their median height, while 30 %
+# of clutter spread over +-6 mm (tests/test_engine.py, the sensor below) puts 20 % within 25 %.
+LEVEL_SHARE = 0.08
+LEVEL_SIGMAS = 10.0
+LEVEL_SPREAD = 0.05
 
 
 @dataclass(frozen=True)
@@ -600,6 +611,114 @@ def find_burrs(distance, x, n_valid, inliers, eps, *, feet=None, min_points=MIN_
                       n_burrs=stats[:, K.S_BURRS], n_exceed=stats[:, K.S_EXCEED],
                       n_spikes=stats[:, K.S_SPIKES], segments=table, n_valid=nv, p0=p0,
                       pvalue=pvalue, present=present, alpha=float(alpha))
+
+
+def second_levels(found, distance, share=None, sigmas=LEVEL_SIGMAS, spread=LEVEL_SPREAD):
+    """Profiles whose burr points are a second level, not burrs (issue 13 req. 5).
+
+    Epsilon is set on the fit's inliers (the fitted face), so a step or a plate on a base does
+    not widen it; instead the other level's points all stand above epsilon, a "burr" over a
+    large share of the profile at one consistent height: burr segments at least half of whose
+    points lie within ``spread`` of the burr points' median height, beyond ``sigmas`` noise,
+    holding at least ``share`` of the valid points. Such a profile has no single model:
+    the caller reports it as "model does not fit" (the engine) instead of thousands of burr
+    points.
+
+    Parameters
+    ----------
+    found : BurrArrays
+        The burr stage of the batch (:func:`find_burrs`).
+    distance : (N, M) float
+        The packed oriented distances it was run on.
+    share, sigmas, spread : float, optional
+        :data:`LEVEL_SHARE`, :data:`LEVEL_SIGMAS`, :data:`LEVEL_SPREAD`.
+
+    Returns
+    -------
+    dict of int -> str
+        Profile -> the reason (``"model does not fit: a second level above the fitted surface
+        (1200 of 3000 points at 2 mm)"``: the points at the level's height); profiles
+        without a second level are absent.
+
+    Examples
+    --------
+    >>> x = np.linspace(0.0, 30.0, 3000)
+    >>> d = np.random.default_rng(0).normal(0.0, 0.005, x.size)
+    >>> d[:1200] += 2.0                      # 40 % of the points on a level 2 mm up
+    >>> found = find_burrs(d[None], x[None], np.array([x.size]), d[None] < 1.0, "auto")
+    >>> second_levels(found, d[None])[0]
+    'model does not fit: a second level above the fitted surface (1200 of 3000 points at 2 mm)'
+    """
+    share = LEVEL_SHARE if share is None else share
+    d = np.asarray(distance, dtype=np.float64)
+    n_burr = np.zeros(len(found.n_valid), dtype=np.int64)
+    cand = np.flatnonzero(found.n_burrs > 0)
+    out = {}
+    for i in cand.tolist():
+        nv = int(found.n_valid[i])
+        mask = found.burr(i)
+        n_burr[i] = int(mask.sum())
+        if nv == 0 or n_burr[i] < share * nv:
+            continue
+        h = d[i, :nv][mask]
+        med = float(np.median(h))
+        if med <= sigmas * max(float(found.sigma[i]), SENSOR_PRECISION):
+            continue
+        # the level's points: those at its height in segments that are mostly at it (a
+        # plateau; clutter spread in height also has a few points at any one height)
+        at = np.abs(d[i, :nv] - med) <= spread * med
+        t = found.segments
+        n_level = 0
+        for c in range(t.rows_of(i).start, t.rows_of(i).stop):
+            a, b = int(t.first[c]), int(t.last[c]) + 1
+            k = int(np.count_nonzero(at[a:b] & mask[a:b]))
+            n_level += k if 2 * k >= int(np.count_nonzero(mask[a:b])) else 0
+        if n_level < share * nv:
+            continue
+        out[i] = (f"model does not fit: a second level above the fitted surface "
+                  f"({n_level} of {nv} points at {med:.3g} mm)")
+    return out
+
+
+def edge_flags(table, rows, dropout, counts, edge_profile):
+    """Which burr segments lie at the scan's edge (issue 13 req. 6): on an edge profile (the
+    scan's first or last ones), at a profile's first or last row, or next to a dropout. A ragged
+    edge or a shadow's rim reads as a tall burr there, so such a burr is flagged, not trusted.
+
+    Parameters
+    ----------
+    table : SegmentTable
+    rows : (N, M) int
+        The input row of each packed valid point (``Batch.rows``).
+    dropout : (N, M) bool
+        Rows of a profile without a measurement (rows outside a plan region are not dropouts).
+    counts : (N,) int
+        Rows per profile.
+    edge_profile : (N,) bool
+        The profile is at the scan's start or end.
+
+    Returns
+    -------
+    (C,) bool
+
+    Examples
+    --------
+    >>> t = SegmentTable(profile=np.array([0, 0]), first=np.array([2, 6]), last=np.array([3, 7]),
+    ...                  n_points=np.array([2, 2]), x_start=np.zeros(2), x_end=np.zeros(2),
+    ...                  height=np.zeros(2), area=np.zeros(2))
+    >>> rows = np.arange(10)[None]
+    >>> gap = np.zeros((1, 10), bool); gap[0, 5] = True      # row 5 a dropout before point 6
+    >>> edge_flags(t, rows, gap, np.array([10]), np.array([False])).tolist()
+    [False, True]
+    """
+    out = np.zeros(len(table), dtype=bool)
+    for c in range(len(table)):
+        i = int(table.profile[c])
+        ra, rb = int(rows[i, table.first[c]]), int(rows[i, table.last[c]])
+        n = int(counts[i])
+        out[c] = bool(edge_profile[i]) or ra <= 0 or rb >= n - 1 or \
+            bool(dropout[i, ra - 1]) or bool(dropout[i, rb + 1])
+    return out
 
 
 def segment_areas(table, distance, feet, rows=None):

@@ -15,24 +15,41 @@ into one folder:
 - ``report.html``: the page that ties them together; figures and tables are referenced by relative
   path inside the folder (no external CSS or JavaScript, nothing outside the folder).
 
-Everything is deterministic for a given seed except the measured processing time, which appears
-in one place only: the ``<p id="timing">`` line of the HTML page.
+Everything is deterministic for a given seed except the measured processing time and the date,
+which appear in one place each: the ``<p id="timing">`` line and the ``<td id="date">`` cell of
+the page's provenance table (package version, command line, seed, input SHA-256, date).
+
+The page warns where a number should not be trusted: each region's residual-plot verdict over the
+scan (:func:`region_verdicts`) stands next to its R^2 with a warning paragraph where it fails or
+warns, and burrs at the scan's edge or next to a dropout (``at_scan_edge``) are flagged and left
+out of the headline's heights.
 """
 import csv
+import hashlib
 import html
 import json
 import math
+from collections import Counter
 from dataclasses import dataclass
+from datetime import datetime, timezone
 from pathlib import Path
 
 import numpy as np
 
+from deburr_lab import __version__
 from deburr_lab.errors import DataError
 from deburr_lab.io.formats import read_scan
 from deburr_lab.models import get_model
 from deburr_lab.plan.fit import fit_scan_with_plan
 from deburr_lab.plan.regions import RegionPlan, load_plan
-from deburr_lab.viz.explorer import draw_plan_fit, draw_plan_residuals, region_colors, render_scan3d
+from deburr_lab.viz.explorer import (
+    draw_plan_fit,
+    draw_plan_residuals,
+    region_colors,
+    region_statistics,
+    render_scan3d,
+    verdict,
+)
 from deburr_lab.viz.images import png_bytes, save_png
 from deburr_lab.viz.style import (
     COLORS,
@@ -46,13 +63,24 @@ from deburr_lab.viz.style import (
     house_style,
 )
 
-__all__ = ["Report", "make_report", "burr_rows", "region_rows", "BURR_COLUMNS", "REGION_COLUMNS"]
+__all__ = ["Report", "make_report", "burr_rows", "region_rows", "region_verdicts",
+           "provenance", "BURR_COLUMNS", "REGION_COLUMNS", "VERDICT_SHARE"]
 
-BURR_COLUMNS = ("profile", "y_mm", "region", "model", "x_start", "x_end", "height_mm", "area_mm2")
+BURR_COLUMNS = ("profile", "y_mm", "region", "model", "x_start", "x_end", "height_mm", "area_mm2",
+                "at_scan_edge")
 REGION_COLUMNS = ("region", "x_min", "x_max", "model_setting", "models_fitted", "n_profiles",
                   "n_fitted", "r2_min", "r2_median", "eps_median_mm", "iterations_mean",
                   "n_profiles_with_burrs", "n_burr_segments", "max_height_mm",
-                  "mean_height_mm", "total_area_mm2")
+                  "mean_height_mm", "total_area_mm2", "residual_verdict", "residual_fail",
+                  "residual_warn", "residual_reason")
+# The page's region table: the residual-plot verdict right after the R^2 it qualifies.
+_REGION_HTML = REGION_COLUMNS[:9] + ("residual_verdict", "residual_fail", "residual_warn") + \
+    REGION_COLUMNS[9:16]
+# A region's residual verdict over the scan: "fail" when the residual plots of at least this share
+# of its fitted profiles fail the paper's criteria (a few ragged edge profiles of a real scan
+# always fail; a model that does not describe the section fails nearly all), "warn" when any
+# profile fails or this share warns.
+VERDICT_SHARE = 0.25
 
 
 @dataclass(frozen=True)
@@ -97,13 +125,59 @@ def burr_rows(scan_result):
                 rows.append({"profile": int(pid), "y_mm": _round(y), "region": b["region"],
                              "model": region.summary["model"], "x_start": b["x_start"],
                              "x_end": b["x_end"], "height_mm": b["height_mm"],
-                             "area_mm2": b["area_mm2"]})
+                             "area_mm2": b["area_mm2"],
+                             "at_scan_edge": bool(b.get("at_scan_edge", False))})
     return rows
 
 
-def region_rows(scan_result):
-    """Per-region statistics over the scan, one dict per region with :data:`REGION_COLUMNS` keys."""
+def region_verdicts(scan_result):
+    """Each region's residual-plot verdict over the scan (issue 13 req. 6).
+
+    Every fitted profile's region gets the explorer's verdict (:func:`deburr_lab.viz.explorer.verdict`
+    on :func:`~deburr_lab.selection.residual_tests` of its inlier residuals along x: pass / warn /
+    fail with the reason); the region's is ``"fail"`` when at least :data:`VERDICT_SHARE` of its
+    fitted profiles fail, ``"warn"`` when any fails or that share warns, else ``"pass"``.
+
+    Returns
+    -------
+    list of dict
+        Per region: ``residual_verdict``, ``residual_fail`` and ``residual_warn`` (profile
+        counts), ``residual_reason`` (the most common failing or warning reason, with its count).
+    """
     plan = scan_result.plan
+    words = [Counter() for _ in plan.regions]
+    why = [Counter() for _ in plan.regions]
+    for p in scan_result.profiles:
+        for k, row in enumerate(region_statistics(p)):
+            if row["error"]:
+                continue
+            word, reason = verdict(row)
+            words[k][word] += 1
+            if word != "pass":
+                why[k][(word, reason.split(";")[0])] += 1
+    out = []
+    for k in range(len(plan.regions)):
+        n = sum(words[k].values())
+        n_fail, n_warn = words[k]["fail"], words[k]["warn"]
+        if n and n_fail >= VERDICT_SHARE * n:
+            word = "fail"
+        elif n_fail or (n and n_warn >= VERDICT_SHARE * n):
+            word = "warn"
+        else:
+            word = "pass" if n else "fail"
+        ranked = sorted(why[k].items(), key=lambda kv: (kv[0][0] != "fail", -kv[1], kv[0][1]))
+        reason = (f"{ranked[0][0][1]} ({ranked[0][1]} of {n} profiles)" if ranked else
+                  ("residuals random on every profile" if n else "no profile fitted"))
+        out.append({"residual_verdict": word, "residual_fail": n_fail, "residual_warn": n_warn,
+                    "residual_reason": reason})
+    return out
+
+
+def region_rows(scan_result, verdicts=None):
+    """Per-region statistics over the scan, one dict per region with :data:`REGION_COLUMNS` keys
+    (``verdicts``: :func:`region_verdicts`, computed when not given)."""
+    plan = scan_result.plan
+    verdicts = region_verdicts(scan_result) if verdicts is None else verdicts
     rows = []
     for k, region in enumerate(plan.regions):
         summaries = [p.regions[k].summary for p in scan_result.profiles]
@@ -128,6 +202,7 @@ def region_rows(scan_result):
             "mean_height_mm": _round(float(np.mean(heights))) if heights else None,
             "total_area_mm2": _round(float(np.sum([b["area_mm2"] for b in burrs]))) if burrs
             else 0.0,
+            **verdicts[k],
         })
     return rows
 
@@ -350,9 +425,16 @@ def _fig_scan3d(scan, scan_result, path, max_profiles=400):
     return Path(path)
 
 
+_VERDICT_MARK = {"pass": "pass", "warn": "⚠ warn", "fail": "⚠ FAIL"}
+
+
 def _cell(column, value):
     """A table cell as a reader needs it (the CSV files keep every digit): heights and areas with
     their unit by magnitude, positions to the scan's 1 um, R^2 to 4 decimals, p-values floored."""
+    if column == "residual_verdict":
+        return _VERDICT_MARK.get(value, str(value))
+    if column == "at_scan_edge":
+        return "⚠ at scan edge" if value else ""
     if not isinstance(value, float):
         return "" if value is None else str(value)
     if not math.isfinite(value):
@@ -369,22 +451,113 @@ def _cell(column, value):
     return format_number(value, 3)
 
 
+def _td(column, row):
+    """One cell; the verdict's and the edge flag's carry a class (their colour) and the reason."""
+    text = html.escape(_cell(column, row[column]))
+    if column == "residual_verdict":
+        return (f"<td class='{html.escape(row[column])}' "
+                f"title='{html.escape(row.get('residual_reason', ''), quote=True)}'>{text}</td>")
+    if column == "at_scan_edge" and row[column]:
+        return f"<td class='warn'>{text}</td>"
+    return f"<td>{text}</td>"
+
+
 def _table_html(columns, rows):
     head = "".join(f"<th>{html.escape(c)}</th>" for c in columns)
     body = []
     for row in rows:
-        cells = [f"<td>{html.escape(_cell(c, row[c]))}</td>" for c in columns]
-        body.append(f"<tr>{''.join(cells)}</tr>")
-    return f"<table>\n<tr>{head}</tr>\n" + "\n".join(body) + "\n</table>"
+        body.append(f"<tr>{''.join(_td(c, row) for c in columns)}</tr>")
+    # (a wrapper that scrolls: a wide table never overflows the page or its print width)
+    return (f"<div class='table'><table>\n<tr>{head}</tr>\n" + "\n".join(body)
+            + "\n</table></div>")
 
 
+# Tables fit the page: a scrolling wrapper on screen; in print (175 mm text width on A4) the
+# cells wrap, headers break at underscores' word boundaries, and the font shrinks.
 _CSS = """body{font-family:sans-serif;max-width:1000px;margin:2em auto;color:#222}
-table{border-collapse:collapse;font-size:0.85em;margin:0.5em 0 1.5em}
-td,th{border:1px solid #bbb;padding:2px 6px;text-align:right}th{background:#eee}
-img{max-width:100%;border:1px solid #ddd;margin:0.3em 0}code{background:#f4f4f4}"""
+div.table{max-width:100%;overflow-x:auto;margin:0.5em 0 1.5em}
+table{border-collapse:collapse;font-size:0.85em}
+td,th{border:1px solid #bbb;padding:2px 6px;text-align:right}th{background:#eee;
+overflow-wrap:anywhere}
+td.fail{color:#b2182b;font-weight:bold}td.warn{color:#a6611a;font-weight:bold}
+td.pass{color:#1b7837}p.warning{border-left:4px solid #b2182b;padding:0.2em 0.6em;
+background:#fbeaea}
+img{max-width:100%;border:1px solid #ddd;margin:0.3em 0}code{background:#f4f4f4;
+overflow-wrap:anywhere}
+@page{size:A4;margin:17.5mm}
+@media print{body{max-width:175mm;margin:0;font-size:9pt}div.table{overflow:visible}
+table{width:100%;table-layout:fixed;font-size:6.5pt}td,th{padding:1px 2px;
+overflow-wrap:anywhere;word-break:break-word}}"""
 
 
-def _page(title, source, plan, regions, burrs, n_profiles, figures, tables, timing):
+def _burr_summary(burrs, n_profiles):
+    """The headline: burr counts and heights of the burrs not at the scan's edge; the flagged
+    ones counted apart (a ragged first row must not head the report as its "largest burr")."""
+    trusted = [b for b in burrs if not b.get("at_scan_edge")]
+    edge = [b for b in burrs if b.get("at_scan_edge")]
+    heights = [b["height_mm"] for b in trusted]
+    n_with = len({b["profile"] for b in burrs})
+    text = (f"{len(burrs)} burr segments in {n_with} of {n_profiles} profiles"
+            + (f"; height max {format_length(max(heights))}, median "
+               f"{format_length(float(np.median(heights)))}" if heights else ""))
+    if edge:
+        text += (f"; {len(edge)} at the edge of the scan or next to a dropout (flagged, up to "
+                 f"{format_length(max(b['height_mm'] for b in edge))}, not in the heights)")
+    return text
+
+
+def _warnings(regions):
+    """One visible warning per region whose residual plots fail or warn."""
+    out = []
+    for r in regions:
+        word = r["residual_verdict"]
+        if word == "pass":
+            continue
+        what = ("the residual plot FAILS the paper's criteria" if word == "fail" else
+                "the residual plot warns")
+        r2 = "" if r["r2_median"] is None else f" (median R² {r['r2_median']:.5f})"
+        out.append(f"<p class='warning'>⚠ Region <b>{html.escape(r['region'])}</b>: {what} on "
+                   f"{r['residual_fail']} (fail) / {r['residual_warn']} (warn) of "
+                   f"{r['n_fitted']} fitted profiles{html.escape(r2)}: "
+                   f"{html.escape(r['residual_reason'])}. A high R² does not make the model "
+                   "right here; its burrs and epsilon are doubtful.</p>")
+    return out
+
+
+def provenance(scan, rng, command=None, date=None):
+    """What a report was made from (issue 13 req. 6): ``[(field, value)]`` of package version,
+    command line, seed, input checksum and date (UTC; the one field that differs between two
+    runs of the same input and seed).
+
+    The checksum is the SHA-256 of the input file when the scan came from one that still exists,
+    else of the scan's arrays (``x, z, valid`` as float64/bool bytes, marked "arrays").
+    """
+    src = Path(scan.source) if scan.source else None
+    if src is not None and src.is_file():
+        digest = hashlib.sha256(src.read_bytes()).hexdigest()
+        checksum = f"sha256 {digest} ({src.name})"
+    else:
+        h = hashlib.sha256()
+        for a in (scan.x, scan.z, scan.valid):
+            h.update(np.ascontiguousarray(a).tobytes())
+        checksum = f"sha256 {h.hexdigest()} (arrays)"
+    seed = rng if isinstance(rng, (int, np.integer)) or rng is None else type(rng).__name__
+    date = date or datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+    return [("package", f"deburr_lab {__version__}"),
+            ("command", command or "deburr_lab.report.make_report (Python)"),
+            ("seed", str(seed)), ("input", checksum), ("date", date)]
+
+
+def _provenance_html(fields):
+    ids = {"date": " id='date'"}
+    rows = "".join(f"<tr><th>{html.escape(k)}</th><td{ids.get(k, '')}>"
+                   f"<code>{html.escape(v)}</code></td></tr>" for k, v in fields)
+    return ("<h2>Provenance</h2><div class='table'><table class='provenance'>"
+            + rows + "</table></div>")
+
+
+def _page(title, source, plan, regions, burrs, n_profiles, figures, tables, timing,
+          prov=()):
     plan_cols = ("name", "x_min", "x_max", "segment", "model", "threshold", "eps", "sensor",
                  "tool_radius")
     plan_rows = []
@@ -395,11 +568,6 @@ def _page(title, source, plan, regions, burrs, n_profiles, figures, tables, timi
                           else "auto", "eps": r.eps,
                           "sensor": "default" if r.sensor is None else
                           f"({r.sensor[0]:g}, {r.sensor[1]:g})", "tool_radius": r.tool_radius})
-    heights = [b["height_mm"] for b in burrs]
-    n_with = len({b["profile"] for b in burrs})
-    summary = (f"{len(burrs)} burr segments in {n_with} of {n_profiles} profiles"
-               + (f"; height max {format_length(max(heights))}, median "
-                  f"{format_length(float(np.median(heights)))}" if heights else ""))
     parts = [
         "<!DOCTYPE html>", "<html lang='en'>", "<head>", "<meta charset='utf-8'>",
         f"<title>{html.escape(title)}</title>", f"<style>{_CSS}</style>", "</head>", "<body>",
@@ -407,10 +575,13 @@ def _page(title, source, plan, regions, burrs, n_profiles, figures, tables, timi
         f"<p>Scan: <code>{html.escape(source)}</code>, {n_profiles} profiles. "
         f"Plan: <code>{html.escape(plan.name)}</code>"
         + (f" ({html.escape(plan.notes.rstrip('.'))})" if plan.notes else "") + ".</p>",
-        f"<p><b>{html.escape(summary)}</b></p>",
+        f"<p><b>{html.escape(_burr_summary(burrs, n_profiles))}</b></p>",
+        *_warnings(regions),
         f"<p id='timing'>{html.escape(timing)}</p>",
         "<h2>Regions of the plan</h2>", _table_html(plan_cols, plan_rows),
-        "<h2>Fitted models and burrs per region</h2>", _table_html(REGION_COLUMNS, regions),
+        "<h2>Fitted models and burrs per region</h2>", _table_html(_REGION_HTML, regions),
+        "<p>residual_verdict: the paper's residual-plot criteria on every fitted profile "
+        "(hover for the most common reason); residual_fail / residual_warn: profiles.</p>",
         "<p>Tables: " + ", ".join(f"<a href='{html.escape(t)}'>{html.escape(t)}</a>"
                                   for t in tables) + ".</p>",
         "<h2>Figures</h2>",
@@ -420,8 +591,12 @@ def _page(title, source, plan, regions, burrs, n_profiles, figures, tables, timi
                      f"<figcaption>{html.escape(caption)}</figcaption></figure>")
     if burrs:
         parts.append("<h2>Largest burr segments</h2>")
-        top = sorted(burrs, key=lambda b: (-b["height_mm"], b["profile"], b["x_start"]))[:20]
+        # burrs at the scan's edge after the others: flagged, they never head the table
+        top = sorted(burrs, key=lambda b: (bool(b.get("at_scan_edge")), -b["height_mm"],
+                                           b["profile"], b["x_start"]))[:20]
         parts.append(_table_html(BURR_COLUMNS, top))
+    if prov:
+        parts.append(_provenance_html(prov))
     parts += ["</body>", "</html>", ""]
     return "\n".join(parts)
 
@@ -452,7 +627,7 @@ def _report_figures(scan, result, plan, out, title, render3d, files, figures):
 
 
 def make_report(scan, plan, out, rng=0, title=None, render3d=True, write_json=True,
-                progress=None):
+                progress=None, command=None):
     """Fit a scan with a plan and write the burr report folder (see the module docstring).
 
     Parameters
@@ -473,6 +648,8 @@ def make_report(scan, plan, out, rng=0, title=None, render3d=True, write_json=Tr
         Also write ``result.json`` (the ``scan --json`` document; large for big scans).
     progress : bool or None
         tqdm progress bar of the fit (None: only on a terminal).
+    command : str, optional
+        The command line that made the report (its provenance; the CLI passes its own).
 
     Returns
     -------
@@ -501,6 +678,7 @@ def make_report(scan, plan, out, rng=0, title=None, render3d=True, write_json=Tr
 
     burrs = burr_rows(result)
     regions = region_rows(result)
+    prov = provenance(scan, rng, command)
     files.append(_write_csv(out / "burrs.csv", BURR_COLUMNS, burrs))
     files.append(_write_csv(out / "regions.csv", REGION_COLUMNS, regions))
     tables = ["burrs.csv", "regions.csv"]
@@ -511,7 +689,7 @@ def make_report(scan, plan, out, rng=0, title=None, render3d=True, write_json=Tr
         tables.append("result.json")
     timing = (f"Processing time (fit of {len(scan)} profiles x {len(plan.regions)} regions): "
               f"{result.elapsed_s:.2f} s.")
-    page = _page(title, source, plan, regions, burrs, len(scan), figures, tables, timing)
+    page = _page(title, source, plan, regions, burrs, len(scan), figures, tables, timing, prov)
     html_path = out / "report.html"
     html_path.write_text(page, encoding="utf-8")
     files.append(html_path)

@@ -62,7 +62,12 @@ def test_compiled_families_equal_the_oracle(family, opts):
     arrays = res.arrays()
     assert arrays["n_burrs"].sum() > 0 and arrays["burr"].any()
     assert arrays["model"][1] == "" and arrays["reason"][1] == "all 500 points are dropouts"
-    assert set(arrays["model"][[0, 2, 3]]) == {family}
+    assert set(arrays["model"][[0, 2, 3]]) - {""} == {family}
+    # (seen from below, a straight run of the generator's ghosts 0.5-3 mm under the face stands
+    # above it as a second level: that profile is "model does not fit", issue 13 req. 5)
+    others = [why for why in arrays["reason"][[0, 2, 3]].tolist() if why]
+    assert all(why.startswith("model does not fit") for why in others)
+    assert len(others) <= (1 if "sensor" in opts else 0)
 
 
 @pytest.mark.parametrize("family", ["poly1", "poly2", "poly6", "ellipse", "corner"])

@@ -244,6 +244,18 @@ def _groove_scan(rng, n):
                 counts=np.full(n, x.shape[1]), source=None, meta={})
 
 
+def _without_edge(doc):
+    """``(doc without the burrs' at_scan_edge, [at_scan_edge of each burr])``."""
+    import copy
+
+    doc = copy.deepcopy(doc)
+    flags = [b.pop("at_scan_edge") for b in doc["burrs"]]
+    for r in doc["regions"]:
+        for b in r["burrs"]:
+            b.pop("at_scan_edge", None)    # (the same objects as doc["burrs"])
+    return doc, flags
+
+
 def test_scan_fit_matches_profile_fits_and_arrays(rng):
     scan = _groove_scan(rng, 6)
     plan = _plan()
@@ -252,7 +264,11 @@ def test_scan_fit_matches_profile_fits_and_arrays(rng):
     for i in range(len(scan)):
         prof = scan.profile(i)
         by_hand = P.fit_with_plan(prof.x, prof.z, prof.valid, plan, rng=children[i])
-        assert res.profiles[i].to_json_dict() == by_hand.to_json_dict()
+        # the same but for at_scan_edge: a profile alone has no scan edge, the scan's last does
+        got, want = _without_edge(res.profiles[i].to_json_dict()), by_hand.to_json_dict()
+        assert got[0] == _without_edge(want)[0]
+        assert got[1] == ([True] * len(got[1]) if i == len(scan) - 1 else [False] * len(got[1]))
+        assert not any(_without_edge(want)[1])
     arrays = res.arrays()
     assert arrays["burr"].shape == scan.x.shape and arrays["region_r2"].shape == (6, 3)
     # Burrs were planted on odd profiles only, all on the left face.

@@ -117,6 +117,7 @@ def test_report_is_deterministic_apart_from_the_timing(report, tmp_path):
         if path.name == "report.html":
             def strip(page):   # the timing line, and the 3D figure this rerun left out
                 page = re.sub(r"<p id='timing'>.*?</p>", "", page)
+                page = re.sub(r"<td id='date'>.*?</td>", "", page)
                 return "\n".join(line for line in page.splitlines() if "scan3d.png" not in line)
 
             assert strip(path.read_text()) == strip(other.read_text())
@@ -204,3 +205,114 @@ def test_fork_plan_finds_the_planted_flash():
     heights = np.array([max([b["height_mm"] for b in p.regions[1].summary["burrs"]] or [0.0])
                         for p in res.profiles])
     assert np.max(np.abs(heights - truth)[truth > 0]) < 0.005
+
+
+# ---------------------------------------------------------------- reports that warn (issue 13)
+def test_every_region_has_its_residual_verdict_next_to_r2(report):
+    """Straight faces fitted by lines: the residual plots pass; the page shows the verdict in the
+    column right after R^2 and no warning."""
+    page = report.html.read_text()
+    regions = {r["region"]: r for r in _read_csv(report.out / "regions.csv")}
+    assert {r["residual_verdict"] for r in regions.values()} == {"pass"}
+    assert all(r["residual_fail"] == "0" for r in regions.values())
+    head = re.search(r"<tr>(<th>region</th>.*?)</tr>", page).group(1)
+    cols = re.findall(r"<th>(.*?)</th>", head)
+    assert cols[cols.index("r2_median") + 1] == "residual_verdict"
+    assert "class='warning'" not in page
+
+
+def _curved_scan(rng, n=5):
+    """A face bowed by 0.35 mm over 12 mm (z = a x^2) fitted with a line: R^2 stays high (a
+    2 mm tilt dominates SS_tot), the residuals curve."""
+    from deburr_lab.io.scan import Scan
+
+    x = np.tile(np.arange(-6.0, 6.0, 0.02), (n, 1))
+    z = 0.2 * x + 0.35 * (x / 6.0) ** 2 + rng.normal(0, 0.004, x.shape)
+    return Scan(x=x, z=z, valid=np.isfinite(z), y=np.arange(n) * 0.2, ids=np.arange(n),
+                counts=np.full(n, x.shape[1]), source="curved.npz", meta={})
+
+
+def test_a_curved_face_fitted_by_a_line_warns_despite_its_r2(tmp_path):
+    from deburr_lab.report import make_report
+
+    plan = P.RegionPlan(regions=(P.Region("flank", -6.0, 6.0, model="line",
+                                          sensor=(0.0, 30.0)),), name="flank")
+    rep = make_report(_curved_scan(np.random.default_rng(1)), plan, tmp_path, rng=0,
+                      render3d=False, write_json=False, progress=False)
+    row = _read_csv(tmp_path / "regions.csv")[0]
+    assert float(row["r2_median"]) > 0.99
+    assert row["residual_verdict"] == "fail" and int(row["residual_fail"]) >= 4
+    page = rep.html.read_text()
+    warning = re.search(r"<p class='warning'>(.*?)</p>", page).group(1)
+    assert "flank" in warning and "FAILS" in warning and "R²" in warning
+    assert "<td class='fail'" in page and "⚠ FAIL" in page
+
+
+def test_burrs_at_the_scan_edge_are_flagged_and_left_out_of_the_headline(tmp_path):
+    """A tall burr on the scan's first profile is flagged at_scan_edge (JSON, CSV, page) and does
+    not give the headline's largest height; the inner burrs are not flagged."""
+    from deburr_lab.report import make_report
+
+    scan = _scan(np.random.default_rng(5))
+    z = np.array(scan.z)
+    sel = (scan.x[0] > -2.0) & (scan.x[0] < -1.4)
+    z[0, sel] += 1.3 * np.sin(np.pi * (scan.x[0, sel] + 2.0) / 0.6)
+    scan = type(scan)(x=scan.x, z=z, valid=np.isfinite(z), y=scan.y, ids=scan.ids,
+                      counts=scan.counts, source=scan.source, meta={})
+    rep = make_report(scan, PLAN, tmp_path, rng=0, render3d=False, progress=False)
+    rows = _read_csv(tmp_path / "burrs.csv")
+    flags = {(int(r["profile"]), r["region"]): r["at_scan_edge"] for r in rows}
+    assert flags == {(10, "upper"): "True", (11, "upper"): "False", (14, "upper"): "False",
+                     (14, "lower"): "False"}
+    doc = json.loads((tmp_path / "result.json").read_text())
+    assert [b["at_scan_edge"] for p in doc["profiles"] for b in p["burrs"]] == \
+        [True, False, False, False]
+    page = rep.html.read_text()
+    head = re.search(r"<p><b>(.*?)</b></p>", page).group(1)
+    assert re.search(r"height max 5\d\d µm", head), head            # the planted 0.5 mm
+    assert "1 at the edge of the scan" in head and "up to 1.3 mm" in head
+    assert "⚠ at scan edge" in page
+
+
+def test_the_page_carries_its_provenance(report):
+    import hashlib
+
+    from deburr_lab import __version__
+
+    page = report.html.read_text()
+    prov = dict(re.findall(r"<tr><th>(\w+)</th><td[^>]*><code>(.*?)</code></td></tr>", page))
+    assert set(prov) == {"package", "command", "seed", "input", "date"}
+    assert prov["package"] == f"deburr_lab {__version__}" and prov["seed"] == "0"
+    scan = _scan(np.random.default_rng(5))
+    h = hashlib.sha256()
+    for a in (scan.x, scan.z, scan.valid):
+        h.update(np.ascontiguousarray(a).tobytes())
+    assert prov["input"] == f"sha256 {h.hexdigest()} (arrays)"
+    assert re.fullmatch(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\dZ", prov["date"])
+
+
+def test_cli_report_provenance_names_the_command_and_file(tmp_path):
+    import hashlib
+
+    from deburr_lab.cli import main
+    from deburr_lab.io.npz import write_scan_npz
+
+    scan_path = tmp_path / "step.npz"
+    write_scan_npz(_scan(np.random.default_rng(5)), scan_path)
+    plan_path = P.save_plan(PLAN, tmp_path / "step.yaml")
+    assert main(["report", str(scan_path), "--plan", str(plan_path), "--out", str(tmp_path / "r"),
+                 "--seed", "2", "--no-3d", "--quiet"]) == 0
+    page = (tmp_path / "r" / "report.html").read_text()
+    digest = hashlib.sha256(scan_path.read_bytes()).hexdigest()
+    assert f"sha256 {digest} (step.npz)" in page
+    assert f"deburr-lab report {scan_path} --plan {plan_path} --out {tmp_path / 'r'} --seed 2 " \
+           "--no-3d" in page
+
+
+def test_tables_fit_the_print_width(report):
+    """Every table sits in a scrolling wrapper; print CSS sets a 175 mm body with fixed-layout,
+    wrapping tables."""
+    page = report.html.read_text()
+    assert page.count("<table") == page.count("<div class='table'><table")
+    assert "max-width:175mm" in page and "table-layout:fixed" in page
+    assert "overflow-x:auto" in page

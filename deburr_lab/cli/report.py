@@ -1,6 +1,8 @@
 """``deburr-lab report IN --plan PLAN --out DIR``: the burr report folder (figures, CSV, HTML)."""
 from __future__ import annotations
 
+import shlex
+
 from deburr_lab.cli import summaries
 from deburr_lab.cli.options import (
     add_quiet_option,
@@ -28,13 +30,26 @@ def add_parser(sub):
     add_quiet_option(p)
     return p
 
+def command_line(args):
+    """The command as the user gave it, rebuilt from ``args`` (the report's provenance): the
+    arguments in their canonical order, options at their values."""
+    parts = ["deburr-lab", "report", str(args.input), "--plan", str(args.plan), "--out",
+             str(args.out), "--seed", str(args.seed)]
+    parts += ["--no-3d"] * bool(args.no_3d) + ["--no-json"] * bool(args.no_json)
+    for name in ("units", "layout", "x_pitch", "x_offset"):
+        value = getattr(args, name, None)
+        if value is not None:
+            parts += [f"--{name.replace('_', '-')}", str(value)]
+    return shlex.join(parts)
+
+
 def run(args):
 
     rep = reporter(args)
     plan = load_plan(args.plan)
     scan = read_scan(args.input, **read_kwargs(args))
     report = make_report(scan, plan, args.out, rng=args.seed, render3d=not args.no_3d,
-                         write_json=not args.no_json, progress=rep)
+                         write_json=not args.no_json, progress=rep, command=command_line(args))
     print(report.html)
     rep.finish(summaries.of_plan(report.result, rep.elapsed()))
     return 0

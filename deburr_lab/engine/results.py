@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from deburr_lab.burrs import BurrResult
+from deburr_lab.burrs import BurrResult, edge_flags
 from deburr_lab.engine import _kernels as K
 from deburr_lab.toolpath.cutter import cutter_path
 
@@ -172,6 +172,32 @@ class ScanResult:
         """The model's vertex ``(x, z)`` (a corner) or None."""
         return self.backends[self.model[i]].vertex(i, self.batch)
 
+    @property
+    def at_scan_edge(self):
+        """(C,) bool per burr segment (rows of ``found.segments``): it lies at the scan's edge
+        (:func:`deburr_lab.burrs.edge_flags`: on a ragged edge profile, at a profile's first or
+        last row, or next to a dropout). The ragged edge profiles of a scan are the leading
+        and trailing ones with fewer than half the median valid points (the laser line entering
+        and leaving the part); a batch of one profile has none."""
+        flags = self._cache.get("at_scan_edge")
+        if flags is None:
+            b = self.batch
+            n, m = len(b), b.width
+            inside = np.arange(m)[None, :] < b.counts[:, None]
+            if b.region is not None:
+                inside &= b.region
+            flags = self._cache["at_scan_edge"] = edge_flags(
+                self.found.segments, b.rows, inside & ~b.valid, b.counts,
+                ragged_edges(b.n_valid) if n > 1 else np.zeros(n, dtype=bool))
+        return flags
+
+    def segments_json(self, i):
+        """Profile ``i``'s burr entries of the JSON: ``x_start, x_end, height_mm, area_mm2``
+        (rounded to 1 nm) and ``at_scan_edge``."""
+        edge = self.at_scan_edge[self.found.segments.rows_of(i)]
+        return [{**{k: round_mm(v) for k, v in s.to_dict().items()}, "at_scan_edge": bool(e)}
+                for s, e in zip(self.segments_of(i), edge.tolist())]
+
     def segments_of(self, i):
         """The :class:`~deburr_lab.burrs.BurrSegment` tuple of profile ``i`` (rows of its own)."""
         return self.found.segment_list(i, self.batch.local_rows(i))
@@ -231,8 +257,9 @@ class ScanResult:
     def arrays(self):
         """The ``scan --npz`` arrays: ``profile``, ``inlier``, ``burr``, ``distance_mm`` (N, M;
         rounded to 1 nm), per profile ``model``, ``r2``, ``eps_mm``, ``iterations``,
-        ``burr_present``, ``pvalue``, ``n_burrs`` and ``reason`` ("" where fitted, else why
-        the profile has no model)."""
+        ``burr_present``, ``pvalue``, ``n_burrs``, ``reason`` ("" where fitted, else why
+        the profile has no model), and per burr segment (in profile order, as in the JSON)
+        ``segment_profile`` (its profile id) and ``segment_at_scan_edge``."""
         ok = self.ok
         f = self.found
         n = len(self)
@@ -248,7 +275,27 @@ class ScanResult:
                 "model": model, "r2": r2, "eps_mm": eps,
                 "iterations": np.where(ok, self.iterations, 0).astype(np.int64),
                 "burr_present": f.present & ok, "pvalue": pvalue,
-                "n_burrs": np.where(ok, f.n_burrs, 0).astype(np.int64), "reason": reason}
+                "n_burrs": np.where(ok, f.n_burrs, 0).astype(np.int64), "reason": reason,
+                "segment_profile": np.asarray(self.batch.ids, dtype=np.int64)[
+                    f.segments.profile].astype(np.int64),
+                "segment_at_scan_edge": self.at_scan_edge.astype(bool)}
+
+
+def ragged_edges(n_valid, fraction=0.5):
+    """(N,) bool: the leading and trailing profiles with fewer than ``fraction`` of the median
+    valid points (the scan entering and leaving the part: StripGroove's first 28 and last 9
+    profiles hold 0-53 of a median 438); the first and last profile always."""
+    nv = np.asarray(n_valid)
+    n = nv.size
+    out = np.zeros(n, dtype=bool)
+    if n == 0:
+        return out
+    full = nv >= fraction * float(np.median(nv))
+    first = int(np.argmax(full)) if full.any() else n
+    last = n - int(np.argmax(full[::-1])) if full.any() else 0
+    out[:max(first, 1)] = True
+    out[min(last, n - 1):] = True
+    return out
 
 
 def _scatter(result):
@@ -351,7 +398,7 @@ class ProfileResult:
             "inlier": self.inlier.astype(int).tolist(),
             "burr": b.mask.astype(int).tolist(),
             "distance_mm": [round_mm(v) for v in b.distance],
-            "burrs": [{k: round_mm(v) for k, v in s.to_dict().items()} for s in b.segments],
+            "burrs": self._scan.segments_json(self._i),
             "corner": None if self.corner is None else [round_mm(v) for v in self.corner],
             "toolpath": self.toolpath.to_list(MM_DIGITS),
             "burr_present": bool(b.test.burr_present),

@@ -79,7 +79,7 @@ def profile_json_bytes(result, i, profile_key=True):
         return (head + _dumps(failure)[1:]).encode("ascii")
     f = result.found
     params = {k: round_sig(v, PARAM_DIGITS) for k, v in result.model_of(i).params.items()}
-    segments = [{k: round_mm(v) for k, v in s.to_dict().items()} for s in result.segments_of(i)]
+    segments = result.segments_json(i)
     corner = result.vertex_of(i)
     path = result.toolpath_of(i).points
     if not np.isfinite(path).all():

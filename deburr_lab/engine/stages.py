@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from deburr_lab.burrs import find_burrs, segment_areas
+from deburr_lab.burrs import find_burrs, second_levels, segment_areas
 from deburr_lab.engine import _kernels as K
 from deburr_lab.engine.auto import AUTO_MIN_POINTS, AUTO_PREFILTER, select_family
 from deburr_lab.engine.backends import FitState, backend_for, min_points_for
@@ -172,6 +172,15 @@ def _finish(batch, requested, options, state, names, selections, backends, membe
     ok = state.ok.copy()
     nv = np.where(ok, batch.n_valid, 0)
     found = find_burrs(d, batch.points[:, :, 0], nv, state.flags, options.eps_value)
+    # a second level (a step, a plate) is a face the model does not describe, not a burr over
+    # a third of the profile: the profile fails with that reason (issue 13 req. 5)
+    levels = second_levels(found, d)
+    if levels:
+        for i, why in levels.items():
+            state.fail(i, why)
+        ok = state.ok.copy()
+        nv = np.where(ok, batch.n_valid, 0)
+        found = find_burrs(d, batch.points[:, :, 0], nv, state.flags, options.eps_value)
     table = found.segments
     family_of = np.full(n, -1)
     for g, name in enumerate(backends):

@@ -94,7 +94,7 @@ def _region_fields(res, i):
 
 
 def _segments_json(res, i):
-    return [{k: round_mm(v) for k, v in s.to_dict().items()} for s in res.segments_of(i)]
+    return res.segments_json(i)
 
 
 class RegionResult:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from deburr_lab import fit as fit_api
+from deburr_lab.burrs import LEVEL_SHARE, LEVEL_SIGMAS, LEVEL_SPREAD, SENSOR_PRECISION
 from deburr_lab.engine.auto import AUTO_MIN_POINTS, select_family
 from deburr_lab.errors import DataError
 from deburr_lab.models import AUTO, get_model
@@ -64,6 +65,30 @@ def _fit(points, name, threshold, probability, rng, trackers):
     return (fit, *_polish(points, model, fit))
 
 
+def _second_level(burrs, n_valid):
+    """The engine's "model does not fit" rule (issue 13 req. 5) on one profile's BurrResult:
+    burr segments mostly at the burr points' median height, beyond LEVEL_SIGMAS noise, holding at
+    least LEVEL_SHARE of the valid points; the reason or None."""
+    mask = burrs.mask
+    n_burr = int(mask.sum())
+    if n_burr == 0 or n_burr < LEVEL_SHARE * n_valid:
+        return None
+    med = float(np.median(burrs.distance[mask]))
+    if med <= LEVEL_SIGMAS * max(burrs.sigma, SENSOR_PRECISION):
+        return None
+    with np.errstate(invalid="ignore"):
+        at = np.abs(burrs.distance - med) <= LEVEL_SPREAD * med
+    n_level = 0
+    for s in burrs.segments:
+        seg = slice(s.start, s.stop + 1)
+        k = int(np.count_nonzero(at[seg] & mask[seg]))
+        n_level += k if 2 * k >= int(np.count_nonzero(mask[seg])) else 0
+    if n_level < LEVEL_SHARE * n_valid:
+        return None
+    return (f"model does not fit: a second level above the fitted surface "
+            f"({n_level} of {n_valid} points at {med:.3g} mm)")
+
+
 def reference_profile(x, z, valid, model, eps, sensor, threshold, probability, rng, trackers):
     """One profile: ``(family, fit, model, inliers (rows), burrs, r2)``; DataError on failure."""
     n_points = x.size
@@ -88,6 +113,9 @@ def reference_profile(x, z, valid, model, eps, sensor, threshold, probability, r
     inlier = np.zeros(n_points, dtype=bool)
     inlier[np.flatnonzero(valid)] = inl
     burrs = detect_burrs_reference(x, z, valid, fitted, eps=eps, sensor=sensor, inliers=inl)
+    level = _second_level(burrs, n_valid)
+    if level is not None:
+        raise DataError(None, level)
     pts = points[inl] if inl.any() else points
     r2 = float(r_squared(np.asarray(fitted.residuals(pts), dtype=float), pts[:, 1]))
     return name, fit, fitted, inlier, burrs, r2
