@@ -58,12 +58,13 @@ MAX_GAP = 2
 ALPHA = 0.01
 # A second level (issue 13 req. 5): burr points at one height - within LEVEL_SPREAD of their
 # median, which is beyond LEVEL_SIGMAS noise sigmas - on at least LEVEL_SHARE of a profile's valid
-# points are a face the model does not describe (a step, a plate on a base, a rib), not a burr.
-# A burr is a bump a few tenths of a mm to ~1 mm wide on a 30-40 mm profile (<= 4 % of the points
-# on both generators, tests/test_multilevel.py) whose heights spread from 0 to its top; the
-# world generator's levels put 7-40 % of the points within 2 % of their median height, while 30 %
-# of clutter spread over +-6 mm (tests/test_engine.py, the sensor below) puts 20 % within 25 %.
-LEVEL_SHARE = 0.08
+# points are a face the model does not describe (a step, a plate on a base), not a burr. The
+# height test alone cannot tell a level from a flat-topped burr (a 0.8 mm box burr in a 9.5 mm plan
+# region is 8 % of its points, tests/test_explorer.py), so the share is a fifth: the world
+# generator's steps and plates leave 28-72 % of the points on the other level, a burr a few
+# per cent; its ribs (1-4 mm, 3-11 %) stay burrs. 30 % of clutter spread over +-6 mm puts 20 % of
+# its points within 25 % of their median height, within 5 % far fewer (tests/test_engine.py).
+LEVEL_SHARE = 0.2
 LEVEL_SIGMAS = 10.0
 LEVEL_SPREAD = 0.05
 

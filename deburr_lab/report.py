@@ -29,6 +29,7 @@ import hashlib
 import html
 import json
 import math
+import re
 from collections import Counter
 from dataclasses import dataclass
 from datetime import datetime, timezone
@@ -154,7 +155,8 @@ def region_verdicts(scan_result):
             word, reason = verdict(row)
             words[k][word] += 1
             if word != "pass":
-                why[k][(word, reason.split(";")[0])] += 1
+                for label in _criteria(reason):
+                    why[k][label] += 1
     out = []
     for k in range(len(plan.regions)):
         n = sum(words[k].values())
@@ -165,11 +167,29 @@ def region_verdicts(scan_result):
             word = "warn"
         else:
             word = "pass" if n else "fail"
-        ranked = sorted(why[k].items(), key=lambda kv: (kv[0][0] != "fail", -kv[1], kv[0][1]))
-        reason = (f"{ranked[0][0][1]} ({ranked[0][1]} of {n} profiles)" if ranked else
-                  ("residuals random on every profile" if n else "no profile fitted"))
+        ranked = sorted(why[k].items(), key=lambda kv: (-kv[1], kv[0]))[:3]
+        reason = ("; ".join(f"{label} on {count} of {n} profiles" for label, count in ranked)
+                  if ranked else ("residuals random on every profile" if n else
+                                  "no profile fitted"))
         out.append({"residual_verdict": word, "residual_fail": n_fail, "residual_warn": n_warn,
                     "residual_reason": reason})
+    return out
+
+
+def _criteria(reason):
+    """The criteria a verdict's reason names, without their numbers (``"Durbin-Watson"``,
+    ``"unbounded"``, ``"predictable structure"``, ``"runs test p"``...), for counting over a
+    scan."""
+    text = reason.split(": ", 1)[1] if reason.startswith(("residual plot: ", "not fitted: ")) \
+        else reason
+    out = []
+    for part in text.split("; "):
+        label = re.split(r"[:(<\d]", part, maxsplit=1)[0].strip()
+        if label in ("", "only", "fewer than"):
+            # ("only 30 of 100 points are inliers", "fewer than 12 inliers"): the numbers go
+            label = re.sub(r"\d+(\.\d+)?", "N", part.split(" (")[0].split(":")[0]).strip()
+        if label and label not in out:
+            out.append(label)
     return out
 
 

@@ -67,7 +67,8 @@ def test_profile_json_contract(profile_csv, burry, tmp_path, capsys):
     assert d["burr_present"] is True and d["pvalue"] < 1e-6 and len(d["burrs"]) == 2
     truth = sorted(burry.burr_segments, key=lambda s: s["x_start"])
     for found, planted in zip(d["burrs"], truth):
-        assert set(found) == {"x_start", "x_end", "height_mm", "area_mm2"}
+        assert set(found) == {"x_start", "x_end", "height_mm", "area_mm2", "at_scan_edge"}
+        assert found["at_scan_edge"] is False      # (issue 13 req. 6: a key added)
         assert found["x_start"] < planted["x_end"] and planted["x_start"] < found["x_end"]
         assert found["height_mm"] == pytest.approx(planted["height_mm"], abs=0.015)
     # Burr points lie above eps on the sensor side; the tool path is unit axes 3 mm off the nominal.

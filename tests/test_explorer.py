@@ -220,7 +220,8 @@ def test_stats_table_reads_at_a_glance():
     assert all("<br" not in h and len(h) <= 8 for h in headers), headers
     assert "< 1e-6" in page and "e-19" not in page
     assert "12 µm" in page and "421 µm" in page and "4.0 µm" in page
-    assert ">pass</td>" in page and ">fail</td>" in page
+    assert ">pass</td>" in page and ">⚠ fail</td>" in page
+    assert headers[headers.index("R²") + 1] == "verdict"      # next to the R² it qualifies
     assert "title='residual plot: runs: 0.13" in page
     assert "<li><b>bad</b>: residual plot: runs: 0.13" in page
 

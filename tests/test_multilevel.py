@@ -67,11 +67,16 @@ def test_step_down_keeps_the_fit_and_its_burr():
 
 
 def test_a_wide_burr_is_not_a_level():
-    """A single bump (heights from 0 to its top) on 6 % of the points stays a burr."""
+    """A single bump (heights from 0 to its top) on 6 % of the points stays a burr, and so does a
+    flat-topped one on 10 %."""
     x, z = _step(3, high=0.0, burr=(0.0, 1.8, 0.3))
     r = process_profile(x, z, model="line", rng=0)
     assert len(r.burrs.segments) == 1 and r.burrs.mask.sum() > 0.05 * x.size
-    assert LEVEL_SHARE > 0.05
+    x, z = _step(4, high=0.0, burr=(0.0, 1.0, 0.0))
+    z[(x > -1.5) & (x < 1.5)] += 0.4
+    r = process_profile(x, z, model="line", rng=0)
+    assert len(r.burrs.segments) == 1 and r.burrs.mask.sum() > 0.09 * x.size
+    assert LEVEL_SHARE > 0.1
 
 
 def test_scan_counts_the_level_failures_and_the_npz_names_them(tmp_path):
@@ -114,5 +119,5 @@ def test_world_levels_never_become_thousand_point_burrs(shape):
             n_level += 1
             continue
         assert r.burrs.eps < 10 * p.sigma0 * 3      # never mm
-        assert r.burrs.mask.sum() < LEVEL_SHARE * r.n_valid
+        assert r.burrs.mask.sum() < 0.08 * r.n_valid
     assert n_level >= 1

@@ -28,3 +28,23 @@ def test_format_cell():
     assert format_cell(float("nan")) == "-"
     assert format_cell(0.123456, digits=3) == "0.123"
     assert format_cell(np.bool_(False)) == "no"
+
+
+def test_residual_plot_limits_ignore_a_few_strays():
+    """Issue 13: three reflections 37 mm off do not autoscale the residual plot; they are drawn at
+    the view's lower edge and counted, and the unit stays µm."""
+    from deburr_lab.models import Line
+
+    x = np.linspace(0.0, 10.0, 1000)
+    z = np.random.default_rng(0).normal(0.0, 0.005, x.size)
+    z[[100, 500, 900]] = -37.0
+    fig, ax = plt.subplots()
+    out = plotting.plot_residuals(np.column_stack([x, z]), Line(np.pi / 2, 0.0), ax=ax,
+                                  noise=0.005)
+    lo, hi = ax.get_ylim()
+    assert out["unit"] == "µm" and (lo, hi) == out["limits"]
+    assert -40.0 < lo < -10.0 and 10.0 < hi < 40.0          # ~ +-3 sigma padded, in µm
+    assert out["beyond"] == (3, 0)
+    edge = [ln for ln in ax.lines if ln.get_marker() == "v"]
+    assert len(edge) == 1 and len(edge[0].get_xdata()) == 3
+    plt.close(fig)

@@ -27,6 +27,7 @@ from deburr_lab.plan.regions import Region, RegionPlan, load_plan, save_plan, va
 from deburr_lab.selection.residuals import residual_tests
 from deburr_lab.viz import render3d
 from deburr_lab.viz.images import png_bytes
+from deburr_lab.viz.plotting import clip_to_view, robust_limits
 from deburr_lab.viz.style import (
     COLORS,
     burr_cmap,
@@ -190,6 +191,7 @@ def draw_plan_residuals(ax, x, result, title=None):
     plan = result.plan
     colors = region_colors(len(plan.regions))
     drawn = []
+    keep = [0.0]           # what the view must show: the eps bands, the burr points
     for k, (region, rr) in enumerate(zip(plan.regions, result.regions)):
         if not rr.ok:
             continue
@@ -204,6 +206,17 @@ def draw_plan_residuals(ax, x, result, title=None):
         if eps is not None:
             lo, hi = plan.x_range(region)
             ax.hlines([eps, -eps], lo, hi, colors=[colors[k]], linestyles="--", lw=0.7)
+            keep += [eps, -eps]
+        b = result.burr[rows] & ok
+        if b.any():
+            keep.append(float(d[b].max()))
+    # robust limits: a few stray points far off are drawn at the edge and counted
+    ok = np.isfinite(result.distance) & (result.region_index >= 0)
+    lo, hi = robust_limits(result.distance[ok], include=keep)
+    n_out = sum(clip_to_view(ax, x[ok], result.distance[ok], lo, hi))
+    if n_out:
+        ax.text(0.99, 0.02, f"{n_out} point(s) beyond the view, at its edge", ha="right",
+                va="bottom", transform=ax.transAxes, fontsize=6, color="0.3")
     ax.axhline(0.0, color="0.3", lw=0.5)
     ax.set_xlabel("x (mm)")
     ax.set_ylabel("residual (mm, ± ε dashed)")
@@ -255,13 +268,15 @@ _VERDICT_STYLE = {"pass": COLORS["pass"], "warn": COLORS["warn"], "fail": COLORS
 # One-line headers; the unit is in the header, so the cells carry numbers only where a reader
 # compares columns (R², counts), and lengths written with their unit (µm below 1 mm).
 _HEADERS = (("region", "region"), ("model", "model"), ("R²", "R² of the fit"),
+            ("verdict", "residual plot verdict (hover for the reason)"),
             ("ε", "burr threshold epsilon"), ("iter", "RANSAC iterations"),
             ("inliers", "inliers / valid points"), ("sd", "inlier residual standard deviation"),
             ("max |r|", "largest inlier residual"), ("burrs", "burr segments"),
             ("max h", "tallest burr"), ("burr p", "p-value of the longest run beyond epsilon"),
             ("runs p", "runs test p-value of the residual plot"),
-            ("DW", "Durbin-Watson statistic (2 = no autocorrelation)"),
-            ("verdict", "residual plot verdict (hover for the reason)"))
+            ("DW", "Durbin-Watson statistic (2 = no autocorrelation)"))
+# The verdict stands next to the R² it qualifies (issue 13 req. 6), marked where it is not a pass.
+_VERDICT_MARK = {"pass": "pass", "warn": "⚠ warn", "fail": "⚠ fail"}
 
 
 def _stats_html(rows, current=None):
@@ -272,21 +287,21 @@ def _stats_html(rows, current=None):
         style = " style='font-weight:bold'" if r["name"] == current else ""
         word, reason = verdict(r)
         cell = (f"<td title='{html.escape(reason, quote=True)}' "
-                f"style='color:{_VERDICT_STYLE[word]};font-weight:bold'>{word}</td>")
+                f"style='color:{_VERDICT_STYLE[word]};font-weight:bold'>{_VERDICT_MARK[word]}</td>")
         if r["error"]:
-            body.append(f"<tr{style}><td>{html.escape(r['name'])}</td>"
-                        f"<td colspan={len(_HEADERS) - 2}>not fitted</td>{cell}</tr>")
+            body.append(f"<tr{style}><td>{html.escape(r['name'])}</td><td>–</td><td>–</td>"
+                        f"{cell}<td colspan={len(_HEADERS) - 4}>not fitted</td></tr>")
             continue
         r2 = "–" if r["r2"] is None else f"{r['r2']:.4f}"
         body.append(
             f"<tr{style}><td>{html.escape(r['name'])}</td><td>{html.escape(r['model'])}</td>"
-            f"<td>{r2}</td><td>{_length(r['eps_mm'])}</td><td>{r['iterations']}</td>"
+            f"<td>{r2}</td>{cell}<td>{_length(r['eps_mm'])}</td><td>{r['iterations']}</td>"
             f"<td>{r['n_inliers']}/{r['n_valid']}</td><td>{_length(r['std_mm'])}</td>"
             f"<td>{_length(r['max_abs_mm'])}</td><td>{r['n_burrs']}</td>"
             f"<td>{_length(r['max_height_mm'])}</td><td>{format_pvalue(r['pvalue'])}</td>"
             f"<td>{format_pvalue(r['runs_pvalue'])}</td>"
             f"<td>{'–' if r['durbin_watson'] is None else format_number(r['durbin_watson'], 2)}"
-            f"</td>{cell}</tr>")
+            f"</td></tr>")
     reasons = [f"<li><b>{html.escape(r['name'])}</b>: {html.escape(verdict(r)[1])}</li>"
                for r in rows if verdict(r)[0] != "pass"]
     below = f"<ul style='margin:0.2em 0;font-size:0.85em'>{''.join(reasons)}</ul>" if reasons else ""
