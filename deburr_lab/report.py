@@ -293,8 +293,11 @@ def _fig_region(scan, scan_result, k, fit_path, res_path):
         ax.plot(x[inl], z[inl], ".", color=color, ms=2, label="RANSAC inliers")
         curve = get_model(rr.model).from_params(**rr.summary["params"]).evaluate(
             x_range=(float(x[ok].min()), float(x[ok].max())), n=300)
+        # the R^2 never stands alone: a failing residual plot is said beside it
+        word = verdict(region_statistics(result)[k])[0]
         ax.plot(curve[:, 0], curve[:, 1], "-", color="k", lw=0.9,
-                label=f"{rr.model} fit, R$^2$ = {rr.r2:.5f}")
+                label=f"{rr.model} fit, R$^2$ = {rr.r2:.5f}"
+                + ("" if word == "pass" else f" (residual plot: {word.upper()})"))
         path = np.asarray(rr.summary["toolpath"], dtype=float).reshape(-1, 4)
         if len(path):
             # The path holds cutter centres [x, z, nx, nz]; at this zoom draw where the cutter's

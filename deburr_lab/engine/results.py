@@ -281,20 +281,33 @@ class ScanResult:
                 "segment_at_scan_edge": self.at_scan_edge.astype(bool)}
 
 
-def ragged_edges(n_valid, fraction=0.5):
-    """(N,) bool: the leading and trailing profiles with fewer than ``fraction`` of the median
-    valid points (the scan entering and leaving the part: StripGroove's first 28 and last 9
-    profiles hold 0-53 of a median 438); the first and last profile always."""
+def ragged_edges(n_valid, fraction=0.5, run=0.05):
+    """(N,) bool: the scan's ragged edges, where the laser line enters and leaves the part.
+
+    A profile is full when it has at least ``fraction`` of the median valid points (of the
+    profiles with any); the ragged edge is every profile before the first run of
+    ``max(5, run * N)`` full profiles, and after the last one; the first and last profile always.
+    StripGroove's groove floor: profiles 2-8 full, 9-27 empty, full from 28 on: 0-27 ragged
+    (its left face's tallest "burrs" are there).
+    """
     nv = np.asarray(n_valid)
     n = nv.size
     out = np.zeros(n, dtype=bool)
     if n == 0:
         return out
-    full = nv >= fraction * float(np.median(nv))
-    first = int(np.argmax(full)) if full.any() else n
-    last = n - int(np.argmax(full[::-1])) if full.any() else 0
-    out[:max(first, 1)] = True
-    out[min(last, n - 1):] = True
+    pos = nv[nv > 0]
+    full = nv >= fraction * float(np.median(pos)) if pos.size else np.zeros(n, dtype=bool)
+    k = min(n, max(5, int(math.ceil(run * n))))
+    # runs[j]: profiles j .. j + k - 1 all full
+    runs = np.convolve(full.astype(np.int64), np.ones(k, dtype=np.int64), "valid") == k
+    if runs.any():
+        first = int(np.argmax(runs))
+        last = int(np.flatnonzero(runs)[-1]) + k
+        out[:first] = True
+        out[last:] = True
+    else:
+        out[:] = True
+    out[0] = out[-1] = True
     return out
 
 
