@@ -683,7 +683,8 @@ def second_levels(found, distance, share=None, sigmas=LEVEL_SIGMAS, spread=LEVEL
 
 def edge_flags(table, rows, dropout, counts, edge_profile):
     """Which burr segments lie at the scan's edge (issue 13 req. 6): on an edge profile (the
-    scan's first or last ones), at a profile's first or last row, or next to a dropout. A ragged
+    scan's first or last ones), at a profile's first or last rows, or next to a dropout (within
+    ``MAX_GAP + 1`` rows of either end). A ragged
     edge or a shadow's rim reads as a tall burr there, so such a burr is flagged, not trusted.
 
     Parameters
@@ -710,15 +711,24 @@ def edge_flags(table, rows, dropout, counts, edge_profile):
     >>> rows = np.arange(10)[None]
     >>> gap = np.zeros((1, 10), bool); gap[0, 5] = True      # row 5 a dropout before point 6
     >>> edge_flags(t, rows, gap, np.array([10]), np.array([False])).tolist()
-    [False, True]
+    [True, True]
+    >>> t2 = SegmentTable(profile=np.array([0]), first=np.array([4]), last=np.array([5]),
+    ...                   n_points=np.array([2]), x_start=np.zeros(1), x_end=np.zeros(1),
+    ...                   height=np.zeros(1), area=np.zeros(1))
+    >>> rows = np.arange(20)[None]; gap = np.zeros((1, 20), bool); gap[0, 12] = True
+    >>> edge_flags(t2, rows, gap, np.array([20]), np.array([False])).tolist()
+    [False]
     """
     out = np.zeros(len(table), dtype=bool)
+    # "next to": within the chain's own reach (a burr's foot below epsilon, up to max_gap points,
+    # may stand between its last exceedance and the gap)
+    reach = MAX_GAP + 1
     for c in range(len(table)):
         i = int(table.profile[c])
         ra, rb = int(rows[i, table.first[c]]), int(rows[i, table.last[c]])
         n = int(counts[i])
-        out[c] = bool(edge_profile[i]) or ra <= 0 or rb >= n - 1 or \
-            bool(dropout[i, ra - 1]) or bool(dropout[i, rb + 1])
+        out[c] = bool(edge_profile[i]) or ra < reach or rb > n - 1 - reach or \
+            bool(dropout[i, ra - reach: ra].any()) or bool(dropout[i, rb + 1: rb + 1 + reach].any())
     return out
 
 

@@ -457,7 +457,7 @@ def _cell(column, value):
     if column == "residual_verdict":
         return _VERDICT_MARK.get(value, str(value))
     if column == "at_scan_edge":
-        return "⚠ at scan edge" if value else ""
+        return "⚠ at scan edge / dropout" if value else ""
     if not isinstance(value, float):
         return "" if value is None else str(value)
     if not math.isfinite(value):
@@ -518,14 +518,18 @@ def _burr_summary(burrs, n_profiles):
     ones counted apart (a ragged first row must not head the report as its "largest burr")."""
     trusted = [b for b in burrs if not b.get("at_scan_edge")]
     edge = [b for b in burrs if b.get("at_scan_edge")]
-    heights = [b["height_mm"] for b in trusted]
     n_with = len({b["profile"] for b in burrs})
-    text = (f"{len(burrs)} burr segments in {n_with} of {n_profiles} profiles"
-            + (f"; height max {format_length(max(heights))}, median "
-               f"{format_length(float(np.median(heights)))}" if heights else ""))
-    if edge:
+    text = f"{len(burrs)} burr segments in {n_with} of {n_profiles} profiles"
+    heights = [b["height_mm"] for b in (trusted or edge)]
+    if heights:
+        text += (f"; height max {format_length(max(heights))}, median "
+                 f"{format_length(float(np.median(heights)))}")
+    if edge and trusted:
         text += (f"; {len(edge)} at the edge of the scan or next to a dropout (flagged, up to "
                  f"{format_length(max(b['height_mm'] for b in edge))}, not in the heights)")
+    elif edge:
+        # (a tall burr casts its own shadow: every flash of the fork lies next to a dropout)
+        text += " (all at the edge of the scan or next to a dropout: flagged)"
     return text
 
 

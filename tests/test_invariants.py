@@ -192,6 +192,11 @@ def test_scaling_the_noise_scales_epsilon(shape, seed, k, sigma0):
     model = default_model(p)
     a = _run(p.x, p.z, p.valid, model)
     b = _run(scaled[:, 0], scaled[:, 1], p.valid, model)
+    if shape == "step" and (a is None or b is None):
+        # a level above the fitted face is "model does not fit" (issue 13 req. 5), whatever the
+        # noise: both or neither
+        assert a is None and b is None
+        return
     assert a is not None and b is not None
     ratio = b.burrs.eps / (k * a.burrs.eps)
     assert 1 / EPS_RATIO_TOL <= ratio <= EPS_RATIO_TOL, f"eps moved by {ratio * k:.3f} for k={k:.3f}"

@@ -121,3 +121,23 @@ def test_world_levels_never_become_thousand_point_burrs(shape):
         assert r.burrs.eps < 10 * p.sigma0 * 3      # never mm
         assert r.burrs.mask.sum() < 0.08 * r.n_valid
     assert n_level >= 1
+
+
+def test_scan_edge_flags_in_the_npz_and_json(tmp_path):
+    """``at_scan_edge`` per burr segment: a burr on the scan's first profile and one next to a
+    dropout are flagged, one in the middle of an inner profile is not (JSON key and NPZ
+    ``segment_at_scan_edge`` in the same order)."""
+    rows = [_step(10 + k, high=0.0) for k in range(5)]        # a burr at x = 4.8..5.2 on each
+    x = np.array([r[0] for r in rows])
+    z = np.array([r[1] for r in rows])
+    z[2, (x[2] > 5.2) & (x[2] < 5.5)] = np.nan                  # a dropout right after profile 2's
+    src, npz, js = tmp_path / "s.npz", tmp_path / "o.npz", tmp_path / "o.json"
+    np.savez(src, x=x, z=z, y=np.arange(5.0))
+    assert cli_main(["scan", str(src), "--model", "line", "--npz", str(npz)]) == 0
+    assert cli_main(["scan", str(src), "--model", "line", "--json", str(js)]) == 0
+    with np.load(npz) as f:
+        assert f["segment_profile"].tolist() == [0, 1, 2, 3, 4]
+        assert f["segment_at_scan_edge"].tolist() == [True, False, True, False, True]
+    doc = json.loads(js.read_text())
+    assert [b["at_scan_edge"] for p in doc["profiles"] for b in p["burrs"]] == \
+        [True, False, True, False, True]

@@ -271,7 +271,7 @@ def test_burrs_at_the_scan_edge_are_flagged_and_left_out_of_the_headline(tmp_pat
     head = re.search(r"<p><b>(.*?)</b></p>", page).group(1)
     assert re.search(r"height max 5\d\d µm", head), head            # the planted 0.5 mm
     assert "1 at the edge of the scan" in head and "up to 1.3 mm" in head
-    assert "⚠ at scan edge" in page
+    assert "⚠ at scan edge / dropout" in page
 
 
 def test_the_page_carries_its_provenance(report):

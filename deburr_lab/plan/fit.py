@@ -427,8 +427,9 @@ class ScanPlanResult:
         (NaN where undefined), ``region`` (N, M) int (-1 outside), per-profile ``model``
         ("plan"), ``r2``, ``eps_mm``, ``iterations``, ``burr_present``, ``profile`` (ids), ``y``,
         and per profile and region ``region_names`` (R,), ``region_model``, ``region_r2``,
-        ``region_eps_mm``, ``region_iterations``, ``region_burr_present`` (N, R); values as the
-        JSON rounds them."""
+        ``region_eps_mm``, ``region_iterations``, ``region_burr_present`` (N, R), and per burr
+        segment (the JSON's order) ``segment_profile`` (id), ``segment_region`` (index) and
+        ``segment_at_scan_edge``; values as the JSON rounds them."""
         fitted = self._fitted
         if fitted is None:
             return self._arrays_from_profiles()
@@ -491,6 +492,8 @@ class ScanPlanResult:
             "region_iterations": np.zeros((n, n_regions), dtype=np.int64),
             "region_burr_present": np.zeros((n, n_regions), dtype=bool),
         }
+        seg_profile, seg_region, seg_edge = [], [], []
+        names = {name: j for j, name in enumerate(self.plan.names)}
         for i, result in enumerate(self.profiles):
             k = result.n_points
             out["inlier"][i, :k] = result.inlier
@@ -502,6 +505,10 @@ class ScanPlanResult:
             out["eps_mm"][i] = np.nan if top["eps_mm"] is None else top["eps_mm"]
             out["iterations"][i] = top["iterations"]
             out["burr_present"][i] = top["burr_present"]
+            for b in top["burrs"]:
+                seg_profile.append(int(self.ids[i]))
+                seg_region.append(names[b["region"]])
+                seg_edge.append(bool(b["at_scan_edge"]))
             for j, region in enumerate(result.regions):
                 s = region.summary
                 out["region_model"][i, j] = s["model"] if region.ok else ""
@@ -510,6 +517,10 @@ class ScanPlanResult:
                 out["region_iterations"][i, j] = s["iterations"] or 0
                 out["region_burr_present"][i, j] = s["burr_present"]
         out["region_model"] = out["region_model"].astype(str)
+        # per burr segment, in the JSON's order (issue 13 req. 6: keys added)
+        out["segment_profile"] = np.array(seg_profile, dtype=np.int64)
+        out["segment_region"] = np.array(seg_region, dtype=np.int16)
+        out["segment_at_scan_edge"] = np.array(seg_edge, dtype=bool)
         return out
 
     def burr_height_map(self):
