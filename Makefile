@@ -5,6 +5,8 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.deburr-lab-installed
 export MPLBACKEND := Agg
 export PYVISTA_OFF_SCREEN := true
+# test processes (pytest-xdist): the suite is CPU-bound and this machine has 2 cores
+JOBS ?= 2
 
 .PHONY: figures baselines test test-fast notebooks bench lab clean-venv
 
@@ -25,16 +27,16 @@ baselines: $(STAMP)
 # executed off screen (nbmake), as a user runs them (their figures go to a scratch folder,
 # paths.figures_dir()); then check that the notebooks left every tracked file as it was.
 test: $(STAMP) notebooks
-	$(PY) -m pytest tests
+	$(PY) -m pytest -n $(JOBS) tests
 	$(PY) -m pytest --doctest-modules deburr_lab -p no:cacheprovider
-	env -u DEBURR_LAB_FIGURES $(PY) -m pytest -p no:cacheprovider -p no:dash --nbmake --nbmake-timeout=600 notebooks/*.ipynb -o "filterwarnings=" -o "addopts="
+	env -u DEBURR_LAB_FIGURES $(PY) -m pytest -p no:cacheprovider -p no:dash --nbmake --nbmake-timeout=600 -n $(JOBS) notebooks/*.ipynb -o "filterwarnings=" -o "addopts="
 	@if git rev-parse --is-inside-work-tree >/dev/null 2>&1; then \
 		git diff --quiet -- figures data notebooks || { echo "make test: the notebooks changed tracked files:"; git diff --stat -- figures data notebooks; exit 1; }; \
 	fi
 
 # Unit tests without the long statistical runs (marker `slow`), for quick iteration.
 test-fast: $(STAMP)
-	$(PY) -m pytest tests -m "not slow"
+	$(PY) -m pytest -n $(JOBS) tests -m "not slow"
 
 notebooks: $(STAMP)
 	$(PY) -m jupytext --quiet --to ipynb notebooks/[0-9]*.py
