@@ -470,3 +470,29 @@ def test_weights_drop_points():
 def test_estimate_failure_is_falsy_with_repr():
     f = M.EstimateFailure("collinear sample")
     assert not f and "collinear sample" in repr(f)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_closed_curve_arc_over_x_range_matches_the_whole_grid_search(seed):
+    # the coarse-then-local search of the arc's ends gives the very points of the search over
+    # all 16 n grid angles (tests/oracles/arc_reference.py), for dense nominals (n in the
+    # thousands) and narrow or wide ranges, on each closed family
+    from deburr_lab.models import Circle, Ellipse, Superellipse
+    from tests.oracles.arc_reference import evaluate_upper_arc
+
+    rng = np.random.default_rng(seed)
+    curves = [Circle.from_params(xc=rng.normal(), zc=rng.normal(), r=rng.uniform(1, 40)),
+              Ellipse.from_params(xc=0.0, zc=0.0, a=rng.uniform(1, 40), b=rng.uniform(1, 40),
+                                  theta=rng.uniform(0, 3)),
+              Superellipse.from_params(xc=0.0, zc=0.0, a=rng.uniform(1, 40),
+                                       b=rng.uniform(1, 40), theta=rng.uniform(0, 3),
+                                       p=rng.uniform(2.5, 6))]
+    for m in curves:
+        x_max = float(m.evaluate(n=4000)[:, 0].max())
+        for lo, width in [(rng.uniform(-30, 30), w) for w in (0.01, 2.0, 30.0)] + [
+                (x_max - 0.004, 1.0), (x_max - 0.2, 0.01)]:   # slivers at the curve's x-extreme
+            for n in (400, 5000):
+                got = m.evaluate(x_range=(lo, lo + width), n=n)
+                want = evaluate_upper_arc(m, (lo, lo + width), n)
+                assert got.shape == want.shape
+                np.testing.assert_array_equal(got, want)

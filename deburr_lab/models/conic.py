@@ -213,6 +213,10 @@ def closed_curve_eval(pts, xc, zc, a, b, theta, p, want_jac):
     return res, foot, nrm, jac
 
 # ----------------------------------------------------------------------------------------------
+# ClosedCurve.evaluate's coarse search grid: about this many angles around the curve
+_ARC_COARSE = 6400
+
+
 class ClosedCurve(CurveModel):
     """Helpers of closed curves (circle, ellipse, superellipse): evaluation over an x range,
     the degeneracy test."""
@@ -293,6 +297,63 @@ class ClosedCurve(CurveModel):
         self.arc = (float(start), float(end))
         return self._with_range(pts)
 
+    def _arc_ends(self, lo, hi, size, stride):
+        """Angles ``(ta, tb)`` of the first and last grid angle ``2 pi k / size`` of the highest
+        run of consecutive grid angles whose points have ``lo <= x <= hi``; ``None`` when no grid
+        point is inside, ``"all"`` when all are.
+
+        With ``stride > 1`` the grid is first evaluated at every ``stride``-th angle; an interval
+        between two such angles whose ends lie, by more than twice the longest chord between
+        neighbouring coarse points, inside the range (or outside on one side) is inside (outside)
+        at every grid angle; only the others are evaluated at every grid angle. A run's height
+        is the mean z of its grid angles (a decided interval's first point standing for its
+        angles).
+        """
+        step = 2 * math.pi / size
+        kc = np.arange(0, size, stride)
+        pc = self._param_points(kc * step)
+        lengths = np.diff(np.append(kc, size))
+        if stride == 1:
+            start, length, inside, z = kc, lengths, (pc[:, 0] >= lo) & (pc[:, 0] <= hi), pc[:, 1]
+        else:
+            nxt = np.roll(pc, -1, axis=0)
+            margin = 2.0 * float(np.max(np.hypot(*(nxt - pc).T)))
+            x0, x1 = np.minimum(pc[:, 0], nxt[:, 0]), np.maximum(pc[:, 0], nxt[:, 0])
+            sure = (x0 - margin >= lo) & (x1 + margin <= hi)
+            unsure = ~sure & (x1 + margin >= lo) & (x0 - margin <= hi)
+            # elements: a decided interval, or one grid angle of an undecided interval
+            first = np.repeat(kc[unsure], lengths[unsure])
+            k = first + np.arange(first.size) - np.repeat(np.cumsum(lengths[unsure])
+                                                          - lengths[unsure], lengths[unsure])
+            pk = self._param_points(k * step)
+            start = np.concatenate([kc[~unsure], k])
+            order = np.argsort(start, kind="stable")
+            start = start[order]
+            length = np.concatenate([lengths[~unsure], np.ones(k.size, dtype=np.int64)])[order]
+            inside = np.concatenate([sure[~unsure], (pk[:, 0] >= lo) & (pk[:, 0] <= hi)])[order]
+            z = np.concatenate([pc[~unsure, 1], pk[:, 1]])[order]
+        if not inside.any():
+            return None
+        if inside.all():
+            return "all"
+        # runs of consecutive inside elements on the closed curve; keep the highest one (mean z
+        # of its grid angles, a decided interval counted by its first point)
+        begin = int(np.argmin(inside))          # an outside element: runs don't wrap from here
+        roll = np.roll(inside, -begin)
+        idx = np.roll(np.arange(inside.size), -begin)
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], roll.astype(int), [0]])))
+        runs = [(edges[i], edges[i + 1]) for i in range(0, edges.size, 2)]
+        wz = (length * z)[idx]
+        w = length[idx]
+        best = max(runs, key=lambda r: wz[r[0]:r[1]].sum() / w[r[0]:r[1]].sum())
+        ka = int(start[idx[best[0]]])
+        last = idx[best[1] - 1]
+        kb = int(start[last] + length[last] - 1)
+        ta, tb = ka * step, kb * step
+        if tb < ta:
+            tb += 2 * math.pi
+        return ta, tb
+
     def evaluate(self, x_range=None, n=400):
         """``(n, 2)`` points along the curve.
 
@@ -304,23 +365,16 @@ class ClosedCurve(CurveModel):
             t0, t1 = self.arc if self.arc is not None else (0.0, 2 * math.pi)
             return self._param_points(np.linspace(t0, t1, n))
         lo, hi = float(min(x_range)), float(max(x_range))
-        t = np.linspace(0.0, 2 * math.pi, 16 * n, endpoint=False)
-        pts = self._param_points(t)
-        inside = (pts[:, 0] >= lo) & (pts[:, 0] <= hi)
-        if not inside.any():
+        size = 16 * n
+        # The arc's ends are found on a grid of 16 n angles. A dense nominal asks for n in the
+        # thousands (2 um spacing): the grid is searched coarsely first and evaluated in full
+        # only near the range's ends (the same ends, at a fraction of the cost).
+        ends = self._arc_ends(lo, hi, size, max(1, size // _ARC_COARSE))
+        if ends is None:
             return np.empty((0, 2))
-        if inside.all():
+        if ends == "all":
             return self._param_points(np.linspace(0.0, 2 * math.pi, n))
-        # runs of consecutive inside samples on the closed curve; keep the highest one
-        start = int(np.argmin(inside))          # an outside sample: runs don't wrap from here
-        roll = np.roll(inside, -start)
-        idx = np.roll(np.arange(t.size), -start)
-        edges = np.flatnonzero(np.diff(np.concatenate([[0], roll.astype(int), [0]])))
-        runs = [(edges[i], edges[i + 1]) for i in range(0, edges.size, 2)]
-        best = max(runs, key=lambda r: pts[idx[r[0]:r[1]], 1].mean())
-        ta, tb = t[idx[best[0]]], t[idx[best[1] - 1]]
-        if tb < ta:
-            tb += 2 * math.pi
+        ta, tb = ends
         return self._param_points(np.linspace(ta, tb, n))
 
 class Circle(ClosedCurve):
