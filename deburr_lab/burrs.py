@@ -520,7 +520,8 @@ def exceedance_probability(eps, sigma):
 
 
 def find_burrs(distance, x, n_valid, inliers, eps, *, feet=None, min_points=MIN_POINTS,
-               max_gap=MAX_GAP, sensor_precision=SENSOR_PRECISION, k=EPS_K, alpha=ALPHA):
+               max_gap=MAX_GAP, sensor_precision=SENSOR_PRECISION, k=EPS_K, alpha=ALPHA,
+               local_scale=None):
     """The burr stage of a batch of profiles (Section 2.3): epsilon, chains, segments and test.
 
     The one implementation behind :func:`detect_burrs` (a batch of one) and the engine (a scan,
@@ -545,6 +546,14 @@ def find_burrs(distance, x, n_valid, inliers, eps, *, feet=None, min_points=MIN_
         None leaves the areas NaN (:func:`segment_areas` fills them).
     min_points, max_gap, sensor_precision, k, alpha : optional
         As for :func:`detect_burrs`.
+    local_scale : (N, M) float, optional
+        The noise along each profile (packed like ``distance``; e.g.
+        :func:`deburr_lab.fit.threshold.local_noise_scale` of its residuals): an automatic
+        epsilon then follows it, ``eps_j = k * sigma * local_scale[j] / median(local_scale)``
+        (a shiny band with 3-5x the noise gets 3-5x the epsilon). The chains are found on the
+        distances divided by that relative scale; heights, areas and the returned distances
+        are those of ``distance``; ``eps`` and ``sigma`` stay those of the profile's median
+        scale. Ignored for a profile with a user's epsilon.
 
     Returns
     -------
@@ -559,6 +568,9 @@ def find_burrs(distance, x, n_valid, inliers, eps, *, feet=None, min_points=MIN_
         eps_in = np.full(n, check_eps(eps))
     else:
         eps_in = np.ascontiguousarray(np.broadcast_to(np.asarray(eps, dtype=np.float64), (n,)))
+    d_in = d
+    if local_scale is not None:
+        d = _relative_distances(d, nv, np.asarray(local_scale, dtype=np.float64), eps_in)
     flags = np.zeros((n, m), dtype=np.uint8)
     if inliers is not None:
         inl = np.asarray(inliers)
@@ -576,6 +588,10 @@ def find_burrs(distance, x, n_valid, inliers, eps, *, feet=None, min_points=MIN_
             break
         cap = total
     ci, cf = out.chain_i[:total], out.chain_f[:total]
+    if d is not d_in:
+        d = d_in
+        for r in range(total):          # (the few chains: heights on the real distances)
+            cf[r, K.F_HEIGHT] = d[ci[r, K.C_PROFILE], ci[r, K.C_FIRST]: ci[r, K.C_LAST] + 1].max()
     table = SegmentTable(profile=ci[:, K.C_PROFILE], first=ci[:, K.C_FIRST],
                          last=ci[:, K.C_LAST], n_points=ci[:, K.C_COUNT],
                          x_start=cf[:, K.F_XSTART], x_end=cf[:, K.F_XEND],
@@ -600,6 +616,26 @@ def find_burrs(distance, x, n_valid, inliers, eps, *, feet=None, min_points=MIN_
                       n_burrs=stats[:, K.S_BURRS], n_exceed=stats[:, K.S_EXCEED],
                       n_spikes=stats[:, K.S_SPIKES], segments=table, n_valid=nv, p0=p0,
                       pvalue=pvalue, present=present, alpha=float(alpha))
+
+
+def _relative_distances(d, nv, scale, eps_in):
+    """``d / (scale / median(scale))`` per profile with an automatic epsilon (the rest, and
+    profiles without a usable scale, as they are).
+
+    Only the shape of the scale is used: its level stays the MAD of the fit's inliers. The
+    second differences' scale reads correlated noise low (the world generator's AR(1) range
+    noise: the median epsilon fell from 2.75 to 2.29 true sigmas), so as the level it added
+    false burrs (world line, clean profiles with a false segment 0/10 -> 4/10); as the shape
+    along the profile it carries a shiny band's 3-5x.
+    """
+    out = d.copy()
+    for i in np.flatnonzero(np.isnan(eps_in)).tolist():
+        k = int(nv[i])
+        s = scale[i, :k]
+        if k == 0 or not np.all(np.isfinite(s)) or not np.all(s > 0):
+            continue
+        out[i, :k] = d[i, :k] * (np.median(s) / s)
+    return out
 
 
 def segment_areas(table, distance, feet, rows=None):

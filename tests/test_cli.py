@@ -334,3 +334,25 @@ def test_profiles_without_a_model_are_counted_named_and_decide_the_exit_code(tmp
     # --quiet silences progress and the summary, not the warning
     got, _, err = _run(["scan", src, "--model", "line", f"--{fmt}", out, "--quiet"], capsys)
     assert got == 1 and err.strip().startswith("deburr-lab: warning: 4 of 6")
+
+
+def test_corner_without_a_second_face_says_its_fallback(tmp_path, capsys):
+    """`--model corner` on flat profiles (no edge in view): each keeps a model, the fit's stated
+    stand-in (issue 13: such profiles were dropped silently), named in the JSON, the NPZ and
+    one stderr line; a real corner beside them has none."""
+    profiles = [make_profile("line", n_points=400, width=12.0, burrs=1, rng=i) for i in range(2)]
+    profiles.append(make_profile("corner", n_points=400, width=12.0, burrs=0, rng=7))
+    x = np.stack([p.x for p in profiles])
+    z = np.stack([np.where(p.valid, p.z, np.nan) for p in profiles])
+    src = tmp_path / "s.npz"
+    np.savez(src, x=x, z=z, y=np.arange(3.0))
+    out, npz = tmp_path / "s.json", tmp_path / "s_out.npz"
+    code, _, err = _run(["scan", str(src), "--model", "corner", "--json", str(out)], capsys)
+    d = json.loads(out.read_text())
+    assert code == 0 and [p["fallback"] for p in d["profiles"]] == ["line", "line", None]
+    assert [p["model"] for p in d["profiles"]] == ["corner"] * 3
+    assert all(p["burr_present"] for p in d["profiles"][:2]) and d["profiles"][2]["corner"]
+    assert "2 of 3 profiles fitted by a stand-in (corner -> line: 2)" in err
+    code, _, _ = _run(["scan", str(src), "--model", "corner", "--npz", str(npz)], capsys)
+    with np.load(npz) as f:
+        assert code == 0 and f["fallback"].tolist() == ["line", "line", ""]

@@ -23,7 +23,7 @@ from deburr_lab.cli.options import (
 )
 from deburr_lab.engine.options import check_model_name
 from deburr_lab.engine.profile import run_scan
-from deburr_lab.engine.serialize import failure_summary, scan_json_bytes
+from deburr_lab.engine.serialize import failure_summary, fallback_summary, scan_json_bytes
 from deburr_lab.errors import DataError
 from deburr_lab.io.atomic import write_atomic, write_npz_to
 from deburr_lab.io.formats import read_scan
@@ -82,6 +82,9 @@ def run(args):
     if reasons:
         # (not silenced by --quiet: a profile without a model is a finding, not progress)
         print(f"{PROG}: warning: {failure_summary(result)}", file=sys.stderr)
+    stand_in = fallback_summary(result)
+    if stand_in:
+        print(f"{PROG}: warning: {stand_in}", file=sys.stderr)
     rep.finish(summaries.of_arrays(arrays, rep.elapsed()))
     if 2 * len(reasons) > len(result):
         return EXIT_SOME_FAILED

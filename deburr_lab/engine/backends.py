@@ -53,11 +53,15 @@ class FitState:
     iterations : (N,) int
     flags : (N, M) uint8
         Bit 0: the point is an inlier of the fit (packed valid points).
+    fallback : list of (str or None)
+        The model that stands in where the family's own fit found none (a corner without a
+        second face: ``"line"``, ``"poly3"``, ``"nominal"``; :func:`~deburr_lab.fit.fit_corner`).
     """
 
     def __init__(self, n, m):
         self.ok = np.zeros(n, dtype=bool)
         self.reason = [None] * n
+        self.fallback = [None] * n
         self.iterations = np.zeros(n, dtype=np.int64)
         self.flags = np.zeros((n, m), dtype=np.uint8)
 
@@ -74,6 +78,13 @@ class _Sections:
 
     def __getitem__(self, j):
         return self.batch.points_of(int(self.index[j]))
+
+
+class _Consensus:
+    """The ``inliers`` and ``threshold`` of a fit (what :meth:`ProtocolBackend._polish` reads)."""
+
+    def __init__(self, inliers, threshold):
+        self.inliers, self.threshold = np.asarray(inliers, dtype=bool), threshold
 
 
 class KernelBackend:
@@ -292,6 +303,9 @@ class ProtocolBackend:
         self.models = {}
         self.results = {}
         self.threshold = None
+        # (N,) bool or None (all): the profiles whose failed sequential fit may take the fit's
+        # fallback model (the engine turns it off where "auto" has candidates of its own)
+        self.fallback_ok = None
 
     def fit(self, batch, index, options, seeds, state, track=True):
         thr = options.threshold
@@ -322,19 +336,32 @@ class ProtocolBackend:
         else:
             res = fit_api.ransac(pts, self.name, threshold=thr, probability=p, rng=rng)
         model = getattr(res, "model", None)
-        if not res or model is None:
+        fallback = None
+        if (not res or model is None) and self._may_fall_back(i, res):
+            # no corner, but a stated stand-in (the single face, a polynomial): the profile
+            # keeps a model and the result says which (issue 13: 421 of 426 real profiles were
+            # dropped silently)
+            fallback, model = res.fallback, res.fallback_model
+        elif not res or model is None:
             reason = getattr(res, "reason", None) or "no model found"
             state.fail(i, f"{self.name} fit failed: {reason}")
             return False
-        model, inliers = self._polish(pts, model, res)
+        model, inliers = self._polish(pts, model, res if fallback is None else
+                                      _Consensus(res.fallback_inliers, res.threshold))
         self.models[i] = model
         self.results[i] = res
+        state.fallback[i] = fallback
         state.ok[i] = True
         state.reason[i] = None
         state.iterations[i] = int(getattr(res, "iterations", 0))
         state.flags[i, :] = 0
         state.flags[i, : inliers.shape[0]] = inliers
         return True
+
+    def _may_fall_back(self, i, res):
+        if getattr(res, "fallback_model", None) is None:
+            return False
+        return self.fallback_ok is None or bool(self.fallback_ok[i])
 
     def _polish(self, points, model, fit):
         """Least-squares refit on the consensus set, kept only when it lowers the MSAC cost.

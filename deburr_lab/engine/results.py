@@ -19,7 +19,8 @@ __all__ = ['ScanResult', 'ProfileResult', 'ProfileFailure', 'JSON_KEYS', 'round_
 
 #: Keys of the per-profile JSON, in output order (the command line's contract).
 JSON_KEYS = ("model", "params", "r2", "eps_mm", "n_points", "n_valid", "iterations", "inlier",
-             "burr", "distance_mm", "burrs", "corner", "toolpath", "burr_present", "pvalue")
+             "burr", "distance_mm", "burrs", "corner", "toolpath", "burr_present", "pvalue",
+             "fallback")
 
 # Output rounding: coordinates and distances to 1 nm (6 decimals of mm) - far below any sensor's
 # noise, and it makes the JSON byte-stable across platforms; parameters keep 12 significant digits
@@ -77,15 +78,20 @@ class ScanResult:
         Family -> the profiles it fitted.
     selections : dict
         Profile -> the model selection of ``model="auto"``.
+    fallback : tuple of (str or None)
+        Where the family's own fit found no model but a stand-in was fitted (``model`` stays
+        the family; a ``"corner"`` without a second face: ``"line"`` or ``"poly3"``, see
+        :func:`deburr_lab.fit.fit_corner`), its name; None elsewhere.
     """
 
     def __init__(self, batch, requested, options, model, reason, ok, iterations, found, sign,
-                 sensor, packed_distance, backends, members, selections):
+                 sensor, packed_distance, backends, members, selections, fallback=None):
         self.batch, self.requested, self.options = batch, requested, options
         self.model, self.reason, self.ok, self.iterations = model, reason, ok, iterations
         self.found, self.sign, self.sensor = found, sign, sensor
         self.packed_distance, self.backends, self.members = packed_distance, backends, members
         self.selections = selections
+        self.fallback = (None,) * len(batch) if fallback is None else tuple(fallback)
         self._cache = {}
 
     @property
@@ -231,8 +237,9 @@ class ScanResult:
     def arrays(self):
         """The ``scan --npz`` arrays: ``profile``, ``inlier``, ``burr``, ``distance_mm`` (N, M;
         rounded to 1 nm), per profile ``model``, ``r2``, ``eps_mm``, ``iterations``,
-        ``burr_present``, ``pvalue``, ``n_burrs`` and ``reason`` ("" where fitted, else why
-        the profile has no model)."""
+        ``burr_present``, ``pvalue``, ``n_burrs``, ``reason`` ("" where fitted, else why
+        the profile has no model) and ``fallback`` ("" where the family's own fit stands, else
+        the stand-in that was fitted: :attr:`fallback`)."""
         ok = self.ok
         f = self.found
         n = len(self)
@@ -248,7 +255,9 @@ class ScanResult:
                 "model": model, "r2": r2, "eps_mm": eps,
                 "iterations": np.where(ok, self.iterations, 0).astype(np.int64),
                 "burr_present": f.present & ok, "pvalue": pvalue,
-                "n_burrs": np.where(ok, f.n_burrs, 0).astype(np.int64), "reason": reason}
+                "n_burrs": np.where(ok, f.n_burrs, 0).astype(np.int64), "reason": reason,
+                "fallback": np.array(["" if v is None else v for v in self.fallback],
+                                     dtype="<U12")}
 
 
 def _scatter(result):
@@ -270,6 +279,9 @@ class ProfileResult:
     ----------
     model_name : str
         The family used (the selected one for ``model="auto"``).
+    fallback : str or None
+        The stand-in fitted where the family's own fit found no model (``model`` is then that
+        stand-in: a line or polynomial for a corner without a second face); None otherwise.
     model : CurveModel
         The fitted nominal boundary.
     fit : RansacResult or CornerResult
@@ -314,6 +326,7 @@ class ProfileResult:
     requested = property(lambda self: self._scan.requested_of(self._i))
     selection = property(lambda self: self._scan.selections.get(self._i))
     profile_id = property(lambda self: int(self._scan.batch.ids[self._i]))
+    fallback = property(lambda self: self._scan.fallback[self._i])
     source = property(lambda self: self._scan.batch.source)
 
     @property
@@ -356,6 +369,7 @@ class ProfileResult:
             "toolpath": self.toolpath.to_list(MM_DIGITS),
             "burr_present": bool(b.test.burr_present),
             "pvalue": round_sig(b.test.pvalue, PVALUE_DIGITS),
+            "fallback": self.fallback,
         }
 
     to_dict = to_json_dict
@@ -384,6 +398,6 @@ class ProfileFailure:
         return {"model": None, "params": {}, "r2": None, "eps_mm": None, "n_points": m,
                 "n_valid": int(self.n_valid), "iterations": 0, "inlier": [0] * m, "burr": [0] * m,
                 "distance_mm": [None] * m, "burrs": [], "corner": None, "toolpath": [],
-                "burr_present": False, "pvalue": None, "error": self.message}
+                "burr_present": False, "pvalue": None, "fallback": None, "error": self.message}
 
     to_dict = to_json_dict

@@ -20,7 +20,8 @@ from deburr_lab.engine import _json_kernels as K
 from deburr_lab.engine.results import MM_DIGITS, PARAM_DIGITS, PVALUE_DIGITS, round_mm, round_sig
 from deburr_lab.progress import progress_bar
 
-__all__ = ["scan_json_bytes", "profile_json_bytes", "failure_summary", "short_reason",
+__all__ = ["scan_json_bytes", "profile_json_bytes", "failure_summary", "fallback_summary",
+           "short_reason",
            "round_mm_array"]
 
 _DUMPS = dict(allow_nan=False, separators=(",", ":"))
@@ -98,7 +99,8 @@ def profile_json_bytes(result, i, profile_key=True):
          f'"toolpath":').encode("ascii"),
         _mm_list(path.reshape(-1), 4) if path.size else b"[]",
         (f',"burr_present":{_dumps(bool(f.present[i]))},'
-         f'"pvalue":{_dumps(round_sig(f.pvalue[i], PVALUE_DIGITS))}}}').encode("ascii"),
+         f'"pvalue":{_dumps(round_sig(f.pvalue[i], PVALUE_DIGITS))},'
+         f'"fallback":{_dumps(result.fallback[i])}}}').encode("ascii"),
     ]
     return b"".join(parts)
 
@@ -142,3 +144,15 @@ def failure_summary(result):
     else:
         why = "; ".join(f"{k}: {v}" for k, v in sorted(reasons.items(), key=lambda kv: -kv[1]))
     return f"{n_bad} of {len(result)} profiles not fitted ({why})"
+
+
+def fallback_summary(result):
+    """``"25 of 426 profiles fitted by a stand-in (corner -> line: 20, corner -> poly3: 5)"``,
+    or "" when every fitted profile has its family's own model (the ``fallback`` field)."""
+    kinds = Counter(f"{result.model[i]} -> {f}" for i, f in enumerate(result.fallback)
+                    if f is not None)
+    if not kinds:
+        return ""
+    n = sum(kinds.values())
+    why = ", ".join(f"{k}: {v}" for k, v in sorted(kinds.items(), key=lambda kv: -kv[1]))
+    return f"{n} of {len(result)} profiles fitted by a stand-in ({why})"

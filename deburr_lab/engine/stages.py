@@ -28,11 +28,33 @@ from deburr_lab.engine.backends import FitState, backend_for, min_points_for
 from deburr_lab.engine.options import Options, check_model_name
 from deburr_lab.engine.results import ScanResult
 from deburr_lab.errors import DataError
+from deburr_lab.fit.threshold import local_noise_scale
 from deburr_lab.models import AUTO, MODELS, get_model
 from deburr_lab.progress import progress_bar
 from deburr_lab.seeds import Seeds, profile_seeds
 
 __all__ = ["run"]
+
+# An automatic epsilon follows the noise along each profile (burrs.find_burrs' local_scale,
+# from fit.threshold.local_noise_scale of the residuals): on the independent world generator
+# (shiny bands of 3-5x, slope-dependent noise; seed 1313, 10 clean + 8 planted profiles per
+# family) clean profiles with a false segment went from 5/8/8/6 of 10 (line, poly4, circle,
+# corner) to 0/0/2/1, precision from 27/38, 23/69, 24/47, 22/83 to 27/28, 19/19, 24/24, 18/21,
+# recall 16/16, 12/12, 16/16, 15/15 -> 16/16, 12/12, 16/16, 14/15; synthetic unchanged (0 false,
+# recall 64/64). The scale is read from ALL residuals, not the inliers': a stale or tight
+# threshold truncates the inliers of a shiny band (from the inliers: 4/2/6/2 of 10 false).
+LOCAL_EPSILON = True
+
+
+def _local_scales(batch, d, nv):
+    """(N, M) the noise along each profile's residuals ``d`` (packed; its ``nv`` valid points,
+    :func:`deburr_lab.fit.threshold.local_noise_scale` of ``(x, d)``; NaN elsewhere)."""
+    out = np.full(d.shape, np.nan)
+    x = batch.points[:, :, 0]
+    for i in np.flatnonzero(nv >= 3).tolist():
+        k = int(nv[i])
+        out[i, :k] = local_noise_scale(np.column_stack((x[i, :k], d[i, :k])))
+    return out
 
 
 def run(batch, model="line", *, options=None, seeds=None, track=True, tracker=None,
@@ -82,6 +104,10 @@ def run(batch, model="line", *, options=None, seeds=None, track=True, tracker=No
             backend = backend_for(get_model(name))
             if tracker is not None and getattr(tracker, "family", None) in (None, name):
                 backend.tracker = tracker
+            if hasattr(backend, "fallback_ok"):
+                # "auto" falls back to its next candidate (_fall_back), a family asked for to
+                # the fit's own stand-in
+                backend.fallback_ok = _asked(requested, n)
             backend.fit(batch, index, options, seeds, state, track=track)
             backends[name], members[name] = backend, index
             if not isinstance(requested, str) or requested != AUTO:
@@ -89,6 +115,12 @@ def run(batch, model="line", *, options=None, seeds=None, track=True, tracker=No
         for i in [i for i in selections if not state.ok[i] and names[i]]:
             _fall_back(batch, i, names, selections[i], options, seeds, state, backends, members)
         return _finish(batch, requested, options, state, names, selections, backends, members)
+
+
+def _asked(requested, n):
+    """(N,) bool: the profiles whose family was asked for (not chosen by ``"auto"``)."""
+    wanted = requested if isinstance(requested, tuple) else (requested,) * n
+    return np.array([w != AUTO for w in wanted], dtype=bool)
 
 
 def _fall_back(batch, i, names, selection, options, seeds, state, backends, members):
@@ -109,6 +141,8 @@ def _fall_back(batch, i, names, selection, options, seeds, state, backends, memb
         if backend is None:
             backend = backends[name] = backend_for(get_model(name))
             members[name] = np.zeros(0, dtype=np.int64)
+            if hasattr(backend, "fallback_ok"):
+                backend.fallback_ok = np.zeros(len(batch), dtype=bool)    # (auto's own order)
         if backend.fit_one(batch, i, options, seeds, state):
             first = names[i]
             members[first] = members[first][members[first] != i]
@@ -171,7 +205,8 @@ def _finish(batch, requested, options, state, names, selections, backends, membe
                           "fitted boundary: its side is undefined")
     ok = state.ok.copy()
     nv = np.where(ok, batch.n_valid, 0)
-    found = find_burrs(d, batch.points[:, :, 0], nv, state.flags, options.eps_value)
+    found = find_burrs(d, batch.points[:, :, 0], nv, state.flags, options.eps_value,
+                       local_scale=_local_scales(batch, d, nv) if LOCAL_EPSILON else None)
     table = found.segments
     family_of = np.full(n, -1)
     for g, name in enumerate(backends):
@@ -185,4 +220,5 @@ def _finish(batch, requested, options, state, names, selections, backends, membe
     return ScanResult(batch, requested, options, model,
                       tuple(None if ok[i] else state.reason[i] for i in range(n)), ok,
                       np.where(ok, state.iterations, 0), found, np.where(ok, sign, 0), sensor,
-                      d, backends, members, selections)
+                      d, backends, members, selections,
+                      fallback=tuple(f if ok[i] else None for i, f in enumerate(state.fallback)))

@@ -21,6 +21,7 @@ from deburr_lab.burrs import (
     robust_scale,
 )
 from deburr_lab.errors import DataError
+from deburr_lab.fit.threshold import local_noise_scale
 
 
 def _chains(exceed, max_gap):
@@ -47,7 +48,8 @@ def _longest_run(exceed):
 
 
 def detect_burrs_reference(x, z, valid=None, model=None, *, eps="auto", sensor=None, inliers=None,
-                 min_points=4, max_gap=2, sensor_precision=SENSOR_PRECISION, k=EPS_K, alpha=0.01):
+                 min_points=4, max_gap=2, sensor_precision=SENSOR_PRECISION, k=EPS_K, alpha=0.01,
+                 local_scale=False):
     """Find burrs on one profile with the oriented sign test (Section 2.3, Figs. 5-6).
 
     Parameters
@@ -103,9 +105,17 @@ def detect_burrs_reference(x, z, valid=None, model=None, *, eps="auto", sensor=N
         raise DataError(None, f"sensor must be two numbers (x, z), got {sensor}")
     sign = orientation(model, sensor)
     d = sign * np.asarray(model.residuals(points), dtype=float)
+    # the distances the chains and the noise are read from: with ``local_scale`` and an
+    # automatic epsilon, divided by the residuals' local noise relative to its median
+    # (find_burrs' local_scale, the engine's); heights and areas stay on d
+    dn = d
+    if local_scale and isinstance(eps, str) and n_valid >= 3:
+        s = local_noise_scale(np.column_stack([points[:, 0], d]))
+        if np.all(np.isfinite(s)) and np.all(s > 0):
+            dn = d * (np.median(s) / s)
 
     if inliers is None:
-        scale_from = d
+        scale_from = dn
     else:
         inliers = np.asarray(inliers, dtype=bool).ravel()
         if inliers.size == x.size:
@@ -113,7 +123,7 @@ def detect_burrs_reference(x, z, valid=None, model=None, *, eps="auto", sensor=N
         elif inliers.size != n_valid:
             raise DataError(None, f"inliers has {inliers.size} entries; expected {x.size} rows "
                                   f"or {n_valid} valid points")
-        scale_from = d[inliers] if inliers.any() else d
+        scale_from = dn[inliers] if inliers.any() else dn
     sigma = robust_scale(scale_from)
     if isinstance(eps, str):
         if eps != "auto":
@@ -129,7 +139,7 @@ def detect_burrs_reference(x, z, valid=None, model=None, *, eps="auto", sensor=N
             raise DataError(None, f"eps must be a finite number >= 0, got {eps!r}")
         eps_rule = "user"
 
-    exceed = d > eps_value
+    exceed = dn > eps_value
     burr_v = np.zeros(n_valid, dtype=bool)
     spike_v = np.zeros(n_valid, dtype=bool)
     feet = None

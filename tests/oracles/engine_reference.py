@@ -9,6 +9,8 @@ compiled batch engine against them.
 """
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 
 from deburr_lab import fit as fit_api
@@ -46,7 +48,7 @@ def _polish(points, model, fit, rounds=2):
     return model, inliers
 
 
-def _fit(points, name, threshold, probability, rng, trackers):
+def _fit(points, name, threshold, probability, rng, trackers, fallback=True):
     cls = get_model(name)
     if cls.capabilities.sequential:
         fit = fit_api.fit_corner(points, threshold=threshold, probability=probability, rng=rng)
@@ -57,6 +59,11 @@ def _fit(points, name, threshold, probability, rng, trackers):
     else:
         fit = fit_api.ransac(points, name, threshold=threshold, probability=probability, rng=rng)
     model = getattr(fit, "model", None)
+    if (not fit or model is None) and fallback and getattr(fit, "fallback_model", None) is not None:
+        # a corner without a second face: its stated stand-in, polished on its own inliers
+        return (fit, *_polish(points, fit.fallback_model,
+                              SimpleNamespace(inliers=fit.fallback_inliers,
+                                              threshold=fit.threshold)))
     if not fit or model is None:
         raise DataError(None, f"{name} fit failed: {getattr(fit, 'reason', None) or 'no model found'}")
     if cls.capabilities.kernel is not None:
@@ -84,10 +91,12 @@ def reference_profile(x, z, valid, model, eps, sensor, threshold, probability, r
     need = max(int(get_model(name).min_samples) * 2, 5)
     if n_valid < need:
         raise DataError(None, f"only {n_valid} valid points: model {name!r} needs at least {need}")
-    fit, fitted, inl = _fit(points, name, threshold, probability, rng, trackers)
+    fit, fitted, inl = _fit(points, name, threshold, probability, rng, trackers,
+                            fallback=model != AUTO)
     inlier = np.zeros(n_points, dtype=bool)
     inlier[np.flatnonzero(valid)] = inl
-    burrs = detect_burrs_reference(x, z, valid, fitted, eps=eps, sensor=sensor, inliers=inl)
+    burrs = detect_burrs_reference(x, z, valid, fitted, eps=eps, sensor=sensor, inliers=inl,
+                                   local_scale=True)
     pts = points[inl] if inl.any() else points
     r2 = float(r_squared(np.asarray(fitted.residuals(pts), dtype=float), pts[:, 1]))
     return name, fit, fitted, inlier, burrs, r2
@@ -103,7 +112,8 @@ def reference_arrays(scan, model, *, eps="auto", sensor=None, threshold=None, pr
            "distance_mm": np.full((n, m), np.nan), "model": np.full(n, "", dtype="<U12"),
            "r2": np.full(n, np.nan), "eps_mm": np.full(n, np.nan),
            "iterations": np.zeros(n, dtype=np.int64), "burr_present": np.zeros(n, dtype=bool),
-           "pvalue": np.full(n, np.nan), "n_burrs": np.zeros(n, dtype=np.int64)}
+           "pvalue": np.full(n, np.nan), "n_burrs": np.zeros(n, dtype=np.int64),
+           "fallback": np.full(n, "", dtype="<U12")}
     reasons = []
     for i in range(n):
         p = scan.profile(i)
@@ -122,5 +132,6 @@ def reference_arrays(scan, model, *, eps="auto", sensor=None, threshold=None, pr
         out["iterations"][i] = int(getattr(fit, "iterations", 0))
         out["burr_present"][i] = burrs.test.burr_present
         out["n_burrs"][i] = len(burrs.segments)
+        out["fallback"][i] = "" if fit else (getattr(fit, "fallback", None) or "")
     out["profile"] = np.asarray(scan.ids, dtype=np.int64)
     return out, reasons
