@@ -53,6 +53,7 @@ from deburr_lab.io import SICK_FILES, read_scan  # noqa: E402
 from deburr_lab.paths import data_file  # noqa: E402
 from tests.world import generator as world  # noqa: E402
 from tests.world import measure as M  # noqa: E402
+from tests.world.scoring import score_burrs  # noqa: E402
 
 SEED = 20240613
 SCAN_MODELS = ("line", "poly4", "circle")
@@ -79,7 +80,8 @@ def part_a(n_scans, n_profiles, seed):
         for shiny in ((0, None) if gen == "world" else (0,)):
             for model in SCAN_MODELS:
                 tot = {"profiles": 0, "unfitted": 0, "false_segments": 0,
-                       "profiles_with_false": 0, "eps_over_sigma": []}
+                       "profiles_with_false": 0, "eps_over_sigma": [], "groups": 0,
+                       "found": 0}
                 for k in range(n_scans):
                     kw = {"shiny": shiny} if gen == "world" else {}
                     x, z, valid, truths, _ = M.scan_of(gen, model, n_profiles,
@@ -87,6 +89,16 @@ def part_a(n_scans, n_profiles, seed):
                     _, doc, argv = M.cli_scan(x, z, valid, model)
                     for key, v in M.scan_counts(doc, truths).items():
                         tot[key] += v
+                    # the same kind of scan with 2 burrs per profile: the recall
+                    x, z, valid, truths, _ = M.scan_of(gen, model, n_profiles,
+                                                       [seed, k, SCAN_MODELS.index(model), 1],
+                                                       clean=False, **kw)
+                    _, doc, _ = M.cli_scan(x, z, valid, model)
+                    for prof, truth in zip(doc["profiles"], truths):
+                        sc = score_burrs(truth, [(b["x_start"], b["x_end"])
+                                                 for b in prof["burrs"]])
+                        tot["groups"] += sc["groups"]
+                        tot["found"] += sc["found"]
                 label = gen if gen == "synthetic" else (
                     "world, no shiny bands" if shiny == 0 else "world, 0-2 shiny bands")
                 rows.append((label, model, tot))
@@ -97,13 +109,14 @@ def part_a(n_scans, n_profiles, seed):
              "--json OUT.json`. Target (issue 13 req. 1): false segments on <= 1 % of profiles.",
              "",
              "| generator | model | profiles | with a false segment | false segments | unfitted "
-             "| eps / true sigma p50 / p10 / p90 |",
-             "|---|---|---|---|---|---|---|"]
+             "| eps / true sigma p50 / p10 / p90 | recall (same scans, 2 burrs per profile) |",
+             "|---|---|---|---|---|---|---|---|"]
     for label, model, t in rows:
         share = 100.0 * t["profiles_with_false"] / max(t["profiles"], 1)
         lines.append(f"| {label} | {model} | {t['profiles']} | {t['profiles_with_false']} "
                      f"({share:.1f} %) | {t['false_segments']} | {t['unfitted']} | "
-                     f"{_pct(t['eps_over_sigma'], (50, 10, 90))} |")
+                     f"{_pct(t['eps_over_sigma'], (50, 10, 90))} | "
+                     f"{t['found']}/{t['groups']} ({t['found'] / max(t['groups'], 1):.3f}) |")
     return lines, rows
 
 
@@ -116,10 +129,15 @@ def _corner_cli(profiles):
     with tempfile.TemporaryDirectory() as tmp:
         src, out = Path(tmp) / "c.npz", Path(tmp) / "c.json"
         np.savez(src, x=x, z=np.where(valid, z, np.nan), y=np.arange(len(z), dtype=float))
-        code, err = _quiet_cli(["scan", str(src), "--model", "corner", "--json", str(out)])
+        code, err = _quiet_cli(["scan", str(src), "--model", "corner", "--quiet", "--json",
+                                str(out)])
         doc = json.loads(out.read_text()) if out.exists() else {"profiles": []}
     unfitted = sum(p.get("model") is None for p in doc["profiles"])
-    return unfitted, code, err
+    stand_in = {}
+    for p in doc["profiles"]:
+        if p.get("fallback"):
+            stand_in[p["fallback"]] = stand_in.get(p["fallback"], 0) + 1
+    return unfitted, stand_in, code, err
 
 
 def part_b(n, seed):
@@ -148,9 +166,10 @@ def part_b(n, seed):
             if t["reason"]:
                 key = t["reason"].split(" (")[0]
                 reasons[key] = reasons.get(key, 0) + 1
-        unfitted, code, err = _corner_cli(profiles)
+        unfitted, stand_in, code, err = _corner_cli(profiles)
         cli_lines.append(f"- {gen}: `deburr-lab scan --model corner` on the {n} profiles as one "
-                         f"scan: {unfitted} without a model, exit code {code}, stderr "
+                         f"scan: {unfitted} without a model, by a fallback "
+                         f"{stand_in or 'none'}, exit code {code}, stderr "
                          f"{'empty' if not err else repr(err[:160])}; fit_corner reasons: "
                          f"{reasons or 'none'}")
     return lines + [""] + cli_lines
@@ -211,11 +230,12 @@ def part_e(step):
     lines = ["## (e) Real SICK scans (data/sick)", "",
              "`deburr-lab scan FILE --model M --json OUT.json` (every "
              f"{'profile' if step == 1 else f'{step}th profile, as an NPZ'}).", "",
-             "| scan | model | profiles | without a model | exit code | stderr | eps (mm) p10 / "
-             "p50 / p90 | burr share of valid points | CPU s |", "|---|---|---|---|---|---|---|---|---|"]
+             "| scan | model | profiles | without a model | by a fallback | exit code | stderr | "
+             "eps (mm) p10 / p50 / p90 | burr share of valid points | CPU s |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for name, fname in SICK_FILES.items():
         path = data_file("sick", fname)
-        for model in ("auto", "line"):
+        for model in ("auto", "line", "corner"):
             with tempfile.TemporaryDirectory() as tmp:
                 src = str(path)
                 if step > 1:
@@ -224,11 +244,13 @@ def part_e(step):
                     np.savez(src, x=scan.x[::step], z=scan.z[::step], y=scan.y[::step])
                 out = Path(tmp) / "out.json"
                 t0 = time.process_time()
-                code, err = _quiet_cli(["scan", src, "--model", model, "--json", str(out)])
+                code, err = _quiet_cli(["scan", src, "--model", model, "--quiet", "--json",
+                                        str(out)])
                 cpu = time.process_time() - t0
                 doc = json.loads(out.read_text()) if out.exists() else {"profiles": []}
             profs = doc["profiles"]
             missing = [p for p in profs if p.get("model") is None]
+            stand_in = sum(p.get("fallback") is not None for p in profs)
             eps = [p["eps_mm"] for p in profs if p.get("eps_mm") is not None]
             burr = sum(sum(p["burr"]) for p in profs)
             valid = sum(p["n_valid"] for p in profs)
@@ -238,7 +260,7 @@ def part_e(step):
                 why[key] = why.get(key, 0) + 1
             top = "; ".join(f"{k}: {v}" for k, v in sorted(why.items(), key=lambda t: -t[1])[:2])
             lines.append(f"| {name} | {model} | {len(profs)} | {len(missing)}"
-                         f"{' (' + top + ')' if top else ''} | {code} | "
+                         f"{' (' + top + ')' if top else ''} | {stand_in} | {code} | "
                          f"{'empty' if not err else err[:80]} | "
                          f"{_pct(eps, (10, 50, 90))} | {100.0 * burr / max(valid, 1):.2f} % | "
                          f"{cpu:.1f} |")

@@ -8,6 +8,7 @@ import pytest
 from deburr_lab import fit as R
 from deburr_lab.errors import DataError
 from deburr_lab.fit import threshold as T
+from tests.oracles.noise_reference import local_noise_scale_reference
 
 
 def _line_sweep(sigmas, n=3200, seed=0):
@@ -104,6 +105,22 @@ def test_local_noise_scale_follows_a_shiny_band():
     ss = T.local_noise_scale(np.column_stack((x, zs)))
     assert 0.9 < np.median(ss) / (0.005 / math.sqrt(2)) < 1.3
     assert T.local_noise_scale(np.zeros((2, 2))).shape == (2,)
+
+
+@pytest.mark.parametrize("n, block", [(3, 128), (200, 128), (3200, 128), (1001, 64), (517, 8)])
+def test_local_noise_scale_equals_its_numpy_oracle(n, block):
+    """The compiled scale against tests/oracles/noise_reference.py: a band, dropout-like gaps
+    in x, repeated x (undefined chords: NaN), a floor."""
+    gen = np.random.default_rng(n)
+    x = np.sort(gen.uniform(-15, 15, n))
+    x[n // 3: n // 3 + 3] = x[n // 3]
+    z = 0.3 * x + gen.normal(0, 1, n) * np.where(np.abs(x) < 4, 0.02, 0.004)
+    z[::97] += 0.3
+    pts = np.column_stack((x, z))
+    for floor in (0.0, 0.006):
+        got = T.local_noise_scale(pts, block=block, floor=floor)
+        want = local_noise_scale_reference(pts, block=block, floor=floor)
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=0.0)
 
 
 def test_noise_from_differences_on_quantised_heights():

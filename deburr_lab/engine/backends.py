@@ -80,6 +80,12 @@ class _Sections:
         return self.batch.points_of(int(self.index[j]))
 
 
+def _degenerate(model, points):
+    """Whether ``model`` declares itself unfit for ``points`` (``CurveModel.degeneracy``)."""
+    check = getattr(model, "degeneracy", None)
+    return check is not None and check(points) is not None
+
+
 class _Consensus:
     """The ``inliers`` and ``threshold`` of a fit (what :meth:`ProtocolBackend._polish` reads)."""
 
@@ -388,7 +394,9 @@ class ProtocolBackend:
                 break
             candidate = type(model).from_estimate(
                 np.take(points, np.flatnonzero(inliers), axis=0))
-            if not candidate:
+            if not candidate or _degenerate(candidate, points):
+                # (a least-squares conic of a near-flat face slides to a sliver - axis ratio
+                # 160-3700 on 9 of 10 flat world profiles - that RANSAC had turned down)
                 break
             c, new_inliers = cost(candidate)
             if not c < best_cost:

@@ -39,7 +39,7 @@ def _polish(points, model, fit, rounds=2):
         if np.count_nonzero(inliers) < need:
             break
         cand = type(model).from_estimate(points[inliers])
-        if not cand:
+        if not cand or cand.degeneracy(points) is not None:
             break
         c, new = cost(cand)
         if not c < best:
