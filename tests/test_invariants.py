@@ -104,12 +104,11 @@ def _covered(segments, by):
     return all(any(lo <= b and a <= hi for a, b in by) for lo, hi in segments)
 
 
-@pytest.mark.xfail(strict=True, reason="issue 13: mirroring moves the auto threshold and epsilon "
-                   "by ~1-4 % (another RANSAC sample), and a chain at the 4-point limit (a spike "
-                   "beside noise, noise on a face noisier than the pooled sigma) flips")
+# (a strict xfail until the per-section thresholds and the local epsilon of issue 13: mirroring
+# moved the auto threshold and epsilon by ~1-4 % and a chain at the 4-point limit flipped)
 @FEW
 @given(shape=st.sampled_from(SHAPES), seed=seeds)
-@example(shape="incline", seed=5649)          # found by hypothesis: a spike's chain flips
+@example(shape="incline", seed=5649)          # found by hypothesis: a spike's chain flipped
 def test_mirrored_profile_gives_mirrored_burrs(shape, seed):
     p = make_profile(shape, burrs=2, shiny=SHINY, rng=seed)
     model = default_model(p)
@@ -150,12 +149,14 @@ ghosts = dict(start=st.floats(0.0, 1.0), length=st.integers(20, 600), depth=st.f
               lean=st.floats(-0.3, 0.3))
 
 
-@pytest.mark.xfail(strict=True, reason="issue 13: replacing inliers by ghosts changes the pooled "
-                   "MAD, so epsilon drops a few per cent and a noise chain on a noisier face "
-                   "becomes a new burr (epsilon is not local)")
+@pytest.mark.xfail(strict=True, reason="issue 13: replacing inliers by ghosts changes the inliers' "
+                   "MAD (epsilon's level; the local scale only shapes it along the profile), so "
+                   "a noise chain at the 4-point limit becomes a new burr (with the local "
+                   "epsilon: incline seed 18215, an 82-point ghost 1 mm down)")
 @FEW
 @given(shape=st.sampled_from(SHAPES), seed=seeds, **ghosts)
 @example(shape="corner", seed=0, start=0.0, length=409, depth=1.0, lean=0.0)   # (hypothesis)
+@example(shape="incline", seed=18215, start=0.0, length=82, depth=1.0, lean=0.0)  # (hypothesis)
 def test_clutter_below_the_surface_never_adds_a_burr(shape, seed, start, length, depth, lean):
     p = make_profile(shape, burrs=2, shiny=SHINY, rng=seed)
     model = default_model(p)

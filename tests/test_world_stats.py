@@ -53,12 +53,12 @@ def _cases(failing):
 
 # ---------------------------------------------------------------- planted burrs
 RECALL_FAILS = {}
-# measured on today's code (seed 1313, 8 profiles x 2 burrs): true segments / detected
+# measured (seed 1313, 8 profiles x 2 burrs): true segments / detected. Before the local epsilon
+# (issue 13): world line 27/38, poly4 23/71, circle 25/50, corner 22/85; now 27/28, 19/19,
+# 24/24 and corner 18/21.
 PRECISION_FAILS = {
-    ("world", "line"): "precision 27/38 on the world (shiny bands: epsilon from the pooled MAD)",
-    ("world", "poly4"): "precision 23/71 on the world (shiny bands, slope noise)",
-    ("world", "circle"): "precision 25/50 on the world (shiny bands, slope noise)",
-    ("world", "corner"): "precision 22/85 on the world (one epsilon for two faces)",
+    ("world", "corner"): "precision 18/21 on world corners (was 22/85): short noise chains at "
+                         "the 4-point limit",
 }
 
 
@@ -77,12 +77,13 @@ def test_precision_on_planted_burrs(gen, model):
 
 
 # ---------------------------------------------------------------- clean profiles
-# measured on today's code (seed 1313, 10 clean profiles): profiles with a false segment
+# measured (seed 1313, 10 clean profiles): profiles with a false segment. Before the local
+# epsilon: world line 5 (23 segments), poly4 8 (28), circle 8 (60), corner 6 (30); now line 0,
+# poly4 0, circle 2 (2), corner 1 (1).
 CLEAN_FAILS = {
-    ("world", "line"): "5 of 10 clean world profiles get false segments (23 in all)",
-    ("world", "poly4"): "8 of 10 clean world profiles get false segments (28 in all)",
-    ("world", "circle"): "8 of 10 clean world profiles get false segments (60 in all)",
-    ("world", "corner"): "6 of 10 clean world profiles get false segments (30 in all)",
+    ("world", "circle"): "2 of 10 clean world profiles get a false segment (was 8, 60 in all): "
+                         "4-5 point chains in a shiny band",
+    ("world", "corner"): "1 of 10 clean world profiles gets a false segment (was 6, 30 in all)",
 }
 
 
@@ -93,8 +94,11 @@ def test_clean_profiles_get_no_false_burr(gen, model):
 
 
 EPS_FAILS = {
-    ("synthetic", "corner"): "corner epsilon is 1.9-2.3 true sigmas on 10 clean synthetic "
-                             "corners (the MAD of threshold-truncated face inliers)",
+    ("synthetic", "corner"): "corner epsilon is 1.84-2.35 true sigmas (median 2.03) on 10 clean "
+                             "synthetic corners; not truncation: the MAD of all residuals "
+                             "within 5 sigma is the same 0.63-0.77 sigma - the synthetic z-noise "
+                             "seen along the steep faces' normals (x cos of the face slope); "
+                             "epsilon is 3 of those orthogonal sigmas",
 }
 
 
@@ -106,10 +110,9 @@ def test_epsilon_is_three_true_sigmas(gen, model):
 
 
 # ---------------------------------------------------------------- scans, command line
-SCAN_FAILS = {
-    ("world", "poly4"): "1 of 12 profiles of a world poly4 scan (noise 2-10 um per profile, no "
-                        "shiny bands) gets a false segment through `scan --eps auto`",
-}
+# (before the per-section thresholds: 1 of 12 profiles of the world poly4 scan got a false
+# segment; now none on either generator)
+SCAN_FAILS = {}
 
 
 def _scan_cases():
@@ -133,10 +136,9 @@ def test_scan_with_noise_changing_per_profile(gen, model, tmp_path):
 
 
 # ---------------------------------------------------------------- corners
-CORNER_FAILS = {
-    "synthetic": "fit_corner (auto threshold) fails 2 of 16 corners, skimage's sequential fit 0",
-    "world": "fit_corner (auto threshold) fails 4 of 16 world corners, skimage's 0",
-}
+# (before the second-face search beside the first face: fit_corner failed 2 of 16 synthetic
+# and 4 of 16 world corners, skimage's sequential fit 0; now 0 and 0)
+CORNER_FAILS = {}
 
 
 @functools.lru_cache(maxsize=None)
@@ -154,10 +156,9 @@ def test_corner_fails_no_more_than_skimage(gen):
     assert ours <= theirs, [r["reason"] for r in rows if r["reason"]]
 
 
-VERTEX_FAILS = {
-    "synthetic": "3 of 16 synthetic corners: 2 without a vertex, one 28.8 sigma off",
-    "world": "4 of 16 world corners without a vertex (no second face)",
-}
+# (before: 3 of 16 synthetic corners - 2 without a vertex, one 28.8 sigma off - and 4 of 16
+# world corners without a vertex; now every vertex within 3 sigma)
+VERTEX_FAILS = {}
 
 
 @pytest.mark.parametrize("gen", [pytest.param(g, marks=[_xfail(VERTEX_FAILS[g])]
@@ -177,13 +178,14 @@ def test_scoring_counts_a_planted_false_segment():
 
 
 # ---------------------------------------------------------------- slow, 200+ profiles
-# measured on today's code (200 planted + 200 clean profiles per case): recall, share of clean
-# profiles with a false segment
+# measured (200 planted + 200 clean profiles per case): recall, share of clean profiles with a
+# false segment. Before the per-section thresholds and the local epsilon: line 1.000 / 61 %,
+# poly4 1.000 / 62 %, circle 1.000 / 68 %, corner 0.977 / 62 %.
 SLOW_FAILS = {
-    ("world", "line"): "world line: recall 1.000, false segments on 61 % of clean profiles",
-    ("world", "poly4"): "world poly4: recall 1.000, false segments on 62 % of clean profiles",
-    ("world", "circle"): "world circle: recall 1.000, false segments on 68 % of clean profiles",
-    ("world", "corner"): "world corner: recall 0.977, false segments on 62 % of clean profiles",
+    ("world", "line"): "world line: recall 0.995, false segments on 4.5 % of clean profiles",
+    ("world", "poly4"): "world poly4: recall 0.997, false segments on 4.0 % of clean profiles",
+    ("world", "circle"): "world circle: recall 1.000, false segments on 9.5 % of clean profiles",
+    ("world", "corner"): "world corner: recall 0.995, false segments on 7.5 % of clean profiles",
 }
 
 
@@ -197,9 +199,10 @@ def test_slow_recall_and_false_burrs(gen, model):
     assert recall >= RECALL_MIN and false_share <= FALSE_SHARE_MAX, (recall, false_share)
 
 
+# before: synthetic - fit_corner failed 13 of 200, skimage 0, 31 beyond 3 sigma; world - 39
+# failed, skimage 0, 41 beyond 3 sigma
 SLOW_CORNER_FAILS = {
-    "synthetic": "200 synthetic corners: fit_corner fails 13, skimage 0; 31 beyond 3 sigma",
-    "world": "200 world corners: fit_corner fails 39, skimage 0; 41 beyond 3 sigma",
+    "world": "200 world corners: fit_corner fails 0, skimage 0; 2 beyond 3 sigma (3.2, 4.1)",
 }
 
 
