@@ -547,13 +547,14 @@ def find_burrs(distance, x, n_valid, inliers, eps, *, feet=None, min_points=MIN_
     min_points, max_gap, sensor_precision, k, alpha : optional
         As for :func:`detect_burrs`.
     local_scale : (N, M) float, optional
-        The noise along each profile (packed like ``distance``; e.g.
-        :func:`deburr_lab.fit.threshold.local_noise_scale` of its residuals): an automatic
-        epsilon then follows it, ``eps_j = k * sigma * local_scale[j] / median(local_scale)``
-        (a shiny band with 3-5x the noise gets 3-5x the epsilon). The chains are found on the
-        distances divided by that relative scale; heights, areas and the returned distances
-        are those of ``distance``; ``eps`` and ``sigma`` stay those of the profile's median
-        scale. Ignored for a profile with a user's epsilon.
+        The noise along each profile relative to its typical level (packed like ``distance``,
+        1 at the typical level: :func:`deburr_lab.fit.threshold.local_noise_scales` of the
+        distances with ``relative=True``): an automatic epsilon then follows it, ``eps_j = k *
+        sigma * local_scale[j]`` (a shiny band with 3-5x the noise gets 3-5x the epsilon). The
+        chains and sigma are found on the distances divided by it; heights, areas and the
+        returned distances are those of ``distance``; ``eps`` and ``sigma`` are those at the
+        typical level. Ignored for a profile with a user's epsilon and for a profile whose
+        scale is not finite and > 0 on all its points.
 
     Returns
     -------
@@ -619,8 +620,8 @@ def find_burrs(distance, x, n_valid, inliers, eps, *, feet=None, min_points=MIN_
 
 
 def _relative_distances(d, nv, scale, eps_in):
-    """``d / (scale / median(scale))`` per profile with an automatic epsilon (the rest, and
-    profiles without a usable scale, as they are).
+    """``d / scale`` on the valid points of the profiles with an automatic epsilon and a usable
+    scale (the rest as it is).
 
     Only the shape of the scale is used: its level stays the MAD of the fit's inliers. The
     second differences' scale reads correlated noise low (the world generator's AR(1) range
@@ -628,14 +629,11 @@ def _relative_distances(d, nv, scale, eps_in):
     false burrs (world line, clean profiles with a false segment 0/10 -> 4/10); as the shape
     along the profile it carries a shiny band's 3-5x.
     """
-    out = d.copy()
-    for i in np.flatnonzero(np.isnan(eps_in)).tolist():
-        k = int(nv[i])
-        s = scale[i, :k]
-        if k == 0 or not np.all(np.isfinite(s)) or not np.all(s > 0):
-            continue
-        out[i, :k] = d[i, :k] * (np.median(s) / s)
-    return out
+    cols = np.arange(d.shape[1])[None, :] < nv[:, None]
+    with np.errstate(invalid="ignore"):
+        usable = ~np.any(cols & ~(np.isfinite(scale) & (scale > 0)), axis=1)
+    sel = cols & (usable & np.isnan(eps_in))[:, None]
+    return np.divide(d, scale, out=d.copy(), where=sel)
 
 
 def segment_areas(table, distance, feet, rows=None):

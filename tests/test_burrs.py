@@ -353,3 +353,26 @@ def test_a_batch_of_profiles_is_each_profile_alone():
         assert both.eps[k] == one.eps[0] and both.pvalue[k] == one.pvalue[0]
         np.testing.assert_array_equal(both.burr(k), one.burr(0))
         assert both.segment_list(k) == one.segment_list(0)
+
+
+def test_local_scale_lets_epsilon_follow_a_shiny_band():
+    """find_burrs' local_scale (the engine's: local_noise_scales of the distances, relative): a
+    band of 4x the noise gets 4x epsilon - no noise chains there - and a 30 um burr on the matte
+    part (6 sigma) is still found; without it the band's noise is called burr."""
+    from deburr_lab.fit.threshold import local_noise_scales
+
+    gen = np.random.default_rng(13)
+    x = np.linspace(-15.0, 15.0, 3000)
+    sigma = np.where(np.abs(x - 5.0) < 3.0, 0.02, 0.005)
+    d = gen.normal(0.0, 1.0, x.size) * sigma
+    d[(x > -8.0) & (x < -7.5)] += 0.03
+    nv = np.array([x.size])
+    rel = local_noise_scales(x[None], d[None], nv, relative=True)
+    plain = burrs.find_burrs(d[None], x[None], nv, None, "auto")
+    local = burrs.find_burrs(d[None], x[None], nv, None, "auto", local_scale=rel)
+    band = lambda t: [(a, b) for a, b in zip(t.x_start, t.x_end) if abs(0.5 * (a + b) - 5) < 3]
+    assert band(plain.segments) and not band(local.segments)
+    segs = list(zip(local.segments.x_start, local.segments.x_end))
+    assert len(segs) == 1 and -8.0 <= segs[0][0] < segs[0][1] <= -7.5
+    # heights are read on the real distances, not the scaled ones
+    assert local.segments.height[0] == pytest.approx(d[(x > -8.0) & (x < -7.5)].max())

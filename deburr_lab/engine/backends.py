@@ -352,8 +352,15 @@ class ProtocolBackend:
             reason = getattr(res, "reason", None) or "no model found"
             state.fail(i, f"{self.name} fit failed: {reason}")
             return False
-        model, inliers = self._polish(pts, model, res if fallback is None else
-                                      _Consensus(res.fallback_inliers, res.threshold))
+        if fallback is None and self.cls.capabilities.sequential:
+            # fit_corner's own last step is this polish, jointly: each point to the nearer ray,
+            # both faces refitted by total least squares while the two-ray MSAC cost drops; a
+            # second one (Corner.from_estimate on the consensus set, twice) cost ~5 ms of the
+            # ~6 ms of a corner profile
+            inliers = np.asarray(res.inliers, dtype=bool)
+        else:
+            model, inliers = self._polish(pts, model, res if fallback is None else
+                                          _Consensus(res.fallback_inliers, res.threshold))
         self.models[i] = model
         self.results[i] = res
         state.fallback[i] = fallback

@@ -28,7 +28,7 @@ from deburr_lab.engine.backends import FitState, backend_for, min_points_for
 from deburr_lab.engine.options import Options, check_model_name
 from deburr_lab.engine.results import ScanResult
 from deburr_lab.errors import DataError
-from deburr_lab.fit.threshold import local_noise_scale
+from deburr_lab.fit.threshold import local_noise_scales
 from deburr_lab.models import AUTO, MODELS, get_model
 from deburr_lab.progress import progress_bar
 from deburr_lab.seeds import Seeds, profile_seeds
@@ -36,7 +36,7 @@ from deburr_lab.seeds import Seeds, profile_seeds
 __all__ = ["run"]
 
 # An automatic epsilon follows the noise along each profile (burrs.find_burrs' local_scale,
-# from fit.threshold.local_noise_scale of the residuals): on the independent world generator
+# fit.threshold.local_noise_scales of the residuals relative to their median): on the independent world generator
 # (shiny bands of 3-5x, slope-dependent noise; seed 1313, 10 clean + 8 planted profiles per
 # family) clean profiles with a false segment went from 5/8/8/6 of 10 (line, poly4, circle,
 # corner) to 0/0/2/1, precision from 27/38, 23/69, 24/47, 22/83 to 27/28, 19/19, 24/24, 18/21,
@@ -44,17 +44,6 @@ __all__ = ["run"]
 # recall 64/64). The scale is read from ALL residuals, not the inliers': a stale or tight
 # threshold truncates the inliers of a shiny band (from the inliers: 4/2/6/2 of 10 false).
 LOCAL_EPSILON = True
-
-
-def _local_scales(batch, d, nv):
-    """(N, M) the noise along each profile's residuals ``d`` (packed; its ``nv`` valid points,
-    :func:`deburr_lab.fit.threshold.local_noise_scale` of ``(x, d)``; NaN elsewhere)."""
-    out = np.full(d.shape, np.nan)
-    x = batch.points[:, :, 0]
-    for i in np.flatnonzero(nv >= 3).tolist():
-        k = int(nv[i])
-        out[i, :k] = local_noise_scale(np.column_stack((x[i, :k], d[i, :k])))
-    return out
 
 
 def run(batch, model="line", *, options=None, seeds=None, track=True, tracker=None,
@@ -206,7 +195,8 @@ def _finish(batch, requested, options, state, names, selections, backends, membe
     ok = state.ok.copy()
     nv = np.where(ok, batch.n_valid, 0)
     found = find_burrs(d, batch.points[:, :, 0], nv, state.flags, options.eps_value,
-                       local_scale=_local_scales(batch, d, nv) if LOCAL_EPSILON else None)
+                       local_scale=local_noise_scales(batch.points[:, :, 0], d, nv, relative=True)
+                       if LOCAL_EPSILON and np.isnan(options.eps_value) else None)
     table = found.segments
     family_of = np.full(n, -1)
     for g, name in enumerate(backends):

@@ -30,7 +30,8 @@ def _chord_distances(x, z, slope_half, out):
         lo = max(i - h, 0)
         hi = min(i + h, n - 1)
         cx = x[hi] - x[lo]
-        cos = abs(cx) / math.hypot(cx, z[hi] - z[lo])
+        cz = z[hi] - z[lo]
+        cos = abs(cx) / math.sqrt(cx * cx + cz * cz)
         d = abs(v) * cos
         out[i] = d if math.isfinite(d) else np.nan
 
@@ -96,3 +97,26 @@ def local_scale(x, z, block, slope_half, q50, floor, out):
             slope = (sig[j + 1] - sig[j]) / (xb - xa)
             v = slope * (i - xa) + sig[j]
         out[i] = max(v, floor)
+
+
+@njit(**_JIT)
+def local_scales(x, z, nv, block, slope_half, q50, floor, relative, out):
+    """:func:`local_scale` of each profile ``i`` of a packed batch (its ``nv[i]`` points in
+    ``x[i], z[i]``) into ``out[i]``; with ``relative`` divided by the profile's median scale
+    (its typical level: 1 there); NaN past ``nv[i]`` and for profiles of fewer than 3 points
+    (or a median scale that is not > 0)."""
+    for i in range(x.shape[0]):
+        k = nv[i]
+        out[i, max(k, 0):] = np.nan
+        if k < 3:
+            out[i, :max(k, 0)] = np.nan
+            continue
+        row = out[i, :k]
+        local_scale(x[i, :k], z[i, :k], block, slope_half, q50, floor, row)
+        if relative:
+            m = np.median(row)
+            if m > 0.0 and math.isfinite(m):
+                for j in range(k):
+                    row[j] = row[j] / m
+            else:
+                row[:] = np.nan

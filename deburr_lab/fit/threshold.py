@@ -18,8 +18,8 @@ import numpy as np
 from deburr_lab.fit import _noise_kernels as NK
 
 __all__ = ['estimate_threshold', 'noise_from_differences', 'band_sigma', 'threshold_from_fit',
-           'local_noise_scale', 'THRESHOLD_FLOOR', 'THRESHOLD_SIGMAS', 'THRESHOLD_CAP',
-           'BAND_FACTOR']
+           'local_noise_scale', 'local_noise_scales', 'THRESHOLD_FLOOR', 'THRESHOLD_SIGMAS',
+           'THRESHOLD_CAP', 'BAND_FACTOR']
 
 
 # Smallest automatic threshold, mm: about the repeatability of an LJ-X8080-class sensor (2-3 um),
@@ -282,6 +282,46 @@ def local_noise_scale(points, block=LOCAL_BLOCK, floor=0.0):
     out = np.empty(n)
     NK.local_scale(np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]),
                    max(8, int(block)), int(LOCAL_SLOPE_HALF), ABS_NORMAL_Q50, float(floor), out)
+    return out
+
+
+def local_noise_scales(x, z, n_valid, block=LOCAL_BLOCK, floor=0.0, relative=False):
+    """:func:`local_noise_scale` of every profile of a packed batch, in one compiled call.
+
+    Parameters
+    ----------
+    x, z : (N, M) float arrays
+        Profile ``i``'s points in ``[:n_valid[i]]`` of its row, in scan order (for the burr
+        stage: its points' x and their oriented distances).
+    n_valid : (N,) int
+    block, floor :
+        As for :func:`local_noise_scale`.
+    relative : bool
+        Divide each profile's scale by its median (the shape of the noise along the profile:
+        1 at its typical level; what :func:`deburr_lab.burrs.find_burrs` takes as
+        ``local_scale``).
+
+    Returns
+    -------
+    (N, M) float array
+        NaN past ``n_valid[i]``, and on profiles of fewer than 3 points.
+
+    Examples
+    --------
+    >>> x = np.tile(np.linspace(0.0, 30.0, 3000), (2, 1))
+    >>> z = np.random.default_rng(2).normal(0.0, 1.0, x.shape) * np.where(x > 20, 0.02, 0.005)
+    >>> s = local_noise_scales(x, z, np.array([3000, 2]), relative=True)
+    >>> round(float(np.median(s[0, 2400:])), 1), bool(np.isnan(s[1]).all())
+    (3.6, True)
+
+    (The band has 4x the noise; the typical level is read ~10 % high - the largest of three
+    blocks' estimates.)
+    """
+    xs = np.ascontiguousarray(x, dtype=np.float64)
+    zs = np.ascontiguousarray(z, dtype=np.float64)
+    out = np.empty(xs.shape)
+    NK.local_scales(xs, zs, np.ascontiguousarray(n_valid, dtype=np.int64), max(8, int(block)),
+                    int(LOCAL_SLOPE_HALF), ABS_NORMAL_Q50, float(floor), bool(relative), out)
     return out
 
 

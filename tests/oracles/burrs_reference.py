@@ -111,8 +111,9 @@ def detect_burrs_reference(x, z, valid=None, model=None, *, eps="auto", sensor=N
     dn = d
     if local_scale and isinstance(eps, str) and n_valid >= 3:
         s = local_noise_scale(np.column_stack([points[:, 0], d]))
-        if np.all(np.isfinite(s)) and np.all(s > 0):
-            dn = d * (np.median(s) / s)
+        m = float(np.median(s))
+        if m > 0 and np.all(np.isfinite(s / m)) and np.all(s / m > 0):
+            dn = d / (s / m)
 
     if inliers is None:
         scale_from = dn

@@ -66,7 +66,8 @@ def _fit(points, name, threshold, probability, rng, trackers, fallback=True):
                                               threshold=fit.threshold)))
     if not fit or model is None:
         raise DataError(None, f"{name} fit failed: {getattr(fit, 'reason', None) or 'no model found'}")
-    if cls.capabilities.kernel is not None:
+    if cls.capabilities.kernel is not None or cls.capabilities.sequential:
+        # (fit_corner polishes its two faces itself)
         return fit, model, np.asarray(fit.inliers, dtype=bool)
     return (fit, *_polish(points, model, fit))
 
