@@ -237,3 +237,19 @@ def test_auto_never_drops_a_profile_whose_chosen_family_fails(monkeypatch):
     assert res.ok.all() and set(res.model.tolist()) <= {"line", "poly2"}
     assert res.failures() == []
     assert res.arrays()["burr_present"].all()
+
+
+def test_points_below_a_closed_curve_are_never_burrs():
+    """A flat world face with ghosts (multipath clutter) under it, fitted by a superellipse:
+    the points whose foot lies on the arc the sensor cannot see are below the surface, not
+    burrs (issue 13 req. 4; without the rule 178 of these 472 ghost points were burr)."""
+    from tests.world import generator as world
+
+    rng = np.random.default_rng([20240613, 3])
+    p = world.make_profile("flat", burrs=int(rng.integers(0, 3)), rng=int(rng.integers(2**62)))
+    below = p.valid & (p.distance < -3 * np.nanmedian(p.sigma))
+    res = run_scan(Scan(x=p.x[None], z=np.where(p.valid, p.z, np.nan)[None], valid=p.valid[None]),
+                   model="superellipse", rng=0)
+    assert res.ok[0] and below.sum() > 100
+    assert not np.any(res.burr[0] & below)
+    assert np.all(res.distance[0][below] < 0)

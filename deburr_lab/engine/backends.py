@@ -80,6 +80,19 @@ class _Sections:
         return self.batch.points_of(int(self.index[j]))
 
 
+def _hidden_arc_below(model, points, sensor, sign, d):
+    """A closed curve's points whose foot lies on the arc the sensor cannot see (the outward
+    normal there, times ``sign``, points away from it) get ``-|d|``: they are below the
+    workpiece surface - a ghost under a flat face past a sliver ellipse's ends, clutter under
+    the section - never a burr (issue 13 req. 4: 737 and 1654 such burr points on 10 flat
+    world profiles fitted by an ellipse and a superellipse)."""
+    feet = np.asarray(model.project(points), dtype=float)
+    normals = np.asarray(model.normal(points), dtype=float)
+    facing = sign * np.einsum("ij,ij->i", normals, np.asarray(sensor, dtype=float) - feet)
+    hidden = facing < 0
+    d[hidden] = -np.abs(d[hidden])
+
+
 def _degenerate(model, points):
     """Whether ``model`` declares itself unfit for ``points`` (``CurveModel.degeneracy``)."""
     check = getattr(model, "degeneracy", None)
@@ -425,7 +438,10 @@ class ProtocolBackend:
                 status[i] = K.SENSOR_ON_BOUNDARY
                 continue
             nv = int(batch.n_valid[i])
-            d[i, :nv] = s * np.asarray(model.residuals(batch.points_of(i)), dtype=float)
+            pts = batch.points_of(i)
+            d[i, :nv] = s * np.asarray(model.residuals(pts), dtype=float)
+            if self.cls.capabilities.closed:
+                _hidden_arc_below(model, pts, sensor[i], s, d[i, :nv])
             sign[i] = s
             status[i] = K.OK
         return sign, status

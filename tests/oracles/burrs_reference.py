@@ -49,7 +49,7 @@ def _longest_run(exceed):
 
 def detect_burrs_reference(x, z, valid=None, model=None, *, eps="auto", sensor=None, inliers=None,
                  min_points=4, max_gap=2, sensor_precision=SENSOR_PRECISION, k=EPS_K, alpha=0.01,
-                 local_scale=False):
+                 local_scale=False, hidden_arc=False):
     """Find burrs on one profile with the oriented sign test (Section 2.3, Figs. 5-6).
 
     Parameters
@@ -105,6 +105,13 @@ def detect_burrs_reference(x, z, valid=None, model=None, *, eps="auto", sensor=N
         raise DataError(None, f"sensor must be two numbers (x, z), got {sensor}")
     sign = orientation(model, sensor)
     d = sign * np.asarray(model.residuals(points), dtype=float)
+    if hidden_arc and getattr(getattr(type(model), "capabilities", None), "closed", False):
+        # the engine's rule for closed curves of its numpy path: a point whose foot is on the
+        # arc the sensor cannot see is below the surface, never a burr
+        feet = np.asarray(model.project(points), dtype=float)
+        nrm = np.asarray(model.normal(points), dtype=float)
+        hidden = sign * np.sum(nrm * (np.asarray(sensor, dtype=float) - feet), axis=1) < 0
+        d = np.where(hidden, -np.abs(d), d)
     # the distances the chains and the noise are read from: with ``local_scale`` and an
     # automatic epsilon, divided by the residuals' local noise relative to its median
     # (find_burrs' local_scale, the engine's); heights and areas stay on d

@@ -97,7 +97,8 @@ def reference_profile(x, z, valid, model, eps, sensor, threshold, probability, r
     inlier = np.zeros(n_points, dtype=bool)
     inlier[np.flatnonzero(valid)] = inl
     burrs = detect_burrs_reference(x, z, valid, fitted, eps=eps, sensor=sensor, inliers=inl,
-                                   local_scale=True)
+                                   local_scale=True,
+                                   hidden_arc=get_model(name).capabilities.kernel is None)
     pts = points[inl] if inl.any() else points
     r2 = float(r_squared(np.asarray(fitted.residuals(pts), dtype=float), pts[:, 1]))
     return name, fit, fitted, inlier, burrs, r2
