@@ -532,7 +532,8 @@ def exceedance_probability(eps, sigma):
 
 
 def find_burrs(distance, x, n_valid, inliers, eps, *, feet=None, min_points=MIN_POINTS,
-               max_gap=MAX_GAP, sensor_precision=SENSOR_PRECISION, k=EPS_K, alpha=ALPHA):
+               max_gap=MAX_GAP, sensor_precision=SENSOR_PRECISION, k=EPS_K, alpha=ALPHA,
+               local_scale=None):
     """The burr stage of a batch of profiles (Section 2.3): epsilon, chains, segments and test.
 
     The one implementation behind :func:`detect_burrs` (a batch of one) and the engine (a scan,
@@ -557,6 +558,15 @@ def find_burrs(distance, x, n_valid, inliers, eps, *, feet=None, min_points=MIN_
         None leaves the areas NaN (:func:`segment_areas` fills them).
     min_points, max_gap, sensor_precision, k, alpha : optional
         As for :func:`detect_burrs`.
+    local_scale : (N, M) float, optional
+        The noise along each profile relative to its typical level (packed like ``distance``,
+        1 at the typical level: :func:`deburr_lab.fit.threshold.local_noise_scales` of the
+        distances with ``relative=True``): an automatic epsilon then follows it, ``eps_j = k *
+        sigma * local_scale[j]`` (a shiny band with 3-5x the noise gets 3-5x the epsilon). The
+        chains and sigma are found on the distances divided by it; heights, areas and the
+        returned distances are those of ``distance``; ``eps`` and ``sigma`` are those at the
+        typical level. Ignored for a profile with a user's epsilon and for a profile whose
+        scale is not finite and > 0 on all its points.
 
     Returns
     -------
@@ -571,6 +581,9 @@ def find_burrs(distance, x, n_valid, inliers, eps, *, feet=None, min_points=MIN_
         eps_in = np.full(n, check_eps(eps))
     else:
         eps_in = np.ascontiguousarray(np.broadcast_to(np.asarray(eps, dtype=np.float64), (n,)))
+    d_in = d
+    if local_scale is not None:
+        d = _relative_distances(d, nv, np.asarray(local_scale, dtype=np.float64), eps_in)
     flags = np.zeros((n, m), dtype=np.uint8)
     if inliers is not None:
         inl = np.asarray(inliers)
@@ -588,6 +601,10 @@ def find_burrs(distance, x, n_valid, inliers, eps, *, feet=None, min_points=MIN_
             break
         cap = total
     ci, cf = out.chain_i[:total], out.chain_f[:total]
+    if d is not d_in:
+        d = d_in
+        for r in range(total):          # (the few chains: heights on the real distances)
+            cf[r, K.F_HEIGHT] = d[ci[r, K.C_PROFILE], ci[r, K.C_FIRST]: ci[r, K.C_LAST] + 1].max()
     table = SegmentTable(profile=ci[:, K.C_PROFILE], first=ci[:, K.C_FIRST],
                          last=ci[:, K.C_LAST], n_points=ci[:, K.C_COUNT],
                          x_start=cf[:, K.F_XSTART], x_end=cf[:, K.F_XEND],
@@ -730,6 +747,23 @@ def edge_flags(table, rows, dropout, counts, edge_profile):
         out[c] = bool(edge_profile[i]) or ra < reach or rb > n - 1 - reach or \
             bool(dropout[i, ra - reach: ra].any()) or bool(dropout[i, rb + 1: rb + 1 + reach].any())
     return out
+
+
+def _relative_distances(d, nv, scale, eps_in):
+    """``d / scale`` on the valid points of the profiles with an automatic epsilon and a usable
+    scale (the rest as it is).
+
+    Only the shape of the scale is used: its level stays the MAD of the fit's inliers. The
+    second differences' scale reads correlated noise low (the world generator's AR(1) range
+    noise: the median epsilon fell from 2.75 to 2.29 true sigmas), so as the level it added
+    false burrs (world line, clean profiles with a false segment 0/10 -> 4/10); as the shape
+    along the profile it carries a shiny band's 3-5x.
+    """
+    cols = np.arange(d.shape[1])[None, :] < nv[:, None]
+    with np.errstate(invalid="ignore"):
+        usable = ~np.any(cols & ~(np.isfinite(scale) & (scale > 0)), axis=1)
+    sel = cols & (usable & np.isnan(eps_in))[:, None]
+    return np.divide(d, scale, out=d.copy(), where=sel)
 
 
 def segment_areas(table, distance, feet, rows=None):

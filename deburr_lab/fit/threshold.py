@@ -15,9 +15,11 @@ import math
 
 import numpy as np
 
+from deburr_lab.fit import _noise_kernels as NK
+
 __all__ = ['estimate_threshold', 'noise_from_differences', 'band_sigma', 'threshold_from_fit',
-           'local_noise_scale', 'THRESHOLD_FLOOR', 'THRESHOLD_SIGMAS', 'THRESHOLD_CAP',
-           'BAND_FACTOR']
+           'local_noise_scale', 'local_noise_scales', 'THRESHOLD_FLOOR', 'THRESHOLD_SIGMAS',
+           'THRESHOLD_CAP', 'BAND_FACTOR']
 
 
 # Smallest automatic threshold, mm: about the repeatability of an LJ-X8080-class sensor (2-3 um),
@@ -277,38 +279,50 @@ def local_noise_scale(points, block=LOCAL_BLOCK, floor=0.0):
     n = pts.shape[0]
     if n < 3:
         return np.full(n, max(floor, 0.0))
-    block = max(8, int(block))
-    x, z = pts[:, 0], pts[:, 1]
-    dx = x[2:] - x[:-2]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        w2 = (x[1:-1] - x[:-2]) / dx
-        w1 = 1.0 - w2
-        v = (z[1:-1] - (w1 * z[:-2] + w2 * z[2:])) / np.sqrt(1.0 + w1 * w1 + w2 * w2)
-        h = min(LOCAL_SLOPE_HALF, (n - 1) // 2)
-        i = np.arange(1, n - 1)
-        lo = np.clip(i - h, 0, n - 1)
-        hi = np.clip(i + h, 0, n - 1)
-        cos = np.abs(x[hi] - x[lo]) / np.hypot(x[hi] - x[lo], z[hi] - z[lo])
-        d = np.abs(v) * cos
-    d = np.concatenate([[np.nan], d, [np.nan]])        # (one per point; the ends have none)
-    d[~np.isfinite(d)] = np.nan
-    nb = max(1, n // block)
-    edges = np.linspace(0, n, nb + 1).astype(int)
-    sig = np.full(nb, np.nan)
-    for k in range(nb):
-        vals = d[edges[k]:edges[k + 1]]
-        vals = vals[np.isfinite(vals)]
-        if vals.size:
-            sig[k] = float(np.median(vals)) / ABS_NORMAL_Q50
-    if np.isnan(sig).all():
-        return np.full(n, max(floor, 0.0))
-    sig = np.where(np.isnan(sig), np.nanmedian(sig), sig)
-    if nb >= 3:
-        pad = np.concatenate([[sig[0]], sig, [sig[-1]]])
-        sig = np.max(np.stack([pad[:-2], pad[1:-1], pad[2:]]), axis=0)
-    centres = 0.5 * (edges[:-1] + edges[1:]) - 0.5
-    out = np.interp(np.arange(n), centres, sig)
-    return np.maximum(out, floor)
+    out = np.empty(n)
+    NK.local_scale(np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]),
+                   max(8, int(block)), int(LOCAL_SLOPE_HALF), ABS_NORMAL_Q50, float(floor), out)
+    return out
+
+
+def local_noise_scales(x, z, n_valid, block=LOCAL_BLOCK, floor=0.0, relative=False):
+    """:func:`local_noise_scale` of every profile of a packed batch, in one compiled call.
+
+    Parameters
+    ----------
+    x, z : (N, M) float arrays
+        Profile ``i``'s points in ``[:n_valid[i]]`` of its row, in scan order (for the burr
+        stage: its points' x and their oriented distances).
+    n_valid : (N,) int
+    block, floor :
+        As for :func:`local_noise_scale`.
+    relative : bool
+        Divide each profile's scale by its median (the shape of the noise along the profile:
+        1 at its typical level; what :func:`deburr_lab.burrs.find_burrs` takes as
+        ``local_scale``).
+
+    Returns
+    -------
+    (N, M) float array
+        NaN past ``n_valid[i]``, and on profiles of fewer than 3 points.
+
+    Examples
+    --------
+    >>> x = np.tile(np.linspace(0.0, 30.0, 3000), (2, 1))
+    >>> z = np.random.default_rng(2).normal(0.0, 1.0, x.shape) * np.where(x > 20, 0.02, 0.005)
+    >>> s = local_noise_scales(x, z, np.array([3000, 2]), relative=True)
+    >>> round(float(np.median(s[0, 2400:])), 1), bool(np.isnan(s[1]).all())
+    (3.6, True)
+
+    (The band has 4x the noise; the typical level is read ~10 % high - the largest of three
+    blocks' estimates.)
+    """
+    xs = np.ascontiguousarray(x, dtype=np.float64)
+    zs = np.ascontiguousarray(z, dtype=np.float64)
+    out = np.empty(xs.shape)
+    NK.local_scales(xs, zs, np.ascontiguousarray(n_valid, dtype=np.int64), max(8, int(block)),
+                    int(LOCAL_SLOPE_HALF), ABS_NORMAL_Q50, float(floor), bool(relative), out)
+    return out
 
 
 def take_rows(a, sel):
