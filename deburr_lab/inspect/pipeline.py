@@ -129,7 +129,7 @@ def check_registration(reg, source=None, settings=DEFAULT):
         problems.append(f"rmse {reg.rmse_mm:.4f} mm > {settings.max_rmse_sigma:g} x noise "
                         f"{reg.sigma_mm:.4f} mm")
     if reg.ambiguity >= 1.0 - settings.ambiguity_margin:
-        problems.append(f"ambiguous: a distinct pose scores {reg.ambiguity:.3f} of the best")
+        problems.append(f"ambiguous: a distinct pose explains {reg.ambiguity:.3f} of what the best does")
     if problems:
         raise RegistrationError(source, "registration does not hold: " + "; ".join(problems)
                                 + f" (fitness {reg.fitness:.3f}, rmse {reg.rmse_mm:.4f} mm, "

@@ -56,7 +56,8 @@ class Registration:
     candidates : list of dict
         Coarse candidates after refinement: ``yaw_deg`` offset, ``score``, distinct or not.
     ambiguity : float
-        Best score of a distinct candidate over the best score (1.0: ambiguous).
+        Share of the scan the best distinct rival pose explains over the winner's (1.0:
+        ambiguous), see :func:`_duel`.
     fitness, fitness_part, overlap, inliers : float
         Filled in by :func:`deburr_lab.inspect.pipeline.inspect` once all points are judged.
     """
@@ -299,8 +300,8 @@ def refine(points, reference, T, k, iterations=30, tol=1e-6, normals=None,
     """
     T = np.array(T, dtype=float)
     converged = False
-    rmse, used = float("inf"), 0
-    for _ in range(iterations):
+    rmse, used, last = float("inf"), 0, float("inf")
+    for it in range(iterations):
         p = apply(T, points)
         c = reference.closest(p, limit=k)
         # no say for points over a golden scan's shadow gaps: a local plane extrapolated there
@@ -312,24 +313,60 @@ def refine(points, reference, T, k, iterations=30, tol=1e-6, normals=None,
         used = int(np.count_nonzero(w))
         if used < 6:
             break
-        r = np.where(w > 0, c.plane, 0.0)
+        r, nrm = _residuals(p, c, w)
         rmse = float(np.sqrt(np.sum(w * r * r) / np.sum(w)))
         mu = np.average(p, axis=0, weights=w)
-        J = np.hstack((np.cross(p - mu, c.normal), c.normal))
+        J = np.hstack((np.cross(p - mu, nrm), nrm))
         H = (J * w[:, None]).T @ J
         g = (J * w[:, None]).T @ r
         try:
             x = -np.linalg.solve(H + 1e-12 * np.eye(6), g)
         except np.linalg.LinAlgError:
             break
+        step = np.linalg.norm(x[:3]) * max(reference.extent, 1.0) + np.linalg.norm(x[3:])
+        if step > k:
+            # beyond the kernel the linearisation says nothing: a step along a direction only
+            # a few points hold (a plain block's length, its end walls out of the kernel) threw
+            # a half-turn twin 65 mm off in one step
+            x = x * (k / step)
         D = np.eye(4)
         D[:3, :3] = Rotation.from_rotvec(x[:3]).as_matrix()
         D[:3, 3] = mu + x[3:] - D[:3, :3] @ mu
         T = D @ T
-        if np.linalg.norm(x[:3]) * max(reference.extent, 1.0) + np.linalg.norm(x[3:]) < tol:
+        # a step no shorter than the one before: a limit cycle of points trading faces at an
+        # edge (microns, measured), not progress
+        if step < tol or (it >= 2 and step > _STALL * last):
             converged = True
             break
+        last = step
     return T, rmse, used, converged
+
+
+def _residuals(p, c, w):
+    """Residuals ``(K,)`` and their directions ``(K, 3)`` for one Gauss-Newton step.
+
+    Point-to-plane on the foot's face; but where the foot lies on an edge or a corner (a point
+    past a face's border: farther from the foot than from its face's plane) point-to-point along
+    ``p - foot``. The face plane there says "no error" for a point that is off the part sideways,
+    and those points held the pose back: angle_block.STL, held laterally by its few wall
+    points, crept 1 degree -> 0.06 degree in 17 steps of 0.25 mm kernel (bench_inspect pose).
+    A golden scan's foot is on its local plane, so there nothing changes.
+    """
+    plane = np.where(w > 0, c.plane, 0.0)
+    d = np.where(w[:, None] > 0, p - c.foot, 0.0)
+    dist = np.linalg.norm(d, axis=1)
+    edge = dist > np.abs(plane) + _EDGE_TOL
+    r = np.where(edge, dist, plane)
+    nrm = np.where(edge[:, None], d / np.maximum(dist, 1e-12)[:, None], c.normal)
+    return r, nrm
+
+
+# a Gauss-Newton step at least this fraction of the one before ends an ICP stage
+_STALL = 0.9
+
+# mm: a foot this much farther than the face plane is off the face (MeshReference's float32 foot
+# points are good to ~1e-5 mm)
+_EDGE_TOL = 1e-4
 
 
 def _sample(n, m, rng):
@@ -403,10 +440,9 @@ def register(points, reference, part=None, init="auto", sigma=None, settings=DEF
             c["score"] = _score(probe, reference, c["T"], kscore)
         order = sorted(range(len(candidates)), key=lambda i: -candidates[i]["score"])
         best = candidates[order[0]]
-        T = best["T"]
-        rivals = [c["score"] for c in candidates
-                  if _distinct(c["T"], T, centre, settings)]
-        ambiguity = max(rivals) / best["score"] if rivals and best["score"] > 0 else 0.0
+        rival = next((candidates[i] for i in order[1:]
+                      if _distinct(candidates[i]["T"], best["T"], centre, settings)), None)
+        T, ambiguity = _duel(src, src_n, reference, best, rival, centre, sigma, settings, rng)
         method = "fpfh-ransac+tukey-icp"
     else:
         T = np.eye(4) if isinstance(init, str) else np.asarray(init, dtype=float)
@@ -416,15 +452,63 @@ def register(points, reference, part=None, init="auto", sigma=None, settings=DEF
     # the last stage's kernel a few noise sigmas wide: a low burr (0.05 mm) inside a wider
     # kernel still pulls the pose by microns along its edge
     final = (settings.fine_schedule[-1][0], settings.final_kernel_sigma * sigma)
-    for n_pts, k in (*settings.fine_schedule, final):
+    stages = (*settings.fine_schedule, final)
+    for i, (n_pts, k) in enumerate(stages):
         k = max(k, 4.0 * sigma)
         pick = _sample(len(src), n_pts, rng)
+        tol = settings.final_tol if i == len(stages) - 1 else settings.stage_tol
         T, rmse, _, converged = refine(src[pick], reference, T, k, settings.fine_iterations,
-                                       normals=None if src_n is None else src_n[pick],
+                                       tol=tol, normals=None if src_n is None else src_n[pick],
                                        max_normal_deg=settings.max_normal_deg)
     cand = [{"yaw_deg": round(c["yaw_deg"], 6), "score": round(c["score"], 6),
              "distinct": bool(_distinct(c["T"], T, centre, settings))} for c in candidates]
     return Registration(T, rmse, sigma, method, converged, cand, float(ambiguity))
+
+
+def _explained(points, reference, T, sigma, settings):
+    """Fraction of ``points`` within ``inlier_sigma`` noise sigmas of the reference at ``T``."""
+    tol = max(settings.inlier_sigma * sigma, settings.inlier_floor)
+    c = reference.closest(apply(T, points), limit=tol)
+    return float(np.mean((np.abs(np.nan_to_num(c.plane, nan=np.inf)) <= tol) & c.support))
+
+
+def _duel(src, src_n, reference, best, rival, centre, sigma, settings, rng):
+    """The best coarse candidate against its best distinct rival, both refined further.
+
+    The probes leave candidates a degree or a millimetre off, where a part whose top view is
+    symmetric (angle_block.STL: a flat rectangle) scores alike either way round; refined, the
+    walls the scan sees tell them apart. Each is refined by ``duel_schedule`` and judged by the
+    share of ``duel_points`` scan points it explains (within ``inlier_sigma`` noise sigmas).
+
+    Returns
+    -------
+    T : (4, 4) float
+        The winner's pose.
+    ambiguity : float
+        Explained share of the loser over the winner's (1: the loser explains the scan as
+        well: a symmetric part; 0 without a distinct rival). Measured (bench_inspect poses):
+        a plain 60 x 30 x 20 block 0.998, angle_block.STL 0.978, idler_riser 0.66, fandisk 0.09.
+    """
+    judge = src[_sample(len(src), settings.duel_points, rng)]
+    finalists = []
+    for c in (best, rival):
+        if c is None:
+            continue
+        T = c["T"]
+        for n_pts, k in settings.duel_schedule:
+            pick = _sample(len(src), n_pts, rng)
+            T, _, _, _ = refine(src[pick], reference, T, max(k, 4.0 * sigma),
+                                settings.probe_iterations, tol=settings.stage_tol,
+                                normals=None if src_n is None else src_n[pick],
+                                max_normal_deg=settings.max_normal_deg)
+        c["T"] = T
+        c["explained"] = _explained(judge, reference, T, sigma, settings)
+        finalists.append(c)
+    finalists.sort(key=lambda c: -c["explained"])
+    win = finalists[0]
+    if len(finalists) < 2 or not _distinct(finalists[1]["T"], win["T"], centre, settings):
+        return win["T"], 0.0
+    return win["T"], float(finalists[1]["explained"] / max(win["explained"], 1e-12))
 
 
 def _view_step(reference):

@@ -59,7 +59,12 @@ class Settings:
         A last ICP stage with a Tukey kernel this many noise sigmas wide (at least 4), so that
         low burrs (0.05 mm at 5 um noise) have no say in the pose.
     fine_iterations : int
-        Gauss-Newton steps per stage at most (each stage converges in 3-10 here).
+        Gauss-Newton steps per stage at most.
+    stage_tol, final_tol : float
+        mm; a stage ends when a step moves the part by less than this (rotation times the
+        reference's extent plus translation). The stages before the last only have to land in
+        the next one's kernel: 0.1 um; the last one 0.01 um, 2,000 x below the 0.02 mm target
+        (at 1e-6 mm every stage ran its 30 steps: 9 of 13 s of a registration, profiled).
     probe_points, probe_iterations : int
         Points and steps per kernel width when each yaw candidate is refined and scored
         (candidates far off cost the most closest-point queries; 1,000 points and 6 steps
@@ -80,9 +85,17 @@ class Settings:
     max_rmse_sigma : float
         ... and its RMSE must stay within this many noise sigmas of the scan (plus the reference's
         own noise for a golden scan): a wrong pose leaves residuals spread over the kernel.
+    duel_schedule : tuple of (int, float)
+        ICP stages ``(points, Tukey k in mm)`` that refine the best coarse candidate and its
+        best distinct rival before they are compared (the probes leave both a degree off; a
+        first wide stage, or a twin a few degrees off has its walls outside the kernel).
+    duel_points : int
+        Points on which the two are judged (share left unexplained).
     ambiguity_margin : float
-        Two distinct poses whose scores differ by less than this fraction are ambiguous
-        (a symmetric part): an error, not a guess.
+        The rival is as good as the winner (a symmetric part: an error, not a guess) when it
+        explains more than ``1 - ambiguity_margin`` of what the winner explains. 0.01: a plain
+        block's half-turn twin explains 0.998 of it (noise), angle_block.STL's 0.978 (its walls
+        and holes differ), the next closest bundled part (idler_riser) 0.66.
     distinct_deg, distinct_mm : float
         Poses closer than this are the same solution.
     sigma_floor : float
@@ -145,6 +158,8 @@ class Settings:
     probe_iterations: int = 10
     fine_schedule: tuple = ((4000, 4.0), (10000, 1.0), (30000, 0.25), (60000, 0.08))
     fine_iterations: int = 30
+    stage_tol: float = 1e-4
+    final_tol: float = 1e-5
     final_kernel_sigma: float = 5.0
     max_distance: float = 2.0
     min_fitness: float = 0.6
@@ -153,7 +168,9 @@ class Settings:
     inlier_sigma: float = 5.0
     inlier_floor: float = 0.01
     max_rmse_sigma: float = 4.0
-    ambiguity_margin: float = 0.05
+    duel_schedule: tuple = ((4000, 4.0), (10000, 1.0), (10000, 0.25))
+    duel_points: int = 10000
+    ambiguity_margin: float = 0.01
     distinct_deg: float = 2.0
     distinct_mm: float = 2.0
     sigma_floor: float = 0.001
