@@ -202,7 +202,8 @@ def inspect(scan_points, reference, init="auto", max_distance=None, eps="auto", 
     cand = matched & (deviation > eps_pt)
     timings["nominal"] = time.process_time() - t0
     t0 = time.process_time()
-    label, background = label_burrs(sp, cand, ~matched, settings)
+    link = matched & (deviation > settings.link_eps * eps_pt)
+    label, background = label_burrs(sp, cand, ~matched, settings, link=link)
     matched = matched & ~background
     region = np.where(matched, region, -1)
     burr = label >= 0

@@ -20,7 +20,7 @@ BURR_COLUMNS = ("burr_id", "n_points", "x", "y", "z", "length_mm", "max_height_m
                 "mean_height_mm", "area_mm2", "volume_mm3", "region")
 
 
-def label_burrs(sp, cand, unmatched, settings=DEFAULT):
+def label_burrs(sp, cand, unmatched, settings=DEFAULT, link=None):
     """Join burr candidates into regions.
 
     Parameters
@@ -30,6 +30,10 @@ def label_burrs(sp, cand, unmatched, settings=DEFAULT):
         Burr candidates (matched, beyond epsilon).
     unmatched : (K,) bool
         Valid points with no reference surface within ``max_distance``.
+    link : (K,) bool, optional
+        Points that join candidates without being burr themselves (hysteresis, as Canny's
+        edges: a low bead's crest dips below epsilon for a few profiles in the noise, and
+        without them a 0.05 mm bead over 120 profiles of idler_riser.STL fell into 32 pieces).
 
     Returns
     -------
@@ -44,7 +48,7 @@ def label_burrs(sp, cand, unmatched, settings=DEFAULT):
     background = np.zeros(k, bool)
     if not cand.any():
         return label, background
-    idx = np.flatnonzero(cand)
+    idx = np.flatnonzero(cand if link is None else cand | link)
     pts = sp.points[idx]
     # 3D neighbours, not grid ones: a burr along an edge oblique to the laser line is hit by
     # each profile in a few points, several columns from the previous profile's
@@ -54,6 +58,7 @@ def label_burrs(sp, cand, unmatched, settings=DEFAULT):
     _, comp = connected_components(g, directed=False)
     raw = np.zeros(k, np.int64)
     raw[idx] = comp + 1
+    raw = np.where(cand, raw, 0)        # link points join regions, they are not burr
     if sp.grid:
         # background: a region with an unexplained 4-neighbour at a similar height
         n, m = sp.shape

@@ -468,7 +468,9 @@ def register(points, reference, part=None, init="auto", sigma=None, settings=DEF
 def _explained(points, reference, T, sigma, settings):
     """Fraction of ``points`` within ``inlier_sigma`` noise sigmas of the reference at ``T``."""
     tol = max(settings.inlier_sigma * sigma, settings.inlier_floor)
-    c = reference.closest(apply(T, points), limit=tol)
+    # the limit on the distance to the surface's nearest sample, not to its plane: a golden
+    # scan's points are a pitch apart (0.16 mm and more), far beyond the tolerance
+    c = reference.closest(apply(T, points), limit=max(tol, settings.duel_schedule[-1][1]))
     return float(np.mean((np.abs(np.nan_to_num(c.plane, nan=np.inf)) <= tol) & c.support))
 
 

@@ -116,6 +116,9 @@ class Settings:
         Segments with fewer points keep the nominal as it is (no correction).
     link_pitch : float
         Burr points closer than this many scan pitches are one region.
+    link_eps : float
+        Points above this fraction of epsilon (and below it) link burr points into one region
+        without being burr (hysteresis; 0.5: 2.5 noise sigmas at the default epsilon).
     segment_jump : float
         mm; burr regions that run on into unmatched points without a larger height step are
         background (table, fixture).
@@ -181,6 +184,7 @@ class Settings:
     min_burr_points: int = 4
     min_segment_points: int = 20
     link_pitch: float = 2.5
+    link_eps: float = 0.5
     segment_jump: float = 1.0
     segment_piece: float = 0.2
     segment_slope_deg: float = 80.0
