@@ -16,6 +16,7 @@ import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from deburr_lab.cad.regions import sharp_edges
@@ -69,13 +70,12 @@ def plant_burrs(mesh, heights=(0.05, 0.3, 1.0), flash=0.5, gate=0.8):
     burred : trimesh.Trimesh
     truths : list of deburr_lab.mesh_burrs.BurrTruth
     """
-    edges = [e for e in sharp_edges(mesh, angle_deg=60.0, min_length=15.0)
-             if e.up[:, 2].mean() > 0.3]
-    edges.sort(key=lambda e: -e.length)
-    truths, burred, used = [], mesh, 0
-    for e in edges:
+    truths, burred, used, paths = [], mesh, 0, []
+    for e in _bead_edges(mesh):
         if used == len(heights):
             break
+        if any(cKDTree(q).query(e.path, k=1)[0].min() < 1.0 for q in paths):
+            continue                   # the same edge again, found at the lower angle
         try:
             convex, _ = edge_geometry(mesh, e)
         except Exception:              # an edge whose middle section misses the mesh
@@ -85,6 +85,7 @@ def plant_burrs(mesh, heights=(0.05, 0.3, 1.0), flash=0.5, gate=0.8):
         burred, t = plant_edge_burrs(burred, e, heights[used], 2.0 * max(heights[used], 0.1),
                                      name=f"bead-{used}")
         truths.append(t)
+        paths.append(e.path)
         used += 1
     pieces = []
     top = mesh.bounds[1, 2]
@@ -108,6 +109,21 @@ def plant_burrs(mesh, heights=(0.05, 0.3, 1.0), flash=0.5, gate=0.8):
             pieces.append(cyl)
             truths.append(t)
     return (plant(burred, pieces) if pieces else burred), truths
+
+
+def _bead_edges(mesh):
+    """Edges that face the sensor, longest first: sharp ones (60 degrees) first, then the
+    45-degree chamfer edges of a part that has few sharp ones (idler_riser.STL: one sharp
+    convex edge, so one bead of three before)."""
+    for angle in _BEAD_EDGE_DEG:
+        edges = [e for e in sharp_edges(mesh, angle_deg=angle, min_length=15.0)
+                 if e.up[:, 2].mean() > 0.3]
+        edges.sort(key=lambda e: -e.length)
+        yield from edges
+
+
+# degrees of dihedral angle for the bead edges: sharp edges first, then chamfers
+_BEAD_EDGE_DEG = (60.0, 40.0)
 
 
 def _flat_spot(mesh, top, radius):
