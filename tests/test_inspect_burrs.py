@@ -6,7 +6,7 @@ from inspect_cases import result
 from scipy.spatial import cKDTree
 
 from deburr_lab.inspect.nominal import fit_segments, segment_ids
-from deburr_lab.inspect.regions3d import BURR_COLUMNS
+from deburr_lab.inspect.regions3d import BURR_COLUMNS, label_burrs
 from deburr_lab.inspect.registration import apply
 from deburr_lab.inspect.settings import DEFAULT
 
@@ -79,3 +79,29 @@ def test_segment_fit_is_bounded_and_ignores_burr_points():
                             np.ones(x.size, bool), 0.01, tight)
     assert a3[0] == 0.01
     assert segment_ids(np.array([0, 0, 1]), np.array([-1, 2, 2]))[1] == 3
+
+
+def _grid_points(z, pitch=0.1):
+    """ScanPoints of a height map ``z (N, M)`` on a square ``pitch`` grid (all cells valid)."""
+    from deburr_lab.inspect.scanpoints import ScanPoints
+
+    n, m = z.shape
+    row, col = np.divmod(np.arange(n * m), m)
+    pts = np.column_stack([col * pitch, row * pitch, z.ravel()])
+    return ScanPoints(pts, np.arange(n * m), n * m, row, col, (n, m), True, pitch, pitch, pitch)
+
+
+def test_a_low_bead_dipping_into_the_noise_is_one_burr():
+    # a bead along y over 200 profiles (crest at column 5, flanks at 4 and 6) whose crest drops
+    # below epsilon (0.025) on 2 profiles of every 4, still above half epsilon there: the gaps
+    # (3 pitches) are wider than the join radius (2.5 pitches)
+    dev = np.zeros((200, 11))
+    dev[:, 5], dev[:, 4], dev[:, 6] = 0.05, 0.03, 0.03
+    dip = (np.arange(200) % 4) < 2
+    dev[dip, 4:7] = [0.015, 0.02, 0.015]
+    sp = _grid_points(np.zeros_like(dev))
+    cand, none = (dev > 0.025).ravel(), np.zeros(dev.size, bool)
+    alone, _ = label_burrs(sp, cand, none)
+    label, _ = label_burrs(sp, cand, none, link=(dev > 0.0125).ravel())
+    assert alone.max() + 1 == 50                # without link points: one per stretch
+    assert label.max() + 1 == 1 and np.array_equal(label >= 0, cand)   # links never burr
