@@ -150,3 +150,27 @@ def test_grid_points_are_row_major():
     n, m = sim.scan.z.shape
     assert sp.n_out == n * m
     np.testing.assert_array_equal(sp.out_index, sp.row * m + sp.col)
+
+
+def test_plan_sets_region_and_epsilon_per_x_range(scan_npz, tmp_path):
+    path, sim = scan_npz
+    x = sim.points.points[:, 0]
+    split = float(np.median(x[sim.on_burr & (sim.height > 0.2)]))   # beads on both sides
+    plan = tmp_path / "plan.json"
+    # the right half gets an epsilon no burr reaches: no burr there, and region 1
+    plan.write_text(json.dumps({"regions": [
+        {"name": "left", "x_min": -1e4, "x_max": split, "eps": "auto"},
+        {"name": "right", "x_min": split, "x_max": 1e4, "eps": 5.0}]}))
+    out = tmp_path / "out"
+    assert main(["inspect", str(path), "--reference", str(data_file("cad", "featuretype.STL")),
+                 "--out", str(out), "--plan", str(plan), "--seed", "3", "--quiet"]) == 0
+    with np.load(out / "points.npz") as z:
+        burr, region, matched = z["burr"], z["region"], z["matched"]
+    xo = sim.points.scatter(x, np.nan)
+    left = xo < split
+    assert np.array_equal(region[matched], np.where(left, 0, 1)[matched])
+    assert (region[~matched] == -1).all()
+    assert burr[left].sum() > 0 and burr[~left].sum() == 0
+    with open(out / "burrs.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert rows and {r["region"] for r in rows} == {"0"}
