@@ -162,3 +162,67 @@ def test_toolpath_is_the_design_array():
     arr = np.asarray(path)
     assert arr.shape == (3, 4)
     np.testing.assert_allclose(arr, [[0, 3, 0, 1], [0.5, 3, 0, 1], [1, 3, 0, 1]], atol=1e-12)
+
+
+def _polyline_distance_numpy(points, poly, chunk=64):
+    """The numpy form of geometry.polyline_distance (brute force over the vertices): the oracle
+    of the compiled one."""
+    from deburr_lab.toolpath.geometry import point_segment_distance
+
+    idx = np.empty(len(points), dtype=np.intp)
+    for start in range(0, len(points), chunk):
+        block = points[start:start + chunk]
+        d2 = (block[:, None, 0] - poly[None, :, 0]) ** 2 + (block[:, None, 1] - poly[None, :, 1]) ** 2
+        idx[start:start + chunk] = np.argmin(d2, axis=1)
+    lo = np.clip(idx - 1, 0, len(poly) - 2)
+    hi = np.clip(idx, 0, len(poly) - 2)
+    return np.minimum(point_segment_distance(points, poly[lo], poly[lo + 1]),
+                      point_segment_distance(points, poly[hi], poly[hi + 1]))
+
+
+def test_compiled_polyline_distance_is_the_brute_force_one():
+    """Searching outwards from x on a graph (and every vertex elsewhere) finds numpy's nearest
+    vertex - ties and repeated x included - and the same distances to the bit."""
+    from deburr_lab.toolpath.geometry import polyline_distance
+
+    rng = np.random.default_rng(0)
+    for t in range(120):
+        n = int(rng.integers(2, 3000))
+        x = np.sort(rng.uniform(-10, 10, n)) if t % 3 else rng.uniform(-10, 10, n)
+        if t % 7 == 0:
+            x = np.round(x, 1)
+        poly = np.column_stack([x, np.sin(x) * rng.uniform(0, 3)])
+        pts = rng.uniform(-12, 12, (50, 2))
+        if t % 5 == 0:
+            pts[:10] = poly[rng.integers(0, n, 10)]
+        np.testing.assert_array_equal(polyline_distance(pts, poly),
+                                      _polyline_distance_numpy(pts, poly))
+
+
+@pytest.mark.parametrize("family", ["line", "poly1", "poly2", "poly4", "poly6"])
+def test_compiled_placement_is_the_numpy_one(family):
+    """Lines and polynomial graphs are placed by one compiled call (offset_path): the numpy
+    placement it replaced (tests/oracles/cutter_reference.py) gives the same poses - to the bit
+    on graphs, within 1e-14 mm on lines (numpy's matmul runs through BLAS' fused multiply-adds) -
+    with every mode, the whole contour, another radius and lead, and a sensor on either side."""
+    from deburr_lab.engine import process_profile
+    from oracles.cutter_reference import cutter_path_reference
+
+    for seed in range(3):
+        p = make_profile(family, n_points=1600, burrs=3, rng=seed)
+        for sensor in ((0.0, 100.0), (0.0, -100.0)):
+            r = process_profile(p.x, p.z, p.valid, model=family, rng=seed, sensor=sensor)
+            ranges = [(s.x_start, s.x_end) for s in r.burrs.segments]
+            for kw in (dict(), dict(mode="end"), dict(whole=True), dict(radius=8.0, lead=0.3)):
+                want = cutter_path_reference(r.model, sensor=sensor, x_ranges=ranges,
+                                             points=p.points, **kw)
+                got = toolpath.cutter_path(r.model, sensor=sensor, x_ranges=ranges,
+                                           points=p.points, **kw)
+                assert got.points.shape == want.points.shape
+                assert (got.clipped, got.x_extent, got.mode) == \
+                    (want.clipped, want.x_extent, want.mode)
+                if family == "line":
+                    np.testing.assert_allclose(got.points, want.points, rtol=0, atol=1e-14)
+                else:
+                    np.testing.assert_array_equal(got.points, want.points)
+                    np.testing.assert_array_equal(got.centres, want.centres)

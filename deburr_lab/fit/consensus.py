@@ -26,7 +26,16 @@ from deburr_lab import models
 from deburr_lab.errors import DataError
 from deburr_lab.fit import _ransac_kernels as K
 from deburr_lab.fit.kernel import KERNEL_FAMILIES, NO_INIT, build_model, kernel_vector
-from deburr_lab.fit.threshold import estimate_threshold, threshold_from_all, threshold_from_inliers
+from deburr_lab.fit.threshold import (
+    FIRST_ROUND_TRIALS,
+    MAX_THRESHOLD_ROUNDS,
+    THRESHOLD_CAP,
+    THRESHOLD_FLOOR,
+    THRESHOLD_SETTLE,
+    THRESHOLD_SIGMAS,
+    noise_from_differences,
+    threshold_from_fit,
+)
 
 __all__ = ['max_trials_for', 'RansacResult', 'ransac']
 
@@ -38,14 +47,6 @@ LO_STEPS = 3
 # superellipse hypothesis from six points covers part of the arc, and its inlier band widens
 # refit by refit (3 refits left 3 of 40 seeded profiles > 5 um off the truth, 10 refits none).
 LO_STEPS_NUMPY = 10
-
-# Automatic threshold: when the first fit keeps fewer than this fraction of the points, its
-# threshold is taken to be below the data's scatter and is widened (at most MAX_WIDENINGS times).
-# 0.35 sits well under the 50 %-outlier design point, so seeded synthetic profiles (<= 50 %
-# outliers) never trigger it; real SICK rows with a 3 um first guess keep 5-30 %.
-MIN_INLIER_FRACTION = 0.35
-
-MAX_WIDENINGS = 3
 
 def max_trials_for(probability, inlier_ratio, sample_size):
     """Number of RANSAC hypotheses needed to draw one all-inlier sample with probability P.
@@ -117,6 +118,11 @@ class RansacResult:
         Degenerate minimal samples skipped.
     refits : int
         Least-squares refits run by the local optimisation.
+    noise : float
+        Noise sigma, mm, from the residuals within a band of 2 thresholds around the model,
+        corrected for the band's truncation (:func:`~deburr_lab.fit.threshold.band_sigma`): not
+        shrunk by a threshold below the real scatter, unlike a MAD of the inliers. NaN when
+        unknown (a failed fit; the numpy families at a given threshold).
     """
 
     model: object
@@ -132,6 +138,7 @@ class RansacResult:
     refits: int = 0
     scoring: str = "msac"
     extra: dict = field(default_factory=dict)
+    noise: float = math.nan
 
     def __bool__(self):
         return bool(self.success)
@@ -158,6 +165,7 @@ class RansacResult:
             "score": float(self.score), "success": bool(self.success), "reason": self.reason,
             "threshold": float(self.threshold), "trials_degenerate": int(self.trials_degenerate),
             "refits": int(self.refits), "scoring": self.scoring,
+            "noise": None if not math.isfinite(self.noise) else float(self.noise),
         }
 
 def model_class(model):
@@ -206,10 +214,12 @@ def ransac(points, model, *, threshold=None, probability=0.99, max_trials=10_000
     model : str or CurveModel class
         A name of :data:`deburr_lab.models.MODELS` ("line", "poly4", "circle", "ellipse", ...) or a class.
     threshold : float, optional
-        Inlier distance, mm (orthogonal). None: two stages, a first guess from the raw points
-        (:func:`estimate_threshold`: 3 sigmas from the 10 % quantile of second differences), then
-        ``3 * 1.4826 * MAD`` of the first fit's inlier residuals; refit when that differs by more
-        than 25 %. Never below :data:`THRESHOLD_FLOOR` (3 um).
+        Inlier distance, mm (orthogonal). None: automatic - a first guess from the raw points
+        (:func:`~deburr_lab.fit.threshold.estimate_threshold`: 3 sigmas from the 10 % quantile
+        of second differences), then
+        3 sigmas of the fit's residuals within a band of 2 thresholds around it, corrected for
+        the band's truncation (:func:`~deburr_lab.fit.threshold.band_sigma`), and a refit, until
+        it settles (:func:`auto_threshold_fit`). Never below :data:`THRESHOLD_FLOOR` (3 um).
     probability : float
         P, the wanted probability of drawing at least one all-inlier sample.
     max_trials : int
@@ -248,37 +258,18 @@ def ransac(points, model, *, threshold=None, probability=0.99, max_trials=10_000
     if max_trials < 1:
         raise DataError(None, f"max_trials must be >= 1, got {max_trials}")
     name = model_name(model)
-    n = pts.shape[0]
+    if threshold is None and name in KERNEL_FAMILIES:
+        # (the automatic threshold in the compiled loop: _ransac_kernels._fit_auto)
+        family, deg = KERNEL_FAMILIES[name]
+        return ransac_kernel(pts, name, family, deg, None, probability, max_trials, scoring,
+                             refine, rng, initial, sample, min_inliers)
     if threshold is None:
-        # Two stages: a first guess from the raw points, then 3 robust sigmas of the first fit's
-        # inlier residuals; refit (from the first model) when that differs by more than 25 %.
         if not np.isfinite(pts).all():
             raise DataError(None, "points contain NaN or inf (drop dropouts before fitting)")
         kw = dict(probability=probability, max_trials=max_trials, scoring=scoring, refine=refine,
                   batch_size=batch_size, sample=sample, min_inliers=min_inliers)
         gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
-        t0 = estimate_threshold(pts)
-        first = ransac(pts, model, threshold=t0, rng=gen, initial=initial, **kw)
-        if not first:
-            return first
-        t1 = threshold_from_inliers(first, pts)
-        for _ in range(MAX_WIDENINGS):
-            # Far fewer inliers than the 50 % design point: the first guess sits below the data's
-            # real scatter (surface texture, quantised heights: real SICK rows give sigma_hat ~ 0
-            # from second differences). Widen to 3 robust sigmas of *all* residuals to the current
-            # model (a breakdown point of 50 %), refit, and repeat while that still holds.
-            if first.n_inliers >= MIN_INLIER_FRACTION * n:
-                break
-            t1 = max(t1, threshold_from_all(first, pts))
-            wider = ransac(pts, model, threshold=t1, rng=gen, initial=first.model, **kw)
-            if not wider:
-                break
-            first = wider
-            t1 = max(threshold_from_inliers(first, pts), first.threshold)
-        if abs(t1 - first.threshold) <= 0.25 * first.threshold:
-            return first
-        second = ransac(pts, model, threshold=t1, rng=gen, initial=first.model, **kw)
-        return second if second else first
+        return auto_threshold_fit(pts, model, gen, initial, kw)
     threshold = float(threshold)
     if not threshold > 0.0:
         raise DataError(None, f"threshold must be > 0 mm, got {threshold!r}")
@@ -290,6 +281,37 @@ def ransac(points, model, *, threshold=None, probability=0.99, max_trials=10_000
         raise DataError(None, "points contain NaN or inf (drop dropouts before fitting)")
     return _ransac_numpy(pts, model_class(model), threshold, probability, max_trials, scoring,
                          refine, rng, initial, batch_size, sample, min_inliers)
+
+def auto_threshold_fit(pts, model, gen, initial, kw, first_guess=None):
+    """:func:`ransac` with the automatic threshold: a first guess (``first_guess`` or
+    :func:`estimate_threshold`) and a fit of at most FIRST_ROUND_TRIALS hypotheses, then rounds
+    of :func:`threshold_from_fit` (three sigmas of the
+    residuals within a band around the model, corrected for the band's truncation) and a refit
+    from the model, while the threshold moves by more than THRESHOLD_SETTLE of itself.
+
+    The noise estimate never comes from the inliers of the threshold it replaces: their MAD
+    shrinks with that threshold (a first guess of half the noise gave ~0.4 noise sigmas and
+    stayed there), the band's does not. It stays below THRESHOLD_CAP x 3 x the median-based
+    noise of second differences (:func:`~deburr_lab.fit.threshold.noise_from_differences`), so
+    a model that does not fit cannot widen its band to cover the misfit.
+    """
+    sigma_q, sigma_med = noise_from_differences(pts)
+    t = (max(THRESHOLD_SIGMAS * sigma_q, THRESHOLD_FLOOR) if first_guess is None
+         else float(first_guess))
+    cap = max(THRESHOLD_CAP * THRESHOLD_SIGMAS * sigma_med, t)
+    first = dict(kw, max_trials=min(kw["max_trials"], FIRST_ROUND_TRIALS))
+    fit = ransac(pts, model, threshold=t, rng=gen, initial=initial, **first)
+    for _ in range(MAX_THRESHOLD_ROUNDS):
+        if not fit:
+            return fit
+        t1 = threshold_from_fit(fit.model, pts, fit.threshold, cap=cap)
+        if abs(t1 - fit.threshold) <= THRESHOLD_SETTLE * fit.threshold:
+            break
+        again = ransac(pts, model, threshold=t1, rng=gen, initial=fit.model, **kw)
+        if not again:
+            break
+        fit = again
+    return fit
 
 def min_inlier_count(min_inliers, ns):
     return max(2 * ns, 5) if min_inliers is None else int(min_inliers)
@@ -323,7 +345,7 @@ def ransac_kernel(pts, name, family, deg, threshold, probability, max_trials, sc
     ns = 2 if family == 0 else (3 if family == 2 else deg + 1)
     n = pts.shape[0]
     if n < ns:
-        return failure_result(None, n, 0, 0, threshold,
+        return failure_result(None, n, 0, 0, THRESHOLD_FLOOR if threshold is None else threshold,
                         f"too few points ({n} < {ns} needed for a {name} sample)", scoring)
     spread = (family == 1) if sample is None else (sample == "spread")
     if initial is not None:
@@ -337,29 +359,39 @@ def ransac_kernel(pts, name, family, deg, threshold, probability, max_trials, sc
         has_init = False
     seed, _ = rng_seed(rng)
     mask = np.empty(n, np.bool_)
-    status, w, iters, t_max, cost, n_inl, n_degen, n_refits = K.run(
-        family, np.ascontiguousarray(pts), deg, threshold, math.log1p(-probability), max_trials,
-        scoring == "msac", bool(refine), seed, spread, init, has_init, LO_STEPS, mask)
+    need = min_inlier_count(min_inliers, ns)
+    opts = K.options(family, deg, threshold, math.log1p(-probability), max_trials,
+                     scoring == "msac", refine, spread, LO_STEPS, seed, min_inl=need)
+    status, w, iters, t_max, cost, n_inl, n_degen, n_refits, noise, threshold = K.fit_one(
+        opts, np.ascontiguousarray(pts), init if has_init else NO_INIT, mask)
     if status == K.NOT_FINITE:
         raise DataError(None, "points contain NaN or inf (drop dropouts before fitting)")
     if not math.isfinite(cost) or (n_inl == 0 and n_degen >= iters):
         return failure_result(None, n, iters, t_max, threshold, "all samples degenerate", scoring, n_degen)
     fitted = fitted_model(name, family, deg, w, n_inl, pts, mask)
-    need = min_inlier_count(min_inliers, ns)
     if n_inl < need:
         return failure_result(None, n, iters, t_max, threshold,
                         f"too few inliers ({n_inl} < {need})", scoring, n_degen, model=fitted,
                         inliers=mask, n_inliers=n_inl, score=cost, refits=n_refits)
     return _ok_result(fitted, mask, iters, t_max, cost, threshold, n_inl, n_degen, n_refits,
-                      scoring)
+                      scoring, noise)
 
-def _ok_result(model, mask, iters, t_max, cost, threshold, n_inl, n_degen, n_refits, scoring):
+def degeneracy_of(model, points):
+    """``model.degeneracy(points)`` for models that have the test (closed curves: a sliver, a
+    radius that dwarfs the points, a curve that does not span them), else None."""
+    test = getattr(model, "degeneracy", None)
+    return test(points) if test is not None else None
+
+
+def _ok_result(model, mask, iters, t_max, cost, threshold, n_inl, n_degen, n_refits, scoring,
+               noise=math.nan):
     """A successful :class:`RansacResult`, built without the frozen dataclass's per-field
     ``object.__setattr__`` (2 us, a tenth of a tracked fit): the same instance state."""
     res = object.__new__(RansacResult)
     res.__dict__.update(model=model, inliers=mask, iterations=iters, t_max=t_max, score=cost,
                         success=True, reason=None, threshold=threshold, n_inliers=n_inl,
-                        trials_degenerate=n_degen, refits=n_refits, scoring=scoring, extra={})
+                        trials_degenerate=n_degen, refits=n_refits, scoring=scoring, extra={},
+                        noise=noise)
     return res
 
 def _cost_of(res, t2, msac):
@@ -400,7 +432,7 @@ def _ransac_numpy(pts, cls, threshold, probability, max_trials, scoring, refine,
             if mask.sum() < ns:
                 break
             cand = cls.from_estimate(pts[mask])
-            if not cand:
+            if not cand or degeneracy_of(cand, pts):
                 break
             n_refits += 1
             c, m = _cost_of(np.asarray(cand.residuals(pts), float), t2, msac)
@@ -431,7 +463,9 @@ def _ransac_numpy(pts, cls, threshold, probability, max_trials, scoring, refine,
         hyps = []
         for row in idx:
             h = cls.from_sample(pts[row])
-            hyps.append(h if h else None)
+            # (degenerate hypotheses - a sliver of an ellipse along a flat face, a curve that
+            # does not span the profile - are skipped like degenerate samples)
+            hyps.append(h if h and not degeneracy_of(h, pts) else None)
         ok = [h for h in hyps if h is not None]
         if ok:
             res = np.stack([np.asarray(h.residuals(pts), float) for h in ok])

@@ -8,6 +8,8 @@ import math
 import numpy as np
 
 from deburr_lab.errors import DataError
+from deburr_lab.models.base import Capabilities
+from deburr_lab.toolpath import _geometry_kernels as GK
 
 
 def unit(v):
@@ -17,8 +19,16 @@ def unit(v):
 def perp(d):
     return np.array([-d[1], d[0]])
 
+def capabilities(model):
+    """The model's :class:`~deburr_lab.models.Capabilities` (the defaults for a duck-typed model)."""
+    return getattr(model, "capabilities", None) or Capabilities()
+
 def is_corner(model):
-    return getattr(model, "name", None) == "corner"
+    """The cutter is placed exactly around the model's vertex (``capabilities.cutter``)."""
+    return capabilities(model).cutter == "corner"
+
+def is_straight(model):
+    return capabilities(model).straight
 
 def corner_geometry(model):
     p = model.params
@@ -48,25 +58,20 @@ def point_segment_distance(p, a, b):
     t = np.clip(np.sum((p - a) * ab, axis=1) / denom, 0.0, 1.0)
     return np.hypot(*(p - a - t[:, None] * ab).T)
 
-def polyline_distance(points, poly, chunk=64):
+def polyline_distance(points, poly):
     """Distance of ``points`` (N, 2) to a polyline (P, 2): nearest vertex, then its two segments.
 
-    Brute force over the vertices in chunks of points (no scipy.spatial import: the command line
-    starts faster, and N is a few hundred poses).
+    Compiled (``_geometry_kernels``; its numpy form, brute force over the vertices, is the test
+    oracle in ``tests/test_toolpath.py``); the vertices are searched in blocks whose bounding
+    boxes prune the far ones, so a dense nominal of 16,000 vertices costs a few blocks a point.
     """
-    points = np.asarray(points, dtype=float)
-    poly = np.asarray(poly, dtype=float)
+    points = np.ascontiguousarray(points, dtype=float)
+    poly = np.ascontiguousarray(poly, dtype=float)
     if len(poly) == 1 or len(points) == 0:
         return np.hypot(*(points - poly[0]).T) if len(poly) else np.full(len(points), np.inf)
-    idx = np.empty(len(points), dtype=np.intp)
-    for start in range(0, len(points), chunk):
-        block = points[start:start + chunk]
-        d2 = (block[:, None, 0] - poly[None, :, 0]) ** 2 + (block[:, None, 1] - poly[None, :, 1]) ** 2
-        idx[start:start + chunk] = np.argmin(d2, axis=1)
-    lo = np.clip(idx - 1, 0, len(poly) - 2)
-    hi = np.clip(idx, 0, len(poly) - 2)
-    return np.minimum(point_segment_distance(points, poly[lo], poly[lo + 1]),
-                      point_segment_distance(points, poly[hi], poly[hi + 1]))
+    out = np.empty(len(points))
+    GK.polyline_distance(points.reshape(-1, 2), poly, out)
+    return out
 
 def dense_nominal(model, x_range, near=None):
     """The nominal curve over ``x_range`` as a polyline with vertices every ~DENSE_SPACING mm.
@@ -84,7 +89,7 @@ def dense_nominal(model, x_range, near=None):
         if near is None or len(near) == 0:
             return poly
         probe_near = near[np.linspace(0, len(near) - 1, min(len(near), 64)).astype(int)]
-        if getattr(model, "name", None) == "line":
+        if is_straight(model):
             # A line's polyline is one straight segment: the distance to its end points' segment
             # is the distance to the polyline (to ~1e-16 mm), without a 64 x n vertex search.
             d = point_segment_distance(probe_near, poly[:1], poly[-1:])
@@ -101,7 +106,7 @@ def distance_to(model, points, x_range=None):
     if is_corner(model):
         vertex, d1, d2 = corner_geometry(model)
         return np.minimum(ray_distance(points, vertex, d1), ray_distance(points, vertex, d2))
-    if getattr(model, "name", None) == "line" and x_range is None:
+    if is_straight(model) and x_range is None:
         return np.abs(np.asarray(model.residuals(points), dtype=float))
     if x_range is None:
         x_range = getattr(model, "x_range", None)
@@ -139,6 +144,42 @@ def projected_polyline(model, points, step):
 
 def snap(model, pts):
     """Points a chord's sagitta off the curve, put back on it (a polynomial exactly at z = f(x))."""
-    if callable(model) and getattr(model, "name", "").startswith("poly"):
+    if callable(model) and capabilities(model).graph:
         return np.column_stack([pts[:, 0], model(pts[:, 0])])
     return np.asarray(model.project(pts), dtype=float)
+
+
+def line_or_graph(model):
+    """The compiled placement's description of a straight line (``phi``, ``rho``) or a
+    polynomial graph (``coef_t``, ``x0``, ``scale``): a ``_geometry_kernels.Shape``, or None for
+    any other model (those are placed in numpy)."""
+    caps = capabilities(model)
+    none = np.zeros(1)
+    if caps.straight and hasattr(model, "phi") and hasattr(model, "rho"):
+        t_range = getattr(model, "t_range", None)
+        t0, t1 = (0.0, 0.0) if t_range is None else (float(t_range[0]), float(t_range[1]))
+        return GK.Shape(0, none, none, 0.0, 1.0, math.cos(model.phi), math.sin(model.phi),
+                        float(model.rho), t0, t1, t_range is not None)
+    if caps.graph and hasattr(model, "coef_t"):
+        c0 = np.ascontiguousarray(model.coef_t, dtype=float)
+        # f' as Polynomial._eval builds it (numpy's polyder, then / scale)
+        c1 = np.ascontiguousarray(np.polynomial.polynomial.polyder(c0) / model.scale)
+        if c1.size == 0:
+            c1 = np.zeros(1)
+        return GK.Shape(1, c0, c1, float(model.x0), float(model.scale), 0.0, 0.0, 0.0, 0.0, 0.0,
+                        False)
+    return None
+
+
+def offset_path(shape, feet, ranges, *, sign, radius, step, lead, whole, tol):
+    """:func:`deburr_lab.toolpath.cutter_path` on a line or graph (``_geometry_kernels``):
+    ``(feet, normals, centres, clipped, extent)`` of the poses, or None where the contour has to
+    be placed in numpy (a one-point contour, an evaluated arc that misses the feet)."""
+    ranges = np.array([sorted((float(a), float(b))) for a, b in ranges], dtype=float).reshape(-1, 2)
+    cut = GK.Cut(float(sign), float(radius), float(step), float(lead), bool(whole), float(tol),
+                 DENSE_SPACING)
+    status, f, n, c, clipped, lo, hi = GK.offset_path(
+        shape, cut, np.ascontiguousarray(feet, dtype=float), np.ascontiguousarray(ranges))
+    if status != GK.PATH_OK:
+        return None
+    return f, n, c, int(clipped), (float(lo), float(hi))
