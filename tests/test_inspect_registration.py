@@ -6,7 +6,7 @@ from inspect_cases import POSE, SMALL, case, mesh, result
 
 from deburr_lab.inspect import RegistrationError, inspect, simulate
 from deburr_lab.inspect.reference import MeshReference
-from deburr_lab.inspect.registration import noise_sigma, pose_error, voxel_down
+from deburr_lab.inspect.registration import noise_sigma, pose_error, refine, voxel_down
 
 
 def test_half_turn_tilt_and_shift_recovered_to_issue_tolerance():
@@ -56,3 +56,18 @@ def test_voxel_down_is_repeatable_and_averages():
     pts = np.array([[0.1, 0.1, 0.0], [0.3, 0.3, 0.0], [1.5, 0.2, 0.0]])
     out = voxel_down(pts, 1.0)
     assert out.tolist() == [[0.2, 0.2, 0.0], [1.5, 0.2, 0.0]]
+
+
+def test_face_borders_hold_a_flat_part_sideways():
+    # only the top face of a 20 x 20 mm block is seen (0.1 mm grid over all of it): its plane says
+    # nothing about x and y, but the points hanging over its borders when the pose is 0.3 mm off
+    # are pulled back to the edges (point-to-point at a border), until none hangs over
+    box = trimesh.creation.box(extents=[20.0, 20.0, 10.0])
+    g = np.arange(-9.95, 10.0, 0.1)
+    gx, gy = np.meshgrid(g, g)
+    top = np.column_stack([gx.ravel(), gy.ravel(), np.full(gx.size, 5.0)])
+    start = np.eye(4)
+    start[:3, 3] = [0.3, -0.2, 0.0]
+    T, _, _, converged = refine(top, MeshReference(box), start, k=1.0)
+    # (face plane residuals alone: it stays 0.3 mm off; any offset up to half a grid step fits)
+    assert converged and np.all(np.abs(T[:2, 3]) <= 0.05 + 1e-6), T[:3, 3]

@@ -74,7 +74,7 @@ def plant_burrs(mesh, heights=(0.05, 0.3, 1.0), flash=0.5, gate=0.8):
     for e in _bead_edges(mesh):
         if used == len(heights):
             break
-        if any(cKDTree(q).query(e.path, k=1)[0].min() < 1.0 for q in paths):
+        if any(np.median(cKDTree(q).query(e.path, k=1)[0]) < 1.0 for q in paths):
             continue                   # the same edge again, found at the lower angle
         try:
             convex, _ = edge_geometry(mesh, e)
