@@ -13,6 +13,7 @@ each. Writes ``benchmarks/results_inspect.md``.
     python benchmarks/bench_inspect.py [--quick]
 """
 import argparse
+import os
 import time
 from pathlib import Path
 
@@ -49,13 +50,15 @@ def burr_scores(sim, res):
     out5 = int(np.sum(sim.on_part & res.matched & (res.deviation > 5 * res.sigma_mm)))
     errs = []
     cad = apply(np.linalg.inv(sim.pose), sim.points.points)
-    for t in sim.truths:
-        if t.kind != "edge":
-            continue
+    beads = [t for t in sim.truths if t.kind == "edge"]
+    # each burr point belongs to its nearest bead (idler_riser's 0.3 and 1 mm beads run on
+    # neighbouring chamfer edges, within one another's reach)
+    dist = np.stack([cKDTree(t.path).query(cad, k=1)[0] for t in beads]) if beads else None
+    for j, t in enumerate(beads):
         h = t.height.max()
-        # this bead's burr points: on a burr body near its root line
-        d, _ = cKDTree(t.path).query(cad, distance_upper_bound=t.width.max() + h)
-        on = sim.on_burr & np.isfinite(d) & res.burr
+        # this bead's burr points: on a burr body near its root line, nearer it than the others
+        on = (sim.on_burr & res.burr & (dist[j] <= t.width.max() + h)
+              & (dist[j] == dist.min(axis=0)))
         ids, cnt = np.unique(res.burr_id[on], return_counts=True)
         if len(ids):
             got = res.burrs[int(ids[np.argmax(cnt)])]["max_height_mm"]
@@ -117,7 +120,7 @@ def main():
     n = 300 if args.quick else 1000
     out = ["# deburr-lab inspect benchmark", "",
            f"Simulated 1 scan per part, {n} x 3,200 points, seed {args.seed}; CPU seconds on a "
-           "shared 2-core machine.", ""]
+           f"shared 2-core machine (load average {os.getloadavg()[0]:.1f} at the start).", ""]
     out += simulated(n, args.seed) + ["", "Real SICK EdgeMatcher3D teach/match pair:", ""] + real()
     path = Path(__file__).with_name("results_inspect.md")
     path.write_text("\n".join(out) + "\n")
