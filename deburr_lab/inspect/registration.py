@@ -297,6 +297,9 @@ def refine(points, reference, T, k, iterations=30, tol=1e-6, normals=None,
     n_used : int
         Points with weight > 0.
     converged : bool
+        A step moved the part by less than ``tol`` (mm, rotation times the reference's extent
+        plus translation) or was no shorter than the one before (points trading faces at an
+        edge: a limit cycle of microns).
     """
     T = np.array(T, dtype=float)
     converged = False

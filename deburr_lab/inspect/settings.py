@@ -90,7 +90,7 @@ class Settings:
         best distinct rival before they are compared (the probes leave both a degree off; a
         first wide stage, or a twin a few degrees off has its walls outside the kernel).
     duel_points : int
-        Points on which the two are judged (share left unexplained).
+        Points on which the two are judged (share each explains).
     ambiguity_margin : float
         The rival is as good as the winner (a symmetric part: an error, not a guess) when it
         explains more than ``1 - ambiguity_margin`` of what the winner explains. 0.01: a plain
