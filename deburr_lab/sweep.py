@@ -281,7 +281,8 @@ def sweep(x, z, valid, poses, *, models="line", s=None, eps="auto", sensor=None,
     valid = _rows_used(x, valid, window, decimate)
     names = [getattr(m, "name", m) for m in _section_models(models, F)]
     options = Options(eps=eps, sensor=sensor, threshold=threshold, tool_radius=tool_radius,
-                      mode=mode, step=pose_step)
+                      mode=mode, step=pose_step,
+                      levels=False)      # each section's model is the CAD's: a plateau is a burr
     batch = Batch.from_arrays(x, z, valid)
     t_loop = time.perf_counter()
     res = run(batch, names, options=options, seeds=Seeds.spawned(rng, F), track=track,

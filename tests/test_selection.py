@@ -344,7 +344,8 @@ def test_fig03_is_written_and_byte_stable(tmp_path):
     second = fig_selection.fig03_residuals(out=tmp_path / "b", n_points=300)
     assert [p.name for p in first] == ["fig03_residuals.png"]
     assert first[0].read_bytes() == second[0].read_bytes()
-    assert 10_000 < first[0].stat().st_size < 300_000
+    # (the robust residual limits draw strays as markers at the plot's edge: ~320 kB since)
+    assert 10_000 < first[0].stat().st_size < 450_000
 
 
 def test_plotting_helpers_return_what_they_drew():

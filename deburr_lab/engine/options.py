@@ -45,6 +45,12 @@ class Options:
     mode : {"flank", "end"}
     whole : bool
         Place the cutter over the whole visible contour, not only over the burrs.
+    levels : bool
+        A second level above the fitted face fails the profile ("model does not fit",
+        :func:`deburr_lab.burrs.second_levels`) instead of reading as a burr over a large share of
+        it. For a free fit (``profile``, ``scan --model``); False where the model comes from the
+        CAD or a plan region: the nominal says the face is one level, so a plateau on it is
+        material to remove (a gate stub, a riser).
     """
 
     eps: object = "auto"
@@ -56,6 +62,7 @@ class Options:
     lead: float = DEFAULT_LEAD
     mode: str = "flank"
     whole: bool = False
+    levels: bool = True
 
     def __post_init__(self):
         check_eps(self.eps)

@@ -205,7 +205,7 @@ def _finish(batch, requested, options, state, names, selections, backends, membe
                        local_scale=local_scale(nv))
     # a second level (a step, a plate) is a face the model does not describe, not a burr over
     # a third of the profile: the profile fails with that reason (issue 13 req. 5)
-    levels = second_levels(found, d)
+    levels = second_levels(found, d) if options.levels else {}
     if levels:
         for i, why in levels.items():
             state.fail(i, why)

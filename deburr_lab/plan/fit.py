@@ -36,7 +36,8 @@ __all__ = ['RegionResult', 'PlanResult', 'ScanPlanResult', 'fit_with_plan', 'fit
 def _region_options(region):
     """The engine's options for one region (None = the engine's default)."""
     return Options(eps=region.eps, sensor=None if region.sensor is None else tuple(region.sensor),
-                   threshold=region.threshold, tool_radius=region.tool_radius)
+                   threshold=region.threshold, tool_radius=region.tool_radius,
+                   levels=False)   # the plan gives this region one model: a plateau is a burr
 
 
 def _nan_to_none(value):
