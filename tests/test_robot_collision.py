@@ -50,12 +50,16 @@ def test_tilted_end_face_digs_in_with_its_rim(box):
     assert rep.max_penetration == pytest.approx(3.0 * math.sin(tilt), abs=2e-3)
 
 
-def test_flank_cutter_on_a_flat_plate_has_its_holder_in_the_plate(box):
-    """Flank placement on a wide flat face: the flutes touch (no gouge), the 11 mm holder 3 mm
-    above the face dips 8 mm into it - the collision the check must report."""
-    flank = Cutter(placement="flank")
-    rows = straight(TOP + 3.0, axis=(0.0, 1.0, 0.0), y=-25.0)   # holder from y = 5 to 35
-    rep = check_path(rows, box, flank)
+@pytest.mark.parametrize("placement, axis, y, x", [
+    ("across", (0.0, 1.0, 0.0), -25.0, (-8.0, 8.0)),     # holder across, from y = 5 to 35
+    ("flank", (1.0, 0.0, 0.0), 0.0, (-45.0, -35.0)),     # holder along, x = -15 .. 25 on top
+])
+def test_flank_cutters_on_a_flat_plate_have_their_holder_in_the_plate(box, placement, axis, y, x):
+    """Flank placements on a wide flat face: the flutes touch (no gouge), the 11 mm holder 3 mm
+    above the face dips 8 mm into it - the collision the check must report (the brief's flank,
+    axis along the travel, has its holder behind it on the face it has just cut)."""
+    rows = straight(TOP + 3.0, axis=axis, y=y, x=x)
+    rep = check_path(rows, box, Cutter(placement=placement))
     assert rep.ok and rep.max_penetration < 1e-4
     assert not rep.holder_clear and len(rep.holder_rows) == len(rows)
     assert rep.holder_penetration.max() == pytest.approx(11.0 - 3.0, abs=0.05)

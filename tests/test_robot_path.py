@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from deburr_lab.errors import DataError
-from deburr_lab.robot.build import build_toolpath
+from deburr_lab.robot.build import build_toolpath, place_span
 from deburr_lab.robot.path import COLUMNS, KINDS, BurrSpan, RobotPath, read_toolpath_csv
 from deburr_lab.robot.tool import Cutter
 
@@ -137,7 +137,8 @@ def test_burr_span_checks_its_arrays():
 
 
 def test_flank_placement_is_fig7b():
-    """Axis along the section contour (n x t), centre r along n, contact flank_shift up the flutes."""
+    """The brief's Fig. 7b: axis along the path (the contour direction), centre r along n, the
+    contact flank_shift up the flutes; the section plane cuts the cutter in the paper's circle."""
     tool = Cutter(radius=3.0, flank_shift=2.0)
     rng = np.random.default_rng(5)
     n = rng.normal(size=(50, 3))
@@ -148,13 +149,54 @@ def test_flank_placement_is_fig7b():
     np.testing.assert_allclose(np.linalg.norm(axis, axis=1), 1.0, atol=1e-12)
     np.testing.assert_allclose(np.sum(axis * n, axis=1), 0.0, atol=1e-12)   # in the tangent plane
     t_tan = t - np.sum(t * n, axis=1, keepdims=True) * n
+    t_tan /= np.linalg.norm(t_tan, axis=1, keepdims=True)
+    np.testing.assert_allclose(axis, t_tan, atol=1e-12)                     # along the travel
+    np.testing.assert_allclose(tcp, p + 3.0 * n - 2.0 * axis, atol=1e-12)
+    # the section plane through p (normal to the travel) holds the circle's centre p + r n
+    np.testing.assert_allclose(np.sum((tcp + 2.0 * axis - p) * t_tan, axis=1), 0.0, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(tcp + 2.0 * axis - p, axis=1), 3.0, atol=1e-12)
+    np.testing.assert_allclose(Cutter(side=-1).axes(n, t), -axis, atol=1e-12)
+
+
+def test_across_placement_is_the_in_plane_variant():
+    """Axis in the section plane (n x t), across the travel; same TCP rule."""
+    tool = Cutter(radius=3.0, flank_shift=2.0, placement="across")
+    rng = np.random.default_rng(6)
+    n = rng.normal(size=(50, 3))
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    t = rng.normal(size=(50, 3))
+    p = rng.normal(size=(50, 3))
+    tcp, axis = tool.place(p, n, t)
+    np.testing.assert_allclose(np.sum(axis * n, axis=1), 0.0, atol=1e-12)
+    t_tan = t - np.sum(t * n, axis=1, keepdims=True) * n
     np.testing.assert_allclose(np.sum(axis * t_tan, axis=1), 0.0, atol=1e-12)  # across the travel
     np.testing.assert_allclose(tcp, p + 3.0 * n - 2.0 * axis, atol=1e-12)
-    # the cutter's surface line through the contact: r from the axis, 2 mm up from the tip
-    foot = tcp + 2.0 * axis
-    np.testing.assert_allclose(np.linalg.norm(foot - p, axis=1), 3.0, atol=1e-12)
-    flipped = Cutter(side=-1).axes(n, t)
+    np.testing.assert_allclose(np.linalg.norm(tcp + 2.0 * axis - p, axis=1), 3.0, atol=1e-12)
+    flipped = Cutter(side=-1, placement="across").axes(n, t)
     np.testing.assert_allclose(flipped, -axis, atol=1e-12)
+
+
+def test_flank_axis_is_the_sweeps_axis():
+    """robot's flank and sweep's flank agree: spans_from_sweep takes the sweep's axis as the
+    direction, and the flank puts the tool axis along it."""
+    t = np.column_stack([np.cos(np.linspace(0, 1, 20)), np.sin(np.linspace(0, 1, 20)),
+                         np.zeros(20)])
+    n = np.tile([0.0, 0.0, 1.0], (20, 1))
+    span = BurrSpan(np.cumsum(t, axis=0), n, t, np.full(20, 0.2), np.full(20, 0.1))
+    axis, placed = place_span(span, Cutter(), None)
+    np.testing.assert_allclose(axis, t, atol=1e-12)
+    np.testing.assert_allclose(placed, n, atol=1e-12)
+
+
+def test_a_span_placement_overrides_the_cutters():
+    x = np.linspace(0.0, 4.0, 9)
+    span = BurrSpan(np.column_stack([x, 0 * x, 0 * x]), [[0, 0, 1.0]] * 9, [[1.0, 0, 0]] * 9,
+                    0.3, 0.1, placement="end")
+    path = build_toolpath([span], Cutter(placement="flank"))
+    np.testing.assert_allclose(path.axis[path.is_cut], [[0, 0, 1.0]] * path.n_cut, atol=1e-12)
+    np.testing.assert_allclose(path.position[path.is_cut][:, 2], 0.0, atol=1e-12)
+    with pytest.raises(DataError, match="placement"):
+        BurrSpan([[0, 0, 0.0]], [[0, 0, 1.0]], [[1.0, 0, 0]], 0.1, 0.1, placement="side")
 
 
 def test_end_placement_is_fig7a():
@@ -166,7 +208,7 @@ def test_end_placement_is_fig7a():
 
 def test_cutter_rejects_bad_geometry():
     with pytest.raises(DataError, match="placement"):
-        Cutter(placement="side")
+        Cutter(placement="sideways")
     with pytest.raises(DataError, match="radius"):
         Cutter(radius=0.0)
     with pytest.raises(DataError, match="stick_out"):

@@ -160,7 +160,8 @@ def add_path_options(parser):
     opts, tool = PathOptions(), Cutter()
     g = parser.add_argument_group("tool path (issue 15)")
     g.add_argument("--placement", choices=PLACEMENTS, default=tool.placement,
-                   help="Fig. 7: flank (axis along the section contour) or end (axis along the "
+                   help="Fig. 7: flank (axis along the path, centre r along the normal), across "
+                        "(its in-plane variant: axis across the travel) or end (axis along the "
                         f"normal); default {tool.placement}")
     g.add_argument("--tool-radius", type=_positive_option("--tool-radius"), default=tool.radius,
                    metavar="MM", help=f"cutter radius (default {tool.radius:g})")

@@ -118,9 +118,12 @@ def place_span(span, cutter, max_tilt_rate=None):
     axis : (N, 3) float
         Tool axes, turning by at most ``max_tilt_rate`` deg per mm of contact travel.
     placed : (N, 3) float
-        The normal each placement touches: flank, ``n - (n.a) a`` normalised (so the axis lies
-        in its tangent plane); end, the axis itself.
+        The normal each placement touches: flank and across, ``n - (n.a) a`` normalised (so
+        the axis lies in its tangent plane); end, the axis itself.
+
+    The span's own ``placement`` (a bow loop's ``"end"``) overrides the cutter's.
     """
+    cutter = cutter.with_placement(span.placement)
     axis = cutter.axes(span.normal, span.direction)
     axis = mods.limit_rate(axis, arclength(span.contact), max_tilt_rate)
     if cutter.placement == "end":
@@ -145,7 +148,7 @@ def _travel(tcp, fallback):
 def _pass_rows(span, cutter, axis, placed, offset, feed, forward, opts, pass_no):
     """Rows (dict of arrays) of one pass: approach, lead-in, cut, lead-out, retract."""
     contact = span.contact + offset[:, None] * placed
-    tcp = cutter.tcp(contact, placed, axis)
+    tcp = cutter.with_placement(span.placement).tcp(contact, placed, axis)
     normal, fd = span.normal, feed
     travel_hint = tangent_travel(placed[:1], span.direction[:1])[0]
     if not forward:
@@ -182,7 +185,8 @@ def _orientations(span, opts):
     if span.roll_deg > 0:
         normals = mods.roll_normals(span.normal, span.direction, span.roll_deg, opts.roll_passes)
         spans = [BurrSpan(span.contact, n, span.direction, span.height,
-                          span.area / len(normals), span.burr_id, span.kind, span.edge)
+                          span.area / len(normals), span.burr_id, span.kind, span.edge,
+                          placement=span.placement)
                  for n in normals]
     else:
         spans = [span]
@@ -224,7 +228,8 @@ def build_toolpath(spans, cutter=None, options=None, avoid=None, **overrides):
     ----------
     spans : sequence of BurrSpan
     cutter : Cutter, optional
-        Tool geometry and placement (default ``Cutter()``: flank, 6 mm end mill).
+        Tool geometry and placement (default ``Cutter()``: flank, 6 mm end mill); a span's own
+        ``placement`` overrides it for that burr (bow loops: end).
     options : PathOptions, optional
     avoid : callable, optional
         ``avoid(points (K, 3)) -> (K,) distance to the part`` (e.g.

@@ -85,7 +85,7 @@ def resample_span(span, step):
     return BurrSpan(lerp(span.contact), slerp_rows(span.normal[seg], span.normal[seg + 1], f),
                     slerp_rows(span.direction[seg], span.direction[seg + 1], f),
                     lerp(span.height), lerp(span.area), span.burr_id, span.kind, span.edge,
-                    span.roll_deg)
+                    span.roll_deg, span.placement)
 
 
 def rotate_toward(u, w, max_angle):
@@ -418,7 +418,8 @@ def bow_span(centre, normal, size, step_over, height, width=None, direction=None
     Returns
     -------
     BurrSpan
-        ``kind="area"``; directions are the loop's tangents.
+        ``kind="area"``, ``placement="end"`` (face milling whatever the path's placement);
+        directions are the loop's tangents.
     """
     region = gate_region(centre=centre, size=size, step=positive(step_over, "step_over"),
                          normal=normal, direction=direction)
@@ -434,7 +435,8 @@ def bow_span(centre, normal, size, step_over, height, width=None, direction=None
     contact = pts[seg] + f[:, None] * (pts[seg + 1] - pts[seg])
     up = np.broadcast_to(region.up[0], contact.shape)
     return BurrSpan(contact, up, tangent[seg], np.full(len(contact), float(height)),
-                    np.full(len(contact), float(height) * width), burr_id, "area", edge)
+                    np.full(len(contact), float(height) * width), burr_id, "area", edge,
+                    placement="end")
 
 
 def bow_over(points, normal, height, radius, step_over=None, step=0.5, margin=0.5, burr_id=0,

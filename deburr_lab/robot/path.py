@@ -355,6 +355,9 @@ class BurrSpan:
         lie ``roll_deg`` either side of it, turned about ``direction`` (90 - half the interior
         angle: 45 for a square edge). The cutter then rolls over the edge in passes whose
         normals span the two faces (:func:`deburr_lab.robot.modifiers.roll_normals`); 0: none.
+    placement : {"flank", "across", "end"} or None
+        How this burr is cut (:class:`deburr_lab.robot.tool.Cutter`); None: the cutter's own.
+        The bow loops over gates and risers are face milling: ``"end"``.
     """
 
     contact: np.ndarray
@@ -366,6 +369,7 @@ class BurrSpan:
     kind: str = "line"
     edge: int = -1
     roll_deg: float = 0.0
+    placement: str | None = None
 
     def __post_init__(self):
         c = _array(self.contact, (3,), float, "contact")
@@ -399,6 +403,9 @@ class BurrSpan:
             raise DataError(None, f"burr {self.burr_id}: roll_deg must be in [0, 90), got "
                                   f"{self.roll_deg!r}")
         object.__setattr__(self, "roll_deg", float(self.roll_deg))
+        if self.placement is not None and self.placement not in ("flank", "across", "end"):
+            raise DataError(None, f"burr {self.burr_id}: placement must be flank, across, end or "
+                                  f"None, got {self.placement!r}")
 
     def __len__(self):
         return int(len(self.contact))
@@ -421,7 +428,7 @@ class BurrSpan:
         """
         return BurrSpan(self.contact[::-1], self.normal[::-1], self.direction[::-1],
                         self.height[::-1], self.area[::-1], self.burr_id, self.kind, self.edge,
-                        self.roll_deg)
+                        self.roll_deg, self.placement)
 
     def __repr__(self):
         return (f"BurrSpan(burr_id={self.burr_id}, kind={self.kind!r}, points={len(self)}, "

@@ -7,26 +7,29 @@ length ``holder_length``. Every direction is the **tool axis**: a unit vector fr
 into the spindle. The tool centre point (TCP) is the centre of the end face.
 
 Placements (``placement``), for a contact point ``p`` on the nominal surface with unit normal
-``n`` (towards the outside / the sensor) and unit direction of travel ``t`` (tangent to the
-surface):
+``n`` (towards the outside / the sensor) and unit direction ``t`` of the edge or section path
+(tangent to the surface; ``BurrSpan.direction``):
 
-- ``"flank"`` (Fig. 7b, the paper's step 3(2)): "the cutter axis is placed parallel to the
-  direction of the contour, the centre of the cutter is shifted in the direction of n1 according
-  to the cutter radius". The contour is the scanned cross-section, so its direction at ``p`` is
-  ``c = n x t``: the axis lies in the tangent plane across the travel and the flank touches the
-  surface along a line through ``p``. The axis is ``side * c``; the TCP is
-  ``p + radius * n - flank_shift * axis``, so the burr meets the flutes ``flank_shift`` mm up
-  from the tip rather than at the tip's corner (the paper: "the direction of the contour is
-  shifted by a specified amount"). Moving along ``t`` the flank shaves the burr flush with the
-  nominal, as a side-milling cutter does.
+- ``"flank"`` (the default; Fig. 7b, the paper's step 3(2)): "the cutter axis is placed
+  parallel to the direction of the contour, the centre of the cutter is shifted in the direction
+  of n1 according to the cutter radius". The contour runs along the path, so the axis is
+  ``side * t`` - it leaves the section plane, and the section plane cuts the cutter in a circle
+  of radius ``radius`` centred at ``p + radius * n``, which is the paper's 2D picture (and
+  :func:`deburr_lab.sweep.sweep`'s ``mode="flank"``, whose axis is the path tangent: the two
+  agree). The TCP is ``p + radius * n - flank_shift * axis``: the contact's section meets the
+  flutes ``flank_shift`` mm up from the tip, not at the tip's corner. The flank touches the
+  nominal along a line through ``p`` in the direction of travel. The shank and the holder then
+  stand behind the cutter *along* the path, ``radius`` above the surface: where the surface goes
+  on along the path (a plate, a long straight edge), the 11 mm holder dips into it, and the
+  collision check says so (see docs/robot.md, "Placements").
+- ``"across"`` (the in-plane variant): the axis ``side * (n x t)`` lies in the section plane,
+  across the travel, in the tangent plane; same TCP rule. The flank shaves the burr sideways as
+  a side-milling cutter does, and the spindle stands off across the section - where a casting's
+  surface falls away (a parting line on a rounded section) or beside a plate's edge, it is the
+  one that keeps the holder clear.
 - ``"end"`` (Fig. 7a, step 3(1)): "the bottom of the cutter is aligned with the contour curve,
   with the cutter's axis and the curve normal facing the same direction": axis ``n``, TCP ``p``;
   the end face sweeps a band ``2 * radius`` wide (face milling; the bow-shaped loops over gates).
-
-:func:`deburr_lab.sweep.sweep` keeps one pose per section with the axis along the path (the
-2D circle of :mod:`deburr_lab.toolpath` seen in the section plane); a robot program needs the
-holder clear of the part, which the flank placement above gives on parting lines (the spindle
-stands off across the section, where a casting's surface falls away).
 
 Examples
 --------
@@ -34,12 +37,16 @@ Examples
 >>> tool = Cutter()
 >>> tcp, axis = tool.place([[0.0, 0.0, 0.0]], [[0.0, 0.0, 1.0]], [[1.0, 0.0, 0.0]])
 >>> tcp.round(3).tolist(), axis.round(3).tolist()
+([[-3.0, 0.0, 3.0]], [[1.0, 0.0, 0.0]])
+>>> tcp, axis = Cutter(placement="across").place([[0.0, 0.0, 0.0]], [[0.0, 0.0, 1.0]],
+...                                              [[1.0, 0.0, 0.0]])
+>>> tcp.round(3).tolist(), axis.round(3).tolist()
 ([[0.0, -3.0, 3.0]], [[0.0, 1.0, 0.0]])
 """
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
@@ -47,7 +54,8 @@ from deburr_lab.errors import DataError
 
 __all__ = ["Cutter", "PLACEMENTS", "unit_rows", "tangent_travel", "positive", "slerp_rows"]
 
-PLACEMENTS = ("flank", "end")
+#: Placements: the paper's Fig. 7b (axis along the path), its in-plane variant, Fig. 7a.
+PLACEMENTS = ("flank", "across", "end")
 
 # Norms below this are "no direction" (a travel direction along the normal, a zero step).
 _EPS_DIRECTION = 1e-9
@@ -70,12 +78,13 @@ class Cutter:
         Tip to holder face, mm (the length the shank sticks out of the collet).
     holder_radius, holder_length : float
         The holder (collet nut) as a cylinder, mm: 11 x 30 mm is an ER16 mini nut (22 mm across).
-    placement : {"flank", "end"}
+    placement : {"flank", "across", "end"}
         See the module docstring.
     flank_shift : float
-        Flank placement: the contact sits this far up the flutes from the tip, mm.
+        Flank and across placements: the contact sits this far up the flutes from the tip, mm.
     side : {+1, -1}
-        Flank placement: which way across the section the spindle stands (axis ``side * n x t``).
+        Flank: which way along the path the spindle stands (axis ``side * t``); across: which
+        way across the section (axis ``side * n x t``).
     """
 
     radius: float = 3.0
@@ -123,14 +132,16 @@ class Cutter:
         if self.placement == "end":
             return n
         t = tangent_travel(n, travel)
-        return unit_rows(self.side * np.cross(n, t), "flank axis")
+        if self.placement == "flank":
+            return self.side * t
+        return unit_rows(self.side * np.cross(n, t), "across axis")
 
     def tcp(self, contact, normal, axis):
         """TCPs ``(K, 3)`` that put the cutter on the contacts with the given axes.
 
         ``normal`` is the normal the placement touches (the measured one, or the one the
-        axis smoothing left, see :func:`deburr_lab.robot.build.build_toolpath`); flank: the
-        axis must lie in its tangent plane.
+        axis smoothing left, see :func:`deburr_lab.robot.build.build_toolpath`); flank and
+        across: the axis must lie in its tangent plane.
         """
         p = np.asarray(contact, dtype=float)
         if self.placement == "end":
@@ -141,6 +152,12 @@ class Cutter:
         """``(tcp, axis)`` of the placement at contacts ``(K, 3)``."""
         axis = self.axes(normal, travel)
         return self.tcp(contact, unit_rows(normal, "normal"), axis), axis
+
+    def with_placement(self, placement):
+        """The same tool with another placement (None: this one)."""
+        if placement is None or placement == self.placement:
+            return self
+        return replace(self, placement=placement)
 
 
 def unit_rows(v, what="vector"):
