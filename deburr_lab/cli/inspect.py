@@ -6,9 +6,13 @@
                        [--scan-axis x|y] [--init auto|identity|T.json] [--max-distance MM]
                        [--eps MM|auto] [--plan PLAN] [--roi XMIN,XMAX,YMIN,YMAX] [--seed N]
                        [--bin-width MM]
+                       [--placement flank|across|end] [--tool-radius MM] [--step MM]
+                       [--max-tilt-rate DEG_MM] [--lead-radius MM] [--clearance MM]
+                       [--max-depth MM] [--feed MM_S] [--feed-min MM_S] [--gouge-tol MM]
 
-Writes ``registration.json``, ``points.npz``, ``burrs.csv`` and ``report.html`` (+ PNGs) into
-DIR, all or nothing. A registration that does not hold is exit 2 with one line of numbers and
+Writes ``registration.json``, ``points.npz``, ``burrs.csv``, ``toolpath.csv`` (issue 15: the
+robot path over every burr, checked against the reference; ``toolpath.json`` its numbers) and
+``report.html`` (+ PNGs, the 3D path scene) into DIR, all or nothing. A registration that does not hold is exit 2 with one line of numbers and
 nothing written (:class:`~deburr_lab.inspect.registration.RegistrationError`).
 """
 import argparse
@@ -18,13 +22,14 @@ from pathlib import Path
 
 import numpy as np
 
-from deburr_lab.cli.options import add_quiet_option, reporter
+from deburr_lab.cli.options import add_path_options, add_quiet_option, path_config, reporter
 from deburr_lab.errors import DataError
 from deburr_lab.inspect.outputs import write_outputs
 from deburr_lab.inspect.pipeline import inspect
 from deburr_lab.inspect.reference import load_reference
 from deburr_lab.inspect.scanpoints import read_scan_points
 from deburr_lab.inspect.segment import parse_roi
+from deburr_lab.inspect.toolpath import plan_toolpath
 from deburr_lab.plan.regions import load_plan
 from deburr_lab.progress import Summary
 
@@ -89,6 +94,7 @@ def add_parser(subparsers):
                    help="golden-scan reference: the part, in the reference's frame (default: "
                         "automatic segmentation)")
     p.add_argument("--seed", type=_seed, default=0, metavar="N", help="RANSAC seed (default 0)")
+    add_path_options(p)
     add_quiet_option(p)
     return p
 
@@ -126,7 +132,9 @@ def run(args):
         raise DataError(err.path or args.reference, err.message) from None
     result = inspect(scan, ref, init=init, max_distance=args.max_distance, eps=args.eps,
                      plan=plan, rng=args.seed)
-    write_outputs(result, args.out, options=vars(args))
+    cutter, path_opts, gouge_tol = path_config(args)
+    tp = plan_toolpath(result, cutter, path_opts, gouge_tol=gouge_tol)
+    write_outputs(result, args.out, options=vars(args), toolpath=tp)
     print(Path(args.out) / "report.html")
     rep.finish(_summary(result, rep.elapsed()))
     return 0

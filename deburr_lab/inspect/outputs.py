@@ -7,10 +7,9 @@ millimetres 1e-6) so that the same input and seed give the same bytes.
 
 Other stages add files through :data:`EXTRA_WRITERS`: callables ``(result, options) ->
 {file name: bytes}`` run after the four files of the contract, into the same temporary folder
-(so they are all-or-nothing with it). Issue 15 hooks ``toolpath.csv`` in here: a writer that
-turns ``result.burrs`` / ``result.burr_id`` with ``result.points_ref()``, ``result.normal`` and
-``result.deviation`` into ``deburr_lab.robot`` spans and ``RobotPath.to_csv`` bytes; ``options``
-is ``vars(args)`` of the command (add the path options to :func:`deburr_lab.cli.inspect.add_parser`).
+(so they are all-or-nothing with it). The robot tool path of issue 15 comes in as ``toolpath``
+(a :class:`deburr_lab.inspect.toolpath.ToolpathResult`): ``toolpath.csv``, ``toolpath.json``, its
+figures and scene go into the same temporary folder, and its section into ``report.html``.
 """
 import io
 import json
@@ -24,6 +23,7 @@ import numpy as np
 from deburr_lab.inspect.records import registration_dict
 from deburr_lab.inspect.regions3d import BURR_COLUMNS
 from deburr_lab.inspect.report import write_report
+from deburr_lab.inspect.toolpath import report_section, toolpath_files
 from deburr_lab.io.atomic import write_npz
 
 __all__ = ["burrs_csv", "points_npz", "write_outputs", "EXTRA_WRITERS"]
@@ -54,7 +54,7 @@ def _json_bytes(obj):
     return (json.dumps(obj, indent=1, allow_nan=False) + "\n").encode("ascii")
 
 
-def write_outputs(result, out, report=True, options=None):
+def write_outputs(result, out, report=True, options=None, toolpath=None):
     """Write the inspection's files into folder ``out`` (created); returns their paths.
 
     Parameters
@@ -65,6 +65,10 @@ def write_outputs(result, out, report=True, options=None):
         Also ``report.html`` and its figures.
     options : dict, optional
         Handed to :data:`EXTRA_WRITERS`.
+    toolpath : ToolpathResult, optional
+        The checked robot path (:func:`deburr_lab.inspect.toolpath.plan_toolpath`): its files
+        (:func:`~deburr_lab.inspect.toolpath.toolpath_files`; figures only with ``report``) and
+        its section of the report.
     """
     out = Path(out)
     parent = out.parent if str(out.parent) else Path(".")
@@ -76,9 +80,14 @@ def write_outputs(result, out, report=True, options=None):
                  "points.npz": points_npz(result), "burrs.csv": burrs_csv(result.burrs)}
         for name, data in files.items():
             (tmp / name).write_bytes(data)
+        extra = ""
+        if toolpath is not None:
+            tp_files = toolpath_files(toolpath, result, figures=report, scene=report)
+            for name, data in tp_files.items():
+                (tmp / name).write_bytes(data)
+            extra = report_section(toolpath, names=tuple(tp_files))
         if report:
-
-            write_report(result, tmp)
+            write_report(result, tmp, extra_html=extra)
         for writer in EXTRA_WRITERS:
             for name, data in writer(result, options or {}).items():
                 (tmp / name).write_bytes(data)

@@ -109,8 +109,11 @@ def section_figure(result, profile, ax=None):
     return ax
 
 
-def write_report(result, out):
-    """Write ``report.html`` and its PNGs into ``out``; returns the page's path."""
+def write_report(result, out, extra_html=""):
+    """Write ``report.html`` and its PNGs into ``out``; returns the page's path.
+
+    ``extra_html`` (the tool path's section, :func:`deburr_lab.inspect.toolpath.report_section`)
+    goes after the sections."""
     import matplotlib.pyplot as plt
 
     out = Path(out)
@@ -145,6 +148,7 @@ reference, {int(result.burr.sum())} burr points in {len(result.burrs)} burrs
 <h2>Burrs (highest first)</h2><p>All of them: <a href="burrs.csv">burrs.csv</a>;
 per point: <code>points.npz</code>.</p><table><tr>{head}</tr>{burrs}</table>
 <h2>Worst sections: scan, nominal, fitted nominal, burr points</h2>{secs}
+{extra_html}
 </body></html>
 """
     path = out / "report.html"

@@ -1,0 +1,141 @@
+"""inspect writes the robot's tool path (issue 15 req. 1, 3, 5): toolpath.csv, its checks, the report."""
+import csv
+import json
+
+import numpy as np
+import pytest
+from inspect_cases import case
+
+from deburr_lab.cli import main
+from deburr_lab.inspect import inspect
+from deburr_lab.inspect.toolpath import plan_toolpath
+from deburr_lab.paths import data_file
+from deburr_lab.robot.build import PathOptions
+from deburr_lab.robot.path import read_toolpath_csv
+from deburr_lab.robot.tool import Cutter
+
+#: Issue 15 req. 1, exact and in this order.
+COLUMNS = ["x", "y", "z", "i", "j", "k", "nx", "ny", "nz", "feed_mm_s", "burr_id", "pass", "s_mm",
+           "kind"]
+KINDS = {"approach", "lead_in", "cut", "lead_out", "retract", "link"}
+IDENTITY = tuple(np.eye(4).ravel())
+# non-default values of every path option of req. 2, so that each is seen to reach the path
+OPTIONS = ["--placement", "end", "--tool-radius", "2.5", "--step", "0.5", "--max-depth", "0.5",
+           "--feed", "20", "--feed-min", "4", "--clearance", "3", "--lead-radius", "1.5",
+           "--max-tilt-rate", "4", "--gouge-tol", "0.02"]
+
+
+@pytest.fixture(scope="module")
+def small_scan(tmp_path_factory):
+    """60 profiles of the featuretype part with its planted burrs (inspect_cases), already in the
+    CAD frame (--init identity)."""
+    sim = case(n_profiles=60, pose=IDENTITY)
+    path = tmp_path_factory.mktemp("scan") / "part.npz"
+    np.savez(path, x=sim.scan.x, z=np.where(sim.scan.valid, sim.scan.z, np.nan), y=sim.scan.y)
+    return path
+
+
+@pytest.fixture(scope="module")
+def two_runs(small_scan, tmp_path_factory):
+    base = tmp_path_factory.mktemp("out")
+    outs = [base / "a", base / "b"]
+    ref = str(data_file("cad", "featuretype.STL"))
+    for out in outs:
+        assert main(["inspect", str(small_scan), "--reference", ref, "--out", str(out),
+                     "--init", "identity", "--quiet", *OPTIONS]) == 0
+    return outs
+
+
+def _rows(path):
+    with open(path) as fh:
+        return list(csv.reader(fh))
+
+
+def test_toolpath_csv_has_the_exact_columns_and_covers_every_burr(two_runs):
+    out = two_runs[0]
+    rows = _rows(out / "toolpath.csv")
+    assert rows[0] == COLUMNS
+    path = read_toolpath_csv(out / "toolpath.csv")
+    assert set(path.kind) <= KINDS and {"approach", "cut", "retract"} <= set(path.kind)
+    np.testing.assert_allclose(np.linalg.norm(path.axis, axis=1), 1.0, atol=1e-6)
+    np.testing.assert_allclose(np.linalg.norm(path.normal, axis=1), 1.0, atol=1e-6)
+    assert np.all(np.diff(path.s) >= 0)
+    burrs = {int(r[0]) for r in _rows(out / "burrs.csv")[1:]}
+    summary = json.loads((out / "toolpath.json").read_text())
+    cut = set(np.unique(path.burr_id[path.is_cut]).tolist())
+    assert len(burrs) == summary["n_burrs"] >= 2
+    assert cut | set(summary["burrs_skipped_gouge"]) == burrs      # every burr: cut or listed
+    # air moves between two burrs carry -1, every other row its burr
+    kind = np.asarray(path.kind)
+    assert np.all(kind[path.burr_id == -1] == "link")
+    change = np.flatnonzero(path.burr_id[1:] != path.burr_id[:-1]) + 1
+    assert np.all((path.burr_id[change] == -1) | (path.burr_id[change - 1] == -1))
+
+
+def test_path_options_reach_the_path(two_runs):
+    path = read_toolpath_csv(two_runs[0] / "toolpath.csv")
+    summary = json.loads((two_runs[0] / "toolpath.json").read_text())
+    assert summary["placement"] == "end" and summary["tool_radius_mm"] == 2.5
+    assert summary["gouge_tol_mm"] == 0.02
+    opts = summary["options"]
+    assert (opts["step"], opts["max_depth"], opts["feed"], opts["feed_min"], opts["clearance"],
+            opts["lead_radius"], opts["max_tilt_rate"]) == (0.5, 0.5, 20.0, 4.0, 3.0, 1.5, 4.0)
+    cut = path.is_cut
+    assert np.all(path.feed[cut] <= 20.0 + 1e-9) and np.all(path.feed[cut] >= 4.0 - 1e-9)
+    same = cut[1:] & cut[:-1] & (path.pass_no[1:] == path.pass_no[:-1]) \
+        & (path.burr_id[1:] == path.burr_id[:-1])
+    # --step 0.5 is the contact spacing: the TCPs of one pass follow it (a little wider where
+    # the pass is offset outward over a convex edge)
+    steps = np.linalg.norm(np.diff(path.position, axis=0), axis=1)[same]
+    assert 0.45 <= np.median(steps) <= 0.5 + 1e-3 and steps.max() <= 0.55
+    # --max-tilt-rate 4 (deg per mm of contact travel) over 0.5 mm contact steps: at most 2
+    # degrees of axis turn between rows (the end placement's axis: the smoothed normal)
+    turn = np.degrees(np.arccos(np.clip(np.sum(path.axis[1:] * path.axis[:-1], axis=1), -1, 1)))
+    assert turn[same].max() <= 4.0 * 0.5 + 0.01 and turn[same].max() > 1.0
+    # --max-depth 0.5 and a 1 mm bead: that burr is cut in more than one pass
+    assert max(len(np.unique(path.pass_no[cut & (path.burr_id == b)]))
+               for b in np.unique(path.burr_id[cut])) >= 2
+
+
+def test_toolpath_files_are_byte_stable_and_in_the_report(two_runs):
+    a, b = two_runs
+    names = sorted(p.name for p in a.iterdir())
+    assert {"toolpath.csv", "toolpath.json", "toolpath_3d.png", "toolpath_coverage.png",
+            "toolpath_scene_path.vtp"} <= set(names)
+    for name in names:
+        assert (a / name).read_bytes() == (b / name).read_bytes(), name
+    page = (a / "report.html").read_text()
+    summary = json.loads((a / "toolpath.json").read_text())
+    assert "toolpath_3d.png" in page and "largest penetration of the part" in page
+    assert "shank/holder collisions" in page and "measured burr (scan points) cut" in page
+    g = summary["gouge"]
+    assert g["poses"] > len(read_toolpath_csv(a / "toolpath.csv"))    # moves were interpolated
+    assert f"{g['max_penetration_mm'] * 1000:.2f} µm" in page
+
+
+def test_bad_path_option_is_one_line_exit_2(small_scan, tmp_path, capsys):
+    code = main(["inspect", str(small_scan), "--reference", str(data_file("cad", "featuretype.STL")),
+                 "--out", str(tmp_path / "x"), "--init", "identity", "--tool-radius", "0"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "--tool-radius" in err[0]
+    assert not (tmp_path / "x").exists()
+
+
+def test_flank_default_puts_the_axis_along_the_burr():
+    """The brief's flank (Fig. 7b): on a line burr the axis follows the burr's direction (it
+    leaves the section plane) and lies in the contact's tangent plane; centre r along n."""
+    sim = case(n_profiles=60, pose=IDENTITY)
+    res = inspect(sim.points, sim.reference, init="identity", rng=0)
+    tp = plan_toolpath(res, Cutter(), PathOptions(max_tilt_rate=None), check=False)
+    path = tp.path
+    line = [s for s in tp.spans if s.kind == "line"]      # rolled ones too: about the direction
+    assert line, "the beads are line burrs"
+    for span in line:
+        rows = path.is_cut & (path.burr_id == span.burr_id)
+        np.testing.assert_allclose(np.sum(path.axis[rows] * path.normal[rows], axis=1), 0.0,
+                                   atol=1e-6)
+        # axis along the direction of travel of the cut (sign: the cutter's side)
+        d = np.gradient(path.position[rows], axis=0)
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        along = np.abs(np.sum(d * path.axis[rows], axis=1))
+        assert np.median(along) > 0.99
