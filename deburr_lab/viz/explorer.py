@@ -11,6 +11,9 @@ callbacks driven from code (``explorer.widgets["profile"].value = 10``).
 
 :func:`scan_cloud` / :func:`render_scan3d` give the 3D view of a whole scan coloured by burr height
 (pyvista; an unshown plotter, screenshot off screen).
+
+:class:`PathExplorer` (from :mod:`deburr_lab.viz.pathview`, issue 15 req. 5) steps along a robot
+tool path: a slider over its rows, the pose in its section and in 3D.
 """
 import dataclasses
 import html
@@ -27,6 +30,7 @@ from deburr_lab.plan.regions import Region, RegionPlan, load_plan, save_plan, va
 from deburr_lab.selection.residuals import residual_tests
 from deburr_lab.viz import render3d
 from deburr_lab.viz.images import png_bytes
+from deburr_lab.viz.pathview import PathExplorer
 from deburr_lab.viz.style import (
     COLORS,
     burr_cmap,
@@ -40,7 +44,7 @@ from deburr_lab.viz.style import (
 __all__ = [
     "ScanExplorer", "default_plan", "draw_plan_fit", "draw_plan_residuals", "region_colors",
     "verdict",
-    "region_statistics", "scan_cloud", "render_scan3d", "burr_height_rows",
+    "region_statistics", "scan_cloud", "render_scan3d", "burr_height_rows", "PathExplorer",
 ]
 
 # Slider value meaning "let the pipeline choose" for threshold and epsilon.

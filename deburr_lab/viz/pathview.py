@@ -15,6 +15,8 @@ Everything takes plain arrays - a :class:`deburr_lab.robot.path.RobotPath` or an
 - :func:`path_plotter` - an unshown off-screen pyvista plotter: part, burrs, path, optionally the
   cutter (flutes, shank, holder) at one row; :func:`deburr_lab.viz.render3d.save_screenshot`
   saves it byte-stable.
+- :class:`PathExplorer` - step along a path: a slider over its rows, the pose in its section
+  and in 3D (ipywidgets; headless, driven from code).
 - :func:`draw_section` - matplotlib: the plane through a row normal to the travel, with the
   part's section, the burr points near it and the cutter's outline.
 
@@ -27,6 +29,7 @@ Examples
 """
 from __future__ import annotations
 
+import io
 
 import numpy as np
 
@@ -34,7 +37,7 @@ from deburr_lab.viz import render3d
 from deburr_lab.viz.style import COLORS, OKABE_ITO, burr_cmap
 
 __all__ = ["KIND_COLOURS", "path_polydata", "add_path", "add_burr_points", "add_cutter",
-           "path_plotter", "section_frame",
+           "path_plotter", "section_frame", "PathExplorer", "row_text",
            "draw_section", "travel_directions"]
 
 #: Row kinds of a tool path drawn in colours of their role: the cut in the cutter's colour, the
@@ -303,3 +306,129 @@ def draw_section(ax, path, row, mesh=None, burr_points=None, burr_height=None, r
     ax.set_ylabel("along the contact normal (mm)")
     ax.set_title(f"row {row}: {kind[row]}, axis out of plane {np.degrees(np.arcsin(min(abs(axis @ frame[1]), 1.0))):.0f}°")
     return ax
+
+
+def row_text(path, row):
+    """One path row as ``{column: value}`` (what ``toolpath.csv`` holds for it)."""
+    row = int(row)
+    p, a, n = (np.asarray(getattr(path, k), dtype=float)[row] for k in ("position", "axis",
+                                                                       "normal"))
+    out = {"row": row, "x": p[0], "y": p[1], "z": p[2], "i": a[0], "j": a[1], "k": a[2],
+           "nx": n[0], "ny": n[1], "nz": n[2]}
+    for key, attr in (("feed_mm_s", "feed"), ("burr_id", "burr_id"), ("pass", "pass_no"),
+                      ("s_mm", "s"), ("kind", "kind")):
+        if hasattr(path, attr):
+            v = np.asarray(getattr(path, attr))[row]
+            out[key] = v.item() if hasattr(v, "item") else v
+    return out
+
+
+class PathExplorer:
+    """Step along a tool path: a slider over its rows, the pose in its section and in 3D.
+
+    Plain ipywidgets (``widgets["row"]`` an ``IntSlider``, ``widgets["figure"]`` an ``Image``)
+    around one static matplotlib figure - left the row's section (:func:`draw_section`), right
+    the 3D scene with the cutter, shank and holder at the row (:func:`path_plotter`, off screen)
+    - so it runs headless and is driven from code (``ex.widgets["row"].value = 120``) as
+    :class:`deburr_lab.viz.explorer.ScanExplorer` is.
+
+    Parameters
+    ----------
+    path : RobotPath-like
+        ``position``, ``axis``, ``normal`` (N, 3) and ``kind`` (N,).
+    mesh : trimesh.Trimesh, optional
+        The part (its section is drawn; the 3D view shows it).
+    burr_points : (K, 3) float, optional
+    burr_height : (K,) float, optional
+    cutter : dict, optional
+        :meth:`deburr_lab.robot.tool.Cutter.to_dict` sizes (default the 6 mm end mill).
+    with_3d : bool
+        Render the 3D view too (a pyvista screenshot per row; False: the section only).
+    """
+
+    def __init__(self, path, mesh=None, burr_points=None, burr_height=None, cutter=None,
+                 with_3d=True, figsize=(11.0, 4.8), dpi=80, window_size=(560, 480)):
+        import ipywidgets as w
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+
+        self.path, self.mesh = path, mesh
+        self.burr_points, self.burr_height = burr_points, burr_height
+        self.cutter = dict(cutter or {})
+        self.with_3d, self.dpi, self.window_size = bool(with_3d), dpi, tuple(window_size)
+        n = len(np.asarray(path.position))
+        if n == 0:
+            raise ValueError("the path has no rows")
+        kind = np.asarray(path.kind).astype(str)
+        cut = np.flatnonzero(kind == "cut")
+        first = int(cut[0]) if len(cut) else 0
+        self._figure = Figure(figsize=figsize)
+        FigureCanvasAgg(self._figure)
+        self.widgets = {
+            "row": w.IntSlider(value=first, min=0, max=n - 1, description="path row",
+                               continuous_update=False, layout=w.Layout(width="95%")),
+            "next_cut": w.Button(description="next burr"),
+            "info": w.HTML(),
+            "figure": w.Image(format="png"),
+        }
+        self.widgets["row"].observe(lambda change: self.update(), names="value")
+        self.widgets["next_cut"].on_click(lambda _: self.next_burr())
+        self.ui = w.VBox([w.HBox([self.widgets["row"], self.widgets["next_cut"]]),
+                          self.widgets["info"], self.widgets["figure"]])
+        self.update()
+
+    @property
+    def row(self):
+        return int(self.widgets["row"].value)
+
+    def next_burr(self):
+        """Jump to the first cut row of the next burr (wraps round)."""
+        bid = np.asarray(getattr(self.path, "burr_id", np.zeros(len(self.path.position))))
+        kind = np.asarray(self.path.kind).astype(str)
+        cut = np.flatnonzero(kind == "cut")
+        starts = cut[np.r_[True, bid[cut][1:] != bid[cut][:-1]]] if len(cut) else cut
+        later = starts[starts > self.row]
+        if len(starts):
+            self.widgets["row"].value = int(later[0] if len(later) else starts[0])
+
+    def render_png(self):
+        """The figure of the current row as PNG bytes."""
+        from deburr_lab.viz.style import house_style
+
+        fig = self._figure
+        fig.clear()
+        with house_style():
+            if self.with_3d:
+                ax, ax3 = fig.subplots(1, 2, gridspec_kw={"width_ratios": [1.0, 1.1]})
+                p = path_plotter(self.mesh, self.path, self.burr_points, self.burr_height,
+                                 cutter=self.cutter, row=self.row, focus_on="cutter",
+                                 window_size=self.window_size, legend=False)
+                try:
+                    img = p.screenshot(return_img=True)
+                finally:
+                    p.close()
+                ax3.imshow(img)
+                ax3.set_axis_off()
+                ax3.set_title("3D: the cutter, shank and holder at this row")
+            else:
+                ax = fig.subplots(1, 1)
+            sizes = {k: self.cutter[k] for k in ("radius", "flute_length") if k in self.cutter}
+            draw_section(ax, self.path, self.row, self.mesh, self.burr_points, self.burr_height,
+                         **sizes)
+            fig.tight_layout()
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=self.dpi, metadata={"Software": None})
+        return buf.getvalue()
+
+    def update(self):
+        """Redraw for the slider's row."""
+        info = row_text(self.path, self.row)
+        cells = " · ".join(f"{k} {v:.3f}" if isinstance(v, float) else f"{k} {v}"
+                           for k, v in info.items())
+        self.widgets["info"].value = f"<code>{cells}</code>"
+        self.widgets["figure"].value = self.render_png()
+
+    def _ipython_display_(self):
+        from IPython.display import display
+
+        display(self.ui)
