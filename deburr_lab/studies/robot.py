@@ -8,8 +8,8 @@ the nominal part and the simulated removal of the burr volume:
   placement. No scan: fast, for the tests.
 - :func:`fork_flash_case` - the fork blade of :mod:`deburr_lab.sim.fork` with flash on a stretch of
   its parting line: simulated LJ-X8080 scan, per-section RANSAC and burr test
-  (:func:`deburr_lab.sweep.sweep`), :func:`~deburr_lab.robot.build.spans_from_sweep`, flank
-  placement.
+  (:func:`deburr_lab.sweep.sweep`), :func:`~deburr_lab.robot.build.spans_from_sweep`, the
+  in-plane flank placement ("across").
 - :func:`edge_case` - a bead on a machined edge of a bundled CAD mesh (planted truth), the end
   face rolling over the edge in three passes, face to face.
 - :func:`fork_gate_case` - the 3 mm gate stub on the fork crown (:func:`deburr_lab.studies.fork.run_gate_case`),
@@ -140,8 +140,13 @@ def plate_case(length=55.0, stub_radius=3.0, rng=0, pitch=0.05):
                       pitch=pitch)
 
 
-def fork_flash_case(start=100.0, stop=130.0, step=1.0, rng=0, pitch=0.05, options=None):
+def fork_flash_case(start=100.0, stop=130.0, step=1.0, rng=0, pitch=0.05, options=None,
+                    placement="across"):
     """Flash on a stretch of the fork's parting line: scan, sweep, spans, flank path, checks.
+
+    ``placement`` "across" (the in-plane flank, axis across the section) keeps the holder clear
+    here; the brief's "flank" (axis along the path) puts the 22 mm holder 7.45 mm into the blade
+    on every row of the 100-130 mm stretch and gouges 0.059 mm (docs/robot.md, "Placements").
 
     The flash (0.5-0.9 mm high, :func:`deburr_lab.studies.fork.default_flash_height`'s profile) is
     planted on one parting line only, between ``start + 3`` and ``stop - 3`` mm of arc length,
@@ -163,7 +168,7 @@ def fork_flash_case(start=100.0, stop=130.0, step=1.0, rng=0, pitch=0.05, option
     detail = {"sections": s["sections"], "burr_sections_found": s["found"],
               "burr_sections_planted": s["planted_sections"], "false_alarms": s["false_alarms"],
               "height_rel_err_max": s["height_rel_err_max"], "model": s["model"]}
-    return check_case("fork-flash", case.nominal, case.mesh, spans, Cutter(placement="flank"),
+    return check_case("fork-flash", case.nominal, case.mesh, spans, Cutter(placement=placement),
                       options, detail, seconds, pitch)
 
 
