@@ -139,3 +139,17 @@ def test_flank_default_puts_the_axis_along_the_burr():
         d /= np.linalg.norm(d, axis=1, keepdims=True)
         along = np.abs(np.sum(d * path.axis[rows], axis=1))
         assert np.median(along) > 0.99
+
+
+def test_a_golden_scan_is_checked_against_the_solid_under_its_surface():
+    """A golden scan has no mesh: the path is checked against the closed height field under it.
+    Known answers on a 20 x 10 mm plate at z = 2 with a 1 mm step up for x > 0."""
+    from deburr_lab.inspect.toolpath import heightfield_solid
+
+    x, y = np.meshgrid(np.arange(-10.0, 10.0, 0.1), np.arange(-5.0, 5.0, 0.1))
+    z = np.where(x > 0, 3.0, 2.0)
+    solid = heightfield_solid(np.column_stack([x.ravel(), y.ravel(), z.ravel()]), cell=0.1)
+    assert solid.is_watertight and solid.volume > 0
+    inside = solid.contains([[-5.0, 0.0, 1.9], [5.0, 0.0, 2.9]])
+    outside = solid.contains([[-5.0, 0.0, 2.1], [5.0, 0.0, 3.1], [15.0, 0.0, 1.0]])
+    assert inside.all() and not outside.any()
