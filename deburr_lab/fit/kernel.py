@@ -7,11 +7,10 @@ import math
 
 import numpy as np
 
-from deburr_lab.models.registry import get_model
+from deburr_lab.models.registry import KERNEL_MODELS, get_model
 
-KERNEL_FAMILIES = {"line": (0, 1), "circle": (2, 0)}
-
-KERNEL_FAMILIES.update({f"poly{d}": (1, d) for d in range(1, 7)})
+#: ``{name: (family code, degree)}`` of the compiled families, from the models' capabilities.
+KERNEL_FAMILIES = KERNEL_MODELS
 
 def kernel_params(family, deg, w):
     """Absolute kernel parameters -> the models' named parameters."""
@@ -54,5 +53,5 @@ def kernel_vector(family, deg, model):
         return np.array([p["xc"], p["zc"], p["r"]])
     return np.array([p[f"a{k}"] for k in range(deg + 1)] + [p["x0"]], dtype=np.float64)
 
-#: ``init`` of a kernel call without a warm start.
-NO_INIT = np.zeros(1)
+#: ``init`` of a kernel call without a warm start (empty: none).
+NO_INIT = np.empty(0)

@@ -12,7 +12,9 @@ Two placements of the end mill (radius ``r``, default 3 mm: the paper's 6 mm fou
 Points are sampled every ``step`` mm of arc length along the contour, over the burr segments
 widened by ``lead`` mm on both sides (lead-in and lead-out), or over the whole visible contour.
 
-The two-line corner is placed exactly: around a convex vertex the centre rolls on a circle of
+Lines and polynomial graphs are placed by one compiled call with the numpy steps' arithmetic
+(``toolpath._geometry_kernels.offset_path``; the numpy placement is the test oracle
+``tests/oracles/cutter_reference.py``). The two-line corner is placed exactly: around a convex vertex the centre rolls on a circle of
 radius ``r`` about the vertex; in a concave corner it stops where the two offset lines meet, so the
 cutter keeps ``r`` from both faces. For other models, centres that come closer than ``r`` to the
 contour (concave curvature tighter than the cutter) are removed and counted in ``ToolPath.clipped``.
@@ -31,20 +33,38 @@ from deburr_lab.toolpath.geometry import (
     dense_nominal,
     finite_rows,
     is_corner,
+    is_straight,
+    line_or_graph,
+    offset_path,
     perp,
     polyline_distance,
     ray_distance,
     resample,
     snap,
 )
-from deburr_lab.toolpath.path import TOL, ToolPath
+from deburr_lab.toolpath.path import (
+    DEFAULT_LEAD,
+    DEFAULT_RADIUS,
+    DEFAULT_STEP,
+    MODES,
+    TOL,
+    ToolPath,
+)
 
-__all__ = ['cutter_path']
+__all__ = ['cutter_path', 'offset']
 
 
-def _contour_feet(model, points, step):
-    """Points on the visible contour every ``step`` mm of arc length, and its dense polyline."""
-    feet = np.asarray(model.project(points), dtype=float)
+def offset(feet, normals, radius, mode):
+    """The cutter on contact points (Fig. 7): ``(tcp, centres)`` (K, 2) for ``feet`` and unit
+    ``normals`` (K, 2) towards the sensor - the centre ``foot + r n``; the tool point the centre
+    (``mode="flank"``) or the contact point itself (``"end"``)."""
+    centres = feet + radius * normals
+    return (centres if mode == "flank" else feet), centres
+
+def _contour_feet(model, points, step, feet=None):
+    """Points on the visible contour every ``step`` mm of arc length, and its dense polyline
+    (``feet``: the projections of ``points``, when the caller has them)."""
+    feet = np.asarray(model.project(points) if feet is None else feet, dtype=float)
     feet = finite_rows(feet)
     if len(feet) == 0:
         raise DataError(None, "the model does not project the profile points onto a contour")
@@ -106,8 +126,9 @@ def _corner_path(model, sign, points, radius, step):
         np.abs(np.diff(normals, axis=0)) > 1e-12, axis=1)
     return feet[keep], normals[keep]
 
-def cutter_path(model, *, sensor, radius=3.0, step=0.1, mode="flank", x_ranges=None, lead=1.0,
-                whole=False, points=None, tol=TOL):
+def cutter_path(model, *, sensor, radius=DEFAULT_RADIUS, step=DEFAULT_STEP, mode="flank",
+                x_ranges=None, lead=DEFAULT_LEAD, whole=False, points=None, tol=TOL, sign=None,
+                feet=None):
     """Place the cutter along the nominal contour (Fig. 7).
 
     Parameters
@@ -133,6 +154,10 @@ def cutter_path(model, *, sensor, radius=3.0, step=0.1, mode="flank", x_ranges=N
         model's own ``evaluate()`` range).
     tol : float, optional
         Gouge tolerance, mm.
+    sign : {+1, -1}, optional
+        :func:`deburr_lab.burrs.orientation` of the model and sensor, when the caller has it.
+    feet : (N, 2) array, optional
+        ``model.project(points)``, when the caller has it (the engine's compiled foot points).
 
     Returns
     -------
@@ -140,24 +165,37 @@ def cutter_path(model, *, sensor, radius=3.0, step=0.1, mode="flank", x_ranges=N
         Empty (0 poses) when there is nothing to cut.
     """
 
-    if mode not in ("flank", "end"):
+    if mode not in MODES:
         raise ValueError(f"mode must be 'flank' or 'end', got {mode!r}")
     if not (radius > 0 and step > 0 and lead >= 0):
         raise ValueError(f"need radius > 0, step > 0, lead >= 0 (got {radius}, {step}, {lead})")
     if not whole and not x_ranges:
         empty = np.empty((0, 2))
         return ToolPath(np.empty((0, 4)), empty, empty, mode, float(radius), float(step), 0, None)
-    sign = orientation(model, sensor)
+    sign = orientation(model, sensor) if sign is None else int(sign)
     if points is None:
         points = np.asarray(model.evaluate(), dtype=float)
     points = np.asarray(points, dtype=float)
     points = finite_rows(points)
     dense = None
+    shape = None if is_corner(model) else line_or_graph(model)
+    if shape is not None:
+        # a line or a polynomial graph: the compiled placement (the same steps, in one call)
+        f = finite_rows(np.asarray(model.project(points) if feet is None else feet, dtype=float))
+        placed = offset_path(shape, f, x_ranges or [], sign=sign, radius=radius, step=step,
+                             lead=lead, whole=whole, tol=tol) if len(f) else None
+        if placed is not None:
+            feet, normals, centres, clipped, extent = placed
+            tcp = centres if mode == "flank" else feet
+            return ToolPath(points=np.column_stack([tcp, normals]), feet=feet, centres=centres,
+                            mode=mode, radius=float(radius), step=float(step), clipped=clipped,
+                            x_extent=extent)
     if is_corner(model):
         feet, normals = _corner_path(model, sign, points, radius, step)
         extent = (float(points[:, 0].min()), float(points[:, 0].max())) if len(points) else None
     else:
-        feet, dense, extent = _contour_feet(model, points, step)
+        feet, dense, extent = _contour_feet(model, points, step,
+                                            None if feet is None else finite_rows(feet))
         normals = _oriented_normals(model, feet, sign)
     if not whole and len(feet):
         keep = np.zeros(len(feet), dtype=bool)
@@ -165,14 +203,13 @@ def cutter_path(model, *, sensor, radius=3.0, step=0.1, mode="flank", x_ranges=N
             lo, hi = sorted((float(lo), float(hi)))
             keep |= (feet[:, 0] >= lo - lead - 1e-9) & (feet[:, 0] <= hi + lead + 1e-9)
         feet, normals = feet[keep], normals[keep]
-    centres = feet + radius * normals
+    tcp, centres = offset(feet, normals, radius, mode)
     clipped = 0
     if dense is not None and len(centres):
         clearance = (np.abs(np.asarray(model.residuals(centres), dtype=float))
-                     if getattr(model, "name", None) == "line" else polyline_distance(centres, dense))
+                     if is_straight(model) else polyline_distance(centres, dense))
         fine = clearance >= radius - tol
         clipped = int((~fine).sum())
-        feet, normals, centres = feet[fine], normals[fine], centres[fine]
-    tcp = centres if mode == "flank" else feet
+        feet, normals, centres, tcp = feet[fine], normals[fine], centres[fine], tcp[fine]
     return ToolPath(points=np.column_stack([tcp, normals]), feet=feet, centres=centres, mode=mode,
                     radius=float(radius), step=float(step), clipped=clipped, x_extent=extent)
