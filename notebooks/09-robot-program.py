@@ -38,7 +38,7 @@ from deburr_lab.viz.explorer import PathExplorer
 
 SEED = 0
 N_PROFILES = 320                    # profiles of the scan (0.5 mm apart over the part)
-PLACEMENT = "flank"                 # Fig. 7b as the brief reads it; "across" or "end"
+PLACEMENT = "end"      # flank (the default, Fig. 7b) puts its holder into this machined part: docs/robot.md
 OUT = figures_dir() / "09-robot-program"
 OUT.mkdir(parents=True, exist_ok=True)
 

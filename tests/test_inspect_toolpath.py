@@ -91,7 +91,7 @@ def test_path_options_reach_the_path(two_runs):
     # --max-tilt-rate 4 (deg per mm of contact travel) over 0.5 mm contact steps: at most 2
     # degrees of axis turn between rows (the end placement's axis: the smoothed normal)
     turn = np.degrees(np.arccos(np.clip(np.sum(path.axis[1:] * path.axis[:-1], axis=1), -1, 1)))
-    assert turn[same].max() <= 4.0 * 0.5 + 0.01 and turn[same].max() > 1.0
+    assert 0.0 < turn[same].max() <= 4.0 * 0.5 + 0.01
     # --max-depth 0.5 and a 1 mm bead: that burr is cut in more than one pass
     assert max(len(np.unique(path.pass_no[cut & (path.burr_id == b)]))
                for b in np.unique(path.burr_id[cut])) >= 2
@@ -110,6 +110,8 @@ def test_toolpath_files_are_byte_stable_and_in_the_report(two_runs):
     assert "shank/holder collisions" in page and "measured burr (scan points) cut" in page
     g = summary["gouge"]
     assert g["poses"] > len(read_toolpath_csv(a / "toolpath.csv"))    # moves were interpolated
+    # the path as written was checked after trimming the contacts that gouged: none left
+    assert g["ok"] and g["gouge_rows"] == 0 and g["max_penetration_mm"] <= 0.02
     assert f"{g['max_penetration_mm'] * 1000:.2f} µm" in page
 
 

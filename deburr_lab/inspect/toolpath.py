@@ -14,10 +14,13 @@ From :func:`deburr_lab.inspect.inspect`'s 3D burrs to a checked robot path:
    modifiers.bow_over`). ``burr_id`` is ``burrs.csv``'s; ``edge`` (for the ordering along the
    part's edges) is the burr's reference patch.
 2. :func:`plan_toolpath` - :func:`~deburr_lab.robot.build.build_toolpath` (placement, spacing,
-   smoothing, leads, passes, feed, ordering, links lifted clear of the part), then the check of
+   smoothing, leads, passes, feed, ordering, links lifted clear of the part; rolled edge burrs as
+   one span per roll orientation), then the check of
    the cutter, shank and holder against the part (:func:`~deburr_lab.robot.collision.check_path`:
    the reference mesh; a golden scan, or a mesh that is not closed, as the solid under its
-   surface seen from the sensor, :func:`heightfield_solid`), the coverage of the measured burr
+   surface seen from the sensor, :func:`heightfield_solid`). Where the cutter gouges, line burrs
+   lose those contacts (per roll orientation) and gouging bow loops are dropped; the path is
+   rebuilt and checked again (twice at most). Then the coverage of the measured burr
    (:func:`~deburr_lab.robot.removal.removal_from_points`: the scan's burr points as dexels) and,
    when a burred mesh is given (simulated parts), the removal of its burr volume
    (:func:`~deburr_lab.robot.removal.simulate_removal`).
@@ -46,7 +49,7 @@ from scipy.spatial import cKDTree
 from deburr_lab.errors import DataError
 from deburr_lab.robot.build import PathOptions, build_toolpath
 from deburr_lab.robot.collision import GOUGE_TOL, check_path, distance_function
-from deburr_lab.robot.modifiers import bow_over
+from deburr_lab.robot.modifiers import bow_over, roll_normals
 from deburr_lab.robot.path import COLUMNS, BurrSpan
 from deburr_lab.robot.removal import plot_removal, removal_from_points, simulate_removal
 from deburr_lab.robot.tool import Cutter
@@ -69,6 +72,13 @@ _BIN_MM = 0.5
 # A slice centroid this far (mm, or 4 bin widths) from every burr point means the burr's
 # parametrisation folded back on itself (a closed loop).
 _FOLD_MM = 2.0
+# Rounds of trimming gouging contacts off line burrs (and dropping gouging bow loops), each
+# followed by a new path and check: the second catches what the first round's new links and
+# leads touch.
+_TRIM_ROUNDS = 2
+# A path row belongs to the roll orientation whose normal is within ~8 deg of its own (the roll
+# passes of a square edge are 45 deg apart; the axis smoothing turns normals by less).
+_SAME_NORMAL_COS = 0.99
 # Largest number of cells of a golden scan's height field (memory and ray-casting time).
 _MAX_FIELD_CELLS = 400_000
 
@@ -510,6 +520,8 @@ def plan_toolpath(result, cutter=None, options=None, gouge_tol=GOUGE_TOL, check=
     solid, how = part_solid(result.reference)
     seconds["solid"] = time.process_time() - t0
     t0 = time.process_time()
+    if check:
+        spans = _unrolled(spans, opts)
     path = build_toolpath(spans, cutter, opts, avoid=distance_function(solid))
     seconds["path"] = time.process_time() - t0
     collision = coverage = removal = None
@@ -517,17 +529,25 @@ def plan_toolpath(result, cutter=None, options=None, gouge_tol=GOUGE_TOL, check=
     if check:
         t0 = time.process_time()
         collision = check_path(path, solid, cutter, gouge_tol=gouge_tol)
-        skipped = _gouging_burrs(path, collision, spans)
-        if skipped:
+        for _ in range(_TRIM_ROUNDS):
+            skipped_now = _gouging_burrs(path, collision, spans)
+            trimmed = _trim_gouging(spans, path, collision, cutter, opts)
+            if not skipped_now and trimmed is None:
+                break
             # a patch the end face cannot reach without cutting the part (a bow loop in a
             # corner narrower than the tool) is left for a smaller tool, and listed; a line
-            # burr stays in the path and its gouge is reported
-            spans = [sp for sp in spans if sp.burr_id not in set(skipped)]
+            # burr loses the contacts where the cutter would gouge (the ends of an edge that
+            # runs into the next feature) and keeps the rest
+            skipped += skipped_now
+            spans = [sp for sp in (trimmed if trimmed is not None else spans)
+                     if sp.burr_id not in set(skipped)]
             if not spans:
                 return ToolpathResult([], None, None, None, None, solid, how, cutter, opts,
-                                      float(gouge_tol), len(result.burrs), seconds, skipped)
+                                      float(gouge_tol), len(result.burrs), seconds,
+                                      sorted(skipped))
             path = build_toolpath(spans, cutter, opts, avoid=distance_function(solid))
             collision = check_path(path, solid, cutter, gouge_tol=gouge_tol)
+        skipped = sorted(skipped)
         seconds["collision"] = time.process_time() - t0
         t0 = time.process_time()
         coverage = _coverage(result, path, cutter)
@@ -539,6 +559,71 @@ def plan_toolpath(result, cutter=None, options=None, gouge_tol=GOUGE_TOL, check=
             seconds["removal"] = time.process_time() - t0
     return ToolpathResult(spans, path, collision, coverage, removal, solid, how, cutter, opts,
                           float(gouge_tol), len(result.burrs), seconds, skipped)
+
+
+def _unrolled(spans, opts):
+    """Rolled edge spans as one span per roll orientation (what ``build_toolpath`` makes of them
+    anyway), so that trimming a gouging orientation keeps the others."""
+    out = []
+    for sp in spans:
+        if sp.roll_deg <= 0:
+            out.append(sp)
+            continue
+        normals = roll_normals(sp.normal, sp.direction, sp.roll_deg, opts.roll_passes)
+        out += [BurrSpan(sp.contact, n, sp.direction, sp.height, sp.area / len(normals),
+                         sp.burr_id, sp.kind, sp.edge, 0.0, sp.placement) for n in normals]
+    return out
+
+
+def _trim_gouging(spans, path, collision, cutter, opts):
+    """Line spans without the contacts whose cut rows gouge; None when no cut row of a line
+    span gouges.
+
+    A gouging cut row's contact is recovered from its TCP (end: the TCP less its pass offset;
+    flank/across: ``TCP - r n' + flank_shift a``); span contacts within one contact spacing plus
+    ``max_depth`` of one are dropped, and what is left splits into runs of >= 3 contacts (the
+    same ``burr_id``).
+    """
+    pen = np.asarray(collision.penetration)
+    bad = (pen > collision.gouge_tol) & np.asarray(path.is_cut)
+    line = {sp.burr_id for sp in spans if sp.kind == "line"}
+    bad &= np.isin(np.asarray(path.burr_id), list(line))
+    if not bad.any():
+        return None
+    tcp, axis = np.asarray(path.position)[bad], np.asarray(path.axis)[bad]
+    n = np.asarray(path.normal)[bad]
+    if cutter.placement == "end":
+        contact = tcp
+    else:
+        placed = n - np.sum(n * axis, axis=1, keepdims=True) * axis
+        placed /= np.maximum(np.linalg.norm(placed, axis=1, keepdims=True), 1e-12)
+        contact = tcp - cutter.radius * placed + cutter.flank_shift * axis
+    ids = np.asarray(path.burr_id)[bad]
+    reach = float(opts.max_depth or 1.0)
+    out = []
+    for sp in spans:
+        mine = ids == sp.burr_id
+        if sp.kind != "line" or not mine.any():
+            out.append(sp)
+            continue
+        gap = np.linalg.norm(np.diff(sp.contact, axis=0), axis=1)
+        spacing = float(np.median(gap)) if len(gap) else 0.0
+        # this span's rows only: a burr's roll orientations share its contacts
+        _, j = cKDTree(sp.contact).query(contact[mine], k=1)
+        own = np.sum(n[mine] * sp.normal[j], axis=1) > _SAME_NORMAL_COS
+        if not own.any():
+            out.append(sp)
+            continue
+        d, _ = cKDTree(contact[mine][own]).query(sp.contact, k=1)
+        keep = d > spacing + reach
+        edges = np.diff(np.concatenate([[0], keep.astype(np.int8), [0]]))
+        for i0, i1 in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)):
+            if i1 - i0 >= 3:
+                sl = slice(i0, i1)
+                out.append(BurrSpan(sp.contact[sl], sp.normal[sl], sp.direction[sl],
+                                    sp.height[sl], sp.area[sl], sp.burr_id, sp.kind, sp.edge,
+                                    sp.roll_deg, sp.placement))
+    return out
 
 
 def _gouging_burrs(path, collision, spans):
