@@ -38,7 +38,8 @@ __all__ = [
     "robust_scale", "auto_epsilon", "workpiece_region", "detect_burrs", "longest_run_pvalue",
     "plant_bumps", "detect", "EPS_K", "SENSOR_PRECISION", "MIN_POINTS", "MAX_GAP", "ALPHA",
     "find_burrs", "segment_areas", "BurrArrays", "SegmentTable", "check_eps", "eps_rule",
-    "burr_result", "exceedance_probability",
+    "burr_result", "exceedance_probability", "second_levels", "LEVEL_SHARE", "LEVEL_SIGMAS",
+    "LEVEL_SPREAD", "edge_flags",
 ]
 
 # k in eps = k * sigma: 3 sigma keeps a single noise point above eps at p0 = 0.00135 (one-sided),
@@ -55,6 +56,17 @@ MAD_TO_SIGMA = 1.482602218505602
 MIN_POINTS = 4
 MAX_GAP = 2
 ALPHA = 0.01
+# A second level (issue 13 req. 5): burr points at one height - within LEVEL_SPREAD of their
+# median, which is beyond LEVEL_SIGMAS noise sigmas - on at least LEVEL_SHARE of a profile's valid
+# points are a face the model does not describe (a step, a plate on a base), not a burr. The
+# height test alone cannot tell a level from a flat-topped burr (a 0.8 mm box burr in a 9.5 mm plan
+# region is 8 % of its points, tests/test_explorer.py), so the share is a fifth: the world
+# generator's steps and plates leave 28-72 % of the points on the other level, a burr a few
+# per cent; its ribs (1-4 mm, 3-11 %) stay burrs. 30 % of clutter spread over +-6 mm puts 20 % of
+# its points within 25 % of their median height, within 5 % far fewer (tests/test_engine.py).
+LEVEL_SHARE = 0.2
+LEVEL_SIGMAS = 10.0
+LEVEL_SPREAD = 0.05
 
 
 @dataclass(frozen=True)
@@ -520,7 +532,8 @@ def exceedance_probability(eps, sigma):
 
 
 def find_burrs(distance, x, n_valid, inliers, eps, *, feet=None, min_points=MIN_POINTS,
-               max_gap=MAX_GAP, sensor_precision=SENSOR_PRECISION, k=EPS_K, alpha=ALPHA):
+               max_gap=MAX_GAP, sensor_precision=SENSOR_PRECISION, k=EPS_K, alpha=ALPHA,
+               local_scale=None):
     """The burr stage of a batch of profiles (Section 2.3): epsilon, chains, segments and test.
 
     The one implementation behind :func:`detect_burrs` (a batch of one) and the engine (a scan,
@@ -545,6 +558,15 @@ def find_burrs(distance, x, n_valid, inliers, eps, *, feet=None, min_points=MIN_
         None leaves the areas NaN (:func:`segment_areas` fills them).
     min_points, max_gap, sensor_precision, k, alpha : optional
         As for :func:`detect_burrs`.
+    local_scale : (N, M) float, optional
+        The noise along each profile relative to its typical level (packed like ``distance``,
+        1 at the typical level: :func:`deburr_lab.fit.threshold.local_noise_scales` of the
+        distances with ``relative=True``): an automatic epsilon then follows it, ``eps_j = k *
+        sigma * local_scale[j]`` (a shiny band with 3-5x the noise gets 3-5x the epsilon). The
+        chains and sigma are found on the distances divided by it; heights, areas and the
+        returned distances are those of ``distance``; ``eps`` and ``sigma`` are those at the
+        typical level. Ignored for a profile with a user's epsilon and for a profile whose
+        scale is not finite and > 0 on all its points.
 
     Returns
     -------
@@ -559,6 +581,9 @@ def find_burrs(distance, x, n_valid, inliers, eps, *, feet=None, min_points=MIN_
         eps_in = np.full(n, check_eps(eps))
     else:
         eps_in = np.ascontiguousarray(np.broadcast_to(np.asarray(eps, dtype=np.float64), (n,)))
+    d_in = d
+    if local_scale is not None:
+        d = _relative_distances(d, nv, np.asarray(local_scale, dtype=np.float64), eps_in)
     flags = np.zeros((n, m), dtype=np.uint8)
     if inliers is not None:
         inl = np.asarray(inliers)
@@ -576,6 +601,10 @@ def find_burrs(distance, x, n_valid, inliers, eps, *, feet=None, min_points=MIN_
             break
         cap = total
     ci, cf = out.chain_i[:total], out.chain_f[:total]
+    if d is not d_in:
+        d = d_in
+        for r in range(total):          # (the few chains: heights on the real distances)
+            cf[r, K.F_HEIGHT] = d[ci[r, K.C_PROFILE], ci[r, K.C_FIRST]: ci[r, K.C_LAST] + 1].max()
     table = SegmentTable(profile=ci[:, K.C_PROFILE], first=ci[:, K.C_FIRST],
                          last=ci[:, K.C_LAST], n_points=ci[:, K.C_COUNT],
                          x_start=cf[:, K.F_XSTART], x_end=cf[:, K.F_XEND],
@@ -600,6 +629,141 @@ def find_burrs(distance, x, n_valid, inliers, eps, *, feet=None, min_points=MIN_
                       n_burrs=stats[:, K.S_BURRS], n_exceed=stats[:, K.S_EXCEED],
                       n_spikes=stats[:, K.S_SPIKES], segments=table, n_valid=nv, p0=p0,
                       pvalue=pvalue, present=present, alpha=float(alpha))
+
+
+def second_levels(found, distance, share=None, sigmas=LEVEL_SIGMAS, spread=LEVEL_SPREAD):
+    """Profiles whose burr points are a second level, not burrs (issue 13 req. 5).
+
+    Epsilon is set on the fit's inliers (the fitted face), so a step or a plate on a base does
+    not widen it; instead the other level's points all stand above epsilon, a "burr" over a
+    large share of the profile at one consistent height: burr segments at least half of whose
+    points lie within ``spread`` of the burr points' median height, beyond ``sigmas`` noise,
+    holding at least ``share`` of the valid points. Such a profile has no single model:
+    the caller reports it as "model does not fit" (the engine) instead of thousands of burr
+    points.
+
+    Parameters
+    ----------
+    found : BurrArrays
+        The burr stage of the batch (:func:`find_burrs`).
+    distance : (N, M) float
+        The packed oriented distances it was run on.
+    share, sigmas, spread : float, optional
+        :data:`LEVEL_SHARE`, :data:`LEVEL_SIGMAS`, :data:`LEVEL_SPREAD`.
+
+    Returns
+    -------
+    dict of int -> str
+        Profile -> the reason (``"model does not fit: a second level above the fitted surface
+        (1200 of 3000 points at 2 mm)"``: the points at the level's height); profiles
+        without a second level are absent.
+
+    Examples
+    --------
+    >>> x = np.linspace(0.0, 30.0, 3000)
+    >>> d = np.random.default_rng(0).normal(0.0, 0.005, x.size)
+    >>> d[:1200] += 2.0                      # 40 % of the points on a level 2 mm up
+    >>> found = find_burrs(d[None], x[None], np.array([x.size]), d[None] < 1.0, "auto")
+    >>> second_levels(found, d[None])[0]
+    'model does not fit: a second level above the fitted surface (1200 of 3000 points at 2 mm)'
+    """
+    share = LEVEL_SHARE if share is None else share
+    d = np.asarray(distance, dtype=np.float64)
+    n_burr = np.zeros(len(found.n_valid), dtype=np.int64)
+    cand = np.flatnonzero(found.n_burrs > 0)
+    out = {}
+    for i in cand.tolist():
+        nv = int(found.n_valid[i])
+        mask = found.burr(i)
+        n_burr[i] = int(mask.sum())
+        if nv == 0 or n_burr[i] < share * nv:
+            continue
+        h = d[i, :nv][mask]
+        med = float(np.median(h))
+        if med <= sigmas * max(float(found.sigma[i]), SENSOR_PRECISION):
+            continue
+        # the level's points: those at its height in segments that are mostly at it (a
+        # plateau; clutter spread in height also has a few points at any one height)
+        at = np.abs(d[i, :nv] - med) <= spread * med
+        t = found.segments
+        n_level = 0
+        for c in range(t.rows_of(i).start, t.rows_of(i).stop):
+            a, b = int(t.first[c]), int(t.last[c]) + 1
+            k = int(np.count_nonzero(at[a:b] & mask[a:b]))
+            n_level += k if 2 * k >= int(np.count_nonzero(mask[a:b])) else 0
+        if n_level < share * nv:
+            continue
+        out[i] = (f"model does not fit: a second level above the fitted surface "
+                  f"({n_level} of {nv} points at {med:.3g} mm)")
+    return out
+
+
+def edge_flags(table, rows, dropout, counts, edge_profile):
+    """Which burr segments lie at the scan's edge (issue 13 req. 6): on an edge profile (the
+    scan's first or last ones), at a profile's first or last rows, or next to a dropout (within
+    ``MAX_GAP + 1`` rows of either end). A ragged
+    edge or a shadow's rim reads as a tall burr there, so such a burr is flagged, not trusted.
+
+    Parameters
+    ----------
+    table : SegmentTable
+    rows : (N, M) int
+        The input row of each packed valid point (``Batch.rows``).
+    dropout : (N, M) bool
+        Rows of a profile without a measurement (rows outside a plan region are not dropouts).
+    counts : (N,) int
+        Rows per profile.
+    edge_profile : (N,) bool
+        The profile is at the scan's start or end.
+
+    Returns
+    -------
+    (C,) bool
+
+    Examples
+    --------
+    >>> t = SegmentTable(profile=np.array([0, 0]), first=np.array([2, 6]), last=np.array([3, 7]),
+    ...                  n_points=np.array([2, 2]), x_start=np.zeros(2), x_end=np.zeros(2),
+    ...                  height=np.zeros(2), area=np.zeros(2))
+    >>> rows = np.arange(10)[None]
+    >>> gap = np.zeros((1, 10), bool); gap[0, 5] = True      # row 5 a dropout before point 6
+    >>> edge_flags(t, rows, gap, np.array([10]), np.array([False])).tolist()
+    [True, True]
+    >>> t2 = SegmentTable(profile=np.array([0]), first=np.array([4]), last=np.array([5]),
+    ...                   n_points=np.array([2]), x_start=np.zeros(1), x_end=np.zeros(1),
+    ...                   height=np.zeros(1), area=np.zeros(1))
+    >>> rows = np.arange(20)[None]; gap = np.zeros((1, 20), bool); gap[0, 12] = True
+    >>> edge_flags(t2, rows, gap, np.array([20]), np.array([False])).tolist()
+    [False]
+    """
+    out = np.zeros(len(table), dtype=bool)
+    # "next to": within the chain's own reach (a burr's foot below epsilon, up to max_gap points,
+    # may stand between its last exceedance and the gap)
+    reach = MAX_GAP + 1
+    for c in range(len(table)):
+        i = int(table.profile[c])
+        ra, rb = int(rows[i, table.first[c]]), int(rows[i, table.last[c]])
+        n = int(counts[i])
+        out[c] = bool(edge_profile[i]) or ra < reach or rb > n - 1 - reach or \
+            bool(dropout[i, ra - reach: ra].any()) or bool(dropout[i, rb + 1: rb + 1 + reach].any())
+    return out
+
+
+def _relative_distances(d, nv, scale, eps_in):
+    """``d / scale`` on the valid points of the profiles with an automatic epsilon and a usable
+    scale (the rest as it is).
+
+    Only the shape of the scale is used: its level stays the MAD of the fit's inliers. The
+    second differences' scale reads correlated noise low (the world generator's AR(1) range
+    noise: the median epsilon fell from 2.75 to 2.29 true sigmas), so as the level it added
+    false burrs (world line, clean profiles with a false segment 0/10 -> 4/10); as the shape
+    along the profile it carries a shiny band's 3-5x.
+    """
+    cols = np.arange(d.shape[1])[None, :] < nv[:, None]
+    with np.errstate(invalid="ignore"):
+        usable = ~np.any(cols & ~(np.isfinite(scale) & (scale > 0)), axis=1)
+    sel = cols & (usable & np.isnan(eps_in))[:, None]
+    return np.divide(d, scale, out=d.copy(), where=sel)
 
 
 def segment_areas(table, distance, feet, rows=None):

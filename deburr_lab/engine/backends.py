@@ -53,11 +53,15 @@ class FitState:
     iterations : (N,) int
     flags : (N, M) uint8
         Bit 0: the point is an inlier of the fit (packed valid points).
+    fallback : list of (str or None)
+        The model that stands in where the family's own fit found none (a corner without a
+        second face: ``"line"``, ``"poly3"``, ``"nominal"``; :func:`~deburr_lab.fit.fit_corner`).
     """
 
     def __init__(self, n, m):
         self.ok = np.zeros(n, dtype=bool)
         self.reason = [None] * n
+        self.fallback = [None] * n
         self.iterations = np.zeros(n, dtype=np.int64)
         self.flags = np.zeros((n, m), dtype=np.uint8)
 
@@ -74,6 +78,32 @@ class _Sections:
 
     def __getitem__(self, j):
         return self.batch.points_of(int(self.index[j]))
+
+
+def _hidden_arc_below(model, points, sensor, sign, d):
+    """A closed curve's points whose foot lies on the arc the sensor cannot see (the outward
+    normal there, times ``sign``, points away from it) get ``-|d|``: they are below the
+    workpiece surface - a ghost under a flat face past a sliver ellipse's ends, clutter under
+    the section - never a burr (issue 13 req. 4: 737 and 1654 such burr points on 10 flat
+    world profiles fitted by an ellipse and a superellipse)."""
+    feet = np.asarray(model.project(points), dtype=float)
+    normals = np.asarray(model.normal(points), dtype=float)
+    facing = sign * np.einsum("ij,ij->i", normals, np.asarray(sensor, dtype=float) - feet)
+    hidden = facing < 0
+    d[hidden] = -np.abs(d[hidden])
+
+
+def _degenerate(model, points):
+    """Whether ``model`` declares itself unfit for ``points`` (``CurveModel.degeneracy``)."""
+    check = getattr(model, "degeneracy", None)
+    return check is not None and check(points) is not None
+
+
+class _Consensus:
+    """The ``inliers`` and ``threshold`` of a fit (what :meth:`ProtocolBackend._polish` reads)."""
+
+    def __init__(self, inliers, threshold):
+        self.inliers, self.threshold = np.asarray(inliers, dtype=bool), threshold
 
 
 class KernelBackend:
@@ -292,6 +322,9 @@ class ProtocolBackend:
         self.models = {}
         self.results = {}
         self.threshold = None
+        # (N,) bool or None (all): the profiles whose failed sequential fit may take the fit's
+        # fallback model (the engine turns it off where "auto" has candidates of its own)
+        self.fallback_ok = None
 
     def fit(self, batch, index, options, seeds, state, track=True):
         thr = options.threshold
@@ -322,19 +355,39 @@ class ProtocolBackend:
         else:
             res = fit_api.ransac(pts, self.name, threshold=thr, probability=p, rng=rng)
         model = getattr(res, "model", None)
-        if not res or model is None:
+        fallback = None
+        if (not res or model is None) and self._may_fall_back(i, res):
+            # no corner, but a stated stand-in (the single face, a polynomial): the profile
+            # keeps a model and the result says which (issue 13: 421 of 426 real profiles were
+            # dropped silently)
+            fallback, model = res.fallback, res.fallback_model
+        elif not res or model is None:
             reason = getattr(res, "reason", None) or "no model found"
             state.fail(i, f"{self.name} fit failed: {reason}")
             return False
-        model, inliers = self._polish(pts, model, res)
+        if fallback is None and self.cls.capabilities.sequential:
+            # fit_corner's own last step is this polish, jointly: each point to the nearer ray,
+            # both faces refitted by total least squares while the two-ray MSAC cost drops; a
+            # second one (Corner.from_estimate on the consensus set, twice) cost ~5 ms of the
+            # ~6 ms of a corner profile
+            inliers = np.asarray(res.inliers, dtype=bool)
+        else:
+            model, inliers = self._polish(pts, model, res if fallback is None else
+                                          _Consensus(res.fallback_inliers, res.threshold))
         self.models[i] = model
         self.results[i] = res
+        state.fallback[i] = fallback
         state.ok[i] = True
         state.reason[i] = None
         state.iterations[i] = int(getattr(res, "iterations", 0))
         state.flags[i, :] = 0
         state.flags[i, : inliers.shape[0]] = inliers
         return True
+
+    def _may_fall_back(self, i, res):
+        if getattr(res, "fallback_model", None) is None:
+            return False
+        return self.fallback_ok is None or bool(self.fallback_ok[i])
 
     def _polish(self, points, model, fit):
         """Least-squares refit on the consensus set, kept only when it lowers the MSAC cost.
@@ -361,7 +414,9 @@ class ProtocolBackend:
                 break
             candidate = type(model).from_estimate(
                 np.take(points, np.flatnonzero(inliers), axis=0))
-            if not candidate:
+            if not candidate or _degenerate(candidate, points):
+                # (a least-squares conic of a near-flat face slides to a sliver - axis ratio
+                # 160-3700 on 9 of 10 flat world profiles - that RANSAC had turned down)
                 break
             c, new_inliers = cost(candidate)
             if not c < best_cost:
@@ -383,7 +438,10 @@ class ProtocolBackend:
                 status[i] = K.SENSOR_ON_BOUNDARY
                 continue
             nv = int(batch.n_valid[i])
-            d[i, :nv] = s * np.asarray(model.residuals(batch.points_of(i)), dtype=float)
+            pts = batch.points_of(i)
+            d[i, :nv] = s * np.asarray(model.residuals(pts), dtype=float)
+            if self.cls.capabilities.closed:
+                _hidden_arc_below(model, pts, sensor[i], s, d[i, :nv])
             sign[i] = s
             status[i] = K.OK
         return sign, status

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from deburr_lab.burrs import BurrResult
+from deburr_lab.burrs import BurrResult, edge_flags
 from deburr_lab.engine import _kernels as K
 from deburr_lab.toolpath.cutter import cutter_path
 
@@ -19,7 +19,8 @@ __all__ = ['ScanResult', 'ProfileResult', 'ProfileFailure', 'JSON_KEYS', 'round_
 
 #: Keys of the per-profile JSON, in output order (the command line's contract).
 JSON_KEYS = ("model", "params", "r2", "eps_mm", "n_points", "n_valid", "iterations", "inlier",
-             "burr", "distance_mm", "burrs", "corner", "toolpath", "burr_present", "pvalue")
+             "burr", "distance_mm", "burrs", "corner", "toolpath", "burr_present", "pvalue",
+             "fallback")
 
 # Output rounding: coordinates and distances to 1 nm (6 decimals of mm) - far below any sensor's
 # noise, and it makes the JSON byte-stable across platforms; parameters keep 12 significant digits
@@ -77,15 +78,20 @@ class ScanResult:
         Family -> the profiles it fitted.
     selections : dict
         Profile -> the model selection of ``model="auto"``.
+    fallback : tuple of (str or None)
+        Where the family's own fit found no model but a stand-in was fitted (``model`` stays
+        the family; a ``"corner"`` without a second face: ``"line"`` or ``"poly3"``, see
+        :func:`deburr_lab.fit.fit_corner`), its name; None elsewhere.
     """
 
     def __init__(self, batch, requested, options, model, reason, ok, iterations, found, sign,
-                 sensor, packed_distance, backends, members, selections):
+                 sensor, packed_distance, backends, members, selections, fallback=None):
         self.batch, self.requested, self.options = batch, requested, options
         self.model, self.reason, self.ok, self.iterations = model, reason, ok, iterations
         self.found, self.sign, self.sensor = found, sign, sensor
         self.packed_distance, self.backends, self.members = packed_distance, backends, members
         self.selections = selections
+        self.fallback = (None,) * len(batch) if fallback is None else tuple(fallback)
         self._cache = {}
 
     @property
@@ -172,6 +178,32 @@ class ScanResult:
         """The model's vertex ``(x, z)`` (a corner) or None."""
         return self.backends[self.model[i]].vertex(i, self.batch)
 
+    @property
+    def at_scan_edge(self):
+        """(C,) bool per burr segment (rows of ``found.segments``): it lies at the scan's edge
+        (:func:`deburr_lab.burrs.edge_flags`: on a ragged edge profile, at a profile's first or
+        last row, or next to a dropout). The ragged edge profiles of a scan are the leading
+        and trailing ones with fewer than half the median valid points (the laser line entering
+        and leaving the part); a batch of one profile has none."""
+        flags = self._cache.get("at_scan_edge")
+        if flags is None:
+            b = self.batch
+            n, m = len(b), b.width
+            inside = np.arange(m)[None, :] < b.counts[:, None]
+            if b.region is not None:
+                inside &= b.region
+            flags = self._cache["at_scan_edge"] = edge_flags(
+                self.found.segments, b.rows, inside & ~b.valid, b.counts,
+                ragged_edges(b.n_valid) if n > 1 else np.zeros(n, dtype=bool))
+        return flags
+
+    def segments_json(self, i):
+        """Profile ``i``'s burr entries of the JSON: ``x_start, x_end, height_mm, area_mm2``
+        (rounded to 1 nm) and ``at_scan_edge``."""
+        edge = self.at_scan_edge[self.found.segments.rows_of(i)]
+        return [{**{k: round_mm(v) for k, v in s.to_dict().items()}, "at_scan_edge": bool(e)}
+                for s, e in zip(self.segments_of(i), edge.tolist())]
+
     def segments_of(self, i):
         """The :class:`~deburr_lab.burrs.BurrSegment` tuple of profile ``i`` (rows of its own)."""
         return self.found.segment_list(i, self.batch.local_rows(i))
@@ -231,8 +263,11 @@ class ScanResult:
     def arrays(self):
         """The ``scan --npz`` arrays: ``profile``, ``inlier``, ``burr``, ``distance_mm`` (N, M;
         rounded to 1 nm), per profile ``model``, ``r2``, ``eps_mm``, ``iterations``,
-        ``burr_present``, ``pvalue``, ``n_burrs`` and ``reason`` ("" where fitted, else why
-        the profile has no model)."""
+        ``burr_present``, ``pvalue``, ``n_burrs``, ``reason`` ("" where fitted, else why
+        the profile has no model), ``fallback`` ("" where the family's own fit stands, else
+        the stand-in that was fitted: :attr:`fallback`), and per burr segment (in profile
+        order, as in the JSON) ``segment_profile`` (its profile id) and
+        ``segment_at_scan_edge``."""
         ok = self.ok
         f = self.found
         n = len(self)
@@ -248,7 +283,42 @@ class ScanResult:
                 "model": model, "r2": r2, "eps_mm": eps,
                 "iterations": np.where(ok, self.iterations, 0).astype(np.int64),
                 "burr_present": f.present & ok, "pvalue": pvalue,
-                "n_burrs": np.where(ok, f.n_burrs, 0).astype(np.int64), "reason": reason}
+                "n_burrs": np.where(ok, f.n_burrs, 0).astype(np.int64), "reason": reason,
+                "segment_profile": np.asarray(self.batch.ids, dtype=np.int64)[
+                    f.segments.profile].astype(np.int64),
+                "segment_at_scan_edge": self.at_scan_edge.astype(bool),
+                "fallback": np.array(["" if v is None else v for v in self.fallback],
+                                     dtype="<U12")}
+
+
+def ragged_edges(n_valid, fraction=0.5, run=0.05):
+    """(N,) bool: the scan's ragged edges, where the laser line enters and leaves the part.
+
+    A profile is full when it has at least ``fraction`` of the median valid points (of the
+    profiles with any); the ragged edge is every profile before the first run of
+    ``max(5, run * N)`` full profiles, and after the last one; the first and last profile always.
+    StripGroove's groove floor: profiles 2-8 full, 9-27 empty, full from 28 on: 0-27 ragged
+    (its left face's tallest "burrs" are there).
+    """
+    nv = np.asarray(n_valid)
+    n = nv.size
+    out = np.zeros(n, dtype=bool)
+    if n == 0:
+        return out
+    pos = nv[nv > 0]
+    full = nv >= fraction * float(np.median(pos)) if pos.size else np.zeros(n, dtype=bool)
+    k = min(n, max(5, int(math.ceil(run * n))))
+    # runs[j]: profiles j .. j + k - 1 all full
+    runs = np.convolve(full.astype(np.int64), np.ones(k, dtype=np.int64), "valid") == k
+    if runs.any():
+        first = int(np.argmax(runs))
+        last = int(np.flatnonzero(runs)[-1]) + k
+        out[:first] = True
+        out[last:] = True
+    else:
+        out[:] = True
+    out[0] = out[-1] = True
+    return out
 
 
 def _scatter(result):
@@ -270,6 +340,9 @@ class ProfileResult:
     ----------
     model_name : str
         The family used (the selected one for ``model="auto"``).
+    fallback : str or None
+        The stand-in fitted where the family's own fit found no model (``model`` is then that
+        stand-in: a line or polynomial for a corner without a second face); None otherwise.
     model : CurveModel
         The fitted nominal boundary.
     fit : RansacResult or CornerResult
@@ -314,6 +387,7 @@ class ProfileResult:
     requested = property(lambda self: self._scan.requested_of(self._i))
     selection = property(lambda self: self._scan.selections.get(self._i))
     profile_id = property(lambda self: int(self._scan.batch.ids[self._i]))
+    fallback = property(lambda self: self._scan.fallback[self._i])
     source = property(lambda self: self._scan.batch.source)
 
     @property
@@ -351,11 +425,12 @@ class ProfileResult:
             "inlier": self.inlier.astype(int).tolist(),
             "burr": b.mask.astype(int).tolist(),
             "distance_mm": [round_mm(v) for v in b.distance],
-            "burrs": [{k: round_mm(v) for k, v in s.to_dict().items()} for s in b.segments],
+            "burrs": self._scan.segments_json(self._i),
             "corner": None if self.corner is None else [round_mm(v) for v in self.corner],
             "toolpath": self.toolpath.to_list(MM_DIGITS),
             "burr_present": bool(b.test.burr_present),
             "pvalue": round_sig(b.test.pvalue, PVALUE_DIGITS),
+            "fallback": self.fallback,
         }
 
     to_dict = to_json_dict
@@ -384,6 +459,6 @@ class ProfileFailure:
         return {"model": None, "params": {}, "r2": None, "eps_mm": None, "n_points": m,
                 "n_valid": int(self.n_valid), "iterations": 0, "inlier": [0] * m, "burr": [0] * m,
                 "distance_mm": [None] * m, "burrs": [], "corner": None, "toolpath": [],
-                "burr_present": False, "pvalue": None, "error": self.message}
+                "burr_present": False, "pvalue": None, "fallback": None, "error": self.message}
 
     to_dict = to_json_dict

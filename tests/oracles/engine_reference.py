@@ -9,9 +9,12 @@ compiled batch engine against them.
 """
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 
 from deburr_lab import fit as fit_api
+from deburr_lab.burrs import LEVEL_SHARE, LEVEL_SIGMAS, LEVEL_SPREAD, SENSOR_PRECISION
 from deburr_lab.engine.auto import AUTO_MIN_POINTS, select_family
 from deburr_lab.errors import DataError
 from deburr_lab.models import AUTO, get_model
@@ -37,7 +40,7 @@ def _polish(points, model, fit, rounds=2):
         if np.count_nonzero(inliers) < need:
             break
         cand = type(model).from_estimate(points[inliers])
-        if not cand:
+        if not cand or cand.degeneracy(points) is not None:
             break
         c, new = cost(cand)
         if not c < best:
@@ -46,7 +49,7 @@ def _polish(points, model, fit, rounds=2):
     return model, inliers
 
 
-def _fit(points, name, threshold, probability, rng, trackers):
+def _fit(points, name, threshold, probability, rng, trackers, fallback=True):
     cls = get_model(name)
     if cls.capabilities.sequential:
         fit = fit_api.fit_corner(points, threshold=threshold, probability=probability, rng=rng)
@@ -57,11 +60,41 @@ def _fit(points, name, threshold, probability, rng, trackers):
     else:
         fit = fit_api.ransac(points, name, threshold=threshold, probability=probability, rng=rng)
     model = getattr(fit, "model", None)
+    if (not fit or model is None) and fallback and getattr(fit, "fallback_model", None) is not None:
+        # a corner without a second face: its stated stand-in, polished on its own inliers
+        return (fit, *_polish(points, fit.fallback_model,
+                              SimpleNamespace(inliers=fit.fallback_inliers,
+                                              threshold=fit.threshold)))
     if not fit or model is None:
         raise DataError(None, f"{name} fit failed: {getattr(fit, 'reason', None) or 'no model found'}")
-    if cls.capabilities.kernel is not None:
+    if cls.capabilities.kernel is not None or cls.capabilities.sequential:
+        # (fit_corner polishes its two faces itself)
         return fit, model, np.asarray(fit.inliers, dtype=bool)
     return (fit, *_polish(points, model, fit))
+
+
+def _second_level(burrs, n_valid):
+    """The engine's "model does not fit" rule (issue 13 req. 5) on one profile's BurrResult:
+    burr segments mostly at the burr points' median height, beyond LEVEL_SIGMAS noise, holding at
+    least LEVEL_SHARE of the valid points; the reason or None."""
+    mask = burrs.mask
+    n_burr = int(mask.sum())
+    if n_burr == 0 or n_burr < LEVEL_SHARE * n_valid:
+        return None
+    med = float(np.median(burrs.distance[mask]))
+    if med <= LEVEL_SIGMAS * max(burrs.sigma, SENSOR_PRECISION):
+        return None
+    with np.errstate(invalid="ignore"):
+        at = np.abs(burrs.distance - med) <= LEVEL_SPREAD * med
+    n_level = 0
+    for s in burrs.segments:
+        seg = slice(s.start, s.stop + 1)
+        k = int(np.count_nonzero(at[seg] & mask[seg]))
+        n_level += k if 2 * k >= int(np.count_nonzero(mask[seg])) else 0
+    if n_level < LEVEL_SHARE * n_valid:
+        return None
+    return (f"model does not fit: a second level above the fitted surface "
+            f"({n_level} of {n_valid} points at {med:.3g} mm)")
 
 
 def reference_profile(x, z, valid, model, eps, sensor, threshold, probability, rng, trackers):
@@ -84,10 +117,16 @@ def reference_profile(x, z, valid, model, eps, sensor, threshold, probability, r
     need = max(int(get_model(name).min_samples) * 2, 5)
     if n_valid < need:
         raise DataError(None, f"only {n_valid} valid points: model {name!r} needs at least {need}")
-    fit, fitted, inl = _fit(points, name, threshold, probability, rng, trackers)
+    fit, fitted, inl = _fit(points, name, threshold, probability, rng, trackers,
+                            fallback=model != AUTO)
     inlier = np.zeros(n_points, dtype=bool)
     inlier[np.flatnonzero(valid)] = inl
-    burrs = detect_burrs_reference(x, z, valid, fitted, eps=eps, sensor=sensor, inliers=inl)
+    burrs = detect_burrs_reference(x, z, valid, fitted, eps=eps, sensor=sensor, inliers=inl,
+                                   local_scale=True,
+                                   hidden_arc=get_model(name).capabilities.kernel is None)
+    level = _second_level(burrs, n_valid)
+    if level is not None:
+        raise DataError(None, level)
     pts = points[inl] if inl.any() else points
     r2 = float(r_squared(np.asarray(fitted.residuals(pts), dtype=float), pts[:, 1]))
     return name, fit, fitted, inlier, burrs, r2
@@ -103,7 +142,8 @@ def reference_arrays(scan, model, *, eps="auto", sensor=None, threshold=None, pr
            "distance_mm": np.full((n, m), np.nan), "model": np.full(n, "", dtype="<U12"),
            "r2": np.full(n, np.nan), "eps_mm": np.full(n, np.nan),
            "iterations": np.zeros(n, dtype=np.int64), "burr_present": np.zeros(n, dtype=bool),
-           "pvalue": np.full(n, np.nan), "n_burrs": np.zeros(n, dtype=np.int64)}
+           "pvalue": np.full(n, np.nan), "n_burrs": np.zeros(n, dtype=np.int64),
+           "fallback": np.full(n, "", dtype="<U12")}
     reasons = []
     for i in range(n):
         p = scan.profile(i)
@@ -122,5 +162,6 @@ def reference_arrays(scan, model, *, eps="auto", sensor=None, threshold=None, pr
         out["iterations"][i] = int(getattr(fit, "iterations", 0))
         out["burr_present"][i] = burrs.test.burr_present
         out["n_burrs"][i] = len(burrs.segments)
+        out["fallback"][i] = "" if fit else (getattr(fit, "fallback", None) or "")
     out["profile"] = np.asarray(scan.ids, dtype=np.int64)
     return out, reasons
