@@ -8,9 +8,9 @@ from inspect_cases import case
 
 from deburr_lab.cli import main
 from deburr_lab.inspect import inspect
-from deburr_lab.inspect.toolpath import plan_toolpath
+from deburr_lab.inspect.toolpath import burr_spans, plan_toolpath
 from deburr_lab.paths import data_file
-from deburr_lab.robot.build import PathOptions
+from deburr_lab.robot.build import PathOptions, place_span
 from deburr_lab.robot.path import read_toolpath_csv
 from deburr_lab.robot.tool import Cutter
 
@@ -124,23 +124,25 @@ def test_bad_path_option_is_one_line_exit_2(small_scan, tmp_path, capsys):
 
 
 def test_flank_default_puts_the_axis_along_the_burr():
-    """The brief's flank (Fig. 7b): on a line burr the axis follows the burr's direction (it
-    leaves the section plane) and lies in the contact's tangent plane; centre r along n."""
+    """The brief's flank (Fig. 7b) on inspect's own burr spans: the axis follows the burr's
+    direction (it leaves the section plane), in the contact's tangent plane, TCP = p + r n -
+    flank_shift a; the path's cut rows use those axes."""
     sim = case(n_profiles=60, pose=IDENTITY)
     res = inspect(sim.points, sim.reference, init="identity", rng=0)
-    tp = plan_toolpath(res, Cutter(), PathOptions(max_tilt_rate=None), check=False)
-    path = tp.path
-    line = [s for s in tp.spans if s.kind == "line"]      # rolled ones too: about the direction
+    tool = Cutter()
+    line = [s for s in burr_spans(res, tool) if s.kind == "line"]
     assert line, "the beads are line burrs"
     for span in line:
-        rows = path.is_cut & (path.burr_id == span.burr_id)
-        np.testing.assert_allclose(np.sum(path.axis[rows] * path.normal[rows], axis=1), 0.0,
-                                   atol=1e-6)
-        # axis along the direction of travel of the cut (sign: the cutter's side)
-        d = np.gradient(path.position[rows], axis=0)
-        d /= np.linalg.norm(d, axis=1, keepdims=True)
-        along = np.abs(np.sum(d * path.axis[rows], axis=1))
-        assert np.median(along) > 0.99
+        axis, placed = place_span(span, tool, None)
+        t = span.direction - np.sum(span.direction * placed, axis=1, keepdims=True) * placed
+        t /= np.linalg.norm(t, axis=1, keepdims=True)
+        np.testing.assert_allclose(np.abs(np.sum(axis * t, axis=1)), 1.0, atol=1e-9)
+        np.testing.assert_allclose(np.sum(axis * placed, axis=1), 0.0, atol=1e-9)
+        tcp = tool.tcp(span.contact, placed, axis)
+        np.testing.assert_allclose(tcp, span.contact + 3.0 * placed - 3.0 * axis, atol=1e-9)
+    path = plan_toolpath(res, tool, PathOptions(max_tilt_rate=None), check=False).path
+    cut = path.is_cut & np.isin(path.burr_id, [s.burr_id for s in line])
+    np.testing.assert_allclose(np.sum(path.axis[cut] * path.normal[cut], axis=1), 0.0, atol=1e-6)
 
 
 def test_a_golden_scan_is_checked_against_the_solid_under_its_surface():

@@ -414,8 +414,9 @@ class ToolpathResult:
     seconds : dict
         CPU seconds per stage (not written to any file).
     skipped : list of int
-        Patch burrs (bow loops) left out because cutting them entered the part beyond
-        ``gouge_tol`` (the path was rebuilt and checked again without them).
+        Burrs left out because cutting them entered the part beyond ``gouge_tol``: bow loops
+        that gouged, and line burrs whose every contact was trimmed (the path was rebuilt and
+        checked again without them).
     """
 
     spans: list
@@ -538,9 +539,12 @@ def plan_toolpath(result, cutter=None, options=None, gouge_tol=GOUGE_TOL, check=
             # corner narrower than the tool) is left for a smaller tool, and listed; a line
             # burr loses the contacts where the cutter would gouge (the ends of an edge that
             # runs into the next feature) and keeps the rest
+            before = {sp.burr_id for sp in spans}
             skipped += skipped_now
             spans = [sp for sp in (trimmed if trimmed is not None else spans)
                      if sp.burr_id not in set(skipped)]
+            # a line burr trimmed away whole is left out too
+            skipped += sorted(before - {sp.burr_id for sp in spans} - set(skipped))
             if not spans:
                 return ToolpathResult([], None, None, None, None, solid, how, cutter, opts,
                                       float(gouge_tol), len(result.burrs), seconds,
@@ -745,7 +749,7 @@ def report_section(tp, names=()):
             ("path length", f"{s['path_mm']:.1f} mm"),
             ("burrs with a cut", f"{s['burrs_cut']} of {s['n_burrs']}"
              + (f" (none for {s['burrs_without_cut']})" if s["burrs_without_cut"] else "")),
-            ("patch burrs left out (their bow loop would gouge the part)",
+            ("burrs left out (every cut of them would gouge the part)",
              f"{len(s['burrs_skipped_gouge'])}: {s['burrs_skipped_gouge']}"
              if s["burrs_skipped_gouge"] else "none"),
             ("placement, cutter radius", f"{s['placement']}, {s['tool_radius_mm']:g} mm"),
