@@ -271,8 +271,8 @@ def track(sections, model, *, threshold=None, counts=None, probability=0.99, max
     >>> secs = np.stack([np.column_stack((x, 0.01 * k + gen.normal(0, s, x.size)))
     ...                  for k, s in enumerate([0.002, 0.002, 0.008, 0.008])])
     >>> res = track(secs, "line", rng=1)
-    >>> bool(res.success.all()), (res.thresholds[2:] > 2 * res.thresholds[:2]).all()
-    (True, np.True_)
+    >>> bool(res.success.all()), bool((res.thresholds[2:] > 2 * res.thresholds[:2]).all())
+    (True, True)
     """
     name = model_name(model)
     if name not in KERNEL_FAMILIES:
