@@ -16,7 +16,6 @@ Usage::
 """
 import argparse
 import json
-import logging
 import os
 import statistics
 import sys
@@ -75,13 +74,16 @@ def timed_batch(client, tasks, out):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scans", type=int, default=20)
-    parser.add_argument("--profiles", type=int, default=60, help="profiles per scan")
+    parser.add_argument("--profiles", type=int, default=300,
+                        help="profiles per scan (a few hundred: a real scan, and the issue's chunk)")
     parser.add_argument("--points", type=int, default=1600, help="points per profile")
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--json", default=None, help="write the numbers to this file")
     args = parser.parse_args(argv)
 
-    from distributed import Client, LocalCluster
+    from distributed import Client
+
+    from deburr_lab.batch.run import local_cluster
 
     work = Path(tempfile.mkdtemp(prefix="bench_batch_"))
     (work / "in").mkdir()
@@ -94,8 +96,7 @@ def main(argv=None):
     try:
         for n in (1, 2):
             t0 = time.perf_counter()
-            clusters[n] = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                       dashboard_address=":0", silence_logs=logging.ERROR)
+            clusters[n] = local_cluster(n)       # the batch's own cluster settings
             clients[n] = Client(clusters[n])
             clients[n].wait_for_workers(n)
             timed_batch(clients[n], warm[:n], work / f"warm{n}")

@@ -211,3 +211,20 @@ def test_local_cluster_gives_the_in_process_bytes(scans, tmp_path, capsys):
         b = json.loads((alone / f"part{k}" / MANIFEST).read_text())
         assert a["files"] == b["files"] and a["options_sha256"] == b["options_sha256"]
     assert np.all([r["status"] == "ok" for r in _rows(local)])
+
+
+def _worker_settings():
+    import dask
+
+    return (dask.config.get("distributed.worker.profile.enabled"),
+            dask.config.get("distributed.admin.system-monitor.gil.enabled"))
+
+
+def test_local_cluster_workers_run_without_profiler_and_gil_monitor():
+    # the settings reach the worker processes (through their nannies), not only this process
+    from distributed import Client
+
+    from deburr_lab.batch.run import local_cluster
+
+    with local_cluster(1) as cluster, Client(cluster) as client:
+        assert set(client.run(_worker_settings).values()) == {(False, False)}

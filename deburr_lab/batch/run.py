@@ -20,7 +20,8 @@ from deburr_lab.batch.tasks import failed_row, run_task, verified_row
 from deburr_lab.errors import DataError
 from deburr_lab.progress import progress_bar
 
-__all__ = ['run_tasks', 'BatchResult', 'INPROCESS', 'default_workers']
+__all__ = ['run_tasks', 'BatchResult', 'INPROCESS', 'default_workers', 'local_cluster',
+           'WORKER_CONFIG']
 
 #: ``scheduler`` value that runs every task in this process, one after another.
 INPROCESS = "inprocess"
@@ -37,6 +38,27 @@ class BatchResult:
     @property
     def failed(self):
         return [r for r in self.rows if r["status"] == "failed"]
+
+
+#: Dask settings of the local cluster's workers. The statistical profiler (a sample of every
+#: thread each 10 ms) and the GIL monitor (each 1 ms) feed the dashboard, which is not installed
+#: here; on 2 cores they took the 2-worker batch from 1.86x to 1.70x the throughput of one
+#: worker (benchmarks/bench_batch.py, 20 scans x 300 profiles, docs/batch.md).
+WORKER_CONFIG = {"distributed.worker.profile.enabled": False,
+                 "distributed.admin.system-monitor.gil.enabled": False}
+
+
+def local_cluster(n):
+    """A ``distributed.LocalCluster`` of ``n`` single-threaded worker processes with
+    :data:`WORKER_CONFIG` (the nannies hand the configuration to the worker processes)."""
+    import dask
+    from distributed import LocalCluster
+
+    with dask.config.set(WORKER_CONFIG):
+        # ':0': the status page on a free port (a fixed one warns when another cluster holds
+        # it; bokeh is not installed, so there is no dashboard behind it anyway)
+        return LocalCluster(n_workers=int(n), threads_per_worker=1, processes=True,
+                            dashboard_address=":0", silence_logs=logging.ERROR)
 
 
 def default_workers():
@@ -106,14 +128,11 @@ class _client:
         self.cluster = self.client = None
 
     def __enter__(self):
-        from distributed import Client, LocalCluster
+        from distributed import Client
 
         if self.scheduler is None:
             n = int(self.workers or default_workers())
-            # ':0': the status page on a free port (a fixed one warns when another cluster
-            # holds it; bokeh is not installed, so there is no dashboard behind it anyway)
-            self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                        dashboard_address=":0", silence_logs=logging.ERROR)
+            self.cluster = local_cluster(n)
             self.client = Client(self.cluster)
             return self.client, "local", n
         if self.workers is not None:
