@@ -47,6 +47,13 @@ def _nan_to_none(value):
     return value if math.isfinite(value) else None
 
 
+def _finite_or_none(values):
+    """``[_nan_to_none(v) for v in values]`` for an array, at list speed (the JSON's per-row
+    distances: a plan scan's 356,400 calls were a third of ``scan --plan --json``)."""
+    arr = np.asarray(values, dtype=np.float64)
+    return [v if f else None for v, f in zip(arr.tolist(), np.isfinite(arr).tolist())]
+
+
 def _failed_summary(region, lo, hi, n_points, n_valid, message):
     return {"name": region.name, "x_min": lo, "x_max": hi, "model": region.model, "params": {},
             "r2": None, "eps_mm": None, "iterations": 0, "n_points": int(n_points),
@@ -220,7 +227,7 @@ class PlanResult:
             "iterations": int(sum(s["iterations"] or 0 for s in fitted)),
             "inlier": self.inlier.astype(int).tolist(),
             "burr": self.burr.astype(int).tolist(),
-            "distance_mm": [_nan_to_none(d) for d in self.distance],
+            "distance_mm": _finite_or_none(self.distance),
             "burrs": self.burr_segments,
             "corner": corners[0] if corners else None,
             "toolpath": [row for s in fitted for row in s["toolpath"]],
