@@ -16,7 +16,9 @@ import sys
 from pathlib import Path
 
 from deburr_lab.batch import INPROCESS, ScanTask, expand_inputs, run_batch, write_scan_page
-from deburr_lab.cli import inspect, report, scan
+import deburr_lab.cli.inspect as inspect
+import deburr_lab.cli.report as report
+import deburr_lab.cli.scan as scan
 from deburr_lab.cli.options import (
     EXIT_SOME_FAILED,
     PROG,

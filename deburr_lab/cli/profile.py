@@ -1,7 +1,7 @@
 """``deburr-lab profile IN.csv (--model M | --plan PLAN) --json OUT.json``: one profile."""
 from __future__ import annotations
 
-from deburr_lab.cli import summaries
+import deburr_lab.cli.summaries as summaries
 from deburr_lab.cli.options import (
     add_fit_options,
     add_quiet_option,

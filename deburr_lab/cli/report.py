@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import shlex
 
-from deburr_lab.cli import summaries
+import deburr_lab.cli.summaries as summaries
 from deburr_lab.cli.options import (
     add_quiet_option,
     add_read_options,

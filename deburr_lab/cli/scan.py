@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import sys
 
-from deburr_lab.cli import summaries
+import deburr_lab.cli.summaries as summaries
 from deburr_lab.cli.options import (
     EXIT_SOME_FAILED,
     PROG,

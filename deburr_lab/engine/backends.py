@@ -27,7 +27,7 @@ import numpy as np
 
 from deburr_lab import fit as fit_api
 from deburr_lab.burrs import orientation
-from deburr_lab.engine import _kernels as K
+import deburr_lab.engine._kernels as K
 from deburr_lab.errors import DataError
 from deburr_lab.fit.consensus import min_inlier_count
 from deburr_lab.models.base import KERNEL_POLY

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from deburr_lab.engine import _kernels as K
+import deburr_lab.engine._kernels as K
 from deburr_lab.errors import DataError
 
 __all__ = ["Batch"]

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from deburr_lab.burrs import BurrResult, edge_flags
-from deburr_lab.engine import _kernels as K
+import deburr_lab.engine._kernels as K
 from deburr_lab.toolpath.cutter import cutter_path
 
 __all__ = ['ScanResult', 'ProfileResult', 'ProfileFailure', 'JSON_KEYS', 'round_mm', 'round_sig']

@@ -16,7 +16,7 @@ from collections import Counter
 
 import numpy as np
 
-from deburr_lab.engine import _json_kernels as K
+import deburr_lab.engine._json_kernels as K
 from deburr_lab.engine.results import MM_DIGITS, PARAM_DIGITS, PVALUE_DIGITS, round_mm, round_sig
 from deburr_lab.progress import progress_bar
 

@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from deburr_lab.burrs import find_burrs, second_levels, segment_areas
-from deburr_lab.engine import _kernels as K
+import deburr_lab.engine._kernels as K
 from deburr_lab.engine.auto import AUTO_MIN_POINTS, AUTO_PREFILTER, select_family
 from deburr_lab.engine.backends import FitState, backend_for, min_points_for
 from deburr_lab.engine.options import Options, check_model_name

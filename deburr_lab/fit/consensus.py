@@ -24,7 +24,7 @@ import numpy as np
 
 from deburr_lab import models
 from deburr_lab.errors import DataError
-from deburr_lab.fit import _ransac_kernels as K
+import deburr_lab.fit._ransac_kernels as K
 from deburr_lab.fit.kernel import KERNEL_FAMILIES, NO_INIT, build_model, kernel_vector
 from deburr_lab.fit.threshold import (
     FIRST_ROUND_TRIALS,

@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-from deburr_lab.fit import _noise_kernels as NK
+import deburr_lab.fit._noise_kernels as NK
 
 __all__ = ['estimate_threshold', 'noise_from_differences', 'band_sigma', 'threshold_from_fit',
            'local_noise_scale', 'local_noise_scales', 'THRESHOLD_FLOOR', 'THRESHOLD_SIGMAS',

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from deburr_lab.errors import DataError
-from deburr_lab.fit import _ransac_kernels as K
+import deburr_lab.fit._ransac_kernels as K
 from deburr_lab.fit.consensus import (
     LO_STEPS,
     RansacResult,

@@ -9,7 +9,7 @@ import numpy as np
 
 from deburr_lab.errors import DataError
 from deburr_lab.models.base import Capabilities
-from deburr_lab.toolpath import _geometry_kernels as GK
+import deburr_lab.toolpath._geometry_kernels as GK
 
 
 def unit(v):
