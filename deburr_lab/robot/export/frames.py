@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 import re
 import warnings
+from pathlib import Path
 
 import numpy as np
 
@@ -199,3 +200,37 @@ def program_name(stem, max_len=24, upper=False):
         name = "p_" + name
     name = name[:max_len]
     return name.upper() if upper else name
+
+
+def read_with_parts(file, parse, part_ext, what):
+    """A written main program and the parts it calls, parsed and joined in call order (the
+    round-trip reader of KRL, RAPID and URScript).
+
+    Parameters
+    ----------
+    file : path
+    parse : callable
+        ``parse(text, source) -> (position (N, 3), rotation (N, 3, 3), speed (N,), tool or None,
+        calls [(row, name)])``: the format's own parser.
+    part_ext : str
+        Suffix of a part file beside the main one.
+    what : str
+        The format's word for a called part, for the error ("subprogram", "procedure", ...).
+
+    Returns
+    -------
+    dict
+        ``position``, ``rotation``, ``speed`` of every move, ``tool`` (4, 4; identity if none).
+    """
+    file = Path(file)
+    pos, rot, speed, tool, calls = parse(file.read_text(), file)
+    pieces = [(pos, rot, speed)]
+    for _, name in calls:
+        part = file.with_name(name + part_ext)
+        if not part.is_file():
+            raise DataError(file, f"called {what} {name} not found beside it ({part.name})")
+        pieces.append(parse(part.read_text(), part)[:3])
+    return {"position": np.vstack([p[0] for p in pieces]),
+            "rotation": np.concatenate([p[1] for p in pieces]),
+            "speed": np.concatenate([p[2] for p in pieces]),
+            "tool": np.eye(4) if tool is None else tool}

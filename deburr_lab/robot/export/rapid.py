@@ -28,12 +28,10 @@ MoveL [[100.0000,0.0000,50.0000],[1.00000000,0.00000000,0.00000000,0.00000000],[
 from __future__ import annotations
 
 import re
-from pathlib import Path
 
 import numpy as np
 
-from deburr_lab.errors import DataError
-from deburr_lab.robot.export.frames import matrix_from_wxyz, program_name, quaternion_wxyz
+from deburr_lab.robot.export.frames import matrix_from_wxyz, program_name, quaternion_wxyz, read_with_parts
 
 __all__ = ["EXT", "PART_EXT", "DEFAULT_MAX_LINES", "program_id", "part_id", "header", "footer",
            "move", "call", "read_program", "parse"]
@@ -127,15 +125,4 @@ def parse(text, source=None):
 
 def read_program(file):
     """Parse a written module and the part modules it calls (``<name>.mod`` beside it)."""
-    file = Path(file)
-    pos, rot, speed, tool, calls = parse(file.read_text(), file)
-    pieces = [(pos, rot, speed)]
-    for _, name in calls:
-        part = file.with_name(name + PART_EXT)
-        if not part.is_file():
-            raise DataError(file, f"called procedure {name} not found beside it ({part.name})")
-        pieces.append(parse(part.read_text(), part)[:3])
-    return {"position": np.vstack([p[0] for p in pieces]),
-            "rotation": np.concatenate([p[1] for p in pieces]),
-            "speed": np.concatenate([p[2] for p in pieces]),
-            "tool": np.eye(4) if tool is None else tool}
+    return read_with_parts(file, parse, PART_EXT, "procedure")

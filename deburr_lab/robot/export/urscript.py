@@ -28,12 +28,10 @@ Examples
 from __future__ import annotations
 
 import re
-from pathlib import Path
 
 import numpy as np
 
-from deburr_lab.errors import DataError
-from deburr_lab.robot.export.frames import matrix_from_rotvec, program_name, rotvec
+from deburr_lab.robot.export.frames import matrix_from_rotvec, program_name, read_with_parts, rotvec
 
 __all__ = ["EXT", "PART_EXT", "DEFAULT_MAX_LINES", "program_id", "part_id", "header", "footer",
            "move", "call", "read_program", "parse"]
@@ -124,15 +122,4 @@ def parse(text, source=None):
 
 def read_program(file):
     """Parse a written script and the part scripts it calls (``<name>.script`` beside it)."""
-    file = Path(file)
-    pos, rot, speed, tool, calls = parse(file.read_text(), file)
-    pieces = [(pos, rot, speed)]
-    for _, name in calls:
-        part = file.with_name(name + PART_EXT)
-        if not part.is_file():
-            raise DataError(file, f"called function {name} not found beside it ({part.name})")
-        pieces.append(parse(part.read_text(), part)[:3])
-    return {"position": np.vstack([p[0] for p in pieces]),
-            "rotation": np.concatenate([p[1] for p in pieces]),
-            "speed": np.concatenate([p[2] for p in pieces]),
-            "tool": np.eye(4) if tool is None else tool}
+    return read_with_parts(file, parse, PART_EXT, "function")
