@@ -133,3 +133,13 @@ def spawn_draws(run, keys, out):
         for q in range(nk):
             ent[nr + q] = keys[j, q]
         _draws(_pool(ent, nr + nk), out[j])
+
+
+@njit(**_JIT)
+def pcg64_draws(w0, w1, n_words, out):
+    """``out[:] = default_rng(seed).bit_generator.random_raw(len(out))`` for ``0 <= seed <
+    2**64`` given as its 32-bit words ``w0`` (low), ``w1`` and their count (1 or 2)."""
+    ent = np.zeros(2, np.uint64)
+    ent[0] = w0
+    ent[1] = w1
+    _draws(_pool(ent, n_words), out)

@@ -22,9 +22,22 @@ import numpy as np
 
 from deburr_lab import _seed_kernels as K
 
-__all__ = ["Seeds", "profile_seeds"]
+__all__ = ["Seeds", "profile_seeds", "raw_draws"]
 
 _U32 = 0xFFFFFFFF
+
+
+def raw_draws(seed, n):
+    """``np.random.default_rng(seed).bit_generator.random_raw(n)`` for an int ``0 <= seed <
+    2**64``, without building the Generator (~8 us, as much as a whole corner fit).
+
+    >>> bool((raw_draws(7, 3) == np.random.default_rng(7).bit_generator.random_raw(3)).all())
+    True
+    """
+    seed = int(seed)
+    out = np.empty(int(n), np.uint64)
+    K.pcg64_draws(seed & 0xFFFFFFFF, seed >> 32, 1 if seed < 2**32 else 2, out)
+    return out
 
 
 def profile_seeds(rng, n):

@@ -339,13 +339,12 @@ def test_v_groove_and_list_input():
 
 
 def test_int_seeds_draw_what_default_rng_draws():
-    from deburr_lab.fit import _corner_kernels as CK
+    from deburr_lab.seeds import raw_draws
 
     seeds = [0, 1, 2, 12345, 2**31, 2**32 - 1, 2**32, 2**32 + 1, 2**40 + 5, 2**62 + 77, 2**64 - 1]
     seeds += [int(s) for s in np.random.default_rng(9).integers(0, 2**63, 200)]
     for seed in seeds:
-        out = np.empty(9, np.uint64)
-        CK.pcg64_draws(seed & 0xFFFFFFFF, seed >> 32, 1 if seed < 2**32 else 2, out)
+        out = raw_draws(seed, 9)
         assert np.array_equal(out, np.random.default_rng(seed).bit_generator.random_raw(9)), seed
     # Seeds beyond 64 bits, numpy integers and bools go through the Generator: same results.
     prof = _profile(3)

@@ -33,7 +33,7 @@ What each kernel computes, in the order :func:`fit_corner` calls them:
 The arithmetic is the oracle's (``tests/oracles/corner_reference.py``) operation by operation
 on the same rows; sums of squares (total least squares, covariance) run sequentially, the
 refinement's from one-pass moments about the vertex, instead of numpy's pairwise order after a
-centring pass (~1e-15 relative). An int ``rng``'s draws come from :func:`pcg64_draws`
+centring pass (~1e-15 relative). An int ``rng``'s draws come from :func:`deburr_lab.seeds.raw_draws`
 (numpy's SeedSequence and PCG64), bit for bit.
 """
 import math
@@ -574,104 +574,3 @@ def _covariance(X, Z, M1, M2, n, L, S):
     S[S_CXX] = v1 * g1x * g1x + v2 * g2x * g2x
     S[S_CXZ] = v1 * g1x * g1z + v2 * g2x * g2z
     S[S_CZZ] = v1 * g1z * g1z + v2 * g2z * g2z
-
-
-# ------------------------------------------------------------------------------ seeds
-# numpy's SeedSequence (pool of 4 uint32 words, hashmix / mix) and PCG64 (128-bit LCG, XSL-RR
-# output), so that an int ``rng`` gives the raw draws of ``default_rng(rng)`` without building
-# the Generator (~8 us, as much as the rest of a corner fit). Checked against numpy in the tests.
-_U32 = np.uint64(0xFFFFFFFF)
-_S16 = np.uint64(16)
-_S32 = np.uint64(32)
-_INIT_A = np.uint64(0x43B0D7E5)
-_MULT_A = np.uint64(0x931E8875)
-_INIT_B = np.uint64(0x8B51F9DD)
-_MULT_B = np.uint64(0x58F38DED)
-_MIX_L = np.uint64(0xCA01F9DD)
-_MIX_R = np.uint64(0x4973F715)
-_PCG_MULT_HI = np.uint64(2549297995355413924)
-_PCG_MULT_LO = np.uint64(4865540595714422341)
-
-
-@njit(**_JIT)
-def _hashmix(value, hc):
-    value = value ^ hc[0]
-    hc[0] = (hc[0] * _MULT_A) & _U32
-    value = (value * hc[0]) & _U32
-    return value ^ (value >> _S16)
-
-
-@njit(**_JIT)
-def _mix(x, y):
-    r = (_MIX_L * x - _MIX_R * y) & _U32
-    return r ^ (r >> _S16)
-
-
-@njit(**_JIT)
-def _mul64(a, b):
-    """Full 128-bit product of two uint64: ``(hi, lo)``."""
-    a0 = a & _U32
-    a1 = a >> _S32
-    b0 = b & _U32
-    b1 = b >> _S32
-    p00 = a0 * b0
-    p01 = a0 * b1
-    p10 = a1 * b0
-    p11 = a1 * b1
-    mid = (p00 >> _S32) + (p01 & _U32) + (p10 & _U32)
-    lo = (p00 & _U32) | ((mid & _U32) << _S32)
-    hi = p11 + (p01 >> _S32) + (p10 >> _S32) + (mid >> _S32)
-    return hi, lo
-
-
-@njit(**_JIT)
-def _pcg_step(s_hi, s_lo, i_hi, i_lo):
-    """``state * MULT + inc`` mod 2**128."""
-    hi, lo = _mul64(s_lo, _PCG_MULT_LO)
-    hi = hi + s_lo * _PCG_MULT_HI + s_hi * _PCG_MULT_LO
-    lo2 = lo + i_lo
-    carry = np.uint64(1) if lo2 < lo else np.uint64(0)
-    return hi + i_hi + carry, lo2
-
-
-@njit(**_JIT)
-def pcg64_draws(w0, w1, n_words, out):
-    """``out[:] = default_rng(seed).bit_generator.random_raw(len(out))`` for ``0 <= seed <
-    2**64`` given as its 32-bit words ``w0`` (low), ``w1`` and their count (1 or 2)."""
-    ent = np.zeros(4, np.uint64)
-    ent[0] = w0
-    ent[1] = w1
-    hc = np.empty(1, np.uint64)
-    hc[0] = _INIT_A
-    pool = np.empty(4, np.uint64)
-    for i in range(4):
-        pool[i] = _hashmix(ent[i] if i < n_words else np.uint64(0), hc)
-    for s in range(4):
-        for d in range(4):
-            if s != d:
-                pool[d] = _mix(pool[d], _hashmix(pool[s], hc))
-    hb = _INIT_B
-    st = np.empty(8, np.uint64)
-    for i in range(8):
-        v = pool[i % 4] ^ hb
-        hb = (hb * _MULT_B) & _U32
-        v = (v * hb) & _U32
-        st[i] = v ^ (v >> _S16)
-    v0 = st[0] | (st[1] << _S32)
-    v1 = st[2] | (st[3] << _S32)
-    v2 = st[4] | (st[5] << _S32)
-    v3 = st[6] | (st[7] << _S32)
-    # pcg64_set_seed: state (v0, v1), increment ((v2, v3) << 1) | 1; srandom: step, add, step.
-    i_hi = (v2 << np.uint64(1)) | (v3 >> np.uint64(63))
-    i_lo = (v3 << np.uint64(1)) | np.uint64(1)
-    s_hi, s_lo = _pcg_step(np.uint64(0), np.uint64(0), i_hi, i_lo)
-    lo = s_lo + v1
-    carry = np.uint64(1) if lo < s_lo else np.uint64(0)
-    s_hi = s_hi + v0 + carry
-    s_lo = lo
-    s_hi, s_lo = _pcg_step(s_hi, s_lo, i_hi, i_lo)
-    for k in range(out.shape[0]):
-        s_hi, s_lo = _pcg_step(s_hi, s_lo, i_hi, i_lo)
-        x = s_hi ^ s_lo
-        r = s_hi >> np.uint64(58)
-        out[k] = (x >> r) | (x << ((np.uint64(64) - r) & np.uint64(63)))

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from deburr_lab.errors import DataError
-from deburr_lab.fit import _corner_kernels as CK
+import deburr_lab.fit._corner_kernels as CK
 from deburr_lab.fit.consensus import (
     RansacResult,
     check_points,
@@ -36,6 +36,7 @@ from deburr_lab.fit.consensus import (
 from deburr_lab.models.base import PARALLEL_TOL
 from deburr_lab.models.corner import Corner
 from deburr_lab.models.line import Line
+from deburr_lab.seeds import raw_draws
 
 __all__ = ["fit_corner", "CornerResult", "CORNER_MAX_X_OVERLAP", "CORNER_MIN_SIN",
            "CORNER_TOP_FRACTION", "CORNER_TOP_COVER", "CORNER_RAY_FRACTION",
@@ -400,9 +401,7 @@ def fit_corner(points, *, threshold=None, probability=0.99, max_trials=10_000, r
         # face A and its refit, a second face and a top test per candidate, the fallback
         # polynomial), without building the Generator.
         seed = int(rng)
-        raw = np.empty(4 + 2 * max(n_cand, 0), np.uint64)
-        CK.pcg64_draws(seed & 0xFFFFFFFF, seed >> 32, 1 if seed < 2**32 else 2, raw)
-        draw = iter(raw.tolist()).__next__
+        draw = iter(raw_draws(seed, 4 + 2 * max(n_cand, 0)).tolist()).__next__
     else:
         gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
     min_face = max(10, n // 100) if min_face is None else int(min_face)
