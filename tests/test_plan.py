@@ -291,6 +291,25 @@ def test_tracked_scan_finds_the_same_burrs(rng):
         assert params["right.rho"] == pytest.approx(5.0, abs=0.01)
 
 
+def test_scan_json_bytes_are_json_dumps_of_the_dict(rng):
+    # the compiled per-row writers against json.dumps of the dictionaries: a region with too
+    # few points (error, NaN distances), dropouts (null), burrs with tool paths
+    scan = _groove_scan(rng, 5)
+    z = scan.z.copy()
+    z[2, :150] = np.nan                               # profile 2: the left region has no points
+    scan = type(scan)(x=scan.x, z=z, valid=np.isfinite(z), y=scan.y, ids=scan.ids + 40,
+                      counts=scan.counts, source=None, meta={})
+    regions = list(_plan().regions)
+    regions[0] = P.Region("left", -10.0, -3.5, model="line", threshold=0.05, eps=0.1,
+                          sensor=(0.0, 50.0), min_points=20)
+    res = P.fit_scan_with_plan(scan, _plan(regions=tuple(regions)), rng=5, progress=False)
+    doc = res.to_json_dict()
+    assert doc["profiles"][2]["regions"][0]["error"] is not None
+    assert None in doc["profiles"][2]["distance_mm"] and doc["profiles"][1]["toolpath"]
+    want = (json.dumps(doc, allow_nan=False, separators=(",", ":")) + "\n").encode("ascii")
+    assert res.to_json_bytes() == want
+
+
 @pytest.mark.slow
 def test_thousand_profiles_three_regions(rng):
     # The time it takes is reported in the README (benchmarks), not asserted here.

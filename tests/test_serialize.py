@@ -8,7 +8,7 @@ import pytest
 from deburr_lab.cli.options import json_bytes
 from deburr_lab.engine import run_scan
 from deburr_lab.engine.serialize import (
-    _mm_list,
+    mm_list_bytes,
     failure_summary,
     round_mm_array,
     scan_json_bytes,
@@ -31,7 +31,7 @@ EDGES = np.array([0.0, -0.0, 1e-7, -1e-7, 4.9e-7, 5e-7, -5e-7, 5.000001e-7, 1.5e
 
 
 def test_edge_values_format_as_python():
-    assert _mm_list(EDGES) == _python(EDGES)
+    assert mm_list_bytes(EDGES) == _python(EDGES)
 
 
 @pytest.mark.parametrize("scale", [1e-6, 1e-4, 1e-2, 1.0, 1e3, 1e9])
@@ -42,11 +42,11 @@ def test_random_values_format_as_python(scale):
     ties = (rng.integers(-10**7, 10**7, 2000) + 0.5) / 1e6
     values = np.concatenate([values, ties, np.nextafter(ties, np.inf),
                              np.nextafter(ties, -np.inf)])
-    assert _mm_list(values) == _python(values)
+    assert mm_list_bytes(values) == _python(values)
     rows = values[: 4 * (len(values) // 4)].reshape(-1, 4)
     want = json.dumps([[round(v, 6) for v in row] for row in rows.tolist()],
                       separators=(",", ":")).encode("ascii")
-    assert _mm_list(rows.ravel(), 4) == want
+    assert mm_list_bytes(rows.ravel(), 4) == want
 
 
 def test_round_mm_array_is_python_round():

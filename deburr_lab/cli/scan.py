@@ -16,7 +16,6 @@ from deburr_lab.cli.options import (
     add_quiet_option,
     add_read_options,
     fit_kwargs,
-    json_bytes,
     plan_of,
     read_kwargs,
     reporter,
@@ -57,7 +56,7 @@ def run(args):
         if not any(r.ok for p in result.profiles for r in p.regions):
             raise DataError(args.input, "no region of any profile could be fitted")
         if args.json_out:
-            write_atomic(args.json_out, json_bytes(result.to_json_dict()))
+            write_atomic(args.json_out, result.to_json_bytes())
         else:
             arrays = result.arrays()
             write_atomic(args.npz_out, lambda fh: write_npz_to(fh, arrays))

@@ -13,6 +13,7 @@ import numpy as np
 from deburr_lab.burrs import BurrResult, edge_flags
 import deburr_lab.engine._kernels as K
 from deburr_lab.toolpath.cutter import cutter_path
+from deburr_lab.toolpath.path import ToolPath
 
 __all__ = ['ScanResult', 'ProfileResult', 'ProfileFailure', 'JSON_KEYS', 'round_mm', 'round_sig']
 
@@ -197,10 +198,22 @@ class ScanResult:
                 ragged_edges(b.n_valid) if n > 1 else np.zeros(n, dtype=bool))
         return flags
 
+    def segment_rows(self, i):
+        """``slice`` of profile ``i``'s rows of ``found.segments`` (the table is in profile
+        order; ``SegmentTable.rows_of`` without a search per call)."""
+        offsets = self._cache.get("segment_offsets")
+        if offsets is None:
+            counts = np.bincount(self.found.segments.profile, minlength=len(self))
+            offsets = self._cache["segment_offsets"] = np.r_[0, np.cumsum(counts)].tolist()
+        return slice(offsets[i], offsets[i + 1])
+
     def segments_json(self, i):
         """Profile ``i``'s burr entries of the JSON: ``x_start, x_end, height_mm, area_mm2``
         (rounded to 1 nm) and ``at_scan_edge``."""
-        edge = self.at_scan_edge[self.found.segments.rows_of(i)]
+        sl = self.segment_rows(i)
+        if sl.start == sl.stop:
+            return []
+        edge = self.at_scan_edge[sl]
         return [{**{k: round_mm(v) for k, v in s.to_dict().items()}, "at_scan_edge": bool(e)}
                 for s, e in zip(self.segments_of(i), edge.tolist())]
 
@@ -240,7 +253,11 @@ class ScanResult:
         path = self._cache.get(key)
         if path is None:
             o = self.options
-            sl = self.found.segments.rows_of(i)
+            sl = self.segment_rows(i)
+            if sl.start == sl.stop and not o.whole:
+                # nothing to cut (cutter_path's own answer, without building the model)
+                path = self._cache[key] = ToolPath.empty(o.mode, o.tool_radius, o.step)
+                return path
             t = self.found.segments
             ranges = list(zip(t.x_start[sl].tolist(), t.x_end[sl].tolist()))
             path = cutter_path(self.model_of(i), sensor=self.sensor_of(i),

@@ -21,14 +21,19 @@ from deburr_lab.engine.results import MM_DIGITS, PARAM_DIGITS, PVALUE_DIGITS, ro
 from deburr_lab.progress import progress_bar
 
 __all__ = ["scan_json_bytes", "profile_json_bytes", "failure_summary", "fallback_summary",
-           "short_reason",
-           "round_mm_array"]
+           "short_reason", "round_mm_array", "mm_list_bytes", "flag_list_bytes", "dumps_bytes"]
 
 _DUMPS = dict(allow_nan=False, separators=(",", ":"))
 
 
 def _dumps(obj):
     return json.dumps(obj, **_DUMPS)
+
+
+def dumps_bytes(obj):
+    """``json.dumps(obj, allow_nan=False, separators=(",", ":"))`` as ASCII bytes: the command
+    line's JSON layout."""
+    return _dumps(obj).encode("ascii")
 
 
 def round_mm_array(values):
@@ -42,8 +47,9 @@ def round_mm_array(values):
     return out
 
 
-def _mm_list(values, width=0):
-    """``json.dumps([round(v, 6) ...])`` of a float array (``null`` for NaN; rows of ``width``)."""
+def mm_list_bytes(values, width=0):
+    """``json.dumps([round(v, 6) ...])`` of a float array, as bytes (``null`` for NaN and
+    infinities: :func:`~deburr_lab.engine.results.round_mm`; rows of ``width``)."""
     values = np.ascontiguousarray(values, dtype=np.float64)
     if values.size == 0:
         return b"[]"
@@ -60,7 +66,8 @@ def _mm_list(values, width=0):
     return out[: end + 1].tobytes()
 
 
-def _flag_list(mask):
+def flag_list_bytes(mask):
+    """``json.dumps(mask.astype(int).tolist())`` of a bool row, as bytes."""
     mask = np.ascontiguousarray(mask, dtype=np.bool_)
     if mask.size == 0:
         return b"[]"
@@ -91,13 +98,13 @@ def profile_json_bytes(result, i, profile_key=True):
          f'"r2":{_dumps(round_mm(result.r2[i]))},"eps_mm":{_dumps(round_mm(f.eps[i]))},'
          f'"n_points":{int(result.batch.n_points[i])},"n_valid":{int(result.batch.n_valid[i])},'
          f'"iterations":{int(result.iterations[i])},"inlier":').encode("ascii"),
-        _flag_list(result.row_slice(result.inlier, i)),
-        b',"burr":', _flag_list(result.row_slice(result.burr, i)),
-        b',"distance_mm":', _mm_list(result.row_slice(result.distance, i)),
+        flag_list_bytes(result.row_slice(result.inlier, i)),
+        b',"burr":', flag_list_bytes(result.row_slice(result.burr, i)),
+        b',"distance_mm":', mm_list_bytes(result.row_slice(result.distance, i)),
         (f',"burrs":{_dumps(segments)},"corner":'
          f'{_dumps(None if corner is None else [round_mm(v) for v in corner])},'
          f'"toolpath":').encode("ascii"),
-        _mm_list(path.reshape(-1), 4) if path.size else b"[]",
+        mm_list_bytes(path.reshape(-1), 4) if path.size else b"[]",
         (f',"burr_present":{_dumps(bool(f.present[i]))},'
          f'"pvalue":{_dumps(round_sig(f.pvalue[i], PVALUE_DIGITS))},'
          f'"fallback":{_dumps(result.fallback[i])}}}').encode("ascii"),

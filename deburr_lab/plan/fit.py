@@ -25,7 +25,7 @@ from deburr_lab.engine.results import (
     round_sig,
 )
 from deburr_lab.engine.stages import run
-from deburr_lab.engine.serialize import round_mm_array
+from deburr_lab.engine.serialize import dumps_bytes, flag_list_bytes, mm_list_bytes, round_mm_array
 from deburr_lab.errors import DataError, PlanError
 from deburr_lab.plan.regions import RegionPlan, region_masks
 from deburr_lab.seeds import Seeds
@@ -70,6 +70,7 @@ class _Fitted:
         self.index = index              # (N, M) region of each row, -1 outside
         self.plan = plan
         self.too_few = too_few          # per region: {profile: message}
+        self._merged = None             # (inlier, burr, distance) (N, M), when first read
 
     def summary(self, k, i):
         region = self.plan.regions[k]
@@ -88,6 +89,33 @@ class _Fitted:
 
     def fitted(self, k, i):
         return self.too_few[k].get(i) is None and bool(self.results[k].ok[i])
+
+    def ok(self):
+        """(N, R) bool: region k of profile i was fitted (:meth:`fitted` of every pair)."""
+        ok = np.stack([res.ok for res in self.results], axis=1) if self.results else \
+            np.zeros((self.index.shape[0], 0), dtype=bool)
+        for k, few in enumerate(self.too_few):
+            for i in few:
+                ok[i, k] = False
+        return ok
+
+    def merged(self):
+        """``(inlier, burr, distance)`` (N, M): each row from its region's fit where that
+        region of the profile was fitted (False / NaN elsewhere), distances rounded to 1 nm;
+        computed once for the whole scan (row by row it was a fifth of a plan's JSON)."""
+        if self._merged is None:
+            ok = self.ok()
+            n, m = self.index.shape
+            inlier = np.zeros((n, m), dtype=bool)
+            burr = np.zeros((n, m), dtype=bool)
+            distance = np.full((n, m), np.nan)
+            for k, res in enumerate(self.results):
+                rows = (self.index == k) & ok[:, k][:, None]
+                inlier |= res.inlier & rows
+                burr |= res.burr & rows
+                distance = np.where(rows, res.distance, distance)
+            self._merged = (inlier, burr, round_mm_array(distance))
+        return self._merged
 
 
 def _region_fields(res, i):
@@ -211,13 +239,35 @@ class PlanResult:
         smallest region p-value (not corrected for the number of regions). Regions that could not
         be fitted are left out of these aggregates (their ``error`` says why).
         """
+        head, tail = self._json_parts()
+        return {**head,
+                "inlier": self.inlier.astype(int).tolist(),
+                "burr": self.burr.astype(int).tolist(),
+                "distance_mm": _finite_or_none(self.distance),
+                **tail}
+
+    def to_json_bytes(self, profile=None):
+        """The bytes of ``json.dumps(`` :meth:`to_json_dict` ``, allow_nan=False,
+        separators=(",", ":"))`` (with ``"profile": profile`` first when given), the per-row
+        lists written by the engine's compiled writers instead of as Python lists
+        (:func:`deburr_lab.engine.serialize.mm_list_bytes`): on StripGroove ``json.dumps`` of the
+        lists of 648 rows was a quarter of ``scan --plan --json``."""
+        head, tail = self._json_parts()
+        if profile is not None:
+            head = {"profile": int(profile), **head}
+        return b"".join([dumps_bytes(head)[:-1], b',"inlier":', flag_list_bytes(self.inlier),
+                         b',"burr":', flag_list_bytes(self.burr), b',"distance_mm":',
+                         mm_list_bytes(self.distance), b",", dumps_bytes(tail)[1:]])
+
+    def _json_parts(self):
+        """The :meth:`to_json_dict` keys before the per-row lists, and those after them."""
         fitted = [r.summary for r in self.regions if r.ok]
         r2s = [s["r2"] for s in fitted if s["r2"] is not None]
         epss = [s["eps_mm"] for s in fitted if s["eps_mm"] is not None]
         pvalues = [s["pvalue"] for s in fitted if s["pvalue"] is not None]
         corners = [s["corner"] for s in fitted if s["corner"] is not None]
         params = {f"{s['name']}.{k}": v for s in fitted for k, v in s["params"].items()}
-        return {
+        head = {
             "model": "plan",
             "params": params,
             "r2": min(r2s) if r2s else None,
@@ -225,9 +275,8 @@ class PlanResult:
             "n_points": int(self.n_points),
             "n_valid": int(self.n_valid),
             "iterations": int(sum(s["iterations"] or 0 for s in fitted)),
-            "inlier": self.inlier.astype(int).tolist(),
-            "burr": self.burr.astype(int).tolist(),
-            "distance_mm": _finite_or_none(self.distance),
+        }
+        tail = {
             "burrs": self.burr_segments,
             "corner": corners[0] if corners else None,
             "toolpath": [row for s in fitted for row in s["toolpath"]],
@@ -235,6 +284,7 @@ class PlanResult:
             "pvalue": min(pvalues) if pvalues else None,
             "regions": [{k: v for k, v in r.summary.items()} for r in self.regions],
         }
+        return head, tail
 
 
 #: A scan's rows as the region runs read them (``(N, M)`` x, z, valid; ``(N,)`` counts, ids).
@@ -279,19 +329,9 @@ def _fit_regions(rows, plan, seeds, track, trackers=None, progress=None):
 
 def _rows_of(fitted, i):
     """``(inlier, burr, distance)`` (M,) rows of profile ``i``, every region's rows merged
-    (distances rounded to 1 nm as the JSON rounds them)."""
-    m = fitted.index.shape[1]
-    inlier = np.zeros(m, dtype=bool)
-    burr = np.zeros(m, dtype=bool)
-    distance = np.full(m, np.nan)
-    for k, res in enumerate(fitted.results):
-        if not fitted.fitted(k, i):
-            continue
-        rows = fitted.index[i] == k
-        inlier[rows] = res.inlier[i, rows]
-        burr[rows] = res.burr[i, rows]
-        distance[rows] = res.distance[i, rows]
-    return inlier, burr, round_mm_array(distance)
+    (distances rounded to 1 nm as the JSON rounds them): rows of :meth:`_Fitted.merged`."""
+    inlier, burr, distance = fitted.merged()
+    return inlier[i].copy(), burr[i].copy(), distance[i].copy()
 
 
 def _plan_result(fitted, i, x, n_valid):
@@ -430,6 +470,15 @@ class ScanPlanResult:
             profiles.append({"profile": int(pid), **result.to_json_dict()})
         return {"profiles": profiles, "plan": self.plan.to_dict()}
 
+    def to_json_bytes(self):
+        """The ``scan --plan --json`` document: the bytes of ``json.dumps(`` :meth:`to_json_dict`
+        ``, allow_nan=False, separators=(",", ":"))`` and a newline, each profile written by
+        :meth:`PlanResult.to_json_bytes`."""
+        parts = [result.to_json_bytes(pid) for pid, result in zip(self.ids.tolist(),
+                                                                   self.profiles)]
+        return b"".join([b'{"profiles":[', b",".join(parts), b'],"plan":',
+                         dumps_bytes(self.plan.to_dict()), b"}\n"])
+
     def arrays(self):
         """The ``scan --npz`` arrays: ``inlier``, ``burr`` (N, M) bool, ``distance_mm`` (N, M)
         (NaN where undefined), ``region`` (N, M) int (-1 outside), per-profile ``model``
@@ -441,24 +490,14 @@ class ScanPlanResult:
         fitted = self._fitted
         if fitted is None:
             return self._arrays_from_profiles()
-        n, m, n_regions = len(self.profiles), self.width, len(self.plan.regions)
-        ok = np.zeros((n, n_regions), dtype=bool)
-        for k in range(n_regions):
-            ok[:, k] = fitted.results[k].ok
-            for i in fitted.too_few[k]:
-                ok[i, k] = False
-        inlier = np.zeros((n, m), dtype=bool)
-        burr = np.zeros((n, m), dtype=bool)
-        distance = np.full((n, m), np.nan)
+        n, n_regions = len(self.profiles), len(self.plan.regions)
+        ok = fitted.ok()
+        inlier, burr, distance = fitted.merged()
         r2, eps = np.full((n, n_regions), np.nan), np.full((n, n_regions), np.nan)
         iterations = np.zeros((n, n_regions), dtype=np.int64)
         present = np.zeros((n, n_regions), dtype=bool)
         model = np.full((n, n_regions), "", dtype=object)
         for k, res in enumerate(fitted.results):
-            rows = (fitted.index == k) & ok[:, k][:, None]
-            inlier |= res.inlier & rows
-            burr |= res.burr & rows
-            distance = np.where(rows, res.distance, distance)
             okk = ok[:, k]
             r2[okk, k] = round_mm_array(res.r2[okk])
             eps[okk, k] = round_mm_array(res.found.eps[okk])
@@ -472,7 +511,7 @@ class ScanPlanResult:
                                np.nan)
         region = np.where(fitted.index >= 0, fitted.index, -1).astype(np.int16)
         return {
-            "inlier": inlier, "burr": burr, "distance_mm": round_mm_array(distance),
+            "inlier": inlier.copy(), "burr": burr.copy(), "distance_mm": distance.copy(),
             "region": region, "model": np.array(["plan"] * n),
             "r2": r2_top, "eps_mm": eps_top,
             "iterations": iterations.sum(axis=1).astype(np.int64),

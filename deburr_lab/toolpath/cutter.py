@@ -170,8 +170,7 @@ def cutter_path(model, *, sensor, radius=DEFAULT_RADIUS, step=DEFAULT_STEP, mode
     if not (radius > 0 and step > 0 and lead >= 0):
         raise ValueError(f"need radius > 0, step > 0, lead >= 0 (got {radius}, {step}, {lead})")
     if not whole and not x_ranges:
-        empty = np.empty((0, 2))
-        return ToolPath(np.empty((0, 4)), empty, empty, mode, float(radius), float(step), 0, None)
+        return ToolPath.empty(mode, radius, step)
     sign = orientation(model, sensor) if sign is None else int(sign)
     if points is None:
         points = np.asarray(model.evaluate(), dtype=float)

@@ -57,6 +57,12 @@ class ToolPath:
     def __len__(self):
         return int(self.points.shape[0])
 
+    @classmethod
+    def empty(cls, mode, radius, step):
+        """The path of a profile with nothing to cut: no poses."""
+        none = np.empty((0, 2))
+        return cls(np.empty((0, 4)), none, none, mode, float(radius), float(step), 0, None)
+
     def __array__(self, dtype=None, copy=None):
         """``np.asarray(path)`` is the ``(K, 4)`` ``[x, z, nx, nz]`` array of docs/design.md."""
         return np.asarray(self.points, dtype=dtype)
