@@ -213,9 +213,13 @@ class ScanResult:
         sl = self.segment_rows(i)
         if sl.start == sl.stop:
             return []
-        edge = self.at_scan_edge[sl]
-        return [{**{k: round_mm(v) for k, v in s.to_dict().items()}, "at_scan_edge": bool(e)}
-                for s, e in zip(self.segments_of(i), edge.tolist())]
+        t = self.found.segments
+        # the keys of BurrSegment.to_dict, from the table's columns (no segment objects)
+        return [{"x_start": round_mm(a), "x_end": round_mm(b), "height_mm": round_mm(h),
+                 "area_mm2": round_mm(s), "at_scan_edge": e}
+                for a, b, h, s, e in zip(t.x_start[sl].tolist(), t.x_end[sl].tolist(),
+                                         t.height[sl].tolist(), t.area[sl].tolist(),
+                                         self.at_scan_edge[sl].tolist())]
 
     def segments_of(self, i):
         """The :class:`~deburr_lab.burrs.BurrSegment` tuple of profile ``i`` (rows of its own)."""

@@ -11,6 +11,7 @@ cutter path through compiled writers (``_json_kernels``) that format every numbe
 from __future__ import annotations
 
 import json
+import math
 import re
 from collections import Counter
 
@@ -90,7 +91,7 @@ def profile_json_bytes(result, i, profile_key=True):
     segments = result.segments_json(i)
     corner = result.vertex_of(i)
     path = result.toolpath_of(i).points
-    if not np.isfinite(path).all():
+    if not (math.isfinite(float(np.add.reduce(path, axis=None))) or np.isfinite(path).all()):
         # what json.dumps(allow_nan=False) says of it
         raise ValueError("Out of range float values are not JSON compliant")
     parts = [

@@ -49,6 +49,10 @@ DENSE_SPACING = 0.002
 def finite_rows(a):
     """Rows of ``a`` (N, 2) without NaN/inf: ``a`` itself when all are finite (the usual case),
     else the selected rows (np.take: numpy's 2-D boolean indexing costs ~5x more)."""
+    if math.isfinite(float(np.add.reduce(a, axis=None))):
+        # a finite sum: every value is finite (one reduction, no (N, 2) mask; a sum that
+        # overflows on finite values only takes the exact test below)
+        return a
     ok = np.isfinite(a).all(axis=1)
     return a if ok.all() else np.take(a, np.flatnonzero(ok), axis=0)
 
