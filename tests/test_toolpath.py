@@ -226,3 +226,27 @@ def test_compiled_placement_is_the_numpy_one(family):
                 else:
                     np.testing.assert_array_equal(got.points, want.points)
                     np.testing.assert_array_equal(got.centres, want.centres)
+
+
+def test_compiled_resample_is_numpy_s():
+    """geometry.resample (compiled) against its numpy form (tests/oracles/cutter_reference.py)
+    to the bit: arcs of a dense circle, noisy polylines with repeated vertices (zero-length
+    segments), a length that is a whole number of steps, one segment shorter than a step."""
+    from oracles.cutter_reference import resample_reference
+
+    from deburr_lab.toolpath.geometry import resample
+
+    rng = np.random.default_rng(11)
+    t = np.linspace(0.3, 2.9, 15_001)
+    cases = [np.column_stack([4.0 + 7.5 * np.cos(t), -2.0 + 7.5 * np.sin(t)]),
+             np.array([[0.0, 0.0], [1.0, 0.0]]), np.array([[0.0, 0.0], [0.05, 0.0]]),
+             np.array([[0.0, 0.0], [0.0, 0.0], [0.3, 0.4]])]
+    for _ in range(20):
+        p = np.cumsum(rng.normal(0.0, 0.05, (rng.integers(2, 400), 2)), axis=0)
+        p[rng.integers(0, len(p), 3)] = p[0]
+        cases.append(np.repeat(p, rng.integers(1, 3, len(p)), axis=0))
+    for poly in cases:
+        for step in (0.1, 0.05, 0.37):
+            got, want = resample(poly, step), resample_reference(poly, step)
+            assert got.shape == want.shape
+            assert np.array_equal(got, want) and np.array_equal(np.signbit(got), np.signbit(want))

@@ -265,6 +265,13 @@ def _resample(poly, step):
 
 
 @njit(**_JIT)
+def resample(poly, step):
+    """``poly`` (P, 2), P >= 2, resampled every ``step`` of arc length (both ends kept):
+    ``geometry.resample``."""
+    return _resample(poly, step)
+
+
+@njit(**_JIT)
 def _median(v):
     """``numpy.median`` of ``v``: the middle value, or the mean of the two middle ones."""
     w = np.sort(v)

@@ -120,14 +120,17 @@ def distance_to(model, points, x_range=None):
     return polyline_distance(points, dense_nominal(model, x_range))
 
 def resample(polyline, step):
-    """Points every ``step`` of arc length along a polyline (both ends kept)."""
-    seg = np.hypot(*np.diff(polyline, axis=0).T)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
-    if s[-1] <= 0:
-        return polyline[:1]
-    n = max(int(math.floor(s[-1] / step + 1e-9)), 1)
-    targets = np.append(np.arange(n + 1) * step, s[-1]) if s[-1] - n * step > 1e-9 else np.arange(n + 1) * step
-    return np.column_stack([np.interp(targets, s, polyline[:, 0]), np.interp(targets, s, polyline[:, 1])])
+    """Points every ``step`` of arc length along a polyline (both ends kept).
+
+    Compiled (``_geometry_kernels.resample``, numpy's arithmetic: ``hypot`` of the differences,
+    their running sum, ``interp`` at ``arange(n + 1) * step`` and the end); the numpy form is
+    ``tests/oracles/cutter_reference.py``'s ``resample_reference``. A closed curve's cutter path
+    resamples a dense polyline of ~15,000 vertices: ~0.3 ms in numpy.
+    """
+    polyline = np.ascontiguousarray(polyline, dtype=np.float64)
+    if polyline.shape[0] < 2:
+        return polyline[:1].copy()
+    return GK.resample(polyline, float(step))
 
 def projected_polyline(model, points, step):
     """The visible contour from the projections of the profile points, every ``step`` mm."""

@@ -38,7 +38,6 @@ from deburr_lab.toolpath.geometry import (
     perp,
     polyline_distance,
     ray_distance,
-    resample,
     snap,
 )
 from deburr_lab.toolpath.path import (
@@ -50,7 +49,19 @@ from deburr_lab.toolpath.path import (
     ToolPath,
 )
 
-__all__ = ['cutter_path_reference']
+__all__ = ['cutter_path_reference', 'resample_reference']
+
+
+def resample_reference(polyline, step):
+    """Points every ``step`` of arc length along a polyline (both ends kept): the numpy form of
+    ``geometry.resample``."""
+    seg = np.hypot(*np.diff(polyline, axis=0).T)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    if s[-1] <= 0:
+        return polyline[:1]
+    n = max(int(math.floor(s[-1] / step + 1e-9)), 1)
+    targets = np.append(np.arange(n + 1) * step, s[-1]) if s[-1] - n * step > 1e-9 else np.arange(n + 1) * step
+    return np.column_stack([np.interp(targets, s, polyline[:, 0]), np.interp(targets, s, polyline[:, 1])])
 
 
 def _contour_feet(model, points, step, feet=None):
@@ -66,7 +77,7 @@ def _contour_feet(model, points, step, feet=None):
     dense = dense_nominal(model, extent, near=feet)
     if dense[0, 0] > dense[-1, 0]:
         dense = dense[::-1]
-    return snap(model, resample(dense, step)), dense, extent
+    return snap(model, resample_reference(dense, step)), dense, extent
 
 def _oriented_normals(model, feet, sign):
     n = sign * np.asarray(model.normal(feet), dtype=float)
