@@ -197,13 +197,20 @@ def test_compiled_polyline_distance_is_the_brute_force_one():
             pts[:10] = poly[rng.integers(0, n, 10)]
         np.testing.assert_array_equal(polyline_distance(pts, poly),
                                       _polyline_distance_numpy(pts, poly))
+    # a dense arc (x increasing, as a cutter path's contour) and cutter centres 3 mm off it
+    t = np.linspace(2.6, 0.6, 16_000)
+    arc = np.column_stack([7.0 * np.cos(t), 7.0 * np.sin(t)])
+    centres = arc[::97] * (1.0 + rng.choice([-3.0, 3.0], (len(arc[::97]), 1)) / 7.0)
+    np.testing.assert_array_equal(polyline_distance(centres, arc),
+                                  _polyline_distance_numpy(centres, arc))
 
 
-@pytest.mark.parametrize("family", ["line", "poly1", "poly2", "poly4", "poly6"])
+@pytest.mark.parametrize("family", ["line", "poly1", "poly2", "poly4", "poly6", "circle"])
 def test_compiled_placement_is_the_numpy_one(family):
-    """Lines and polynomial graphs are placed by one compiled call (offset_path): the numpy
-    placement it replaced (tests/oracles/cutter_reference.py) gives the same poses - to the bit
-    on graphs, within 1e-14 mm on lines (numpy's matmul runs through BLAS' fused multiply-adds) -
+    """Lines, polynomial graphs and circles are placed by one compiled call (offset_path): the
+    numpy placement it replaced (tests/oracles/cutter_reference.py) gives the same poses - to
+    the bit on graphs and circles (the circle's arc found on ClosedCurve.evaluate's grid of
+    angles), within 1e-14 mm on lines (numpy's matmul runs through BLAS' fused multiply-adds) -
     with every mode, the whole contour, another radius and lead, and a sensor on either side."""
     from deburr_lab.engine import process_profile
     from oracles.cutter_reference import cutter_path_reference

@@ -213,8 +213,10 @@ def closed_curve_eval(pts, xc, zc, a, b, theta, p, want_jac):
     return res, foot, nrm, jac
 
 # ----------------------------------------------------------------------------------------------
-# ClosedCurve.evaluate's coarse search grid: about this many angles around the curve
-_ARC_COARSE = 6400
+# ClosedCurve.evaluate's coarse search grid: about this many angles around the curve (public:
+# the compiled cutter placement of a circle, toolpath._geometry_kernels, searches the same grid)
+ARC_COARSE = 6400
+_ARC_COARSE = ARC_COARSE
 
 
 class ClosedCurve(CurveModel):

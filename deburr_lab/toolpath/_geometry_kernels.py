@@ -102,14 +102,86 @@ def _nearest_vertex(px, pz, poly, box):
 
 
 @njit(**_JIT)
+def _scan_block(px, pz, poly, b, best, k):
+    """Block ``b``'s vertices into the running nearest ``(best, k)`` (the smaller squared
+    distance, then the smaller index)."""
+    for j in range(b * BLOCK, min(poly.shape[0], (b + 1) * BLOCK)):
+        dx = poly[j, 0] - px
+        dz = poly[j, 1] - pz
+        d2 = dx * dx + dz * dz
+        if d2 < best or (d2 == best and j < k):
+            best = d2
+            k = j
+    return best, k
+
+
+@njit(**_JIT)
+def _block_bound(px, pz, box, b):
+    dx = max(box[b, 0] - px, 0.0, px - box[b, 1])
+    dz = max(box[b, 2] - pz, 0.0, pz - box[b, 3])
+    return dx * dx + dz * dz
+
+
+@njit(**_JIT)
+def _nearest_vertex_sorted(px, pz, poly, box):
+    """:func:`_nearest_vertex` (the same vertex) on a polyline whose x never decreases: the
+    blocks visited outwards from the one at the point's x, nearer x gap first, each side left
+    once its x gap alone exceeds the nearest squared distance found (the blocks beyond are
+    farther in x still). A dense contour of ~16,000 vertices: a few blocks a point instead of a
+    bound for each of its ~250 (cutter centres 3 mm off the contour: 1.6 -> ~0.2 us)."""
+    nb = box.shape[0]
+    a = 0
+    c = nb - 1
+    while a < c:                    # the first block whose x reaches px
+        mid = (a + c) // 2
+        if box[mid, 1] < px:
+            a = mid + 1
+        else:
+            c = mid
+    best, k = _scan_block(px, pz, poly, a, math.inf, 0)
+    left = a - 1
+    right = a + 1
+    while left >= 0 or right < nb:
+        gl = px - box[left, 1] if left >= 0 else math.inf
+        gr = box[right, 0] - px if right < nb else math.inf
+        gl = max(gl, 0.0)
+        gr = max(gr, 0.0)
+        if gl <= gr:
+            if gl * gl > best:
+                left = -1
+                continue
+            b = left
+            left -= 1
+        else:
+            if gr * gr > best:
+                right = nb
+                continue
+            b = right
+            right += 1
+        lb = _block_bound(px, pz, box, b)
+        if lb > best or (lb == best and b * BLOCK > k):
+            continue
+        best, k = _scan_block(px, pz, poly, b, best, k)
+    return k
+
+
+@njit(**_JIT)
 def polyline_distance(points, poly, out):
     """``out[k]``: distance of ``points[k]`` to the polyline ``poly`` (P >= 2 vertices)."""
     n = poly.shape[0]
     box = _blocks(poly)
+    sorted_x = True
+    for j in range(n - 1):
+        if not poly[j + 1, 0] >= poly[j, 0]:
+            sorted_x = False
+            break
     for k in range(points.shape[0]):
         px = points[k, 0]
         pz = points[k, 1]
-        idx = _nearest_vertex(px, pz, poly, box)
+        if sorted_x and math.isfinite(px) and math.isfinite(pz):
+            idx = _nearest_vertex_sorted(px, pz, poly, box)
+        else:
+            idx = _nearest_vertex(px, pz, poly, box)
         lo = min(max(idx - 1, 0), n - 2)
         hi = min(max(idx, 0), n - 2)
         d_lo = _segment_distance(px, pz, poly[lo, 0], poly[lo, 1], poly[lo + 1, 0],
@@ -120,11 +192,13 @@ def polyline_distance(points, poly, out):
 
 
 # ------------------------------------------------------------------ the cutter on a line or graph
-#: A straight line or a polynomial graph, as the cutter placement reads it: ``kind`` 0 (line:
+#: A straight line, a polynomial graph or a circle, as the cutter placement reads it: ``kind`` 0 (line:
 #: unit normal ``(nx, nz)``, ``rho``, its fitted ``t`` range ``t0, t1`` when ``has_t``) or 1
 #: (graph: ``c0`` the coefficients of f and ``c1`` of f' in ``t = (x - x0) / scale``).
+#: ``kind`` 2: a circle, centre ``(xc, zc)``, radius ``r``, evaluated on ``Circle.evaluate``'s
+#: grid of angles (``coarse``: ``models.conic.ARC_COARSE``).
 Shape = namedtuple("Shape", ["kind", "c0", "c1", "x0", "scale", "nx", "nz", "rho", "t0", "t1",
-                             "has_t"])
+                             "has_t", "xc", "zc", "r", "coarse"])
 #: The placement: the side of the sensor ``sign``, cutter ``radius``, pose ``step``, ``lead``,
 #: ``whole`` contour or only ``ranges``, gouge ``tol``, the dense polyline's vertex ``spacing``.
 Cut = namedtuple("Cut", ["sign", "radius", "step", "lead", "whole", "tol", "spacing"])
@@ -164,8 +238,150 @@ def _linspace(start, stop, num, out):
 
 
 @njit(**_JIT)
+def _circle_at(shape, t, out, i):
+    """``Circle._param_points``: the point at angle ``t`` into ``out[i]``."""
+    out[i, 0] = shape.xc + shape.r * math.cos(t)
+    out[i, 1] = shape.zc + shape.r * math.sin(t)
+
+
+@njit(**_JIT)
+def _radial(shape, px, pz):
+    """``Circle._radial``'s unit vector from the centre to ``(px, pz)`` (+z at the centre)."""
+    dx = px - shape.xc
+    dz = pz - shape.zc
+    rho = math.hypot(dx, dz)
+    if rho > 0:
+        return dx / rho, dz / rho
+    return 0.0, 1.0
+
+
+@njit(**_JIT)
+def _circle_grid(shape, lo, hi, size, stride):
+    """The elements of ``ClosedCurve._arc_ends``' grid of ``size`` angles ``2 pi k / size``, in
+    angle order: ``(start, length, inside, z)`` - every ``stride``-th angle, the interval to the
+    next one decided (all inside or all outside the x range ``[lo, hi]``) when its ends are
+    further than twice the longest coarse chord inside (outside), else its angles one by one."""
+    step = 2 * math.pi / size
+    nc = (size + stride - 1) // stride
+    pc = np.empty((nc, 2))
+    for q in range(nc):
+        _circle_at(shape, (q * stride) * step, pc, q)
+    total = nc if stride == 1 else size
+    start = np.empty(total, np.int64)
+    length = np.empty(total, np.int64)
+    inside = np.empty(total, np.bool_)
+    z = np.empty(total)
+    if stride == 1:
+        for q in range(nc):
+            start[q] = q
+            length[q] = 1
+            inside[q] = pc[q, 0] >= lo and pc[q, 0] <= hi
+            z[q] = pc[q, 1]
+        return start, length, inside, z, nc
+    margin = 0.0
+    for q in range(nc):
+        nq = (q + 1) % nc
+        h = math.hypot(pc[nq, 0] - pc[q, 0], pc[nq, 1] - pc[q, 1])
+        if h > margin:
+            margin = h
+    margin = 2.0 * margin
+    one = np.empty((1, 2))
+    e = 0
+    for q in range(nc):
+        nq = (q + 1) % nc
+        k0 = q * stride
+        span = (size if q == nc - 1 else (q + 1) * stride) - k0
+        x0 = min(pc[q, 0], pc[nq, 0])
+        x1 = max(pc[q, 0], pc[nq, 0])
+        sure = (x0 - margin >= lo) and (x1 + margin <= hi)
+        unsure = (not sure) and (x1 + margin >= lo) and (x0 - margin <= hi)
+        if not unsure:
+            start[e] = k0
+            length[e] = span
+            inside[e] = sure
+            z[e] = pc[q, 1]
+            e += 1
+            continue
+        for j in range(span):
+            _circle_at(shape, (k0 + j) * step, one, 0)
+            start[e] = k0 + j
+            length[e] = 1
+            inside[e] = one[0, 0] >= lo and one[0, 0] <= hi
+            z[e] = one[0, 1]
+            e += 1
+    return start, length, inside, z, e
+
+
+@njit(**_JIT)
+def _circle_ends(shape, lo, hi, size, stride):
+    """``ClosedCurve._arc_ends``: ``(status, ta, tb)``, status 0 (no grid angle inside the x
+    range), 1 (all inside) or 2 (the highest run of inside elements, mean z weighted by the
+    elements' lengths, the first of equal ones: its first and last grid angles)."""
+    start, length, inside, z, ne = _circle_grid(shape, lo, hi, size, stride)
+    begin = -1
+    n_in = 0
+    for p in range(ne):
+        if inside[p]:
+            n_in += 1
+        elif begin < 0:
+            begin = p
+    if n_in == 0:
+        return 0, 0.0, 0.0
+    if n_in == ne:
+        return 1, 0.0, 0.0
+    wz = np.empty(ne)
+    found = False
+    best = 0.0
+    ba = 0
+    bb = 0
+    p = 0
+    while p < ne:
+        if not inside[(begin + p) % ne]:
+            p += 1
+            continue
+        a = p
+        w = 0
+        m = 0
+        while p < ne and inside[(begin + p) % ne]:
+            q = (begin + p) % ne
+            wz[m] = length[q] * z[q]
+            w += length[q]
+            m += 1
+            p += 1
+        mean = pairwise_sum(wz, m) / w
+        if not found or mean > best:        # (Python's max: the first of equal keys)
+            found = True
+            best = mean
+            ba = a
+            bb = p
+    step = 2 * math.pi / size
+    ka = start[(begin + ba) % ne]
+    last = (begin + bb - 1) % ne
+    kb = start[last] + length[last] - 1
+    ta = ka * step
+    tb = kb * step
+    if tb < ta:
+        tb += 2 * math.pi
+    return 2, ta, tb
+
+
+@njit(**_JIT)
 def _evaluate(shape, lo, hi, n):
-    """``model.evaluate(x_range=(lo, hi), n)``: (n, 2) points of the line or graph."""
+    """``model.evaluate(x_range=(lo, hi), n)``: (n, 2) points of the line or graph; a circle's
+    upper arc over the range ((0, 2) where no grid angle is inside it)."""
+    if shape.kind == 2:
+        size = 16 * n
+        status, ta, tb = _circle_ends(shape, lo, hi, size, max(1, size // shape.coarse))
+        if status == 0:
+            return np.empty((0, 2))
+        if status == 1:
+            ta, tb = 0.0, 2 * math.pi
+        t = np.empty(n)
+        _linspace(ta, tb, n, t)
+        pts = np.empty((n, 2))
+        for i in range(n):
+            _circle_at(shape, t[i], pts, i)
+        return pts
     out = np.empty((n, 2))
     t = np.empty(n)
     if shape.kind == 0:
@@ -305,7 +521,8 @@ def _on_curve(shape, poly, feet, length):
 
 @njit(**_JIT)
 def offset_path(shape, cut, feet, ranges):
-    """The cutter path of :func:`deburr_lab.toolpath.cutter_path` on a line or a graph, for
+    """The cutter path of :func:`deburr_lab.toolpath.cutter_path` on a line, a graph or a
+    circle, for
     the profile points' feet ``feet`` (K, 2): the contour sampled every ``cut.step`` of arc
     length on its dense polyline over the feet's x extent (points snapped onto the curve), the
     normals turned to the sensor, the poses within ``ranges`` (R, 2) +- ``cut.lead`` (or all),
@@ -322,10 +539,12 @@ def offset_path(shape, cut, feet, ranges):
     if hi - lo < 1e-9:
         return PATH_POINT, empty, empty, empty, 0, lo, hi
     probe = _evaluate(shape, lo, hi, 400)
+    if probe.shape[0] < 2:
+        return PATH_NOT_ON_CURVE, empty, empty, empty, 0, lo, hi
     length = _length(probe)
     n = int(min(max(math.ceil(length / cut.spacing) + 1, 400), 200_000))
     dense = _evaluate(shape, lo, hi, n)
-    if not _on_curve(shape, dense, feet, length):
+    if dense.shape[0] < 2 or not _on_curve(shape, dense, feet, length):
         return PATH_NOT_ON_CURVE, empty, empty, empty, 0, lo, hi
     if dense[0, 0] > dense[n - 1, 0]:
         dense = dense[::-1].copy()
@@ -340,6 +559,12 @@ def offset_path(shape, cut, feet, ranges):
             foot[i, 1] = pts[i, 1] - r * shape.nz
             ax = shape.nx
             az = shape.nz
+        elif shape.kind == 2:
+            # Circle.project (c + r u), then Circle.normal at that foot (its own u)
+            ux, uz = _radial(shape, pts[i, 0], pts[i, 1])
+            foot[i, 0] = shape.xc + shape.r * ux
+            foot[i, 1] = shape.zc + shape.r * uz
+            ax, az = _radial(shape, foot[i, 0], foot[i, 1])
         else:
             t = (pts[i, 0] - shape.x0) / shape.scale
             foot[i, 0] = pts[i, 0]

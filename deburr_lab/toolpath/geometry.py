@@ -8,7 +8,8 @@ import math
 import numpy as np
 
 from deburr_lab.errors import DataError
-from deburr_lab.models.base import Capabilities
+from deburr_lab.models.base import KERNEL_CIRCLE, Capabilities
+from deburr_lab.models.conic import ARC_COARSE
 import deburr_lab.toolpath._geometry_kernels as GK
 
 
@@ -157,16 +158,17 @@ def snap(model, pts):
 
 
 def line_or_graph(model):
-    """The compiled placement's description of a straight line (``phi``, ``rho``) or a
-    polynomial graph (``coef_t``, ``x0``, ``scale``): a ``_geometry_kernels.Shape``, or None for
-    any other model (those are placed in numpy)."""
+    """The compiled placement's description of a straight line (``phi``, ``rho``), a
+    polynomial graph (``coef_t``, ``x0``, ``scale``) or a circle (the compiled circle family:
+    ``xc``, ``zc``, ``r``): a ``_geometry_kernels.Shape``, or None for any other model (those
+    are placed in numpy)."""
     caps = capabilities(model)
     none = np.zeros(1)
     if caps.straight and hasattr(model, "phi") and hasattr(model, "rho"):
         t_range = getattr(model, "t_range", None)
         t0, t1 = (0.0, 0.0) if t_range is None else (float(t_range[0]), float(t_range[1]))
         return GK.Shape(0, none, none, 0.0, 1.0, math.cos(model.phi), math.sin(model.phi),
-                        float(model.rho), t0, t1, t_range is not None)
+                        float(model.rho), t0, t1, t_range is not None, 0.0, 0.0, 0.0, 1)
     if caps.graph and hasattr(model, "coef_t"):
         c0 = np.ascontiguousarray(model.coef_t, dtype=float)
         # f' as Polynomial._eval builds it (numpy's polyder, then / scale)
@@ -174,7 +176,10 @@ def line_or_graph(model):
         if c1.size == 0:
             c1 = np.zeros(1)
         return GK.Shape(1, c0, c1, float(model.x0), float(model.scale), 0.0, 0.0, 0.0, 0.0, 0.0,
-                        False)
+                        False, 0.0, 0.0, 0.0, 1)
+    if caps.kernel == (KERNEL_CIRCLE, 0) and all(hasattr(model, a) for a in ("xc", "zc", "r")):
+        return GK.Shape(2, none, none, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, False,
+                        float(model.xc), float(model.zc), float(model.r), int(ARC_COARSE))
     return None
 
 
