@@ -101,12 +101,13 @@ def test_toolpath_files_are_byte_stable_and_in_the_report(two_runs):
     a, b = two_runs
     names = sorted(p.name for p in a.iterdir())
     assert {"toolpath.csv", "toolpath.json", "toolpath_3d.png", "toolpath_coverage.png",
-            "toolpath_scene_path.vtp"} <= set(names)
+            "toolpath_scene_path.vtp", "toolpath_scene.html"} <= set(names)
     for name in names:
         assert (a / name).read_bytes() == (b / name).read_bytes(), name
     page = (a / "report.html").read_text()
     summary = json.loads((a / "toolpath.json").read_text())
     assert "toolpath_3d.png" in page and "largest penetration of the part" in page
+    assert "<a href='toolpath_scene.html'>" in page             # the interactive 3D scene
     assert "shank/holder collisions" in page and "measured burr (scan points) cut" in page
     g = summary["gouge"]
     assert g["poses"] > len(read_toolpath_csv(a / "toolpath.csv"))    # moves were interpolated

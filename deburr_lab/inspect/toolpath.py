@@ -26,7 +26,8 @@ From :func:`deburr_lab.inspect.inspect`'s 3D burrs to a checked robot path:
    (:func:`~deburr_lab.robot.removal.simulate_removal`).
 3. :func:`toolpath_files` - ``toolpath.csv`` (:meth:`~deburr_lab.robot.path.RobotPath.to_csv`'s
    bytes), ``toolpath.json`` (the numbers), the 3D view ``toolpath_3d.png``, the before/after
-   figures, the 3D scene as ``.vtp`` files, and
+   figures, the 3D scene as an interactive page ``toolpath_scene.html`` and as ``.vtp`` files,
+   and
    :func:`report_section`, the part of ``report.html`` that shows them.
 
 The laser-to-spindle lead of Fig. 10 is the sweep's (``deburr_lab.sweep``'s ``cut_step``): an
@@ -668,9 +669,10 @@ def toolpath_files(tp, result, figures=True, scene=True):
 
     ``toolpath.csv`` always (header only without burrs) and ``toolpath.json``; with
     ``figures``: ``toolpath_3d.png`` (pyvista, off screen), ``toolpath_coverage.png`` and, with
-    a burred mesh, ``toolpath_removal.png`` (before/after); with ``scene``:
-    ``toolpath_scene_part.vtp``, ``_burrs.vtp``, ``_path.vtp`` (open in ParaView or a vtk.js
-    viewer; an interactive HTML page is not made, see :mod:`deburr_lab.viz.pathview`).
+    a burred mesh, ``toolpath_removal.png`` (before/after); with ``scene``: the same 3D view as
+    an interactive page, ``toolpath_scene.html`` (vtk.js, offline, byte-stable:
+    :func:`deburr_lab.viz.scenehtml.scene_html`), and ``toolpath_scene_part.vtp``,
+    ``_burrs.vtp``, ``_path.vtp`` (ParaView).
     """
     files = {"toolpath.csv": tp.csv_bytes(),
              "toolpath.json": (json.dumps(tp.summary(), indent=1, allow_nan=False) + "\n")
@@ -678,14 +680,20 @@ def toolpath_files(tp, result, figures=True, scene=True):
     if tp.path is None or not (figures or scene):
         return files
     from deburr_lab.viz.images import png_bytes
+    from deburr_lab.viz.scenehtml import available as scene_available
+    from deburr_lab.viz.scenehtml import scene_html
     from deburr_lab.viz.style import house_style
 
-    if figures:
-        plotter = _scene(tp, result)
-        try:
+    plotter = _scene(tp, result)
+    try:
+        if figures:
             files["toolpath_3d.png"] = png_bytes(plotter.screenshot(return_img=True))
-        finally:
-            plotter.close()
+        if scene and scene_available():
+            files["toolpath_scene.html"] = scene_html(
+                plotter, title="deburr-lab: tool path over the part")
+    finally:
+        plotter.close()
+    if figures:
         with house_style():
             for name, rep, title in (("toolpath_coverage.png", tp.coverage,
                                       "the scan's burr points cut by the path"),
@@ -774,13 +782,17 @@ def report_section(tp, names=()):
                     for k, v in rows)
     figs = []
     if "toolpath_3d.png" in names:
-        figs.append("<h3>The path over the part</h3><img src='toolpath_3d.png' width='900'>")
+        turn = (" (<a href='toolpath_scene.html'>turn it in 3D</a>)"
+                if "toolpath_scene.html" in names else "")
+        figs.append(f"<h3>The path over the part{turn}</h3>"
+                    "<img src='toolpath_3d.png' width='900'>")
     for name, what in (("toolpath_coverage.png", "Measured burr before and after"),
                        ("toolpath_removal.png", "Burred part before and after")):
         if name in names:
             figs.append(f"<h3>{what}</h3><img src='{name}' width='900'>")
     links = ["<a href='toolpath.csv'>toolpath.csv</a>", "<a href='toolpath.json'>toolpath.json</a>"]
-    links += [f"<a href='{n}'>{n}</a>" for n in sorted(names) if n.endswith(".vtp")]
+    links += [f"<a href='{n}'>{n}</a>" for n in sorted(names)
+              if n.endswith(".vtp") or n == "toolpath_scene.html"]
     return (f"<h2>Tool path (issue 15)</h2><p>{' · '.join(links)}; "
             f"<code>deburr-lab export toolpath.csv --format krl|rapid|urscript|gcode --out FILE</code>"
             f"</p><table>{table}</table>{''.join(figs)}")

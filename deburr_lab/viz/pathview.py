@@ -1,11 +1,9 @@
 """Views of a robot tool path (issue 15 req. 5): the path over the part in 3D, the cutter at one
 row in 3D and in its section.
 
-An interactive HTML page of the scene (pyvista's ``export_html`` / trame-vtk) is not made here:
-offline, trame-pyvista 0.2.3 starts a server that tries to download its wasm from
-gitlab.kitware.com (a traceback on stderr) and its vtk.js archive was not byte-stable between
-runs; :func:`deburr_lab.inspect.toolpath.toolpath_files` writes the scene as ``.vtp`` files
-(ParaView, vtk.js viewers) instead.
+The same scene as an interactive page: :func:`deburr_lab.viz.scenehtml.scene_html` of a
+:func:`path_plotter` (vtk.js, offline, byte-stable); :func:`deburr_lab.inspect.toolpath.toolpath_files`
+writes it as ``toolpath_scene.html`` beside the ``.vtp`` files (ParaView).
 
 Everything takes plain arrays - a :class:`deburr_lab.robot.path.RobotPath` or anything with its
 ``position``, ``axis``, ``normal`` and ``kind`` - so that this module sits below ``robot`` and
