@@ -203,6 +203,15 @@ def test_compiled_polyline_distance_is_the_brute_force_one():
     centres = arc[::97] * (1.0 + rng.choice([-3.0, 3.0], (len(arc[::97]), 1)) / 7.0)
     np.testing.assert_array_equal(polyline_distance(centres, arc),
                                   _polyline_distance_numpy(centres, arc))
+    np.testing.assert_array_equal(polyline_distance(centres, arc[::-1].copy()),     # x falling
+                                  _polyline_distance_numpy(centres, arc[::-1]))
+    for t in range(30):                        # falling x, repeated x, points on vertices
+        x = -np.round(np.sort(rng.uniform(-10, 10, int(rng.integers(2, 2000)))), 1 + t % 2)
+        poly = np.column_stack([x, np.cos(x) * rng.uniform(0, 3)])
+        pts = rng.uniform(-12, 12, (50, 2))
+        pts[:10] = poly[rng.integers(0, len(x), 10)]
+        np.testing.assert_array_equal(polyline_distance(pts, poly),
+                                      _polyline_distance_numpy(pts, poly))
 
 
 @pytest.mark.parametrize("family", ["line", "poly1", "poly2", "poly4", "poly6", "circle"])

@@ -170,16 +170,30 @@ def polyline_distance(points, poly, out):
     """``out[k]``: distance of ``points[k]`` to the polyline ``poly`` (P >= 2 vertices)."""
     n = poly.shape[0]
     box = _blocks(poly)
-    sorted_x = True
+    rising = True
+    falling = True
     for j in range(n - 1):
         if not poly[j + 1, 0] >= poly[j, 0]:
-            sorted_x = False
-            break
+            rising = False
+        if not poly[j + 1, 0] <= poly[j, 0]:
+            falling = False
+    # x falling (a circle's arc evaluated by increasing angle): the sorted search on the mirror
+    # image x -> -x, whose squared distances are the same to the bit (-a - -b == -(a - b)),
+    # so the same vertex
+    mirror = poly
+    mbox = box
+    sign = 1.0
+    if falling and not rising:
+        mirror = poly.copy()
+        for j in range(n):
+            mirror[j, 0] = -poly[j, 0]
+        mbox = _blocks(mirror)
+        sign = -1.0
     for k in range(points.shape[0]):
         px = points[k, 0]
         pz = points[k, 1]
-        if sorted_x and math.isfinite(px) and math.isfinite(pz):
-            idx = _nearest_vertex_sorted(px, pz, poly, box)
+        if (rising or falling) and math.isfinite(px) and math.isfinite(pz):
+            idx = _nearest_vertex_sorted(sign * px, pz, mirror, mbox)
         else:
             idx = _nearest_vertex(px, pz, poly, box)
         lo = min(max(idx - 1, 0), n - 2)

@@ -12,8 +12,8 @@ Two placements of the end mill (radius ``r``, default 3 mm: the paper's 6 mm fou
 Points are sampled every ``step`` mm of arc length along the contour, over the burr segments
 widened by ``lead`` mm on both sides (lead-in and lead-out), or over the whole visible contour.
 
-Lines and polynomial graphs are placed by one compiled call with the numpy steps' arithmetic
-(``toolpath._geometry_kernels.offset_path``; the numpy placement is the test oracle
+Lines, polynomial graphs and circles are placed by one compiled call with the numpy steps'
+arithmetic (``toolpath._geometry_kernels.offset_path``; the numpy placement is the test oracle
 ``tests/oracles/cutter_reference.py``). The two-line corner is placed exactly: around a convex vertex the centre rolls on a circle of
 radius ``r`` about the vertex; in a concave corner it stops where the two offset lines meet, so the
 cutter keeps ``r`` from both faces. For other models, centres that come closer than ``r`` to the
@@ -179,7 +179,8 @@ def cutter_path(model, *, sensor, radius=DEFAULT_RADIUS, step=DEFAULT_STEP, mode
     dense = None
     shape = None if is_corner(model) else line_or_graph(model)
     if shape is not None:
-        # a line or a polynomial graph: the compiled placement (the same steps, in one call)
+        # a line, a polynomial graph or a circle: the compiled placement (the same steps, in one
+        # call)
         f = finite_rows(np.asarray(model.project(points) if feet is None else feet, dtype=float))
         placed = offset_path(shape, f, x_ranges or [], sign=sign, radius=radius, step=step,
                              lead=lead, whole=whole, tol=tol) if len(f) else None
