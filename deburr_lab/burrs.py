@@ -39,7 +39,7 @@ __all__ = [
     "plant_bumps", "detect", "EPS_K", "SENSOR_PRECISION", "MIN_POINTS", "MAX_GAP", "ALPHA",
     "find_burrs", "segment_areas", "BurrArrays", "SegmentTable", "check_eps", "eps_rule",
     "burr_result", "exceedance_probability", "second_levels", "LEVEL_SHARE", "LEVEL_SIGMAS",
-    "LEVEL_SPREAD", "edge_flags",
+    "LEVEL_SPREAD", "edge_flags", "beside_noise", "BESIDE_WINDOW",
 ]
 
 # k in eps = k * sigma: 3 sigma keeps a single noise point above eps at p0 = 0.00135 (one-sided),
@@ -65,6 +65,11 @@ ALPHA = 0.01
 # per cent; its ribs (1-4 mm, 3-11 %) stay burrs. 30 % of clutter spread over +-6 mm puts 20 % of
 # its points within 25 % of their median height, within 5 % far fewer (tests/test_engine.py).
 LEVEL_SHARE = 0.2
+# Reference points on each side of a burr chain for its re-test against the noise beside it
+# (beside_noise): the engine's local-scale block (fit.threshold.LOCAL_BLOCK) split in two, about
+# 0.6 mm at the LJ-X8080's pitch - narrower than a shiny band (1-6 mm), and the median of
+# 128 |distances| is within ~11 % of the noise.
+BESIDE_WINDOW = 64
 LEVEL_SIGMAS = 10.0
 LEVEL_SPREAD = 0.05
 
@@ -533,7 +538,7 @@ def exceedance_probability(eps, sigma):
 
 def find_burrs(distance, x, n_valid, inliers, eps, *, feet=None, min_points=MIN_POINTS,
                max_gap=MAX_GAP, sensor_precision=SENSOR_PRECISION, k=EPS_K, alpha=ALPHA,
-               local_scale=None):
+               local_scale=None, significance=True):
     """The burr stage of a batch of profiles (Section 2.3): epsilon, chains, segments and test.
 
     The one implementation behind :func:`detect_burrs` (a batch of one) and the engine (a scan,
@@ -567,6 +572,10 @@ def find_burrs(distance, x, n_valid, inliers, eps, *, feet=None, min_points=MIN_
         returned distances are those of ``distance``; ``eps`` and ``sigma`` are those at the
         typical level. Ignored for a profile with a user's epsilon and for a profile whose
         scale is not finite and > 0 on all its points.
+    significance : bool, optional
+        Re-test each burr chain of an automatic epsilon against the noise measured beside it
+        (:func:`beside_noise`); a chain that fails is reported with the spikes. False keeps
+        the paper's rule alone (every chain of ``min_points`` above epsilon is a burr).
 
     Returns
     -------
@@ -582,8 +591,11 @@ def find_burrs(distance, x, n_valid, inliers, eps, *, feet=None, min_points=MIN_
     else:
         eps_in = np.ascontiguousarray(np.broadcast_to(np.asarray(eps, dtype=np.float64), (n,)))
     d_in = d
+    scaled = None
     if local_scale is not None:
-        d = _relative_distances(d, nv, np.asarray(local_scale, dtype=np.float64), eps_in)
+        local_scale = np.asarray(local_scale, dtype=np.float64)
+        d, used = _relative_distances(d, nv, local_scale, eps_in)
+        scaled = np.where(used[:, None], local_scale, np.nan)
     flags = np.zeros((n, m), dtype=np.uint8)
     if inliers is not None:
         inl = np.asarray(inliers)
@@ -605,13 +617,19 @@ def find_burrs(distance, x, n_valid, inliers, eps, *, feet=None, min_points=MIN_
         d = d_in
         for r in range(total):          # (the few chains: heights on the real distances)
             cf[r, K.F_HEIGHT] = d[ci[r, K.C_PROFILE], ci[r, K.C_FIRST]: ci[r, K.C_LAST] + 1].max()
+    stats = out.stats
+    if total and significance:
+        keep = beside_noise(d, ci, out.sigma, eps_in, scaled, k=k, min_points=min_points,
+                            max_gap=max_gap, sensor_precision=sensor_precision)
+        if not keep.all():
+            _demote(flags, stats, ci[~keep])
+            ci, cf, total = ci[keep], cf[keep], int(keep.sum())
     table = SegmentTable(profile=ci[:, K.C_PROFILE], first=ci[:, K.C_FIRST],
                          last=ci[:, K.C_LAST], n_points=ci[:, K.C_COUNT],
                          x_start=cf[:, K.F_XSTART], x_end=cf[:, K.F_XEND],
                          height=cf[:, K.F_HEIGHT], area=np.full(total, np.nan))
     if feet is not None and total:
         segment_areas(table, d, feet)
-    stats = out.stats
     longest = stats[:, K.S_LONGEST]
     p0 = np.full(n, np.nan)
     pvalue = np.ones(n)
@@ -629,6 +647,104 @@ def find_burrs(distance, x, n_valid, inliers, eps, *, feet=None, min_points=MIN_
                       n_burrs=stats[:, K.S_BURRS], n_exceed=stats[:, K.S_EXCEED],
                       n_spikes=stats[:, K.S_SPIKES], segments=table, n_valid=nv, p0=p0,
                       pvalue=pvalue, present=present, alpha=float(alpha))
+
+
+def beside_noise(distance, chains, sigma, eps, local_scale=None, *, k=EPS_K,
+                 min_points=MIN_POINTS, max_gap=MAX_GAP, window=BESIDE_WINDOW,
+                 sensor_precision=SENSOR_PRECISION):
+    """Which burr chains of an automatic epsilon stand out of the noise measured beside them.
+
+    The automatic epsilon reads the noise from the whole profile (and its shape along it from
+    second differences, ``local_scale``); where that reads low - in the world generator's
+    shiny bands the local sigma came out at 0.55-0.9 of the true one, and a band the fit's
+    threshold truncated lowers the level - noise points chain above it. Each chain is re-tested as a radar detector tests a cell against its
+    reference cells (ordered-statistic CFAR: H. Rohling, "Radar CFAR thresholding in clutter
+    and multiple target situations", IEEE Trans. AES 19(4), 1983): the noise sigma of the
+    ``window`` points on each side (the ``max_gap`` points next to the chain left out as
+    guard cells), the greater of the two (the "greatest-of" CFAR for clutter edges, V. G.
+    Hansen, 1973: a chain at a band's edge is judged by the band's side), each the median of
+    the side's distances below the surface and within ``2 x`` the chain's epsilon of it,
+    corrected for that band's truncation (:func:`deburr_lab.fit.threshold.band_sigma`).
+    Only the side below is read: the noise is symmetric about a right fit, and material above
+    it - the rest of a wide low burr split into several chains, a neighbour of a cluster -
+    would read as noise; ghosts far below stay out of the band. The chain is a burr when at
+    least ``min_points`` of its points lie above ``k`` times the largest of those sigmas and
+    the one its epsilon was set from: the test only ever removes chains, never adds one.
+
+    On the world generator (tests/world, 200 clean + 200 planted profiles a family) it took
+    clean profiles with a false segment from 4.5 / 4.0 / 9.5 / 7.5 % (line, poly4, circle,
+    corner) to the numbers of benchmarks/robustness.md, recall unchanged.
+
+    Parameters
+    ----------
+    distance : (N, M) float
+        Oriented distances, packed (profile ``i``'s valid points in ``[:n]``).
+    chains : (C, 4) int
+        Rows ``(profile, first, last, count)`` of the burr chains (the compiled stage's).
+    sigma : (N,) float
+        Noise sigma epsilon was set from (at the typical level with a local scale), mm.
+    eps : (N,) float
+        The user's epsilon, NaN where automatic (only those chains are re-tested).
+    local_scale : (N, M) float, optional
+        The relative local scale the epsilon followed (1 at the typical level; NaN on a
+        profile whose epsilon did not follow one).
+    k, min_points, max_gap, sensor_precision : optional
+        As for :func:`find_burrs`.
+    window : int, optional
+        Reference points on each side.
+
+    Returns
+    -------
+    keep : (C,) bool
+
+    Examples
+    --------
+    Twelve points 2.5 sigma high inside a band of four times the noise, found with the matte
+    part's sigma (the chain's epsilon 0.6 of the band's noise), are noise; a 10-sigma bump is not:
+
+    >>> gen = np.random.default_rng(0)
+    >>> d = gen.normal(0.0, 0.004, 600); d[200:212] = 0.010; d[400:412] = 0.040
+    >>> chains = np.array([[0, 200, 211, 12], [0, 400, 411, 12]])
+    >>> beside_noise(d[None], chains, np.array([0.0025]), np.array([np.nan])).tolist()
+    [False, True]
+    """
+    from deburr_lab.fit.threshold import band_sigma
+
+    d = np.asarray(distance, dtype=np.float64)
+    chains = np.asarray(chains, dtype=np.int64)
+    keep = np.ones(len(chains), dtype=bool)
+    for c in range(len(chains)):
+        i, a, b = (int(v) for v in chains[c, :3])
+        if not math.isnan(float(eps[i])):
+            continue
+        here = np.full(b - a + 1, max(float(sigma[i]), float(sensor_precision)))
+        if local_scale is not None and np.all(np.isfinite(local_scale[i, a: b + 1])):
+            here = here * local_scale[i, a: b + 1]
+        row = d[i]
+        lo = max(0, a - max_gap - window)
+        band = 2.0 * k * float(np.median(here))
+        for ref in (row[lo: max(lo, a - max_gap)], row[b + 1 + max_gap: b + 1 + max_gap + window]):
+            ref = ref[ref < 0.0]              # (NaN < 0 is False)
+            beside = band_sigma(ref, band) if ref.size else math.nan
+            if math.isfinite(beside):
+                here = np.maximum(here, beside)
+        keep[c] = int(np.count_nonzero(row[a: b + 1] > k * here)) >= min_points
+    return keep
+
+
+def _demote(flags, stats, chains):
+    """Chains that failed :func:`beside_noise`: their points become spikes; the per-profile
+    statistics (burr chains, spike points, the longest run in a burr chain) follow."""
+    for i, a, b, count in chains.tolist():
+        seg = flags[i, a: b + 1]
+        burr = (seg & K.BURR) != 0
+        seg[burr] = (seg[burr] & ~np.uint8(K.BURR)) | np.uint8(K.SPIKE)
+        stats[i, K.S_BURRS] -= 1
+        stats[i, K.S_SPIKES] += count
+    for i in np.unique(chains[:, 0]).tolist():
+        burr = ((flags[i] & K.BURR) != 0).astype(np.int8)
+        edges = np.flatnonzero(np.diff(np.concatenate(([0], burr, [0]))))
+        stats[i, K.S_LONGEST] = int((edges[1::2] - edges[::2]).max()) if edges.size else 0
 
 
 def second_levels(found, distance, share=None, sigmas=LEVEL_SIGMAS, spread=LEVEL_SPREAD):
@@ -750,8 +866,9 @@ def edge_flags(table, rows, dropout, counts, edge_profile):
 
 
 def _relative_distances(d, nv, scale, eps_in):
-    """``d / scale`` on the valid points of the profiles with an automatic epsilon and a usable
-    scale (the rest as it is).
+    """``(d / scale, used)``: the distances divided by the scale on the valid points of the
+    profiles with an automatic epsilon and a usable scale (the rest as it is), and (N,) bool
+    those profiles.
 
     Only the shape of the scale is used: its level stays the MAD of the fit's inliers. The
     second differences' scale reads correlated noise low (the world generator's AR(1) range
@@ -762,8 +879,8 @@ def _relative_distances(d, nv, scale, eps_in):
     cols = np.arange(d.shape[1])[None, :] < nv[:, None]
     with np.errstate(invalid="ignore"):
         usable = ~np.any(cols & ~(np.isfinite(scale) & (scale > 0)), axis=1)
-    sel = cols & (usable & np.isnan(eps_in))[:, None]
-    return np.divide(d, scale, out=d.copy(), where=sel)
+    used = usable & np.isnan(eps_in)
+    return np.divide(d, scale, out=d.copy(), where=cols & used[:, None]), used
 
 
 def segment_areas(table, distance, feet, rows=None):

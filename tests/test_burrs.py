@@ -368,11 +368,80 @@ def test_local_scale_lets_epsilon_follow_a_shiny_band():
     d[(x > -8.0) & (x < -7.5)] += 0.03
     nv = np.array([x.size])
     rel = local_noise_scales(x[None], d[None], nv, relative=True)
-    plain = burrs.find_burrs(d[None], x[None], nv, None, "auto")
-    local = burrs.find_burrs(d[None], x[None], nv, None, "auto", local_scale=rel)
+    plain = burrs.find_burrs(d[None], x[None], nv, None, "auto", significance=False)
+    local = burrs.find_burrs(d[None], x[None], nv, None, "auto", local_scale=rel,
+                             significance=False)
     band = lambda t: [(a, b) for a, b in zip(t.x_start, t.x_end) if abs(0.5 * (a + b) - 5) < 3]
     assert band(plain.segments) and not band(local.segments)
+    # the re-test against the noise beside each chain (the default) rejects the band's chains
+    # even without the local scale
+    assert not band(burrs.find_burrs(d[None], x[None], nv, None, "auto").segments)
     segs = list(zip(local.segments.x_start, local.segments.x_end))
     assert len(segs) == 1 and -8.0 <= segs[0][0] < segs[0][1] <= -7.5
     # heights are read on the real distances, not the scaled ones
     assert local.segments.height[0] == pytest.approx(d[(x > -8.0) & (x < -7.5)].max())
+
+
+# ------------------------------------------------------------------ the re-test beside each chain
+def _ar1_band(seed, burr=None):
+    """A profile's distances: AR(1) noise (phi 0.5, 5 um) with a 4x band over x in 0..6 mm,
+    and a 12-point bump of ``burr`` mm on the matte part; (x, d, band mask)."""
+    gen = np.random.default_rng(seed)
+    x = np.linspace(-15.0, 15.0, 3000)
+    e = np.empty(x.size)
+    e[0] = gen.normal()
+    for j in range(1, x.size):
+        e[j] = 0.5 * e[j - 1] + math.sqrt(1 - 0.25) * gen.normal()
+    band = (x > 0.0) & (x < 6.0)
+    d = e * np.where(band, 0.02, 0.005)
+    if burr is not None:
+        d[1000:1012] += burr
+    return x, d, band
+
+
+def test_retest_removes_noise_chains_an_underestimated_epsilon_finds():
+    """Epsilon set from the matte part's noise (the user's sigma, given as the level that the
+    stage's MAD would be with no band at all) chains the band's noise into burrs; re-tested
+    against the noise beside them they are spikes - and the statistics follow - while a 10-sigma
+    bump on the matte part stays a burr. (Known answer: the band holds 600 points of noise at
+    4x; with eps at 3 matte sigmas = 0.75 band sigmas ~45 % of them exceed it.)"""
+    x, d, band = _ar1_band(3, burr=0.05)
+    nv = np.array([x.size])
+    # the fit's inliers: the matte part only (a threshold carried from a matte profile)
+    inl = (~band)[None]
+    off = burrs.find_burrs(d[None], x[None], nv, inl, "auto", significance=False)
+    on = burrs.find_burrs(d[None], x[None], nv, inl, "auto")
+    in_band = lambda t: int(np.count_nonzero((t.x_start > 0.0) & (t.x_end < 6.0)))
+    assert in_band(off.segments) >= 5 and in_band(on.segments) == 0
+    kept = list(zip(on.segments.first.tolist(), on.segments.last.tolist()))
+    assert kept == [(1000, 1011)]
+    # nothing else moved: the same epsilon, exceedances; the dropped chains' points are spikes
+    assert on.eps[0] == off.eps[0] and on.n_exceed[0] == off.n_exceed[0]
+    assert on.n_burrs[0] == 1 and on.burr(0).sum() == 12
+    assert on.n_spikes[0] == off.n_spikes[0] + off.burr(0).sum() - 12
+    assert on.spikes(0).sum() == on.n_spikes[0]
+    assert on.longest[0] == 12
+
+
+def test_retest_leaves_a_users_epsilon_alone():
+    x, d, band = _ar1_band(4)
+    nv = np.array([x.size])
+    for eps in (0.01, np.array([0.01])):
+        a = burrs.find_burrs(d[None], x[None], nv, None, eps)
+        b = burrs.find_burrs(d[None], x[None], nv, None, eps, significance=False)
+        assert len(a.segments) == len(b.segments) > 0
+        np.testing.assert_array_equal(a.flags, b.flags)
+
+
+def test_retest_reads_the_noise_below_the_surface_only():
+    """A wide low burr (3.5 sigma over 300 points) broken into several chains by noise dips is
+    kept whole: the material beside each chain is above the surface, not noise."""
+    gen = np.random.default_rng(5)
+    x = np.linspace(-15.0, 15.0, 3000)
+    d = gen.normal(0.0, 0.005, x.size)
+    d[1200:1500] += 0.0175
+    found = burrs.find_burrs(d[None], x[None], np.array([x.size]), None, "auto")
+    off = burrs.find_burrs(d[None], x[None], np.array([x.size]), None, "auto",
+                           significance=False)
+    assert len(off.segments) >= 2
+    np.testing.assert_array_equal(found.flags, off.flags)

@@ -21,7 +21,7 @@ from deburr_lab.burrs import (
     robust_scale,
 )
 from deburr_lab.errors import DataError
-from deburr_lab.fit.threshold import local_noise_scale
+from deburr_lab.fit.threshold import band_sigma, local_noise_scale
 
 
 def _chains(exceed, max_gap):
@@ -47,9 +47,26 @@ def _longest_run(exceed):
     return int((edges[1::2] - edges[::2]).max())
 
 
+def _stands_out(d, first, last, sigma_here, k, min_points, max_gap, window=64):
+    """The re-test of a burr chain against the noise beside it (burrs.beside_noise): on each
+    side the truncation-corrected median scale of up to ``window`` distances past ``max_gap``
+    guard points, those below 0 and within 2 k x the chain's median sigma; at least
+    ``min_points`` of the chain above k x the largest of the sigmas."""
+    left = d[max(0, first - max_gap - window): max(0, first - max_gap)]
+    right = d[last + 1 + max_gap: last + 1 + max_gap + window]
+    here = np.asarray(sigma_here, dtype=float)
+    band = 2.0 * k * float(np.median(here))
+    for ref in (left, right):
+        ref = ref[ref < 0.0]
+        beside = band_sigma(ref, band) if ref.size else math.nan
+        if math.isfinite(beside):
+            here = np.maximum(here, beside)
+    return int(np.sum(d[first: last + 1] > k * here)) >= min_points
+
+
 def detect_burrs_reference(x, z, valid=None, model=None, *, eps="auto", sensor=None, inliers=None,
                  min_points=4, max_gap=2, sensor_precision=SENSOR_PRECISION, k=EPS_K, alpha=0.01,
-                 local_scale=False, hidden_arc=False):
+                 local_scale=False, hidden_arc=False, significance=True):
     """Find burrs on one profile with the oriented sign test (Section 2.3, Figs. 5-6).
 
     Parameters
@@ -116,11 +133,13 @@ def detect_burrs_reference(x, z, valid=None, model=None, *, eps="auto", sensor=N
     # automatic epsilon, divided by the residuals' local noise relative to its median
     # (find_burrs' local_scale, the engine's); heights and areas stay on d
     dn = d
+    rel = np.ones(n_valid)
     if local_scale and isinstance(eps, str) and n_valid >= 3:
         s = local_noise_scale(np.column_stack([points[:, 0], d]))
         m = float(np.median(s))
         if m > 0 and np.all(np.isfinite(s / m)) and np.all(s / m > 0):
-            dn = d / (s / m)
+            rel = s / m
+            dn = d / rel
 
     if inliers is None:
         scale_from = dn
@@ -156,7 +175,9 @@ def detect_burrs_reference(x, z, valid=None, model=None, *, eps="auto", sensor=N
     for first, last in _chains(exceed, max_gap):
         chain = slice(first, last + 1)
         count = int(exceed[chain].sum())
-        if count < min_points:
+        if count < min_points or (significance and isinstance(eps, str) and not _stands_out(
+                d, first, last, max(sigma, float(sensor_precision)) * rel[chain], k, min_points,
+                max_gap)):
             spike_v[chain] = exceed[chain]
             continue
         burr_v[chain] = exceed[chain]
