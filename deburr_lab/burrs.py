@@ -661,19 +661,21 @@ def beside_noise(distance, chains, sigma, eps, local_scale=None, *, k=EPS_K,
     reference cells (ordered-statistic CFAR: H. Rohling, "Radar CFAR thresholding in clutter
     and multiple target situations", IEEE Trans. AES 19(4), 1983): the noise sigma of the
     ``window`` points on each side (the ``max_gap`` points next to the chain left out as
-    guard cells), the greater of the two (the "greatest-of" CFAR for clutter edges, V. G.
-    Hansen, 1973: a chain at a band's edge is judged by the band's side), each the median of
-    the side's distances below the surface and within ``2 x`` the chain's epsilon of it,
-    corrected for that band's truncation (:func:`deburr_lab.fit.threshold.band_sigma`).
+    guard cells), the mean of the two sides' (cell-averaging of the two halves; the
+    "greatest-of" of the two, for clutter edges, cost 10 of 1,551 planted world burrs beside
+    shiny bands for 3 fewer false profiles in 800), each the median of the side's distances
+    below the surface and within ``2 x`` the chain's epsilon of it, corrected for that band's
+    truncation (:func:`deburr_lab.fit.threshold.band_sigma`).
     Only the side below is read: the noise is symmetric about a right fit, and material above
     it - the rest of a wide low burr split into several chains, a neighbour of a cluster -
     would read as noise; ghosts far below stay out of the band. The chain is a burr when at
-    least ``min_points`` of its points lie above ``k`` times the largest of those sigmas and
-    the one its epsilon was set from: the test only ever removes chains, never adds one.
+    least ``min_points`` of its points lie above ``k`` times the larger of that mean and the
+    sigma its epsilon was set from: the test only ever removes chains, never adds one.
 
-    On the world generator (tests/world, 200 clean + 200 planted profiles a family) it took
-    clean profiles with a false segment from 4.5 / 4.0 / 9.5 / 7.5 % (line, poly4, circle,
-    corner) to the numbers of benchmarks/robustness.md, recall unchanged.
+    On the world generator (tests/world, seed 1313, 200 clean + 200 planted profiles a
+    family) it took clean profiles with a false segment from 4.5 / 4.0 / 9.5 / 7.5 % (line,
+    poly4, circle, corner) to 1.0 / 2.0 / 1.0 / 1.5 %; planted burrs found 384 / 387 / 392 /
+    383 -> 383 / 387 / 392 / 383; synthetic unchanged (0 false, 1600 of 1600).
 
     Parameters
     ----------
@@ -723,11 +725,14 @@ def beside_noise(distance, chains, sigma, eps, local_scale=None, *, k=EPS_K,
         row = d[i]
         lo = max(0, a - max_gap - window)
         band = 2.0 * k * float(np.median(here))
+        sides = []
         for ref in (row[lo: max(lo, a - max_gap)], row[b + 1 + max_gap: b + 1 + max_gap + window]):
             ref = ref[ref < 0.0]              # (NaN < 0 is False)
             beside = band_sigma(ref, band) if ref.size else math.nan
             if math.isfinite(beside):
-                here = np.maximum(here, beside)
+                sides.append(beside)
+        if sides:
+            here = np.maximum(here, sum(sides) / len(sides))
         keep[c] = int(np.count_nonzero(row[a: b + 1] > k * here)) >= min_points
     return keep
 

@@ -51,16 +51,15 @@ def _stands_out(d, first, last, sigma_here, k, min_points, max_gap, window=64):
     """The re-test of a burr chain against the noise beside it (burrs.beside_noise): on each
     side the truncation-corrected median scale of up to ``window`` distances past ``max_gap``
     guard points, those below 0 and within 2 k x the chain's median sigma; at least
-    ``min_points`` of the chain above k x the largest of the sigmas."""
+    ``min_points`` of the chain above k x the larger of the chain's sigma and the sides' mean."""
     left = d[max(0, first - max_gap - window): max(0, first - max_gap)]
     right = d[last + 1 + max_gap: last + 1 + max_gap + window]
     here = np.asarray(sigma_here, dtype=float)
     band = 2.0 * k * float(np.median(here))
-    for ref in (left, right):
-        ref = ref[ref < 0.0]
-        beside = band_sigma(ref, band) if ref.size else math.nan
-        if math.isfinite(beside):
-            here = np.maximum(here, beside)
+    sides = [band_sigma(r[r < 0.0], band) if np.any(r < 0.0) else math.nan for r in (left, right)]
+    sides = [v for v in sides if math.isfinite(v)]
+    if sides:
+        here = np.maximum(here, sum(sides) / len(sides))
     return int(np.sum(d[first: last + 1] > k * here)) >= min_points
 
 
