@@ -675,7 +675,7 @@ def beside_noise(distance, chains, sigma, eps, local_scale=None, *, k=EPS_K,
     On the world generator (tests/world, seed 1313, 200 clean + 200 planted profiles a
     family) it took clean profiles with a false segment from 4.5 / 4.0 / 9.5 / 7.5 % (line,
     poly4, circle, corner) to 1.0 / 2.0 / 1.0 / 1.5 %; planted burrs found 384 / 387 / 392 /
-    383 -> 383 / 387 / 392 / 383; synthetic unchanged (0 false, 1600 of 1600).
+    383 -> 383 / 387 / 392 / 383; synthetic unchanged (1 false profile of 800, 1600 of 1600).
 
     Parameters
     ----------

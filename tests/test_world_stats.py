@@ -54,12 +54,10 @@ def _cases(failing):
 # ---------------------------------------------------------------- planted burrs
 RECALL_FAILS = {}
 # measured (seed 1313, 8 profiles x 2 burrs): true segments / detected. Before the local epsilon
-# (issue 13): world line 27/38, poly4 23/71, circle 25/50, corner 22/85; now 27/28, 19/19,
-# 24/24 and corner 18/21.
-PRECISION_FAILS = {
-    ("world", "corner"): "precision 18/21 on world corners (was 22/85): short noise chains at "
-                         "the 4-point limit",
-}
+# (issue 13): world line 27/38, poly4 23/71, circle 25/50, corner 22/85; with it 27/28, 19/19,
+# 24/24, 18/21; with the re-test beside each chain (burrs.beside_noise) 27/27, 16/16, 23/23,
+# 18/18.
+PRECISION_FAILS = {}
 
 
 @pytest.mark.parametrize("gen, model", _cases(RECALL_FAILS))
@@ -78,13 +76,9 @@ def test_precision_on_planted_burrs(gen, model):
 
 # ---------------------------------------------------------------- clean profiles
 # measured (seed 1313, 10 clean profiles): profiles with a false segment. Before the local
-# epsilon: world line 5 (23 segments), poly4 8 (28), circle 8 (60), corner 6 (30); now line 0,
-# poly4 0, circle 2 (2), corner 1 (1).
-CLEAN_FAILS = {
-    ("world", "circle"): "2 of 10 clean world profiles get a false segment (was 8, 60 in all): "
-                         "4-5 point chains in a shiny band",
-    ("world", "corner"): "1 of 10 clean world profiles gets a false segment (was 6, 30 in all)",
-}
+# epsilon: world line 5 (23 segments), poly4 8 (28), circle 8 (60), corner 6 (30); with it
+# line 0, poly4 0, circle 2 (2), corner 1 (1); with the re-test beside each chain 0 everywhere.
+CLEAN_FAILS = {}
 
 
 @pytest.mark.parametrize("gen, model", _cases(CLEAN_FAILS))
@@ -180,12 +174,13 @@ def test_scoring_counts_a_planted_false_segment():
 # ---------------------------------------------------------------- slow, 200+ profiles
 # measured (200 planted + 200 clean profiles per case): recall, share of clean profiles with a
 # false segment. Before the per-section thresholds and the local epsilon: line 1.000 / 61 %,
-# poly4 1.000 / 62 %, circle 1.000 / 68 %, corner 0.977 / 62 %.
+# poly4 1.000 / 62 %, circle 1.000 / 68 %, corner 0.977 / 62 %; with them 0.995 / 4.5 %,
+# 0.997 / 4.0 %, 1.000 / 9.5 %, 0.995 / 7.5 %; with the re-test beside each chain
+# (burrs.beside_noise) 0.992 / 1.0 %, 0.997 / 2.0 %, 1.000 / 1.0 %, 0.995 / 1.5 %.
 SLOW_FAILS = {
-    ("world", "line"): "world line: recall 0.995, false segments on 4.5 % of clean profiles",
-    ("world", "poly4"): "world poly4: recall 0.997, false segments on 4.0 % of clean profiles",
-    ("world", "circle"): "world circle: recall 1.000, false segments on 9.5 % of clean profiles",
-    ("world", "corner"): "world corner: recall 0.995, false segments on 7.5 % of clean profiles",
+    ("world", "poly4"): "world poly4: recall 0.997, false segments on 2.0 % of clean profiles "
+                        "(4 of 200: a spike cluster merged with a noise point over the gap)",
+    ("world", "corner"): "world corner: recall 0.995, false segments on 1.5 % of clean profiles",
 }
 
 
