@@ -149,14 +149,18 @@ ghosts = dict(start=st.floats(0.0, 1.0), length=st.integers(20, 600), depth=st.f
               lean=st.floats(-0.3, 0.3))
 
 
-@pytest.mark.xfail(strict=True, reason="issue 13: replacing inliers by ghosts changes the inliers' "
-                   "MAD (epsilon's level; the local scale only shapes it along the profile), so "
-                   "a noise chain at the 4-point limit becomes a new burr (with the local "
-                   "epsilon: incline seed 18215, an 82-point ghost 1 mm down)")
+# (the noise chains at the 4-point limit that ghosts used to add - they change the inliers'
+# MAD, epsilon's level - are gone with the re-test beside each chain, burrs.beside_noise:
+# incline seed 18215 and corner seed 0 / 409 rows pass now; what is left is the corner fit)
+@pytest.mark.xfail(strict=True, reason="issue 13: a ghost run across a corner's vertex moves the "
+                   "corner fit (corner seed 0, 313 rows 1 mm down from the middle: the faces "
+                   "beside the ghost sit 5-20 sigma below the points, two 121- and 156-point "
+                   "'burrs'); corner seed 163, 312 rows: the fit fails (hypothesis, 60 examples)")
 @FEW
 @given(shape=st.sampled_from(SHAPES), seed=seeds, **ghosts)
 @example(shape="corner", seed=0, start=0.0, length=409, depth=1.0, lean=0.0)   # (hypothesis)
 @example(shape="incline", seed=18215, start=0.0, length=82, depth=1.0, lean=0.0)  # (hypothesis)
+@example(shape="corner", seed=0, start=0.5, length=313, depth=1.0, lean=0.0)   # (hypothesis)
 def test_clutter_below_the_surface_never_adds_a_burr(shape, seed, start, length, depth, lean):
     p = make_profile(shape, burrs=2, shiny=SHINY, rng=seed)
     model = default_model(p)
