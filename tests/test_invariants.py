@@ -187,10 +187,11 @@ def test_clutter_below_the_surface_adds_no_clear_burr(shape, seed, start, length
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "issue 13: with the local epsilon (fit merge) and the second-level rule (warn merge) together, "
-    "hypothesis finds incline seed 0, sigma0 7.8 um, k = 3: epsilon 21.7 -> 84.3 um (3.89x), the "
-    "scaled fit's burr stage reads 28.1 um sigma and 9 false segments where 3 x 7.2 um = 21.7 um "
-    "is the truth; each branch alone drew other examples and passed"))
+    "issue 13: hypothesis finds incline seed 0, sigma0 7.8 um, k = 3: epsilon 21.7 -> 84.4 um "
+    "(3.90x). The level is the fit inliers' MAD of the distances over the local scale: 7.2 um "
+    "unscaled (all points: 8.0; two shiny bands of 4.7-4.9x that the fit's threshold cuts), "
+    "28.1 um scaled (all points: 24.9). The scaled fit's 9 false segments are gone (the re-test "
+    "beside each chain); a band-corrected level from all points (tried) gives 1.26x, not 1.25"))
 @FEW
 @given(shape=st.sampled_from(SHAPES + ("step",)), seed=seeds, k=st.floats(0.6, 4.0),
        sigma0=st.floats(0.003, 0.008))
