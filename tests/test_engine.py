@@ -60,7 +60,10 @@ def test_compiled_families_equal_the_oracle(family, opts):
     assert [why for _, why in res.failures()] == reasons
     # the scan exercises what it should: burrs found, the all-dropout profile left empty
     arrays = res.arrays()
-    assert arrays["n_burrs"].sum() > 0 and arrays["burr"].any()
+    # (a circle seen from below: the scanned upper arc faces away from the sensor, below the
+    # surface at every foot point - issue 13 req. 4 - so it has no burrs)
+    seen_from_below = family == "circle" and opts.get("sensor", (0.0, 1.0))[1] < 0
+    assert (arrays["n_burrs"].sum() > 0 and arrays["burr"].any()) != seen_from_below
     assert arrays["model"][1] == "" and arrays["reason"][1] == "all 500 points are dropouts"
     assert set(arrays["model"][[0, 2, 3]]) - {""} == {family}
     # (seen from below, a straight run of the generator's ghosts 0.5-3 mm under the face stands
@@ -258,3 +261,26 @@ def test_points_below_a_closed_curve_are_never_burrs():
     assert res.ok[0] and below.sum() > 100
     assert not np.any(res.burr[0] & below)
     assert np.all(res.distance[0][below] < 0)
+
+
+def test_compiled_circle_decides_the_side_at_each_foot_point():
+    """Issue 13 req. 4 on the compiled path: points under a circle's hidden lower arc are below
+    the workpiece, never a burr, as on the numpy path (ellipse). Known answer: an upper arc of
+    r = 20 mm (top at z = 0, 5 um noise) with 250 ghost rows at z = -45 (5 mm outside the
+    circle's bottom, 12.5 % of the points: no second level); one sign per profile called them a
+    5 mm burr. A 0.1 mm bump on the visible arc stays a burr."""
+    gen = np.random.default_rng(0)
+    x = np.linspace(-10.0, 10.0, 2000)
+    z = np.sqrt(400.0 - x ** 2) - 20.0 + gen.normal(0.0, 0.005, x.size)
+    ghost = np.abs(x) < 1.25
+    z[ghost] = -45.0 + gen.normal(0.0, 0.005, ghost.sum())
+    bump = (x > 5.0) & (x < 5.3)
+    z[bump] += 0.1
+    from deburr_lab.engine import process_profile
+
+    for model in ("circle", "ellipse"):
+        r = process_profile(x, z, None, model=model, rng=0)
+        assert not (r.burrs.mask & ghost).any(), model
+        assert np.all(r.burrs.distance[ghost] < (-4.9 if model == "circle" else 0.0)), model
+        assert [(round(s.x_start, 1), round(s.x_end, 1)) for s in r.burrs.segments] == \
+            [(5.0, 5.3)], model

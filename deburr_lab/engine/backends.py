@@ -249,7 +249,28 @@ class KernelBackend:
         K.residuals_all(self.curve, self.prm, K.Packed(batch.points, batch.n_valid, fitted),
                         sensor, out)
         self._xfoot = xfoot
+        if self.cls.capabilities.closed:
+            self._hidden_arc_below(batch, out.sign, out.status, sensor, d)
         return out.sign, out.status
+
+    def _hidden_arc_below(self, batch, sign, status, sensor, d):
+        """The numpy path's rule for closed curves (:func:`_hidden_arc_below`) on the compiled
+        distances: the side of a point is decided by the normal at its own foot point, not by
+        one sign per profile (issue 13 req. 4) - a point whose foot lies on the arc facing away
+        from the sensor is below the surface, ``-|d|``."""
+        fitted = np.flatnonzero(status == K.OK)
+        if fitted.size == 0:
+            return
+        counts = batch.n_valid[fitted]
+        which = np.repeat(fitted, counts)
+        point = np.arange(which.size) - np.repeat(np.cumsum(counts) - counts, counts)
+        feet = self.feet(batch, np.column_stack([which, point]))
+        normals = self.normals(batch, which, point)
+        facing = sign[which] * np.einsum("ij,ij->i", normals, sensor[which] - feet)
+        hidden = facing < 0
+        if hidden.any():
+            w, j = which[hidden], point[hidden]
+            d[w, j] = -np.abs(d[w, j])
 
     def feet(self, batch, pairs):
         """Foot points (P, 2) of the points ``pairs`` (P, 2) = (profile, point), after

@@ -122,8 +122,7 @@ def reference_profile(x, z, valid, model, eps, sensor, threshold, probability, r
     inlier = np.zeros(n_points, dtype=bool)
     inlier[np.flatnonzero(valid)] = inl
     burrs = detect_burrs_reference(x, z, valid, fitted, eps=eps, sensor=sensor, inliers=inl,
-                                   local_scale=True,
-                                   hidden_arc=get_model(name).capabilities.kernel is None)
+                                   local_scale=True, hidden_arc=True)
     level = _second_level(burrs, n_valid)
     if level is not None:
         raise DataError(None, level)
