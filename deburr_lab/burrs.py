@@ -16,6 +16,10 @@ Rules used here (and reported with every result):
   skipped: a dropout is never a burr). Chains separated by at most ``max_gap`` points below ``eps``
   are merged. A chain with at least ``min_points`` exceedances is a burr segment; shorter chains
   are isolated spikes (sensor outliers, reflections), reported apart.
+- With an automatic epsilon each burr chain is re-tested against the noise measured beside it
+  (:func:`beside_noise`: at least ``min_points`` of its points above ``k`` times the noise of
+  its neighbours, where that is larger); a chain that is noise goes with the spikes.
+  ``find_burrs(significance=False)`` keeps the paper's rule alone.
 - The decision (:class:`BurrTest`): under H0 (no burr) each valid point exceeds ``eps`` independently
   with ``p0 = P(N(0, sigma) > eps)``. The statistic is the longest run of consecutive exceedances
   inside a burr segment; its p-value ``P(longest run >= L)`` uses the Poisson clumping approximation
@@ -32,6 +36,7 @@ import numpy as np
 
 from deburr_lab import _burr_kernels as K
 from deburr_lab.errors import DataError
+from deburr_lab.fit.threshold import band_sigma
 
 __all__ = [
     "BurrSegment", "BurrTest", "BurrResult", "default_sensor", "orientation", "oriented_distance",
@@ -710,8 +715,6 @@ def beside_noise(distance, chains, sigma, eps, local_scale=None, *, k=EPS_K,
     >>> beside_noise(d[None], chains, np.array([0.0025]), np.array([np.nan])).tolist()
     [False, True]
     """
-    from deburr_lab.fit.threshold import band_sigma
-
     d = np.asarray(distance, dtype=np.float64)
     chains = np.asarray(chains, dtype=np.int64)
     keep = np.ones(len(chains), dtype=bool)

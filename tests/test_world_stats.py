@@ -179,7 +179,8 @@ def test_scoring_counts_a_planted_false_segment():
 # (burrs.beside_noise) 0.992 / 1.0 %, 0.997 / 2.0 %, 1.000 / 1.0 %, 0.995 / 1.5 %.
 SLOW_FAILS = {
     ("world", "poly4"): "world poly4: recall 0.997, false segments on 2.0 % of clean profiles "
-                        "(4 of 200: a spike cluster merged with a noise point over the gap)",
+                        "(4 of 200, 3 of them a spike run merged with one noise point over the 2-point "
+                        "gap)",
     ("world", "corner"): "world corner: recall 0.995, false segments on 1.5 % of clean profiles",
 }
 
