@@ -44,7 +44,7 @@ __all__ = [
     "plant_bumps", "detect", "EPS_K", "SENSOR_PRECISION", "MIN_POINTS", "MAX_GAP", "ALPHA",
     "find_burrs", "segment_areas", "BurrArrays", "SegmentTable", "check_eps", "eps_rule",
     "burr_result", "exceedance_probability", "second_levels", "LEVEL_SHARE", "LEVEL_SIGMAS",
-    "LEVEL_SPREAD", "edge_flags", "beside_noise", "BESIDE_WINDOW",
+    "LEVEL_SPREAD", "edge_flags", "beside_noise", "BESIDE_WINDOW", "SPIKE_GROSS",
 ]
 
 # k in eps = k * sigma: 3 sigma keeps a single noise point above eps at p0 = 0.00135 (one-sided),
@@ -75,6 +75,11 @@ LEVEL_SHARE = 0.2
 # 0.6 mm at the LJ-X8080's pitch - narrower than a shiny band (1-6 mm), and the median of
 # 128 |distances| is within ~11 % of the noise.
 BESIDE_WINDOW = 64
+# A run of consecutive exceedances all beyond this many epsilons (9 noise sigmas: 1e-19 for one
+# noise point) is no noise; alone in a chain and shorter than MIN_POINTS it is a sensor spike
+# (beside_noise). On the world generator the spike runs that chained with one noise point stood
+# 13-290 sigmas high (8 of the 11 false segments left in 800 clean profiles).
+SPIKE_GROSS = 3.0
 LEVEL_SIGMAS = 10.0
 LEVEL_SPREAD = 0.05
 
@@ -675,12 +680,15 @@ def beside_noise(distance, chains, sigma, eps, local_scale=None, *, k=EPS_K,
     it - the rest of a wide low burr split into several chains, a neighbour of a cluster -
     would read as noise; ghosts far below stay out of the band. The chain is a burr when at
     least ``min_points`` of its points lie above ``k`` times the larger of that mean and the
-    sigma its epsilon was set from: the test only ever removes chains, never adds one.
+    sigma its epsilon was set from, not counting a lone spike run in it (1-3 points all beyond
+    :data:`SPIKE_GROSS` epsilons, the only such run of the chain: a sensor spike merged over
+    the gap with a noise point). The test only ever removes chains, never adds one.
 
     On the world generator (tests/world, seed 1313, 200 clean + 200 planted profiles a
     family) it took clean profiles with a false segment from 4.5 / 4.0 / 9.5 / 7.5 % (line,
-    poly4, circle, corner) to 1.0 / 2.0 / 1.0 / 1.5 %; planted burrs found 384 / 387 / 392 /
-    383 -> 383 / 387 / 392 / 383; synthetic unchanged (1 false profile of 800, 1600 of 1600).
+    poly4, circle, corner) to 0.5 / 1.0 / 0.5 / 1.0 % (1.0 / 2.0 / 1.0 / 1.5 % without the
+    spike-run rule); planted burrs found 384 / 387 / 392 / 383 -> 383 / 387 / 392 / 383;
+    synthetic: false profiles 1 -> 0 of 800, recall 1600 of 1600.
 
     Parameters
     ----------
@@ -736,8 +744,26 @@ def beside_noise(distance, chains, sigma, eps, local_scale=None, *, k=EPS_K,
                 sides.append(beside)
         if sides:
             here = np.maximum(here, sum(sides) / len(sides))
-        keep[c] = int(np.count_nonzero(row[a: b + 1] > k * here)) >= min_points
+        above = row[a: b + 1] > k * here
+        above &= ~_lone_spike_run(row[a: b + 1], above, k * here, min_points)
+        keep[c] = int(np.count_nonzero(above)) >= min_points
     return keep
+
+
+def _lone_spike_run(v, above, eps, min_points):
+    """(L,) bool: the chain's one run of consecutive exceedances that is a sensor spike - every
+    point beyond SPIKE_GROSS epsilons, fewer than ``min_points`` of them, and no other such run
+    in the chain. A spike run of 1-3 points merged over the gap with one noise point near
+    epsilon is not a burr (the ``min_points`` rule would call the run alone a spike); a burr's
+    tall top keeps its flanks' points, and two or more tall runs (a sawtooth's teeth) are
+    material, kept whole."""
+    runs = np.flatnonzero(np.diff(np.concatenate(([0], above.astype(np.int8), [0]))))
+    gross = [(s, e) for s, e in zip(runs[::2].tolist(), runs[1::2].tolist())
+             if np.all(v[s:e] > SPIKE_GROSS * eps[s:e])]
+    out = np.zeros(v.size, dtype=bool)
+    if len(gross) == 1 and gross[0][1] - gross[0][0] < min_points:
+        out[gross[0][0]: gross[0][1]] = True
+    return out
 
 
 def _demote(flags, stats, chains):

@@ -445,3 +445,26 @@ def test_retest_reads_the_noise_below_the_surface_only():
                            significance=False)
     assert len(off.segments) >= 2
     np.testing.assert_array_equal(found.flags, off.flags)
+
+
+def test_retest_does_not_count_a_lone_spike_run():
+    """A 3-point spike (50 sigma) merged over the 2-point gap with one noise point at 3.5 sigma
+    is no burr (the min_points rule calls the run alone a spike); a burr whose tall 3-point top
+    has 4 flank points above epsilon, and a sawtooth of two tall 2-point teeth with noise points
+    between them, are."""
+    gen = np.random.default_rng(7)
+    sigma = 0.005
+    d = gen.normal(0.0, 1.0, 3000).clip(-2.5, 2.5) * sigma
+    d[500:506] = np.array([50.0, 50.0, 50.0, 0.0, 0.0, 3.5]) * sigma         # spike + noise
+    d[1500:1507] = np.array([4.0, 5.0, 40.0, 60.0, 40.0, 5.0, 4.0]) * sigma   # burr, tall top
+    d[2500:2506] = np.array([40.0, 40.0, 0.0, 0.0, 40.0, 40.0]) * sigma      # two teeth
+    x = np.linspace(-15.0, 15.0, 3000)
+    nv = np.array([x.size])
+    sig = np.array([sigma])
+    chains = np.array([[0, 500, 505, 4], [0, 1500, 1506, 7], [0, 2500, 2505, 4]])
+    assert burrs.beside_noise(d[None], chains, sig, np.array([np.nan])).tolist() == \
+        [False, True, True]
+    found = burrs.find_burrs(d[None], x[None], nv, None, "auto")
+    off = burrs.find_burrs(d[None], x[None], nv, None, "auto", significance=False)
+    assert off.segments.first.tolist() == [500, 1500, 2500]
+    assert found.segments.first.tolist() == [1500, 2500]

@@ -176,13 +176,9 @@ def test_scoring_counts_a_planted_false_segment():
 # false segment. Before the per-section thresholds and the local epsilon: line 1.000 / 61 %,
 # poly4 1.000 / 62 %, circle 1.000 / 68 %, corner 0.977 / 62 %; with them 0.995 / 4.5 %,
 # 0.997 / 4.0 %, 1.000 / 9.5 %, 0.995 / 7.5 %; with the re-test beside each chain
-# (burrs.beside_noise) 0.992 / 1.0 %, 0.997 / 2.0 %, 1.000 / 1.0 %, 0.995 / 1.5 %.
-SLOW_FAILS = {
-    ("world", "poly4"): "world poly4: recall 0.997, false segments on 2.0 % of clean profiles "
-                        "(4 of 200, 3 of them a spike run merged with one noise point over the 2-point "
-                        "gap)",
-    ("world", "corner"): "world corner: recall 0.995, false segments on 1.5 % of clean profiles",
-}
+# (burrs.beside_noise, its lone-spike-run rule included) 0.992 / 0.5 %, 0.997 / 1.0 %,
+# 1.000 / 0.5 %, 0.995 / 1.0 %.
+SLOW_FAILS = {}
 
 
 @pytest.mark.slow

@@ -60,7 +60,22 @@ def _stands_out(d, first, last, sigma_here, k, min_points, max_gap, window=64):
     sides = [v for v in sides if math.isfinite(v)]
     if sides:
         here = np.maximum(here, sum(sides) / len(sides))
-    return int(np.sum(d[first: last + 1] > k * here)) >= min_points
+    v = d[first: last + 1]
+    above = v > k * here
+    # a lone spike run (burrs.SPIKE_GROSS): the only run of consecutive exceedances all beyond
+    # 3 epsilons, shorter than min_points, is not counted
+    runs, start = [], None
+    for j, flag in enumerate(list(above) + [False]):
+        if flag and start is None:
+            start = j
+        elif not flag and start is not None:
+            runs.append((start, j))
+            start = None
+    gross = [(s, e) for s, e in runs if all(v[s:e] > 3.0 * k * here[s:e])]
+    count = int(np.sum(above))
+    if len(gross) == 1 and gross[0][1] - gross[0][0] < min_points:
+        count -= gross[0][1] - gross[0][0]
+    return count >= min_points
 
 
 def detect_burrs_reference(x, z, valid=None, model=None, *, eps="auto", sensor=None, inliers=None,
