@@ -66,6 +66,9 @@ GOUGE_TOL = 0.01
 _BATCH_RAYS = 2_000_000
 # |cos| between a ray and the surface it hits below which the hit is grazing (0.06 degrees).
 _GRAZE_COS = 1e-3
+# Tool points inside the part at most this far from its surface are as deep as that distance
+# (mm): ten times the gouge tolerance, so that every pass/fail against it is exact.
+_SHALLOW_MM = 0.1
 # Radial rays start this far above the tip (mm): a ring in the plane of the end face would lie
 # in the face a contact of the end placement sits on; the axial rays probe the face itself.
 _RING_LIFT = 0.02
@@ -209,7 +212,30 @@ def _probe_depths(scene, probe, tip, frames):
         pen = np.zeros(t.shape)
         reach = np.broadcast_to(probe.reach[None, :], t.shape)
         pen[entering] = (reach[entering] - t[entering]) * -cos[entering]
+        if entering.any():
+            # that is the depth below the face's plane; near an edge of the face (the tool's
+            # rim over a wall it touches) the end is nearer another face. An end inside the
+            # part within _SHALLOW_MM of its surface is as deep as that distance (the exact
+            # penetration, what decides a gouge against the tolerance); deeper ends keep the
+            # plane's depth (through a plate, the distance to its far side is no depth)
+            idx = np.flatnonzero(entering.ravel())
+            ends = rays[idx, :3] + rays[idx, 3:] * np.repeat(probe.reach[None, :], hi - lo,
+                                                             axis=0).ravel()[idx, None]
+            ends_t = o3d.core.Tensor(np.ascontiguousarray(ends, dtype=np.float32))
+            occ = scene.compute_occupancy(ends_t, nsamples=3).numpy() >= 0.5
+            dist = scene.compute_distance(ends_t).numpy()
+            flat = pen.ravel()
+            near = occ & (dist <= _SHALLOW_MM)
+            flat[idx[near]] = np.minimum(flat[idx[near]], dist[near])
         inside = np.isfinite(t) & (cos > _GRAZE_COS)
+        if inside.any():
+            # a ray that runs exactly in the plane of a face (an axis at the height of a face,
+            # on a contact on an edge) can slip past the face it enters through and first hit
+            # one from behind: confirm the origin is inside by the scene's occupancy (rays cast
+            # in three other directions, majority vote)
+            idx = np.flatnonzero(inside.ravel())
+            occ = scene.compute_occupancy(o3d.core.Tensor(rays[idx, :3]), nsamples=3).numpy()
+            inside.ravel()[idx[occ < 0.5]] = False
         if inside.any():
             origins = rays[inside.ravel(), :3]
             dist = scene.compute_distance(o3d.core.Tensor(origins)).numpy()
