@@ -42,7 +42,7 @@ from deburr_lab.robot import modifiers as mods
 from deburr_lab.robot.path import BurrSpan, RobotPath, arclength
 from deburr_lab.robot.tool import Cutter, positive, slerp_rows, tangent_travel, unit_rows
 
-__all__ = ["PathOptions", "build_toolpath", "spans_from_sweep", "place_span"]
+__all__ = ["PathOptions", "build_toolpath", "spans_from_sweep", "place_span", "span_tcp"]
 
 
 @dataclass(frozen=True)
@@ -121,16 +121,30 @@ def place_span(span, cutter, max_tilt_rate=None):
         The normal each placement touches: flank and across, ``n - (n.a) a`` normalised (so
         the axis lies in its tangent plane); end, the axis itself.
 
-    The span's own ``placement`` (a bow loop's ``"end"``) overrides the cutter's.
+    The span's own ``placement`` (a bow loop's ``"end"``) overrides the cutter's; a flank span's
+    ``tilt_deg`` turns the axis from the travel toward the normal (lead/lag) before smoothing.
     """
     cutter = cutter.with_placement(span.placement)
     axis = cutter.axes(span.normal, span.direction)
+    if span.tilt_deg > 0 and cutter.placement == "flank":
+        b = np.radians(span.tilt_deg)
+        axis = unit_rows(np.cos(b) * axis + np.sin(b) * span.normal, "tilted flank axis")
     axis = mods.limit_rate(axis, arclength(span.contact), max_tilt_rate)
     if cutter.placement == "end":
         return axis, axis
     n = span.normal
     placed = n - np.sum(n * axis, axis=1, keepdims=True) * axis
     return axis, unit_rows(placed, "placement normal (tool axis along the normal?)")
+
+
+def span_tcp(span, cutter, contact, placed, axis):
+    """TCPs of a span's contacts (its own placement; a tilted flank touches at the tip corner)."""
+    tool = cutter.with_placement(span.placement)
+    if span.tilt_deg > 0 and tool.placement == "flank":
+        # with the axis rising from the face the flutes' lowest point is the tip corner: a
+        # contact flank_shift up the flutes would put the tip flank_shift sin(tilt) below it
+        tool = replace(tool, flank_shift=0.0)
+    return tool.tcp(contact, placed, axis)
 
 
 def _travel(tcp, fallback):
@@ -148,7 +162,7 @@ def _travel(tcp, fallback):
 def _pass_rows(span, cutter, axis, placed, offset, feed, forward, opts, pass_no):
     """Rows (dict of arrays) of one pass: approach, lead-in, cut, lead-out, retract."""
     contact = span.contact + offset[:, None] * placed
-    tcp = cutter.with_placement(span.placement).tcp(contact, placed, axis)
+    tcp = span_tcp(span, cutter, contact, placed, axis)
     normal, fd = span.normal, feed
     travel_hint = tangent_travel(placed[:1], span.direction[:1])[0]
     if not forward:
@@ -186,7 +200,7 @@ def _orientations(span, opts):
         normals = mods.roll_normals(span.normal, span.direction, span.roll_deg, opts.roll_passes)
         spans = [BurrSpan(span.contact, n, span.direction, span.height,
                           span.area / len(normals), span.burr_id, span.kind, span.edge,
-                          placement=span.placement)
+                          placement=span.placement, tilt_deg=span.tilt_deg)
                  for n in normals]
     else:
         spans = [span]

@@ -358,6 +358,10 @@ class BurrSpan:
     placement : {"flank", "across", "end"} or None
         How this burr is cut (:class:`deburr_lab.robot.tool.Cutter`); None: the cutter's own.
         The bow loops over gates and risers are face milling: ``"end"``.
+    tilt_deg : float
+        Flank placement: the axis turned from the travel toward the contact normal by this
+        much (a lead or lag, so that the spindle and holder rise away from the face the flank
+        runs on); the contact is then at the flutes' tip corner (no ``flank_shift``). 0: none.
     """
 
     contact: np.ndarray
@@ -370,6 +374,7 @@ class BurrSpan:
     edge: int = -1
     roll_deg: float = 0.0
     placement: str | None = None
+    tilt_deg: float = 0.0
 
     def __post_init__(self):
         c = _array(self.contact, (3,), float, "contact")
@@ -406,6 +411,10 @@ class BurrSpan:
         if self.placement is not None and self.placement not in ("flank", "across", "end"):
             raise DataError(None, f"burr {self.burr_id}: placement must be flank, across, end or "
                                   f"None, got {self.placement!r}")
+        if not (np.isfinite(self.tilt_deg) and 0.0 <= self.tilt_deg < 90.0):
+            raise DataError(None, f"burr {self.burr_id}: tilt_deg must be in [0, 90), got "
+                                  f"{self.tilt_deg!r}")
+        object.__setattr__(self, "tilt_deg", float(self.tilt_deg))
 
     def __len__(self):
         return int(len(self.contact))
@@ -426,9 +435,14 @@ class BurrSpan:
         ``direction`` keeps its sense: it is the edge's orientation in space, which fixes the
         side a flank cutter's spindle stands on; the travel follows the contacts' order.
         """
-        return BurrSpan(self.contact[::-1], self.normal[::-1], self.direction[::-1],
-                        self.height[::-1], self.area[::-1], self.burr_id, self.kind, self.edge,
-                        self.roll_deg, self.placement)
+        return self.slice(None, None, -1)
+
+    def slice(self, start, stop, step=None):
+        """The contacts ``[start:stop:step]`` as a burr span with the same id and settings."""
+        sl = slice(start, stop, step)
+        return BurrSpan(self.contact[sl], self.normal[sl], self.direction[sl], self.height[sl],
+                        self.area[sl], self.burr_id, self.kind, self.edge, self.roll_deg,
+                        self.placement, self.tilt_deg)
 
     def __repr__(self):
         return (f"BurrSpan(burr_id={self.burr_id}, kind={self.kind!r}, points={len(self)}, "
