@@ -47,10 +47,11 @@ from scipy.sparse.csgraph import connected_components, dijkstra
 from scipy.spatial import cKDTree
 
 from deburr_lab.errors import DataError
-from deburr_lab.robot.build import PathOptions, build_toolpath
+from deburr_lab.robot.build import PathOptions, build_toolpath, place_span, span_tcp
 from deburr_lab.robot.collision import GOUGE_TOL, check_path, distance_function
 from deburr_lab.robot.modifiers import bow_over, roll_normals
 from deburr_lab.robot.path import COLUMNS, BurrSpan
+from deburr_lab.robot.poses import choose_poses
 from deburr_lab.robot.removal import plot_removal, removal_from_points, simulate_removal
 from deburr_lab.robot.tool import Cutter
 
@@ -159,7 +160,7 @@ def _rotate(v, axis, angle):
 
 
 def _edge_bisectors(reference, contact, normal, direction, reach=1.0, n_probe=13):
-    """Per contact: the bisector of the faces meeting there and half their angle (deg).
+    """Per contact: the bisector of the faces meeting there, half their angle (deg), the edge point.
 
     Points on a fan ``reach`` mm out from the contact in its section plane (on the sensor side)
     are looked up on the reference: on a flat face all land on it (one normal, angle 0); over
@@ -188,7 +189,22 @@ def _edge_bisectors(reference, contact, normal, direction, reach=1.0, n_probe=13
     convex = across[rows, k_hi] - across[rows, k_lo] > 0
     roll = np.where(convex, roll, 0.0)
     bisector = _rotate(normal, direction, 0.5 * (lo + hi))
-    return bisector, roll
+    # the edge line: where the two faces' planes meet in the section plane (the contact from
+    # the burr points' feet lies on one face, up to a bin's width from the edge, and a roll pass
+    # on the other face's normal would sit that far inside its face)
+    n_lo, n_hi = n[rows, k_lo], n[rows, k_hi]
+    A = np.stack([n_lo, n_hi, direction], axis=1)
+    b = np.stack([np.einsum("mk,mk->m", n_lo, foot[rows, k_lo]),
+                  np.einsum("mk,mk->m", n_hi, foot[rows, k_hi]),
+                  np.einsum("mk,mk->m", direction, contact)], axis=1)
+    solvable = (roll > 0) & (np.abs(np.linalg.det(A)) > 1e-3)
+    edge = contact.copy()
+    if solvable.any():
+        edge[solvable] = np.linalg.solve(A[solvable], b[solvable][:, :, None])[:, :, 0]
+    # an edge point further than the fan reached is not this contact's edge
+    far = np.linalg.norm(edge - contact, axis=1) > reach
+    edge[far] = contact[far]
+    return bisector, roll, edge
 
 
 def _lifted(foot, centroid, normal, inv, m):
@@ -228,14 +244,31 @@ def _line_span(foot, top, normal, dev, area, burr_id, edge, pitch, step_hint, s,
                                                   axis=0)]]
     direction /= np.linalg.norm(direction, axis=1, keepdims=True)
     contact = _lifted(foot, centroid, nbar, inv, m)
-    bisector, roll = _edge_bisectors(reference, contact, nbar, direction)
+    bisector, roll, edge_point = _edge_bisectors(reference, contact, nbar, direction)
     edge_bins = roll > EDGE_ROLL_MIN_DEG
     roll_deg = 0.0
     if edge_bins.mean() >= 0.5:
-        # an edge burr: every contact on the bisector, the cutter rolling face to face
+        # an edge burr: every contact on the edge and its bisector, the cutter rolling face to
+        # face. A bin whose points lie on one face only (a bead hanging over a pocket's wall)
+        # probed from that face's normal sees no edge: probe it again from the bisector of the
+        # nearest edge bin
+        if not edge_bins.all():
+            redo = np.flatnonzero(~edge_bins)
+            good = np.flatnonzero(edge_bins)
+            near = good[np.argmin(np.abs(good[:, None] - redo[None, :]), axis=0)]
+            guess = bisector[near] - np.sum(bisector[near] * direction[redo], axis=1,
+                                            keepdims=True) * direction[redo]
+            guess /= np.linalg.norm(guess, axis=1, keepdims=True)
+            b2, r2, e2 = _edge_bisectors(reference, contact[redo], guess, direction[redo])
+            hit = r2 > EDGE_ROLL_MIN_DEG
+            bisector[redo] = np.where(hit[:, None], b2, guess)
+            roll[redo] = np.where(hit, r2, roll[redo])
+            edge_point[redo] = np.where(hit[:, None], e2, contact[redo])
+            edge_bins[redo] = True
+        lifted = _lifted(foot, centroid, np.where(edge_bins[:, None], bisector, nbar), inv, m)
         nbar = np.where(edge_bins[:, None], bisector, nbar)
         roll_deg = float(min(np.median(roll[edge_bins]), 89.0))
-        contact = _lifted(foot, centroid, nbar, inv, m)
+        contact = np.where(edge_bins[:, None], edge_point, lifted)
     height = np.zeros(m)
     for k in range(m):
         h = dev[inv == k]
@@ -432,6 +465,7 @@ class ToolpathResult:
     n_burrs: int
     seconds: dict = field(default_factory=dict)
     skipped: list = field(default_factory=list)
+    poses: object = None
 
     def summary(self):
         """JSON-able numbers of the path and its checks (rounded: byte-stable)."""
@@ -521,8 +555,11 @@ def plan_toolpath(result, cutter=None, options=None, gouge_tol=GOUGE_TOL, check=
     solid, how = part_solid(result.reference)
     seconds["solid"] = time.process_time() - t0
     t0 = time.process_time()
+    poses = None
     if check:
-        spans = _unrolled(spans, opts)
+        spans, poses = choose_poses(_unrolled(spans, opts, result.reference), solid, cutter,
+                                     opts, gouge_tol)
+    seconds["poses"] = time.process_time() - t0
     path = build_toolpath(spans, cutter, opts, avoid=distance_function(solid))
     seconds["path"] = time.process_time() - t0
     collision = coverage = removal = None
@@ -562,71 +599,107 @@ def plan_toolpath(result, cutter=None, options=None, gouge_tol=GOUGE_TOL, check=
             removal = simulate_removal(burred, nom, path, cutter, pitch=removal_pitch)
             seconds["removal"] = time.process_time() - t0
     return ToolpathResult(spans, path, collision, coverage, removal, solid, how, cutter, opts,
-                          float(gouge_tol), len(result.burrs), seconds, skipped)
+                          float(gouge_tol), len(result.burrs), seconds, skipped, poses)
 
 
-def _unrolled(spans, opts):
+def _unrolled(spans, opts, reference=None):
     """Rolled edge spans as one span per roll orientation (what ``build_toolpath`` makes of them
-    anyway), so that trimming a gouging orientation keeps the others."""
+    anyway), so that each orientation gets its own poses; with the ``reference``, the outer two
+    orientations take the faces' own normals (:func:`_face_normals`)."""
     out = []
     for sp in spans:
         if sp.roll_deg <= 0:
             out.append(sp)
             continue
         normals = roll_normals(sp.normal, sp.direction, sp.roll_deg, opts.roll_passes)
+        if reference is not None:
+            normals[0] = _face_normals(reference, sp.contact, normals[0], sp.normal)
+            normals[-1] = _face_normals(reference, sp.contact, normals[-1], sp.normal)
         out += [BurrSpan(sp.contact, n, sp.direction, sp.height, sp.area / len(normals),
                          sp.burr_id, sp.kind, sp.edge, 0.0, sp.placement) for n in normals]
     return out
 
 
-def _trim_gouging(spans, path, collision, cutter, opts):
-    """Line spans without the contacts whose cut rows gouge; None when no cut row of a line
-    span gouges.
+def _face_normals(reference, contact, rolled, bisector, inset=0.3, max_deg=15.0):
+    """The normals of the face beside each edge contact that ``rolled`` (an outer roll normal,
+    the bisector turned by the median roll) stands for, looked up ``inset`` mm into the face.
 
-    A gouging cut row's contact is recovered from its TCP (end: the TCP less its pass offset;
-    flank/across: ``TCP - r n' + flank_shift a``); span contacts within one contact spacing plus
-    ``max_depth`` of one are dropped, and what is left splits into runs of >= 3 contacts (the
-    same ``burr_id``).
+    The median roll of a burr is the faces' angle only on average; an end face put on a face
+    with a normal 2 degrees off digs its rim ``r sin 2 deg`` (0.1 mm) into it. Where the face
+    found is more than ``max_deg`` from ``rolled`` (another feature) ``rolled`` stays.
+    """
+    b = bisector - np.sum(bisector * rolled, axis=1, keepdims=True) * rolled
+    norm = np.linalg.norm(b, axis=1, keepdims=True)
+    if np.any(norm < 1e-9):
+        return rolled
+    away = -b / norm
+    c = reference.closest(contact + inset * away - 0.05 * rolled)
+    n = np.asarray(c.normal, float)
+    good = np.isfinite(n).all(axis=1) & (np.sum(n * rolled, axis=1) > np.cos(np.radians(max_deg)))
+    n = np.where(good[:, None], n, rolled)
+    return n / np.linalg.norm(n, axis=1, keepdims=True)
+
+
+def _trim_gouging(spans, path, collision, cutter, opts):
+    """Line spans without the contacts where the path gouges; None when no row of a line span
+    gouges.
+
+    A gouging cut row is matched to the contact of its span (same burr, same normal within ~8
+    deg) whose TCP on the nominal pass (the span's own placement) is nearest; a gouging lead-in
+    or approach row counts as the first cut row after it, a lead-out or retract row as the last
+    before it (the run's end is what brings the lead into the part). Contacts within one
+    spacing plus ``max_depth`` of a matched one go, and what is left splits into runs of >= 3
+    contacts (the same ``burr_id``).
     """
     pen = np.asarray(collision.penetration)
-    bad = (pen > collision.gouge_tol) & np.asarray(path.is_cut)
-    line = {sp.burr_id for sp in spans if sp.kind == "line"}
-    bad &= np.isin(np.asarray(path.burr_id), list(line))
+    kind = np.asarray(path.kind)
+    bid = np.asarray(path.burr_id)
+    line = [sp.burr_id for sp in spans if sp.kind == "line"]
+    bad = (pen > collision.gouge_tol) & np.isin(bid, line) & (kind != "link")
     if not bad.any():
         return None
-    tcp, axis = np.asarray(path.position)[bad], np.asarray(path.axis)[bad]
-    n = np.asarray(path.normal)[bad]
-    if cutter.placement == "end":
-        contact = tcp
-    else:
-        placed = n - np.sum(n * axis, axis=1, keepdims=True) * axis
-        placed /= np.maximum(np.linalg.norm(placed, axis=1, keepdims=True), 1e-12)
-        contact = tcp - cutter.radius * placed + cutter.flank_shift * axis
-    ids = np.asarray(path.burr_id)[bad]
+    cut_idx = np.flatnonzero(kind == "cut")
+    rows = set()
+    for i in np.flatnonzero(bad):
+        if kind[i] == "cut":
+            j = i
+        elif kind[i] in ("approach", "lead_in"):
+            k = np.searchsorted(cut_idx, i)
+            j = cut_idx[k] if k < len(cut_idx) else -1
+        else:
+            k = np.searchsorted(cut_idx, i) - 1
+            j = cut_idx[k] if k >= 0 else -1
+        if j >= 0 and bid[j] == bid[i]:
+            rows.add(int(j))
+    rows = np.array(sorted(rows), dtype=np.int64)
+    if not len(rows):
+        return None
+    tcp_bad, n_bad, id_bad = (np.asarray(path.position)[rows], np.asarray(path.normal)[rows],
+                              bid[rows])
     reach = float(opts.max_depth or 1.0)
     out = []
     for sp in spans:
-        mine = ids == sp.burr_id
+        mine = id_bad == sp.burr_id
         if sp.kind != "line" or not mine.any():
+            out.append(sp)
+            continue
+        axis, placed = place_span(sp, cutter, opts.max_tilt_rate)
+        tcp = span_tcp(sp, cutter, sp.contact, placed, axis)
+        d, j = cKDTree(tcp).query(tcp_bad[mine], k=1)
+        # this span's rows only: a burr's roll orientations and runs share its contacts
+        own = (np.sum(n_bad[mine] * sp.normal[j], axis=1) > _SAME_NORMAL_COS) \
+            & (d <= float(sp.height.max(initial=0.0)) + 2.0 * opts.step)
+        if not own.any():
             out.append(sp)
             continue
         gap = np.linalg.norm(np.diff(sp.contact, axis=0), axis=1)
         spacing = float(np.median(gap)) if len(gap) else 0.0
-        # this span's rows only: a burr's roll orientations share its contacts
-        _, j = cKDTree(sp.contact).query(contact[mine], k=1)
-        own = np.sum(n[mine] * sp.normal[j], axis=1) > _SAME_NORMAL_COS
-        if not own.any():
-            out.append(sp)
-            continue
-        d, _ = cKDTree(contact[mine][own]).query(sp.contact, k=1)
-        keep = d > spacing + reach
+        dd, _ = cKDTree(sp.contact[j[own]]).query(sp.contact, k=1)
+        keep = dd > spacing + reach
         edges = np.diff(np.concatenate([[0], keep.astype(np.int8), [0]]))
         for i0, i1 in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)):
             if i1 - i0 >= 3:
-                sl = slice(i0, i1)
-                out.append(BurrSpan(sp.contact[sl], sp.normal[sl], sp.direction[sl],
-                                    sp.height[sl], sp.area[sl], sp.burr_id, sp.kind, sp.edge,
-                                    sp.roll_deg, sp.placement))
+                out.append(sp.slice(i0, i1))
     return out
 
 
