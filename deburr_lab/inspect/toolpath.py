@@ -500,7 +500,14 @@ class ToolpathResult:
             if rep is not None:
                 out[key] = {"before_mm3": r(rep.before_mm3), "removed_mm3": r(rep.removed_mm3),
                             "left_mm3": r(rep.left_mm3), "removed_pct": r(rep.removed_pct, 4),
-                            "max_left_mm": r(rep.max_left_mm)}
+                            "max_left_mm": r(rep.max_left_mm),
+                            "per_burr": [{"centroid_mm": [r(v, 3) for v in g.top.mean(axis=0)]
+                                          if len(g.top) else None,
+                                          "before_mm3": r(g.before_mm3), "left_mm3": r(g.left_mm3),
+                                          "max_left_mm": r(g.left.max(initial=0.0))}
+                                         for g in rep.regions]}
+        if self.poses is not None:
+            out["poses"] = self.poses.to_dict()
         return out
 
     def csv_bytes(self):
@@ -837,12 +844,22 @@ def report_section(tp, names=()):
                   "none" if g["holder_clear"] else
                   f"{g['holder_rows']} rows, up to {g['max_holder_penetration_mm']:.3f} mm deep")]
     for key, what in (("coverage", "measured burr (scan points) cut"),
-                      ("removal", "burred part's burr volume removed")):
+                      ("removal", "burred part's burr volume removed (simulated part)")):
         c = s.get(key)
         if c:
             rows.append((what, f"{c['removed_pct']:.3f} % of {c['before_mm3']:.4f} mm³ "
                                f"({c['left_mm3']:.4f} mm³ left, at most "
                                f"{c['max_left_mm'] * 1000:.1f} µm thick)"))
+    if s.get("poses"):
+        left = sum(v["left_out"] + v["left_out_short_runs"] + v["left_out_blocks"]
+                   for v in s["poses"].values())
+        used = {}
+        for v in s["poses"].values():
+            for k, n in v["poses"].items():
+                used[k] = used.get(k, 0) + n
+        rows.append(("tool poses chosen per contact (first that clears the part)",
+                     ", ".join(f"{k}: {n}" for k, n in sorted(used.items()))
+                     + f"; {left} contacts no pose clears (left out)"))
     table = "".join(f"<tr><td>{html.escape(k)}</td><td>{html.escape(v)}</td></tr>"
                     for k, v in rows)
     figs = []

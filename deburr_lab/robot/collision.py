@@ -69,6 +69,9 @@ _GRAZE_COS = 1e-3
 # Tool points inside the part at most this far from its surface are as deep as that distance
 # (mm): ten times the gouge tolerance, so that every pass/fail against it is exact.
 _SHALLOW_MM = 0.1
+# A point this close to the surface (mm) is on it (open3d's float32 hits on a part a few hundred
+# mm across are good to ~0.03 um).
+_ON_SURFACE_MM = 1e-3
 # Radial rays start this far above the tip (mm): a ring in the plane of the end face would lie
 # in the face a contact of the end placement sits on; the axial rays probe the face itself.
 _RING_LIFT = 0.02
@@ -226,6 +229,19 @@ def _probe_depths(scene, probe, tip, frames):
             dist = scene.compute_distance(ends_t).numpy()
             flat = pen.ravel()
             near = occ & (dist <= _SHALLOW_MM)
+            # a ray running in the plane of a face from its edge (a cutter's rim on the wall it
+            # touches) 'enters' the face it starts on: its end and the middle of its run inside
+            # are on the surface, not in the part
+            out = np.flatnonzero(~occ & (dist <= _ON_SURFACE_MM))
+            if len(out):
+                o, d = rays[idx[out], :3], rays[idx[out], 3:]
+                run = 0.5 * (t.ravel()[idx[out]] + np.linalg.norm(ends[out] - o, axis=1))
+                mids = o + d * run[:, None]
+                dmid = scene.compute_distance(o3d.core.Tensor(
+                    np.ascontiguousarray(mids, dtype=np.float32))).numpy()
+                flat_on = dmid <= _ON_SURFACE_MM
+                near[out[flat_on]] = True
+                dist[out[flat_on]] = np.maximum(dist[out[flat_on]], dmid[flat_on])
             flat[idx[near]] = np.minimum(flat[idx[near]], dist[near])
         inside = np.isfinite(t) & (cos > _GRAZE_COS)
         if inside.any():
