@@ -157,3 +157,25 @@ def test_a_golden_scan_is_checked_against_the_solid_under_its_surface():
     inside = solid.contains([[-5.0, 0.0, 1.9], [5.0, 0.0, 2.9]])
     outside = solid.contains([[-5.0, 0.0, 2.1], [5.0, 0.0, 3.1], [15.0, 0.0, 1.0]])
     assert inside.all() and not outside.any()
+
+
+def test_edge_contacts_sit_on_the_faces_intersection():
+    """A contact 0.09 mm onto the top face of a square edge (where the feet of a faint bead's
+    points put it) is moved onto the edge: the roll pass on the front face would otherwise sit
+    0.09 mm inside the front face (and gouged the part by its whole radius through inspect).
+    Known answer: a 40 x 20 x 10 mm box, edge at y = -10, z = 5; bisector at 45 degrees."""
+    import trimesh
+
+    from deburr_lab.inspect.reference import MeshReference
+    from deburr_lab.inspect.toolpath import _edge_bisectors
+
+    ref = MeshReference(trimesh.creation.box(extents=(40.0, 20.0, 10.0)))
+    x = np.linspace(-10.0, 10.0, 5)
+    contact = np.column_stack([x, np.full(5, -10.0 + 0.09), np.full(5, 5.0)])
+    bisector, roll, edge = _edge_bisectors(ref, contact, np.tile([0, 0, 1.0], (5, 1)),
+                                           np.tile([1.0, 0, 0], (5, 1)))
+    np.testing.assert_allclose(roll, 45.0, atol=0.5)
+    np.testing.assert_allclose(bisector, np.tile([0, -np.sqrt(0.5), np.sqrt(0.5)], (5, 1)),
+                               atol=1e-6)
+    np.testing.assert_allclose(edge, np.column_stack([x, np.full(5, -10.0), np.full(5, 5.0)]),
+                               atol=1e-6)
