@@ -6,9 +6,17 @@ line (flash over ~270 mm, 281 scanned sections) and the gate stub of
 path, best of ``--repeat`` runs, in CPU seconds (``time.process_time``: the machine is shared,
 wall time says more about the neighbours than about the code).
 
+With ``--inspect PLACEMENT`` it instead runs ``inspect``'s path on the simulated burred
+featuretype part (320 profiles, seed 0, 4 burrs found) once and prints the poses chosen per
+burr, the check and the burred-mesh removal (docs/robot.md, "Measured through inspect").
+Measured 2026-12-22 on the loaded 2-core machine (CPU s: poses 30-34, build + checks 27-29,
+removal 14-16): end 4,122 rows, 5.7 um max penetration, 6 holder rows, scan burr 99.29 % cut,
+burred mesh 81.80 % removed (was 37.0 %); flank 4,241 rows, 2.5 um, 7 holder rows (was 1,463),
+96.35 % / 78.66 % (was 34.7 %).
+
 Usage::
 
-    python benchmarks/bench_robot.py [--repeat 3] [--json out.json]
+    python benchmarks/bench_robot.py [--repeat 3] [--json out.json] [--inspect end|flank]
 """
 import argparse
 import json
@@ -35,7 +43,11 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--json", default=None, help="write the numbers to this file")
+    parser.add_argument("--inspect", default=None, choices=("end", "flank", "across"),
+                        help="run inspect's path on the simulated featuretype part instead")
     args = parser.parse_args(argv)
+    if args.inspect:
+        return inspect_case(args.inspect, args.json)
 
     from deburr_lab.robot.build import build_toolpath
     from deburr_lab.robot.collision import check_path
@@ -75,6 +87,35 @@ def main(argv=None):
                                           str(row[k]) for k in keys) + " |")
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=1) + "\n")
+
+
+def inspect_case(placement, json_out=None):
+    """inspect's path (poses per contact, checks, removal) on the simulated featuretype part."""
+    import dataclasses
+
+    import numpy as np
+
+    from deburr_lab.inspect import inspect, simulate
+    from deburr_lab.inspect.toolpath import plan_toolpath
+    from deburr_lab.io.mesh import load_mesh
+    from deburr_lab.paths import data_file
+    from deburr_lab.robot.tool import Cutter
+
+    mesh = load_mesh(data_file("cad", "featuretype.STL"))
+    sensor = dataclasses.replace(simulate.WIDE, n_points=1000)
+    sim = simulate.simulate_scan(mesh, np.eye(4), burrs=(0.1, 0.3, 1.0), n_profiles=320,
+                                 sensor=sensor, rng=0)
+    burred, _ = simulate.plant_burrs(mesh, heights=(0.1, 0.3, 1.0))
+    res = inspect(sim.points, sim.reference, init="identity", rng=0)
+    tp = plan_toolpath(res, Cutter(placement=placement), burred=burred, nominal=mesh)
+    s = tp.summary()
+    out = {"placement": placement, "rows": s["rows"], "gouge": s["gouge"],
+           "coverage": s["coverage"], "removal": s["removal"], "poses": s["poses"],
+           "cpu_s": tp.seconds}
+    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    print(json.dumps(out, indent=1))
+    if json_out:
+        Path(json_out).write_text(json.dumps(out, indent=1) + "\n")
 
 
 def cutter_of(case):
