@@ -564,14 +564,20 @@ def plan_toolpath(result, cutter=None, options=None, gouge_tol=GOUGE_TOL, check=
     seconds["solid"] = time.process_time() - t0
     t0 = time.process_time()
     poses = None
+    skipped = []
     if check:
+        ids = {sp.burr_id for sp in spans}
         spans, poses = choose_poses(_unrolled(spans, opts, result.reference), solid, cutter,
                                      opts, gouge_tol)
+        # a burr no pose reaches anywhere is left out, and listed
+        skipped = sorted(ids - {sp.burr_id for sp in spans})
+        if not spans:
+            return ToolpathResult([], None, None, None, None, solid, how, cutter, opts,
+                                  float(gouge_tol), len(result.burrs), seconds, skipped, poses)
     seconds["poses"] = time.process_time() - t0
     path = build_toolpath(spans, cutter, opts, avoid=distance_function(solid))
     seconds["path"] = time.process_time() - t0
     collision = coverage = removal = None
-    skipped = []
     if check:
         t0 = time.process_time()
         collision = check_path(path, solid, cutter, gouge_tol=gouge_tol)
@@ -593,7 +599,7 @@ def plan_toolpath(result, cutter=None, options=None, gouge_tol=GOUGE_TOL, check=
             if not spans:
                 return ToolpathResult([], None, None, None, None, solid, how, cutter, opts,
                                       float(gouge_tol), len(result.burrs), seconds,
-                                      sorted(skipped))
+                                      sorted(skipped), poses)
             path = build_toolpath(spans, cutter, opts, avoid=distance_function(solid))
             collision = check_path(path, solid, cutter, gouge_tol=gouge_tol)
         skipped = sorted(skipped)
