@@ -13,7 +13,9 @@ From :func:`deburr_lab.inspect.inspect`'s 3D burrs to a checked robot path:
    gate, a riser) is covered by a bow-shaped loop of the end face (:func:`~deburr_lab.robot.
    modifiers.bow_over`). ``burr_id`` is ``burrs.csv``'s; ``edge`` (for the ordering along the
    part's edges) is the burr's reference patch.
-2. :func:`plan_toolpath` - :func:`~deburr_lab.robot.build.build_toolpath` (placement, spacing,
+2. :func:`plan_toolpath` - per contact the first tool pose that clears the part
+   (:func:`~deburr_lab.robot.poses.choose_poses`), then
+   :func:`~deburr_lab.robot.build.build_toolpath` (placement, spacing,
    smoothing, leads, passes, feed, ordering, links lifted clear of the part; rolled edge burrs as
    one span per roll orientation), then the check of
    the cutter, shank and holder against the part (:func:`~deburr_lab.robot.collision.check_path`:
@@ -451,6 +453,9 @@ class ToolpathResult:
         Burrs left out because cutting them entered the part beyond ``gouge_tol``: bow loops
         that gouged, and line burrs whose every contact was trimmed (the path was rebuilt and
         checked again without them).
+    poses : PoseReport or None
+        Per burr, the contacts each tool pose took and those no pose cleared
+        (:func:`deburr_lab.robot.poses.choose_poses`).
     """
 
     spans: list
