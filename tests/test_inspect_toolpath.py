@@ -84,10 +84,11 @@ def test_path_options_reach_the_path(two_runs):
     assert np.all(path.feed[cut] <= 20.0 + 1e-9) and np.all(path.feed[cut] >= 4.0 - 1e-9)
     same = cut[1:] & cut[:-1] & (path.pass_no[1:] == path.pass_no[:-1]) \
         & (path.burr_id[1:] == path.burr_id[:-1])
-    # --step 0.5 is the contact spacing: the TCPs of one pass follow it (a little wider where
-    # the pass is offset outward over a convex edge)
+    # --step 0.5 is the contact spacing: the TCPs of one pass follow it (wider where the pass
+    # is offset outward over a convex edge, and where a contact's pose is a flank or across one
+    # (robot.poses) standing r = 2.5 mm off a bend: up to (1 + r / R) times the step)
     steps = np.linalg.norm(np.diff(path.position, axis=0), axis=1)[same]
-    assert 0.45 <= np.median(steps) <= 0.5 + 1e-3 and steps.max() <= 0.55
+    assert 0.45 <= np.median(steps) <= 0.5 + 1e-3 and steps.max() <= 0.5 * 1.25
     # --max-tilt-rate 4 (deg per mm of contact travel) over 0.5 mm contact steps: at most 2
     # degrees of axis turn between rows (the end placement's axis: the smoothed normal)
     turn = np.degrees(np.arccos(np.clip(np.sum(path.axis[1:] * path.axis[:-1], axis=1), -1, 1)))

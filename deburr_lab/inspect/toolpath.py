@@ -77,9 +77,9 @@ _BIN_MM = 0.5
 # parametrisation folded back on itself (a closed loop).
 _FOLD_MM = 2.0
 # Rounds of trimming gouging contacts off line burrs (and dropping gouging bow loops), each
-# followed by a new path and check: the second catches what the first round's new links and
+# followed by a new path and check: the later ones catch what the earlier rounds' new links and
 # leads touch.
-_TRIM_ROUNDS = 2
+_TRIM_ROUNDS = 3
 # A path row belongs to the roll orientation whose normal is within ~8 deg of its own (the roll
 # passes of a square edge are 45 deg apart; the axis smoothing turns normals by less).
 _SAME_NORMAL_COS = 0.99
@@ -665,8 +665,8 @@ def _trim_gouging(spans, path, collision, cutter, opts):
 
     A gouging cut row is matched to the contact of its span (same burr, same normal within ~8
     deg) whose TCP on the nominal pass (the span's own placement) is nearest; a gouging lead-in
-    or approach row counts as the first cut row after it, a lead-out or retract row as the last
-    before it (the run's end is what brings the lead into the part). Contacts within one
+    or approach row counts as the first cut row after it, a lead-out, retract or link row (of
+    the same burr) as the last before it (the run's end is what brings the lead into the part). Contacts within one
     spacing plus ``max_depth`` of a matched one go, and what is left splits into runs of >= 3
     contacts (the same ``burr_id``).
     """
@@ -674,7 +674,9 @@ def _trim_gouging(spans, path, collision, cutter, opts):
     kind = np.asarray(path.kind)
     bid = np.asarray(path.burr_id)
     line = [sp.burr_id for sp in spans if sp.kind == "line"]
-    bad = (pen > collision.gouge_tol) & np.isin(bid, line) & (kind != "link")
+    # links between two passes or runs of one burr carry its id: they count as the end of the
+    # run before them (moving that run's end moves the link)
+    bad = (pen > collision.gouge_tol) & np.isin(bid, line)
     if not bad.any():
         return None
     cut_idx = np.flatnonzero(kind == "cut")
