@@ -149,14 +149,18 @@ ghosts = dict(start=st.floats(0.0, 1.0), length=st.integers(20, 600), depth=st.f
               lean=st.floats(-0.3, 0.3))
 
 
-@pytest.mark.xfail(strict=True, reason="issue 13: replacing inliers by ghosts changes the inliers' "
-                   "MAD (epsilon's level; the local scale only shapes it along the profile), so "
-                   "a noise chain at the 4-point limit becomes a new burr (with the local "
-                   "epsilon: incline seed 18215, an 82-point ghost 1 mm down)")
+# (the noise chains at the 4-point limit that ghosts used to add - they change the inliers'
+# MAD, epsilon's level - are gone with the re-test beside each chain, burrs.beside_noise:
+# incline seed 18215 and corner seed 0 / 409 rows pass now; what is left is the corner fit)
+@pytest.mark.xfail(strict=True, reason="issue 13: a ghost run across a corner's vertex moves the "
+                   "corner fit (corner seed 0, 313 rows 1 mm down from the middle: the faces "
+                   "beside the ghost sit 5-20 sigma below the points, two 121- and 156-point "
+                   "'burrs'); corner seed 163, 312 rows: the fit fails (hypothesis, 60 examples)")
 @FEW
 @given(shape=st.sampled_from(SHAPES), seed=seeds, **ghosts)
 @example(shape="corner", seed=0, start=0.0, length=409, depth=1.0, lean=0.0)   # (hypothesis)
 @example(shape="incline", seed=18215, start=0.0, length=82, depth=1.0, lean=0.0)  # (hypothesis)
+@example(shape="corner", seed=0, start=0.5, length=313, depth=1.0, lean=0.0)   # (hypothesis)
 def test_clutter_below_the_surface_never_adds_a_burr(shape, seed, start, length, depth, lean):
     p = make_profile(shape, burrs=2, shiny=SHINY, rng=seed)
     model = default_model(p)
@@ -183,10 +187,11 @@ def test_clutter_below_the_surface_adds_no_clear_burr(shape, seed, start, length
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "issue 13: with the local epsilon (fit merge) and the second-level rule (warn merge) together, "
-    "hypothesis finds incline seed 0, sigma0 7.8 um, k = 3: epsilon 21.7 -> 84.3 um (3.89x), the "
-    "scaled fit's burr stage reads 28.1 um sigma and 9 false segments where 3 x 7.2 um = 21.7 um "
-    "is the truth; each branch alone drew other examples and passed"))
+    "issue 13: hypothesis finds incline seed 0, sigma0 7.8 um, k = 3: epsilon 21.7 -> 84.4 um "
+    "(3.90x). The level is the fit inliers' MAD of the distances over the local scale: 7.2 um "
+    "unscaled (all points: 8.0; two shiny bands of 4.7-4.9x that the fit's threshold cuts), "
+    "28.1 um scaled (all points: 24.9). The scaled fit's 9 false segments are gone (the re-test "
+    "beside each chain); a band-corrected level from all points (tried) gives 1.26x, not 1.25"))
 @FEW
 @given(shape=st.sampled_from(SHAPES + ("step",)), seed=seeds, k=st.floats(0.6, 4.0),
        sigma0=st.floats(0.003, 0.008))
