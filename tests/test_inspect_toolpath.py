@@ -84,10 +84,11 @@ def test_path_options_reach_the_path(two_runs):
     assert np.all(path.feed[cut] <= 20.0 + 1e-9) and np.all(path.feed[cut] >= 4.0 - 1e-9)
     same = cut[1:] & cut[:-1] & (path.pass_no[1:] == path.pass_no[:-1]) \
         & (path.burr_id[1:] == path.burr_id[:-1])
-    # --step 0.5 is the contact spacing: the TCPs of one pass follow it (a little wider where
-    # the pass is offset outward over a convex edge)
+    # --step 0.5 is the contact spacing: the TCPs of one pass follow it (wider where the pass
+    # is offset outward over a convex edge, and where a contact's pose is a flank or across one
+    # (robot.poses) standing r = 2.5 mm off a bend: up to (1 + r / R) times the step)
     steps = np.linalg.norm(np.diff(path.position, axis=0), axis=1)[same]
-    assert 0.45 <= np.median(steps) <= 0.5 + 1e-3 and steps.max() <= 0.55
+    assert 0.45 <= np.median(steps) <= 0.5 + 1e-3 and steps.max() <= 0.5 * 1.25
     # --max-tilt-rate 4 (deg per mm of contact travel) over 0.5 mm contact steps: at most 2
     # degrees of axis turn between rows (the end placement's axis: the smoothed normal)
     turn = np.degrees(np.arccos(np.clip(np.sum(path.axis[1:] * path.axis[:-1], axis=1), -1, 1)))
@@ -158,3 +159,25 @@ def test_a_golden_scan_is_checked_against_the_solid_under_its_surface():
     inside = solid.contains([[-5.0, 0.0, 1.9], [5.0, 0.0, 2.9]])
     outside = solid.contains([[-5.0, 0.0, 2.1], [5.0, 0.0, 3.1], [15.0, 0.0, 1.0]])
     assert inside.all() and not outside.any()
+
+
+def test_edge_contacts_sit_on_the_faces_intersection():
+    """A contact 0.09 mm onto the top face of a square edge (where the feet of a faint bead's
+    points put it) is moved onto the edge: the roll pass on the front face would otherwise sit
+    0.09 mm inside the front face (and gouged the part by its whole radius through inspect).
+    Known answer: a 40 x 20 x 10 mm box, edge at y = -10, z = 5; bisector at 45 degrees."""
+    import trimesh
+
+    from deburr_lab.inspect.reference import MeshReference
+    from deburr_lab.inspect.toolpath import _edge_bisectors
+
+    ref = MeshReference(trimesh.creation.box(extents=(40.0, 20.0, 10.0)))
+    x = np.linspace(-10.0, 10.0, 5)
+    contact = np.column_stack([x, np.full(5, -10.0 + 0.09), np.full(5, 5.0)])
+    bisector, roll, edge = _edge_bisectors(ref, contact, np.tile([0, 0, 1.0], (5, 1)),
+                                           np.tile([1.0, 0, 0], (5, 1)))
+    np.testing.assert_allclose(roll, 45.0, atol=0.5)
+    np.testing.assert_allclose(bisector, np.tile([0, -np.sqrt(0.5), np.sqrt(0.5)], (5, 1)),
+                               atol=1e-6)
+    np.testing.assert_allclose(edge, np.column_stack([x, np.full(5, -10.0), np.full(5, 5.0)]),
+                               atol=1e-6)
