@@ -23,11 +23,20 @@ from deburr_lab.inspect.registration import (
     noise_sigma,
     register,
 )
+from deburr_lab.inspect.section_nominal import section_nominal
 from deburr_lab.inspect.segment import segment_part
 from deburr_lab.inspect.settings import DEFAULT
 from deburr_lab.inspect.settings import KDTREE_WORKERS as _WORKERS
 
-__all__ = ["InspectResult", "inspect", "check_registration"]
+__all__ = ["InspectResult", "inspect", "check_registration", "NOMINALS"]
+
+#: ``--nominal``: ``surface`` - each laser plane's crossing of the reference's surface patches,
+#: moved by a bounded offset and slope (:func:`~deburr_lab.inspect.nominal.fit_segments`);
+#: ``section`` - the paper's CAD section per profile, one curve model per segment chosen once
+#: per reference patch, fitted with bounded parameters
+#: (:mod:`~deburr_lab.inspect.section_nominal`; a golden-scan reference has no CAD section and
+#: keeps the local-plane query of ``surface``).
+NOMINALS = ("surface", "section")
 
 
 @dataclass
@@ -55,6 +64,11 @@ class InspectResult:
         :data:`~deburr_lab.inspect.regions3d.BURR_COLUMNS` rows.
     timings : dict
         CPU seconds per stage (not written to any output file: outputs are byte-stable).
+    nominal : str
+        The nominal used (:data:`NOMINALS`; ``surface`` for a golden scan even when ``section``
+        was asked for).
+    section : SectionNominal or None
+        The section nominal's pieces and per-patch families (``nominal == "section"``).
     """
 
     scan: object
@@ -75,6 +89,8 @@ class InspectResult:
     burrs: list
     max_distance: float
     timings: dict = field(default_factory=dict)
+    nominal: str = "surface"
+    section: object = None
 
     def points_ref(self):
         """(K, 3) scan points in the reference frame."""
@@ -137,7 +153,7 @@ def check_registration(reg, source=None, settings=DEFAULT):
 
 
 def inspect(scan_points, reference, init="auto", max_distance=None, eps="auto", plan=None,
-            settings=DEFAULT, rng=None, check=True):
+            settings=DEFAULT, rng=None, check=True, nominal="surface"):
     """Register a scan to its reference and judge every point.
 
     Parameters
@@ -156,11 +172,15 @@ def inspect(scan_points, reference, init="auto", max_distance=None, eps="auto", 
     rng : {numpy.random.Generator, int}, optional
     check : bool
         Raise :class:`RegistrationError` when the registration does not hold.
+    nominal : {"surface", "section"}
+        See :data:`NOMINALS`.
 
     Returns
     -------
     InspectResult
     """
+    if nominal not in NOMINALS:
+        raise ValueError(f"nominal must be one of {NOMINALS}, got {nominal!r}")
     rng = np.random.default_rng(rng)
     sp = scan_points
     max_distance = settings.max_distance if max_distance is None else float(max_distance)
@@ -190,9 +210,19 @@ def inspect(scan_points, reference, init="auto", max_distance=None, eps="auto", 
     t0 = time.process_time()
     seg, n_seg = segment_ids(sp.row, c.patch)
     sig0 = _robust_sigma(c.signed[matched], reg.sigma_mm)
-    corr, _, _ = fit_segments(c.signed, sp.points[:, 0], seg, n_seg, matched, sig0, settings)
+    section = None
+    if nominal == "section" and getattr(reference, "mesh", None) is not None:
+        section = section_nominal(sp, reference, reg.transform, c, matched, sig0, reg.rmse_mm,
+                                  settings)
+        dev = section.deviation
+        seg = section.piece
+        timings.update({f"section_{k}": v for k, v in section.timings.items()})
+    else:
+        nominal = "surface"
+        corr, _, _ = fit_segments(c.signed, sp.points[:, 0], seg, n_seg, matched, sig0, settings)
+        dev = c.signed - corr
     # no nominal beyond max_distance: NaN there, as at dropouts (and the same for every run)
-    deviation = np.where(c.distance <= max_distance, c.signed - corr, np.nan)
+    deviation = np.where(c.distance <= max_distance, dev, np.nan)
     sigma = _robust_sigma(deviation[matched], reg.sigma_mm)
     eps_pt = np.full(len(sp), settings.eps_sigma * sigma if eps == "auto" else float(eps))
     region = c.patch.copy()
@@ -216,7 +246,7 @@ def inspect(scan_points, reference, init="auto", max_distance=None, eps="auto", 
                          seg, c.patch, part, np.where(matched[:, None], c.normal, 0.0),
                          float(sigma),
                          float(np.median(eps_pt)) if len(eps_pt) else float("nan"), burrs,
-                         max_distance, timings)
+                         max_distance, timings, nominal, section)
 
 
 def _robust_sigma(r, floor):

@@ -110,6 +110,18 @@ class Settings:
         tilt up to ``prior_slope`` (mm/mm) - residual registration error (<= 0.02 mm, 0.02 deg)
         and the form error of a casting over a segment.
     prior_offset_sigma : float
+    section_form_tol, section_rmse_factor : float
+        ``--nominal section``: no parameter of a section piece's bounded fit may move the curve
+        by more than ``section_form_tol + section_rmse_factor * rmse`` mm anywhere on the piece
+        (:mod:`~deburr_lab.inspect.section_nominal`). 0.05 mm is a choice, not a standard's value:
+        it takes up a casting's form error over one piece (test_inspect_section: a part 0.1 %
+        too large, 0.04-0.05 mm off at its ends after registration) and is as low as the lowest
+        burr of issue 14 (0.05 mm); burrs are kept out of the fit by its one-sided Tukey weights,
+        not by the bound. 3 RMSE: what is left of the registration.
+    section_family_rms : float
+        A patch's family (selected once, on its first piece) is reused on a later piece while its
+        fit to that piece's CAD section leaves an RMS within this fraction of the bound; else the
+        piece is selected again.
     min_burr_points : int
         Fewer points are a spike, not a burr (burrs.py uses chains of 4).
     min_segment_points : int
@@ -181,6 +193,9 @@ class Settings:
     prior_offset: float = 0.02
     prior_offset_sigma: float = 3.0
     prior_slope: float = 0.002
+    section_form_tol: float = 0.05
+    section_rmse_factor: float = 3.0
+    section_family_rms: float = 0.1
     min_burr_points: int = 4
     min_segment_points: int = 20
     link_pitch: float = 2.5

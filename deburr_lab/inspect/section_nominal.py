@@ -1,0 +1,355 @@
+"""The paper's nominal: each profile's CAD section, one curve model per segment, fitted as a prior.
+
+Paper Sec. 2.1 steps 1-3 (``--nominal section``): the laser plane of every profile cuts the
+registered reference mesh (:func:`deburr_lab.cad.sections.cut_sections`); the section's
+polylines are split into *pieces* where the crossed mesh faces change surface patch
+(:class:`~deburr_lab.inspect.reference.MeshReference` patches: faces joined below
+``patch_angle_deg``, so corners and patch borders are the breaks). Each piece's curve family
+comes from :func:`deburr_lab.selection.select.select_model` run ONCE PER PATCH on the piece of
+that patch first met (a plane is a line in every section, a cylinder cut across its axis a
+circle in every section), and is re-selected only where the family cannot describe a later
+piece of the patch to within a fraction of the form tolerance. Per section there is then only:
+
+1. the nominal of each piece: the family fitted to the noise-free section points;
+2. the prior fit: the scanned points of the piece (matched points whose closest reference patch
+   is the piece's) fitted by the same family with every parameter within a bound around the
+   nominal's - bound_j = tol / max |d residual / d p_j| over the piece, so that no parameter
+   alone moves the curve by more than ``tol = section_form_tol + section_rmse_factor * rmse``
+   (:class:`~deburr_lab.inspect.settings.Settings`) - linearised about the nominal (the
+   deviations are microns to a tenth of a mm), weighted by Tukey's biweight and one-sided as in
+   :func:`deburr_lab.inspect.nominal.fit_segments` (burrs stand out on the + side only);
+3. deviation = signed distance to the fitted piece, + outside the material (the sign of the
+   mesh face normal); a point whose foot lies beyond the piece's ends is measured to the end
+   (a bead on a convex edge stands out of the corner, not of the face's extended line).
+
+A golden-scan reference has no CAD section; :func:`deburr_lab.inspect.pipeline.inspect` keeps
+its local-plane query there.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import lsq_linear
+from scipy.spatial import cKDTree
+
+from deburr_lab import models as _models
+from deburr_lab.cad.sections import cut_sections
+from deburr_lab.inspect.nominal import section_frames_of
+from deburr_lab.inspect.settings import DEFAULT
+from deburr_lab.selection.select import select_model
+
+__all__ = ["SectionNominal", "section_nominal", "piece_bounds", "fit_piece"]
+
+# Tukey's biweight width in noise sigmas: 95 % Gaussian efficiency (Holland & Welsch 1977), the
+# same kernel as nominal.fit_segments.
+_TUKEY_K = 4.685
+
+
+class SectionNominal:
+    """What :func:`section_nominal` found.
+
+    Attributes
+    ----------
+    deviation : (K,) float
+        Signed distance of each point to its fitted section piece (NaN where none: unmatched).
+    piece : (K,) int64
+        Piece of each point (-1 none); pieces are numbered over the whole scan.
+    families : dict
+        ``{patch: family name}`` the per-patch selection chose (first choice of each patch).
+    n_pieces, n_fitted, n_selections : int
+        Pieces cut, pieces with enough scanned points to be fitted, ``select_model`` runs.
+    n_fallback : int
+        Matched points whose section has no piece of their patch (measured to the reference
+        surface instead).
+    timings : dict
+        CPU seconds: ``cut``, ``select``, ``fit``.
+    """
+
+    def __init__(self, deviation, piece, families, n_pieces, n_fitted, n_selections, n_fallback,
+                 timings):
+        self.deviation, self.piece, self.families = deviation, piece, families
+        self.n_pieces, self.n_fitted, self.n_selections = n_pieces, n_fitted, n_selections
+        self.n_fallback, self.timings = n_fallback, timings
+
+    def __repr__(self):
+        fam, cnt = np.unique(list(self.families.values()) or [""], return_counts=True)
+        return (f"SectionNominal({self.n_pieces} pieces, {self.n_fitted} fitted, "
+                f"{self.n_selections} selections: "
+                + ", ".join(f"{c} {f}" for f, c in zip(fam, cnt)) + ")")
+
+
+def _resample(poly, spacing, n_min=16, n_max=400):
+    """``(n, 2)`` points evenly spaced by arc length along ``poly (P, 2)``."""
+    seg = np.linalg.norm(np.diff(poly, axis=0), axis=1)
+    s = np.r_[0.0, np.cumsum(seg)]
+    n = int(np.clip(np.ceil(s[-1] / spacing) + 1, n_min, n_max))
+    t = np.linspace(0.0, s[-1], n)
+    return np.column_stack((np.interp(t, s, poly[:, 0]), np.interp(t, s, poly[:, 1])))
+
+
+def _pieces(sections, rows, reference, spacing):
+    """Split every section at patch changes: list of ``(row, patch, points, outward (2,))``.
+
+    The patch of a polyline edge is the patch of the mesh face its midpoint lies on (one closest
+    point query for all edges of all sections); the outward normal is that face's normal in the
+    section's ``(x, z)`` frame.
+    """
+    mids, owner = [], []
+    for f, sec in enumerate(sections):
+        for k, pl in enumerate(sec.polylines):
+            if len(pl) >= 2:
+                mids.append(sec.to_world(0.5 * (pl[1:] + pl[:-1])))
+                owner.append((f, k, len(pl) - 1))
+    if not mids:
+        return []
+    c = reference.closest(np.concatenate(mids))
+    out, at = [], 0
+    for f, k, n_edges in owner:
+        sec = sections[f]
+        pl = sec.polylines[k]
+        patch = c.patch[at:at + n_edges]
+        nrm = c.normal[at:at + n_edges]
+        at += n_edges
+        local = np.column_stack((nrm @ sec.frame[:3, 0], nrm @ sec.frame[:3, 2]))
+        breaks = np.r_[0, np.flatnonzero(np.diff(patch)) + 1, n_edges]
+        for a, b in zip(breaks[:-1], breaks[1:]):
+            pts = _resample(pl[a:b + 1], spacing)
+            o = local[(a + b) // 2]
+            o = o / max(np.linalg.norm(o), 1e-12)
+            out.append((int(rows[f]), int(patch[a]), pts, o))
+    return out
+
+
+def _jacobian(model, pts, r0, step):
+    """``(n, P)`` d residual / d parameter by forward differences, and the parameter names."""
+    cls = type(model)
+    p0 = model.params
+    names = list(cls.param_names)
+    J = np.empty((len(pts), len(names)))
+    for j, name in enumerate(names):
+        h = step * max(1.0, abs(float(p0[name])))
+        q = dict(p0)
+        q[name] = float(p0[name]) + h
+        J[:, j] = (cls.from_params(**q).residuals(pts) - r0) / h
+    return J, names
+
+
+def piece_bounds(model, nominal_pts, tol, step=1e-7):
+    """(P,) bound of each parameter: the change that moves the curve by ``tol`` somewhere on the
+    piece (``nominal_pts (n, 2)``).
+
+    >>> line = _models.get_model("line").from_estimate(np.c_[np.linspace(-5, 5, 11), np.zeros(11)])
+    >>> np.round(piece_bounds(line, np.c_[np.linspace(-5, 5, 11), np.zeros(11)], 0.01), 6).tolist()
+    [0.002, 0.01]
+    """
+    r0 = model.residuals(nominal_pts)
+    J, _ = _jacobian(model, nominal_pts, r0, step)
+    gain = np.max(np.abs(J), axis=0)
+    return np.where(gain > 1e-12, tol / np.maximum(gain, 1e-300), 0.0)
+
+
+def fit_piece(model, pts, sign, sigma, bounds, min_points, iterations=5, step=1e-7):
+    """Bounded robust fit of scanned ``pts (n, 2)`` around the nominal ``model``.
+
+    Parameters
+    ----------
+    model : CurveModel
+        The piece's nominal.
+    pts : (n, 2) float
+        Scanned points of the piece, section ``(x, z)``.
+    sign : float
+        +1 or -1: the model's residual times ``sign`` is + outside the material.
+    sigma : float
+        Noise sigma, mm (Tukey width ``4.685 sigma``; + residuals beyond 2 sigma get no weight).
+    bounds : (P,) float
+        :func:`piece_bounds`.
+    min_points : int
+        Fewer points with weight: the nominal is kept as it is.
+
+    Returns
+    -------
+    fitted : CurveModel
+    delta : (P,) float
+        Parameter change from the nominal.
+    """
+    r0 = sign * model.residuals(pts)
+    J, names = _jacobian(model, pts, r0 / sign, step)
+    J *= sign
+    delta = np.zeros(len(names))
+    k = _TUKEY_K * sigma
+    for _ in range(iterations):
+        r = r0 + J @ delta
+        u = np.clip(np.abs(r) / k, 0.0, 1.0)
+        w = (1.0 - u * u) ** 2 * (r < 2.0 * sigma)
+        if np.count_nonzero(w) < min_points:
+            break
+        sw = np.sqrt(w)
+        new = lsq_linear(J * sw[:, None], -r0 * sw, bounds=(-bounds, bounds + 1e-300),
+                         method="bvls").x
+        if np.allclose(new, delta, rtol=0.0, atol=1e-12):
+            delta = new
+            break
+        delta = new
+    p0 = model.params
+    q = {n: float(p0[n]) + float(d) for n, d in zip(names, delta)}
+    return type(model).from_params(**q), delta
+
+
+class _Families:
+    """Per-patch model family: selected once on the first piece of a patch, reused after."""
+
+    def __init__(self, sigma, max_rms, candidates=None):
+        self.sigma, self.max_rms, self.candidates = sigma, max_rms, candidates
+        self.first = {}
+        self.chosen = {}
+        self.n_selections = 0
+
+    def _select(self, pts):
+        self.n_selections += 1
+        sel = select_model(pts, candidates=self.candidates, noise=self.sigma, quick=True)
+        return sel.model
+
+    def nominal(self, patch, pts):
+        """The nominal model of a piece of ``patch`` with section points ``pts (n, 2)``: the
+        first of the patch's families so far that describes it, else a new selection."""
+        for name in self.chosen.get(patch, ()):
+            m = _models.get_model(name).from_estimate(pts)
+            if m and np.sqrt(np.mean(m.residuals(pts) ** 2)) <= self.max_rms:
+                return m
+        m = self._select(pts)
+        if m is not None:
+            self.first.setdefault(patch, m.name)
+            names = self.chosen.setdefault(patch, [])
+            if m.name not in names:
+                names.append(m.name)
+        return m
+
+
+def section_nominal(scan_points, reference, transform, closest, matched, sigma, rmse,
+                    settings=DEFAULT, families=None):
+    """Deviation of every scan point from its profile's fitted CAD section.
+
+    Parameters
+    ----------
+    scan_points : ScanPoints
+        Height map or profile scan (profiles at constant scan y); a cloud's profile bins are
+        cut at their median y.
+    reference : MeshReference
+    transform : (4, 4) float
+        Registration (scan -> reference).
+    closest : Closest
+        The reference's answer for the registered scan points (patch and sign of each point).
+    matched : (K,) bool
+    sigma, rmse : float
+        Noise sigma and registration RMSE, mm.
+    settings : Settings
+        ``section_form_tol``, ``section_rmse_factor`` (the bounds), ``min_segment_points``.
+    families : sequence of str, optional
+        Candidate families of the per-patch selection (default: the registry's ORDER).
+
+    Returns
+    -------
+    SectionNominal
+    """
+    import time
+
+    sp = scan_points
+    timings = {}
+    t0 = time.process_time()
+    rows, inv = np.unique(sp.row, return_inverse=True)
+    y = np.bincount(inv, sp.points[:, 1]) / np.bincount(inv)
+    half = float(np.max(np.abs(sp.points[:, [0, 2]]))) + 2.0 * settings.max_distance + 1.0
+    x0 = 0.0
+    sections = cut_sections(reference.mesh, section_frames_of(transform, y, x0), half_width=half,
+                            split=False)
+    spacing = max(sp.pitch_x, 0.02)
+    pieces = _pieces(sections, rows, reference, spacing)
+    timings["cut"] = time.process_time() - t0
+    tol = settings.section_form_tol + settings.section_rmse_factor * rmse
+    fam = _Families(sigma, settings.section_family_rms * tol, families)
+    # scan points of each (row, patch): the pieces they may belong to
+    key_pt = sp.row.astype(np.int64) * (reference.n_patches + 1) + closest.patch
+    use = matched & (closest.patch >= 0)
+    order = np.flatnonzero(use)
+    order = order[np.argsort(key_pt[order], kind="stable")]
+    keys, starts = np.unique(key_pt[order], return_index=True)
+    ends = np.r_[starts[1:], len(order)]
+    by_key = {}
+    for i, (r, p, _, _) in enumerate(pieces):
+        by_key.setdefault(r * (reference.n_patches + 1) + p, []).append(i)
+    deviation = np.full(len(sp), np.nan)
+    piece_of = np.full(len(sp), -1, np.int64)
+    n_fitted = 0
+    t_sel = t_fit = 0.0
+    for key, a, b in zip(keys.tolist(), starts.tolist(), ends.tolist()):
+        cand = by_key.get(key)
+        if not cand:
+            continue
+        idx = order[a:b]
+        xz = sp.points[idx][:, [0, 2]]
+        ta = time.process_time()
+        noms = []
+        if len(cand) > 1:       # only the pieces within reach of the points
+            tree = cKDTree(xz)
+            cand = [i for i in cand if np.isfinite(tree.query(
+                pieces[i][2], distance_upper_bound=settings.max_distance)[0]).any()]
+        for i in cand:
+            _, patch, npts, outward = pieces[i]
+            # piece-centred coordinates: the parameter bounds then mean the same for a piece at
+            # the origin and one 100 mm away (a line's angle turns it about the origin)
+            centre = npts.mean(axis=0)
+            model = fam.nominal(patch, npts - centre)
+            if model is not None:
+                noms.append((i, centre, npts - centre, outward, model))
+        tb = time.process_time()
+        t_sel += tb - ta
+        if not noms:
+            continue
+        which = np.zeros(len(idx), np.int64)
+        if len(noms) > 1:
+            # the plane crosses the patch more than once (or a loop starts inside it): each
+            # point belongs to the piece it lies closest to, ends included
+            d = [np.abs(_piece_deviation(m, q, o, xz - c, closest.signed[idx], sigma, tol,
+                                         settings, fit=False)[0]) for _, c, q, o, m in noms]
+            which = np.argmin(np.stack(d), axis=0)
+        for j, (i, centre, npts, outward, model) in enumerate(noms):
+            sel = which == j
+            if not sel.any():
+                continue
+            dev, fitted = _piece_deviation(model, npts, outward, xz[sel] - centre,
+                                           closest.signed[idx[sel]], sigma, tol, settings)
+            n_fitted += int(fitted)
+            deviation[idx[sel]] = dev
+            piece_of[idx[sel]] = i
+        t_fit += time.process_time() - tb
+    # matched points whose section has no piece of their patch: measured to the surface
+    fallback = matched & (piece_of < 0)
+    deviation[fallback] = closest.signed[fallback]
+    timings["select"], timings["fit"] = t_sel, t_fit
+    return SectionNominal(deviation, piece_of, dict(fam.first), len(pieces), n_fitted,
+                          fam.n_selections, int(fallback.sum()), timings)
+
+
+def _piece_deviation(model, npts, outward, xz, signed3d, sigma, tol, settings, fit=True):
+    """Signed deviation of scanned ``xz (n, 2)`` from the bounded fit of one piece (from the
+    nominal itself when not ``fit``), and whether it was fitted (enough points)."""
+    mid = npts[len(npts) // 2]
+    probe = model.residuals(np.vstack((mid, mid + 1e-3 * outward)))
+    sign = 1.0 if probe[1] >= probe[0] else -1.0
+    fitted = fit and len(xz) >= settings.min_segment_points
+    if fitted:
+        bounds = piece_bounds(model, npts, tol)
+        model, _ = fit_piece(model, xz, sign, sigma, bounds, settings.min_segment_points)
+    dev = sign * model.residuals(xz)
+    # beyond the piece's ends: the distance to the (moved) end point, signed as the mesh says
+    ends = model.project(npts[[0, -1]])
+    along = model.project(npts)
+    foot = model.project(xz)
+    _, near = cKDTree(along).query(foot)
+    step = np.linalg.norm(along[1] - along[0]) if len(along) > 1 else 0.0
+    end_k = np.where(near == 0, 0, 1)
+    at_end = (near == 0) | (near == len(along) - 1)
+    past = at_end & (np.linalg.norm(foot - along[near], axis=1) > step)
+    if past.any():
+        d_end = np.linalg.norm(xz[past] - ends[end_k[past]], axis=1)
+        dev[past] = np.where(signed3d[past] < 0, -d_end, d_end)
+    return dev, fitted
