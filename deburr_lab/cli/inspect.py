@@ -5,7 +5,7 @@
     deburr-lab inspect SCAN --reference REF --out DIR [--units mm|m|inch|um] [--ref-units ...]
                        [--scan-axis x|y] [--init auto|identity|T.json] [--max-distance MM]
                        [--eps MM|auto] [--plan PLAN] [--roi XMIN,XMAX,YMIN,YMAX] [--seed N]
-                       [--bin-width MM]
+                       [--bin-width MM] [--nominal surface|section]
                        [--placement flank|across|end] [--tool-radius MM] [--step MM]
                        [--max-tilt-rate DEG_MM] [--lead-radius MM] [--clearance MM]
                        [--max-depth MM] [--feed MM_S] [--feed-min MM_S] [--gouge-tol MM]
@@ -25,7 +25,7 @@ import numpy as np
 from deburr_lab.cli.options import add_path_options, add_quiet_option, path_config, reporter
 from deburr_lab.errors import DataError
 from deburr_lab.inspect.outputs import write_outputs
-from deburr_lab.inspect.pipeline import inspect
+from deburr_lab.inspect.pipeline import NOMINALS, inspect
 from deburr_lab.inspect.reference import load_reference
 from deburr_lab.inspect.scanpoints import read_scan_points
 from deburr_lab.inspect.segment import parse_roi
@@ -93,6 +93,12 @@ def add_parser(subparsers):
     p.add_argument("--roi", default=None, metavar="XMIN,XMAX,YMIN,YMAX",
                    help="golden-scan reference: the part, in the reference's frame (default: "
                         "automatic segmentation)")
+    p.add_argument("--nominal", choices=NOMINALS, default="surface",
+                   help="what each point is measured against: surface - the reference's surface "
+                        "patches under each laser plane with a bounded offset and slope "
+                        "(default); section - the paper's CAD section of each profile, one curve "
+                        "model per segment chosen once per reference patch, fitted with bounded "
+                        "parameters (a golden-scan reference keeps the local-plane query)")
     p.add_argument("--seed", type=_seed, default=0, metavar="N", help="RANSAC seed (default 0)")
     add_path_options(p)
     add_quiet_option(p)
@@ -131,7 +137,7 @@ def run(args):
     except DataError as err:
         raise DataError(err.path or args.reference, err.message) from None
     result = inspect(scan, ref, init=init, max_distance=args.max_distance, eps=args.eps,
-                     plan=plan, rng=args.seed)
+                     plan=plan, rng=args.seed, nominal=args.nominal)
     cutter, path_opts, gouge_tol = path_config(args)
     tp = plan_toolpath(result, cutter, path_opts, gouge_tol=gouge_tol)
     write_outputs(result, args.out, options=vars(args), toolpath=tp)

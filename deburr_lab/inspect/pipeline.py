@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
+from deburr_lab.errors import DataError
 from deburr_lab.inspect.nominal import fit_segments, segment_ids
 from deburr_lab.inspect.regions3d import label_burrs, measure_burrs
 from deburr_lab.inspect.registration import (
@@ -180,7 +181,7 @@ def inspect(scan_points, reference, init="auto", max_distance=None, eps="auto", 
     InspectResult
     """
     if nominal not in NOMINALS:
-        raise ValueError(f"nominal must be one of {NOMINALS}, got {nominal!r}")
+        raise DataError(None, f"nominal must be one of {', '.join(NOMINALS)}, got {nominal!r}")
     rng = np.random.default_rng(rng)
     sp = scan_points
     max_distance = settings.max_distance if max_distance is None else float(max_distance)

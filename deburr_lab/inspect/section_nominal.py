@@ -33,6 +33,7 @@ from scipy.spatial import cKDTree
 
 from deburr_lab import models as _models
 from deburr_lab.cad.sections import cut_sections
+from deburr_lab.errors import DataError
 from deburr_lab.inspect.nominal import section_frames_of
 from deburr_lab.inspect.settings import DEFAULT
 from deburr_lab.selection.select import select_model
@@ -142,9 +143,12 @@ def piece_bounds(model, nominal_pts, tol, step=1e-7):
     [0.002, 0.01]
     """
     r0 = model.residuals(nominal_pts)
-    J, _ = _jacobian(model, nominal_pts, r0, step)
+    J, names = _jacobian(model, nominal_pts, r0, step)
     gain = np.max(np.abs(J), axis=0)
-    return np.where(gain > 1e-12, tol / np.maximum(gain, 1e-300), 0.0)
+    # a parameter the curve hardly depends on (a superellipse's exponent on a flat arc) would get
+    # a bound that makes the model invalid: at most a tenth of its own size (or of 1)
+    size = np.array([max(abs(float(model.params[n])), 1.0) for n in names])
+    return np.where(gain > 1e-12, np.minimum(tol / np.maximum(gain, 1e-300), 0.1 * size), 0.0)
 
 
 def fit_piece(model, pts, sign, sigma, bounds, min_points, iterations=5, step=1e-7):
@@ -176,10 +180,19 @@ def fit_piece(model, pts, sign, sigma, bounds, min_points, iterations=5, step=1e
     J *= sign
     delta = np.zeros(len(names))
     k = _TUKEY_K * sigma
-    for _ in range(iterations):
+    # First weights around the lower quartile of the residuals (+ 0.674 sigma, its offset on pure
+    # noise), not around the nominal: a piece whose whole surface lies outside it (form error
+    # outward) would otherwise have every point beyond the one-sided cut and never move, while
+    # burrs covering up to three quarters of a piece still stay out of the start.
+    shift = np.percentile(r0, 25) + 0.674 * sigma
+    for it in range(iterations):
         r = r0 + J @ delta
-        u = np.clip(np.abs(r) / k, 0.0, 1.0)
-        w = (1.0 - u * u) ** 2 * (r < 2.0 * sigma)
+        if it == 0:
+            u = np.clip(np.abs(r - shift) / k, 0.0, 1.0)
+            w = (1.0 - u * u) ** 2
+        else:
+            u = np.clip(np.abs(r) / k, 0.0, 1.0)
+            w = (1.0 - u * u) ** 2 * (r < 2.0 * sigma)
         if np.count_nonzero(w) < min_points:
             break
         sw = np.sqrt(w)
@@ -191,7 +204,10 @@ def fit_piece(model, pts, sign, sigma, bounds, min_points, iterations=5, step=1e
         delta = new
     p0 = model.params
     q = {n: float(p0[n]) + float(d) for n, d in zip(names, delta)}
-    return type(model).from_params(**q), delta
+    try:
+        return type(model).from_params(**q), delta
+    except DataError:          # the bounded step left the family's domain: keep the nominal
+        return model, np.zeros(len(names))
 
 
 class _Families:
@@ -242,7 +258,7 @@ def section_nominal(scan_points, reference, transform, closest, matched, sigma, 
     sigma, rmse : float
         Noise sigma and registration RMSE, mm.
     settings : Settings
-        ``section_form_tol``, ``section_rmse_factor`` (the bounds), ``min_segment_points``.
+        ``section_form_tol``, ``section_rmse_factor`` (the bounds), ``section_min_points``.
     families : sequence of str, optional
         Candidate families of the per-patch selection (default: the registry's ORDER).
 
@@ -278,6 +294,8 @@ def section_nominal(scan_points, reference, transform, closest, matched, sigma, 
         by_key.setdefault(r * (reference.n_patches + 1) + p, []).append(i)
     deviation = np.full(len(sp), np.nan)
     piece_of = np.full(len(sp), -1, np.int64)
+    past_end = np.zeros(len(sp), bool)
+    done = {}
     n_fitted = 0
     t_sel = t_fit = 0.0
     for key, a, b in zip(keys.tolist(), starts.tolist(), ends.tolist()):
@@ -309,19 +327,31 @@ def section_nominal(scan_points, reference, transform, closest, matched, sigma, 
             # the plane crosses the patch more than once (or a loop starts inside it): each
             # point belongs to the piece it lies closest to, ends included
             d = [np.abs(_piece_deviation(m, q, o, xz - c, closest.signed[idx], sigma, tol,
-                                         settings, fit=False)[0]) for _, c, q, o, m in noms]
+                                                         settings, fit=False)[0]) for _, c, q, o, m in noms]
             which = np.argmin(np.stack(d), axis=0)
         for j, (i, centre, npts, outward, model) in enumerate(noms):
             sel = which == j
             if not sel.any():
                 continue
-            dev, fitted = _piece_deviation(model, npts, outward, xz[sel] - centre,
-                                           closest.signed[idx[sel]], sigma, tol, settings)
+            dev, past, fit_model, sign, err, fitted = _piece_deviation(
+                model, npts, outward, xz[sel] - centre, closest.signed[idx[sel]], sigma, tol,
+                settings)
             n_fitted += int(fitted)
             deviation[idx[sel]] = dev
+            past_end[idx[sel]] = past
             piece_of[idx[sel]] = i
+            done[i] = (centre, npts, sign, err, fit_model)
         t_fit += time.process_time() - tb
-    # matched points whose section has no piece of their patch: measured to the surface
+    tb = time.process_time()
+    _past_ends(deviation, past_end, piece_of, done, pieces, sp, closest.signed,
+               settings.max_distance, tol)
+    t_fit += time.process_time() - tb
+    # The section curve is part of the surface, so a point's distance to it in the laser plane is
+    # at least its 3D distance; far more means its surface is seen edge-on in this plane (a wall
+    # facing along the scan) and the section says nothing about it. Those points, and matched
+    # points whose section has no piece of their patch, are measured to the surface.
+    edge_on = np.abs(deviation) > closest.distance + 2.0 * tol
+    piece_of[edge_on] = -1
     fallback = matched & (piece_of < 0)
     deviation[fallback] = closest.signed[fallback]
     timings["select"], timings["fit"] = t_sel, t_fit
@@ -329,27 +359,66 @@ def section_nominal(scan_points, reference, transform, closest, matched, sigma, 
                           fam.n_selections, int(fallback.sum()), timings)
 
 
-def _piece_deviation(model, npts, outward, xz, signed3d, sigma, tol, settings, fit=True):
-    """Signed deviation of scanned ``xz (n, 2)`` from the bounded fit of one piece (from the
-    nominal itself when not ``fit``), and whether it was fitted (enough points)."""
+def _orientation(model, npts, outward):
+    """+1 or -1: the model's residual times it is + outside the material (the face normal)."""
     mid = npts[len(npts) // 2]
     probe = model.residuals(np.vstack((mid, mid + 1e-3 * outward)))
-    sign = 1.0 if probe[1] >= probe[0] else -1.0
-    fitted = fit and len(xz) >= settings.min_segment_points
-    if fitted:
-        bounds = piece_bounds(model, npts, tol)
-        model, _ = fit_piece(model, xz, sign, sigma, bounds, settings.min_segment_points)
+    return 1.0 if probe[1] >= probe[0] else -1.0
+
+
+def _measure(model, sign, npts, err, xz, signed3d, slack):
+    """Signed distance of ``xz (n, 2)`` to one piece (``npts`` on ``model``), and which points lie
+    at or past the piece's ends (their foot nearest an end point: the next piece may explain them
+    better, and a curve's model is least sure at its ends). Points more than ``slack`` mm past an end are measured to the end point
+    (signed as the mesh says); within ``slack`` the piece runs on (form error lengthens faces).
+
+    ``err (len(npts),)`` is the nominal model's own signed offset from the CAD section at each
+    section point (tessellation, a family that describes the section to a few microns): it is
+    taken off, so that the fitted model carries the bounded correction and the CAD section stays
+    the nominal.
+    """
     dev = sign * model.residuals(xz)
-    # beyond the piece's ends: the distance to the (moved) end point, signed as the mesh says
-    ends = model.project(npts[[0, -1]])
     along = model.project(npts)
     foot = model.project(xz)
     _, near = cKDTree(along).query(foot)
+    dev -= err[near]
     step = np.linalg.norm(along[1] - along[0]) if len(along) > 1 else 0.0
-    end_k = np.where(near == 0, 0, 1)
     at_end = (near == 0) | (near == len(along) - 1)
-    past = at_end & (np.linalg.norm(foot - along[near], axis=1) > step)
+    beyond = np.linalg.norm(foot - along[near], axis=1)
+    past = at_end & (beyond > max(step, slack))
     if past.any():
-        d_end = np.linalg.norm(xz[past] - ends[end_k[past]], axis=1)
+        d_end = np.linalg.norm(xz[past] - along[near[past]], axis=1)
         dev[past] = np.where(signed3d[past] < 0, -d_end, d_end)
-    return dev, fitted
+    return dev, at_end
+
+
+def _piece_deviation(model, npts, outward, xz, signed3d, sigma, tol, settings, fit=True):
+    """Bounded fit of one piece (none when not ``fit`` or too few points) and the deviation of
+    ``xz (n, 2)`` from it: ``(deviation, past, fitted model, sign, err, fitted?)``."""
+    sign = _orientation(model, npts, outward)
+    err = sign * model.residuals(npts)
+    fitted = fit and len(xz) >= settings.section_min_points
+    if fitted:
+        bounds = piece_bounds(model, npts, tol)
+        model, _ = fit_piece(model, xz, sign, sigma, bounds, settings.section_min_points)
+    dev, past = _measure(model, sign, npts, err, xz, signed3d, tol)
+    return dev, past, model, sign, err, fitted
+
+
+def _past_ends(deviation, past, piece_of, done, pieces, sp, signed3d, reach, slack):
+    """Points past their own piece's end measured to the nearest fitted piece of their section:
+    where a face ends, the next face (moved by its own fit) takes over, so a casting's form
+    error at an edge is not a distance to the first face's nominal corner."""
+    by_row = {}
+    for i, entry in done.items():
+        by_row.setdefault(pieces[i][0], []).append((i, entry))
+    for k in np.flatnonzero(past):
+        for i, (centre, npts, sign, err, model) in by_row.get(int(sp.row[k]), ()):
+            if i == piece_of[k]:
+                continue
+            xz = sp.points[k, [0, 2]][None] - centre
+            if np.min(np.abs(npts - xz).max(axis=1)) > reach:
+                continue
+            d, _ = _measure(model, sign, npts, err, xz, signed3d[k:k + 1], slack)
+            if abs(d[0]) < abs(deviation[k]):
+                deviation[k] = d[0]

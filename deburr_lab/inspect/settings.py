@@ -118,6 +118,11 @@ class Settings:
         too large, 0.04-0.05 mm off at its ends after registration) and is as low as the lowest
         burr of issue 14 (0.05 mm); burrs are kept out of the fit by its one-sided Tukey weights,
         not by the bound. 3 RMSE: what is left of the registration.
+    section_min_points : int
+        ``--nominal section``: a piece with fewer scanned points keeps its nominal as it is. Lower
+        than ``min_segment_points``: the bounds, not the point count, keep a short piece (a rim,
+        a narrow chamfer seen over 5-20 points) from wandering, and a form error left unfitted
+        there stands out as burr.
     section_family_rms : float
         A patch's family (selected once, on its first piece) is reused on a later piece while its
         fit to that piece's CAD section leaves an RMS within this fraction of the bound; else the
@@ -196,6 +201,7 @@ class Settings:
     section_form_tol: float = 0.05
     section_rmse_factor: float = 3.0
     section_family_rms: float = 0.1
+    section_min_points: int = 6
     min_burr_points: int = 4
     min_segment_points: int = 20
     link_pitch: float = 2.5
