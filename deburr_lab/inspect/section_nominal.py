@@ -27,6 +27,8 @@ its local-plane query there.
 """
 from __future__ import annotations
 
+import time
+
 import numpy as np
 from scipy.optimize import lsq_linear
 from scipy.spatial import cKDTree
@@ -138,8 +140,9 @@ def piece_bounds(model, nominal_pts, tol, step=1e-7):
     """(P,) bound of each parameter: the change that moves the curve by ``tol`` somewhere on the
     piece (``nominal_pts (n, 2)``).
 
-    >>> line = _models.get_model("line").from_estimate(np.c_[np.linspace(-5, 5, 11), np.zeros(11)])
-    >>> np.round(piece_bounds(line, np.c_[np.linspace(-5, 5, 11), np.zeros(11)], 0.01), 6).tolist()
+    >>> flat = np.c_[np.linspace(-5, 5, 11), np.zeros(11)]      # a 10 mm flat piece
+    >>> line = _models.get_model(_models.ORDER[0]).from_estimate(flat)   # the lowest order: a line
+    >>> np.round(piece_bounds(line, flat, 0.01), 6).tolist()     # angle (rad), offset (mm)
     [0.002, 0.01]
     """
     r0 = model.residuals(nominal_pts)
@@ -266,97 +269,116 @@ def section_nominal(scan_points, reference, transform, closest, matched, sigma, 
     -------
     SectionNominal
     """
-    import time
-
     sp = scan_points
     timings = {}
     t0 = time.process_time()
-    rows, inv = np.unique(sp.row, return_inverse=True)
-    y = np.bincount(inv, sp.points[:, 1]) / np.bincount(inv)
-    half = float(np.max(np.abs(sp.points[:, [0, 2]]))) + 2.0 * settings.max_distance + 1.0
-    x0 = 0.0
-    sections = cut_sections(reference.mesh, section_frames_of(transform, y, x0), half_width=half,
-                            split=False)
-    spacing = max(sp.pitch_x, 0.02)
-    pieces = _pieces(sections, rows, reference, spacing)
+    pieces = _cut(sp, reference, transform, settings)
     timings["cut"] = time.process_time() - t0
     tol = settings.section_form_tol + settings.section_rmse_factor * rmse
     fam = _Families(sigma, settings.section_family_rms * tol, families)
-    # scan points of each (row, patch): the pieces they may belong to
-    key_pt = sp.row.astype(np.int64) * (reference.n_patches + 1) + closest.patch
-    use = matched & (closest.patch >= 0)
-    order = np.flatnonzero(use)
-    order = order[np.argsort(key_pt[order], kind="stable")]
-    keys, starts = np.unique(key_pt[order], return_index=True)
-    ends = np.r_[starts[1:], len(order)]
-    by_key = {}
-    for i, (r, p, _, _) in enumerate(pieces):
-        by_key.setdefault(r * (reference.n_patches + 1) + p, []).append(i)
-    deviation = np.full(len(sp), np.nan)
-    piece_of = np.full(len(sp), -1, np.int64)
-    past_end = np.zeros(len(sp), bool)
-    done = {}
-    n_fitted = 0
+    out = _Measured(len(sp))
     t_sel = t_fit = 0.0
-    for key, a, b in zip(keys.tolist(), starts.tolist(), ends.tolist()):
-        cand = by_key.get(key)
-        if not cand:
-            continue
-        idx = order[a:b]
+    for idx, cand in _groups(sp.row, closest.patch, matched, pieces, reference.n_patches):
         xz = sp.points[idx][:, [0, 2]]
         ta = time.process_time()
-        noms = []
-        if len(cand) > 1:       # only the pieces within reach of the points
-            tree = cKDTree(xz)
-            cand = [i for i in cand if np.isfinite(tree.query(
-                pieces[i][2], distance_upper_bound=settings.max_distance)[0]).any()]
-        for i in cand:
-            _, patch, npts, outward = pieces[i]
-            # piece-centred coordinates: the parameter bounds then mean the same for a piece at
-            # the origin and one 100 mm away (a line's angle turns it about the origin)
-            centre = npts.mean(axis=0)
-            model = fam.nominal(patch, npts - centre)
-            if model is not None:
-                noms.append((i, centre, npts - centre, outward, model))
+        noms = _nominals(cand, pieces, fam, xz, settings.max_distance)
         tb = time.process_time()
         t_sel += tb - ta
-        if not noms:
-            continue
-        which = np.zeros(len(idx), np.int64)
-        if len(noms) > 1:
-            # the plane crosses the patch more than once (or a loop starts inside it): each
-            # point belongs to the piece it lies closest to, ends included
-            d = [np.abs(_piece_deviation(m, q, o, xz - c, closest.signed[idx], sigma, tol,
-                                                         settings, fit=False)[0]) for _, c, q, o, m in noms]
-            which = np.argmin(np.stack(d), axis=0)
-        for j, (i, centre, npts, outward, model) in enumerate(noms):
-            sel = which == j
-            if not sel.any():
-                continue
-            dev, past, fit_model, sign, err, fitted = _piece_deviation(
-                model, npts, outward, xz[sel] - centre, closest.signed[idx[sel]], sigma, tol,
-                settings)
-            n_fitted += int(fitted)
-            deviation[idx[sel]] = dev
-            past_end[idx[sel]] = past
-            piece_of[idx[sel]] = i
-            done[i] = (centre, npts, sign, err, fit_model)
+        if noms:
+            _fit_group(noms, idx, xz, closest.signed, sigma, tol, settings, out)
         t_fit += time.process_time() - tb
     tb = time.process_time()
-    _past_ends(deviation, past_end, piece_of, done, pieces, sp, closest.signed,
-               settings.max_distance, tol)
+    _past_ends(out, pieces, sp, closest.signed, settings.max_distance, tol)
     t_fit += time.process_time() - tb
     # The section curve is part of the surface, so a point's distance to it in the laser plane is
     # at least its 3D distance; far more means its surface is seen edge-on in this plane (a wall
     # facing along the scan) and the section says nothing about it. Those points, and matched
     # points whose section has no piece of their patch, are measured to the surface.
-    edge_on = np.abs(deviation) > closest.distance + 2.0 * tol
-    piece_of[edge_on] = -1
-    fallback = matched & (piece_of < 0)
-    deviation[fallback] = closest.signed[fallback]
+    edge_on = np.abs(out.deviation) > closest.distance + 2.0 * tol
+    out.piece[edge_on] = -1
+    fallback = matched & (out.piece < 0)
+    out.deviation[fallback] = closest.signed[fallback]
     timings["select"], timings["fit"] = t_sel, t_fit
-    return SectionNominal(deviation, piece_of, dict(fam.first), len(pieces), n_fitted,
+    return SectionNominal(out.deviation, out.piece, dict(fam.first), len(pieces), out.n_fitted,
                           fam.n_selections, int(fallback.sum()), timings)
+
+
+class _Measured:
+    """What the piece fits have measured so far, per point and per fitted piece."""
+
+    def __init__(self, n):
+        self.deviation = np.full(n, np.nan)
+        self.piece = np.full(n, -1, np.int64)
+        self.at_end = np.zeros(n, bool)
+        self.done = {}          # piece -> (centre, section points, sign, model error, fitted)
+        self.n_fitted = 0
+
+
+def _cut(sp, reference, transform, settings):
+    """The pieces of every profile's section (:func:`_pieces`), profiles cut at their mean y."""
+    rows, inv = np.unique(sp.row, return_inverse=True)
+    y = np.bincount(inv, sp.points[:, 1]) / np.bincount(inv)
+    # the window holds the whole profile and what lies within max_distance of it
+    half = float(np.max(np.abs(sp.points[:, [0, 2]]))) + 2.0 * settings.max_distance + 1.0
+    sections = cut_sections(reference.mesh, section_frames_of(transform, y), half_width=half,
+                            split=False)
+    return _pieces(sections, rows, reference, max(sp.pitch_x, 0.02))
+
+
+def _groups(row, patch, matched, pieces, n_patches):
+    """``(point indices, candidate pieces)`` of every (profile, reference patch) with points."""
+    key_pt = row.astype(np.int64) * (n_patches + 1) + patch
+    order = np.flatnonzero(matched & (patch >= 0))
+    order = order[np.argsort(key_pt[order], kind="stable")]
+    keys, starts = np.unique(key_pt[order], return_index=True)
+    ends = np.r_[starts[1:], len(order)]
+    by_key = {}
+    for i, (r, p, _, _) in enumerate(pieces):
+        by_key.setdefault(r * (n_patches + 1) + p, []).append(i)
+    for key, a, b in zip(keys.tolist(), starts.tolist(), ends.tolist()):
+        cand = by_key.get(key)
+        if cand:
+            yield order[a:b], cand
+
+
+def _nominals(cand, pieces, fam, xz, reach):
+    """``[(piece, centre, centred section points, outward, nominal model)]`` of the candidate
+    pieces within ``reach`` of the points ``xz``."""
+    if len(cand) > 1:
+        tree = cKDTree(xz)
+        cand = [i for i in cand if np.isfinite(
+            tree.query(pieces[i][2], distance_upper_bound=reach)[0]).any()]
+    noms = []
+    for i in cand:
+        _, patch, npts, outward = pieces[i]
+        # piece-centred coordinates: the parameter bounds then mean the same for a piece at the
+        # origin and one 100 mm away (a line's angle turns it about the origin)
+        centre = npts.mean(axis=0)
+        model = fam.nominal(patch, npts - centre)
+        if model is not None:
+            noms.append((i, centre, npts - centre, outward, model))
+    return noms
+
+
+def _fit_group(noms, idx, xz, signed3d, sigma, tol, settings, out):
+    """Fit the pieces of one (profile, patch) to its points ``idx`` and measure them."""
+    which = np.zeros(len(idx), np.int64)
+    if len(noms) > 1:
+        # the plane crosses the patch more than once (or a loop starts inside it): each point
+        # belongs to the piece it lies closest to, ends included
+        d = [np.abs(_piece_deviation(m, q, o, xz - c, signed3d[idx], sigma, tol, settings,
+                                     fit=False)[0]) for _, c, q, o, m in noms]
+        which = np.argmin(np.stack(d), axis=0)
+    for j, (i, centre, npts, outward, model) in enumerate(noms):
+        sel = which == j
+        if not sel.any():
+            continue
+        k = idx[sel]
+        dev, at_end, fit_model, sign, err, fitted = _piece_deviation(
+            model, npts, outward, xz[sel] - centre, signed3d[k], sigma, tol, settings)
+        out.n_fitted += int(fitted)
+        out.deviation[k], out.at_end[k], out.piece[k] = dev, at_end, i
+        out.done[i] = (centre, npts, sign, err, fit_model)
 
 
 def _orientation(model, npts, outward):
@@ -405,20 +427,20 @@ def _piece_deviation(model, npts, outward, xz, signed3d, sigma, tol, settings, f
     return dev, past, model, sign, err, fitted
 
 
-def _past_ends(deviation, past, piece_of, done, pieces, sp, signed3d, reach, slack):
-    """Points past their own piece's end measured to the nearest fitted piece of their section:
+def _past_ends(out, pieces, sp, signed3d, reach, slack):
+    """Points at their own piece's ends measured to the nearest fitted piece of their section:
     where a face ends, the next face (moved by its own fit) takes over, so a casting's form
     error at an edge is not a distance to the first face's nominal corner."""
     by_row = {}
-    for i, entry in done.items():
+    for i, entry in out.done.items():
         by_row.setdefault(pieces[i][0], []).append((i, entry))
-    for k in np.flatnonzero(past):
+    for k in np.flatnonzero(out.at_end):
         for i, (centre, npts, sign, err, model) in by_row.get(int(sp.row[k]), ()):
-            if i == piece_of[k]:
+            if i == out.piece[k]:
                 continue
             xz = sp.points[k, [0, 2]][None] - centre
             if np.min(np.abs(npts - xz).max(axis=1)) > reach:
                 continue
             d, _ = _measure(model, sign, npts, err, xz, signed3d[k:k + 1], slack)
-            if abs(d[0]) < abs(deviation[k]):
-                deviation[k] = d[0]
+            if abs(d[0]) < abs(out.deviation[k]):
+                out.deviation[k] = d[0]
