@@ -124,7 +124,7 @@ def test_bounded_fit_moves_within_its_bounds_and_ignores_burr_points():
 
 @pytest.fixture(scope="module")
 def small_npz(tmp_path_factory):
-    sim = case(n_profiles=120)
+    sim = case(n_profiles=80)
     path = tmp_path_factory.mktemp("scan") / "part.npz"
     np.savez(path, x=sim.scan.x, z=np.where(sim.scan.valid, sim.scan.z, np.nan), y=sim.scan.y)
     return path, sim

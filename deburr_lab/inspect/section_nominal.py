@@ -42,6 +42,14 @@ from deburr_lab.selection.select import select_model
 
 __all__ = ["SectionNominal", "section_nominal", "piece_bounds", "fit_piece"]
 
+# cos of the angle between a face's normal and the laser plane below which the section does not
+# measure the face (60 degrees: its in-plane distances are more than twice the normal ones)
+_MIN_COS = 0.5
+
+# Selections per patch at most: a free-form patch (a blend no family describes over every
+# section) then takes the best of its families so far (idler_riser: 50 s of selections without)
+_MAX_SELECTIONS = 3
+
 # Tukey's biweight width in noise sigmas: 95 % Gaussian efficiency (Holland & Welsch 1977), the
 # same kernel as nominal.fit_segments.
 _TUKEY_K = 4.685
@@ -81,20 +89,25 @@ class SectionNominal:
 
 
 def _resample(poly, spacing, n_min=16, n_max=400):
-    """``(n, 2)`` points evenly spaced by arc length along ``poly (P, 2)``."""
+    """``(n, 2)`` points evenly spaced by arc length along ``poly (P, 2)``, and the polyline edge
+    each lies on."""
     seg = np.linalg.norm(np.diff(poly, axis=0), axis=1)
     s = np.r_[0.0, np.cumsum(seg)]
     n = int(np.clip(np.ceil(s[-1] / spacing) + 1, n_min, n_max))
     t = np.linspace(0.0, s[-1], n)
-    return np.column_stack((np.interp(t, s, poly[:, 0]), np.interp(t, s, poly[:, 1])))
+    edge = np.clip(np.searchsorted(s, t, side="right") - 1, 0, len(seg) - 1)
+    return np.column_stack((np.interp(t, s, poly[:, 0]), np.interp(t, s, poly[:, 1]))), edge
 
 
 def _pieces(sections, rows, reference, spacing):
-    """Split every section at patch changes: list of ``(row, patch, points, outward (2,))``.
+    """Split every section at patch changes: list of ``(row, patch, points (n, 2), outward (2,),
+    cos (n,))``.
 
     The patch of a polyline edge is the patch of the mesh face its midpoint lies on (one closest
     point query for all edges of all sections); the outward normal is that face's normal in the
-    section's ``(x, z)`` frame.
+    section's ``(x, z)`` frame, and ``cos`` at each point the length of the face normal's part in
+    the plane: a distance in the plane times it is the distance along the face normal (a face
+    the plane cuts obliquely looks thicker in the section than it is).
     """
     mids, owner = [], []
     for f, sec in enumerate(sections):
@@ -114,11 +127,12 @@ def _pieces(sections, rows, reference, spacing):
         at += n_edges
         local = np.column_stack((nrm @ sec.frame[:3, 0], nrm @ sec.frame[:3, 2]))
         breaks = np.r_[0, np.flatnonzero(np.diff(patch)) + 1, n_edges]
+        length = np.linalg.norm(local, axis=1)
         for a, b in zip(breaks[:-1], breaks[1:]):
-            pts = _resample(pl[a:b + 1], spacing)
+            pts, edge = _resample(pl[a:b + 1], spacing)
             o = local[(a + b) // 2]
             o = o / max(np.linalg.norm(o), 1e-12)
-            out.append((int(rows[f]), int(patch[a]), pts, o))
+            out.append((int(rows[f]), int(patch[a]), pts, o, length[a + edge]))
     return out
 
 
@@ -220,6 +234,7 @@ class _Families:
         self.sigma, self.max_rms, self.candidates = sigma, max_rms, candidates
         self.first = {}
         self.chosen = {}
+        self.runs = {}
         self.n_selections = 0
 
     def _select(self, pts):
@@ -230,10 +245,19 @@ class _Families:
     def nominal(self, patch, pts):
         """The nominal model of a piece of ``patch`` with section points ``pts (n, 2)``: the
         first of the patch's families so far that describes it, else a new selection."""
+        best, best_rms = None, np.inf
         for name in self.chosen.get(patch, ()):
             m = _models.get_model(name).from_estimate(pts)
-            if m and np.sqrt(np.mean(m.residuals(pts) ** 2)) <= self.max_rms:
+            if not m:
+                continue
+            rms = float(np.sqrt(np.mean(m.residuals(pts) ** 2)))
+            if rms <= self.max_rms:
                 return m
+            if rms < best_rms:
+                best, best_rms = m, rms
+        if best is not None and self.runs.get(patch, 0) >= _MAX_SELECTIONS:
+            return best     # a patch no family describes everywhere: its best one, not a new run
+        self.runs[patch] = self.runs.get(patch, 0) + 1
         m = self._select(pts)
         if m is not None:
             self.first.setdefault(patch, m.name)
@@ -310,7 +334,7 @@ class _Measured:
         self.deviation = np.full(n, np.nan)
         self.piece = np.full(n, -1, np.int64)
         self.at_end = np.zeros(n, bool)
-        self.done = {}          # piece -> (centre, section points, sign, model error, fitted)
+        self.done = {}   # piece -> (centre, section points, cos, sign, model error, fitted model)
         self.n_fitted = 0
 
 
@@ -333,7 +357,7 @@ def _groups(row, patch, matched, pieces, n_patches):
     keys, starts = np.unique(key_pt[order], return_index=True)
     ends = np.r_[starts[1:], len(order)]
     by_key = {}
-    for i, (r, p, _, _) in enumerate(pieces):
+    for i, (r, p, *_) in enumerate(pieces):
         by_key.setdefault(r * (n_patches + 1) + p, []).append(i)
     for key, a, b in zip(keys.tolist(), starts.tolist(), ends.tolist()):
         cand = by_key.get(key)
@@ -342,7 +366,7 @@ def _groups(row, patch, matched, pieces, n_patches):
 
 
 def _nominals(cand, pieces, fam, xz, reach):
-    """``[(piece, centre, centred section points, outward, nominal model)]`` of the candidate
+    """``[(piece, centre, centred section points, outward, cos, nominal model)]`` of the candidate
     pieces within ``reach`` of the points ``xz``."""
     if len(cand) > 1:
         tree = cKDTree(xz)
@@ -350,13 +374,13 @@ def _nominals(cand, pieces, fam, xz, reach):
             tree.query(pieces[i][2], distance_upper_bound=reach)[0]).any()]
     noms = []
     for i in cand:
-        _, patch, npts, outward = pieces[i]
+        _, patch, npts, outward, cos = pieces[i]
         # piece-centred coordinates: the parameter bounds then mean the same for a piece at the
         # origin and one 100 mm away (a line's angle turns it about the origin)
         centre = npts.mean(axis=0)
         model = fam.nominal(patch, npts - centre)
         if model is not None:
-            noms.append((i, centre, npts - centre, outward, model))
+            noms.append((i, centre, npts - centre, outward, cos, model))
     return noms
 
 
@@ -366,19 +390,19 @@ def _fit_group(noms, idx, xz, signed3d, sigma, tol, settings, out):
     if len(noms) > 1:
         # the plane crosses the patch more than once (or a loop starts inside it): each point
         # belongs to the piece it lies closest to, ends included
-        d = [np.abs(_piece_deviation(m, q, o, xz - c, signed3d[idx], sigma, tol, settings,
-                                     fit=False)[0]) for _, c, q, o, m in noms]
+        d = [np.abs(_piece_deviation(m, q, o, cs, xz - c, signed3d[idx], sigma, tol, settings,
+                                     fit=False)[0]) for _, c, q, o, cs, m in noms]
         which = np.argmin(np.stack(d), axis=0)
-    for j, (i, centre, npts, outward, model) in enumerate(noms):
+    for j, (i, centre, npts, outward, cos, model) in enumerate(noms):
         sel = which == j
         if not sel.any():
             continue
         k = idx[sel]
         dev, at_end, fit_model, sign, err, fitted = _piece_deviation(
-            model, npts, outward, xz[sel] - centre, signed3d[k], sigma, tol, settings)
+            model, npts, outward, cos, xz[sel] - centre, signed3d[k], sigma, tol, settings)
         out.n_fitted += int(fitted)
         out.deviation[k], out.at_end[k], out.piece[k] = dev, at_end, i
-        out.done[i] = (centre, npts, sign, err, fit_model)
+        out.done[i] = (centre, npts, cos, sign, err, fit_model)
 
 
 def _orientation(model, npts, outward):
@@ -388,59 +412,72 @@ def _orientation(model, npts, outward):
     return 1.0 if probe[1] >= probe[0] else -1.0
 
 
-def _measure(model, sign, npts, err, xz, signed3d, slack):
-    """Signed distance of ``xz (n, 2)`` to one piece (``npts`` on ``model``), and which points lie
-    at or past the piece's ends (their foot nearest an end point: the next piece may explain them
-    better, and a curve's model is least sure at its ends). Points more than ``slack`` mm past an end are measured to the end point
-    (signed as the mesh says); within ``slack`` the piece runs on (form error lengthens faces).
+def _measure(model, sign, npts, cos, err, xz, signed3d, slack):
+    """Signed distance of ``xz (n, 2)`` to one piece (``npts`` on ``model``), along the face
+    normal, and which points lie at or past the piece's ends (their foot nearest an end point:
+    the next piece may explain them better, and a curve's model is least sure at its ends).
 
     ``err (len(npts),)`` is the nominal model's own signed offset from the CAD section at each
     section point (tessellation, a family that describes the section to a few microns): it is
     taken off, so that the fitted model carries the bounded correction and the CAD section stays
-    the nominal.
+    the nominal. A point more than ``slack`` mm past an end (within it the piece runs on: form
+    error lengthens faces too) is measured as the reference surface's signed distance ``signed3d``
+    less the fit's move of that end: past a corner the section has no normal of its own.
     """
-    dev = sign * model.residuals(xz)
+    r_fit = model.residuals(xz)
     along = model.project(npts)
     foot = model.project(xz)
     _, near = cKDTree(along).query(foot)
-    dev -= err[near]
+    dev = (sign * r_fit - err[near]) * cos[near]
+    # a face the plane cuts at a grazing angle (a wall facing along the scan): its section says
+    # little about the distance along its normal - measured to the reference surface
+    grazing = cos[near] < _MIN_COS
+    dev[grazing] = signed3d[grazing]
     step = np.linalg.norm(along[1] - along[0]) if len(along) > 1 else 0.0
     at_end = (near == 0) | (near == len(along) - 1)
-    beyond = np.linalg.norm(foot - along[near], axis=1)
-    past = at_end & (beyond > max(step, slack))
+    past = at_end & (np.linalg.norm(foot - along[near], axis=1) > max(step, slack))
     if past.any():
-        d_end = np.linalg.norm(xz[past] - along[near[past]], axis=1)
-        dev[past] = np.where(signed3d[past] < 0, -d_end, d_end)
+        e = near[past]
+        # the nominal's points lie this far outside the fitted curve: minus the fit's outward move
+        lag = sign * model.residuals(npts[e]) - err[e]
+        dev[past] = signed3d[past] + lag * cos[e]
     return dev, at_end
 
 
-def _piece_deviation(model, npts, outward, xz, signed3d, sigma, tol, settings, fit=True):
+def _piece_deviation(model, npts, outward, cos, xz, signed3d, sigma, tol, settings, fit=True):
     """Bounded fit of one piece (none when not ``fit`` or too few points) and the deviation of
-    ``xz (n, 2)`` from it: ``(deviation, past, fitted model, sign, err, fitted?)``."""
+    ``xz (n, 2)`` from it: ``(deviation, at_end, fitted model, sign, err, fitted?)``."""
     sign = _orientation(model, npts, outward)
     err = sign * model.residuals(npts)
     fitted = fit and len(xz) >= settings.section_min_points
     if fitted:
         bounds = piece_bounds(model, npts, tol)
         model, _ = fit_piece(model, xz, sign, sigma, bounds, settings.section_min_points)
-    dev, past = _measure(model, sign, npts, err, xz, signed3d, tol)
-    return dev, past, model, sign, err, fitted
+    dev, at_end = _measure(model, sign, npts, cos, err, xz, signed3d, tol)
+    return dev, at_end, model, sign, err, fitted
 
 
 def _past_ends(out, pieces, sp, signed3d, reach, slack):
-    """Points at their own piece's ends measured to the nearest fitted piece of their section:
-    where a face ends, the next face (moved by its own fit) takes over, so a casting's form
-    error at an edge is not a distance to the first face's nominal corner."""
+    """Points at their own piece's ends measured against the other fitted pieces of their
+    section too, where their foot falls inside that piece: where a face ends, the next face
+    (moved by its own fit) takes over, so a casting's form error at an edge is not a distance to
+    the first face's nominal corner. (A point whose foot falls past the other piece's end as well
+    - a bead standing out of a convex edge - keeps its own measure.)"""
     by_row = {}
     for i, entry in out.done.items():
         by_row.setdefault(pieces[i][0], []).append((i, entry))
-    for k in np.flatnonzero(out.at_end):
-        for i, (centre, npts, sign, err, model) in by_row.get(int(sp.row[k]), ()):
-            if i == out.piece[k]:
+    ends = np.flatnonzero(out.at_end)
+    ends = ends[np.argsort(sp.row[ends], kind="stable")]
+    rows, starts = np.unique(sp.row[ends], return_index=True)
+    for r, k in zip(rows.tolist(), np.split(ends, starts[1:])):
+        xz_all = sp.points[k][:, [0, 2]]
+        for i, (centre, npts, cos, sign, err, model) in by_row.get(r, ()):
+            lo, hi = npts.min(0) + centre - reach, npts.max(0) + centre + reach
+            near = (out.piece[k] != i) & np.all((xz_all >= lo) & (xz_all <= hi), axis=1)
+            if not near.any():
                 continue
-            xz = sp.points[k, [0, 2]][None] - centre
-            if np.min(np.abs(npts - xz).max(axis=1)) > reach:
-                continue
-            d, _ = _measure(model, sign, npts, err, xz, signed3d[k:k + 1], slack)
-            if abs(d[0]) < abs(out.deviation[k]):
-                out.deviation[k] = d[0]
+            kk = k[near]
+            d, at_end = _measure(model, sign, npts, cos, err, xz_all[near] - centre,
+                                 signed3d[kk], slack)
+            better = ~at_end & (np.abs(d) < np.abs(out.deviation[kk]))
+            out.deviation[kk[better]] = d[better]
