@@ -35,8 +35,9 @@ from scipy.spatial import cKDTree
 
 from deburr_lab import models as _models
 from deburr_lab.cad.sections import cut_sections
+from deburr_lab.engine.auto import AUTO_GATES
 from deburr_lab.errors import DataError
-from deburr_lab.inspect.nominal import section_frames_of
+from deburr_lab.inspect.nominal import fit_segments, section_frames_of, segment_ids
 from deburr_lab.inspect.settings import DEFAULT
 from deburr_lab.selection.select import select_model
 
@@ -168,7 +169,7 @@ def piece_bounds(model, nominal_pts, tol, step=1e-7):
     return np.where(gain > 1e-12, np.minimum(tol / np.maximum(gain, 1e-300), 0.1 * size), 0.0)
 
 
-def fit_piece(model, pts, sign, sigma, bounds, min_points, iterations=5, step=1e-7):
+def fit_piece(model, pts, sign, sigma, bounds, min_points, base=None, iterations=5, step=1e-7):
     """Bounded robust fit of scanned ``pts (n, 2)`` around the nominal ``model``.
 
     Parameters
@@ -185,6 +186,10 @@ def fit_piece(model, pts, sign, sigma, bounds, min_points, iterations=5, step=1e
         :func:`piece_bounds`.
     min_points : int
         Fewer points with weight: the nominal is kept as it is.
+    base : (n,) float, optional
+        The nominal model's own signed offset from the CAD section at each point's foot: the
+        fit moves the model for what differs from the CAD section, not for what the family
+        cannot describe of it (a free-form blend fitted by a sixth-order polynomial).
 
     Returns
     -------
@@ -192,8 +197,9 @@ def fit_piece(model, pts, sign, sigma, bounds, min_points, iterations=5, step=1e
     delta : (P,) float
         Parameter change from the nominal.
     """
-    r0 = sign * model.residuals(pts)
-    J, names = _jacobian(model, pts, r0 / sign, step)
+    raw = model.residuals(pts)
+    r0 = sign * raw - (0.0 if base is None else base)
+    J, names = _jacobian(model, pts, raw, step)
     J *= sign
     delta = np.zeros(len(names))
     k = _TUKEY_K * sigma
@@ -239,12 +245,15 @@ class _Families:
 
     def _select(self, pts):
         self.n_selections += 1
-        sel = select_model(pts, candidates=self.candidates, noise=self.sigma, quick=True)
-        return sel.model
+        # the engine's gates: the slow closed curves only where the cheaper ones came close
+        sel = select_model(pts, candidates=self.candidates, noise=self.sigma, quick=True,
+                           gates=AUTO_GATES)
+        return sel.model, sel.accepted
 
     def nominal(self, patch, pts):
         """The nominal model of a piece of ``patch`` with section points ``pts (n, 2)``: the
-        first of the patch's families so far that describes it, else a new selection."""
+        first of the patch's families so far that describes it, else a new selection; and
+        whether it describes the piece (RMS within ``max_rms``)."""
         best, best_rms = None, np.inf
         for name in self.chosen.get(patch, ()):
             m = _models.get_model(name).from_estimate(pts)
@@ -252,19 +261,23 @@ class _Families:
                 continue
             rms = float(np.sqrt(np.mean(m.residuals(pts) ** 2)))
             if rms <= self.max_rms:
-                return m
+                return m, True
             if rms < best_rms:
                 best, best_rms = m, rms
-        if best is not None and self.runs.get(patch, 0) >= _MAX_SELECTIONS:
-            return best     # a patch no family describes everywhere: its best one, not a new run
-        self.runs[patch] = self.runs.get(patch, 0) + 1
-        m = self._select(pts)
+        runs = self.runs.get(patch, 0)
+        if best is not None and runs >= _MAX_SELECTIONS:
+            return best, False   # a patch no family describes everywhere: no new run
+        self.runs[patch] = runs + 1
+        m, accepted = self._select(pts)
         if m is not None:
             self.first.setdefault(patch, m.name)
+            # an adequate family is the patch's; a fallback (none adequate: the lowest BIC) is
+            # kept for reuse only once the patch has used up its selections
             names = self.chosen.setdefault(patch, [])
-            if m.name not in names:
+            if (accepted or runs + 1 >= _MAX_SELECTIONS) and m.name not in names:
                 names.append(m.name)
-        return m
+            return m, bool(np.sqrt(np.mean(m.residuals(pts) ** 2)) <= self.max_rms)
+        return None, False
 
 
 def section_nominal(scan_points, reference, transform, closest, matched, sigma, rmse,
@@ -316,12 +329,17 @@ def section_nominal(scan_points, reference, transform, closest, matched, sigma, 
     t_fit += time.process_time() - tb
     # The section curve is part of the surface, so a point's distance to it in the laser plane is
     # at least its 3D distance; far more means its surface is seen edge-on in this plane (a wall
-    # facing along the scan) and the section says nothing about it. Those points, and matched
-    # points whose section has no piece of their patch, are measured to the surface.
+    # facing along the scan) and the section says nothing about it. Those points, the matched
+    # points whose section has no piece of their patch, and those of pieces no family describes
+    # (a free-form blend) are measured as --nominal surface does: to the reference surface, with
+    # its bounded offset and slope per (profile, patch).
     edge_on = np.abs(out.deviation) > closest.distance + 2.0 * tol
     out.piece[edge_on] = -1
     fallback = matched & (out.piece < 0)
-    out.deviation[fallback] = closest.signed[fallback]
+    seg, n_seg = segment_ids(sp.row, closest.patch)
+    corr, _, _ = fit_segments(closest.signed, sp.points[:, 0], seg, n_seg, fallback, sigma,
+                              settings)
+    out.deviation[fallback] = (closest.signed - corr)[fallback]
     timings["select"], timings["fit"] = t_sel, t_fit
     return SectionNominal(out.deviation, out.piece, dict(fam.first), len(pieces), out.n_fitted,
                           fam.n_selections, int(fallback.sum()), timings)
@@ -366,8 +384,8 @@ def _groups(row, patch, matched, pieces, n_patches):
 
 
 def _nominals(cand, pieces, fam, xz, reach):
-    """``[(piece, centre, centred section points, outward, cos, nominal model)]`` of the candidate
-    pieces within ``reach`` of the points ``xz``."""
+    """``[(piece, centre, centred section points, outward, cos, nominal model, describes it)]`` of
+    the candidate pieces within ``reach`` of the points ``xz``."""
     if len(cand) > 1:
         tree = cKDTree(xz)
         cand = [i for i in cand if np.isfinite(
@@ -378,9 +396,9 @@ def _nominals(cand, pieces, fam, xz, reach):
         # piece-centred coordinates: the parameter bounds then mean the same for a piece at the
         # origin and one 100 mm away (a line's angle turns it about the origin)
         centre = npts.mean(axis=0)
-        model = fam.nominal(patch, npts - centre)
+        model, ok = fam.nominal(patch, npts - centre)
         if model is not None:
-            noms.append((i, centre, npts - centre, outward, cos, model))
+            noms.append((i, centre, npts - centre, outward, cos, model, ok))
     return noms
 
 
@@ -391,11 +409,11 @@ def _fit_group(noms, idx, xz, signed3d, sigma, tol, settings, out):
         # the plane crosses the patch more than once (or a loop starts inside it): each point
         # belongs to the piece it lies closest to, ends included
         d = [np.abs(_piece_deviation(m, q, o, cs, xz - c, signed3d[idx], sigma, tol, settings,
-                                     fit=False)[0]) for _, c, q, o, cs, m in noms]
+                                     fit=False)[0]) for _, c, q, o, cs, m, _ in noms]
         which = np.argmin(np.stack(d), axis=0)
-    for j, (i, centre, npts, outward, cos, model) in enumerate(noms):
+    for j, (i, centre, npts, outward, cos, model, ok) in enumerate(noms):
         sel = which == j
-        if not sel.any():
+        if not sel.any() or not ok:     # no family describes the piece: the surface nominal
             continue
         k = idx[sel]
         dev, at_end, fit_model, sign, err, fitted = _piece_deviation(
@@ -452,7 +470,9 @@ def _piece_deviation(model, npts, outward, cos, xz, signed3d, sigma, tol, settin
     fitted = fit and len(xz) >= settings.section_min_points
     if fitted:
         bounds = piece_bounds(model, npts, tol)
-        model, _ = fit_piece(model, xz, sign, sigma, bounds, settings.section_min_points)
+        _, near = cKDTree(model.project(npts)).query(model.project(xz))
+        model, _ = fit_piece(model, xz, sign, sigma, bounds, settings.section_min_points,
+                             base=err[near])
     dev, at_end = _measure(model, sign, npts, cos, err, xz, signed3d, tol)
     return dev, at_end, model, sign, err, fitted
 
