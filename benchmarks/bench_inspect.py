@@ -7,10 +7,14 @@ given burrs (edge beads 0.05 / 0.3 / 1.0 mm, a gate stub), misplaced by a seeded
 beside a fixture, scanned 1,000 x 3,200 (:mod:`deburr_lab.inspect.simulate`) and inspected.
 Real: the SICK EdgeMatcher3D match scan against its teach scan (golden part), both ways.
 
+Each simulated scan is inspected with both nominals (``--nominal surface``, the default, and
+``section``, the paper's CAD section per profile); the golden-scan pair has no CAD section and
+runs with the surface's local-plane query only.
+
 CPU seconds (``time.process_time``: the machine is shared, wall time means little), one run
 each. Writes ``benchmarks/results_inspect.md``.
 
-    python benchmarks/bench_inspect.py [--quick]
+    python benchmarks/bench_inspect.py [--quick] [--nominal surface,section]
 """
 import argparse
 import os
@@ -66,29 +70,43 @@ def burr_scores(sim, res):
     return f1, false_design, out5, errs
 
 
-def simulated(n_profiles, seed):
-    lines = ["| part | pose (yaw, tilt deg) | pose error deg / mm | F1 | false burr / design | "
-             "design > 5 sigma | bead heights true -> found (burrs it is split into) | CPU s: segment, register, "
-             "closest, nominal, burrs |", "|---|---|---|---|---|---|---|---|"]
+def _stage_times(t):
+    """The nominal stage's time, with the section nominal's cut / select / fit inside it."""
+    inner = ""
+    if "section_cut" in t:
+        inner = (f" [cut {t['section_cut']:.2f}, select {t['section_select']:.2f}, "
+                 f"fit {t['section_fit']:.2f}]")
+    return (f"{t['segment']:.2f}, {t['registration']:.2f}, {t['closest']:.2f}, "
+            f"{t['nominal']:.2f}{inner}, {t['burrs']:.2f}")
+
+
+def simulated(n_profiles, seed, nominals=("surface", "section")):
+    lines = ["| part | nominal | pose (yaw, tilt deg) | pose error deg / mm | F1 | false burr / design | "
+             "design > 5 sigma | bead heights true -> found (burrs it is split into) | CPU s: segment, "
+             "register, closest, nominal [section: cut, select, fit], burrs |",
+             "|---|---|---|---|---|---|---|---|---|"]
     rng = np.random.default_rng(seed)
     for name in PARTS:
         mesh = load_mesh(data_file("cad", name))
         P = random_pose(rng)
         sim = simulate_scan(mesh, P, burrs=(0.05, 0.3, 1.0), n_profiles=n_profiles, rng=seed)
-        t0 = time.process_time()
-        res = inspect(sim.points, sim.reference, rng=seed, check=False)
-        total = time.process_time() - t0
-        ang, dist = pose_error(res.registration.transform, np.linalg.inv(P),
-                               sim.points.points[sim.on_part].mean(0))
-        f1, fd, out5, errs = burr_scores(sim, res)
-        yaw = np.degrees(np.arctan2(P[1, 0], P[0, 0]))
-        tilt = np.degrees(np.arccos(np.clip(P[2, 2], -1, 1)))
-        beads = ", ".join(f"{h:g} -> {g:.4f} ({k})" for h, g, k in errs)
-        t = res.timings
-        lines.append(f"| {name} | {yaw:.1f}, {tilt:.1f} | {ang:.4f} / {dist:.4f} | {f1:.3f} | "
-                     f"{fd:.2e} | {out5} | {beads} | {t['segment']:.2f}, {t['registration']:.2f}, "
-                     f"{t['closest']:.2f}, {t['nominal']:.2f}, {t['burrs']:.2f} (total {total:.2f}) |")
-        print(lines[-1], flush=True)
+        for nominal in nominals:
+            t0 = time.process_time()
+            res = inspect(sim.points, sim.reference, rng=seed, check=False, nominal=nominal)
+            total = time.process_time() - t0
+            ang, dist = pose_error(res.registration.transform, np.linalg.inv(P),
+                                   sim.points.points[sim.on_part].mean(0))
+            f1, fd, out5, errs = burr_scores(sim, res)
+            yaw = np.degrees(np.arctan2(P[1, 0], P[0, 0]))
+            tilt = np.degrees(np.arccos(np.clip(P[2, 2], -1, 1)))
+            beads = ", ".join(f"{h:g} -> {g:.4f} ({k})" for h, g, k in errs)
+            extra = ""
+            if res.section is not None:
+                extra = f" <br>{res.section!r}"
+            lines.append(f"| {name} | {nominal} | {yaw:.1f}, {tilt:.1f} | {ang:.4f} / {dist:.4f} | "
+                         f"{f1:.3f} | {fd:.2e} | {out5} | {beads}{extra} | {_stage_times(res.timings)} "
+                         f"(total {total:.2f}) |")
+            print(lines[-1], flush=True)
     return lines
 
 
@@ -116,12 +134,14 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="300 profiles instead of 1,000")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--nominal", default="surface,section",
+                    help="comma-separated nominals to run on the simulated scans")
     args = ap.parse_args()
     n = 300 if args.quick else 1000
     out = ["# deburr-lab inspect benchmark", "",
            f"Simulated 1 scan per part, {n} x 3,200 points, seed {args.seed}; CPU seconds on a "
            f"shared 2-core machine (load average {os.getloadavg()[0]:.1f} at the start).", ""]
-    out += simulated(n, args.seed) + ["", "Real SICK EdgeMatcher3D teach/match pair:", ""] + real()
+    out += simulated(n, args.seed, tuple(args.nominal.split(","))) + ["", "Real SICK EdgeMatcher3D teach/match pair:", ""] + real()
     path = Path(__file__).with_name("results_inspect.md")
     path.write_text("\n".join(out) + "\n")
     print(f"wrote {path}")
