@@ -80,6 +80,7 @@ def _bent(amplitude):
     return trimesh.Trimesh(v, f, process=False)
 
 
+@pytest.mark.slow          # 40 s: a 94,000-face bent part simulated and inspected
 def test_form_error_is_taken_up_by_the_bounded_fit_not_by_a_rigid_nominal():
     # 0.06 mm of sag at the ends (12 noise sigmas) against the straight CAD part; the scan runs
     # along the bend, so each section is offset as a whole and no rigid pose explains them all
