@@ -18,9 +18,13 @@ piece of the patch to within a fraction of the form tolerance. Per section there
    (:class:`~deburr_lab.inspect.settings.Settings`) - linearised about the nominal (the
    deviations are microns to a tenth of a mm), weighted by Tukey's biweight and one-sided as in
    :func:`deburr_lab.inspect.nominal.fit_segments` (burrs stand out on the + side only);
-3. deviation = signed distance to the fitted piece, + outside the material (the sign of the
-   mesh face normal); a point whose foot lies beyond the piece's ends is measured to the end
-   (a bead on a convex edge stands out of the corner, not of the face's extended line).
+3. deviation = signed distance to the fitted piece less the nominal model's own offset from the
+   CAD polyline (the CAD section stays the nominal, the model carries the bounded correction),
+   + outside the material (the mesh face normal's side), times the cosine of the cut (along the
+   face normal, as ``--nominal surface`` measures). Points at a piece's end are measured against
+   the section's other fitted pieces too, where they fall inside one; points past a corner, on
+   faces cut at a grazing angle, on pieces no family describes (free-form blends) or without a
+   piece of their patch are measured as ``--nominal surface`` measures them.
 
 A golden-scan reference has no CAD section; :func:`deburr_lab.inspect.pipeline.inspect` keeps
 its local-plane query there.
