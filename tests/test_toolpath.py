@@ -197,13 +197,29 @@ def test_compiled_polyline_distance_is_the_brute_force_one():
             pts[:10] = poly[rng.integers(0, n, 10)]
         np.testing.assert_array_equal(polyline_distance(pts, poly),
                                       _polyline_distance_numpy(pts, poly))
+    # a dense arc (x increasing, as a cutter path's contour) and cutter centres 3 mm off it
+    t = np.linspace(2.6, 0.6, 16_000)
+    arc = np.column_stack([7.0 * np.cos(t), 7.0 * np.sin(t)])
+    centres = arc[::97] * (1.0 + rng.choice([-3.0, 3.0], (len(arc[::97]), 1)) / 7.0)
+    np.testing.assert_array_equal(polyline_distance(centres, arc),
+                                  _polyline_distance_numpy(centres, arc))
+    np.testing.assert_array_equal(polyline_distance(centres, arc[::-1].copy()),     # x falling
+                                  _polyline_distance_numpy(centres, arc[::-1]))
+    for t in range(30):                        # falling x, repeated x, points on vertices
+        x = -np.round(np.sort(rng.uniform(-10, 10, int(rng.integers(2, 2000)))), 1 + t % 2)
+        poly = np.column_stack([x, np.cos(x) * rng.uniform(0, 3)])
+        pts = rng.uniform(-12, 12, (50, 2))
+        pts[:10] = poly[rng.integers(0, len(x), 10)]
+        np.testing.assert_array_equal(polyline_distance(pts, poly),
+                                      _polyline_distance_numpy(pts, poly))
 
 
-@pytest.mark.parametrize("family", ["line", "poly1", "poly2", "poly4", "poly6"])
+@pytest.mark.parametrize("family", ["line", "poly1", "poly2", "poly4", "poly6", "circle"])
 def test_compiled_placement_is_the_numpy_one(family):
-    """Lines and polynomial graphs are placed by one compiled call (offset_path): the numpy
-    placement it replaced (tests/oracles/cutter_reference.py) gives the same poses - to the bit
-    on graphs, within 1e-14 mm on lines (numpy's matmul runs through BLAS' fused multiply-adds) -
+    """Lines, polynomial graphs and circles are placed by one compiled call (offset_path): the
+    numpy placement it replaced (tests/oracles/cutter_reference.py) gives the same poses - to
+    the bit on graphs and circles (the circle's arc found on ClosedCurve.evaluate's grid of
+    angles), within 1e-14 mm on lines (numpy's matmul runs through BLAS' fused multiply-adds) -
     with every mode, the whole contour, another radius and lead, and a sensor on either side."""
     from deburr_lab.engine import process_profile
     from oracles.cutter_reference import cutter_path_reference
@@ -226,3 +242,27 @@ def test_compiled_placement_is_the_numpy_one(family):
                 else:
                     np.testing.assert_array_equal(got.points, want.points)
                     np.testing.assert_array_equal(got.centres, want.centres)
+
+
+def test_compiled_resample_is_numpy_s():
+    """geometry.resample (compiled) against its numpy form (tests/oracles/cutter_reference.py)
+    to the bit: arcs of a dense circle, noisy polylines with repeated vertices (zero-length
+    segments), a length that is a whole number of steps, one segment shorter than a step."""
+    from oracles.cutter_reference import resample_reference
+
+    from deburr_lab.toolpath.geometry import resample
+
+    rng = np.random.default_rng(11)
+    t = np.linspace(0.3, 2.9, 15_001)
+    cases = [np.column_stack([4.0 + 7.5 * np.cos(t), -2.0 + 7.5 * np.sin(t)]),
+             np.array([[0.0, 0.0], [1.0, 0.0]]), np.array([[0.0, 0.0], [0.05, 0.0]]),
+             np.array([[0.0, 0.0], [0.0, 0.0], [0.3, 0.4]])]
+    for _ in range(20):
+        p = np.cumsum(rng.normal(0.0, 0.05, (rng.integers(2, 400), 2)), axis=0)
+        p[rng.integers(0, len(p), 3)] = p[0]
+        cases.append(np.repeat(p, rng.integers(1, 3, len(p)), axis=0))
+    for poly in cases:
+        for step in (0.1, 0.05, 0.37):
+            got, want = resample(poly, step), resample_reference(poly, step)
+            assert got.shape == want.shape
+            assert np.array_equal(got, want) and np.array_equal(np.signbit(got), np.signbit(want))

@@ -8,7 +8,8 @@ import math
 import numpy as np
 
 from deburr_lab.errors import DataError
-from deburr_lab.models.base import Capabilities
+from deburr_lab.models.base import KERNEL_CIRCLE, Capabilities
+from deburr_lab.models.conic import ARC_COARSE
 import deburr_lab.toolpath._geometry_kernels as GK
 
 
@@ -49,6 +50,10 @@ DENSE_SPACING = 0.002
 def finite_rows(a):
     """Rows of ``a`` (N, 2) without NaN/inf: ``a`` itself when all are finite (the usual case),
     else the selected rows (np.take: numpy's 2-D boolean indexing costs ~5x more)."""
+    if math.isfinite(float(np.add.reduce(a, axis=None))):
+        # a finite sum: every value is finite (one reduction, no (N, 2) mask; a sum that
+        # overflows on finite values only takes the exact test below)
+        return a
     ok = np.isfinite(a).all(axis=1)
     return a if ok.all() else np.take(a, np.flatnonzero(ok), axis=0)
 
@@ -116,14 +121,17 @@ def distance_to(model, points, x_range=None):
     return polyline_distance(points, dense_nominal(model, x_range))
 
 def resample(polyline, step):
-    """Points every ``step`` of arc length along a polyline (both ends kept)."""
-    seg = np.hypot(*np.diff(polyline, axis=0).T)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
-    if s[-1] <= 0:
-        return polyline[:1]
-    n = max(int(math.floor(s[-1] / step + 1e-9)), 1)
-    targets = np.append(np.arange(n + 1) * step, s[-1]) if s[-1] - n * step > 1e-9 else np.arange(n + 1) * step
-    return np.column_stack([np.interp(targets, s, polyline[:, 0]), np.interp(targets, s, polyline[:, 1])])
+    """Points every ``step`` of arc length along a polyline (both ends kept).
+
+    Compiled (``_geometry_kernels.resample``, numpy's arithmetic: ``hypot`` of the differences,
+    their running sum, ``interp`` at ``arange(n + 1) * step`` and the end); the numpy form is
+    ``tests/oracles/cutter_reference.py``'s ``resample_reference``. A closed curve's cutter path
+    resamples a dense polyline of ~15,000 vertices: ~0.3 ms in numpy.
+    """
+    polyline = np.ascontiguousarray(polyline, dtype=np.float64)
+    if polyline.shape[0] < 2:
+        return polyline[:1].copy()
+    return GK.resample(polyline, float(step))
 
 def projected_polyline(model, points, step):
     """The visible contour from the projections of the profile points, every ``step`` mm."""
@@ -150,16 +158,17 @@ def snap(model, pts):
 
 
 def line_or_graph(model):
-    """The compiled placement's description of a straight line (``phi``, ``rho``) or a
-    polynomial graph (``coef_t``, ``x0``, ``scale``): a ``_geometry_kernels.Shape``, or None for
-    any other model (those are placed in numpy)."""
+    """The compiled placement's description of a straight line (``phi``, ``rho``), a
+    polynomial graph (``coef_t``, ``x0``, ``scale``) or a circle (the compiled circle family:
+    ``xc``, ``zc``, ``r``): a ``_geometry_kernels.Shape``, or None for any other model (those
+    are placed in numpy)."""
     caps = capabilities(model)
     none = np.zeros(1)
     if caps.straight and hasattr(model, "phi") and hasattr(model, "rho"):
         t_range = getattr(model, "t_range", None)
         t0, t1 = (0.0, 0.0) if t_range is None else (float(t_range[0]), float(t_range[1]))
         return GK.Shape(0, none, none, 0.0, 1.0, math.cos(model.phi), math.sin(model.phi),
-                        float(model.rho), t0, t1, t_range is not None)
+                        float(model.rho), t0, t1, t_range is not None, 0.0, 0.0, 0.0, 1)
     if caps.graph and hasattr(model, "coef_t"):
         c0 = np.ascontiguousarray(model.coef_t, dtype=float)
         # f' as Polynomial._eval builds it (numpy's polyder, then / scale)
@@ -167,7 +176,10 @@ def line_or_graph(model):
         if c1.size == 0:
             c1 = np.zeros(1)
         return GK.Shape(1, c0, c1, float(model.x0), float(model.scale), 0.0, 0.0, 0.0, 0.0, 0.0,
-                        False)
+                        False, 0.0, 0.0, 0.0, 1)
+    if caps.kernel == (KERNEL_CIRCLE, 0) and all(hasattr(model, a) for a in ("xc", "zc", "r")):
+        return GK.Shape(2, none, none, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, False,
+                        float(model.xc), float(model.zc), float(model.r), int(ARC_COARSE))
     return None
 
 
