@@ -59,6 +59,10 @@ _MAX_SELECTIONS = 3
 # same kernel as nominal.fit_segments.
 _TUKEY_K = 4.685
 
+# Halvings of a bounded step whose true fit is worse than the nominal's before the nominal is
+# kept (2**-6: the step's move is then within a 64th of its bounds)
+_BACKTRACK_STEPS = 6
+
 
 class SectionNominal:
     """What :func:`section_nominal` found.
@@ -229,12 +233,40 @@ def fit_piece(model, pts, sign, sigma, bounds, min_points, base=None, iterations
             delta = new
             break
         delta = new
+    return _backtrack(model, names, delta, pts, sign, r0, sigma)
+
+
+def _backtrack(model, names, delta, pts, sign, r0, sigma):
+    """The fitted model at ``delta`` (halved until its true residuals fit the points no worse
+    than the nominal's), and the step taken.
+
+    The bounded step is solved on the model linearised about the nominal; where the family's
+    parameters are strongly coupled (a superellipse with a semi-axis near 0, a polynomial's
+    shift against its coefficients) the linear model is wrong by far more than the bounds:
+    idler_riser's blends took steps that each parameter's bound allowed but that moved the
+    curve 0.1-0.5 mm off the CAD section, and 18 design points stood out by 5-20 sigma.
+    """
     p0 = model.params
-    q = {n: float(p0[n]) + float(d) for n, d in zip(names, delta)}
-    try:
-        return type(model).from_params(**q), delta
-    except DataError:          # the bounded step left the family's domain: keep the nominal
-        return model, np.zeros(len(names))
+    offset = r0 - sign * model.residuals(pts)     # the base (nominal's offset from the CAD)
+
+    def cost(m):
+        r = sign * m.residuals(pts) + offset
+        u = np.clip(np.abs(r) / (_TUKEY_K * sigma), 0.0, 1.0)
+        return float(np.sum(1.0 - (1.0 - u * u) ** 3))   # Tukey's rho, up to a constant
+
+    c0 = cost(model)
+    for _ in range(_BACKTRACK_STEPS):
+        if not np.any(delta):
+            break
+        q = {n: float(p0[n]) + float(d) for n, d in zip(names, delta)}
+        try:
+            fitted = type(model).from_params(**q)
+        except DataError:      # the bounded step left the family's domain: a shorter one
+            fitted = None
+        if fitted is not None and cost(fitted) <= c0:
+            return fitted, delta
+        delta = 0.5 * delta
+    return model, np.zeros(len(names))
 
 
 class _Families:
