@@ -161,3 +161,26 @@ def test_golden_scan_reference_keeps_the_local_plane_query():
     ref = ScanReference(sim.points)
     res = inspect(sim.points, ref, init="identity", rng=0, check=False, nominal="section")
     assert res.nominal == "surface" and res.section is None
+
+
+def test_bounded_fit_of_a_coupled_family_stays_on_the_cad_section():
+    # idler_riser's 1.15 mm chamfer between two blends, as the per-patch selection modelled it
+    # in benchmarks/bench_inspect.py's scan (profile 344, piece-centred): a superellipse with a
+    # semi-axis of 2 nm, i.e. a straight segment whose parameters are strongly coupled, and the
+    # 15 scanned points of the chamfer (5.7 um noise, no burr, 3D distances to the CAD <= 7 um).
+    # The step solved on the model linearised about it kept every parameter within its bound
+    # but moved the true curve 0.19 mm off the section, and put these points up to 0.117 mm
+    # (20 sigma) "out"; the fit must take no step its true residuals do not bear out.
+    nominal = get_model("superellipse").from_params(
+        xc=-0.05953859545361266, zc=0.0719400867434848, a=0.7036070747546239,
+        b=2.4377485820632986e-06, theta=-0.8794691368124523, p=12.0)
+    section = np.linspace(-1.0, 1.0, 24)[:, None] * np.array([0.36567937, -0.44187155])
+    scan = np.array([[-0.3491, 0.4175], [-0.3015, 0.3708], [-0.254, 0.3072], [-0.2064, 0.2542],
+                     [-0.1589, 0.1839], [-0.1113, 0.1324], [-0.0637, 0.0795], [-0.0161, 0.0216],
+                     [0.0315, -0.0272], [0.0791, -0.0989], [0.1267, -0.1472],
+                     [0.1743, -0.2151], [0.222, -0.2696], [0.2696, -0.3228], [0.3173, -0.3839]])
+    sigma, sign = 0.00568, 1.0           # the section's outward side is the model's + side
+    fitted, delta = fit_piece(nominal, scan, sign, sigma, piece_bounds(nominal, section, 0.0633),
+                              6)
+    assert np.max(sign * fitted.residuals(scan)) < 2 * sigma
+    assert np.max(np.abs(fitted.residuals(section))) < 0.1
