@@ -16,7 +16,9 @@ piece of the patch to within a fraction of the form tolerance. Per section there
    nominal's - bound_j = tol / max |d residual / d p_j| over the piece, so that no parameter
    alone moves the curve by more than ``tol = section_form_tol + section_rmse_factor * rmse``
    (:class:`~deburr_lab.inspect.settings.Settings`) - linearised about the nominal (the
-   deviations are microns to a tenth of a mm), weighted by Tukey's biweight and one-sided as in
+   deviations are microns to a tenth of a mm; a step whose true fit is worse than the
+   nominal's is halved: coupled parameters make the linear model wrong), weighted by Tukey's
+   biweight and one-sided as in
    :func:`deburr_lab.inspect.nominal.fit_segments` (burrs stand out on the + side only);
 3. deviation = signed distance to the fitted piece less the nominal model's own offset from the
    CAD polyline (the CAD section stays the nominal, the model carries the bounded correction),
