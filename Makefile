@@ -5,7 +5,9 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.deburr-lab-installed
 export MPLBACKEND := Agg
 export PYVISTA_OFF_SCREEN := true
-# test processes (pytest-xdist): the suite is CPU-bound and this machine has 2 cores
+# test processes (pytest-xdist): the suite is CPU-bound and this machine has 2 cores;
+# --dist loadgroup keeps the tests of one `pytest.mark.xdist_group` (an expensive module fixture)
+# on one worker, so the fixture is built once, not once per worker
 JOBS ?= 2
 
 .PHONY: figures baselines test test-fast notebooks bench lab clean-venv
@@ -27,7 +29,7 @@ baselines: $(STAMP)
 # executed off screen (nbmake), as a user runs them (their figures go to a scratch folder,
 # paths.figures_dir()); then check that the notebooks left every tracked file as it was.
 test: $(STAMP) notebooks
-	$(PY) -m pytest -n $(JOBS) tests
+	$(PY) -m pytest -n $(JOBS) --dist loadgroup tests
 	$(PY) -m pytest --doctest-modules deburr_lab -p no:cacheprovider
 	env -u DEBURR_LAB_FIGURES $(PY) -m pytest -p no:cacheprovider -p no:dash --nbmake --nbmake-timeout=600 -n $(JOBS) notebooks/*.ipynb -o "filterwarnings=" -o "addopts="
 	@if git rev-parse --is-inside-work-tree >/dev/null 2>&1; then \
@@ -36,7 +38,7 @@ test: $(STAMP) notebooks
 
 # Unit tests without the long statistical runs (marker `slow`), for quick iteration.
 test-fast: $(STAMP)
-	$(PY) -m pytest -n $(JOBS) tests -m "not slow"
+	$(PY) -m pytest -n $(JOBS) --dist loadgroup tests -m "not slow"
 
 notebooks: $(STAMP)
 	$(PY) -m jupytext --quiet --to ipynb notebooks/[0-9]*.py

@@ -23,6 +23,10 @@ IDENTITY = tuple(np.eye(4).ravel())
 OPTIONS = ["--placement", "end", "--tool-radius", "2.5", "--step", "0.5", "--max-depth", "0.5",
            "--feed", "20", "--feed-min", "4", "--clearance", "3", "--lead-radius", "1.5",
            "--max-tilt-rate", "4", "--gouge-tol", "0.02"]
+# The module fixture below is two whole CLI inspect runs (about a minute of CPU each, mostly the
+# collision checks); pytest-xdist builds a module fixture in every worker that gets one of its
+# tests, so the tests that use it go to one worker (`make test` runs `--dist loadgroup`).
+ONE_WORKER = pytest.mark.xdist_group("inspect_toolpath_two_runs")
 
 
 @pytest.fixture(scope="module")
@@ -51,6 +55,7 @@ def _rows(path):
         return list(csv.reader(fh))
 
 
+@ONE_WORKER
 def test_toolpath_csv_has_the_exact_columns_and_covers_every_burr(two_runs):
     out = two_runs[0]
     rows = _rows(out / "toolpath.csv")
@@ -72,6 +77,7 @@ def test_toolpath_csv_has_the_exact_columns_and_covers_every_burr(two_runs):
     assert np.all((path.burr_id[change] == -1) | (path.burr_id[change - 1] == -1))
 
 
+@ONE_WORKER
 def test_path_options_reach_the_path(two_runs):
     path = read_toolpath_csv(two_runs[0] / "toolpath.csv")
     summary = json.loads((two_runs[0] / "toolpath.json").read_text())
@@ -98,6 +104,7 @@ def test_path_options_reach_the_path(two_runs):
                for b in np.unique(path.burr_id[cut])) >= 2
 
 
+@ONE_WORKER
 def test_toolpath_files_are_byte_stable_and_in_the_report(two_runs):
     a, b = two_runs
     names = sorted(p.name for p in a.iterdir())
@@ -117,6 +124,7 @@ def test_toolpath_files_are_byte_stable_and_in_the_report(two_runs):
     assert f"{g['max_penetration_mm'] * 1000:.2f} µm" in page
 
 
+@ONE_WORKER
 def test_bad_path_option_is_one_line_exit_2(small_scan, tmp_path, capsys):
     code = main(["inspect", str(small_scan), "--reference", str(data_file("cad", "featuretype.STL")),
                  "--out", str(tmp_path / "x"), "--init", "identity", "--tool-radius", "0"])
