@@ -14,22 +14,28 @@ from deburr_lab.robot.tool import Cutter
 LENGTH = 60.0
 
 
-@pytest.fixture(scope="module")
-def channel():
-    """A U-channel along x (0..60 mm): ribs y in [-6, 0] and [20, 26] up to z = 10 on a floor
-    up to z = 4. The channel is 20 mm wide and 6 mm deep: an end mill put with its end face on a
-    rib's inner wall has its 30 mm stick-out and 22 mm holder across the channel, in the other
-    rib; a 6 mm cutter fits inside the channel with its axis vertical."""
+def _u_channel(width):
+    """A U-channel along x (0..60 mm): ribs y in [-6, 0] and [width, width + 6] up to z = 10 on
+    a floor up to z = 4."""
     import shapely.geometry
     import trimesh
 
-    section = shapely.geometry.Polygon([(-6, 0), (26, 0), (26, 10), (20, 10), (20, 4), (0, 4),
-                                        (0, 10), (-6, 10)])
+    w = float(width)
+    section = shapely.geometry.Polygon([(-6, 0), (w + 6, 0), (w + 6, 10), (w, 10), (w, 4),
+                                        (0, 4), (0, 10), (-6, 10)])
     mesh = trimesh.creation.extrude_polygon(section, LENGTH)      # (y, z) extruded along +z
     # extrusion axis -> x: (y, z, x) -> (x, y, z)
     mesh.apply_transform(np.array([[0, 0, 1.0, 0], [1.0, 0, 0, 0], [0, 1.0, 0, 0], [0, 0, 0, 1]]))
     assert mesh.is_watertight and mesh.volume > 0
     return mesh
+
+
+@pytest.fixture(scope="module")
+def channel():
+    """The channel 20 mm wide and 6 mm deep: an end mill put with its end face on a rib's inner
+    wall has its 30 mm stick-out and 22 mm holder across the channel, in the other rib; a 6 mm
+    cutter fits inside the channel with its axis vertical."""
+    return _u_channel(20.0)
 
 
 def _edge_bead(mesh, y, height=0.3, width=0.6):
@@ -63,8 +69,9 @@ def _orientations(span, opts, mesh):
 
 
 def test_candidates_start_with_the_requested_placement():
-    assert [c.label for c in candidates("across")][:3] == ["across+", "across-", "end+"]
-    assert [c.label for c in candidates("flank")][6:] == ["end+", "across+", "across-"]
+    assert [c.label for c in candidates("across")][:3] == ["across+", "across-", "across+ axis lead"]
+    assert [c.label for c in candidates("flank")][6:] == ["end+", "across+", "across-",
+                                                          "across+ axis lead", "across- axis lead"]
 
 
 def test_bead_on_a_channel_wall_is_cut_inside_the_channel(channel):
@@ -115,3 +122,33 @@ def test_flank_on_a_rib_tilts_its_holder_out_of_the_rib(channel):
     # the tilted flank cuts with its tip corner: measured 93.1 % of the bead (the untilted
     # flank's line contact leaves less of the bead's flank on the rib's top)
     assert removed.removed_pct >= 90.0, removed
+
+
+def test_bead_in_a_narrow_channel_is_led_in_along_the_tool_axis():
+    """A channel 7 mm wide (featuretype's pocket has a 5.66 mm gap to its island): the across
+    cutter fits on the rib's inner wall (y = 7) with its axis vertical, 1 mm off the opposite
+    rib, but its lead arc (2 mm) and approach (5 mm) along the wall's normal put it into that
+    rib (y = 7 - 3 - 2 - 3 = -1 < 0). Led in and out along its own axis it comes down from
+    above the channel: the wall pass is cut (the poses report the axis lead), no gouge, holder
+    clear, every approach and retract point above the ribs' top (z = 10)."""
+    narrow = _u_channel(7.0)
+    burred, span = _edge_bead(narrow, 7.0)
+    tool, opts = Cutter(placement="end"), PathOptions()
+    spans, report = choose_poses(_orientations(span, opts, narrow), narrow, tool, opts, 0.01)
+    poses = report.to_dict()["0"]["poses"]
+    axis_lead = sum(n for k, n in poses.items() if k.endswith("axis lead"))
+    assert axis_lead > 0 and not any(k.startswith("across") and not k.endswith("axis lead")
+                                     for k in poses), poses
+    path = build_toolpath(spans, tool, opts, avoid=distance_function(narrow))
+    rep = check_path(path, narrow, tool)
+    assert rep.ok and rep.holder_clear, rep
+    wall = path.is_cut & (np.abs(path.normal[:, 1] + 1.0) < 1e-6)
+    assert wall.sum() >= 0.9 * axis_lead
+    np.testing.assert_allclose(path.axis[wall], np.tile([0, 0, 1.0], (wall.sum(), 1)), atol=1e-9)
+    np.testing.assert_allclose(path.position[wall, 1], 4.0, atol=1e-6)   # 3 mm off the wall
+    air = np.isin(path.kind, ["approach", "retract"]) & np.isin(path.burr_id, [0])
+    assert np.all(path.position[air, 2] > 10.0)
+    removed = simulate_removal(burred, narrow, path, tool)
+    # measured 99.97 %; without the axis-lead poses the wall's 161 of 483 contacts are left out
+    # and 80.0 % is removed
+    assert removed.removed_pct >= 95.0, removed

@@ -169,11 +169,14 @@ def _pass_rows(span, cutter, axis, placed, offset, feed, forward, opts, pass_no)
         tcp, axis, placed, normal, fd = tcp[::-1], axis[::-1], placed[::-1], normal[::-1], fd[::-1]
         travel_hint = -travel_hint
     t_in, t_out = _travel(tcp, travel_hint)
-    lead_in = mods.lead_arc(tcp[0], t_in, placed[0], opts.lead_radius, opts.lead_step_deg, True)
-    lead_out = mods.lead_arc(tcp[-1], t_out, placed[-1], opts.lead_radius, opts.lead_step_deg,
+    # leads and approach off the surface (the placement normal) or, for a cutter standing in a
+    # pocket, back up its own axis (``BurrSpan.lead``)
+    off = axis if span.lead == "axis" else placed
+    lead_in = mods.lead_arc(tcp[0], t_in, off[0], opts.lead_radius, opts.lead_step_deg, True)
+    lead_out = mods.lead_arc(tcp[-1], t_out, off[-1], opts.lead_radius, opts.lead_step_deg,
                              False)
-    up_in = _up(placed[0], t_in)
-    up_out = _up(placed[-1], t_out)
+    up_in = _up(off[0], t_in)
+    up_out = _up(off[-1], t_out)
     approach = lead_in[:1] + opts.clearance * up_in
     retract = lead_out[-1:] + opts.clearance * up_out
     blocks = [("approach", approach, 0, opts.travel_feed), ("lead_in", lead_in, 0, fd[0]),
@@ -200,7 +203,8 @@ def _orientations(span, opts):
         normals = mods.roll_normals(span.normal, span.direction, span.roll_deg, opts.roll_passes)
         spans = [BurrSpan(span.contact, n, span.direction, span.height,
                           span.area / len(normals), span.burr_id, span.kind, span.edge,
-                          placement=span.placement, tilt_deg=span.tilt_deg)
+                          placement=span.placement, tilt_deg=span.tilt_deg,
+                          lead=span.lead)
                  for n in normals]
     else:
         spans = [span]

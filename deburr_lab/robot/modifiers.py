@@ -85,7 +85,7 @@ def resample_span(span, step):
     return BurrSpan(lerp(span.contact), slerp_rows(span.normal[seg], span.normal[seg + 1], f),
                     slerp_rows(span.direction[seg], span.direction[seg + 1], f),
                     lerp(span.height), lerp(span.area), span.burr_id, span.kind, span.edge,
-                    span.roll_deg, span.placement, span.tilt_deg)
+                    span.roll_deg, span.placement, span.tilt_deg, span.lead)
 
 
 def rotate_toward(u, w, max_angle):

@@ -362,6 +362,11 @@ class BurrSpan:
         Flank placement: the axis turned from the travel toward the contact normal by this
         much (a lead or lag, so that the spindle and holder rise away from the face the flank
         runs on); the contact is then at the flutes' tip corner (no ``flank_shift``). 0: none.
+    lead : {"normal", "axis"}
+        The plane of the lead arcs and the way to the approach and retract points: ``"normal"``
+        (travel and placement normal: the cutter arrives off the surface it cuts) or ``"axis"``
+        (travel and tool axis: it comes down its own axis, for an across cutter standing in a
+        pocket whose contact normal points at the wall opposite).
     """
 
     contact: np.ndarray
@@ -375,6 +380,7 @@ class BurrSpan:
     roll_deg: float = 0.0
     placement: str | None = None
     tilt_deg: float = 0.0
+    lead: str = "normal"
 
     def __post_init__(self):
         c = _array(self.contact, (3,), float, "contact")
@@ -415,6 +421,9 @@ class BurrSpan:
             raise DataError(None, f"burr {self.burr_id}: tilt_deg must be in [0, 90), got "
                                   f"{self.tilt_deg!r}")
         object.__setattr__(self, "tilt_deg", float(self.tilt_deg))
+        if self.lead not in ("normal", "axis"):
+            raise DataError(None, f"burr {self.burr_id}: lead must be normal or axis, got "
+                                  f"{self.lead!r}")
 
     def __len__(self):
         return int(len(self.contact))
@@ -442,7 +451,7 @@ class BurrSpan:
         sl = slice(start, stop, step)
         return BurrSpan(self.contact[sl], self.normal[sl], self.direction[sl], self.height[sl],
                         self.area[sl], self.burr_id, self.kind, self.edge, self.roll_deg,
-                        self.placement, self.tilt_deg)
+                        self.placement, self.tilt_deg, self.lead)
 
     def __repr__(self):
         return (f"BurrSpan(burr_id={self.burr_id}, kind={self.kind!r}, points={len(self)}, "

@@ -12,7 +12,9 @@ contact, a short list of poses (:func:`candidates`) and keeps the first that cle
 2. flank only: the axis tilted from the travel toward the contact normal by ``FLANK_TILTS_DEG``
    (a lead or lag: the spindle rises away from the face so that the holder clears it; the
    contact then sits at the flutes' tip corner, ``BurrSpan.tilt_deg``);
-3. the other placements (end face, across, flank), both senses.
+3. the other placements (end face, across, flank), both senses; across also with its leads and
+   approach along the tool axis (``BurrSpan.lead="axis"``): in a pocket the contact normal of
+   the wall points at the island or the wall opposite, the axis out of the pocket.
 
 "Clears" is the check of the whole tool (:func:`deburr_lab.robot.collision.check_path`: cutter,
 shank, holder) at the pose of the pass on the nominal (the deepest), each contact alone: cutter
@@ -54,16 +56,19 @@ _LEAD_STRIDE = 4
 
 @dataclass(frozen=True)
 class PoseChoice:
-    """One candidate pose: placement, sense of the direction (+1 as given), flank tilt (deg)."""
+    """One candidate pose: placement, sense of the direction (+1 as given), flank tilt (deg),
+    and the way its leads and approach go (``BurrSpan.lead``)."""
 
     placement: str
     sense: int = 1
     tilt_deg: float = 0.0
+    lead: str = "normal"
 
     @property
     def label(self):
         side = "+" if self.sense > 0 else "-"
-        return f"{self.placement}{side}" + (f" tilt {self.tilt_deg:g}" if self.tilt_deg else "")
+        return (f"{self.placement}{side}" + (f" tilt {self.tilt_deg:g}" if self.tilt_deg else "")
+                + (" axis lead" if self.lead == "axis" else ""))
 
 
 @dataclass(frozen=True)
@@ -91,14 +96,15 @@ def candidates(placement):
     """The poses tried at each contact, in order (see the module docstring).
 
     >>> [c.label for c in candidates("end")]
-    ['end+', 'across+', 'across-', 'flank+', 'flank-', 'flank+ tilt 20', 'flank- tilt 20', 'flank+ tilt 35', 'flank- tilt 35']
+    ['end+', 'across+', 'across-', 'across+ axis lead', 'across- axis lead', 'flank+', 'flank-', 'flank+ tilt 20', 'flank- tilt 20', 'flank+ tilt 35', 'flank- tilt 35']
     >>> [c.label for c in candidates("flank")][:6]
     ['flank+', 'flank-', 'flank+ tilt 20', 'flank- tilt 20', 'flank+ tilt 35', 'flank- tilt 35']
     """
     flank = [PoseChoice("flank", 1), PoseChoice("flank", -1)]
     flank += [PoseChoice("flank", s, t) for t in FLANK_TILTS_DEG for s in (1, -1)]
     groups = {"end": [PoseChoice("end", 1)],
-              "across": [PoseChoice("across", 1), PoseChoice("across", -1)],
+              "across": [PoseChoice("across", 1), PoseChoice("across", -1),
+                         PoseChoice("across", 1, lead="axis"), PoseChoice("across", -1, lead="axis")],
               "flank": flank}
     order = [placement] + [p for p in ("end", "across", "flank") if p != placement]
     assert set(order) == set(PLACEMENTS)
@@ -107,7 +113,8 @@ def candidates(placement):
 
 def _posed(span, choice):
     d = span.direction if choice.sense > 0 else -span.direction
-    return replace(span, direction=d, placement=choice.placement, tilt_deg=choice.tilt_deg)
+    return replace(span, direction=d, placement=choice.placement, tilt_deg=choice.tilt_deg,
+                   lead=choice.lead)
 
 
 def _depths(span, cutter, solid, tol, opts=None):
@@ -122,13 +129,14 @@ def _depths(span, cutter, solid, tol, opts=None):
     pos, ax = [tcp], [axis]
     if opts is not None:
         k = np.arange(0, n, _LEAD_STRIDE)
-        travel = span.direction[k] - np.sum(span.direction[k] * placed[k], axis=1,
-                                            keepdims=True) * placed[k]
+        off = (axis if span.lead == "axis" else placed)[k]
+        travel = span.direction[k] - np.sum(span.direction[k] * off, axis=1,
+                                            keepdims=True) * off
         travel /= np.maximum(np.linalg.norm(travel, axis=1, keepdims=True), 1e-12)
         r, c = opts.lead_radius, opts.clearance
         for sign in (1.0, -1.0):
-            lead = tcp[k] + r * (placed[k] + sign * travel)
-            pos += [lead, lead + c * placed[k]]
+            lead = tcp[k] + r * (off + sign * travel)
+            pos += [lead, lead + c * off]
             ax += [axis[k], axis[k]]
     pos, ax = np.vstack(pos), np.vstack(ax)
     m = len(pos)
