@@ -69,9 +69,10 @@ def _orientations(span, opts, mesh):
 
 
 def test_candidates_start_with_the_requested_placement():
-    assert [c.label for c in candidates("across")][:3] == ["across+", "across-", "across+ axis lead"]
-    assert [c.label for c in candidates("flank")][6:] == ["end+", "across+", "across-",
-                                                          "across+ axis lead", "across- axis lead"]
+    assert [c.label for c in candidates("across")][:3] == ["across+", "across-", "end+"]
+    assert [c.label for c in candidates("flank")][6:] == ["end+", "across+", "across-"]
+    assert [c.label for c in candidates("flank", axis_lead=True)][6:] == [
+        "end+", "across+", "across-", "across+ axis lead", "across- axis lead"]
 
 
 def test_bead_on_a_channel_wall_is_cut_inside_the_channel(channel):
@@ -134,7 +135,8 @@ def test_bead_in_a_narrow_channel_is_led_in_along_the_tool_axis():
     narrow = _u_channel(7.0)
     burred, span = _edge_bead(narrow, 7.0)
     tool, opts = Cutter(placement="end"), PathOptions()
-    spans, report = choose_poses(_orientations(span, opts, narrow), narrow, tool, opts, 0.01)
+    spans, report = choose_poses(_orientations(span, opts, narrow), narrow, tool, opts, 0.01,
+                                 axis_lead=True)
     poses = report.to_dict()["0"]["poses"]
     axis_lead = sum(n for k, n in poses.items() if k.endswith("axis lead"))
     assert axis_lead > 0 and not any(k.startswith("across") and not k.endswith("axis lead")

@@ -13,8 +13,9 @@ contact, a short list of poses (:func:`candidates`) and keeps the first that cle
    (a lead or lag: the spindle rises away from the face so that the holder clears it; the
    contact then sits at the flutes' tip corner, ``BurrSpan.tilt_deg``);
 3. the other placements (end face, across, flank), both senses; across also with its leads and
-   approach along the tool axis (``BurrSpan.lead="axis"``): in a pocket the contact normal of
-   the wall points at the island or the wall opposite, the axis out of the pocket.
+   approach along the tool axis (``BurrSpan.lead="axis"``; opt-in, ``axis_lead=True``): in a
+   pocket the contact normal of the wall points at the island or the wall opposite, the axis
+   out of the pocket.
 
 "Clears" is the check of the whole tool (:func:`deburr_lab.robot.collision.check_path`: cutter,
 shank, holder) at the pose of the pass on the nominal (the deepest), each contact alone: cutter
@@ -92,19 +93,26 @@ class PoseReport:
                        for v in self.burrs.values()))
 
 
-def candidates(placement):
+def candidates(placement, axis_lead=False):
     """The poses tried at each contact, in order (see the module docstring).
 
+    ``axis_lead`` adds the across poses led in along the tool axis. It is off by default: on
+    ``test_inspect_toolpath``'s 60-profile featuretype case it let a run whose approach move
+    gouged the part by 2.18 mm through the path's check (robot4, not yet understood).
+
     >>> [c.label for c in candidates("end")]
-    ['end+', 'across+', 'across-', 'across+ axis lead', 'across- axis lead', 'flank+', 'flank-', 'flank+ tilt 20', 'flank- tilt 20', 'flank+ tilt 35', 'flank- tilt 35']
+    ['end+', 'across+', 'across-', 'flank+', 'flank-', 'flank+ tilt 20', 'flank- tilt 20', 'flank+ tilt 35', 'flank- tilt 35']
+    >>> [c.label for c in candidates("end", axis_lead=True)][:5]
+    ['end+', 'across+', 'across-', 'across+ axis lead', 'across- axis lead']
     >>> [c.label for c in candidates("flank")][:6]
     ['flank+', 'flank-', 'flank+ tilt 20', 'flank- tilt 20', 'flank+ tilt 35', 'flank- tilt 35']
     """
     flank = [PoseChoice("flank", 1), PoseChoice("flank", -1)]
     flank += [PoseChoice("flank", s, t) for t in FLANK_TILTS_DEG for s in (1, -1)]
-    groups = {"end": [PoseChoice("end", 1)],
-              "across": [PoseChoice("across", 1), PoseChoice("across", -1),
-                         PoseChoice("across", 1, lead="axis"), PoseChoice("across", -1, lead="axis")],
+    across = [PoseChoice("across", 1), PoseChoice("across", -1)]
+    if axis_lead:
+        across += [PoseChoice("across", 1, lead="axis"), PoseChoice("across", -1, lead="axis")]
+    groups = {"end": [PoseChoice("end", 1)], "across": across,
               "flank": flank}
     order = [placement] + [p for p in ("end", "across", "flank") if p != placement]
     assert set(order) == set(PLACEMENTS)
@@ -166,7 +174,7 @@ def _block_clears(span, cutter, opts, solid, tol):
     return bool(rep.ok and rep.holder_clear)
 
 
-def choose_poses(spans, solid, cutter, opts, tol, margin=0.5, blocks=False):
+def choose_poses(spans, solid, cutter, opts, tol, margin=0.5, blocks=False, axis_lead=False):
     """Line spans cut into runs of contacts, each run with the first pose that clears the part.
 
     Parameters
@@ -184,13 +192,15 @@ def choose_poses(spans, solid, cutter, opts, tol, margin=0.5, blocks=False):
     tol : float
         Gouge tolerance, mm; a pose clears when the cutter and the holder are within
         ``margin * tol`` (the path's smoothing and depth passes move it a little).
+    axis_lead : bool
+        Also try the across poses led in along the tool axis (:func:`candidates`).
 
     Returns
     -------
     spans : list of BurrSpan
     report : PoseReport
     """
-    cands = candidates(cutter.placement)
+    cands = candidates(cutter.placement, axis_lead)
     out, burrs = [], {}
     for sp in spans:
         if sp.kind != "line":
