@@ -61,18 +61,7 @@ def test_page_is_offline_and_carries_the_scene():
     assert not re.search(r"""<(script|link|img)[^>]+(src|href)=["']?(https?:)?//""", text)
     _, state = _state(page)
     scene = state["scene"]
-    actors = []
-
-    def walk(node):
-        if isinstance(node, dict):
-            if node.get("type", "").endswith("Actor"):
-                actors.append(node)
-            for v in node.values():
-                walk(v)
-        elif isinstance(node, list):
-            for v in node:
-                walk(v)
-    walk(scene)
+    actors = [n for n in _nodes(scene) if n.get("type", "").endswith("Actor")]
     assert len(actors) == 2
     # the embedded point arrays are the two objects: the sphere of radius 2 and the line's
     # 4 + 1 points from (0, 0, 0) to (3, 3, 3)

@@ -67,37 +67,20 @@ def _nearest_vertex(px, pz, poly, box):
     """Index of the first vertex at the smallest squared distance ``dx**2 + dz**2`` (numpy's
     ``argmin`` of them): the block whose box is nearest first, then every block whose box could
     still hold a nearer vertex (or an equal one earlier in the polyline)."""
-    n = poly.shape[0]
     nb = box.shape[0]
     lb = np.empty(nb)
     first = 0
     for b in range(nb):
-        dx = max(box[b, 0] - px, 0.0, px - box[b, 1])
-        dz = max(box[b, 2] - pz, 0.0, pz - box[b, 3])
-        lb[b] = dx * dx + dz * dz
+        lb[b] = _block_bound(px, pz, box, b)
         if lb[b] < lb[first]:
             first = b
-    best = math.inf
-    k = 0
-    for j in range(first * BLOCK, min(n, (first + 1) * BLOCK)):
-        dx = poly[j, 0] - px
-        dz = poly[j, 1] - pz
-        d2 = dx * dx + dz * dz
-        if d2 < best:
-            best = d2
-            k = j
+    best, k = _scan_block(px, pz, poly, first, math.inf, 0)
     for b in range(nb):
         if b == first or lb[b] > best:
             continue
         if lb[b] == best and b * BLOCK > k:
             continue
-        for j in range(b * BLOCK, min(n, (b + 1) * BLOCK)):
-            dx = poly[j, 0] - px
-            dz = poly[j, 1] - pz
-            d2 = dx * dx + dz * dz
-            if d2 < best or (d2 == best and j < k):
-                best = d2
-                k = j
+        best, k = _scan_block(px, pz, poly, b, best, k)
     return k
 
 

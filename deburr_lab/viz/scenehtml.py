@@ -90,11 +90,12 @@ def scene_html(plotter, title=None):
     window = plotter.render_window
     camera = plotter.renderer.GetActiveCamera()
     state = serialize(None, window, "1", context, 1)
-    # VTK's modification time is a process-wide counter: one page's state, one time
-    _set_key(state, "mtime", 1)
-    # trame-vtk's camera carries position, focus, view-up and clipping only; the house views
-    # are parallel projections (a scale bar holds over the image), which vtk.js takes as well
     for node in _nodes(state):
+        # VTK's modification time is a process-wide counter: one page's state, one time
+        if "mtime" in node:
+            node["mtime"] = 1
+        # trame-vtk's camera carries position, focus, view-up and clipping only; the house
+        # views are parallel projections (a scale bar holds over the image), which vtk.js takes
         if str(node.get("type", "")).endswith("Camera"):
             node.setdefault("properties", {}).update(
                 parallelProjection=bool(camera.GetParallelProjection()),
@@ -126,18 +127,6 @@ def scene_html(plotter, title=None):
         html = re.sub(r"<title>.*?</title>", f"<title>{escape(title)}</title>", html, count=1,
                       flags=re.S)
     return html.encode("utf-8")
-
-
-def _set_key(node, key, value):
-    """Set ``key`` to ``value`` wherever it occurs in a JSON-like tree of dicts and lists."""
-    if isinstance(node, dict):
-        if key in node:
-            node[key] = value
-        for v in node.values():
-            _set_key(v, key, value)
-    elif isinstance(node, list):
-        for v in node:
-            _set_key(v, key, value)
 
 
 def _nodes(node):
